@@ -1,0 +1,47 @@
+cmake_minimum_required(VERSION 3.22)
+project(motionspace VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(MOTIONSPACE_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(MOTIONSPACE_BUILD_BENCH "Build the Google Benchmark suite" ON)
+option(MOTIONSPACE_WITH_RENDER "Headless mesh rendering through OSMesa" ON)
+
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+include(MotionspaceDependencies)
+
+configure_file(cmake/version.h.in ${CMAKE_CURRENT_BINARY_DIR}/generated/motionspace/version.h @ONLY)
+
+# ---- the one library target ------------------------------------------------
+file(GLOB_RECURSE MOTIONSPACE_SOURCES CONFIGURE_DEPENDS src/*.cpp)
+add_library(motionspace_core STATIC ${MOTIONSPACE_SOURCES})
+add_library(motionspace::core ALIAS motionspace_core)
+target_include_directories(motionspace_core PUBLIC
+  ${CMAKE_CURRENT_SOURCE_DIR}/include ${CMAKE_CURRENT_BINARY_DIR}/generated)
+target_link_libraries(motionspace_core
+  PUBLIC ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json fmt::fmt
+  PRIVATE PkgConfig::LIBZIP ${MOTIONSPACE_RENDER_LIBS})
+target_compile_options(motionspace_core PRIVATE -Wall -Wextra -Wno-unused-parameter)
+if(MOTIONSPACE_HAVE_OSMESA)
+  target_compile_definitions(motionspace_core PRIVATE MOTIONSPACE_HAVE_OSMESA=1)
+endif()
+# Torch headers are heavy: one precompiled header that every target reuses.
+target_precompile_headers(motionspace_core PUBLIC cmake/torch_pch.h)
+
+# ---- command-line tool -----------------------------------------------------
+add_executable(motionspace apps/motionspace.cpp apps/cli_common.cpp apps/cli_body.cpp apps/cli_data.cpp apps/cli_demo.cpp)
+target_link_libraries(motionspace PRIVATE motionspace::core CLI11::CLI11)
+target_precompile_headers(motionspace REUSE_FROM motionspace_core)
+
+if(MOTIONSPACE_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(MOTIONSPACE_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,32 @@
+#pragma once
+// Shared pieces of the motionspace command-line tool.
+#include <CLI/CLI.hpp>
+
+#include <string>
+#include <vector>
+
+#include "motionspace/body/body_model.h"
+
+namespace motionspace::cli {
+
+/// Options every command that touches tensors takes.
+struct CommonOptions {
+  std::string device = "cpu";  // cpu | cuda | cuda:N
+  int threads = 0;             // 0 = LibTorch default
+};
+void add_common_options(CLI::App& app, CommonOptions& common);
+torch::Device apply_common_options(const CommonOptions& common);
+
+/// "0.5,-1,2" → {0.5,-1,2}; rejects non-numbers and NaN/Inf naming the option.
+std::vector<double> parse_numbers(const std::string& text, const std::string& option);
+
+/// Local joint rotations [1,J,3,3] and translation [1,3] of a pose SPEC: `tpose`, `apose`, `walk`,
+/// `run` (a frame of the synthetic generator), a motionspace raw dataset `FILE.npz` (motion
+/// `motion`, frame `frame`) or an AMASS-style npz with `poses [T,72|156|165]` (frame `frame`).
+std::pair<torch::Tensor, torch::Tensor> load_pose(const std::string& spec, BodyModelImpl& body, int64_t motion, int64_t frame);
+
+void add_body_commands(CLI::App& app);
+void add_data_commands(CLI::App& app);
+void add_demo_command(CLI::App& app);
+
+}  // namespace motionspace::cli

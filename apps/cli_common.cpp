@@ -1,0 +1,85 @@
+#include <cmath>
+#include <stdexcept>
+
+#include "cli.h"
+#include "motionspace/data/synthetic_locomotion.h"
+#include "motionspace/io/npz.h"
+#include "motionspace/io/parse_error.h"
+#include "motionspace/motion/rotation.h"
+#include "motionspace/runtime.h"
+
+namespace motionspace::cli {
+
+void add_common_options(CLI::App& app, CommonOptions& common) {
+  app.add_option("--device", common.device, "cpu, cuda or cuda:N")->capture_default_str();
+  app.add_option("--threads", common.threads, "CPU threads for tensor work (0 = all cores)")->capture_default_str();
+}
+
+torch::Device apply_common_options(const CommonOptions& common) {
+  configure_threads(common.threads);
+  return parse_device(common.device);
+}
+
+std::vector<double> parse_numbers(const std::string& text, const std::string& option) {
+  std::vector<double> out;
+  size_t pos = 0;
+  while (pos <= text.size()) {
+    const size_t end = std::min(text.find(',', pos), text.size());
+    const std::string tok = text.substr(pos, end - pos);
+    char* stop = nullptr;
+    const double v = std::strtod(tok.c_str(), &stop);
+    if (tok.empty() || *stop != '\0') throw ParseError("", option, "expected comma-separated numbers, got '" + tok + "'");
+    if (!std::isfinite(v)) throw ParseError("", option, "NaN or Inf is not allowed");
+    out.push_back(v);
+    pos = end + 1;
+  }
+  return out;
+}
+
+std::pair<torch::Tensor, torch::Tensor> load_pose(const std::string& spec, BodyModelImpl& body, int64_t motion, int64_t frame) {
+  const auto dev = body.device();
+  auto zeros_trans = torch::zeros({1, 3}, torch::TensorOptions().device(dev));
+  auto identity = torch::eye(3, torch::TensorOptions().device(dev)).expand({1, 24, 3, 3}).clone();
+  if (spec == "tpose") return {identity, zeros_trans};
+  if (spec == "apose") {
+    auto aa = torch::zeros({24, 3});
+    aa[16][2] = -0.8;  // left arm down 45°
+    aa[17][2] = 0.8;
+    return {axis_angle_to_matrix(aa).unsqueeze(0).to(dev), zeros_trans};
+  }
+  RawMotion m;
+  if (spec == "walk" || spec == "run") {
+    SyntheticOptions o;
+    o.count = 1;
+    o.actions = {spec};
+    o.beta_std = 0.0;
+    m = synthesize_locomotion(body, o).motions[0];
+    if (frame < 0) frame = m.num_frames() / 4;
+  } else {
+    const NpzFile f = NpzFile::load(spec);
+    if (f.has("format")) {
+      auto ds = RawDataset::load(spec);
+      if (motion < 0 || motion >= static_cast<int64_t>(ds.size()))
+        throw ParseError(spec, "--motion", "expected an index in [0," + std::to_string(ds.size()) + "), got " + std::to_string(motion));
+      m = ds.motions[static_cast<size_t>(motion)];
+    } else if (f.has("poses")) {
+      auto poses = f.tensor("poses", torch::kFloat, {-1, -1});
+      const int64_t D = poses.size(1);
+      if (D != 72 && D != 156 && D != 165)
+        throw ParseError(spec, "poses", "expected 72 (SMPL), 156 (SMPL-H) or 165 (SMPL-X) values per frame, got " + std::to_string(D));
+      m.poses = poses.view({poses.size(0), -1, 3}).narrow(1, 0, 22);
+      m.poses = torch::cat({m.poses, torch::zeros({poses.size(0), 2, 3})}, 1);  // SMPL hands unused in SMPL-H/X layouts
+      if (D == 72) m.poses = poses.view({poses.size(0), 24, 3});
+      m.trans = f.has("trans") ? f.tensor("trans", torch::kFloat, {poses.size(0), 3}) : torch::zeros({poses.size(0), 3});
+      m.betas = torch::zeros({1});
+    } else {
+      throw ParseError(spec, "poses", "missing key (expected a motionspace raw dataset or an AMASS-style npz)");
+    }
+    if (frame < 0) frame = 0;
+  }
+  if (frame >= m.num_frames()) throw ParseError(spec, "--frame", "expected a frame in [0," + std::to_string(m.num_frames()) + "), got " + std::to_string(frame));
+  if (m.poses.size(1) != 24) throw ParseError(spec, "poses", "expected 24 joints, got " + std::to_string(m.poses.size(1)));
+  return {axis_angle_to_matrix(m.poses[frame].to(dev)).unsqueeze(0), m.trans[frame].to(dev).unsqueeze(0)};
+}
+
+}  // namespace motionspace::cli

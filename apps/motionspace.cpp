@@ -1,0 +1,38 @@
+// motionspace: a structured latent space of 4D human body motion — command-line tool.
+#include <c10/util/Exception.h>
+
+#include <iostream>
+
+#include "cli.h"
+#include "motionspace/io/parse_error.h"
+#include "motionspace/runtime.h"
+#include "motionspace/version.h"
+
+namespace {
+std::string first_line(const std::string& s) { return s.substr(0, s.find('\n')); }
+}  // namespace
+
+int main(int argc, char** argv) {
+  motionspace::configure_memory_allocator();
+  CLI::App app{"motionspace: a structured latent space of 4D human body motion (Marsot et al., 3DV 2022)"};
+  app.set_version_flag("--version", std::string("motionspace ") + motionspace::kVersion);
+  app.require_subcommand(1);
+  motionspace::cli::add_body_commands(app);
+  motionspace::cli::add_data_commands(app);
+  motionspace::cli::add_demo_command(app);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  } catch (const motionspace::ParseError& e) {
+    std::cerr << "motionspace: error: " << first_line(e.what()) << "\n";
+    return 2;
+  } catch (const c10::Error& e) {
+    std::cerr << "motionspace: error: " << first_line(e.what_without_backtrace()) << "\n";
+    return 1;
+  } catch (const std::exception& e) {
+    std::cerr << "motionspace: error: " << first_line(e.what()) << "\n";
+    return 1;
+  }
+  return 0;
+}

@@ -1,0 +1,22 @@
+# All third-party dependencies come from Debian packages (see README / .ci/install-deps).
+find_package(Torch REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(fmt REQUIRED)
+# libzip through pkg-config: its CMake package also demands the zipcmp tools.
+find_package(CLI11 REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
+
+# stb_image_write (PNG output) and OSMesa (headless OpenGL) for rendering.
+pkg_check_modules(STB REQUIRED IMPORTED_TARGET stb)
+set(MOTIONSPACE_RENDER_LIBS PkgConfig::STB)
+set(MOTIONSPACE_HAVE_OSMESA OFF)
+if(MOTIONSPACE_WITH_RENDER)
+  pkg_check_modules(OSMESA IMPORTED_TARGET osmesa)
+  if(OSMESA_FOUND)
+    set(MOTIONSPACE_HAVE_OSMESA ON)
+    list(APPEND MOTIONSPACE_RENDER_LIBS PkgConfig::OSMESA)
+  else()
+    message(WARNING "OSMesa not found: `motionspace render` will report that rendering is unavailable")
+  endif()
+endif()

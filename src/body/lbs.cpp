@@ -1,0 +1,80 @@
+#include "motionspace/body/lbs.h"
+
+#include <ATen/ATen.h>
+
+namespace motionspace {
+using torch::indexing::Slice;
+
+torch::Tensor blend_shapes(const torch::Tensor& betas, const torch::Tensor& shapedirs) {
+  TORCH_CHECK(betas.dim() == 2 && shapedirs.dim() == 3 && betas.size(1) == shapedirs.size(2),
+              "blend_shapes: expected betas [B,NB] and shapedirs [V,3,NB], got ", betas.sizes(), " and ", shapedirs.sizes());
+  // [B,NB] x [V,3,NB] -> [B,V,3]
+  return torch::einsum("bl,mkl->bmk", {betas, shapedirs});
+}
+
+torch::Tensor vertices_to_joints(const torch::Tensor& J_regressor, const torch::Tensor& vertices) {
+  TORCH_CHECK(J_regressor.dim() == 2 && vertices.dim() == 3 && J_regressor.size(1) == vertices.size(1),
+              "vertices_to_joints: expected J_regressor [J,V] and vertices [B,V,3], got ", J_regressor.sizes(), " and ",
+              vertices.sizes());
+  // [J,V] x [B,V,3] -> [B,J,3]
+  return torch::matmul(J_regressor, vertices);
+}
+
+torch::Tensor pose_blend_shapes(const torch::Tensor& rotations, const torch::Tensor& posedirs) {
+  const int64_t B = rotations.size(0), J = rotations.size(1);
+  TORCH_CHECK(posedirs.dim() == 2 && posedirs.size(0) == (J - 1) * 9,
+              "pose_blend_shapes: expected posedirs [", (J - 1) * 9, ",V*3], got ", posedirs.sizes());
+  auto I = torch::eye(3, rotations.options());
+  // [B,J-1,3,3] -> [B,P]
+  auto pose_feature = (rotations.index({Slice(), Slice(1)}) - I).reshape({B, -1});
+  // [B,P] x [P,V*3] -> [B,V,3]
+  return torch::matmul(pose_feature, posedirs).view({B, -1, 3});
+}
+
+RigidTransformResult rigid_transform(const torch::Tensor& rotations, const torch::Tensor& J,
+                                     const std::vector<int64_t>& parents) {
+  const int64_t B = rotations.size(0), NJ = rotations.size(1);
+  TORCH_CHECK(J.dim() == 3 && J.size(0) == B && J.size(1) == NJ && static_cast<int64_t>(parents.size()) == NJ,
+              "rigid_transform: expected rotations [B,J,3,3], J [B,J,3] and J parents, got ", rotations.sizes(), ", ",
+              J.sizes(), " and ", parents.size());
+  // 1. Joint offsets relative to the parent: [B,J,3].
+  std::vector<int64_t> par(parents.begin(), parents.end());
+  par[0] = 0;
+  auto par_idx = torch::tensor(par, torch::TensorOptions().dtype(torch::kLong).device(J.device()));
+  auto rel_joints = J - J.index_select(1, par_idx) * (torch::arange(NJ, J.options()) > 0).view({1, NJ, 1});
+  // 2. Local transforms [B,J,4,4] = [R | t; 0 0 0 1].
+  auto top = torch::cat({rotations, rel_joints.unsqueeze(-1)}, -1);  // [B,J,3,4]
+  auto bottom = torch::tensor({0.0, 0.0, 0.0, 1.0}, J.options()).view({1, 1, 1, 4}).expand({B, NJ, 1, 4});
+  auto local = torch::cat({top, bottom}, -2);
+  // 3. Chain along the tree (parents precede children).
+  std::vector<torch::Tensor> chain(static_cast<size_t>(NJ));
+  chain[0] = local.select(1, 0);
+  for (int64_t j = 1; j < NJ; ++j) {
+    TORCH_CHECK(parents[static_cast<size_t>(j)] >= 0 && parents[static_cast<size_t>(j)] < j,
+                "rigid_transform: parents must precede children, joint ", j, " has parent ", parents[static_cast<size_t>(j)]);
+    chain[static_cast<size_t>(j)] = torch::matmul(chain[static_cast<size_t>(parents[static_cast<size_t>(j)])], local.select(1, j));
+  }
+  auto G = torch::stack(chain, 1);  // [B,J,4,4]
+  RigidTransformResult r;
+  r.posed_joints = G.index({Slice(), Slice(), Slice(0, 3), 3});
+  // 4. Remove the rest joint location so A maps rest-pose points: A = G − [0 | G·[J;0]].
+  auto GJ = torch::matmul(G.index({Slice(), Slice(), Slice(0, 3), Slice(0, 3)}), J.unsqueeze(-1));  // [B,J,3,1]
+  auto pad = torch::cat({torch::zeros({B, NJ, 3, 3}, J.options()), GJ}, -1);
+  pad = torch::cat({pad, torch::zeros({B, NJ, 1, 4}, J.options())}, -2);
+  r.A = G - pad;
+  return r;
+}
+
+torch::Tensor skin(const torch::Tensor& v_posed, const torch::Tensor& W, const torch::Tensor& A) {
+  const int64_t B = v_posed.size(0), V = v_posed.size(1), NJ = W.size(1);
+  TORCH_CHECK(W.dim() == 2 && W.size(0) == V && A.size(0) == B && A.size(1) == NJ,
+              "skin: expected v_posed [B,V,3], W [V,J], A [B,J,4,4], got ", v_posed.sizes(), ", ", W.sizes(), ", ", A.sizes());
+  // [V,J] x [B,J,12] -> [B,V,12] -> [B,V,3,4]: only the top three rows of A matter.
+  auto T = torch::matmul(W, A.index({Slice(), Slice(), Slice(0, 3), Slice()}).reshape({B, NJ, 12})).view({B, V, 3, 4});
+  // [B,V,3,3] x [B,V,3] -> [B,V,3]
+  auto R = T.index({Slice(), Slice(), Slice(), Slice(0, 3)});
+  auto t = T.index({Slice(), Slice(), Slice(), 3});
+  return (R * v_posed.unsqueeze(-2)).sum(-1) + t;
+}
+
+}  // namespace motionspace

@@ -1,0 +1,307 @@
+#include "motionspace/data/synthetic_locomotion.h"
+
+#include <ATen/ATen.h>
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+#include <stdexcept>
+
+#include "motionspace/body/body_model.h"
+#include "motionspace/body/smpl_skeleton.h"
+#include "motionspace/motion/rotation.h"
+
+namespace motionspace {
+namespace {
+constexpr double kPi = 3.14159265358979323846;
+
+/// Deterministic random numbers (same sequence on every platform).
+class Rng {
+ public:
+  explicit Rng(uint64_t seed) : gen_(seed) {}
+  double uniform(double a, double b) { return a + (b - a) * static_cast<double>(gen_() >> 11) * 0x1.0p-53; }
+  double normal() {
+    const double u1 = std::max(uniform(0, 1), 1e-300), u2 = uniform(0, 1);
+    return std::sqrt(-2.0 * std::log(u1)) * std::cos(2 * kPi * u2);
+  }
+  int index(int n) { return std::min(n - 1, static_cast<int>(uniform(0, n))); }
+
+ private:
+  std::mt19937_64 gen_;
+};
+
+/// Periodic bump centred at c with width w on the phase circle. φ, result [T].
+torch::Tensor bump(const torch::Tensor& phi, double c, double w) {
+  auto d = torch::remainder(phi - c + 0.5, 1.0) - 0.5;
+  return torch::exp(-0.5 * d * d / (w * w));
+}
+torch::Tensor cos2pi(const torch::Tensor& phi) { return torch::cos(2 * kPi * phi); }
+
+torch::Tensor rot(const torch::Tensor& angle, int axis) {
+  auto z = torch::zeros_like(angle);
+  std::vector<torch::Tensor> c = {z, z, z};
+  c[static_cast<size_t>(axis)] = angle;
+  return axis_angle_to_matrix(torch::stack(c, -1));
+}
+torch::Tensor rx(const torch::Tensor& a) { return rot(a, 0); }
+torch::Tensor ry(const torch::Tensor& a) { return rot(a, 1); }
+torch::Tensor rz(const torch::Tensor& a) { return rot(a, 2); }
+
+/// Joint-angle curves of one action, all [T] (radians) — see the header for their meaning.
+struct Curves {
+  torch::Tensor flex_l, flex_r, knee_l, knee_r, dorsi_l, dorsi_r, abd_l, abd_r;
+  torch::Tensor swing_l, swing_r, arm_down_l, arm_down_r, elbow_l, elbow_r;
+  torch::Tensor heading, lean, pelvis_yaw, pelvis_roll, spine_yaw, hop;
+  bool lock_feet = true;
+};
+
+struct Draw {
+  double duration, amplitude, arm_swing, hop_height, turn;
+};
+
+Curves walk_curves(const torch::Tensor& phi, double A, double S) {
+  Curves c;
+  auto z = torch::zeros_like(phi);
+  auto flex = [&](const torch::Tensor& p) { return A * cos2pi(p) + 0.05; };
+  auto knee = [&](const torch::Tensor& p) { return 0.2 * bump(p, 0.12, 0.06) + (0.75 + 0.8 * A) * bump(p, 0.7, 0.1); };
+  auto dorsi = [&](const torch::Tensor& p) { return 0.05 * bump(p, 0.0, 0.05) - 0.3 * bump(p, 0.6, 0.06) + 0.12 * bump(p, 0.8, 0.08); };
+  c.flex_l = flex(phi); c.flex_r = flex(phi + 0.5);
+  c.knee_l = knee(phi); c.knee_r = knee(phi + 0.5);
+  c.dorsi_l = dorsi(phi); c.dorsi_r = dorsi(phi + 0.5);
+  c.abd_l = z; c.abd_r = z;
+  c.swing_l = -S * cos2pi(phi); c.swing_r = S * cos2pi(phi);
+  c.elbow_l = 0.25 + 0.25 * S * (1 - cos2pi(phi + 0.5)); c.elbow_r = 0.25 + 0.25 * S * (1 - cos2pi(phi));
+  c.heading = z; c.lean = z + 0.03; c.hop = z;
+  c.pelvis_yaw = -0.2 * A * cos2pi(phi); c.spine_yaw = 0.25 * A * cos2pi(phi);
+  c.pelvis_roll = 0.04 * torch::cos(4 * kPi * phi);
+  return c;
+}
+
+Curves action_curves(const std::string& action, const torch::Tensor& phi, const torch::Tensor& cycles_phase, const Draw& d) {
+  const double A = d.amplitude, S = d.arm_swing;
+  auto z = torch::zeros_like(phi);
+  if (action == "walk") return walk_curves(phi, A, S);
+  if (action == "walk_backward") {
+    Curves c = walk_curves(1.0 - phi, A, S);  // time-reversed walking
+    c.lean = z - 0.04;
+    return c;
+  }
+  if (action == "walk_turn_left" || action == "walk_turn_right") {
+    Curves c = walk_curves(phi, A, S);
+    c.heading = (action == "walk_turn_left" ? 1.0 : -1.0) * d.turn * cycles_phase;
+    return c;
+  }
+  if (action == "run") {
+    Curves c;
+    auto flex = [&](const torch::Tensor& p) { return A * cos2pi(p) + 0.15; };
+    auto knee = [&](const torch::Tensor& p) { return 0.5 * bump(p, 0.15, 0.07) + (1.2 + A) * bump(p, 0.68, 0.11); };
+    auto dorsi = [&](const torch::Tensor& p) { return 0.15 * bump(p, 0.1, 0.06) - 0.45 * bump(p, 0.45, 0.07) + 0.2 * bump(p, 0.8, 0.08); };
+    c.flex_l = flex(phi); c.flex_r = flex(phi + 0.5);
+    c.knee_l = knee(phi); c.knee_r = knee(phi + 0.5);
+    c.dorsi_l = dorsi(phi); c.dorsi_r = dorsi(phi + 0.5);
+    c.abd_l = z; c.abd_r = z;
+    c.swing_l = -S * cos2pi(phi) + 0.1; c.swing_r = S * cos2pi(phi) + 0.1;
+    c.elbow_l = 1.3 + 0.2 * S * cos2pi(phi); c.elbow_r = 1.3 - 0.2 * S * cos2pi(phi);
+    c.heading = z; c.lean = z + 0.12;
+    c.pelvis_yaw = -0.25 * A * cos2pi(phi); c.spine_yaw = 0.3 * A * cos2pi(phi);
+    c.pelvis_roll = 0.05 * torch::cos(4 * kPi * phi);
+    // Flight after each push-off.
+    c.hop = d.hop_height * (torch::relu(torch::sin(4 * kPi * (phi - 0.3))));
+    return c;
+  }
+  if (action == "side_step_left" || action == "side_step_right") {
+    Curves c;
+    const bool left = action == "side_step_left";
+    auto s = torch::sin(kPi * phi).pow(2);
+    c.abd_l = A * s; c.abd_r = A * s;
+    auto lead = 0.6 * bump(phi, 0.25, 0.09), trail = 0.6 * bump(phi, 0.75, 0.09);
+    c.knee_l = (left ? lead : trail) + 0.05; c.knee_r = (left ? trail : lead) + 0.05;
+    c.flex_l = 0.5 * c.knee_l; c.flex_r = 0.5 * c.knee_r;
+    c.dorsi_l = z; c.dorsi_r = z;
+    c.swing_l = z + 0.05 * S; c.swing_r = z + 0.05 * S;
+    c.elbow_l = z + 0.3; c.elbow_r = z + 0.3;
+    c.heading = z; c.lean = z + 0.02; c.hop = z;
+    c.pelvis_yaw = z; c.spine_yaw = z;
+    c.pelvis_roll = (left ? 0.05 : -0.05) * (s - 0.5);
+    c.arm_down_l = -S * s;  // arms lift a little with the step (added to the abduction below)
+    c.arm_down_r = -S * s;
+    return c;
+  }
+  if (action == "skip") {
+    Curves c = walk_curves(phi, A, S);
+    c.flex_r = c.flex_r + 0.7 * bump(phi, 0.25, 0.08); c.knee_r = c.knee_r + 1.1 * bump(phi, 0.25, 0.08);
+    c.flex_l = c.flex_l + 0.7 * bump(phi, 0.75, 0.08); c.knee_l = c.knee_l + 1.1 * bump(phi, 0.75, 0.08);
+    c.swing_l = c.swing_l + 0.6 * bump(phi, 0.25, 0.1); c.swing_r = c.swing_r + 0.6 * bump(phi, 0.75, 0.1);
+    c.elbow_l = c.elbow_l + 0.6; c.elbow_r = c.elbow_r + 0.6;
+    c.hop = d.hop_height * (bump(phi, 0.25, 0.07) + bump(phi, 0.75, 0.07));
+    c.lean = z + 0.06;
+    return c;
+  }
+  if (action == "jumping_jacks") {
+    Curves c;
+    auto s = torch::sin(kPi * phi).pow(2);
+    c.abd_l = A * s; c.abd_r = A * s;
+    c.knee_l = 0.25 * (bump(phi, 0.0, 0.06) + bump(phi, 0.5, 0.06)); c.knee_r = c.knee_l;
+    c.flex_l = 0.5 * c.knee_l; c.flex_r = c.flex_l;
+    c.dorsi_l = z; c.dorsi_r = z;
+    c.swing_l = z; c.swing_r = z;
+    c.arm_down_l = -(kPi / 2 + 1.2) * s;  // from hanging to overhead (added to the rest below)
+    c.arm_down_r = c.arm_down_l;
+    c.elbow_l = 0.15 + 0.2 * s; c.elbow_r = c.elbow_l;
+    c.heading = z; c.lean = z; c.pelvis_yaw = z; c.spine_yaw = z; c.pelvis_roll = z;
+    c.hop = d.hop_height * (bump(phi, 0.25, 0.08) + bump(phi, 0.75, 0.08));
+    c.lock_feet = false;  // both feet leave the ground: no horizontal travel
+    return c;
+  }
+  throw std::invalid_argument("synthetic: unknown action '" + action + "'");
+}
+
+struct ActionRanges {
+  double dur_lo, dur_hi, amp_lo, amp_hi, swing_lo, swing_hi, hop_lo, hop_hi;
+};
+ActionRanges ranges(const std::string& a) {
+  if (a == "walk") return {0.95, 1.3, 0.36, 0.48, 0.15, 0.45, 0, 0};
+  if (a == "run") return {0.6, 0.8, 0.5, 0.68, 0.4, 0.7, 0.04, 0.08};
+  if (a == "walk_backward") return {1.0, 1.4, 0.26, 0.36, 0.1, 0.3, 0, 0};
+  if (a == "side_step_left" || a == "side_step_right") return {0.9, 1.3, 0.25, 0.4, 0.05, 0.25, 0, 0};
+  if (a == "skip") return {0.7, 0.95, 0.35, 0.5, 0.3, 0.55, 0.05, 0.1};
+  if (a == "jumping_jacks") return {0.9, 1.4, 0.18, 0.3, 0, 0, 0.04, 0.08};
+  return {1.0, 1.4, 0.32, 0.42, 0.15, 0.4, 0, 0};  // turns
+}
+
+/// Leg length (hip→knee→ankle) [B] and waist girth (mean radius of the waist band) [B].
+std::pair<torch::Tensor, torch::Tensor> morphology(BodyModelImpl& body, const torch::Tensor& betas, const torch::Tensor& band) {
+  auto J = body.rest_joints(betas);
+  auto leg = (J.select(1, 1) - J.select(1, 4)).norm(2, -1) + (J.select(1, 4) - J.select(1, 7)).norm(2, -1);
+  auto v = body.shaped_vertices(betas).index_select(1, band);  // [B,K,3]
+  auto xz = v.index({torch::indexing::Slice(), torch::indexing::Slice(), torch::tensor({0, 2})});
+  auto c = xz.mean(1, true);
+  return {leg, (xz - c).norm(2, -1).mean(1)};
+}
+
+}  // namespace
+
+const std::vector<std::string>& synthetic_actions() {
+  static const std::vector<std::string> a = {"walk", "run", "walk_backward", "side_step_left", "side_step_right",
+                                             "skip", "jumping_jacks", "walk_turn_left", "walk_turn_right"};
+  return a;
+}
+
+void SyntheticOptions::validate() const {
+  if (count < 1) throw std::invalid_argument("synth: count must be >= 1, got " + std::to_string(count));
+  if (!(fps >= 5 && fps <= 1000)) throw std::invalid_argument("synth: fps must be in [5, 1000], got " + std::to_string(fps));
+  if (cycles < 1 || cycles > 20) throw std::invalid_argument("synth: cycles must be in [1, 20], got " + std::to_string(cycles));
+  if (!(beta_std >= 0 && beta_std <= 3)) throw std::invalid_argument("synth: beta_std must be in [0, 3]");
+  if (num_betas < 0) throw std::invalid_argument("synth: num_betas must be >= 0");
+  for (const auto& a : actions)
+    if (std::find(synthetic_actions().begin(), synthetic_actions().end(), a) == synthetic_actions().end())
+      throw std::invalid_argument("synth: unknown action '" + a + "'");
+}
+
+RawDataset synthesize_locomotion(BodyModelImpl& body, const SyntheticOptions& o) {
+  o.validate();
+  TORCH_CHECK(body.num_joints() == kSmplJoints, "synthesize_locomotion: needs a 24-joint SMPL-layout body, got ", body.num_joints(), " joints");
+  torch::NoGradGuard no_grad;
+  const auto dev = body.device();
+  const auto fopt = torch::TensorOptions().dtype(torch::kFloat).device(dev);
+  const int64_t NB = o.num_betas > 0 ? std::min<int64_t>(o.num_betas, body.num_betas()) : body.num_betas();
+  const auto& actions = o.actions.empty() ? synthetic_actions() : o.actions;
+  Rng rng(o.seed);
+  // Waist band of the template (torso vertices between the navel and the hips).
+  auto vt = body.shaped_vertices(torch::zeros({1, NB}, fopt))[0];
+  auto band = torch::nonzero((vt.select(1, 1) > -0.13) & (vt.select(1, 1) < -0.05) & (vt.select(1, 0).abs() < 0.2)).squeeze(1);
+  auto [leg0, girth0] = morphology(body, torch::zeros({1, NB}, fopt), band);
+  const double leg_mean = leg0.item<double>(), girth_mean = girth0.item<double>();
+
+  RawDataset out;
+  for (const char* k : {"duration", "stride", "speed", "arm_swing", "arm_abduction", "hip_amplitude", "leg_length", "girth", "cycles"})
+    out.attributes[k] = {};
+  for (int s = 0; s < o.count; ++s) {
+    // 1. Draw the sample.
+    const std::string action = actions[static_cast<size_t>(rng.index(static_cast<int>(actions.size())))];
+    const ActionRanges r = ranges(action);
+    std::vector<float> b(static_cast<size_t>(NB));
+    for (auto& x : b) x = static_cast<float>(std::clamp(rng.normal() * o.beta_std, -2.5 * o.beta_std, 2.5 * o.beta_std));
+    auto betas = torch::tensor(b, fopt).view({1, NB});
+    auto [leg_t, girth_t] = morphology(body, betas, band);
+    const double leg = leg_t.item<double>(), girth = girth_t.item<double>();
+    Draw d;
+    d.duration = rng.uniform(r.dur_lo, r.dur_hi);
+    d.amplitude = rng.uniform(r.amp_lo, r.amp_hi);
+    d.arm_swing = rng.uniform(r.swing_lo, r.swing_hi);
+    d.hop_height = rng.uniform(r.hop_lo, r.hop_hi);
+    d.turn = rng.uniform(0.5, 1.4);
+    if (o.coupling) d.amplitude *= std::sqrt(leg / leg_mean);
+    const double abduction = o.coupling ? std::clamp(0.10 + 1.5 * (girth / girth_mean - 1.0), 0.03, 0.5) : 0.10;
+    // 2. Frames and phase.
+    const int64_t T = static_cast<int64_t>(std::llround(d.duration * o.cycles * o.fps)) + 1;
+    const double cycle = static_cast<double>(T - 1) / (o.fps * o.cycles);  // realised duration of one cycle
+    auto t = torch::arange(T, fopt.dtype(torch::kDouble)) / o.fps;
+    auto phi = torch::remainder(t / cycle, 1.0);
+    auto cycles_phase = t / cycle;  // grows by 1 per cycle
+    Curves c = action_curves(action, phi, cycles_phase, d);
+    auto zero = torch::zeros_like(phi);
+    if (!c.arm_down_l.defined()) { c.arm_down_l = zero; c.arm_down_r = zero; }
+    const double hang = kPi / 2 - abduction;
+    // 3. Joint rotations [T,24,3,3] (SMPL local frames; see docs/synthetic-data.md for the axes).
+    auto eye = torch::eye(3, fopt.dtype(torch::kDouble)).expand({T, 3, 3});
+    std::vector<torch::Tensor> R(kSmplJoints, eye);
+    R[0] = torch::matmul(ry(c.heading), torch::matmul(rx(c.lean), torch::matmul(ry(c.pelvis_yaw), rz(c.pelvis_roll))));
+    R[1] = torch::matmul(rz(c.abd_l), rx(-c.flex_l));
+    R[2] = torch::matmul(rz(-c.abd_r), rx(-c.flex_r));
+    R[4] = rx(c.knee_l);
+    R[5] = rx(c.knee_r);
+    R[7] = rx(-c.dorsi_l);
+    R[8] = rx(-c.dorsi_r);
+    R[9] = ry(c.spine_yaw);
+    R[6] = rx(-0.5 * c.lean);
+    R[16] = torch::matmul(rx(-c.swing_l), rz(-(hang + c.arm_down_l)));
+    R[17] = torch::matmul(rx(-c.swing_r), rz(hang + c.arm_down_r));
+    R[18] = ry(-c.elbow_l);
+    R[19] = ry(c.elbow_r);
+    R[15] = ry(-0.5 * c.spine_yaw);
+    auto rotations = torch::stack(R, 1).to(torch::kFloat);  // [T,24,3,3]
+    // 4. Horizontal root path: keep the stance (lower) foot fixed.
+    auto bt = betas.expand({T, NB});
+    auto joints = body.posed_joints(bt, rotations, torch::zeros({T, 3}, fopt));
+    auto foot_l = 0.5 * (joints.select(1, 7) + joints.select(1, 10));
+    auto foot_r = 0.5 * (joints.select(1, 8) + joints.select(1, 11));
+    auto root = torch::zeros({T, 3}, fopt);
+    if (c.lock_feet && T > 1) {
+      auto stance_l = (foot_l.select(1, 1) <= foot_r.select(1, 1)).narrow(0, 0, T - 1).unsqueeze(1);
+      auto dl = foot_l.narrow(0, 1, T - 1) - foot_l.narrow(0, 0, T - 1);
+      auto dr = foot_r.narrow(0, 1, T - 1) - foot_r.narrow(0, 0, T - 1);
+      auto step = -torch::where(stance_l, dl, dr);
+      step.select(1, 1).zero_();
+      root.narrow(0, 1, T - 1).copy_(torch::cumsum(step, 0));
+    }
+    // 5. Vertical: lowest vertex on the ground, plus flight.
+    auto verts = body.forward(bt, rotations, root).vertices;
+    auto lowest = std::get<0>(verts.select(2, 1).min(1));
+    root.select(1, 1).copy_(-lowest + c.hop.to(torch::kFloat));
+    // 6. Record.
+    RawMotion m;
+    m.fps = o.fps;
+    m.poses = matrix_to_axis_angle(rotations).to(torch::kCPU);
+    m.trans = root.to(torch::kCPU);
+    m.betas = betas[0].to(torch::kCPU);
+    m.label = action;
+    m.source = "synthetic:" + std::to_string(o.seed) + ":" + std::to_string(s);
+    m.source_start = 0;
+    m.source_end = T - 1;
+    const double stride = (root[T - 1] - root[0]).index({torch::tensor({0, 2})}).norm().item<double>() / o.cycles;
+    out.attributes["duration"].push_back(cycle);
+    out.attributes["stride"].push_back(stride);
+    out.attributes["speed"].push_back(stride / cycle);
+    out.attributes["arm_swing"].push_back(d.arm_swing);
+    out.attributes["arm_abduction"].push_back(abduction);
+    out.attributes["hip_amplitude"].push_back(d.amplitude);
+    out.attributes["leg_length"].push_back(leg);
+    out.attributes["girth"].push_back(girth);
+    out.attributes["cycles"].push_back(o.cycles);
+    out.motions.push_back(std::move(m));
+  }
+  return out;
+}
+
+}  // namespace motionspace

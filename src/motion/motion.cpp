@@ -1,0 +1,133 @@
+#include "motionspace/motion/motion.h"
+
+#include <cmath>
+#include <stdexcept>
+
+#include "motionspace/body/body_model.h"
+#include "motionspace/io/npz.h"
+#include "motionspace/io/parse_error.h"
+#include "motionspace/motion/rotation.h"
+
+namespace motionspace {
+using torch::indexing::Slice;
+
+void RawMotion::validate(const std::string& where) const {
+  if (!(fps > 0) || !std::isfinite(fps)) throw ParseError(where, "fps", "expected a positive frame rate, got " + std::to_string(fps));
+  if (!poses.defined() || poses.dim() != 3 || poses.size(2) != 3 || poses.size(0) < 1)
+    throw ParseError(where, "poses", "expected shape [T,J,3] with T >= 1, got " + (poses.defined() ? shape_to_string(poses.sizes()) : std::string("nothing")));
+  require_shape(trans, {poses.size(0), 3}, where, "trans");
+  if (!betas.defined() || betas.dim() != 1) throw ParseError(where, "betas", "expected shape [NB]");
+  require_finite(poses, where, "poses");
+  require_finite(trans, where, "trans");
+  require_finite(betas, where, "betas");
+}
+
+void AnchoringOptions::validate() const {
+  if (num_anchors < 2) throw std::invalid_argument("anchoring: num_anchors must be >= 2, got " + std::to_string(num_anchors));
+}
+
+torch::Tensor heading_angle(const torch::Tensor& root_rotations) {
+  // Forward direction R·(0,0,1) = third column; heading = atan2(f_x, f_z).
+  auto f = root_rotations.index({"...", Slice(), 2});
+  return torch::atan2(f.select(-1, 0), f.select(-1, 2));
+}
+
+std::pair<torch::Tensor, torch::Tensor> canonicalise(const torch::Tensor& rotations, const torch::Tensor& trans,
+                                                     const torch::Tensor& root_offset) {
+  TORCH_CHECK(rotations.dim() == 4 && trans.dim() == 2 && root_offset.numel() == 3,
+              "canonicalise: expected rotations [T,J,3,3], trans [T,3], root_offset [3], got ", rotations.sizes(), ", ",
+              trans.sizes(), ", ", root_offset.sizes());
+  // 1. Rotation that brings the initial heading to +Z.
+  auto Ry = rotation_about_y(-heading_angle(rotations.select(1, 0).select(0, 0)));  // [3,3]
+  auto R = rotations.clone();
+  R.select(1, 0).copy_(torch::matmul(Ry, rotations.select(1, 0)));
+  // 2. Rotate the pelvis path about the vertical through the origin: p' = Ry (J0 + t).
+  auto off = root_offset.to(trans.options()).view({1, 3});
+  auto p = torch::matmul(trans + off, Ry.t());
+  // 3. Put the first pelvis position above the origin (keep its height).
+  auto shift = p.index({Slice(0, 1)}).clone();
+  shift.select(1, 1).zero_();
+  return {R, p - shift - off};
+}
+
+AnchoredMotion anchor_motion(const RawMotion& motion, int64_t start, int64_t end, const torch::Tensor& root_offset,
+                             const AnchoringOptions& options) {
+  options.validate();
+  const int64_t T = motion.num_frames();
+  TORCH_CHECK(start >= 0 && end < T && end > start, "anchor_motion: segment [", start, ",", end, "] outside [0,", T - 1, "]");
+  const int64_t n = options.num_anchors;
+  auto opts = motion.trans.options().dtype(torch::kFloat);
+  // 1. Anchor times and the frames around them.
+  const double duration = static_cast<double>(end - start) / motion.fps;
+  auto tau = torch::linspace(0.0, duration, n, opts.dtype(torch::kDouble));
+  auto frame = static_cast<double>(start) + tau * motion.fps;
+  auto i0 = frame.floor().clamp(static_cast<double>(start), static_cast<double>(end - 1)).to(torch::kLong);
+  auto alpha = (frame - i0.to(torch::kDouble)).clamp(0.0, 1.0).to(torch::kFloat);
+  auto i1 = i0 + 1;
+  // 2. Interpolate: SLERP per joint on quaternions [n,J,4], linear on translation.
+  auto q = axis_angle_to_quaternion(motion.poses.to(torch::kFloat));
+  auto qa = q.index_select(0, i0), qb = q.index_select(0, i1);
+  auto R = quaternion_to_matrix(quaternion_slerp(qa, qb, alpha.view({n, 1}).expand({n, q.size(1)})));
+  auto tr = motion.trans.to(torch::kFloat);
+  auto a = alpha.view({n, 1});
+  auto trans = (1 - a) * tr.index_select(0, i0) + a * tr.index_select(0, i1);
+  // 3. Canonical frame.
+  if (options.canonicalise) std::tie(R, trans) = canonicalise(R, trans, root_offset.to(torch::kFloat));
+  AnchoredMotion out;
+  out.theta = matrix_to_rotation_6d(R).contiguous();
+  out.gamma = trans.contiguous();
+  out.tau = tau.to(torch::kFloat);
+  out.betas = motion.betas.to(torch::kFloat);
+  out.label = motion.label;
+  out.source = motion.source;
+  out.source_start = motion.source_start + start;
+  out.source_end = motion.source_start + end;
+  return out;
+}
+
+std::pair<torch::Tensor, torch::Tensor> interpolate_anchors(const torch::Tensor& rotations, const torch::Tensor& trans,
+                                                            const torch::Tensor& tau, const torch::Tensor& times) {
+  const int64_t N = tau.size(0), J = rotations.size(1), T = times.size(0);
+  TORCH_CHECK(N >= 2 && rotations.size(0) == N && trans.size(0) == N, "interpolate_anchors: expected N >= 2 anchors, got ",
+              rotations.sizes(), ", ", trans.sizes(), ", ", tau.sizes());
+  auto t = times.to(tau.options()).clamp(tau[0].item<double>(), tau[-1].item<double>());
+  // Segment i with τ_i ≤ t < τ_{i+1}.
+  auto i1 = torch::searchsorted(tau.contiguous(), t.contiguous(), false, true).clamp(1, N - 1);
+  auto i0 = i1 - 1;
+  auto t0 = tau.index_select(0, i0), t1 = tau.index_select(0, i1);
+  auto alpha = ((t - t0) / (t1 - t0).clamp_min(1e-9)).clamp(0, 1);
+  auto q = matrix_to_quaternion(rotations);
+  auto R = quaternion_to_matrix(quaternion_slerp(q.index_select(0, i0), q.index_select(0, i1), alpha.view({T, 1}).expand({T, J})));
+  auto a = alpha.view({T, 1}).to(trans.options());
+  return {R, (1 - a) * trans.index_select(0, i0) + a * trans.index_select(0, i1)};
+}
+
+RawMotion playback(const AnchoredMotion& m, double fps) {
+  TORCH_CHECK(fps > 0, "playback: fps must be positive, got ", fps);
+  const double duration = m.duration();
+  const int64_t T = static_cast<int64_t>(std::floor(duration * fps + 1e-6)) + 1;
+  auto times = torch::arange(T, m.tau.options()) / fps;
+  auto [R, trans] = interpolate_anchors(rotation_6d_to_matrix(m.theta), m.gamma, m.tau, times);
+  RawMotion out;
+  out.fps = fps;
+  out.poses = matrix_to_axis_angle(R);
+  out.trans = trans;
+  out.betas = m.betas;
+  out.label = m.label;
+  out.source = m.source;
+  return out;
+}
+
+torch::Tensor anchor_meshes(BodyModelImpl& body, const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& betas) {
+  TORCH_CHECK(theta.dim() == 4 && theta.size(3) == 6 && gamma.dim() == 3 && betas.dim() == 2 && theta.size(0) == gamma.size(0) &&
+                  theta.size(0) == betas.size(0) && theta.size(1) == gamma.size(1),
+              "anchor_meshes: expected theta [B,N,J,6], gamma [B,N,3], betas [B,NB], got ", theta.sizes(), ", ", gamma.sizes(),
+              ", ", betas.sizes());
+  const int64_t B = theta.size(0), N = theta.size(1), J = theta.size(2);
+  auto R = rotation_6d_to_matrix(theta).view({B * N, J, 3, 3});
+  auto b = betas.unsqueeze(1).expand({B, N, betas.size(1)}).reshape({B * N, betas.size(1)});
+  auto out = body.forward(b, R, gamma.reshape({B * N, 3}));
+  return out.vertices.view({B, N, -1, 3});
+}
+
+}  // namespace motionspace

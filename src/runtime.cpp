@@ -1,0 +1,37 @@
+#include "motionspace/runtime.h"
+
+#include <malloc.h>
+#include <torch/cuda.h>
+
+#include <ATen/Parallel.h>
+#include <stdexcept>
+
+namespace motionspace {
+
+void configure_memory_allocator() {
+  static const bool done = [] {
+    // glibc caps M_MMAP_THRESHOLD at HEAP_MAX_SIZE/2 (32 MiB on 64-bit); larger blocks still use
+    // mmap, smaller ones are recycled from the heap, which is never trimmed.
+    mallopt(M_MMAP_THRESHOLD, 32 * 1024 * 1024);
+    mallopt(M_TRIM_THRESHOLD, 1024 * 1024 * 1024);
+    mallopt(M_TOP_PAD, 256 * 1024 * 1024);
+    return true;
+  }();
+  (void)done;
+}
+
+void configure_threads(int threads) {
+  if (threads > 0) at::set_num_threads(threads);
+}
+
+torch::Device parse_device(const std::string& name) {
+  if (name == "cpu") return torch::kCPU;
+  if (name.rfind("cuda", 0) == 0) {
+    if (!torch::cuda::is_available())
+      throw std::invalid_argument("--device " + name + ": CUDA is not available in this build or on this machine");
+    return torch::Device(name);
+  }
+  throw std::invalid_argument("--device: expected cpu, cuda or cuda:N, got '" + name + "'");
+}
+
+}  // namespace motionspace
