@@ -14,8 +14,8 @@ option(MOTIONSPACE_WITH_RENDER "Headless mesh rendering through OSMesa" ON)
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(MotionspaceDependencies)
+configure_file(cmake/config.h.in ${CMAKE_CURRENT_BINARY_DIR}/generated/motionspace/config.h)
 
-configure_file(cmake/version.h.in ${CMAKE_CURRENT_BINARY_DIR}/generated/motionspace/version.h @ONLY)
 
 # ---- the one library target ------------------------------------------------
 file(GLOB_RECURSE MOTIONSPACE_SOURCES CONFIGURE_DEPENDS src/*.cpp)
@@ -26,10 +26,10 @@ target_include_directories(motionspace_core PUBLIC
 target_link_libraries(motionspace_core
   PUBLIC ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json fmt::fmt
   PRIVATE PkgConfig::LIBZIP ${MOTIONSPACE_RENDER_LIBS})
-target_compile_options(motionspace_core PRIVATE -Wall -Wextra -Wno-unused-parameter)
-if(MOTIONSPACE_HAVE_OSMESA)
-  target_compile_definitions(motionspace_core PRIVATE MOTIONSPACE_HAVE_OSMESA=1)
+if(MOTIONSPACE_HAVE_JEMALLOC)
+  target_link_libraries(motionspace_core PUBLIC ${JEMALLOC_LIBRARY})
 endif()
+target_compile_options(motionspace_core PRIVATE -Wall -Wextra -Wno-unused-parameter)
 # Torch headers are heavy: one precompiled header that every target reuses.
 target_precompile_headers(motionspace_core PUBLIC cmake/torch_pch.h)
 

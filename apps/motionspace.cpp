@@ -6,7 +6,7 @@
 #include "cli.h"
 #include "motionspace/io/parse_error.h"
 #include "motionspace/runtime.h"
-#include "motionspace/version.h"
+#include "motionspace/config.h"
 
 namespace {
 std::string first_line(const std::string& s) { return s.substr(0, s.find('\n')); }

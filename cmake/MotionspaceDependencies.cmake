@@ -20,3 +20,13 @@ if(MOTIONSPACE_WITH_RENDER)
     message(WARNING "OSMesa not found: `motionspace render` will report that rendering is unavailable")
   endif()
 endif()
+
+# jemalloc (Debian's libjemalloc-dev) replaces malloc in every motionspace program: freed memory
+# stays in the process (configured in src/runtime.cpp), because fresh pages fault slowly on VMs.
+find_library(JEMALLOC_LIBRARY NAMES jemalloc)
+set(MOTIONSPACE_HAVE_JEMALLOC OFF)
+if(JEMALLOC_LIBRARY)
+  set(MOTIONSPACE_HAVE_JEMALLOC ON)
+else()
+  message(WARNING "jemalloc not found: falling back to glibc mallopt tuning")
+endif()

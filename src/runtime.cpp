@@ -6,9 +6,22 @@
 #include <ATen/Parallel.h>
 #include <stdexcept>
 
+#include "motionspace/config.h"
+
+#if MOTIONSPACE_HAVE_JEMALLOC
+// Read by jemalloc when it initialises (before main): never purge freed pages back to the kernel,
+// so a training loop that frees and re-allocates the same large tensors never page-faults again.
+extern "C" {
+const char* malloc_conf = "dirty_decay_ms:-1,muzzy_decay_ms:-1,background_thread:false";
+}
+#endif
+
 namespace motionspace {
 
 void configure_memory_allocator() {
+#if MOTIONSPACE_HAVE_JEMALLOC
+  return;  // configured through malloc_conf above
+#endif
   static const bool done = [] {
     // glibc caps M_MMAP_THRESHOLD at HEAP_MAX_SIZE/2 (32 MiB on 64-bit); larger blocks still use
     // mmap, smaller ones are recycled from the heap, which is never trimmed.

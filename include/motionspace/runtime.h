@@ -7,10 +7,12 @@
 
 namespace motionspace {
 
-/// Keeps freed memory in the process instead of returning it to the kernel (glibc `mallopt`:
-/// M_MMAP_THRESHOLD at its maximum, M_TRIM_THRESHOLD and M_TOP_PAD large). On these VMs every
-/// fresh large allocation page-faults slowly; with glibc's defaults a CVAE training step ran 10×
-/// slower. Idempotent; called by the CLI, the tests and the benchmarks.
+/// Keeps freed memory in the process instead of returning it to the kernel. On these VMs every
+/// fresh page faults slowly (~12 µs per 4 KiB page measured here), so LibTorch on glibc's default
+/// malloc re-faults every large temporary. Builds link jemalloc (Debian) configured never to purge
+/// (`malloc_conf` in runtime.cpp, applied before main); without jemalloc this falls back to glibc
+/// `mallopt` (M_MMAP_THRESHOLD at its 32 MiB maximum, no trimming). Idempotent; called by the CLI,
+/// the tests and the benchmarks.
 void configure_memory_allocator();
 
 /// Sets the intra-op CPU thread count (≤ 0 keeps LibTorch's default).

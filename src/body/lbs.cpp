@@ -69,12 +69,15 @@ torch::Tensor skin(const torch::Tensor& v_posed, const torch::Tensor& W, const t
   const int64_t B = v_posed.size(0), V = v_posed.size(1), NJ = W.size(1);
   TORCH_CHECK(W.dim() == 2 && W.size(0) == V && A.size(0) == B && A.size(1) == NJ,
               "skin: expected v_posed [B,V,3], W [V,J], A [B,J,4,4], got ", v_posed.sizes(), ", ", W.sizes(), ", ", A.sizes());
-  // [V,J] x [B,J,12] -> [B,V,12] -> [B,V,3,4]: only the top three rows of A matter.
-  auto T = torch::matmul(W, A.index({Slice(), Slice(), Slice(0, 3), Slice()}).reshape({B, NJ, 12})).view({B, V, 3, 4});
-  // [B,V,3,3] x [B,V,3] -> [B,V,3]
-  auto R = T.index({Slice(), Slice(), Slice(), Slice(0, 3)});
-  auto t = T.index({Slice(), Slice(), Slice(), 3});
-  return (R * v_posed.unsqueeze(-2)).sum(-1) + t;
+  // 1. Blend the transforms with one GEMM for the whole batch: [V,J] x [J,B*12] -> [V,B,3,4]
+  //    (only the top three rows of A matter). W broadcast in a batched matmul is ~10x slower
+  //    in the backward pass.
+  auto A12 = A.index({Slice(), Slice(), Slice(0, 3), Slice()}).reshape({B, NJ, 12}).permute({1, 0, 2}).reshape({NJ, B * 12});
+  auto T = torch::matmul(W, A12).view({V, B, 3, 4});
+  // 2. Apply to homogeneous rest points: [V,B,3,4] x [V,B,4,1] -> [V,B,3] -> [B,V,3]. A batched
+  //    3x4 matmul is 3x faster here than a broadcast multiply and sum over the last axis.
+  auto vh = torch::cat({v_posed, torch::ones({B, V, 1}, v_posed.options())}, -1).permute({1, 0, 2}).unsqueeze(-1);
+  return torch::matmul(T, vh).squeeze(-1).permute({1, 0, 2});
 }
 
 }  // namespace motionspace

@@ -26,7 +26,6 @@ V3 operator*(double s, V3 a) { return {s * a.x, s * a.y, s * a.z}; }
 double dot(V3 a, V3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
 double norm(V3 a) { return std::sqrt(dot(a, a)); }
 V3 mirror(V3 a) { return {-a.x, a.y, a.z}; }
-V3 mul(V3 a, V3 b) { return {a.x * b.x, a.y * b.y, a.z * b.z}; }
 
 // 3x3 matrix, row-major.
 struct M3 {

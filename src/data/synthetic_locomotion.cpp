@@ -52,6 +52,7 @@ struct Curves {
   torch::Tensor flex_l, flex_r, knee_l, knee_r, dorsi_l, dorsi_r, abd_l, abd_r;
   torch::Tensor swing_l, swing_r, arm_down_l, arm_down_r, elbow_l, elbow_r;
   torch::Tensor heading, lean, pelvis_yaw, pelvis_roll, spine_yaw, hop;
+  torch::Tensor stance_left;  ///< optional [T] bool: which foot carries the body (default: the lower one)
   bool lock_feet = true;
 };
 
@@ -123,6 +124,7 @@ Curves action_curves(const std::string& action, const torch::Tensor& phi, const 
     c.heading = z; c.lean = z + 0.02; c.hop = z;
     c.pelvis_yaw = z; c.spine_yaw = z;
     c.pelvis_roll = (left ? 0.05 : -0.05) * (s - 0.5);
+    c.stance_left = left ? phi >= 0.5 : phi < 0.5;  // the leading leg swings in the first half
     c.arm_down_l = -S * s;  // arms lift a little with the step (added to the abduction below)
     c.arm_down_r = -S * s;
     return c;
@@ -212,6 +214,10 @@ RawDataset synthesize_locomotion(BodyModelImpl& body, const SyntheticOptions& o)
   auto band = torch::nonzero((vt.select(1, 1) > -0.13) & (vt.select(1, 1) < -0.05) & (vt.select(1, 0).abs() < 0.2)).squeeze(1);
   auto [leg0, girth0] = morphology(body, torch::zeros({1, NB}, fopt), band);
   const double leg_mean = leg0.item<double>(), girth_mean = girth0.item<double>();
+  // Sole regions of the template (below the ankles), left (+X) and right.
+  auto sole = vt.select(1, 1) < vt.select(1, 1).min() + 0.06;
+  auto feet_l = torch::nonzero(sole & (vt.select(1, 0) > 0)).squeeze(1);
+  auto feet_r = torch::nonzero(sole & (vt.select(1, 0) < 0)).squeeze(1);
 
   RawDataset out;
   for (const char* k : {"duration", "stride", "speed", "arm_swing", "arm_abduction", "hip_amplitude", "leg_length", "girth", "cycles"})
@@ -234,8 +240,9 @@ RawDataset synthesize_locomotion(BodyModelImpl& body, const SyntheticOptions& o)
     if (o.coupling) d.amplitude *= std::sqrt(leg / leg_mean);
     const double abduction = o.coupling ? std::clamp(0.10 + 1.5 * (girth / girth_mean - 1.0), 0.03, 0.5) : 0.10;
     // 2. Frames and phase.
-    const int64_t T = static_cast<int64_t>(std::llround(d.duration * o.cycles * o.fps)) + 1;
-    const double cycle = static_cast<double>(T - 1) / (o.fps * o.cycles);  // realised duration of one cycle
+    const int64_t per_cycle = std::max<int64_t>(2, std::llround(d.duration * o.fps));  // whole frames per cycle
+    const int64_t T = per_cycle * o.cycles + 1;
+    const double cycle = static_cast<double>(per_cycle) / o.fps;  // realised duration of one cycle
     auto t = torch::arange(T, fopt.dtype(torch::kDouble)) / o.fps;
     auto phi = torch::remainder(t / cycle, 1.0);
     auto cycles_phase = t / cycle;  // grows by 1 per cycle
@@ -251,8 +258,8 @@ RawDataset synthesize_locomotion(BodyModelImpl& body, const SyntheticOptions& o)
     R[2] = torch::matmul(rz(-c.abd_r), rx(-c.flex_r));
     R[4] = rx(c.knee_l);
     R[5] = rx(c.knee_r);
-    R[7] = rx(-c.dorsi_l);
-    R[8] = rx(-c.dorsi_r);
+    R[7] = torch::matmul(rz(-c.abd_l), rx(-c.dorsi_l));  // keep the sole flat when the hip abducts
+    R[8] = torch::matmul(rz(c.abd_r), rx(-c.dorsi_r));
     R[9] = ry(c.spine_yaw);
     R[6] = rx(-0.5 * c.lean);
     R[16] = torch::matmul(rx(-c.swing_l), rz(-(hang + c.arm_down_l)));
@@ -261,22 +268,30 @@ RawDataset synthesize_locomotion(BodyModelImpl& body, const SyntheticOptions& o)
     R[19] = ry(c.elbow_r);
     R[15] = ry(-0.5 * c.spine_yaw);
     auto rotations = torch::stack(R, 1).to(torch::kFloat);  // [T,24,3,3]
-    // 4. Horizontal root path: keep the stance (lower) foot fixed.
+    // 4. Horizontal root path: the lowest vertex of the stance (lower) foot does not slide, i.e.
+    //    the same vertex keeps its ground position from one frame to the next (rolling contact).
     auto bt = betas.expand({T, NB});
-    auto joints = body.posed_joints(bt, rotations, torch::zeros({T, 3}, fopt));
-    auto foot_l = 0.5 * (joints.select(1, 7) + joints.select(1, 10));
-    auto foot_r = 0.5 * (joints.select(1, 8) + joints.select(1, 11));
+    auto verts = body.forward(bt, rotations, torch::zeros({T, 3}, fopt)).vertices;  // [T,V,3]
     auto root = torch::zeros({T, 3}, fopt);
     if (c.lock_feet && T > 1) {
-      auto stance_l = (foot_l.select(1, 1) <= foot_r.select(1, 1)).narrow(0, 0, T - 1).unsqueeze(1);
-      auto dl = foot_l.narrow(0, 1, T - 1) - foot_l.narrow(0, 0, T - 1);
-      auto dr = foot_r.narrow(0, 1, T - 1) - foot_r.narrow(0, 0, T - 1);
-      auto step = -torch::where(stance_l, dl, dr);
+      auto yl = verts.index_select(1, feet_l).select(2, 1), yr = verts.index_select(1, feet_r).select(2, 1);  // [T,K]
+      auto [ml, il] = yl.min(1);
+      auto [mr, ir] = yr.min(1);
+      auto stance_l = (c.stance_left.defined() ? c.stance_left.to(dev) : ml <= mr).narrow(0, 0, T - 1);
+      auto k = torch::where(stance_l, feet_l.index_select(0, il.narrow(0, 0, T - 1)), feet_r.index_select(0, ir.narrow(0, 0, T - 1)));
+      auto frames = torch::arange(T - 1, k.options());
+      auto now = verts.index({frames, k}), next = verts.index({frames + 1, k});  // [T-1,3]
+      auto step = now - next;
       step.select(1, 1).zero_();
+      // In flight (running, skipping) the body keeps the mean velocity of the contact frames.
+      auto flight = (c.hop.narrow(0, 0, T - 1) > 0.15 * d.hop_height).to(torch::kFloat).unsqueeze(1).to(dev);
+      if (d.hop_height > 0 && flight.sum().item<double>() > 0 && flight.sum().item<double>() < T - 1) {
+        auto mean_step = (step * (1 - flight)).sum(0, true) / (1 - flight).sum();
+        step = step * (1 - flight) + mean_step * flight;
+      }
       root.narrow(0, 1, T - 1).copy_(torch::cumsum(step, 0));
     }
     // 5. Vertical: lowest vertex on the ground, plus flight.
-    auto verts = body.forward(bt, rotations, root).vertices;
     auto lowest = std::get<0>(verts.select(2, 1).min(1));
     root.select(1, 1).copy_(-lowest + c.hop.to(torch::kFloat));
     // 6. Record.

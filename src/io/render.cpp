@@ -4,9 +4,10 @@
 #include <math.h>
 #include <stdexcept>
 
+#include "motionspace/config.h"
 #include "motionspace/io/atomic_file.h"
 
-#ifdef MOTIONSPACE_HAVE_OSMESA
+#if MOTIONSPACE_HAVE_OSMESA
 #include <GL/gl.h>
 #include <GL/osmesa.h>
 #endif
@@ -21,7 +22,7 @@ void RenderOptions::validate() const {
 }
 
 bool render_available() {
-#ifdef MOTIONSPACE_HAVE_OSMESA
+#if MOTIONSPACE_HAVE_OSMESA
   return true;
 #else
   return false;
@@ -40,7 +41,7 @@ torch::Tensor vertex_normals(const torch::Tensor& vertices, const torch::Tensor&
 
 void render_png(const std::string& path, const std::vector<RenderMesh>& meshes, const RenderOptions& o) {
   o.validate();
-#ifndef MOTIONSPACE_HAVE_OSMESA
+#if !MOTIONSPACE_HAVE_OSMESA
   throw std::runtime_error("render: this build has no OSMesa (install libosmesa6-dev and rebuild)");
 #else
   // 1. Bounds of everything.

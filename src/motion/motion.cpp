@@ -105,7 +105,7 @@ std::pair<torch::Tensor, torch::Tensor> interpolate_anchors(const torch::Tensor&
 RawMotion playback(const AnchoredMotion& m, double fps) {
   TORCH_CHECK(fps > 0, "playback: fps must be positive, got ", fps);
   const double duration = m.duration();
-  const int64_t T = static_cast<int64_t>(std::floor(duration * fps + 1e-6)) + 1;
+  const int64_t T = static_cast<int64_t>(std::floor(duration * fps + 1e-3)) + 1;
   auto times = torch::arange(T, m.tau.options()) / fps;
   auto [R, trans] = interpolate_anchors(rotation_6d_to_matrix(m.theta), m.gamma, m.tau, times);
   RawMotion out;

@@ -55,6 +55,8 @@ class NpzWriter {
   void add(const std::string& key, const torch::Tensor& tensor);
   /// Adds a 1-d unicode array (numpy `<U`).
   void add_strings(const std::string& key, const std::vector<std::string>& values);
+  /// Adds an array as stored bytes (any dtype numpy knows, e.g. "<u4"); the caller owns validity.
+  void add_raw(const std::string& key, NpyArray array) { arrays_[key] = std::move(array); }
   /// Adds a 0-d unicode array (read back in numpy as `str(f[key])`).
   void add_string(const std::string& key, const std::string& value);
   /// Writes all entries to `path` (temporary file + rename). `compress` uses deflate as

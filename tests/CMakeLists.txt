@@ -1,0 +1,13 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+file(GLOB_RECURSE MOTIONSPACE_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
+add_executable(motionspace_tests test_main.cpp ${MOTIONSPACE_TEST_SOURCES})
+target_include_directories(motionspace_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(motionspace_tests PRIVATE motionspace::core GTest::gtest PkgConfig::STB)
+target_precompile_headers(motionspace_tests REUSE_FROM motionspace_core)
+target_compile_definitions(motionspace_tests PRIVATE
+  MOTIONSPACE_CLI_PATH="$<TARGET_FILE:motionspace>"
+  MOTIONSPACE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(motionspace_tests motionspace)
+gtest_discover_tests(motionspace_tests DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT 600)

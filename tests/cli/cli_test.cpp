@@ -1,0 +1,120 @@
+// The command-line tool as a user meets it: exit codes and one-line messages for bad input.
+#include <gtest/gtest.h>
+
+#include <array>
+#include <cstdio>
+#include <fstream>
+
+#include "motionspace/io/npz.h"
+#include "test_util.h"
+
+namespace motionspace {
+namespace {
+
+struct Run {
+  int code = 0;
+  std::string output;
+};
+
+Run run(const std::string& args) {
+  const std::string cmd = std::string(MOTIONSPACE_CLI_PATH) + " " + args + " 2>&1";
+  Run r;
+  FILE* p = popen(cmd.c_str(), "r");
+  std::array<char, 4096> buf{};
+  while (size_t n = fread(buf.data(), 1, buf.size(), p)) r.output.append(buf.data(), n);
+  const int status = pclose(p);
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+
+/// A failing run prints one line that contains every needle.
+void expect_error(const std::string& args, const std::vector<std::string>& needles) {
+  const Run r = run(args);
+  EXPECT_NE(r.code, 0) << args;
+  EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << r.output;
+  for (const auto& n : needles) EXPECT_NE(r.output.find(n), std::string::npos) << args << " → " << r.output;
+}
+
+TEST(Cli, VersionAndHelp) {
+  auto r = run("--version");
+  EXPECT_EQ(r.code, 0);
+  EXPECT_NE(r.output.find("motionspace 0."), std::string::npos);
+  for (const char* sub : {"body info", "body export", "synth", "anchor", "demo", "dataset info"}) {
+    auto h = run(std::string(sub) + " --help");
+    EXPECT_EQ(h.code, 0) << sub;
+    EXPECT_NE(h.output.find("Usage"), std::string::npos) << sub;
+  }
+  EXPECT_NE(run("").code, 0);
+}
+
+TEST(Cli, BodyInfoAndExport) {
+  const auto dir = test::temp_dir("cli");
+  auto r = run("body info --body procedural --json");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("\"shape_dims\": 10"), std::string::npos);
+  EXPECT_NE(r.output.find("\"beta1_plus3\""), std::string::npos);
+  r = run("body export --body procedural --betas 1,-0.5 --pose walk --out " + dir + "/w.obj");
+  ASSERT_EQ(r.code, 0) << r.output;
+  std::ifstream obj(dir + "/w.obj");
+  std::string first;
+  std::getline(obj, first);
+  EXPECT_NE(first.find("vertices"), std::string::npos);
+  r = run("body save --body procedural --out " + dir + "/p.npz");
+  ASSERT_EQ(r.code, 0) << r.output;
+  // The saved model loads back through the SMPL loader.
+  r = run("body info --body smpl:" + dir + "/p.npz");
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("procedural"), std::string::npos);
+}
+
+TEST(Cli, BadInputGivesOneClearLine) {
+  const auto dir = test::temp_dir("clibad");
+  expect_error("body info --body nonsense", {"unknown body SPEC 'nonsense'", "--body"});
+  expect_error("body info --body smpl:" + dir + "/missing.npz", {"missing.npz", "cannot open"});
+  std::ofstream(dir + "/corrupt.npz") << "garbage";
+  expect_error("dataset info " + dir + "/corrupt.npz", {"corrupt.npz", "npz"});
+  expect_error("anchor --in " + dir + "/corrupt.npz --out " + dir + "/x.npz", {"corrupt.npz"});
+  expect_error("body export --betas 1,nan --out " + dir + "/x.obj", {"--betas", "NaN"});
+  expect_error("body export --betas 1,x --out " + dir + "/x.obj", {"--betas", "'x'"});
+  expect_error("body export --betas 1,1,1,1,1,1,1,1,1,1,1 --out " + dir + "/x.obj", {"--betas", "10 shape coefficients, got 11"});
+  expect_error("body export --out " + dir + "/x.stl", {"x.stl", "unknown mesh format"});
+  expect_error("synth --count 0 --out " + dir + "/x.npz", {"count must be >= 1"});
+  expect_error("synth --count 2 --actions walk,moonwalk --out " + dir + "/x.npz", {"unknown action 'moonwalk'"});
+  expect_error("body info --device tpu", {"--device", "tpu"});
+  // A dataset with wrong shapes or NaN names the file and the field.
+  NpzWriter w;
+  w.add_string("format", "motionspace.raw.v1");
+  w.add("offsets", torch::tensor({0, 4}, torch::kLong));
+  w.add("poses", torch::zeros({4, 24, 2}));
+  w.add("trans", torch::zeros({4, 3}));
+  w.save(dir + "/shape.npz");
+  expect_error("anchor --in " + dir + "/shape.npz --out " + dir + "/y.npz", {"shape.npz", "poses", "expected shape [*,*,3], got [4,24,2]"});
+  auto trans = torch::zeros({4, 3});
+  trans[2][1] = std::nanf("");
+  NpzWriter w2;
+  w2.add_string("format", "motionspace.raw.v1");
+  w2.add("offsets", torch::tensor({0, 4}, torch::kLong));
+  w2.add("poses", torch::zeros({4, 24, 3}));
+  w2.add("trans", trans);
+  w2.save(dir + "/nan.npz");
+  expect_error("anchor --in " + dir + "/nan.npz --out " + dir + "/y.npz", {"nan.npz", "trans", "NaN"});
+  // Nothing half-written was left behind.
+  EXPECT_FALSE(std::ifstream(dir + "/y.npz").good());
+}
+
+TEST(Cli, SynthAnchorRoundTrip) {
+  const auto dir = test::temp_dir("clisynth");
+  auto r = run("synth --count 6 --seed 2 --out " + dir + "/raw.npz --anchored-out " + dir + "/a.npz --anchors 40");
+  ASSERT_EQ(r.code, 0) << r.output;
+  r = run("anchor --in " + dir + "/raw.npz --out " + dir + "/b.npz --anchors 40");
+  ASSERT_EQ(r.code, 0) << r.output;
+  auto a = NpzFile::load(dir + "/a.npz"), b = NpzFile::load(dir + "/b.npz");
+  EXPECT_TRUE(torch::equal(a.tensor("theta"), b.tensor("theta")));
+  EXPECT_EQ(a.tensor("theta").size(1), 40);
+  r = run("dataset info " + dir + "/a.npz");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("\"motions\": 6"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace motionspace

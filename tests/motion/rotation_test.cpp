@@ -1,0 +1,99 @@
+#include "motionspace/motion/rotation.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "test_util.h"
+
+namespace motionspace {
+namespace {
+using test::max_abs_diff;
+constexpr double kPi = 3.14159265358979323846;
+
+/// Random axis-angle vectors with angles spread over [0, π), plus zero, tiny and near-π cases. [K,3] double.
+torch::Tensor test_rotations() {
+  torch::manual_seed(0);
+  auto axis = torch::randn({64, 3}, torch::kDouble);
+  axis = axis / axis.norm(2, 1, true);
+  auto angle = torch::rand({64, 1}, torch::kDouble) * (kPi - 1e-3);
+  auto aa = axis * angle;
+  auto special = torch::tensor({{0.0, 0.0, 0.0}, {1e-9, 0.0, 0.0}, {0.0, 1e-5, 0.0}, {kPi - 1e-6, 0.0, 0.0},
+                                {0.0, 0.0, kPi - 1e-5}, {(kPi - 1e-4) / std::sqrt(3.0), (kPi - 1e-4) / std::sqrt(3.0), (kPi - 1e-4) / std::sqrt(3.0)}},
+                               torch::kDouble);
+  return torch::cat({aa, special}, 0);
+}
+
+TEST(Rotation, AxisAngleMatrixRoundTrip) {
+  auto aa = test_rotations();
+  auto R = axis_angle_to_matrix(aa);
+  EXPECT_LT(max_abs_diff(matrix_to_axis_angle(R), aa), 1e-5);
+  // Orthonormal with determinant +1.
+  auto I = torch::eye(3, torch::kDouble).expand_as(R);
+  EXPECT_LT(max_abs_diff(torch::matmul(R, R.transpose(1, 2)), I), 1e-10);
+  EXPECT_LT((torch::det(R) - 1).abs().max().item<double>(), 1e-10);
+}
+
+TEST(Rotation, QuaternionRoundTrips) {
+  auto aa = test_rotations();
+  auto q = axis_angle_to_quaternion(aa);
+  EXPECT_LT(max_abs_diff(q.norm(2, 1), torch::ones({q.size(0)}, torch::kDouble)), 1e-12);
+  EXPECT_LT(max_abs_diff(quaternion_to_axis_angle(q), aa), 1e-5);
+  auto R = axis_angle_to_matrix(aa);
+  EXPECT_LT(max_abs_diff(quaternion_to_matrix(q), R), 1e-10);
+  // Matrix → quaternion up to sign: compare the matrices.
+  EXPECT_LT(max_abs_diff(quaternion_to_matrix(matrix_to_quaternion(R)), R), 1e-10);
+}
+
+TEST(Rotation, SixDRoundTrip) {
+  auto R = axis_angle_to_matrix(test_rotations());
+  auto d6 = matrix_to_rotation_6d(R);
+  ASSERT_EQ(d6.size(-1), 6);
+  // First two columns.
+  EXPECT_EQ(max_abs_diff(d6.narrow(1, 0, 3), R.select(2, 0)), 0.0);
+  EXPECT_LT(max_abs_diff(rotation_6d_to_matrix(d6), R), 1e-10);
+  // Gram–Schmidt turns any (non-degenerate) 6D vector into a rotation.
+  auto any = torch::randn({16, 6}, torch::kDouble);
+  auto Rg = rotation_6d_to_matrix(any);
+  EXPECT_LT(max_abs_diff(torch::matmul(Rg, Rg.transpose(1, 2)), torch::eye(3, torch::kDouble).expand_as(Rg)), 1e-10);
+  EXPECT_LT((torch::det(Rg) - 1).abs().max().item<double>(), 1e-10);
+}
+
+TEST(Rotation, GradientsAreFiniteAtZeroAndNearPi) {
+  auto aa = torch::tensor({{0.0, 0.0, 0.0}, {kPi - 1e-6, 0.0, 0.0}}, torch::kDouble).requires_grad_(true);
+  auto loss = axis_angle_to_matrix(aa).sum() + matrix_to_axis_angle(axis_angle_to_matrix(aa)).sum() +
+              quaternion_to_axis_angle(axis_angle_to_quaternion(aa)).sum();
+  loss.backward();
+  EXPECT_TRUE(torch::isfinite(aa.grad()).all().item<bool>());
+  // d(R)/d(aa) at zero is the skew generator: R ≈ I + [aa]×, check against a finite difference.
+  auto x = torch::zeros({1, 3}, torch::kDouble).requires_grad_(true);
+  auto R = axis_angle_to_matrix(x);
+  R[0][1][0].backward();  // R10 = +aa_z to first order
+  EXPECT_NEAR(x.grad()[0][2].item<double>(), 1.0, 1e-9);
+}
+
+TEST(Rotation, SlerpEndpointsAndMidpoint) {
+  auto q0 = axis_angle_to_quaternion(torch::tensor({{0.0, 0.0, 0.0}}, torch::kDouble));
+  auto q1 = axis_angle_to_quaternion(torch::tensor({{0.0, 2.0, 0.0}}, torch::kDouble));
+  auto t = [](double v) { return torch::tensor({v}, torch::kDouble); };
+  EXPECT_LT(max_abs_diff(quaternion_slerp(q0, q1, t(0.0)), q0), 1e-12);
+  EXPECT_LT(max_abs_diff(quaternion_slerp(q0, q1, t(1.0)), q1), 1e-12);
+  EXPECT_LT(max_abs_diff(quaternion_to_axis_angle(quaternion_slerp(q0, q1, t(0.25))), torch::tensor({{0.0, 0.5, 0.0}}, torch::kDouble)), 1e-9);
+  // Shorter arc: −q1 is the same rotation.
+  EXPECT_LT(max_abs_diff(quaternion_slerp(q0, -q1, t(0.5)), quaternion_slerp(q0, q1, t(0.5))), 1e-12);
+  // Nearly equal quaternions fall back to normalised lerp without NaN.
+  auto qn = axis_angle_to_quaternion(torch::tensor({{0.0, 1e-7, 0.0}}, torch::kDouble));
+  EXPECT_TRUE(torch::isfinite(quaternion_slerp(q0, qn, t(0.5))).all().item<bool>());
+  // Matrix SLERP agrees.
+  auto R = matrix_slerp(quaternion_to_matrix(q0), quaternion_to_matrix(q1), t(0.5));
+  EXPECT_LT(max_abs_diff(R, axis_angle_to_matrix(torch::tensor({{0.0, 1.0, 0.0}}, torch::kDouble))), 1e-9);
+}
+
+TEST(Rotation, RotationAboutYMatchesAxisAngle) {
+  auto a = torch::tensor({0.3, -2.0}, torch::kDouble);
+  auto aa = torch::stack({torch::zeros_like(a), a, torch::zeros_like(a)}, 1);
+  EXPECT_LT(max_abs_diff(rotation_about_y(a), axis_angle_to_matrix(aa)), 1e-12);
+}
+
+}  // namespace
+}  // namespace motionspace
