@@ -6,6 +6,8 @@
 #include <vector>
 
 #include "motionspace/body/body_model.h"
+#include "motionspace/data/motion_dataset.h"
+#include "motionspace/model/cvae.h"
 
 namespace motionspace::cli {
 
@@ -25,7 +27,21 @@ std::vector<double> parse_numbers(const std::string& text, const std::string& op
 /// `motion`, frame `frame`) or an AMASS-style npz with `poses [T,72|156|165]` (frame `frame`).
 std::pair<torch::Tensor, torch::Tensor> load_pose(const std::string& spec, BodyModelImpl& body, int64_t motion, int64_t frame);
 
+/// Output formats of commands that write motions.
+struct MotionOutputOptions {
+  double fps = 30.0;    // AMASS-style npz playback rate
+  bool glb = true;      // animated skinned glb per motion
+  std::string meshes;   // "", "obj" or "ply": every anchor mesh
+};
+/// Writes npz (+ glb, + anchor meshes) per motion of `m` into `dir`; returns the paths.
+std::vector<std::string> write_motions(const std::string& dir, const std::string& prefix, const DecodedMotion& m,
+                                       const torch::Tensor& betas, const std::vector<std::string>& labels, BodyModelImpl& body,
+                                       const MotionOutputOptions& o);
+/// An anchored dataset, or a raw one anchored on the fly with `anchors` anchors.
+AnchoredDataset load_anchored_or_raw(const std::string& path, BodyModelImpl& body, int anchors);
+
 void add_body_commands(CLI::App& app);
+void add_model_commands(CLI::App& app);
 void add_data_commands(CLI::App& app);
 void add_demo_command(CLI::App& app);
 

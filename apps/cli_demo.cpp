@@ -14,6 +14,8 @@
 #include "motionspace/io/mesh_io.h"
 #include "motionspace/io/render.h"
 #include "motionspace/motion/rotation.h"
+#include "motionspace/analysis/reconstruction.h"
+#include "motionspace/train/trainer.h"
 
 namespace motionspace::cli {
 namespace {
@@ -21,8 +23,12 @@ namespace {
 struct DemoArgs {
   CommonOptions common;
   std::string out = "motionspace-demo";
-  int count = 90;
+  int count = 360;        // training + validation motions
+  int test_count = 90;    // held-out motions (another seed)
   uint64_t seed = 0;
+  int epochs_phase1 = 60;
+  int epochs_phase2 = 6;
+  bool train = true;
 };
 
 /// A few frames of one motion, colour-coded by time, as one picture.
@@ -53,6 +59,7 @@ void run_demo(const DemoArgs& a) {
   fs::create_directories(a.out);
   std::vector<std::string> wrote;
   auto path = [&](const std::string& name) { wrote.push_back((fs::path(a.out) / name).string()); return wrote.back(); };
+  nlohmann::json j;
   torch::NoGradGuard no_grad;
   // 1. The built-in body, saved in the SMPL layout and exported at three shapes.
   BodyModel body = load_body("procedural", dev);
@@ -74,6 +81,10 @@ void run_demo(const DemoArgs& a) {
   raw.save(path("synthetic_raw.npz"));
   auto anchored = anchor_dataset(raw, *body);
   anchored.save(path("synthetic_anchored.npz"));
+  so.count = a.test_count;
+  so.seed = a.seed + 1000;
+  auto test = anchor_dataset(synthesize_locomotion(*body, so), *body);
+  test.save(path("synthetic_test_anchored.npz"));
   // 3. Pictures.
   if (render_available()) {
     RenderOptions ro;
@@ -96,8 +107,66 @@ void run_demo(const DemoArgs& a) {
           break;
         }
   }
-  // 4. Summary.
-  nlohmann::json j;
+  // 4. Train both phases, then reconstruction on held-out motions (Section 4.2).
+  nlohmann::json recon;
+  std::vector<double> interp_durations;
+  if (a.train) {
+    TrainConfig cfg;
+    cfg.epochs_phase1 = a.epochs_phase1;
+    cfg.epochs_phase2 = a.epochs_phase2;
+    cfg.spatial_vertices = 1024;
+    cfg.seed = a.seed;
+    TrainRunOptions run;
+    run.run_dir = (fs::path(a.out) / "run").string();
+    run.device = dev;
+    std::cout << "training (phase 1: " << cfg.epochs_phase1 << " epochs, phase 2: " << cfg.epochs_phase2 << " epochs) …" << std::endl;
+    {
+      torch::AutoGradMode grad(true);
+      auto summary = train(anchored, body, cfg, run);
+      std::cout << summary.brief_report() << "\n";
+      if (summary.interrupted) throw std::runtime_error("interrupted");
+      j["training"] = {{"seconds", summary.seconds}, {"step_ms_phase1", summary.step_ms_phase1}, {"step_ms_phase2", summary.step_ms_phase2},
+                       {"gradnorm_ms_phase1", summary.gradnorm_ms_phase1}, {"gradnorm_ms_phase2", summary.gradnorm_ms_phase2}};
+    }
+    wrote.push_back(run.run_dir + "/");
+    auto phase1 = load_trained_model(run.run_dir, "phase1_best", dev);
+    auto phase2 = load_trained_model(run.run_dir, "best", dev);
+    auto err = [&](const DecodedMotion& m) { return vertex_error(*body, test.theta, test.gamma, m.theta, m.gamma, test.betas); };
+    const auto e1 = err(reconstruct(*phase1.model, test, dev));
+    const auto e2 = err(reconstruct(*phase2.model, test, dev));
+    PcaBaseline pca(anchored, cfg.model.latent_dim() + cfg.model.beta_dim());
+    const auto ep = err(pca.reconstruct(test));
+    recon = {{"phase1", e1.mean_mm}, {"phase2", e2.mean_mm}, {"pca", ep.mean_mm}};
+    j["recon_mm"] = recon;
+    j["recon_squared_m2"] = {{"phase1", e1.squared_m2}, {"phase2", e2.squared_m2}, {"pca", ep.squared_m2}};
+    // Samples and a walk → run interpolation.
+    MotionOutputOptions mo;
+    auto gen = at::detail::createCPUGenerator(a.seed + 5);
+    auto z = torch::randn({4, cfg.model.latent_dim()}, gen, torch::kFloat).to(dev);
+    auto sb = test.betas.narrow(0, 0, 4);
+    auto samples = phase2.model->decode(z, sb.to(dev));
+    for (const auto& w : write_motions((fs::path(a.out) / "samples").string(), "sample", samples, sb, {}, *body, mo)) wrote.push_back(w);
+    int64_t walk = -1, runi = -1;
+    for (int64_t i = 0; i < test.size(); ++i) {
+      if (walk < 0 && test.labels[static_cast<size_t>(i)] == "walk") walk = i;
+      if (runi < 0 && test.labels[static_cast<size_t>(i)] == "run") runi = i;
+    }
+    if (walk >= 0 && runi >= 0) {
+      auto idx = torch::tensor({walk, runi}, torch::kLong);
+      auto mu = phase2.model->encode(test.theta.index_select(0, idx).to(dev), test.gamma.index_select(0, idx).to(dev),
+                                     test.tau.index_select(0, idx).to(dev)).first;
+      auto k = torch::linspace(0, 1, 7, torch::TensorOptions().device(dev)).unsqueeze(1);
+      auto b = test.betas.index_select(0, idx).to(dev);
+      auto m = phase2.model->decode((1 - k) * mu[0] + k * mu[1], (1 - k) * b[0] + k * b[1]);
+      std::vector<std::string> labels(7, "walk->run");
+      for (const auto& w : write_motions((fs::path(a.out) / "walk_to_run").string(), "interp", m, ((1 - k) * b[0] + k * b[1]).cpu(), labels, *body, mo))
+        wrote.push_back(w);
+      auto d = m.tau.select(1, -1).cpu();
+      for (int i = 0; i < 7; ++i) interp_durations.push_back(d[i].item<double>());
+      j["walk_to_run_durations_s"] = interp_durations;
+    }
+  }
+  // 5. Summary.
   j["body"] = {{"vertices", body->num_vertices()}, {"joints", body->num_joints()}, {"shape_dims", body->num_betas()},
                {"stature_m", {st[0].item<double>(), st[1].item<double>(), st[2].item<double>()}}};
   std::map<std::string, int> counts;
@@ -110,6 +179,14 @@ void run_demo(const DemoArgs& a) {
               st[1].item<double>(), st[2].item<double>());
   std::printf("  %zu synthetic motions over %zu actions, anchored to %lld frames, in %.1f s\n", raw.size(), counts.size(),
               static_cast<long long>(anchored.theta.size(1)), j["seconds"].get<double>());
+  if (!recon.is_null()) {
+    std::printf("  held-out reconstruction, mean per-vertex error (%d motions):\n", a.test_count);
+    std::printf("    %-22s %8.1f mm\n    %-22s %8.1f mm\n    %-22s %8.1f mm\n", "phase 1 (chi loss)", recon["phase1"].get<double>(),
+                "phase 2 (vertex loss)", recon["phase2"].get<double>(), "PCA baseline (72 dims)", recon["pca"].get<double>());
+    std::printf("  walk->run interpolation durations (s):");
+    for (double d : interp_durations) std::printf(" %.2f", d);
+    std::printf("\n");
+  }
   std::cout << "  wrote:\n";
   for (const auto& w : wrote) std::cout << "    " << w << "\n";
 }
@@ -122,6 +199,10 @@ void add_demo_command(CLI::App& app) {
   demo->add_option("--out", args->out, "output folder")->capture_default_str();
   demo->add_option("--count", args->count, "synthetic motions")->capture_default_str();
   demo->add_option("--seed", args->seed, "random seed")->capture_default_str();
+  demo->add_option("--test-count", args->test_count, "held-out synthetic motions")->capture_default_str();
+  demo->add_option("--epochs1", args->epochs_phase1, "phase-1 epochs")->capture_default_str();
+  demo->add_option("--epochs2", args->epochs_phase2, "phase-2 epochs")->capture_default_str();
+  demo->add_flag("!--no-train", args->train, "only synthesise and export (no training)");
   add_common_options(*demo, args->common);
   demo->callback([args] { run_demo(*args); });
 }

@@ -85,7 +85,8 @@ torch::Tensor BodyModelImpl::rest_joints(const torch::Tensor& betas) {
   return vertices_to_joints(J_regressor_, shaped_vertices(betas));
 }
 
-BodyOutput BodyModelImpl::forward(const torch::Tensor& betas, const torch::Tensor& rotations, const torch::Tensor& trans) {
+BodyOutput BodyModelImpl::forward(const torch::Tensor& betas, const torch::Tensor& rotations, const torch::Tensor& trans,
+                                  const torch::Tensor& vertex_ids) {
   auto R = prepare_rotations(rotations);
   const int64_t B = R.size(0);
   TORCH_CHECK(betas.size(0) == B && trans.dim() == 2 && trans.size(0) == B && trans.size(1) == 3,
@@ -95,9 +96,14 @@ BodyOutput BodyModelImpl::forward(const torch::Tensor& betas, const torch::Tenso
   auto J = vertices_to_joints(J_regressor_, v_shaped);
   // 2. Pose correctives.
   auto v_posed = posedirs_.defined() ? v_shaped + pose_blend_shapes(R, posedirs_) : v_shaped;
+  auto W = weights_;
+  if (vertex_ids.defined()) {
+    v_posed = v_posed.index_select(1, vertex_ids);
+    W = W.index_select(0, vertex_ids);
+  }
   // 3. Forward kinematics and skinning.
   auto fk = rigid_transform(R, J, parents_);
-  auto verts = skin(v_posed, weights_, fk.A);
+  auto verts = skin(v_posed, W, fk.A);
   auto t = trans.unsqueeze(1);
   return {verts + t, fk.posed_joints + t};
 }

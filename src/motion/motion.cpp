@@ -118,7 +118,8 @@ RawMotion playback(const AnchoredMotion& m, double fps) {
   return out;
 }
 
-torch::Tensor anchor_meshes(BodyModelImpl& body, const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& betas) {
+torch::Tensor anchor_meshes(BodyModelImpl& body, const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& betas,
+                            const torch::Tensor& vertex_ids) {
   TORCH_CHECK(theta.dim() == 4 && theta.size(3) == 6 && gamma.dim() == 3 && betas.dim() == 2 && theta.size(0) == gamma.size(0) &&
                   theta.size(0) == betas.size(0) && theta.size(1) == gamma.size(1),
               "anchor_meshes: expected theta [B,N,J,6], gamma [B,N,3], betas [B,NB], got ", theta.sizes(), ", ", gamma.sizes(),
@@ -126,7 +127,7 @@ torch::Tensor anchor_meshes(BodyModelImpl& body, const torch::Tensor& theta, con
   const int64_t B = theta.size(0), N = theta.size(1), J = theta.size(2);
   auto R = rotation_6d_to_matrix(theta).view({B * N, J, 3, 3});
   auto b = betas.unsqueeze(1).expand({B, N, betas.size(1)}).reshape({B * N, betas.size(1)});
-  auto out = body.forward(b, R, gamma.reshape({B * N, 3}));
+  auto out = body.forward(b, R, gamma.reshape({B * N, 3}), vertex_ids);
   return out.vertices.view({B, N, -1, 3});
 }
 

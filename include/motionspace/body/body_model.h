@@ -49,7 +49,10 @@ class BodyModelImpl : public torch::nn::Module {
   /// @param[in] rotations [B,J,3,3] local joint rotations; a model with more than 24 joints also
   ///                      accepts the SMPL 24-joint layout (see `expand_smpl_rotations`)
   /// @param[in] trans     [B,3] global translation
-  BodyOutput forward(const torch::Tensor& betas, const torch::Tensor& rotations, const torch::Tensor& trans);
+  /// @param[in] vertex_ids  optional [K] int64: skin only these vertices (joints still come from the
+  ///                       full shaped mesh), e.g. for a cheaper vertex loss in training
+  BodyOutput forward(const torch::Tensor& betas, const torch::Tensor& rotations, const torch::Tensor& trans,
+                     const torch::Tensor& vertex_ids = {});
 
   /// Posed joints only (no skinning): [B,J,3]. Same inputs as forward.
   torch::Tensor posed_joints(const torch::Tensor& betas, const torch::Tensor& rotations, const torch::Tensor& trans);

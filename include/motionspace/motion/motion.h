@@ -84,8 +84,9 @@ RawMotion playback(const AnchoredMotion& motion, double fps);
 /// F(χ, β): the timestamped anchor meshes, batched.
 /// @param[in] body  body model (device of the inputs)
 /// @param[in] theta [B,N,J,6] @param[in] gamma [B,N,3] @param[in] betas [B,NB]
-/// @return vertices [B,N,V,3]
+/// @param[in] vertex_ids optional [K]: only these vertices
+/// @return vertices [B,N,V,3] (or [B,N,K,3])
 torch::Tensor anchor_meshes(BodyModelImpl& body, const torch::Tensor& theta, const torch::Tensor& gamma,
-                            const torch::Tensor& betas);
+                            const torch::Tensor& betas, const torch::Tensor& vertex_ids = {});
 
 }  // namespace motionspace

@@ -1,0 +1,296 @@
+// `motionspace train | encode | decode | sample | interpolate`: learning and using the motion space.
+#include <nlohmann/json.hpp>
+
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <memory>
+
+#include "cli.h"
+#include "motionspace/body/body_spec.h"
+#include "motionspace/io/mesh_io.h"
+#include "motionspace/io/motion_export.h"
+#include "motionspace/io/npz.h"
+#include "motionspace/io/parse_error.h"
+#include "motionspace/motion/rotation.h"
+#include "motionspace/train/trainer.h"
+
+namespace motionspace::cli {
+namespace fs = std::filesystem;
+
+AnchoredDataset load_anchored_or_raw(const std::string& path, BodyModelImpl& body, int anchors) {
+  const NpzFile f = NpzFile::load(path);
+  const std::string format = f.has("format") ? f.string("format") : "";
+  if (format == "motionspace.anchored.v1") return AnchoredDataset::load(path);
+  if (format == "motionspace.raw.v1") {
+    AnchoringOptions o;
+    o.num_anchors = anchors;
+    return anchor_dataset(RawDataset::load(path), body, o);
+  }
+  throw ParseError(path, "format", "expected a motionspace anchored or raw dataset, got '" + format + "'");
+}
+
+std::vector<std::string> write_motions(const std::string& dir, const std::string& prefix, const DecodedMotion& m, const torch::Tensor& betas,
+                                       const std::vector<std::string>& labels, BodyModelImpl& body, const MotionOutputOptions& o) {
+  fs::create_directories(dir);
+  std::vector<std::string> wrote;
+  const int64_t S = m.theta.size(0);
+  for (int64_t s = 0; s < S; ++s) {
+    AnchoredMotion a;
+    a.theta = m.theta[s].to(torch::kCPU);
+    a.gamma = m.gamma[s].to(torch::kCPU);
+    a.tau = m.tau[s].to(torch::kCPU);
+    a.betas = betas[s].to(torch::kCPU);
+    a.label = s < static_cast<int64_t>(labels.size()) ? labels[static_cast<size_t>(s)] : "";
+    char base[64];
+    std::snprintf(base, sizeof base, "%s_%03lld", prefix.c_str(), static_cast<long long>(s));
+    const std::string stem = (fs::path(dir) / base).string();
+    write_amass_npz(stem + ".npz", a, o.fps);
+    wrote.push_back(stem + ".npz");
+    if (o.glb) {
+      write_glb(stem + ".glb", body, a, base);
+      wrote.push_back(stem + ".glb");
+    }
+    if (!o.meshes.empty()) {
+      torch::NoGradGuard no_grad;
+      const auto dev = body.device();
+      auto V = anchor_meshes(body, a.theta.unsqueeze(0).to(dev), a.gamma.unsqueeze(0).to(dev),
+                             a.betas.unsqueeze(0).narrow(1, 0, std::min<int64_t>(a.betas.size(0), body.num_betas())).to(dev))[0];
+      fs::create_directories(stem + "_anchors");
+      for (int64_t i = 0; i < V.size(0); ++i) {
+        char n[32];
+        std::snprintf(n, sizeof n, "anchor_%03lld.%s", static_cast<long long>(i), o.meshes.c_str());
+        write_mesh((fs::path(stem + "_anchors") / n).string(), V[i], body.faces());
+      }
+      wrote.push_back(stem + "_anchors/");
+    }
+  }
+  return wrote;
+}
+
+void add_output_options(CLI::App* c, MotionOutputOptions& o) {
+  c->add_option("--fps", o.fps, "frame rate of the AMASS-style npz playback")->capture_default_str();
+  c->add_flag("!--no-glb", o.glb, "do not write animated .glb files");
+  c->add_option("--meshes", o.meshes, "also write every anchor mesh: obj or ply")->check(CLI::IsMember({"obj", "ply"}));
+}
+
+namespace {
+
+struct ModelArgs {
+  CommonOptions common;
+  std::string data, body = "procedural", out, config, model, z, betas, betas_from, which = "best";
+  bool resume = false;
+  int anchors = 100, count = 8, steps = 7;
+  uint64_t seed = 0;
+  int64_t from = 0, to = 1;
+  std::string from_label, to_label;
+  MotionOutputOptions output;
+};
+
+void run_train(const ModelArgs& a) {
+  TrainRunOptions run;
+  run.device = apply_common_options(a.common);
+  run.run_dir = a.out;
+  run.resume = a.resume;
+  TrainConfig config;
+  if (!a.config.empty()) {
+    std::ifstream in(a.config);
+    if (!in) throw ParseError(a.config, "", "cannot open config");
+    nlohmann::json j;
+    try {
+      in >> j;
+    } catch (const nlohmann::json::exception& e) {
+      throw ParseError(a.config, "", std::string("invalid JSON: ") + e.what());
+    }
+    try {
+      config = TrainConfig::from_json(j);
+    } catch (const std::invalid_argument& e) {
+      throw ParseError(a.config, "", e.what());
+    }
+  }
+  config.body = a.body;
+  BodyModel body = load_body(a.body, run.device);
+  auto data = load_anchored_or_raw(a.data, *body, a.anchors);
+  auto summary = train(data, body, config, run);
+  std::cout << summary.brief_report() << "\n";
+  if (summary.interrupted) throw std::runtime_error("training interrupted; checkpoint saved in " + a.out + "/last.pt, continue with --resume");
+}
+
+void run_encode(const ModelArgs& a) {
+  const auto dev = apply_common_options(a.common);
+  auto tm = load_trained_model(a.model, a.which, dev);
+  BodyModel body = load_body(tm.config.body, dev);
+  auto data = load_anchored_or_raw(a.data, *body, static_cast<int>(tm.config.model.num_anchors()));
+  torch::NoGradGuard no_grad;
+  std::vector<torch::Tensor> mu, sigma;
+  for (int64_t s = 0; s < data.size(); s += 64) {
+    const int64_t n = std::min<int64_t>(64, data.size() - s);
+    auto [m, lv] = tm.model->encode(data.theta.narrow(0, s, n).to(dev), data.gamma.narrow(0, s, n).to(dev), data.tau.narrow(0, s, n).to(dev));
+    mu.push_back(m.cpu());
+    sigma.push_back(torch::exp(0.5 * lv).cpu());
+  }
+  NpzWriter w;
+  w.add_string("format", "motionspace.encoding.v1");
+  w.add("mu", torch::cat(mu));
+  w.add("sigma", torch::cat(sigma));
+  w.add("betas", data.betas);
+  w.add("duration", data.tau.select(1, -1).contiguous());
+  w.add_strings("labels", data.labels);
+  w.add_strings("sources", data.sources);
+  w.save(a.out);
+  std::cout << "wrote " << a.out << " (" << data.size() << " motions, dim(z) = " << tm.config.model.latent_dim() << ")\n";
+}
+
+/// β for S motions: from a list, from a dataset (drawn with the seed), or the mean (zeros).
+torch::Tensor choose_betas(const ModelArgs& a, int64_t S, int64_t nb) {
+  if (!a.betas.empty()) {
+    const auto b = parse_numbers(a.betas, "--betas");
+    if (static_cast<int64_t>(b.size()) > nb) throw ParseError("", "--betas", "at most " + std::to_string(nb) + " values, got " + std::to_string(b.size()));
+    auto t = torch::zeros({nb});
+    for (size_t i = 0; i < b.size(); ++i) t[static_cast<int64_t>(i)] = b[i];
+    return t.unsqueeze(0).expand({S, nb}).clone();
+  }
+  if (!a.betas_from.empty()) {
+    const NpzFile f = NpzFile::load(a.betas_from);
+    auto all = f.tensor("betas", torch::kFloat, {-1, -1});
+    auto gen = at::detail::createCPUGenerator(a.seed + 7);
+    auto idx = torch::randint(all.size(0), {S}, gen, torch::kLong);
+    auto b = all.index_select(0, idx);
+    if (b.size(1) >= nb) return b.narrow(1, 0, nb).contiguous();
+    return torch::cat({b, torch::zeros({S, nb - b.size(1)})}, 1);
+  }
+  return torch::zeros({S, nb});
+}
+
+void print_wrote(const std::vector<std::string>& wrote) {
+  std::cout << "wrote " << wrote.size() << " files";
+  if (!wrote.empty()) std::cout << " (" << wrote.front() << " …)";
+  std::cout << "\n";
+}
+
+void run_decode(const ModelArgs& a) {
+  const auto dev = apply_common_options(a.common);
+  auto tm = load_trained_model(a.model, a.which, dev);
+  BodyModel body = load_body(tm.config.body, dev);
+  const int64_t Z = tm.config.model.latent_dim();
+  torch::Tensor z;
+  std::vector<std::string> labels;
+  if (fs::exists(a.z)) {
+    const NpzFile f = NpzFile::load(a.z);
+    z = f.tensor(f.has("z") ? "z" : "mu", torch::kFloat, {-1, Z});
+    if (f.has("labels")) labels = f.strings("labels");
+  } else {
+    const auto v = parse_numbers(a.z, "--z");
+    if (static_cast<int64_t>(v.size()) != Z) throw ParseError("", "--z", "expected " + std::to_string(Z) + " values or an npz with 'z', got " + std::to_string(v.size()));
+    z = torch::tensor(std::vector<float>(v.begin(), v.end())).unsqueeze(0);
+  }
+  auto betas = choose_betas(a, z.size(0), body->num_betas());
+  torch::NoGradGuard no_grad;
+  auto m = tm.model->decode(z.to(dev), betas.to(dev));
+  print_wrote(write_motions(a.out, "decoded", m, betas, labels, *body, a.output));
+}
+
+void run_sample(const ModelArgs& a) {
+  const auto dev = apply_common_options(a.common);
+  auto tm = load_trained_model(a.model, a.which, dev);
+  BodyModel body = load_body(tm.config.body, dev);
+  auto gen = at::detail::createCPUGenerator(a.seed);
+  auto z = torch::randn({a.count, tm.config.model.latent_dim()}, gen, torch::kFloat);
+  auto betas = choose_betas(a, a.count, body->num_betas());
+  torch::NoGradGuard no_grad;
+  auto m = tm.model->decode(z.to(dev), betas.to(dev));
+  print_wrote(write_motions(a.out, "sample", m, betas, {}, *body, a.output));
+}
+
+int64_t pick(const AnchoredDataset& d, int64_t index, const std::string& label, const std::string& option) {
+  if (!label.empty()) {
+    for (int64_t i = 0; i < d.size(); ++i)
+      if (d.labels[static_cast<size_t>(i)] == label) return i;
+    throw ParseError("", option, "no motion labelled '" + label + "' in the dataset");
+  }
+  if (index < 0 || index >= d.size()) throw ParseError("", option, "expected an index in [0," + std::to_string(d.size()) + "), got " + std::to_string(index));
+  return index;
+}
+
+void run_interpolate(const ModelArgs& a) {
+  const auto dev = apply_common_options(a.common);
+  auto tm = load_trained_model(a.model, a.which, dev);
+  BodyModel body = load_body(tm.config.body, dev);
+  auto data = load_anchored_or_raw(a.data, *body, static_cast<int>(tm.config.model.num_anchors()));
+  const int64_t s = pick(data, a.from, a.from_label, "--from"), t = pick(data, a.to, a.to_label, "--to");
+  if (a.steps < 2) throw ParseError("", "--steps", "expected at least 2, got " + std::to_string(a.steps));
+  torch::NoGradGuard no_grad;
+  auto idx = torch::tensor({s, t}, torch::kLong);
+  auto [mu, lv] = tm.model->encode(data.theta.index_select(0, idx).to(dev), data.gamma.index_select(0, idx).to(dev), data.tau.index_select(0, idx).to(dev));
+  auto k = torch::linspace(0, 1, a.steps, torch::TensorOptions().device(dev)).unsqueeze(1);
+  auto z = (1 - k) * mu[0] + k * mu[1];
+  auto b = data.betas.index_select(0, idx).to(dev);
+  auto betas = (1 - k) * b[0] + k * b[1];
+  auto m = tm.model->decode(z, betas);
+  std::vector<std::string> labels;
+  for (int i = 0; i < a.steps; ++i) labels.push_back(data.labels[static_cast<size_t>(s)] + "->" + data.labels[static_cast<size_t>(t)]);
+  print_wrote(write_motions(a.out, "interp", m, betas.cpu(), labels, *body, a.output));
+  auto d = m.tau.select(1, -1).cpu();
+  std::cout << "durations (s):";
+  for (int i = 0; i < a.steps; ++i) std::printf(" %.3f", d[i].item<double>());
+  std::cout << "\n";
+}
+
+}  // namespace
+
+void add_model_commands(CLI::App& app) {
+  auto args = std::make_shared<ModelArgs>();
+  auto* tr = app.add_subcommand("train", "train the motion space (phase 1 on chi, phase 2 on vertices)");
+  tr->add_option("--data", args->data, "anchored (or raw) dataset FILE.npz")->required();
+  tr->add_option("--body", args->body, "body SPEC")->capture_default_str();
+  tr->add_option("--out", args->out, "run folder")->required();
+  tr->add_option("--config", args->config, "training configuration JSON (see docs/training.md)");
+  tr->add_option("--anchors", args->anchors, "anchors when --data is a raw dataset")->capture_default_str();
+  tr->add_flag("--resume", args->resume, "continue from RUN_DIR/last.pt");
+  add_common_options(*tr, args->common);
+  tr->callback([args] { run_train(*args); });
+
+  auto add_model = [&](CLI::App* c) {
+    c->add_option("--model", args->model, "run folder of a trained model")->required();
+    c->add_option("--checkpoint", args->which, "best | phase1_best | last")->capture_default_str();
+    add_common_options(*c, args->common);
+  };
+  auto* enc = app.add_subcommand("encode", "encode a dataset: mu and sigma per motion, with labels (npz)");
+  add_model(enc);
+  enc->add_option("--data", args->data, "dataset FILE.npz")->required();
+  enc->add_option("--out", args->out, "output FILE.npz")->required();
+  enc->callback([args] { run_encode(*args); });
+
+  auto* dec = app.add_subcommand("decode", "decode latent vectors with a body shape into motions");
+  add_model(dec);
+  dec->add_option("--z", args->z, "npz with 'z' or 'mu' [S,Z], or comma-separated values")->required();
+  dec->add_option("--betas", args->betas, "shape coefficients (default: the mean shape)");
+  dec->add_option("--betas-from", args->betas_from, "draw betas from this dataset instead");
+  dec->add_option("--out", args->out, "output folder")->required();
+  add_output_options(dec, args->output);
+  dec->callback([args] { run_decode(*args); });
+
+  auto* smp = app.add_subcommand("sample", "sample motions: z ~ N(0, I), beta given, drawn from data, or the mean");
+  add_model(smp);
+  smp->add_option("--count", args->count, "motions")->capture_default_str();
+  smp->add_option("--seed", args->seed, "random seed")->capture_default_str();
+  smp->add_option("--betas", args->betas, "shape coefficients");
+  smp->add_option("--betas-from", args->betas_from, "draw betas from this dataset");
+  smp->add_option("--out", args->out, "output folder")->required();
+  add_output_options(smp, args->output);
+  smp->callback([args] { run_sample(*args); });
+
+  auto* itp = app.add_subcommand("interpolate", "decode ((1-k) z_s + k z_t, (1-k) beta_s + k beta_t) for k in [0, 1]");
+  add_model(itp);
+  itp->add_option("--data", args->data, "dataset FILE.npz")->required();
+  itp->add_option("--from", args->from, "index of the start motion")->capture_default_str();
+  itp->add_option("--to", args->to, "index of the target motion")->capture_default_str();
+  itp->add_option("--from-label", args->from_label, "first motion with this label instead of --from");
+  itp->add_option("--to-label", args->to_label, "first motion with this label instead of --to");
+  itp->add_option("--steps", args->steps, "K interpolation steps (k = 0 … 1)")->capture_default_str();
+  itp->add_option("--out", args->out, "output folder")->required();
+  add_output_options(itp, args->output);
+  itp->callback([args] { run_interpolate(*args); });
+}
+
+}  // namespace motionspace::cli

@@ -1,0 +1,99 @@
+#pragma once
+/// @file cvae.h
+/// The conditional VAE of Section 3.2: E(χ) → (μ, log σ²), z = μ + ε·σ, D(z, β) → χ̂.
+/// The encoder is not conditioned on β; the decoder is. Two architectures share the interface:
+/// "mlp" (fully connected over the whole flattened motion) and "conv" (temporal convolutions over
+/// the anchors); docs/model.md compares them on validation error.
+///
+/// Decoded timestamps are valid by construction: the duration is d_lo + (d_hi − d_lo)·sigmoid(·)
+/// with [d_lo, d_hi] the training data's range, and τ = duration · [0, cumsum(softmax(·))], so
+/// τ₁ = 0, τ increases strictly and τₙ is the duration.
+#include <torch/nn/module.h>
+#include <torch/nn/modules/container/sequential.h>
+#include <torch/nn/modules/linear.h>
+#include <torch/nn/modules/conv.h>
+#include <torch/nn/pimpl.h>
+
+#include <string>
+
+namespace motionspace {
+
+/// Options of the CVAE (defaults: Section 4.2 of the paper).
+struct CvaeOptions {
+  TORCH_ARG(int64_t, latent_dim) = 64;     ///< dim(z); 256 for completion
+  TORCH_ARG(int64_t, beta_dim) = 8;        ///< dim(β) the decoder is conditioned on
+  TORCH_ARG(int64_t, num_anchors) = 100;   ///< n
+  TORCH_ARG(int64_t, num_joints) = 24;     ///< J
+  TORCH_ARG(int64_t, hidden) = 512;        ///< width of the hidden layers / channels
+  TORCH_ARG(std::string, architecture) = "mlp";  ///< "mlp" or "conv"
+ public:
+  /// Throws std::invalid_argument on bad values.
+  void validate() const;
+};
+
+/// A decoded motion χ̂ (batched).
+struct DecodedMotion {
+  torch::Tensor theta;  ///< [B,N,J,6]
+  torch::Tensor gamma;  ///< [B,N,3]
+  torch::Tensor tau;    ///< [B,N], τ₁ = 0, increasing
+};
+
+/// Output of a full pass.
+struct CvaeOutput {
+  torch::Tensor mu, logvar, z;  ///< [B,Z]
+  DecodedMotion motion;
+};
+
+/// Normalisation statistics of χ (computed on the training set, stored in the model).
+struct MotionStats {
+  torch::Tensor theta_mean, theta_std;  ///< [N,J,6]
+  torch::Tensor gamma_mean, gamma_std;  ///< [N,3]
+  torch::Tensor tau_mean, tau_std;      ///< [N]
+  double duration_min = 0.3, duration_max = 3.0;
+  /// From a training set: theta [S,N,J,6], gamma [S,N,3], tau [S,N].
+  static MotionStats from_data(const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& tau);
+};
+
+class CvaeImpl : public torch::nn::Module {
+ public:
+  explicit CvaeImpl(const CvaeOptions& options);
+
+  /// Sets the normalisation (and the duration range) from training data.
+  void set_stats(const MotionStats& stats);
+
+  /// E(χ). @param[in] theta [B,N,J,6] @param[in] gamma [B,N,3] @param[in] tau [B,N] @return {μ, log σ²} [B,Z]
+  std::pair<torch::Tensor, torch::Tensor> encode(const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& tau);
+  /// D(z, β). @param[in] z [B,Z] @param[in] betas [B,k] (first beta_dim used, zero-padded) @return χ̂
+  DecodedMotion decode(const torch::Tensor& z, const torch::Tensor& betas);
+  /// Encode, reparameterise (ε ~ N(0, I) in training mode, z = μ in eval mode), decode.
+  CvaeOutput forward(const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& tau, const torch::Tensor& betas);
+
+  /// The last layer shared by all outputs (GradNorm measures gradient norms on it).
+  torch::Tensor last_shared_weight();
+  const CvaeOptions& options() const { return options_; }
+
+ private:
+  torch::Tensor flatten_normalised(const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& tau) const;
+  torch::Tensor condition(const torch::Tensor& betas) const;
+  DecodedMotion heads(const torch::Tensor& theta_n, const torch::Tensor& gamma_n, const torch::Tensor& duration_logit,
+                      const torch::Tensor& increment_logits) const;
+
+  CvaeOptions options_;
+  int64_t motion_dim_ = 0;
+  // Normalisation buffers.
+  torch::Tensor theta_mean_, theta_std_, gamma_mean_, gamma_std_, tau_mean_, tau_std_, duration_range_;
+  // MLP.
+  torch::nn::Sequential encoder_{nullptr}, decoder_{nullptr};
+  torch::nn::Linear mu_{nullptr}, logvar_{nullptr}, decoder_shared_{nullptr}, head_{nullptr};
+  // Temporal convolution.
+  torch::nn::Sequential conv_encoder_{nullptr}, conv_decoder_{nullptr};
+  torch::nn::Linear conv_in_{nullptr}, conv_duration_{nullptr};
+  torch::nn::Conv1d conv_shared_{nullptr}, conv_head_{nullptr};
+  int64_t conv_length_ = 0;
+};
+TORCH_MODULE(Cvae);
+
+/// KL(N(μ, σ²) ‖ N(0, I)) summed over latent dimensions, averaged over the batch. [B,Z] → scalar.
+torch::Tensor kl_divergence(const torch::Tensor& mu, const torch::Tensor& logvar);
+
+}  // namespace motionspace

@@ -1,0 +1,87 @@
+#pragma once
+/// @file trainer.h
+/// Two-phase training of the motion space (Section 3.3).
+///
+/// Phase 1 minimises L_init = ω_pose L_pose + ω_trans L_trans + ω_time L_time + ω_KL L_KL on χ,
+/// phase 2 L = ω_spatial L_spatial + ω_time L_time + ω_KL L_KL with L_spatial the squared vertex
+/// error of the anchor meshes through the body model. The ω (except ω_KL = 0.01) are adapted by
+/// GradNorm. Every squared error is summed over a motion's elements, (χ − χ̂)² as the paper writes
+/// it, and averaged over the batch. The paper writes "squared KL"; the standard KL is the default here and the squared
+/// form is `kl_squared`.
+///
+/// A run folder holds `config.json`, `split.json` (validation sources), `log.jsonl` (one line per
+/// epoch), `last.pt` (written atomically after every epoch and on SIGINT/SIGTERM: model, optimiser,
+/// GradNorm state, RNG states, position in the epoch), `phase1_best.pt` and `best.pt`.
+#include <nlohmann/json_fwd.hpp>
+
+#include <string>
+
+#include "motionspace/body/body_model.h"
+#include "motionspace/data/motion_dataset.h"
+#include "motionspace/model/cvae.h"
+#include "motionspace/train/gradnorm.h"
+
+namespace motionspace {
+
+/// Training configuration (JSON: `train --config`; every key optional).
+struct TrainConfig {
+  CvaeOptions model;               ///< latent_dim 64, beta_dim 8, hidden 512, architecture "mlp"
+  int epochs_phase1 = 40;          ///< epochs on the parameter loss
+  int epochs_phase2 = 10;          ///< epochs on the vertex loss
+  int batch_size = 32;             ///< motions per step
+  double lr = 1e-3;                ///< Adam learning rate at the start of phase 1
+  double lr_phase2 = 3e-4;         ///< at the start of phase 2 (it fine-tunes the phase-1 model)
+  double lr_final_fraction = 0.1;  ///< cosine decay to lr·fraction at the end of each phase
+  double kl_weight = 0.01;         ///< ω_KL (fixed, Section 3.3)
+  bool kl_squared = false;         ///< the paper's "squared KL" instead of the standard KL
+  GradNormOptions gradnorm;        ///< α = 1.5, lr = 0.025
+  double val_fraction = 0.15;      ///< share of source files held out for validation
+  uint64_t seed = 0;               ///< initialisation, split, shuffling and ε
+  int spatial_vertices = 0;        ///< vertices in L_spatial (0 = all; K = every (V/K)-th vertex)
+  double grad_clip = 10.0;         ///< global gradient-norm clip (0 = off)
+  std::string body = "procedural"; ///< body SPEC the run was trained with
+
+  void validate() const;  ///< throws std::invalid_argument
+  nlohmann::json to_json() const;
+  /// Reads the keys present in `j` over the defaults; unknown keys are an error.
+  static TrainConfig from_json(const nlohmann::json& j);
+};
+
+/// What a training run reports.
+struct TrainSummary {
+  int epochs_phase1 = 0, epochs_phase2 = 0;     ///< epochs completed
+  double best_val_mm_phase1 = 0, best_val_mm_phase2 = 0;  ///< mean per-vertex error on validation (mm)
+  double seconds = 0;
+  double step_ms_phase1 = 0, step_ms_phase2 = 0;          ///< mean training step time
+  double gradnorm_ms_phase1 = 0, gradnorm_ms_phase2 = 0;  ///< GradNorm's share of a step
+  int64_t train_motions = 0, val_motions = 0;
+  bool interrupted = false;
+  std::string brief_report() const;
+};
+
+/// Options of one call of `train`.
+struct TrainRunOptions {
+  std::string run_dir;          ///< output folder
+  bool resume = false;          ///< continue from run_dir/last.pt
+  bool progress = true;         ///< progress bar on a terminal, plain lines otherwise
+  torch::Device device = torch::kCPU;
+  int64_t stop_after_steps = -1;  ///< behave as if SIGINT arrived after this many steps (tests)
+};
+
+/// Trains on `data` (anchored), writing the run folder. Throws ParseError for a corrupt or
+/// mismatched checkpoint on resume. SIGINT/SIGTERM during training save last.pt and return with
+/// `interrupted = true`.
+TrainSummary train(const AnchoredDataset& data, BodyModel& body, const TrainConfig& config, const TrainRunOptions& options);
+
+/// A trained model loaded from a run folder.
+struct TrainedModel {
+  Cvae model{nullptr};
+  TrainConfig config;
+};
+/// Loads `run_dir/<which>.pt` (which: best, phase1_best, last) in eval mode on `device`.
+TrainedModel load_trained_model(const std::string& run_dir, const std::string& which = "best", torch::Device device = torch::kCPU);
+
+/// Indices of the motions whose source is held out for validation (by source, never by frames).
+std::vector<int64_t> validation_split(const std::vector<std::string>& sources, double fraction, uint64_t seed);
+
+}  // namespace motionspace

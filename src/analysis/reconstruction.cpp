@@ -1,0 +1,84 @@
+#include "motionspace/analysis/reconstruction.h"
+
+#include <ATen/ATen.h>
+
+#include "motionspace/motion/motion.h"
+
+namespace motionspace {
+
+ReconstructionError vertex_error(BodyModelImpl& body, const torch::Tensor& theta, const torch::Tensor& gamma,
+                                 const torch::Tensor& theta_hat, const torch::Tensor& gamma_hat, const torch::Tensor& betas,
+                                 int64_t batch, const torch::Tensor& vertex_ids) {
+  torch::NoGradGuard no_grad;
+  const int64_t S = theta.size(0);
+  const auto dev = body.device();
+  std::vector<torch::Tensor> dist, sq;
+  for (int64_t s = 0; s < S; s += batch) {
+    const int64_t n = std::min(batch, S - s);
+    auto b = betas.narrow(0, s, n).to(dev);
+    auto M = anchor_meshes(body, theta.narrow(0, s, n).to(dev), gamma.narrow(0, s, n).to(dev), b, vertex_ids);
+    auto Mh = anchor_meshes(body, theta_hat.narrow(0, s, n).to(dev), gamma_hat.narrow(0, s, n).to(dev), b, vertex_ids);
+    auto d2 = (M - Mh).pow(2).sum(-1);  // [n,N,V]
+    dist.push_back(d2.sqrt().mean({1, 2}).to(torch::kCPU));
+    sq.push_back(d2.mean({1, 2}).to(torch::kCPU));
+  }
+  ReconstructionError e;
+  e.per_motion_mm = torch::cat(dist) * 1000.0;
+  e.mean_mm = e.per_motion_mm.mean().item<double>();
+  e.squared_m2 = torch::cat(sq).mean().item<double>();
+  return e;
+}
+
+DecodedMotion reconstruct(CvaeImpl& model, const AnchoredDataset& data, torch::Device device, int64_t batch) {
+  torch::NoGradGuard no_grad;
+  const bool was_training = model.is_training();
+  model.eval();
+  std::vector<torch::Tensor> th, ga, ta;
+  for (int64_t s = 0; s < data.size(); s += batch) {
+    const int64_t n = std::min(batch, data.size() - s);
+    auto out = model.forward(data.theta.narrow(0, s, n).to(device), data.gamma.narrow(0, s, n).to(device),
+                             data.tau.narrow(0, s, n).to(device), data.betas.narrow(0, s, n).to(device));
+    th.push_back(out.motion.theta.to(torch::kCPU));
+    ga.push_back(out.motion.gamma.to(torch::kCPU));
+    ta.push_back(out.motion.tau.to(torch::kCPU));
+  }
+  model.train(was_training);
+  return {torch::cat(th), torch::cat(ga), torch::cat(ta)};
+}
+
+PcaBaseline::PcaBaseline(const AnchoredDataset& train, int64_t components) {
+  N_ = train.theta.size(1);
+  J_ = train.theta.size(2);
+  NB_ = train.betas.size(1);
+  auto raw = torch::cat({train.theta.flatten(1), train.gamma.flatten(1), train.tau, train.betas}, 1).to(torch::kDouble);
+  mean_ = raw.mean(0);
+  std_ = raw.std(0).clamp_min(1e-6);
+  auto X = (raw - mean_) / std_;  // [S,D]
+  auto svd = at::linalg_svd(X, false);
+  auto Vh = std::get<2>(svd);  // [min(S,D),D]
+  const int64_t K = std::min<int64_t>(components, Vh.size(0));
+  basis_ = Vh.narrow(0, 0, K).t().contiguous();  // [D,K]
+}
+
+torch::Tensor PcaBaseline::features(const AnchoredDataset& data) const {
+  auto raw = torch::cat({data.theta.flatten(1), data.gamma.flatten(1), data.tau, data.betas}, 1).to(torch::kDouble);
+  return (raw - mean_) / std_;
+}
+
+torch::Tensor PcaBaseline::project(const AnchoredDataset& data) const { return torch::matmul(features(data), basis_); }
+
+DecodedMotion PcaBaseline::decode(const torch::Tensor& c) const {
+  auto x = (torch::matmul(c.to(torch::kDouble), basis_.t()) * std_ + mean_).to(torch::kFloat);
+  const int64_t S = x.size(0);
+  int64_t o = 0;
+  auto take = [&](int64_t n) { auto t = x.narrow(1, o, n); o += n; return t; };
+  DecodedMotion m;
+  m.theta = take(N_ * J_ * 6).reshape({S, N_, J_, 6});
+  m.gamma = take(N_ * 3).reshape({S, N_, 3});
+  m.tau = take(N_).contiguous();
+  return m;
+}
+
+DecodedMotion PcaBaseline::reconstruct(const AnchoredDataset& data) const { return decode(project(data)); }
+
+}  // namespace motionspace

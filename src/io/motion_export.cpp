@@ -1,0 +1,168 @@
+#include "motionspace/io/motion_export.h"
+
+#include <tiny_gltf.h>
+
+#include <cstring>
+
+#include "motionspace/io/atomic_file.h"
+#include "motionspace/io/npz.h"
+#include "motionspace/motion/rotation.h"
+
+namespace motionspace {
+namespace {
+
+/// Appends raw bytes of a CPU tensor to the buffer (4-byte aligned) and adds a view + accessor.
+int add_accessor(tinygltf::Model& m, const torch::Tensor& t_in, int component, int type, int target, bool minmax = false) {
+  auto t = t_in.contiguous().to(torch::kCPU);
+  auto& buf = m.buffers[0].data;
+  while (buf.size() % 4) buf.push_back(0);
+  const size_t offset = buf.size();
+  const size_t bytes = static_cast<size_t>(t.numel() * t.element_size());
+  buf.resize(offset + bytes);
+  std::memcpy(buf.data() + offset, t.data_ptr(), bytes);
+  tinygltf::BufferView view;
+  view.buffer = 0;
+  view.byteOffset = offset;
+  view.byteLength = bytes;
+  if (target) view.target = target;
+  m.bufferViews.push_back(view);
+  tinygltf::Accessor acc;
+  acc.bufferView = static_cast<int>(m.bufferViews.size() - 1);
+  acc.componentType = component;
+  acc.type = type;
+  const int64_t width = type == TINYGLTF_TYPE_SCALAR ? 1 : type == TINYGLTF_TYPE_VEC3 ? 3 : type == TINYGLTF_TYPE_VEC4 ? 4 : 16;
+  acc.count = static_cast<size_t>(t.numel() / width);
+  if (minmax) {
+    auto f = t.to(torch::kDouble).view({-1, width});
+    auto lo = std::get<0>(f.min(0)), hi = std::get<0>(f.max(0));
+    for (int64_t i = 0; i < width; ++i) {
+      acc.minValues.push_back(lo[i].item<double>());
+      acc.maxValues.push_back(hi[i].item<double>());
+    }
+  }
+  m.accessors.push_back(acc);
+  return static_cast<int>(m.accessors.size() - 1);
+}
+
+}  // namespace
+
+void write_amass_npz(const std::string& path, const AnchoredMotion& motion, double fps) {
+  auto played = playback(motion, fps);
+  const int64_t T = played.num_frames(), N = motion.num_anchors();
+  auto anchor_R = rotation_6d_to_matrix(motion.theta.to(torch::kCPU));
+  NpzWriter w;
+  w.add("poses", played.poses.reshape({T, -1}).to(torch::kDouble));
+  w.add("trans", played.trans.to(torch::kDouble));
+  w.add("betas", motion.betas.to(torch::kDouble));
+  w.add_string("gender", "neutral");
+  w.add("mocap_framerate", torch::tensor(fps, torch::kDouble));
+  w.add("anchor_tau", motion.tau.to(torch::kDouble));
+  w.add("anchor_poses", matrix_to_axis_angle(anchor_R).reshape({N, -1}).to(torch::kDouble));
+  w.add("anchor_trans", motion.gamma.to(torch::kDouble));
+  w.add_string("up_axis", "y");
+  w.add_string("label", motion.label);
+  w.save(path);
+}
+
+void write_glb(const std::string& path, BodyModelImpl& body, const AnchoredMotion& motion, const std::string& name) {
+  TORCH_CHECK(body.num_joints() == 24, "write_glb: expected a 24-joint body, got ", body.num_joints());
+  torch::NoGradGuard no_grad;
+  const auto dev = body.device();
+  const int64_t J = 24, N = motion.num_anchors();
+  // 1. Shaped rest mesh and joints.
+  auto betas = motion.betas.to(dev).unsqueeze(0).narrow(1, 0, std::min<int64_t>(motion.betas.size(0), body.num_betas()));
+  auto v = body.shaped_vertices(betas)[0].to(torch::kCPU).contiguous();
+  auto Jr = body.rest_joints(betas)[0].to(torch::kCPU).contiguous();
+  auto faces = body.faces().to(torch::kCPU, torch::kInt).contiguous();
+  auto W = body.data().weights;
+  auto top = W.topk(4, 1);
+  auto wts = std::get<0>(top);
+  wts = (wts / wts.sum(1, true).clamp_min(1e-12)).to(torch::kFloat).contiguous();
+  auto ids = std::get<1>(top).to(torch::kShort).contiguous();  // UNSIGNED_SHORT in glTF (values < 24)
+  tinygltf::Model m;
+  m.asset.version = "2.0";
+  m.asset.generator = "motionspace";
+  m.buffers.resize(1);
+  const int pos = add_accessor(m, v, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, TINYGLTF_TARGET_ARRAY_BUFFER, true);
+  const int joints_acc = add_accessor(m, ids, TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT, TINYGLTF_TYPE_VEC4, TINYGLTF_TARGET_ARRAY_BUFFER);
+  const int weights_acc = add_accessor(m, wts, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC4, TINYGLTF_TARGET_ARRAY_BUFFER);
+  const int idx = add_accessor(m, faces.flatten(), TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT, TINYGLTF_TYPE_SCALAR, TINYGLTF_TARGET_ELEMENT_ARRAY_BUFFER);
+  tinygltf::Primitive prim;
+  prim.attributes["POSITION"] = pos;
+  prim.attributes["JOINTS_0"] = joints_acc;
+  prim.attributes["WEIGHTS_0"] = weights_acc;
+  prim.indices = idx;
+  prim.mode = TINYGLTF_MODE_TRIANGLES;
+  tinygltf::Mesh mesh;
+  mesh.name = "body";
+  mesh.primitives.push_back(prim);
+  m.meshes.push_back(mesh);
+  // 2. Nodes: 0 = scene root, 1 = skinned mesh, 2.. = joints (local rest translations).
+  const auto& parents = body.parents();
+  const auto& names = body.joint_names();
+  tinygltf::Node root, mesh_node;
+  root.name = name;
+  mesh_node.name = "body";
+  mesh_node.mesh = 0;
+  mesh_node.skin = 0;
+  m.nodes.push_back(root);
+  m.nodes.push_back(mesh_node);
+  m.nodes[0].children = {1, 2};
+  for (int64_t j = 0; j < J; ++j) {
+    tinygltf::Node n;
+    n.name = names[static_cast<size_t>(j)];
+    auto off = j == 0 ? Jr[0] : Jr[j] - Jr[parents[static_cast<size_t>(j)]];
+    n.translation = {off[0].item<double>(), off[1].item<double>(), off[2].item<double>()};
+    m.nodes.push_back(n);
+  }
+  for (int64_t j = 1; j < J; ++j) m.nodes[static_cast<size_t>(2 + parents[static_cast<size_t>(j)])].children.push_back(static_cast<int>(2 + j));
+  // 3. Skin: inverse bind matrices translate by −J (column-major 4×4).
+  auto ibm = torch::eye(4).repeat({J, 1, 1});
+  ibm.index_put_({torch::indexing::Slice(), torch::indexing::Slice(0, 3), 3}, -Jr);
+  tinygltf::Skin skin;
+  skin.inverseBindMatrices = add_accessor(m, ibm.transpose(1, 2).contiguous(), TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_MAT4, 0);
+  for (int64_t j = 0; j < J; ++j) skin.joints.push_back(static_cast<int>(2 + j));
+  skin.skeleton = 2;
+  m.skins.push_back(skin);
+  // 4. Animation: one key per anchor at τ (the decoded timing).
+  auto R = rotation_6d_to_matrix(motion.theta.to(torch::kCPU));
+  auto q = matrix_to_quaternion(R);                                      // [N,J,4] (w,x,y,z)
+  auto q_xyzw = torch::cat({q.narrow(2, 1, 3), q.narrow(2, 0, 1)}, 2);  // glTF order
+  const int times = add_accessor(m, motion.tau.to(torch::kCPU, torch::kFloat), TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_SCALAR, 0, true);
+  tinygltf::Animation anim;
+  anim.name = motion.label.empty() ? name : motion.label;
+  for (int64_t j = 0; j < J; ++j) {
+    tinygltf::AnimationSampler s;
+    s.input = times;
+    s.output = add_accessor(m, q_xyzw.select(1, j).contiguous(), TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC4, 0);
+    s.interpolation = "LINEAR";
+    anim.samplers.push_back(s);
+    tinygltf::AnimationChannel c;
+    c.sampler = static_cast<int>(anim.samplers.size() - 1);
+    c.target_node = static_cast<int>(2 + j);
+    c.target_path = "rotation";
+    anim.channels.push_back(c);
+  }
+  tinygltf::AnimationSampler ts;
+  ts.input = times;
+  ts.output = add_accessor(m, (motion.gamma.to(torch::kCPU) + Jr[0]).contiguous(), TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, 0);
+  ts.interpolation = "LINEAR";
+  anim.samplers.push_back(ts);
+  tinygltf::AnimationChannel tc;
+  tc.sampler = static_cast<int>(anim.samplers.size() - 1);
+  tc.target_node = 2;
+  tc.target_path = "translation";
+  anim.channels.push_back(tc);
+  m.animations.push_back(anim);
+  tinygltf::Scene scene;
+  scene.nodes = {0};
+  m.scenes.push_back(scene);
+  m.defaultScene = 0;
+  (void)N;
+  write_atomically(path, [&](const std::string& tmp) {
+    tinygltf::TinyGLTF writer;
+    if (!writer.WriteGltfSceneToFile(&m, tmp, true, true, false, true)) throw std::runtime_error(tmp + ": cannot write glb");
+  });
+}
+
+}  // namespace motionspace

@@ -1,0 +1,167 @@
+#include "motionspace/model/cvae.h"
+
+#include <torch/nn/functional/activation.h>
+#include <torch/nn/functional/upsampling.h>
+#include <torch/nn/modules/activation.h>
+
+#include <stdexcept>
+
+namespace motionspace {
+namespace F = torch::nn::functional;
+using torch::indexing::Slice;
+
+void CvaeOptions::validate() const {
+  if (latent_dim() < 1 || beta_dim() < 0 || num_anchors() < 4 || num_joints() < 1 || hidden() < 8)
+    throw std::invalid_argument("cvae: latent_dim >= 1, beta_dim >= 0, num_anchors >= 4, num_joints >= 1, hidden >= 8 required");
+  if (architecture() != "mlp" && architecture() != "conv")
+    throw std::invalid_argument("cvae: architecture must be 'mlp' or 'conv', got '" + architecture() + "'");
+}
+
+MotionStats MotionStats::from_data(const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& tau) {
+  MotionStats s;
+  s.theta_mean = theta.mean(0);
+  s.theta_std = theta.std(0).clamp_min(1e-3);
+  s.gamma_mean = gamma.mean(0);
+  s.gamma_std = gamma.std(0).clamp_min(1e-3);
+  s.tau_mean = tau.mean(0);
+  s.tau_std = tau.std(0).clamp_min(1e-3);
+  auto d = tau.select(1, -1);
+  s.duration_min = d.min().item<double>();
+  s.duration_max = d.max().item<double>();
+  if (s.duration_max - s.duration_min < 1e-3) {  // a single duration: give the sigmoid some room
+    s.duration_min -= 0.05;
+    s.duration_max += 0.05;
+  }
+  return s;
+}
+
+CvaeImpl::CvaeImpl(const CvaeOptions& o) : options_(o) {
+  o.validate();
+  const int64_t N = o.num_anchors(), J = o.num_joints(), H = o.hidden(), Z = o.latent_dim();
+  motion_dim_ = N * J * 6 + N * 3 + N;
+  theta_mean_ = register_buffer("theta_mean", torch::zeros({N, J, 6}));
+  theta_std_ = register_buffer("theta_std", torch::ones({N, J, 6}));
+  gamma_mean_ = register_buffer("gamma_mean", torch::zeros({N, 3}));
+  gamma_std_ = register_buffer("gamma_std", torch::ones({N, 3}));
+  tau_mean_ = register_buffer("tau_mean", torch::zeros({N}));
+  tau_std_ = register_buffer("tau_std", torch::ones({N}));
+  duration_range_ = register_buffer("duration_range", torch::tensor({0.3f, 3.0f}));
+  using namespace torch::nn;
+  mu_ = register_module("mu", Linear(H, Z));
+  logvar_ = register_module("logvar", Linear(H, Z));
+  if (o.architecture() == "mlp") {
+    // E: [B,D] → H → H; D: [B,Z+β] → H → H (last shared) → all outputs.
+    encoder_ = register_module("encoder", Sequential(Linear(motion_dim_, H), ELU(), Linear(H, H), ELU()));
+    decoder_ = register_module("decoder", Sequential(Linear(Z + o.beta_dim(), H), ELU()));
+    decoder_shared_ = register_module("decoder_shared", Linear(H, H));
+    head_ = register_module("head", Linear(H, N * J * 6 + N * 3 + 1 + (N - 1)));
+  } else {
+    // E: [B,C,N] → stride-2 convolutions → [B,H,L] → H; D mirrors it with linear upsampling.
+    const int64_t C = J * 6 + 3 + 1;
+    conv_length_ = ((N + 1) / 2 + 1) / 2;
+    conv_encoder_ = register_module("conv_encoder",
+                                    Sequential(Conv1d(Conv1dOptions(C, H, 5).stride(2).padding(2)), ELU(),
+                                               Conv1d(Conv1dOptions(H, H, 5).stride(2).padding(2)), ELU(), Flatten(),
+                                               Linear(H * conv_length_, H), ELU()));
+    conv_in_ = register_module("conv_in", Linear(Z + o.beta_dim(), H * conv_length_));
+    conv_decoder_ = register_module("conv_decoder", Sequential(Conv1d(Conv1dOptions(H, H, 5).padding(2)), ELU()));
+    conv_shared_ = register_module("conv_shared", Conv1d(Conv1dOptions(H, H, 5).padding(2)));
+    conv_head_ = register_module("conv_head", Conv1d(Conv1dOptions(H, C, 1)));
+    conv_duration_ = register_module("conv_duration", Linear(H, 1));
+  }
+}
+
+void CvaeImpl::set_stats(const MotionStats& s) {
+  torch::NoGradGuard no_grad;
+  theta_mean_.copy_(s.theta_mean);
+  theta_std_.copy_(s.theta_std);
+  gamma_mean_.copy_(s.gamma_mean);
+  gamma_std_.copy_(s.gamma_std);
+  tau_mean_.copy_(s.tau_mean);
+  tau_std_.copy_(s.tau_std);
+  duration_range_.copy_(torch::tensor({static_cast<float>(s.duration_min), static_cast<float>(s.duration_max)}));
+}
+
+torch::Tensor CvaeImpl::flatten_normalised(const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& tau) const {
+  const int64_t B = theta.size(0), N = options_.num_anchors(), J = options_.num_joints();
+  TORCH_CHECK(theta.dim() == 4 && theta.size(1) == N && theta.size(2) == J && theta.size(3) == 6 && gamma.sizes() == torch::IntArrayRef({B, N, 3}) &&
+                  tau.sizes() == torch::IntArrayRef({B, N}),
+              "Cvae::encode: expected theta [B,", N, ",", J, ",6], gamma [B,", N, ",3], tau [B,", N, "], got ", theta.sizes(), ", ",
+              gamma.sizes(), ", ", tau.sizes());
+  auto th = ((theta - theta_mean_) / theta_std_).reshape({B, N, J * 6});
+  auto ga = (gamma - gamma_mean_) / gamma_std_;
+  auto ta = ((tau - tau_mean_) / tau_std_).unsqueeze(-1);
+  return torch::cat({th, ga, ta}, -1);  // [B,N,C]
+}
+
+std::pair<torch::Tensor, torch::Tensor> CvaeImpl::encode(const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& tau) {
+  auto x = flatten_normalised(theta, gamma, tau);
+  auto h = options_.architecture() == "mlp" ? encoder_->forward(x.flatten(1)) : conv_encoder_->forward(x.transpose(1, 2));
+  return {mu_->forward(h), logvar_->forward(h)};
+}
+
+torch::Tensor CvaeImpl::condition(const torch::Tensor& betas) const {
+  const int64_t k = options_.beta_dim();
+  TORCH_CHECK(betas.dim() == 2, "Cvae::decode: expected betas [B,k], got ", betas.sizes());
+  if (betas.size(1) >= k) return betas.narrow(1, 0, k);
+  return torch::cat({betas, torch::zeros({betas.size(0), k - betas.size(1)}, betas.options())}, 1);
+}
+
+DecodedMotion CvaeImpl::heads(const torch::Tensor& theta_n, const torch::Tensor& gamma_n, const torch::Tensor& duration_logit,
+                              const torch::Tensor& increment_logits) const {
+  DecodedMotion m;
+  m.theta = theta_n * theta_std_ + theta_mean_;
+  m.gamma = gamma_n * gamma_std_ + gamma_mean_;
+  auto lo = duration_range_[0], hi = duration_range_[1];
+  auto duration = lo + (hi - lo) * torch::sigmoid(duration_logit);  // [B,1]
+  auto steps = torch::cumsum(torch::softmax(increment_logits, -1), -1);  // [B,N-1], last = 1
+  m.tau = duration * torch::cat({torch::zeros_like(duration), steps}, -1);
+  return m;
+}
+
+DecodedMotion CvaeImpl::decode(const torch::Tensor& z, const torch::Tensor& betas) {
+  const int64_t B = z.size(0), N = options_.num_anchors(), J = options_.num_joints();
+  TORCH_CHECK(z.dim() == 2 && z.size(1) == options_.latent_dim() && betas.size(0) == B, "Cvae::decode: expected z [B,",
+              options_.latent_dim(), "] and betas [B,k], got ", z.sizes(), " and ", betas.sizes());
+  auto in = torch::cat({z, condition(betas)}, 1);
+  if (options_.architecture() == "mlp") {
+    auto h = F::elu(decoder_shared_->forward(decoder_->forward(in)));
+    auto out = head_->forward(h);
+    int64_t o = 0;
+    auto take = [&](int64_t n) { auto t = out.narrow(1, o, n); o += n; return t; };
+    auto th = take(N * J * 6).view({B, N, J, 6});
+    auto ga = take(N * 3).view({B, N, 3});
+    auto du = take(1);
+    return heads(th, ga, du, take(N - 1));
+  }
+  const int64_t H = options_.hidden();
+  auto h = conv_in_->forward(in).view({B, H, conv_length_});
+  h = F::interpolate(h, F::InterpolateFuncOptions().size(std::vector<int64_t>{2 * conv_length_}).mode(torch::kLinear).align_corners(false));
+  h = conv_decoder_->forward(h);
+  h = F::interpolate(h, F::InterpolateFuncOptions().size(std::vector<int64_t>{N}).mode(torch::kLinear).align_corners(false));
+  h = F::elu(conv_shared_->forward(h));  // [B,H,N]
+  auto out = conv_head_->forward(h).transpose(1, 2);  // [B,N,C]
+  auto th = out.narrow(2, 0, J * 6).reshape({B, N, J, 6});
+  auto ga = out.narrow(2, J * 6, 3);
+  auto inc = out.select(2, J * 6 + 3).narrow(1, 1, N - 1);
+  auto du = conv_duration_->forward(h.mean(2));
+  return heads(th, ga, du, inc);
+}
+
+CvaeOutput CvaeImpl::forward(const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& tau, const torch::Tensor& betas) {
+  CvaeOutput out;
+  std::tie(out.mu, out.logvar) = encode(theta, gamma, tau);
+  out.z = is_training() ? out.mu + torch::randn_like(out.mu) * torch::exp(0.5 * out.logvar) : out.mu;
+  out.motion = decode(out.z, betas);
+  return out;
+}
+
+torch::Tensor CvaeImpl::last_shared_weight() {
+  return options_.architecture() == "mlp" ? decoder_shared_->weight : conv_shared_->weight;
+}
+
+torch::Tensor kl_divergence(const torch::Tensor& mu, const torch::Tensor& logvar) {
+  return (-0.5 * (1 + logvar - mu.pow(2) - logvar.exp()).sum(1)).mean();
+}
+
+}  // namespace motionspace

@@ -1,0 +1,61 @@
+#include "motionspace/model/cvae.h"
+
+#include <gtest/gtest.h>
+
+#include "test_util.h"
+
+namespace motionspace {
+namespace {
+
+CvaeOptions small(const std::string& arch) {
+  return CvaeOptions().latent_dim(16).beta_dim(8).num_anchors(20).hidden(64).architecture(arch);
+}
+
+TEST(Cvae, DecodedTimestampsAreValidForBothArchitectures) {
+  for (const std::string arch : {"mlp", "conv"}) {
+    torch::manual_seed(0);
+    Cvae model(small(arch));
+    MotionStats st = MotionStats::from_data(torch::randn({10, 20, 24, 6}), torch::randn({10, 20, 3}),
+                                            torch::linspace(0, 1, 20).unsqueeze(0) * torch::linspace(0.6, 1.4, 10).unsqueeze(1));
+    model->set_stats(st);
+    // Wild latent vectors still decode to valid timing within the data's duration range.
+    auto z = 10 * torch::randn({32, 16});
+    auto m = model->decode(z, torch::randn({32, 10}));
+    EXPECT_EQ(m.theta.sizes(), (std::vector<int64_t>{32, 20, 24, 6})) << arch;
+    EXPECT_EQ(m.gamma.sizes(), (std::vector<int64_t>{32, 20, 3})) << arch;
+    EXPECT_EQ(m.tau.select(1, 0).abs().max().item<double>(), 0.0) << arch;
+    EXPECT_TRUE((m.tau.diff(1, 1) > 0).all().item<bool>()) << arch;
+    auto d = m.tau.select(1, -1);
+    EXPECT_GE(d.min().item<double>(), 0.6 - 1e-5) << arch;
+    EXPECT_LE(d.max().item<double>(), 1.4 + 1e-5) << arch;
+    // Encoder → (μ, log σ²) of the latent size; training mode samples, eval mode uses μ.
+    auto out = model->forward(torch::randn({4, 20, 24, 6}), torch::randn({4, 20, 3}), m.tau.narrow(0, 0, 4), torch::zeros({4, 10}));
+    EXPECT_EQ(out.mu.sizes(), (std::vector<int64_t>{4, 16}));
+    EXPECT_GT((out.z - out.mu).abs().max().item<double>(), 0.0);
+    model->eval();
+    auto ev = model->forward(torch::randn({4, 20, 24, 6}), torch::randn({4, 20, 3}), m.tau.narrow(0, 0, 4), torch::zeros({4, 10}));
+    EXPECT_TRUE(torch::equal(ev.z, ev.mu));
+    EXPECT_TRUE(model->last_shared_weight().requires_grad());
+  }
+}
+
+TEST(Cvae, InitialisationIsReproducibleFromTheSeed) {
+  torch::manual_seed(42);
+  Cvae a(small("mlp"));
+  torch::manual_seed(42);
+  Cvae b(small("mlp"));
+  auto pa = a->parameters(), pb = b->parameters();
+  ASSERT_EQ(pa.size(), pb.size());
+  for (size_t i = 0; i < pa.size(); ++i) EXPECT_TRUE(torch::equal(pa[i], pb[i]));
+  EXPECT_THROW(Cvae(small("transformer")), std::invalid_argument);
+}
+
+TEST(Cvae, KlDivergence) {
+  EXPECT_NEAR(kl_divergence(torch::zeros({3, 8}), torch::zeros({3, 8})).item<double>(), 0.0, 1e-9);
+  // KL(N(1, 1) ‖ N(0, 1)) = 1/2 per dimension.
+  EXPECT_NEAR(kl_divergence(torch::ones({2, 4}), torch::zeros({2, 4})).item<double>(), 2.0, 1e-6);
+  EXPECT_GT(kl_divergence(torch::zeros({1, 4}), torch::full({1, 4}, 1.0)).item<double>(), 0.0);
+}
+
+}  // namespace
+}  // namespace motionspace

@@ -1,0 +1,158 @@
+#include "motionspace/train/trainer.h"
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include <filesystem>
+#include <fstream>
+
+#include "motionspace/analysis/reconstruction.h"
+#include "motionspace/data/synthetic_locomotion.h"
+#include "motionspace/io/parse_error.h"
+#include "test_util.h"
+
+namespace motionspace {
+namespace {
+namespace fs = std::filesystem;
+
+AnchoredDataset small_data(int count, uint64_t seed, int anchors, std::vector<std::string> actions = {}) {
+  SyntheticOptions o;
+  o.count = count;
+  o.seed = seed;
+  o.actions = std::move(actions);
+  AnchoringOptions ao;
+  ao.num_anchors = anchors;
+  return anchor_dataset(synthesize_locomotion(*test::procedural_body(), o), *test::procedural_body(), ao);
+}
+
+TrainConfig tiny_config() {
+  TrainConfig c;
+  c.model.latent_dim(8).hidden(64);
+  c.epochs_phase1 = 2;
+  c.epochs_phase2 = 1;
+  c.batch_size = 16;
+  c.spatial_vertices = 256;
+  c.seed = 3;
+  return c;
+}
+
+TEST(Trainer, ValidationSplitIsBySource) {
+  std::vector<std::string> sources = {"a", "a", "b", "c", "c", "c", "d", "e", "f", "g"};
+  auto val = validation_split(sources, 0.3, 1);
+  std::set<std::string> vs;
+  for (auto i : val) vs.insert(sources[static_cast<size_t>(i)]);
+  for (size_t i = 0; i < sources.size(); ++i) {
+    const bool in_val = std::find(val.begin(), val.end(), static_cast<int64_t>(i)) != val.end();
+    EXPECT_EQ(in_val, vs.count(sources[i]) > 0);  // all frames of a source on one side
+  }
+  EXPECT_EQ(vs.size(), 2u);  // round(0.3 · 7 sources)
+}
+
+TEST(Trainer, RunFolderAndResumeGiveTheSameResult) {
+  auto data = small_data(48, 5, 20);
+  const auto dir = test::temp_dir("train");
+  TrainRunOptions run;
+  run.progress = false;
+  run.run_dir = dir + "/full";
+  auto s = train(data, test::procedural_body(), tiny_config(), run);
+  EXPECT_FALSE(s.interrupted);
+  EXPECT_GT(s.best_val_mm_phase1, 0.0);
+  for (const char* f : {"config.json", "split.json", "log.jsonl", "last.pt", "phase1_best.pt", "best.pt"})
+    EXPECT_TRUE(fs::exists(fs::path(run.run_dir) / f)) << f;
+  std::ifstream log(run.run_dir + "/log.jsonl");
+  int lines = 0;
+  for (std::string l; std::getline(log, l);) {
+    auto j = nlohmann::json::parse(l);
+    EXPECT_TRUE(j.contains("val_vertex_mm"));
+    EXPECT_TRUE(j["weights"].contains("time"));
+    ++lines;
+  }
+  EXPECT_EQ(lines, 3);
+
+  // Interrupted after 3 steps (mid-epoch), then resumed: identical parameters at the end.
+  TrainRunOptions part = run;
+  part.run_dir = dir + "/resumed";
+  part.stop_after_steps = 3;
+  EXPECT_TRUE(train(data, test::procedural_body(), tiny_config(), part).interrupted);
+  part.stop_after_steps = -1;
+  part.resume = true;
+  EXPECT_FALSE(train(data, test::procedural_body(), tiny_config(), part).interrupted);
+  auto a = load_trained_model(run.run_dir, "last"), b = load_trained_model(part.run_dir, "last");
+  auto pa = a.model->parameters(), pb = b.model->parameters();
+  ASSERT_EQ(pa.size(), pb.size());
+  for (size_t i = 0; i < pa.size(); ++i) EXPECT_TRUE(torch::allclose(pa[i], pb[i], 0, 1e-6)) << i;
+
+  // A mismatched configuration or a corrupt checkpoint is a clear error.
+  auto other = tiny_config();
+  other.model.latent_dim(9);
+  EXPECT_THROW(train(data, test::procedural_body(), other, part), ParseError);
+  std::ofstream(part.run_dir + "/last.pt") << "not a checkpoint";
+  try {
+    train(data, test::procedural_body(), tiny_config(), part);
+    FAIL();
+  } catch (const ParseError& e) {
+    EXPECT_NE(std::string(e.what()).find("corrupt checkpoint"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(load_trained_model(dir + "/nowhere"), ParseError);
+}
+
+TEST(Trainer, ConfigJsonRoundTripAndValidation) {
+  auto c = tiny_config();
+  auto back = TrainConfig::from_json(c.to_json());
+  EXPECT_EQ(back.to_json(), c.to_json());
+  EXPECT_THROW(TrainConfig::from_json({{"epochs_phase3", 1}}), std::invalid_argument);
+  EXPECT_THROW(TrainConfig::from_json({{"batch_size", 0}}), std::invalid_argument);
+  EXPECT_THROW(TrainConfig::from_json({{"model", {{"architecture", "rnn"}}}}), std::invalid_argument);
+}
+
+/// The quality bars of the motion-space issue on a small synthetic configuration.
+TEST(Trainer, QualityBars) {
+  auto train_data = small_data(600, 21, 25);
+  auto test_data = small_data(60, 22, 25);
+  TrainConfig c;
+  c.model.hidden(256);
+  c.epochs_phase1 = 60;
+  c.epochs_phase2 = 8;
+  c.spatial_vertices = 512;
+  c.seed = 1;
+  TrainRunOptions run;
+  run.progress = false;
+  run.run_dir = test::temp_dir("quality");
+  train(train_data, test::procedural_body(), c, run);
+  auto p1 = load_trained_model(run.run_dir, "phase1_best"), p2 = load_trained_model(run.run_dir, "best");
+  auto& body = *test::procedural_body();
+  auto err = [&](const DecodedMotion& m) {
+    return vertex_error(body, test_data.theta, test_data.gamma, m.theta, m.gamma, test_data.betas).mean_mm;
+  };
+  auto r2 = reconstruct(*p2.model, test_data, torch::kCPU);
+  const double e1 = err(reconstruct(*p1.model, test_data, torch::kCPU)), e2 = err(r2);
+  const double ep = err(PcaBaseline(train_data, c.model.latent_dim() + c.model.beta_dim()).reconstruct(test_data));
+  std::cout << "held-out per-vertex error: phase 1 " << e1 << " mm, phase 2 " << e2 << " mm, PCA " << ep << " mm\n";
+  EXPECT_LT(e2, e1);
+  EXPECT_LT(e2, ep);
+  // encode → decode keeps the duration within 5 %.
+  auto rel = ((r2.tau.select(1, -1) - test_data.tau.select(1, -1)).abs() / test_data.tau.select(1, -1));
+  std::cout << "duration error: mean " << rel.mean().item<double>() * 100 << " %, max " << rel.max().item<double>() * 100 << " %\n";
+  EXPECT_LT(rel.mean().item<double>(), 0.05);
+  // Along a walk → run interpolation the duration changes monotonically.
+  int64_t w = -1, r = -1;
+  for (int64_t i = 0; i < test_data.size(); ++i) {
+    if (w < 0 && test_data.labels[static_cast<size_t>(i)] == "walk") w = i;
+    if (r < 0 && test_data.labels[static_cast<size_t>(i)] == "run") r = i;
+  }
+  ASSERT_GE(w, 0);
+  ASSERT_GE(r, 0);
+  torch::NoGradGuard no_grad;
+  auto idx = torch::tensor({w, r}, torch::kLong);
+  auto mu = p2.model->encode(test_data.theta.index_select(0, idx), test_data.gamma.index_select(0, idx), test_data.tau.index_select(0, idx)).first;
+  auto k = torch::linspace(0, 1, 11).unsqueeze(1);
+  auto b = test_data.betas.index_select(0, idx);
+  auto d = p2.model->decode((1 - k) * mu[0] + k * mu[1], (1 - k) * b[0] + k * b[1]).tau.select(1, -1);
+  auto steps = d.diff();
+  std::cout << "walk->run durations: " << d << "\n";
+  EXPECT_TRUE((steps <= 1e-4).all().item<bool>() || (steps >= -1e-4).all().item<bool>());
+  EXPECT_GT(d[0].item<double>(), d[-1].item<double>());  // walks last longer than runs
+}
+
+}  // namespace
+}  // namespace motionspace
