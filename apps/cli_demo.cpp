@@ -23,11 +23,11 @@ namespace {
 struct DemoArgs {
   CommonOptions common;
   std::string out = "motionspace-demo";
-  int count = 360;        // training + validation motions
+  int count = 600;        // training + validation motions
   int test_count = 90;    // held-out motions (another seed)
   uint64_t seed = 0;
-  int epochs_phase1 = 60;
-  int epochs_phase2 = 6;
+  int epochs_phase1 = 20;
+  int epochs_phase2 = 3;
   bool train = true;
 };
 

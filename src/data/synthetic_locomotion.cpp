@@ -195,6 +195,8 @@ void SyntheticOptions::validate() const {
   if (cycles < 1 || cycles > 20) throw std::invalid_argument("synth: cycles must be in [1, 20], got " + std::to_string(cycles));
   if (!(beta_std >= 0 && beta_std <= 3)) throw std::invalid_argument("synth: beta_std must be in [0, 3]");
   if (num_betas < 0) throw std::invalid_argument("synth: num_betas must be >= 0");
+  if (!(phase_jitter >= 0 && phase_jitter < 0.5) || !(time_warp >= 0 && time_warp < 0.5))
+    throw std::invalid_argument("synth: phase_jitter and time_warp must be in [0, 0.5)");
   for (const auto& a : actions)
     if (std::find(synthetic_actions().begin(), synthetic_actions().end(), a) == synthetic_actions().end())
       throw std::invalid_argument("synth: unknown action '" + a + "'");
@@ -220,7 +222,7 @@ RawDataset synthesize_locomotion(BodyModelImpl& body, const SyntheticOptions& o)
   auto feet_r = torch::nonzero(sole & (vt.select(1, 0) < 0)).squeeze(1);
 
   RawDataset out;
-  for (const char* k : {"duration", "stride", "speed", "arm_swing", "arm_abduction", "hip_amplitude", "leg_length", "girth", "cycles"})
+  for (const char* k : {"duration", "stride", "speed", "arm_swing", "arm_abduction", "hip_amplitude", "leg_length", "girth", "cycles", "phase_offset"})
     out.attributes[k] = {};
   for (int s = 0; s < o.count; ++s) {
     // 1. Draw the sample.
@@ -244,8 +246,11 @@ RawDataset synthesize_locomotion(BodyModelImpl& body, const SyntheticOptions& o)
     const int64_t T = per_cycle * o.cycles + 1;
     const double cycle = static_cast<double>(per_cycle) / o.fps;  // realised duration of one cycle
     auto t = torch::arange(T, fopt.dtype(torch::kDouble)) / o.fps;
-    auto phi = torch::remainder(t / cycle, 1.0);
-    auto cycles_phase = t / cycle;  // grows by 1 per cycle
+    const double phase0 = rng.uniform(-o.phase_jitter, o.phase_jitter);
+    const double warp = rng.uniform(-o.time_warp, o.time_warp), warp_phase = rng.uniform(0, 2 * kPi);
+    auto cycles_phase = phase0 + t / cycle + warp * (torch::sin(2 * kPi * t / cycle + warp_phase) - std::sin(warp_phase)) / (2 * kPi);
+    auto phi = torch::remainder(cycles_phase, 1.0);
+    cycles_phase = cycles_phase - phase0;  // heading and turns start at 0
     Curves c = action_curves(action, phi, cycles_phase, d);
     auto zero = torch::zeros_like(phi);
     if (!c.arm_down_l.defined()) { c.arm_down_l = zero; c.arm_down_r = zero; }
@@ -314,6 +319,7 @@ RawDataset synthesize_locomotion(BodyModelImpl& body, const SyntheticOptions& o)
     out.attributes["leg_length"].push_back(leg);
     out.attributes["girth"].push_back(girth);
     out.attributes["cycles"].push_back(o.cycles);
+    out.attributes["phase_offset"].push_back(phase0);
     out.motions.push_back(std::move(m));
   }
   return out;

@@ -4,6 +4,9 @@
 #include <torch/nn/functional/upsampling.h>
 #include <torch/nn/modules/activation.h>
 
+#include <ATen/ATen.h>
+
+#include <cmath>
 #include <stdexcept>
 
 namespace motionspace {
@@ -13,11 +16,11 @@ using torch::indexing::Slice;
 void CvaeOptions::validate() const {
   if (latent_dim() < 1 || beta_dim() < 0 || num_anchors() < 4 || num_joints() < 1 || hidden() < 8)
     throw std::invalid_argument("cvae: latent_dim >= 1, beta_dim >= 0, num_anchors >= 4, num_joints >= 1, hidden >= 8 required");
-  if (architecture() != "mlp" && architecture() != "conv")
-    throw std::invalid_argument("cvae: architecture must be 'mlp' or 'conv', got '" + architecture() + "'");
+  if (architecture() != "mlp" && architecture() != "conv" && architecture() != "residual")
+    throw std::invalid_argument("cvae: architecture must be 'residual', 'mlp' or 'conv', got '" + architecture() + "'");
 }
 
-MotionStats MotionStats::from_data(const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& tau) {
+MotionStats MotionStats::from_data(const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& tau, int64_t pca_components) {
   MotionStats s;
   s.theta_mean = theta.mean(0);
   s.theta_std = theta.std(0).clamp_min(1e-3);
@@ -31,6 +34,22 @@ MotionStats MotionStats::from_data(const torch::Tensor& theta, const torch::Tens
   if (s.duration_max - s.duration_min < 1e-3) {  // a single duration: give the sigmoid some room
     s.duration_min -= 0.05;
     s.duration_max += 0.05;
+  }
+  if (pca_components > 0) {
+    const int64_t S = theta.size(0);
+    auto x = torch::cat({((theta - s.theta_mean) / s.theta_std).flatten(1), ((gamma - s.gamma_mean) / s.gamma_std).flatten(1),
+                         (tau - s.tau_mean) / s.tau_std}, 1).to(torch::kDouble);
+    auto svd = at::linalg_svd(x, false);
+    const int64_t K = std::min<int64_t>(pca_components, std::get<1>(svd).size(0));
+    s.pca_directions = std::get<2>(svd).narrow(0, 0, K).t().to(torch::kFloat).contiguous();                     // [D,K]
+    s.pca_scales = (std::get<1>(svd).narrow(0, 0, K) / std::sqrt(std::max<double>(1.0, S - 1.0))).to(torch::kFloat);  // [K]
+    // Duration logit as a linear function of the whitened coordinates (least squares on the training set).
+    auto zc = torch::matmul(x, s.pca_directions.to(torch::kDouble)) / s.pca_scales.to(torch::kDouble);  // [S,K]
+    auto frac = ((d.to(torch::kDouble) - s.duration_min) / (s.duration_max - s.duration_min)).clamp(0.02, 0.98);
+    auto logit = torch::log(frac / (1 - frac)).unsqueeze(1);
+    auto A = torch::cat({zc, torch::ones({S, 1}, torch::kDouble)}, 1);
+    auto AtA = torch::matmul(A.t(), A) + 1e-6 * torch::eye(K + 1, torch::kDouble);
+    s.duration_weights = at::linalg_solve(AtA, torch::matmul(A.t(), logit)).squeeze(1).to(torch::kFloat);
   }
   return s;
 }
@@ -49,12 +68,25 @@ CvaeImpl::CvaeImpl(const CvaeOptions& o) : options_(o) {
   using namespace torch::nn;
   mu_ = register_module("mu", Linear(H, Z));
   logvar_ = register_module("logvar", Linear(H, Z));
-  if (o.architecture() == "mlp") {
+  if (o.architecture() == "mlp" || o.architecture() == "residual") {
     // E: [B,D] → H → H; D: [B,Z+β] → H → H (last shared) → all outputs.
     encoder_ = register_module("encoder", Sequential(Linear(motion_dim_, H), ELU(), Linear(H, H), ELU()));
     decoder_ = register_module("decoder", Sequential(Linear(Z + o.beta_dim(), H), ELU()));
     decoder_shared_ = register_module("decoder_shared", Linear(H, H));
     head_ = register_module("head", Linear(H, N * J * 6 + N * 3 + 1 + (N - 1)));
+    if (o.architecture() == "residual") {
+      enc_linear_ = register_module("enc_linear", Linear(motion_dim_, Z));
+      dec_linear_ = register_module("dec_linear", Linear(Z, N * J * 6 + N * 3));
+      dec_duration_ = register_module("dec_duration", Linear(Z, 1));
+      // Non-linear parts start at zero and the posterior narrow: the model starts as the linear autoencoder.
+      torch::NoGradGuard no_grad;
+      mu_->weight.zero_();
+      mu_->bias.zero_();
+      head_->weight.zero_();
+      head_->bias.zero_();
+      logvar_->weight.zero_();
+      logvar_->bias.fill_(-6.0);
+    }
   } else {
     // E: [B,C,N] → stride-2 convolutions → [B,H,L] → H; D mirrors it with linear upsampling.
     const int64_t C = J * 6 + 3 + 1;
@@ -80,6 +112,25 @@ void CvaeImpl::set_stats(const MotionStats& s) {
   tau_mean_.copy_(s.tau_mean);
   tau_std_.copy_(s.tau_std);
   duration_range_.copy_(torch::tensor({static_cast<float>(s.duration_min), static_cast<float>(s.duration_max)}));
+  if (enc_linear_ && s.pca_directions.defined()) {
+    // z = Uᵀx / s (whitened coordinates), x̂ = U·s·z on the Θ, Γ rows.
+    const int64_t K = std::min<int64_t>(s.pca_directions.size(1), options_.latent_dim());
+    const int64_t out_rows = dec_linear_->weight.size(0);
+    auto U = s.pca_directions.narrow(1, 0, K).to(enc_linear_->weight.device());
+    auto sc = s.pca_scales.narrow(0, 0, K).clamp_min(1e-6).to(U.device());
+    enc_linear_->weight.zero_();
+    enc_linear_->bias.zero_();
+    dec_linear_->weight.zero_();
+    dec_linear_->bias.zero_();
+    enc_linear_->weight.narrow(0, 0, K).copy_(U.t() / sc.unsqueeze(1));
+    dec_linear_->weight.narrow(1, 0, K).copy_(U.narrow(0, 0, out_rows) * sc.unsqueeze(0));
+    dec_duration_->weight.zero_();
+    dec_duration_->bias.zero_();
+    if (s.duration_weights.defined()) {
+      dec_duration_->weight.narrow(1, 0, K).copy_(s.duration_weights.narrow(0, 0, K).unsqueeze(0).to(U.device()));
+      dec_duration_->bias.fill_(s.duration_weights[-1].item<float>());
+    }
+  }
 }
 
 torch::Tensor CvaeImpl::flatten_normalised(const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& tau) const {
@@ -96,8 +147,20 @@ torch::Tensor CvaeImpl::flatten_normalised(const torch::Tensor& theta, const tor
 
 std::pair<torch::Tensor, torch::Tensor> CvaeImpl::encode(const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& tau) {
   auto x = flatten_normalised(theta, gamma, tau);
-  auto h = options_.architecture() == "mlp" ? encoder_->forward(x.flatten(1)) : conv_encoder_->forward(x.transpose(1, 2));
-  return {mu_->forward(h), logvar_->forward(h)};
+  if (options_.architecture() == "conv") {
+    auto h = conv_encoder_->forward(x.transpose(1, 2));
+    return {mu_->forward(h), logvar_->forward(h)};
+  }
+  auto flat = x.flatten(1);
+  auto h = encoder_->forward(flat);
+  auto mu = mu_->forward(h);
+  if (enc_linear_) {
+    // The linear path reads the features in block layout [Θ | Γ | 𝒯], as the principal directions were computed.
+    const int64_t JC = options_.num_joints() * 6;
+    auto block = torch::cat({x.narrow(2, 0, JC).flatten(1), x.narrow(2, JC, 3).flatten(1), x.select(2, JC + 3)}, 1);
+    mu = mu + enc_linear_->forward(block);
+  }
+  return {mu, logvar_->forward(h)};
 }
 
 torch::Tensor CvaeImpl::condition(const torch::Tensor& betas) const {
@@ -124,9 +187,12 @@ DecodedMotion CvaeImpl::decode(const torch::Tensor& z, const torch::Tensor& beta
   TORCH_CHECK(z.dim() == 2 && z.size(1) == options_.latent_dim() && betas.size(0) == B, "Cvae::decode: expected z [B,",
               options_.latent_dim(), "] and betas [B,k], got ", z.sizes(), " and ", betas.sizes());
   auto in = torch::cat({z, condition(betas)}, 1);
-  if (options_.architecture() == "mlp") {
+  if (options_.architecture() != "conv") {
     auto h = F::elu(decoder_shared_->forward(decoder_->forward(in)));
     auto out = head_->forward(h);
+    if (dec_linear_)
+      out = torch::cat({out.narrow(1, 0, N * J * 6 + N * 3) + dec_linear_->forward(z),
+                        out.narrow(1, N * J * 6 + N * 3, 1) + dec_duration_->forward(z), out.narrow(1, N * J * 6 + N * 3 + 1, N - 1)}, 1);
     int64_t o = 0;
     auto take = [&](int64_t n) { auto t = out.narrow(1, o, n); o += n; return t; };
     auto th = take(N * J * 6).view({B, N, J, 6});
@@ -157,7 +223,7 @@ CvaeOutput CvaeImpl::forward(const torch::Tensor& theta, const torch::Tensor& ga
 }
 
 torch::Tensor CvaeImpl::last_shared_weight() {
-  return options_.architecture() == "mlp" ? decoder_shared_->weight : conv_shared_->weight;
+  return options_.architecture() == "conv" ? conv_shared_->weight : decoder_shared_->weight;
 }
 
 torch::Tensor kl_divergence(const torch::Tensor& mu, const torch::Tensor& logvar) {

@@ -270,7 +270,11 @@ TrainSummary train(const AnchoredDataset& data, BodyModel& body, const TrainConf
   // 2. Model, optimiser, GradNorm, RNG.
   torch::manual_seed(config.seed);
   Cvae model(config.model);
-  model->set_stats(MotionStats::from_data(tr_theta.cpu(), tr_gamma.cpu(), tr_tau.cpu()));
+  const MotionStats stats = MotionStats::from_data(tr_theta.cpu(), tr_gamma.cpu(), tr_tau.cpu(),
+                                                   config.model.architecture() == "residual" ? config.model.latent_dim() : 0);
+  model->set_stats(stats);
+  // Phase-1 errors are measured in units of each feature's standard deviation over the training set.
+  const auto theta_std = stats.theta_std.to(dev), gamma_std = stats.gamma_std.to(dev), tau_std = stats.tau_std.to(dev);
   model->to(dev);
   auto shuffle_gen = at::detail::createCPUGenerator(config.seed + 1);
   auto optimizer = std::make_unique<torch::optim::Adam>(model->parameters(), torch::optim::AdamOptions(config.lr));
@@ -383,11 +387,11 @@ TrainSummary train(const AnchoredDataset& data, BodyModel& body, const TrainConf
            betas = tr_betas.index_select(0, idx);
       auto out = model->forward(theta, gamma, tau, betas);
       auto kl = kl_term(out.mu, out.logvar);
-      auto l_time = sq_error(out.motion.tau, tau);
+      auto l_time = sq_error(out.motion.tau / tau_std, tau / tau_std);
       torch::Tensor total;
       std::map<std::string, torch::Tensor> parts = {{"kl", kl}, {"time", l_time}};
       if (phase == 1) {
-        auto l_pose = sq_error(out.motion.theta, theta), l_trans = sq_error(out.motion.gamma, gamma);
+        auto l_pose = sq_error(out.motion.theta / theta_std, theta / theta_std), l_trans = sq_error(out.motion.gamma / gamma_std, gamma / gamma_std);
         parts["pose"] = l_pose;
         parts["trans"] = l_trans;
         total = gradnorm->step({l_pose, l_trans, l_time}, model->last_shared_weight()) + config.kl_weight * kl;

@@ -109,9 +109,8 @@ TEST(Trainer, ConfigJsonRoundTripAndValidation) {
 TEST(Trainer, QualityBars) {
   auto train_data = small_data(600, 21, 25);
   auto test_data = small_data(60, 22, 25);
-  TrainConfig c;
-  c.model.hidden(256);
-  c.epochs_phase1 = 60;
+  TrainConfig c;  // defaults: residual CVAE, hidden 256, lr 2e-4 / 1e-4
+  c.epochs_phase1 = 20;
   c.epochs_phase2 = 8;
   c.spatial_vertices = 512;
   c.seed = 1;

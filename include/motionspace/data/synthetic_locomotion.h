@@ -36,13 +36,15 @@ struct SyntheticOptions {
   double beta_std = 1.0;             ///< β ~ N(0, beta_std²), clamped to ±2.5·beta_std
   int num_betas = 0;                 ///< coefficients drawn (0 = all of the body model)
   bool coupling = true;              ///< apply the morphology → motion coupling
+  double phase_jitter = 0.06;        ///< start phase drawn in ±jitter cycles (segmentation is never exact)
+  double time_warp = 0.05;           ///< within-cycle tempo variation: φ(t) = t/d + w·sin(2πt/d + ψ)/2π, |w| ≤ this
   /// Throws std::invalid_argument on bad values (unknown action, count < 1, …).
   void validate() const;
 };
 
 /// Generates the dataset on the body's device. Attributes recorded per motion: `duration`,
 /// `stride` (m per cycle, measured), `speed` (m/s), `arm_swing` and `arm_abduction` (rad),
-/// `hip_amplitude` (rad), `leg_length` and `girth` (m), `cycles`.
+/// `hip_amplitude` (rad), `leg_length` and `girth` (m), `cycles`, `phase_offset` (cycles).
 RawDataset synthesize_locomotion(BodyModelImpl& body, const SyntheticOptions& options = {});
 
 }  // namespace motionspace

@@ -1,9 +1,12 @@
 #pragma once
 /// @file cvae.h
 /// The conditional VAE of Section 3.2: E(χ) → (μ, log σ²), z = μ + ε·σ, D(z, β) → χ̂.
-/// The encoder is not conditioned on β; the decoder is. Two architectures share the interface:
-/// "mlp" (fully connected over the whole flattened motion) and "conv" (temporal convolutions over
-/// the anchors); docs/model.md compares them on validation error.
+/// The encoder is not conditioned on β; the decoder is. Three architectures share the interface:
+/// "mlp" (fully connected over the whole flattened motion), "conv" (temporal convolutions over
+/// the anchors) and "residual" (the default): the MLP plus a linear path from χ to z and from z to
+/// (Θ, Γ), initialised with the whitened principal directions of the training motions, while the
+/// non-linear parts start at zero — training starts from the linear (PCA) autoencoder and learns
+/// the non-linear correction, the β conditioning and the timing. docs/model.md compares the three.
 ///
 /// Decoded timestamps are valid by construction: the duration is d_lo + (d_hi − d_lo)·sigmoid(·)
 /// with [d_lo, d_hi] the training data's range, and τ = duration · [0, cumsum(softmax(·))], so
@@ -25,7 +28,7 @@ struct CvaeOptions {
   TORCH_ARG(int64_t, num_anchors) = 100;   ///< n
   TORCH_ARG(int64_t, num_joints) = 24;     ///< J
   TORCH_ARG(int64_t, hidden) = 512;        ///< width of the hidden layers / channels
-  TORCH_ARG(std::string, architecture) = "mlp";  ///< "mlp" or "conv"
+  TORCH_ARG(std::string, architecture) = "residual";  ///< "residual", "mlp" or "conv"
  public:
   /// Throws std::invalid_argument on bad values.
   void validate() const;
@@ -50,8 +53,13 @@ struct MotionStats {
   torch::Tensor gamma_mean, gamma_std;  ///< [N,3]
   torch::Tensor tau_mean, tau_std;      ///< [N]
   double duration_min = 0.3, duration_max = 3.0;
-  /// From a training set: theta [S,N,J,6], gamma [S,N,3], tau [S,N].
-  static MotionStats from_data(const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& tau);
+  torch::Tensor pca_directions;  ///< [D,K] principal directions of the normalised motion features (optional)
+  torch::Tensor pca_scales;      ///< [K] standard deviation along each
+  torch::Tensor duration_weights;  ///< [K+1] least-squares map from whitened coordinates (and 1) to the duration logit
+  /// From a training set: theta [S,N,J,6], gamma [S,N,3], tau [S,N]; `pca_components` > 0 also
+  /// computes that many principal directions (for the "residual" architecture).
+  static MotionStats from_data(const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& tau,
+                               int64_t pca_components = 0);
 };
 
 class CvaeImpl : public torch::nn::Module {
@@ -85,6 +93,8 @@ class CvaeImpl : public torch::nn::Module {
   // MLP.
   torch::nn::Sequential encoder_{nullptr}, decoder_{nullptr};
   torch::nn::Linear mu_{nullptr}, logvar_{nullptr}, decoder_shared_{nullptr}, head_{nullptr};
+  // Residual: linear paths.
+  torch::nn::Linear enc_linear_{nullptr}, dec_linear_{nullptr}, dec_duration_{nullptr};
   // Temporal convolution.
   torch::nn::Sequential conv_encoder_{nullptr}, conv_decoder_{nullptr};
   torch::nn::Linear conv_in_{nullptr}, conv_duration_{nullptr};

@@ -6,7 +6,9 @@
 /// phase 2 L = ω_spatial L_spatial + ω_time L_time + ω_KL L_KL with L_spatial the squared vertex
 /// error of the anchor meshes through the body model. The ω (except ω_KL = 0.01) are adapted by
 /// GradNorm. Every squared error is summed over a motion's elements, (χ − χ̂)² as the paper writes
-/// it, and averaged over the batch. The paper writes "squared KL"; the standard KL is the default here and the squared
+/// it, and averaged over the batch; Θ, Γ and 𝒯 are measured in units of each feature's standard
+/// deviation over the training set (so ω_KL = 0.01 means the same whatever the units of χ),
+/// vertices in metres. The paper writes "squared KL"; the standard KL is the default here and the squared
 /// form is `kl_squared`.
 ///
 /// A run folder holds `config.json`, `split.json` (validation sources), `log.jsonl` (one line per
@@ -25,12 +27,12 @@ namespace motionspace {
 
 /// Training configuration (JSON: `train --config`; every key optional).
 struct TrainConfig {
-  CvaeOptions model;               ///< latent_dim 64, beta_dim 8, hidden 512, architecture "mlp"
-  int epochs_phase1 = 40;          ///< epochs on the parameter loss
-  int epochs_phase2 = 10;          ///< epochs on the vertex loss
+  CvaeOptions model = CvaeOptions().hidden(256);  ///< latent_dim 64, beta_dim 8, hidden 256, architecture "residual"
+  int epochs_phase1 = 30;          ///< epochs on the parameter loss
+  int epochs_phase2 = 8;           ///< epochs on the vertex loss
   int batch_size = 32;             ///< motions per step
-  double lr = 1e-3;                ///< Adam learning rate at the start of phase 1
-  double lr_phase2 = 3e-4;         ///< at the start of phase 2 (it fine-tunes the phase-1 model)
+  double lr = 2e-4;                ///< Adam learning rate at the start of phase 1
+  double lr_phase2 = 3e-5;         ///< at the start of phase 2 (it fine-tunes the phase-1 model)
   double lr_final_fraction = 0.1;  ///< cosine decay to lr·fraction at the end of each phase
   double kl_weight = 0.01;         ///< ω_KL (fixed, Section 3.3)
   bool kl_squared = false;         ///< the paper's "squared KL" instead of the standard KL
