@@ -76,6 +76,10 @@ CvaeImpl::CvaeImpl(const CvaeOptions& o) : options_(o) {
     head_ = register_module("head", Linear(H, N * J * 6 + N * 3 + 1 + (N - 1)));
     if (o.architecture() == "residual") {
       enc_linear_ = register_module("enc_linear", Linear(motion_dim_, Z));
+      // The linear encoder stays the fixed PCA projection: Adam's per-weight steps on D ≈ 15 000
+      // inputs would move z by O(1) per step; the encoder MLP learns the non-linear correction.
+      enc_linear_->weight.set_requires_grad(false);
+      enc_linear_->bias.set_requires_grad(false);
       dec_linear_ = register_module("dec_linear", Linear(Z, N * J * 6 + N * 3));
       dec_duration_ = register_module("dec_duration", Linear(Z, 1));
       // Non-linear parts start at zero and the posterior narrow: the model starts as the linear autoencoder.

@@ -3,9 +3,9 @@
 /// The conditional VAE of Section 3.2: E(χ) → (μ, log σ²), z = μ + ε·σ, D(z, β) → χ̂.
 /// The encoder is not conditioned on β; the decoder is. Three architectures share the interface:
 /// "mlp" (fully connected over the whole flattened motion), "conv" (temporal convolutions over
-/// the anchors) and "residual" (the default): the MLP plus a linear path from χ to z and from z to
-/// (Θ, Γ), initialised with the whitened principal directions of the training motions, while the
-/// non-linear parts start at zero — training starts from the linear (PCA) autoencoder and learns
+/// the anchors) and "residual" (the default): the MLP plus a linear path from χ to z (fixed) and
+/// from z to (Θ, Γ, duration) (trained), initialised with the whitened principal directions of the
+/// training motions, while the non-linear parts start at zero — training starts from the linear (PCA) autoencoder and learns
 /// the non-linear correction, the β conditioning and the timing. docs/model.md compares the three.
 ///
 /// Decoded timestamps are valid by construction: the duration is d_lo + (d_hi − d_lo)·sigmoid(·)
