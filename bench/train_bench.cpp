@@ -49,7 +49,7 @@ void BM_TrainStep(benchmark::State& state) {
     torch::NoGradGuard ng;
     target = anchor_meshes(*body(), d.theta, d.gamma, d.betas);
   }
-  for (auto _ : state) {
+  auto step = [&] {
     auto out = model->forward(d.theta, d.gamma, d.tau, d.betas);
     auto kl = kl_divergence(out.mu, out.logvar);
     auto lt = sq(out.motion.tau, d.tau);
@@ -63,7 +63,9 @@ void BM_TrainStep(benchmark::State& state) {
     opt.zero_grad();
     total.backward();
     opt.step();
-  }
+  };
+  for (int w = 0; w < 2; ++w) step();  // warm-up: first touches of the allocator's pages are slow
+  for (auto _ : state) step();
   state.counters["sequences/s"] = benchmark::Counter(32.0 * static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
 }
 BENCHMARK(BM_TrainStep)->Args({1, 0})->Args({1, 1})->Args({2, 0})->Args({2, 1})->Unit(benchmark::kMillisecond)->UseRealTime();
@@ -76,11 +78,13 @@ void BM_DecodeToMeshes(benchmark::State& state) {
   torch::NoGradGuard ng;
   auto z = torch::randn({B, 64});
   auto betas = data().betas.narrow(0, 0, 1).expand({B, -1}).contiguous();
-  for (auto _ : state) {
+  auto run = [&] {
     auto m = model->decode(z, betas);
     auto V = anchor_meshes(*body(), m.theta, m.gamma, betas);
     benchmark::DoNotOptimize(V.data_ptr());
-  }
+  };
+  run();  // warm-up
+  for (auto _ : state) run();
   state.counters["motions/s"] = benchmark::Counter(static_cast<double>(B * state.iterations()), benchmark::Counter::kIsRate);
 }
 BENCHMARK(BM_DecodeToMeshes)->Arg(1)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();

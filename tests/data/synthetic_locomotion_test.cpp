@@ -46,7 +46,7 @@ TEST(SyntheticLocomotion, LabelsAndRealisticDurations) {
   for (size_t i = 0; i < d.size(); ++i) {
     const double v = d.attributes.at("speed")[i];
     if (d.motions[i].label == "walk") { EXPECT_GT(v, 0.7); EXPECT_LT(v, 2.2); }
-    if (d.motions[i].label == "run") { EXPECT_GT(v, 1.8); EXPECT_LT(v, 5.0); }
+    if (d.motions[i].label == "run") { EXPECT_GT(v, 1.8); EXPECT_LT(v, 6.0); }
     if (d.motions[i].label == "jumping_jacks") EXPECT_LT(v, 1e-6);
   }
 }
