@@ -118,3 +118,40 @@ TEST(Cli, SynthAnchorRoundTrip) {
 
 }  // namespace
 }  // namespace motionspace
+
+namespace motionspace {
+namespace {
+
+TEST(Cli, TrainThenUseTheSpace) {
+  const auto dir = test::temp_dir("clitrain");
+  std::ofstream(dir + "/cfg.json") << R"({"model": {"latent_dim": 8, "hidden": 32}, "epochs_phase1": 1, "epochs_phase2": 1,
+                                          "batch_size": 16, "spatial_vertices": 128})";
+  auto r = run("synth --count 30 --seed 4 --out " + dir + "/raw.npz --anchored-out " + dir + "/a.npz --anchors 20");
+  ASSERT_EQ(r.code, 0) << r.output;
+  r = run("train --data " + dir + "/a.npz --out " + dir + "/run --config " + dir + "/cfg.json");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("phase 2: 1 epochs"), std::string::npos) << r.output;
+  r = run("encode --model " + dir + "/run --data " + dir + "/a.npz --out " + dir + "/codes.npz");
+  ASSERT_EQ(r.code, 0) << r.output;
+  auto codes = NpzFile::load(dir + "/codes.npz");
+  EXPECT_EQ(codes.tensor("mu").sizes(), (std::vector<int64_t>{30, 8}));
+  EXPECT_EQ(codes.strings("labels").size(), 30u);
+  r = run("sample --model " + dir + "/run --count 2 --betas 1,0.5 --out " + dir + "/samples --meshes obj");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_TRUE(std::ifstream(dir + "/samples/sample_001.glb").good());
+  EXPECT_TRUE(std::ifstream(dir + "/samples/sample_000_anchors/anchor_019.obj").good());
+  r = run("interpolate --model " + dir + "/run --data " + dir + "/a.npz --from 0 --to 1 --steps 3 --out " + dir + "/interp");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("durations (s):"), std::string::npos);
+  auto f = NpzFile::load(dir + "/interp/interp_002.npz");
+  EXPECT_EQ(f.tensor("poses").size(1), 72);
+  r = run("decode --model " + dir + "/run --z " + dir + "/codes.npz --no-glb --out " + dir + "/decoded");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_TRUE(std::ifstream(dir + "/decoded/decoded_029.npz").good());
+  // Resume of a finished run is a no-op; another configuration is refused with one line.
+  expect_error("train --data " + dir + "/a.npz --out " + dir + "/run --resume", {"last.pt", "another configuration"});
+  expect_error("sample --model " + dir + "/nowhere --out " + dir + "/x", {"checkpoint not found"});
+}
+
+}  // namespace
+}  // namespace motionspace
