@@ -153,13 +153,10 @@ void run_demo(const DemoArgs& a) {
     }
     if (walk >= 0 && runi >= 0) {
       auto idx = torch::tensor({walk, runi}, torch::kLong);
-      auto mu = phase2.model->encode(test.theta.index_select(0, idx).to(dev), test.gamma.index_select(0, idx).to(dev),
-                                     test.tau.index_select(0, idx).to(dev)).first;
-      auto k = torch::linspace(0, 1, 7, torch::TensorOptions().device(dev)).unsqueeze(1);
-      auto b = test.betas.index_select(0, idx).to(dev);
-      auto m = phase2.model->decode((1 - k) * mu[0] + k * mu[1], (1 - k) * b[0] + k * b[1]);
+      auto [m, betas] = interpolate_motions(*phase2.model, test.theta.index_select(0, idx).to(dev), test.gamma.index_select(0, idx).to(dev),
+                                            test.tau.index_select(0, idx).to(dev), test.betas.index_select(0, idx).to(dev), 7);
       std::vector<std::string> labels(7, "walk->run");
-      for (const auto& w : write_motions((fs::path(a.out) / "walk_to_run").string(), "interp", m, ((1 - k) * b[0] + k * b[1]).cpu(), labels, *body, mo))
+      for (const auto& w : write_motions((fs::path(a.out) / "walk_to_run").string(), "interp", m, betas.cpu(), labels, *body, mo))
         wrote.push_back(w);
       auto d = m.tau.select(1, -1).cpu();
       for (int i = 0; i < 7; ++i) interp_durations.push_back(d[i].item<double>());

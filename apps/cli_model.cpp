@@ -219,14 +219,9 @@ void run_interpolate(const ModelArgs& a) {
   auto data = load_anchored_or_raw(a.data, *body, static_cast<int>(tm.config.model.num_anchors()));
   const int64_t s = pick(data, a.from, a.from_label, "--from"), t = pick(data, a.to, a.to_label, "--to");
   if (a.steps < 2) throw ParseError("", "--steps", "expected at least 2, got " + std::to_string(a.steps));
-  torch::NoGradGuard no_grad;
   auto idx = torch::tensor({s, t}, torch::kLong);
-  auto [mu, lv] = tm.model->encode(data.theta.index_select(0, idx).to(dev), data.gamma.index_select(0, idx).to(dev), data.tau.index_select(0, idx).to(dev));
-  auto k = torch::linspace(0, 1, a.steps, torch::TensorOptions().device(dev)).unsqueeze(1);
-  auto z = (1 - k) * mu[0] + k * mu[1];
-  auto b = data.betas.index_select(0, idx).to(dev);
-  auto betas = (1 - k) * b[0] + k * b[1];
-  auto m = tm.model->decode(z, betas);
+  auto [m, betas] = interpolate_motions(*tm.model, data.theta.index_select(0, idx).to(dev), data.gamma.index_select(0, idx).to(dev),
+                                        data.tau.index_select(0, idx).to(dev), data.betas.index_select(0, idx).to(dev), a.steps);
   std::vector<std::string> labels;
   for (int i = 0; i < a.steps; ++i) labels.push_back(data.labels[static_cast<size_t>(s)] + "->" + data.labels[static_cast<size_t>(t)]);
   print_wrote(write_motions(a.out, "interp", m, betas.cpu(), labels, *body, a.output));

@@ -230,6 +230,17 @@ torch::Tensor CvaeImpl::last_shared_weight() {
   return options_.architecture() == "conv" ? conv_shared_->weight : decoder_shared_->weight;
 }
 
+std::pair<DecodedMotion, torch::Tensor> interpolate_motions(CvaeImpl& model, const torch::Tensor& theta, const torch::Tensor& gamma,
+                                                            const torch::Tensor& tau, const torch::Tensor& betas, int64_t steps) {
+  TORCH_CHECK(theta.size(0) == 2 && betas.size(0) == 2 && steps >= 2, "interpolate_motions: expected two motions and steps >= 2, got ",
+              theta.sizes(), ", ", betas.sizes(), ", steps ", steps);
+  torch::NoGradGuard no_grad;
+  auto mu = model.encode(theta, gamma, tau).first;
+  auto k = torch::linspace(0, 1, steps, mu.options()).unsqueeze(1);
+  auto b = (1 - k) * betas[0] + k * betas[1];
+  return {model.decode((1 - k) * mu[0] + k * mu[1], b), b};
+}
+
 torch::Tensor kl_divergence(const torch::Tensor& mu, const torch::Tensor& logvar) {
   return (-0.5 * (1 + logvar - mu.pow(2) - logvar.exp()).sum(1)).mean();
 }

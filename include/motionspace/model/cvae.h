@@ -103,6 +103,13 @@ class CvaeImpl : public torch::nn::Module {
 };
 TORCH_MODULE(Cvae);
 
+/// Latent interpolation of Section 4.3: decodes ((1−k)·z_s + k·z_t, (1−k)·β_s + k·β_t) for `steps`
+/// values of k from 0 to 1, with z = μ of the start and target motions (no gradients).
+/// @param[in] theta [2,N,J,6] @param[in] gamma [2,N,3] @param[in] tau [2,N] @param[in] betas [2,NB] (start, target)
+/// @return the decoded motions [steps,…] and the interpolated betas [steps,NB]
+std::pair<DecodedMotion, torch::Tensor> interpolate_motions(CvaeImpl& model, const torch::Tensor& theta, const torch::Tensor& gamma,
+                                                            const torch::Tensor& tau, const torch::Tensor& betas, int64_t steps);
+
 /// KL(N(μ, σ²) ‖ N(0, I)) summed over latent dimensions, averaged over the batch. [B,Z] → scalar.
 torch::Tensor kl_divergence(const torch::Tensor& mu, const torch::Tensor& logvar);
 
