@@ -68,7 +68,7 @@ void write_glb(const std::string& path, BodyModelImpl& body, const AnchoredMotio
   TORCH_CHECK(body.num_joints() == 24, "write_glb: expected a 24-joint body, got ", body.num_joints());
   torch::NoGradGuard no_grad;
   const auto dev = body.device();
-  const int64_t J = 24, N = motion.num_anchors();
+  const int64_t J = 24;
   // 1. Shaped rest mesh and joints.
   auto betas = motion.betas.to(dev).unsqueeze(0).narrow(1, 0, std::min<int64_t>(motion.betas.size(0), body.num_betas()));
   auto v = body.shaped_vertices(betas)[0].to(torch::kCPU).contiguous();
@@ -158,7 +158,6 @@ void write_glb(const std::string& path, BodyModelImpl& body, const AnchoredMotio
   scene.nodes = {0};
   m.scenes.push_back(scene);
   m.defaultScene = 0;
-  (void)N;
   write_atomically(path, [&](const std::string& tmp) {
     tinygltf::TinyGLTF writer;
     if (!writer.WriteGltfSceneToFile(&m, tmp, true, true, false, true)) throw std::runtime_error(tmp + ": cannot write glb");

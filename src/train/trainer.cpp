@@ -377,7 +377,6 @@ TrainSummary train(const AnchoredDataset& data, BodyModel& body, const TrainConf
     for (auto& g : optimizer->param_groups()) static_cast<torch::optim::AdamOptions&>(g.options()).lr(lr);
     if (!st.permutation.defined() || st.step == 0) st.permutation = torch::randperm(n_train, shuffle_gen, torch::kLong).to(dev);
     const auto t_epoch = Clock::now();
-    json sums = {{"loss", 0.0}};
     double seen = 0;
     std::map<std::string, double> acc;
     for (; st.step < steps_per_epoch; ++st.step) {
