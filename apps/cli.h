@@ -44,5 +44,6 @@ void add_body_commands(CLI::App& app);
 void add_model_commands(CLI::App& app);
 void add_data_commands(CLI::App& app);
 void add_demo_command(CLI::App& app);
+void add_import_commands(CLI::App& app);
 
 }  // namespace motionspace::cli

@@ -2,6 +2,7 @@
 #include <stdexcept>
 
 #include "cli.h"
+#include "motionspace/data/amass_import.h"
 #include "motionspace/data/synthetic_locomotion.h"
 #include "motionspace/io/npz.h"
 #include "motionspace/io/parse_error.h"
@@ -63,15 +64,7 @@ std::pair<torch::Tensor, torch::Tensor> load_pose(const std::string& spec, BodyM
         throw ParseError(spec, "--motion", "expected an index in [0," + std::to_string(ds.size()) + "), got " + std::to_string(motion));
       m = ds.motions[static_cast<size_t>(motion)];
     } else if (f.has("poses")) {
-      auto poses = f.tensor("poses", torch::kFloat, {-1, -1});
-      const int64_t D = poses.size(1);
-      if (D != 72 && D != 156 && D != 165)
-        throw ParseError(spec, "poses", "expected 72 (SMPL), 156 (SMPL-H) or 165 (SMPL-X) values per frame, got " + std::to_string(D));
-      m.poses = poses.view({poses.size(0), -1, 3}).narrow(1, 0, 22);
-      m.poses = torch::cat({m.poses, torch::zeros({poses.size(0), 2, 3})}, 1);  // SMPL hands unused in SMPL-H/X layouts
-      if (D == 72) m.poses = poses.view({poses.size(0), 24, 3});
-      m.trans = f.has("trans") ? f.tensor("trans", torch::kFloat, {poses.size(0), 3}) : torch::zeros({poses.size(0), 3});
-      m.betas = torch::zeros({1});
+      m = load_amass(spec, body);
     } else {
       throw ParseError(spec, "poses", "missing key (expected a motionspace raw dataset or an AMASS-style npz)");
     }

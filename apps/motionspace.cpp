@@ -19,6 +19,7 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   motionspace::cli::add_body_commands(app);
   motionspace::cli::add_data_commands(app);
+  motionspace::cli::add_import_commands(app);
   motionspace::cli::add_model_commands(app);
   motionspace::cli::add_demo_command(app);
   try {

@@ -1,5 +1,6 @@
 #include "motionspace/runtime.h"
 
+#include <dlfcn.h>
 #include <malloc.h>
 #include <torch/cuda.h>
 
@@ -35,6 +36,18 @@ void configure_memory_allocator() {
 
 void configure_threads(int threads) {
   if (threads > 0) at::set_num_threads(threads);
+}
+
+int blas_threads() {
+  using Get = int (*)();
+  static auto get = reinterpret_cast<Get>(dlsym(RTLD_DEFAULT, "openblas_get_num_threads"));
+  return get ? get() : 0;
+}
+
+void set_blas_threads(int threads) {
+  using Set = void (*)(int);
+  static auto set = reinterpret_cast<Set>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads"));
+  if (set && threads > 0) set(threads);
 }
 
 torch::Device parse_device(const std::string& name) {

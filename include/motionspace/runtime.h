@@ -18,6 +18,24 @@ void configure_memory_allocator();
 /// Sets the intra-op CPU thread count (≤ 0 keeps LibTorch's default).
 void configure_threads(int threads);
 
+/// Threads of the BLAS library LibTorch calls (OpenBLAS keeps its own pool, whose idle threads
+/// spin in sched_yield and steal the cores of code that parallelises itself). Found at run time
+/// (`openblas_get/set_num_threads`); a no-op for other BLAS libraries.
+int blas_threads();
+void set_blas_threads(int threads);
+
+/// Sets the BLAS thread count for a scope, e.g. 1 while worker threads each run their own fits.
+class ScopedBlasThreads {
+ public:
+  explicit ScopedBlasThreads(int threads) : previous_(blas_threads()) { set_blas_threads(threads); }
+  ~ScopedBlasThreads() { set_blas_threads(previous_); }
+  ScopedBlasThreads(const ScopedBlasThreads&) = delete;
+  ScopedBlasThreads& operator=(const ScopedBlasThreads&) = delete;
+
+ private:
+  int previous_;
+};
+
 /// "cpu", "cuda" or "cuda:N" → a device; throws std::invalid_argument for anything else or when
 /// CUDA is asked for on a build or machine without it.
 torch::Device parse_device(const std::string& name);

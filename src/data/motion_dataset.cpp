@@ -28,11 +28,25 @@ std::map<std::string, std::vector<double>> read_attributes(const NpzFile& f, int
   return attrs;
 }
 
+void write_text_attributes(NpzWriter& w, const std::map<std::string, std::vector<std::string>>& attrs, size_t S) {
+  for (const auto& [name, values] : attrs) {
+    if (values.size() != S) throw std::invalid_argument("dataset text attribute '" + name + "' has " + std::to_string(values.size()) + " values for " + std::to_string(S) + " motions");
+    w.add_strings("tattr_" + name, values);
+  }
+}
+
 std::vector<std::string> read_strings(const NpzFile& f, const std::string& key, int64_t S) {
   auto v = f.strings(key);
   if (static_cast<int64_t>(v.size()) != S)
     throw ParseError(f.path(), key, "expected " + std::to_string(S) + " entries, got " + std::to_string(v.size()));
   return v;
+}
+
+std::map<std::string, std::vector<std::string>> read_text_attributes(const NpzFile& f, int64_t S) {
+  std::map<std::string, std::vector<std::string>> attrs;
+  for (const auto& key : f.keys())
+    if (key.rfind("tattr_", 0) == 0) attrs[key.substr(6)] = read_strings(f, key, S);
+  return attrs;
 }
 
 void check_format(const NpzFile& f, const std::string& expected) {
@@ -75,6 +89,7 @@ void RawDataset::save(const std::string& path) const {
   w.add("source_start", torch::tensor(start, torch::kLong));
   w.add("source_end", torch::tensor(end, torch::kLong));
   write_attributes(w, attributes, S);
+  write_text_attributes(w, text_attributes, S);
   w.save(path);
 }
 
@@ -111,6 +126,7 @@ RawDataset RawDataset::load(const std::string& path) {
     d.motions.push_back(std::move(m));
   }
   d.attributes = read_attributes(f, S);
+  d.text_attributes = read_text_attributes(f, S);
   return d;
 }
 
@@ -180,6 +196,7 @@ void AnchoredDataset::save(const std::string& path) const {
   w.add("source_start", source_start);
   w.add("source_end", source_end);
   write_attributes(w, attributes, static_cast<size_t>(size()));
+  write_text_attributes(w, text_attributes, static_cast<size_t>(size()));
   w.save(path);
 }
 
@@ -197,6 +214,7 @@ AnchoredDataset AnchoredDataset::load(const std::string& path) {
   d.source_start = f.tensor("source_start", torch::kLong, {S});
   d.source_end = f.tensor("source_end", torch::kLong, {S});
   d.attributes = read_attributes(f, S);
+  d.text_attributes = read_text_attributes(f, S);
   d.validate(path);
   return d;
 }
@@ -214,6 +232,7 @@ AnchoredDataset anchor_dataset(const RawDataset& raw, BodyModelImpl& body, const
   }
   auto d = AnchoredDataset::from_motions(out);
   d.attributes = raw.attributes;
+  d.text_attributes = raw.text_attributes;
   return d;
 }
 

@@ -102,6 +102,23 @@ std::pair<torch::Tensor, torch::Tensor> interpolate_anchors(const torch::Tensor&
   return {R, (1 - a) * trans.index_select(0, i0) + a * trans.index_select(0, i1)};
 }
 
+RawMotion resample(const RawMotion& m, double fps) {
+  TORCH_CHECK(fps > 0 && std::isfinite(fps), "resample: fps must be positive, got ", fps);
+  if (std::abs(fps - m.fps) < 1e-9 || m.num_frames() < 2) return m;
+  const int64_t T = static_cast<int64_t>(std::floor(m.duration() * fps + 1e-6)) + 1;
+  auto opts = m.trans.options().dtype(torch::kFloat);
+  auto frame_times = torch::arange(m.num_frames(), opts) / m.fps;
+  auto times = torch::arange(T, opts) / fps;
+  auto [R, trans] = interpolate_anchors(axis_angle_to_matrix(m.poses.to(torch::kFloat)), m.trans.to(torch::kFloat), frame_times, times);
+  RawMotion out = m;
+  out.fps = fps;
+  out.poses = matrix_to_axis_angle(R);
+  out.trans = trans;
+  out.source_start = static_cast<int64_t>(std::llround(static_cast<double>(m.source_start) * fps / m.fps));
+  out.source_end = out.source_start + T - 1;
+  return out;
+}
+
 RawMotion playback(const AnchoredMotion& m, double fps) {
   TORCH_CHECK(fps > 0, "playback: fps must be positive, got ", fps);
   const double duration = m.duration();

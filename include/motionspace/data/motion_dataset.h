@@ -6,12 +6,13 @@
 /// concatenated frames plus offsets —
 ///   poses [ΣT,J,3] f4, trans [ΣT,3] f4, offsets [S+1] i8, fps [S] f8, betas [S,NB] f4,
 ///   labels [S] str, sources [S] str, source_start [S] i8, source_end [S] i8,
-///   and optional per-sequence attributes `attr_<name>` [S] f8 (e.g. generator ground truth).
+///   optional per-sequence attributes `attr_<name>` [S] f8 (e.g. generator ground truth) and
+///   text attributes `tattr_<name>` [S] str (e.g. the style of a capture).
 /// Sequence s is `poses[offsets[s]:offsets[s+1]]`.
 ///
 /// Anchored datasets (`format = "motionspace.anchored.v1"`): χ and β per sequence —
 ///   theta [S,N,J,6] f4, gamma [S,N,3] f4, tau [S,N] f4, betas [S,NB] f4, labels, sources,
-///   source_start, source_end, optional `attr_<name>` [S] f8.
+///   source_start, source_end, optional `attr_<name>` [S] f8 and `tattr_<name>` [S] str.
 #include <map>
 #include <string>
 #include <vector>
@@ -24,6 +25,7 @@ namespace motionspace {
 struct RawDataset {
   std::vector<RawMotion> motions;
   std::map<std::string, std::vector<double>> attributes;  ///< name → value per motion
+  std::map<std::string, std::vector<std::string>> text_attributes;  ///< name → text per motion
 
   size_t size() const { return motions.size(); }
   /// Writes the npz atomically. Throws std::invalid_argument for an inconsistent dataset.
@@ -41,6 +43,7 @@ struct AnchoredDataset {
   std::vector<std::string> labels, sources;
   torch::Tensor source_start, source_end;  ///< [S] int64
   std::map<std::string, std::vector<double>> attributes;
+  std::map<std::string, std::vector<std::string>> text_attributes;
 
   int64_t size() const { return theta.defined() ? theta.size(0) : 0; }
   AnchoredMotion get(int64_t i) const;
@@ -53,7 +56,7 @@ struct AnchoredDataset {
 };
 
 /// Anchors every motion of a raw dataset as one segment (first to last frame), with the root
-/// offset J₀(β) from `body` for canonicalisation. Attributes are carried over.
+/// offset J₀(β) from `body` for canonicalisation. Attributes (numeric and text) are carried over.
 AnchoredDataset anchor_dataset(const RawDataset& raw, BodyModelImpl& body, const AnchoringOptions& options = {});
 
 }  // namespace motionspace

@@ -78,6 +78,11 @@ AnchoredMotion anchor_motion(const RawMotion& motion, int64_t start, int64_t end
 std::pair<torch::Tensor, torch::Tensor> interpolate_anchors(const torch::Tensor& rotations, const torch::Tensor& trans,
                                                             const torch::Tensor& tau, const torch::Tensor& times);
 
+/// Resamples a raw motion to another frame rate (SLERP on joint rotations, linear on translation,
+/// via `interpolate_anchors`): frames at 0, 1/fps, … ≤ duration. Provenance frames are renumbered at the
+/// new rate (source_start scaled, source_end = source_start + T − 1). @param[in] fps target rate > 0
+RawMotion resample(const RawMotion& motion, double fps);
+
 /// Plays an anchored motion back at a frame rate: frames at 0, 1/fps, … ≤ τₙ as a RawMotion.
 RawMotion playback(const AnchoredMotion& motion, double fps);
 

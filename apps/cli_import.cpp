@@ -1,0 +1,125 @@
+// `motionspace import amass|bvh` and `motionspace cycles`: real motion data in.
+#include <nlohmann/json.hpp>
+
+#include <chrono>
+#include <filesystem>
+#include <iostream>
+#include <memory>
+
+#include <fmt/format.h>
+
+#include "cli.h"
+#include "motionspace/body/body_spec.h"
+#include "motionspace/data/amass_import.h"
+#include "motionspace/data/bvh_retarget.h"
+#include "motionspace/io/atomic_file.h"
+#include "motionspace/io/parse_error.h"
+
+namespace motionspace::cli {
+namespace {
+
+struct ImportArgs {
+  CommonOptions common;
+  std::vector<std::string> files;
+  std::string out, body = "procedural", map, report;
+  AmassImportOptions amass;
+  RetargetOptions retarget;
+  int jobs = 0;
+};
+
+/// Expands directories into their *.ext files (sorted), keeps files as given.
+std::vector<std::string> expand_inputs(const std::vector<std::string>& inputs, const std::string& ext) {
+  namespace fs = std::filesystem;
+  std::vector<std::string> out;
+  for (const auto& in : inputs) {
+    if (fs::is_directory(in)) {
+      std::vector<std::string> found;
+      for (const auto& e : fs::recursive_directory_iterator(in))
+        if (e.is_regular_file() && e.path().extension() == ext) found.push_back(e.path().string());
+      std::sort(found.begin(), found.end());
+      if (found.empty()) throw ParseError(in, "", "directory holds no " + ext + " files");
+      out.insert(out.end(), found.begin(), found.end());
+    } else {
+      if (!fs::exists(in)) throw ParseError(in, "", "no such file");
+      out.push_back(in);
+    }
+  }
+  return out;
+}
+
+void run_import_amass(ImportArgs& a) {
+  const auto dev = apply_common_options(a.common);
+  BodyModel body = load_body(a.body, dev);
+  auto files = expand_inputs(a.files, ".npz");
+  auto ds = import_amass(files, *body, a.amass);
+  ds.save(a.out);
+  double frames = 0;
+  for (const auto& m : ds.motions) frames += static_cast<double>(m.num_frames());
+  std::cout << fmt::format("wrote {} ({} motions, {:.0f} frames)\n", a.out, ds.size(), frames);
+}
+
+void run_import_bvh(ImportArgs& a) {
+  const auto dev = apply_common_options(a.common);
+  BodyModel body = load_body(a.body, dev);
+  auto files = expand_inputs(a.files, ".bvh");
+  const auto t0 = std::chrono::steady_clock::now();
+  std::vector<RetargetResult> reports;
+  auto ds = import_bvh(files, *body, a.retarget, a.map, a.jobs, &reports);
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  ds.save(a.out);
+  nlohmann::json j;
+  double mean = 0, worst = 0, frames = 0;
+  for (const auto& r : reports) {
+    std::cout << r.brief_report() << "\n";
+    mean += r.mean_mm / static_cast<double>(reports.size());
+    worst = std::max(worst, r.max_mm);
+    frames += static_cast<double>(r.motion.num_frames());
+    nlohmann::json per_joint;
+    for (int k = 0; k < kSmplJoints; ++k)
+      if (r.joint_mean_mm[static_cast<size_t>(k)] > 0) per_joint[kSmplJointNames[static_cast<size_t>(k)]] = r.joint_mean_mm[static_cast<size_t>(k)];
+    j["files"].push_back({{"source", r.motion.source}, {"label", r.motion.label}, {"map", r.map_name}, {"scale", r.scale},
+                          {"frames", r.motion.num_frames()}, {"mean_mm", r.mean_mm}, {"max_mm", r.max_mm},
+                          {"init_mean_mm", r.init_mean_mm}, {"joint_mean_mm", per_joint}, {"seconds", r.seconds}});
+  }
+  j["summary"] = {{"files", reports.size()}, {"mean_of_file_means_mm", mean}, {"max_mm", worst}, {"frames", frames}, {"seconds", seconds}};
+  std::cout << fmt::format("wrote {} ({} motions, {:.0f} frames); joint error: mean of file means {:.1f} mm, max {:.1f} mm; {:.1f} s\n",
+                           a.out, ds.size(), frames, mean, worst, seconds);
+  if (!a.report.empty()) write_file_atomically(a.report, j.dump(2) + "\n");
+}
+
+}  // namespace
+
+void add_import_commands(CLI::App& app) {
+  auto args = std::make_shared<ImportArgs>();
+  auto* imp = app.add_subcommand("import", "import motion capture (AMASS npz, BVH) as a raw motion dataset");
+  imp->require_subcommand(1);
+
+  auto* amass = imp->add_subcommand("amass", "AMASS npz files (SMPL, SMPL-H, SMPL-X) → raw dataset, Z up → Y up");
+  amass->add_option("files", args->files, "AMASS .npz files or directories")->required();
+  amass->add_option("--out", args->out, "output raw dataset FILE.npz")->required();
+  amass->add_option("--fps", args->amass.fps, "resample to this frame rate (0 = keep)")->capture_default_str();
+  amass->add_option("--up", args->amass.up, "up axis of the files: auto (key up_axis, else z), z or y")->capture_default_str();
+  amass->add_option("--body", args->body, "body SPEC (its pelvis J0(beta) is used for the axis change)")->capture_default_str();
+  add_common_options(*amass, args->common);
+  amass->callback([args] { run_import_amass(*args); });
+
+  auto* bvh = imp->add_subcommand("bvh", "BVH files → body model fit (SMPL^-1 of Section 3.1) → raw dataset");
+  bvh->add_option("files", args->files, "BVH files or directories")->required();
+  bvh->add_option("--out", args->out, "output raw dataset FILE.npz")->required();
+  bvh->add_option("--body", args->body, "body SPEC to fit")->capture_default_str();
+  bvh->add_option("--map", args->map, "JSON joint map {\"pelvis\": \"Hips\", …} (default: detect bandai, cmu, mixamo)");
+  bvh->add_option("--fps", args->retarget.fps, "resample to this frame rate (0 = keep)")->capture_default_str();
+  bvh->add_option("--scale", args->retarget.scale, "metres per file unit (0 = detect cm/inch/m/mm from the skeleton height)")->capture_default_str();
+  bvh->add_option("--up", args->retarget.up, "up axis of the files: y or z")->capture_default_str();
+  bvh->add_option("--iterations", args->retarget.iterations, "fit iterations")->capture_default_str();
+  bvh->add_option("--lr", args->retarget.lr, "Adam step for rotations and translation")->capture_default_str();
+  bvh->add_option("--smooth", args->retarget.smooth_weight, "temporal smoothness weight")->capture_default_str();
+  bvh->add_flag("!--no-fit-betas", args->retarget.fit_betas, "keep beta fixed (zeros or --betas)");
+  bvh->add_option("--num-betas", args->retarget.num_betas, "beta coefficients to fit (0 = all)")->capture_default_str();
+  bvh->add_option("--jobs", args->jobs, "files fitted in parallel (0 = hardware threads)")->capture_default_str();
+  bvh->add_option("--report", args->report, "write per-file fit errors as JSON here");
+  add_common_options(*bvh, args->common);
+  bvh->callback([args] { run_import_bvh(*args); });
+}
+
+}  // namespace motionspace::cli
