@@ -4,6 +4,7 @@
 #include <chrono>
 #include <filesystem>
 #include <iostream>
+#include <map>
 #include <memory>
 
 #include <fmt/format.h>
@@ -12,6 +13,7 @@
 #include "motionspace/body/body_spec.h"
 #include "motionspace/data/amass_import.h"
 #include "motionspace/data/bvh_retarget.h"
+#include "motionspace/data/cycle_extraction.h"
 #include "motionspace/io/atomic_file.h"
 #include "motionspace/io/parse_error.h"
 
@@ -87,6 +89,52 @@ void run_import_bvh(ImportArgs& a) {
   if (!a.report.empty()) write_file_atomically(a.report, j.dump(2) + "\n");
 }
 
+struct CycleArgs {
+  CommonOptions common;
+  std::string in, out, body = "procedural", templates, report;
+  CycleExtractionOptions options;
+};
+
+void run_cycles(CycleArgs& a) {
+  const auto dev = apply_common_options(a.common);
+  BodyModel body = load_body(a.body, dev);
+  auto raw = RawDataset::load(a.in);
+  std::vector<CycleTemplate> templates;
+  if (!a.templates.empty()) {
+    auto t = RawDataset::load(a.templates);
+    for (size_t i = 0; i < t.size(); ++i) {
+      if (t.motions[i].num_frames() < 3) throw ParseError(a.templates, "poses", "template " + std::to_string(i) + " has fewer than 3 frames");
+      templates.push_back({t.motions[i].label.empty() ? "template " + std::to_string(i) : t.motions[i].label, t.motions[i]});
+    }
+  }
+  auto r = extract_cycles(raw, *body, templates, a.options);
+  if (r.cycles.empty()) throw std::runtime_error("cycles: no cycle found in " + a.in + " (threshold " + std::to_string(a.options.threshold) + "; try a larger --threshold)");
+  r.dataset.save(a.out);
+  std::cout << r.brief_report() << "\n";
+  // Duration distribution per label.
+  std::map<std::string, std::vector<double>> by_label;
+  for (size_t i = 0; i < r.cycles.size(); ++i) by_label[r.dataset.labels[i]].push_back(r.cycles[i].duration);
+  nlohmann::json j;
+  for (auto& [label, d] : by_label) {
+    std::sort(d.begin(), d.end());
+    auto q = [&](double p) { return d[static_cast<size_t>(p * static_cast<double>(d.size() - 1) + 0.5)]; };
+    std::cout << fmt::format("  {:<18} {:4d} cycles, duration min {:.2f}  p10 {:.2f}  median {:.2f}  p90 {:.2f}  max {:.2f} s\n",
+                             label.empty() ? "(no label)" : label, d.size(), q(0), q(0.1), q(0.5), q(0.9), q(1));
+    j["labels"][label] = {{"count", d.size()}, {"min", q(0)}, {"p10", q(0.1)}, {"median", q(0.5)}, {"p90", q(0.9)}, {"max", q(1)}};
+  }
+  std::cout << "wrote " << a.out << " (" << r.cycles.size() << " cycles, " << a.options.anchoring.num_anchors << " anchors each)\n";
+  if (!a.report.empty()) {
+    for (size_t i = 0; i < r.cycles.size(); ++i) {
+      const auto& c = r.cycles[i];
+      j["cycles"].push_back({{"source", r.dataset.sources[i]}, {"label", r.dataset.labels[i]}, {"motion", c.motion}, {"start", c.start},
+                             {"end", c.end}, {"duration", c.duration}, {"template", c.template_index}, {"distance", c.distance}});
+    }
+    j["per_motion"] = r.per_motion;
+    j["summary"] = {{"cycles", r.cycles.size()}, {"motions", raw.size()}, {"frames", r.frames}, {"dtw_seconds", r.dtw_seconds}, {"seconds", r.seconds}};
+    write_file_atomically(a.report, j.dump(2) + "\n");
+  }
+}
+
 }  // namespace
 
 void add_import_commands(CLI::App& app) {
@@ -120,6 +168,20 @@ void add_import_commands(CLI::App& app) {
   bvh->add_option("--report", args->report, "write per-file fit errors as JSON here");
   add_common_options(*bvh, args->common);
   bvh->callback([args] { run_import_bvh(*args); });
+
+  auto cargs = std::make_shared<CycleArgs>();
+  auto* cycles = app.add_subcommand("cycles", "extract gait cycles by subsequence DTW against 4D templates (Section 4.1) → anchored dataset");
+  cycles->add_option("--in", cargs->in, "raw dataset FILE.npz (e.g. from import)")->required();
+  cycles->add_option("--out", cargs->out, "output anchored dataset FILE.npz")->required();
+  cycles->add_option("--templates", cargs->templates, "raw dataset whose motions are the templates (default: built-in left/right-foot walking cycles)");
+  cycles->add_option("--threshold", cargs->options.threshold, "keep subsequences with DTW distance below this")->capture_default_str();
+  cycles->add_option("--min-duration", cargs->options.min_duration, "shortest cycle, seconds")->capture_default_str();
+  cycles->add_option("--max-duration", cargs->options.max_duration, "longest cycle, seconds")->capture_default_str();
+  cycles->add_option("--anchors", cargs->options.anchoring.num_anchors, "anchor frames n per cycle")->capture_default_str();
+  cycles->add_option("--body", cargs->body, "body SPEC (rest pelvis for canonicalisation; built-in templates)")->capture_default_str();
+  cycles->add_option("--report", cargs->report, "write every cycle (source, frames, distance) as JSON here");
+  add_common_options(*cycles, cargs->common);
+  cycles->callback([cargs] { run_cycles(*cargs); });
 }
 
 }  // namespace motionspace::cli

@@ -3,7 +3,9 @@
 #include <torch/types.h>
 
 #include <filesystem>
+#include <cstdlib>
 #include <random>
+#include <vector>
 #include <string>
 
 #include "motionspace/body/body_model.h"
@@ -23,6 +25,18 @@ inline std::string temp_dir(const std::string& name) {
 inline BodyModel& procedural_body() {
   static BodyModel body(load_body_data("procedural"));
   return body;
+}
+
+/// A folder of the shared data (`../shared/data/<name>` next to the repository, or
+/// `$MOTIONSPACE_SHARED_DATA/<name>`); empty when absent, so tests can GTEST_SKIP with a message.
+inline std::string shared_data(const std::string& name) {
+  namespace fs = std::filesystem;
+  std::vector<fs::path> roots;
+  if (const char* env = std::getenv("MOTIONSPACE_SHARED_DATA")) roots.emplace_back(env);
+  roots.push_back(fs::path(MOTIONSPACE_SOURCE_DIR) / ".." / "shared" / "data");
+  for (const auto& r : roots)
+    if (fs::is_directory(r / name)) return (r / name).string();
+  return "";
 }
 
 /// Maximum absolute difference.

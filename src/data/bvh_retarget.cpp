@@ -394,6 +394,7 @@ std::vector<RetargetResult> retarget_bvh(const std::vector<const BvhFile*>& file
     // [M,24] × [ΣT,24,3] -> [ΣT,M,3]
     return torch::einsum("mk,tkc->tmc", {path, rotated}) + tr.unsqueeze(1);
   };
+  torch::AutoGradMode enable_grad(true);  // also when called under a NoGradGuard
   auto sixd = matrix_to_rotation_6d(G_init).detach().clone().set_requires_grad(true);
   auto trans = trans_init.detach().clone().set_requires_grad(true);
   auto betas = betas0.clone().set_requires_grad(options.fit_betas);

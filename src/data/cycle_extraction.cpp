@@ -1,0 +1,246 @@
+#include "motionspace/data/cycle_extraction.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <fmt/format.h>
+#include <limits>
+#include <stdexcept>
+
+#include "motionspace/body/body_model.h"
+#include "motionspace/data/synthetic_locomotion.h"
+#include "motionspace/motion/rotation.h"
+
+namespace motionspace {
+namespace {
+constexpr int64_t kFeatureJoints[] = {1, 2, 4, 5};  // left_hip, right_hip, left_knee, right_knee
+const double kInf = std::numeric_limits<double>::infinity();
+
+/// Motion frame t ↦ the frame one or two steps earlier, inf where that would cross a gap or the start.
+/// @param[in] D [B,T] @param[in] blocked [B,T] bool @param[in] k shift
+torch::Tensor shifted(const torch::Tensor& D, const torch::Tensor& blocked, int64_t k) {
+  const int64_t T = D.size(1);
+  auto pad = torch::full({D.size(0), std::min(k, T)}, kInf, D.options());
+  auto s = k >= T ? pad : torch::cat({pad, D.narrow(1, 0, T - k)}, 1);
+  return blocked.defined() ? s.masked_fill(blocked, kInf) : s;
+}
+torch::Tensor shifted_index(const torch::Tensor& S, int64_t k) {
+  const int64_t T = S.size(1);
+  auto pad = torch::zeros({S.size(0), std::min(k, T)}, S.options());
+  return k >= T ? pad : torch::cat({pad, S.narrow(1, 0, T - k)}, 1);
+}
+}  // namespace
+
+std::vector<CycleTemplate> default_cycle_templates(BodyModelImpl& body, double fps) { return synthetic_cycle_templates(body, "walk", fps); }
+
+std::vector<CycleTemplate> synthetic_cycle_templates(BodyModelImpl& body, const std::string& action, double fps) {
+  SyntheticOptions o;
+  o.count = 1;
+  o.seed = 11;
+  o.fps = fps;
+  o.cycles = 2;
+  o.actions = {action};
+  o.beta_std = 0.0;
+  o.phase_jitter = 0.0;
+  o.time_warp = 0.0;
+  torch::NoGradGuard no_grad;
+  RawMotion walk = synthesize_locomotion(body, o).motions[0];
+  walk.poses = walk.poses.to(torch::kCPU);
+  walk.trans = walk.trans.to(torch::kCPU);
+  walk.betas = walk.betas.to(torch::kCPU);
+  const int64_t cycle = (walk.num_frames() - 1) / 2;  // frames per cycle; phase 0 = left heel strike
+  auto cut = [&](int64_t start, const std::string& name) {
+    CycleTemplate t;
+    t.name = name;
+    t.motion = walk;
+    t.motion.poses = walk.poses.narrow(0, start, cycle + 1).clone();
+    t.motion.trans = walk.trans.narrow(0, start, cycle + 1).clone();
+    t.motion.source = "synthetic " + action + " (" + name + " foot first)";
+    t.motion.source_start = start;
+    t.motion.source_end = start + cycle;
+    return t;
+  };
+  return {cut(0, "left"), cut(cycle / 2, "right")};
+}
+
+torch::Tensor cycle_features(const torch::Tensor& poses) {
+  TORCH_CHECK(poses.dim() == 3 && poses.size(1) >= 6 && poses.size(2) == 3, "cycle_features: expected poses [T,J,3] with J >= 6, got ", poses.sizes());
+  auto ids = torch::tensor(std::vector<int64_t>(std::begin(kFeatureJoints), std::end(kFeatureJoints)), torch::TensorOptions().dtype(torch::kLong).device(poses.device()));
+  auto R = axis_angle_to_matrix(poses.index_select(1, ids).to(torch::kFloat));  // [T,4,3,3]
+  return R.reshape({poses.size(0), 36});
+}
+
+std::pair<torch::Tensor, torch::Tensor> subsequence_dtw(const torch::Tensor& X, const torch::Tensor& lengths, const torch::Tensor& Y,
+                                                        const torch::Tensor& gaps) {
+  TORCH_CHECK(X.dim() == 3 && Y.dim() == 2 && X.size(2) == Y.size(1) && lengths.dim() == 1 && lengths.size(0) == X.size(0),
+              "subsequence_dtw: expected X [B,T,F], lengths [B], Y [M,F], got ", X.sizes(), ", ", lengths.sizes(), ", ", Y.sizes());
+  const int64_t B = X.size(0), T = X.size(1), M = Y.size(0);
+  TORCH_CHECK(M >= 2, "subsequence_dtw: the template needs at least 2 frames, got ", M);
+  auto Xd = X.to(torch::kDouble), Yd = Y.to(torch::kDouble).to(X.device());
+  // 1. Local costs C [M,B,T]: distance of template frame m to motion frame t; inf on padding.
+  auto C = torch::cdist(Xd, Yd.unsqueeze(0).expand({B, M, Y.size(1)}).contiguous()).permute({2, 0, 1}).contiguous();
+  auto valid = torch::arange(T, lengths.options()).unsqueeze(0) < lengths.to(X.device()).unsqueeze(1);  // [B,T]
+  C.masked_fill_(~valid.unsqueeze(0), kInf);
+  // 2. Which steps are blocked: j−1 → j crosses a gap at j; j−2 → j also one at j−1.
+  torch::Tensor block1, block2;
+  if (gaps.defined()) {
+    TORCH_CHECK(gaps.sizes() == torch::IntArrayRef({B, T}), "subsequence_dtw: expected gaps [B,T], got ", gaps.sizes());
+    block1 = gaps.to(X.device()).to(torch::kBool);
+    block2 = block1 | shifted_index(block1.to(torch::kLong), 1).to(torch::kBool);
+  }
+  // 3. Recursion over template frames, all motions and end frames at once. Steps (Δm, Δt):
+  //    (1,1): D[m−1,t−1] + C[m,t]; (1,2): D[m−1,t−2] + C[m,t]; (2,1): D[m−2,t−1] + C[m−1,t] + C[m,t].
+  auto start = torch::arange(T, torch::TensorOptions().dtype(torch::kLong).device(X.device())).unsqueeze(0).expand({B, T}).contiguous();
+  torch::Tensor D_prev2, S_prev2, D_prev = C[0], S_prev = start;  // free start anywhere
+  for (int64_t m = 1; m < M; ++m) {
+    std::vector<torch::Tensor> cand = {shifted(D_prev, block1, 1) + C[m], shifted(D_prev, block2, 2) + C[m]};
+    std::vector<torch::Tensor> cand_start = {shifted_index(S_prev, 1), shifted_index(S_prev, 2)};
+    if (m >= 2) {
+      cand.push_back(shifted(D_prev2, block1, 1) + C[m - 1] + C[m]);
+      cand_start.push_back(shifted_index(S_prev2, 1));
+    }
+    auto [D, arg] = torch::stack(cand).min(0);  // [B,T]
+    auto S = torch::stack(cand_start).gather(0, arg.unsqueeze(0)).squeeze(0);
+    D_prev2 = D_prev;
+    S_prev2 = S_prev;
+    D_prev = D;
+    S_prev = S;
+  }
+  return {D_prev / static_cast<double>(M), S_prev};
+}
+
+void CycleExtractionOptions::validate() const {
+  auto fail = [](const std::string& m) { throw std::invalid_argument("cycles: " + m); };
+  if (!(threshold > 0)) fail("threshold must be positive");
+  if (!(min_duration >= 0) || !(max_duration > min_duration)) fail("need 0 <= min_duration < max_duration");
+  if (!(analysis_fps > 0) || !std::isfinite(analysis_fps)) fail("analysis_fps must be positive");
+  if (!(gap_speed > 0) || !(gap_rotation > 0)) fail("gap thresholds must be positive");
+  if (overlap_frames < 0) fail("overlap_frames must be >= 0");
+  anchoring.validate();
+}
+
+std::string CycleExtractionResult::brief_report() const {
+  std::vector<double> d;
+  for (const auto& c : cycles) d.push_back(c.duration);
+  std::sort(d.begin(), d.end());
+  auto q = [&](double p) { return d.empty() ? 0.0 : d[static_cast<size_t>(p * static_cast<double>(d.size() - 1) + 0.5)]; };
+  const auto none = std::count(per_motion.begin(), per_motion.end(), 0);
+  return fmt::format("{} cycles from {} motions ({} without any), durations min {:.2f} / median {:.2f} / max {:.2f} s; "
+                     "{} frames, DTW {:.2f} s ({:.0f} frames/s), total {:.2f} s",
+                     cycles.size(), per_motion.size(), none, q(0), q(0.5), q(1), frames, dtw_seconds,
+                     dtw_seconds > 0 ? static_cast<double>(frames) / dtw_seconds : 0.0, seconds);
+}
+
+CycleExtractionResult extract_cycles(const RawDataset& raw, BodyModelImpl& body, const std::vector<CycleTemplate>& templates_in,
+                                     const CycleExtractionOptions& options) {
+  options.validate();
+  if (raw.size() == 0) throw std::invalid_argument("cycles: the dataset has no motions");
+  const auto t0 = std::chrono::steady_clock::now();
+  torch::NoGradGuard no_grad;
+  const auto dev = body.device();
+  const double afps = options.analysis_fps;
+  auto templates = templates_in.empty() ? default_cycle_templates(body, afps) : templates_in;
+  CycleExtractionResult res;
+  // 1. Features at the analysis rate, padded: X [B,T,36], lengths [B]; gaps [B,T].
+  const int64_t B = static_cast<int64_t>(raw.size());
+  std::vector<torch::Tensor> feats, gaps;
+  std::vector<int64_t> lengths;
+  const double chord_gap = 2.0 * std::sqrt(2.0) * std::sin(options.gap_rotation / 2.0);
+  for (const auto& m : raw.motions) {
+    RawMotion a = resample(m, afps);
+    auto f = cycle_features(a.poses.to(dev));  // [T,36]
+    const int64_t T = f.size(0);
+    f = f - f.mean(0, true);  // a constant posture offset (toe-out, retargeting rest offsets) is not motion
+    auto g = torch::zeros({T}, torch::TensorOptions().dtype(torch::kBool).device(dev));
+    if (T > 1) {
+      auto speed = (a.trans.to(dev).diff(1, 0)).norm(2, -1) * afps;                                      // [T−1]
+      auto jump = (f.diff(1, 0)).view({T - 1, 4, 9}).norm(2, -1).amax(-1);                              // [T−1] chordal
+      g.narrow(0, 1, T - 1).copy_((speed > options.gap_speed) | (jump > chord_gap));
+    }
+    feats.push_back(f);
+    gaps.push_back(g);
+    lengths.push_back(T);
+    res.frames += m.num_frames();
+  }
+  const int64_t Tmax = *std::max_element(lengths.begin(), lengths.end());
+  auto X = torch::zeros({B, Tmax, 36}, torch::TensorOptions().dtype(torch::kFloat).device(dev));
+  auto G = torch::zeros({B, Tmax}, torch::TensorOptions().dtype(torch::kBool).device(dev));
+  for (int64_t b = 0; b < B; ++b) {
+    X[b].narrow(0, 0, lengths[static_cast<size_t>(b)]).copy_(feats[static_cast<size_t>(b)]);
+    G[b].narrow(0, 0, lengths[static_cast<size_t>(b)]).copy_(gaps[static_cast<size_t>(b)]);
+  }
+  auto L = torch::tensor(lengths, torch::TensorOptions().dtype(torch::kLong).device(dev));
+  // 2. DTW against every template; candidates = (template, motion, end) below the threshold and
+  //    within the duration range.
+  std::vector<torch::Tensor> costs, starts;
+  for (const auto& t : templates) {
+    auto Y = cycle_features(resample(t.motion, afps).poses.to(dev));
+    Y = Y - Y.mean(0, true);
+    auto [cost, start] = subsequence_dtw(X, L, Y, G);
+    auto ends = torch::arange(Tmax, start.options()).unsqueeze(0);
+    auto dur = (ends - start).to(torch::kDouble) / afps;
+    cost.masked_fill_((dur < options.min_duration) | (dur > options.max_duration) | ~(cost <= options.threshold), kInf);
+    costs.push_back(cost);
+    starts.push_back(start);
+  }
+  auto cost = torch::stack(costs).to(torch::kCPU), start = torch::stack(starts).to(torch::kCPU);  // [K,B,T]
+  auto cand = torch::nonzero(torch::isfinite(cost));                                               // [C,3] (k,b,t)
+  auto cand_cost = cost.index({cand.select(1, 0), cand.select(1, 1), cand.select(1, 2)});
+  auto order = torch::argsort(cand_cost).contiguous();
+  // 3. Best first, non-overlapping (cycles may share their boundary frame): a greedy pass over the
+  //    sorted candidates, as in non-maximum suppression.
+  std::vector<std::vector<char>> taken(static_cast<size_t>(B));  // taken[b][t]: the step t → t+1 is used
+  for (int64_t b = 0; b < B; ++b) taken[static_cast<size_t>(b)].assign(static_cast<size_t>(lengths[static_cast<size_t>(b)]), 0);
+  auto ca = cand.accessor<int64_t, 2>();
+  auto sa = start.accessor<int64_t, 3>();
+  auto cc = cand_cost.accessor<double, 1>();
+  auto oa = order.accessor<int64_t, 1>();
+  std::vector<Cycle> accepted;
+  const int64_t tol = options.overlap_frames;
+  for (int64_t i = 0; i < order.size(0); ++i) {
+    const int64_t c = oa[i], k = ca[c][0], b = ca[c][1], e0 = ca[c][2], s0 = sa[k][b][e0];
+    auto& tk = taken[static_cast<size_t>(b)];
+    // Trim up to `tol` frames that run into an accepted neighbour, so that consecutive cycles
+    // share their boundary frame; any other overlap rejects the candidate.
+    int64_t s = s0, e = e0;
+    while (s < e && s - s0 < tol && tk[static_cast<size_t>(s)]) ++s;
+    while (e > s && e0 - e < tol && tk[static_cast<size_t>(e - 1)]) --e;
+    if (std::any_of(tk.begin() + s, tk.begin() + e, [](char x) { return x != 0; })) continue;
+    const double duration = static_cast<double>(e - s) / afps;
+    if (duration < options.min_duration) continue;
+    std::fill(tk.begin() + s, tk.begin() + e, 1);
+    accepted.push_back({b, s, e, static_cast<int>(k), cc[c], duration});
+  }
+  std::sort(accepted.begin(), accepted.end(), [](const Cycle& a, const Cycle& b) { return a.motion != b.motion ? a.motion < b.motion : a.start < b.start; });
+  res.dtw_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  // 4. Anchor each cycle on the motion's own frames.
+  res.per_motion.assign(static_cast<size_t>(B), 0);
+  std::vector<AnchoredMotion> anchored;
+  for (auto& c : accepted) {
+    const RawMotion& m = raw.motions[static_cast<size_t>(c.motion)];
+    const double ratio = m.fps / afps;
+    c.start = std::clamp<int64_t>(std::llround(static_cast<double>(c.start) * ratio), 0, m.num_frames() - 2);
+    c.end = std::clamp<int64_t>(std::llround(static_cast<double>(c.end) * ratio), c.start + 1, m.num_frames() - 1);
+    c.duration = static_cast<double>(c.end - c.start) / m.fps;
+    auto betas = m.betas.to(dev, torch::kFloat).unsqueeze(0);
+    auto root = body.rest_joints(betas.narrow(1, 0, std::min<int64_t>(betas.size(1), body.num_betas())))[0][0].to(torch::kCPU);
+    anchored.push_back(anchor_motion(m, c.start, c.end, root, options.anchoring));
+    ++res.per_motion[static_cast<size_t>(c.motion)];
+  }
+  res.cycles = accepted;
+  if (!anchored.empty()) {
+    res.dataset = AnchoredDataset::from_motions(anchored);
+    for (const auto& [name, values] : raw.attributes)
+      for (const auto& c : accepted) res.dataset.attributes[name].push_back(values[static_cast<size_t>(c.motion)]);
+    for (const auto& [name, values] : raw.text_attributes)
+      for (const auto& c : accepted) res.dataset.text_attributes[name].push_back(values[static_cast<size_t>(c.motion)]);
+    for (const auto& c : accepted) {
+      res.dataset.attributes["cycle_template"].push_back(c.template_index);
+      res.dataset.attributes["dtw_distance"].push_back(c.distance);
+    }
+  }
+  res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return res;
+}
+
+}  // namespace motionspace

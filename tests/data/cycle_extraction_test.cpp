@@ -1,0 +1,124 @@
+#include "motionspace/data/cycle_extraction.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "motionspace/body/body_model.h"
+#include "motionspace/data/synthetic_locomotion.h"
+#include "test_util.h"
+
+namespace motionspace {
+namespace {
+
+TEST(SubsequenceDtw, FindsAnEmbeddedAndAStretchedCopy) {
+  torch::manual_seed(0);
+  auto Y = torch::randn({12, 5});
+  auto X = torch::randn({2, 60, 5}) * 3.0;
+  X[0].narrow(0, 7, 12).copy_(Y);                                      // exact copy at frames 7–18
+  X[1].narrow(0, 20, 24).copy_(Y.repeat_interleave(2, 0));             // slowed down ×2: frames 20–43
+  auto [cost, start] = subsequence_dtw(X, torch::tensor({60, 60}), Y);
+  EXPECT_LT(cost[0][18].item<double>(), 1e-6);
+  EXPECT_EQ(start[0][18].item<int64_t>(), 7);
+  EXPECT_EQ(std::get<1>(cost[0].min(0)).item<int64_t>(), 18);
+  // Slope 2 is allowed; the path ends on the last copy of the last template frame or just before.
+  auto best = std::get<1>(cost[1].min(0)).item<int64_t>();
+  EXPECT_NEAR(static_cast<double>(best), 42.5, 1.0);
+  EXPECT_LT(cost[1][best].item<double>(), 1e-6);
+  EXPECT_NEAR(static_cast<double>(start[1][best].item<int64_t>()), 20.5, 1.0);  // frames 20 and 21 both copy Y[0]
+  // Padding beyond the length and paths across a gap are excluded.
+  auto [c2, s2] = subsequence_dtw(X, torch::tensor({15, 60}), Y);
+  EXPECT_TRUE(std::isinf(c2[0][18].item<double>()));
+  auto gaps = torch::zeros({2, 60}, torch::kBool);
+  gaps[0][12] = true;
+  auto [c3, s3] = subsequence_dtw(X, torch::tensor({60, 60}), Y, gaps);
+  EXPECT_GT(c3[0][18].item<double>(), 0.1);
+  EXPECT_GE(s3[0][18].item<int64_t>(), 12);
+}
+
+/// Walks and runs with known cycle boundaries: 4 cycles, start phase drawn in ±0.06 cycles, no
+/// tempo warp, so the left heel strikes (phase 0) fall at frames (k − φ₀)·P.
+RawDataset known_cycles(const std::vector<std::string>& actions = {"walk", "walk_turn_left", "walk_turn_right"}) {
+  SyntheticOptions o;
+  o.count = 8;
+  o.seed = 21;
+  o.cycles = 4;
+  o.actions = actions;
+  o.time_warp = 0.0;
+  return synthesize_locomotion(*test::procedural_body(), o);
+}
+
+/// Checks every extracted cycle against the known boundaries; returns the result.
+CycleExtractionResult check_known_boundaries(const RawDataset& raw, const std::vector<CycleTemplate>& templates) {
+  auto r = extract_cycles(raw, *test::procedural_body(), templates);
+  EXPECT_FALSE(r.cycles.empty());
+  for (size_t s = 0; s < raw.size(); ++s) {
+    const auto& m = raw.motions[s];
+    const double P = static_cast<double>(m.num_frames() - 1) / 4.0, phi0 = raw.attributes.at("phase_offset")[s];
+    EXPECT_GE(r.per_motion[s], 3) << m.label << " motion " << s << ": " << r.brief_report();
+    for (const auto& c : r.cycles) {
+      if (c.motion != static_cast<int64_t>(s)) continue;
+      // Left-foot cycles start at phase 0, right-foot cycles at phase 0.5.
+      const double shift = c.template_index == 0 ? 0.0 : 0.5;
+      const double k = std::round(static_cast<double>(c.start) / P + phi0 - shift);
+      // A boundary outside the motion clamps to its first or last frame (it starts or ends mid-cycle).
+      const double boundary = (k + shift - phi0) * P, last = static_cast<double>(m.num_frames() - 1);
+      EXPECT_NEAR(static_cast<double>(c.start), std::max(0.0, boundary), 2.0) << m.label << " motion " << s << " template " << c.template_index;
+      EXPECT_NEAR(static_cast<double>(c.end), std::min(last, boundary + P), 2.0) << m.label << " motion " << s;
+    }
+  }
+  return r;
+}
+
+TEST(CycleExtraction, FindsKnownBoundariesWithinTwoFrames) {
+  // Walking gaits with the built-in (walking) templates.
+  auto raw = known_cycles();
+  auto r = check_known_boundaries(raw, {});
+  // Runs with user templates (synthetic running cycles): the walking templates would match only
+  // about two thirds of a running cycle, whose flight phase no walking pose resembles.
+  check_known_boundaries(known_cycles({"run"}), synthetic_cycle_templates(*test::procedural_body(), "run"));
+  // Anchored output with provenance, labels and carried attributes.
+  ASSERT_EQ(r.dataset.size(), static_cast<int64_t>(r.cycles.size()));
+  for (int64_t i = 0; i < r.dataset.size(); ++i) {
+    const auto& c = r.cycles[static_cast<size_t>(i)];
+    EXPECT_EQ(r.dataset.labels[static_cast<size_t>(i)], raw.motions[static_cast<size_t>(c.motion)].label);
+    EXPECT_EQ(r.dataset.source_start[i].item<int64_t>(), c.start);
+    EXPECT_EQ(r.dataset.source_end[i].item<int64_t>(), c.end);
+    EXPECT_NEAR(r.dataset.tau[i][-1].item<double>(), c.duration, 1e-4);
+  }
+  EXPECT_EQ(r.dataset.attributes.at("dtw_distance").size(), r.cycles.size());
+  EXPECT_EQ(r.dataset.attributes.at("stride").size(), r.cycles.size());
+}
+
+TEST(CycleExtraction, NoCycleSpansAGapAndDurationsArePruned) {
+  auto raw = known_cycles();
+  raw.motions.resize(2);
+  for (auto& [k, v] : raw.attributes) v.resize(2);
+  // Teleport motion 0 by 3 m in the middle of its second cycle.
+  auto& m = raw.motions[0];
+  const int64_t T = m.num_frames(), g = (T - 1) * 3 / 8;
+  m.trans = m.trans.clone();
+  m.trans.narrow(0, g, T - g).select(1, 0).add_(3.0);
+  auto r = extract_cycles(raw, *test::procedural_body());
+  for (const auto& c : r.cycles)
+    if (c.motion == 0) EXPECT_FALSE(c.start < g && c.end >= g) << "cycle [" << c.start << "," << c.end << "] spans the gap at " << g;
+  // Pruning: with a maximum duration below every cycle nothing is kept.
+  CycleExtractionOptions o;
+  o.max_duration = 0.35;
+  EXPECT_TRUE(extract_cycles(raw, *test::procedural_body(), {}, o).cycles.empty());
+}
+
+TEST(CycleExtraction, BuiltInTemplatesStartWithEachFoot) {
+  auto t = default_cycle_templates(*test::procedural_body());
+  ASSERT_EQ(t.size(), 2u);
+  EXPECT_EQ(t[0].name, "left");
+  EXPECT_EQ(t[1].name, "right");
+  EXPECT_EQ(t[0].motion.num_frames(), t[1].motion.num_frames());
+  // Half a cycle apart: the left hip's flexion at the start of one is the right hip's in the other.
+  auto f0 = cycle_features(t[0].motion.poses), f1 = cycle_features(t[1].motion.poses);
+  EXPECT_LT(test::max_abs_diff(f0[0].narrow(0, 0, 9), f1[0].narrow(0, 9, 9)), 0.05);
+  EXPECT_GT(test::max_abs_diff(f0[0].narrow(0, 0, 9), f1[0].narrow(0, 0, 9)), 0.2);
+}
+
+}  // namespace
+}  // namespace motionspace
