@@ -5,9 +5,14 @@
 #include <fstream>
 #include <iostream>
 #include <memory>
+#include <set>
+
+#include <fmt/format.h>
 
 #include "cli.h"
+#include "motionspace/analysis/reconstruction.h"
 #include "motionspace/body/body_spec.h"
+#include "motionspace/io/atomic_file.h"
 #include "motionspace/io/mesh_io.h"
 #include "motionspace/io/motion_export.h"
 #include "motionspace/io/npz.h"
@@ -114,6 +119,29 @@ void run_train(const ModelArgs& a) {
   auto summary = train(data, body, config, run);
   std::cout << summary.brief_report() << "\n";
   if (summary.interrupted) throw std::runtime_error("training interrupted; checkpoint saved in " + a.out + "/last.pt, continue with --resume");
+  // Held-out reconstruction (the validation split, whole sources held out) against the PCA
+  // baseline of Section 4.2 fitted on the training split.
+  const auto val = validation_split(data.sources, config.val_fraction, config.seed);
+  if (!val.empty()) {
+    std::vector<int64_t> tr;
+    std::vector<bool> is_val(static_cast<size_t>(data.size()), false);
+    for (int64_t i : val) is_val[static_cast<size_t>(i)] = true;
+    for (int64_t i = 0; i < data.size(); ++i)
+      if (!is_val[static_cast<size_t>(i)]) tr.push_back(i);
+    auto test = data.subset(val), train_part = data.subset(tr);
+    auto err = [&](const DecodedMotion& m) { return vertex_error(*body, test.theta, test.gamma, m.theta, m.gamma, test.betas); };
+    const auto e1 = err(reconstruct(*load_trained_model(a.out, "phase1_best", run.device).model, test, run.device));
+    const auto e2 = err(reconstruct(*load_trained_model(a.out, "best", run.device).model, test, run.device));
+    const int64_t k = config.model.latent_dim() + config.model.beta_dim();
+    const auto ep = err(PcaBaseline(train_part, k).reconstruct(test));
+    std::set<std::string> sources(test.sources.begin(), test.sources.end());
+    std::cout << fmt::format("held-out reconstruction ({} motions from {} sources), mean per-vertex error: phase 1 {:.1f} mm, phase 2 {:.1f} mm, "
+                             "PCA ({} components, fitted on the {} training motions) {:.1f} mm\n",
+                             test.size(), sources.size(), e1.mean_mm, e2.mean_mm, k, train_part.size(), ep.mean_mm);
+    nlohmann::json j = {{"motions", test.size()}, {"sources", sources.size()}, {"mean_mm", {{"phase1", e1.mean_mm}, {"phase2", e2.mean_mm}, {"pca", ep.mean_mm}}},
+                        {"squared_m2", {{"phase1", e1.squared_m2}, {"phase2", e2.squared_m2}, {"pca", ep.squared_m2}}}, {"pca_components", k}};
+    write_file_atomically(a.out + "/heldout.json", j.dump(2) + "\n");
+  }
 }
 
 void run_encode(const ModelArgs& a) {

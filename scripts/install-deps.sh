@@ -9,6 +9,7 @@ packages=(
   libosmesa6-dev libstb-dev                  # headless rendering to PNG
   libjemalloc-dev                            # allocator that keeps freed pages (see include/motionspace/runtime.h)
   python3-numpy                              # only for the test that opens our npz files with numpy
+  clang libclang-rt-14-dev                   # libFuzzer for the BVH parser fuzz test (tests/fuzz)
 )
 missing=()
 for p in "${packages[@]}"; do

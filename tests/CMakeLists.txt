@@ -11,3 +11,13 @@ target_compile_definitions(motionspace_tests PRIVATE
   MOTIONSPACE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(motionspace_tests motionspace)
 gtest_discover_tests(motionspace_tests DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT 600)
+
+# Fuzzing the BVH parser with libFuzzer (clang) for a bounded time; skipped without clang.
+find_program(MOTIONSPACE_CLANGXX NAMES clang++ clang++-14)
+if(MOTIONSPACE_CLANGXX)
+  set(MOTIONSPACE_FUZZ_SECONDS 60 CACHE STRING "seconds the BVH fuzz test runs")
+  add_test(NAME BvhFuzz COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/run.sh ${MOTIONSPACE_CLANGXX} ${CMAKE_CURRENT_BINARY_DIR}/fuzz ${MOTIONSPACE_FUZZ_SECONDS})
+  set_tests_properties(BvhFuzz PROPERTIES TIMEOUT 400)
+else()
+  message(STATUS "clang++ not found: the BVH fuzz test is not built (install clang and libclang-rt-14-dev)")
+endif()

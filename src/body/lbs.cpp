@@ -42,29 +42,26 @@ RigidTransformResult rigid_transform(const torch::Tensor& rotations, const torch
   par[0] = 0;
   auto par_idx = torch::tensor(par, torch::TensorOptions().dtype(torch::kLong).device(J.device()));
   auto rel_joints = J - J.index_select(1, par_idx) * (torch::arange(NJ, J.options()) > 0).view({1, NJ, 1});
-  // 2. Chain along the tree (parents precede children), rotations and positions apart:
-  //    G_j = G_p·R_j, p_j = p_p + G_p·t_j. The products of 3×3 matrices are broadcast
-  //    multiply-sums: for batches of thousands of tiny matrices they are several times faster
-  //    than bmm's per-matrix GEMM calls (bench: BM_JointChainForwardBackward).
-  auto mm = [](const torch::Tensor& a, const torch::Tensor& b) { return (a.unsqueeze(-1) * b.unsqueeze(-3)).sum(-2); };  // [B,3,3]
-  auto mv = [](const torch::Tensor& a, const torch::Tensor& v) { return (a * v.unsqueeze(-2)).sum(-1); };               // [B,3]
-  std::vector<torch::Tensor> G(static_cast<size_t>(NJ)), p(static_cast<size_t>(NJ));
-  G[0] = rotations.select(1, 0);
-  p[0] = rel_joints.select(1, 0);
-  for (int64_t j = 1; j < NJ; ++j) {
-    const int64_t q = parents[static_cast<size_t>(j)];
-    TORCH_CHECK(q >= 0 && q < j, "rigid_transform: parents must precede children, joint ", j, " has parent ", q);
-    G[static_cast<size_t>(j)] = mm(G[static_cast<size_t>(q)], rotations.select(1, j));
-    p[static_cast<size_t>(j)] = p[static_cast<size_t>(q)] + mv(G[static_cast<size_t>(q)], rel_joints.select(1, j));
-  }
-  auto Gs = torch::stack(G, 1);  // [B,J,3,3]
-  RigidTransformResult r;
-  r.posed_joints = torch::stack(p, 1);  // [B,J,3]
-  // 3. A maps rest-pose points to posed ones: A = [G | p − G·J; 0 0 0 1].
-  auto t = r.posed_joints - mv(Gs, J);  // [B,J,3]
-  auto top = torch::cat({Gs, t.unsqueeze(-1)}, -1);  // [B,J,3,4]
+  // 2. Local transforms [B,J,4,4] = [R | t; 0 0 0 1].
+  auto top = torch::cat({rotations, rel_joints.unsqueeze(-1)}, -1);  // [B,J,3,4]
   auto bottom = torch::tensor({0.0, 0.0, 0.0, 1.0}, J.options()).view({1, 1, 1, 4}).expand({B, NJ, 1, 4});
-  r.A = torch::cat({top, bottom}, -2);
+  auto local = torch::cat({top, bottom}, -2);
+  // 3. Chain along the tree (parents precede children).
+  std::vector<torch::Tensor> chain(static_cast<size_t>(NJ));
+  chain[0] = local.select(1, 0);
+  for (int64_t j = 1; j < NJ; ++j) {
+    TORCH_CHECK(parents[static_cast<size_t>(j)] >= 0 && parents[static_cast<size_t>(j)] < j,
+                "rigid_transform: parents must precede children, joint ", j, " has parent ", parents[static_cast<size_t>(j)]);
+    chain[static_cast<size_t>(j)] = torch::matmul(chain[static_cast<size_t>(parents[static_cast<size_t>(j)])], local.select(1, j));
+  }
+  auto G = torch::stack(chain, 1);  // [B,J,4,4]
+  RigidTransformResult r;
+  r.posed_joints = G.index({Slice(), Slice(), Slice(0, 3), 3});
+  // 4. Remove the rest joint location so A maps rest-pose points: A = G − [0 | G·[J;0]].
+  auto GJ = torch::matmul(G.index({Slice(), Slice(), Slice(0, 3), Slice(0, 3)}), J.unsqueeze(-1));  // [B,J,3,1]
+  auto pad = torch::cat({torch::zeros({B, NJ, 3, 3}, J.options()), GJ}, -1);
+  pad = torch::cat({pad, torch::zeros({B, NJ, 1, 4}, J.options())}, -2);
+  r.A = G - pad;
   return r;
 }
 

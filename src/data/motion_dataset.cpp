@@ -144,6 +144,27 @@ AnchoredMotion AnchoredDataset::get(int64_t i) const {
   return m;
 }
 
+AnchoredDataset AnchoredDataset::subset(const std::vector<int64_t>& indices) const {
+  auto idx = torch::tensor(indices, torch::kLong);
+  AnchoredDataset d;
+  d.theta = theta.index_select(0, idx.to(theta.device()));
+  d.gamma = gamma.index_select(0, idx.to(gamma.device()));
+  d.tau = tau.index_select(0, idx.to(tau.device()));
+  d.betas = betas.index_select(0, idx.to(betas.device()));
+  d.source_start = source_start.index_select(0, idx);
+  d.source_end = source_end.index_select(0, idx);
+  for (int64_t i : indices) {
+    TORCH_CHECK(i >= 0 && i < size(), "AnchoredDataset::subset: index ", i, " outside [0,", size(), ")");
+    d.labels.push_back(labels[static_cast<size_t>(i)]);
+    d.sources.push_back(sources[static_cast<size_t>(i)]);
+  }
+  for (const auto& [name, v] : attributes)
+    for (int64_t i : indices) d.attributes[name].push_back(v[static_cast<size_t>(i)]);
+  for (const auto& [name, v] : text_attributes)
+    for (int64_t i : indices) d.text_attributes[name].push_back(v[static_cast<size_t>(i)]);
+  return d;
+}
+
 AnchoredDataset AnchoredDataset::from_motions(const std::vector<AnchoredMotion>& motions) {
   if (motions.empty()) throw std::invalid_argument("anchored dataset: no motions");
   AnchoredDataset d;

@@ -155,3 +155,36 @@ TEST(Cli, TrainThenUseTheSpace) {
 
 }  // namespace
 }  // namespace motionspace
+
+namespace motionspace {
+namespace {
+
+TEST(Cli, ImportAndCycles) {
+  const auto dir = test::temp_dir("cliimport");
+  // Malformed and unknown input: one line naming the file and the line / key.
+  std::ofstream(dir + "/broken.bvh") << "HIERARCHY\nROOT Hips\n{\nOFFSET 0 0 zero\n";
+  expect_error("import bvh " + dir + "/broken.bvh --out " + dir + "/x.npz", {"broken.bvh", "line 4", "expected a number"});
+  std::ofstream(dir + "/odd.bvh") << "HIERARCHY\nROOT root\n{\nOFFSET 0 0 0\nCHANNELS 3 Xposition Yposition Zposition\n}\nMOTION\nFrames: 1\nFrame Time: 0.1\n0 0 0\n";
+  expect_error("import bvh " + dir + "/odd.bvh --out " + dir + "/x.npz", {"odd.bvh", "--map"});
+  expect_error("import bvh " + dir + "/none.bvh --out " + dir + "/x.npz", {"none.bvh", "no such file"});
+  expect_error("import amass " + dir + "/broken.bvh --out " + dir + "/x.npz", {"broken.bvh"});
+  expect_error("cycles --in " + dir + "/missing.npz --out " + dir + "/c.npz", {"missing.npz"});
+  EXPECT_FALSE(std::ifstream(dir + "/x.npz").good());
+  // Synthetic walks of 3 cycles → cycles → an anchored dataset with provenance and a report.
+  auto r = run("synth --count 3 --seed 4 --cycles 3 --actions walk --out " + dir + "/raw.npz");
+  ASSERT_EQ(r.code, 0) << r.output;
+  r = run("cycles --in " + dir + "/raw.npz --out " + dir + "/cycles.npz --anchors 30 --report " + dir + "/cycles.json");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("walk"), std::string::npos) << r.output;
+  auto c = NpzFile::load(dir + "/cycles.npz");
+  EXPECT_EQ(c.string("format"), "motionspace.anchored.v1");
+  EXPECT_GE(c.tensor("theta").size(0), 6);  // at least two full cycles per motion
+  EXPECT_EQ(c.tensor("theta").size(1), 30);
+  EXPECT_TRUE(c.has("attr_dtw_distance"));
+  EXPECT_TRUE(std::ifstream(dir + "/cycles.json").good());
+  // A threshold nothing passes is an error, not an empty file.
+  expect_error("cycles --in " + dir + "/raw.npz --out " + dir + "/none.npz --threshold 0.0001", {"no cycle found"});
+}
+
+}  // namespace
+}  // namespace motionspace

@@ -47,6 +47,8 @@ struct AnchoredDataset {
 
   int64_t size() const { return theta.defined() ? theta.size(0) : 0; }
   AnchoredMotion get(int64_t i) const;
+  /// The motions at `indices` (in that order), attributes included.
+  AnchoredDataset subset(const std::vector<int64_t>& indices) const;
   /// Stacks motions that share N, J and NB.
   static AnchoredDataset from_motions(const std::vector<AnchoredMotion>& motions);
   void save(const std::string& path) const;
