@@ -25,7 +25,7 @@ target_include_directories(motionspace_core PUBLIC
   ${CMAKE_CURRENT_SOURCE_DIR}/include ${CMAKE_CURRENT_BINARY_DIR}/generated)
 target_link_libraries(motionspace_core
   PUBLIC ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json fmt::fmt
-  PRIVATE PkgConfig::LIBZIP TinyGLTF::TinyGLTF ${MOTIONSPACE_RENDER_LIBS} ${CMAKE_DL_LIBS})
+  PRIVATE PkgConfig::LIBZIP TinyGLTF::TinyGLTF ZLIB::ZLIB ${MOTIONSPACE_RENDER_LIBS} ${CMAKE_DL_LIBS})
 if(MOTIONSPACE_HAVE_JEMALLOC)
   target_link_libraries(motionspace_core PUBLIC ${JEMALLOC_LIBRARY})
 endif()

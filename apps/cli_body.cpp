@@ -6,6 +6,8 @@
 
 #include "cli.h"
 #include "motionspace/body/body_spec.h"
+#include "motionspace/body/makehuman.h"
+#include "motionspace/io/atomic_file.h"
 #include "motionspace/body/smpl_npz.h"
 #include "motionspace/io/mesh_io.h"
 #include "motionspace/io/parse_error.h"
@@ -21,10 +23,12 @@ struct BodyArgs {
   int64_t motion = 0, frame = -1;
   bool json = false;
   RenderOptions render;
+  std::string assets, report;
+  MakeHumanOptions makehuman;
 };
 
 void add_body_spec(CLI::App* c, BodyArgs& a) {
-  c->add_option("--body", a.body, "body SPEC: procedural | smpl:PATH.npz")->capture_default_str();
+  c->add_option("--body", a.body, "body SPEC: procedural | smpl:PATH.npz | makehuman:ASSETS_DIR | MODEL.npz")->capture_default_str();
 }
 void add_posing(CLI::App* c, BodyArgs& a) {
   c->add_option("--betas", a.betas, "shape coefficients, comma-separated (missing ones are 0)");
@@ -107,6 +111,21 @@ void run_render(const BodyArgs& a) {
   std::cout << "wrote " << a.out << "\n";
 }
 
+void run_build_makehuman(const BodyArgs& a) {
+  MakeHumanReport report;
+  auto data = build_makehuman_body(a.assets, a.makehuman, &report);
+  save_body_model_npz(data, a.out);
+  std::cout << report.brief_report() << "\n";
+  if (!a.report.empty()) {
+    nlohmann::json j = {{"vertices", report.vertices}, {"faces", report.faces}, {"boundary_edges", report.boundary_edges},
+                        {"boundary_loops", report.boundary_loops}, {"explained_variance", report.explained_variance},
+                        {"heldout_pca_mm", report.heldout_pca_mm}, {"heldout_pca_max_mm", report.heldout_pca_max_mm},
+                        {"regressor_mm", report.regressor_mm}, {"seconds", report.seconds}};
+    write_file_atomically(a.report, j.dump(2) + "\n");
+  }
+  std::cout << "wrote " << a.out << "\n";
+}
+
 }  // namespace
 
 void add_body_commands(CLI::App& app) {
@@ -131,6 +150,15 @@ void add_body_commands(CLI::App& app) {
   add_body_spec(save, *args);
   save->add_option("--out", args->out, "output model.npz")->required();
   save->callback([args] { run_save(*args); });
+
+  auto* mh = body->add_subcommand("build-makehuman", "build an SMPL-layout body model from MakeHuman/MPFB2 assets (CC0)");
+  mh->add_option("--assets", args->assets, "MPFB2 asset folder (3dobjs/, targets/, rigs/)")->required();
+  mh->add_option("--out", args->out, "output model.npz")->required();
+  mh->add_option("--shape-dims", args->makehuman.shape_dims, "shape components K")->capture_default_str();
+  mh->add_option("--samples", args->makehuman.samples, "bodies sampled over the macro modifiers")->capture_default_str();
+  mh->add_option("--seed", args->makehuman.seed, "sampling seed")->capture_default_str();
+  mh->add_option("--report", args->report, "write the build measurements as JSON here");
+  mh->callback([args] { run_build_makehuman(*args); });
 
   auto* render = body->add_subcommand("render", "render a shaped and posed body to PNG (headless, OSMesa)");
   add_body_spec(render, *args);

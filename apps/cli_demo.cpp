@@ -23,6 +23,7 @@ namespace {
 struct DemoArgs {
   CommonOptions common;
   std::string out = "motionspace-demo";
+  std::string body = "procedural";  // or makehuman:ASSETS_DIR, smpl:PATH, MODEL.npz
   int count = 600;        // training + validation motions
   int test_count = 90;    // held-out motions (another seed)
   uint64_t seed = 0;
@@ -62,8 +63,8 @@ void run_demo(const DemoArgs& a) {
   nlohmann::json j;
   torch::NoGradGuard no_grad;
   // 1. The built-in body, saved in the SMPL layout and exported at three shapes.
-  BodyModel body = load_body("procedural", dev);
-  save_body_model_npz(body->data(), path("procedural_body.npz"));
+  BodyModel body = load_body(a.body, dev);
+  save_body_model_npz(body->data(), path(body->kind() == "procedural" ? "procedural_body.npz" : "body.npz"));
   auto identity = torch::eye(3, torch::TensorOptions().device(dev)).expand({3, 24, 3, 3});
   auto betas = torch::zeros({3, body->num_betas()}, torch::TensorOptions().device(dev));
   betas[1][0] = -3.0;
@@ -164,15 +165,15 @@ void run_demo(const DemoArgs& a) {
     }
   }
   // 5. Summary.
-  j["body"] = {{"vertices", body->num_vertices()}, {"joints", body->num_joints()}, {"shape_dims", body->num_betas()},
+  j["body"] = {{"spec", a.body}, {"kind", body->kind()}, {"vertices", body->num_vertices()}, {"joints", body->num_joints()}, {"shape_dims", body->num_betas()},
                {"stature_m", {st[0].item<double>(), st[1].item<double>(), st[2].item<double>()}}};
   std::map<std::string, int> counts;
   for (const auto& m : raw.motions) counts[m.label]++;
   j["dataset"] = {{"motions", raw.size()}, {"labels", counts}, {"anchors", anchored.theta.size(1)}};
   j["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   write_file_atomically(path("metrics.json"), j.dump(2) + "\n");
-  std::printf("motionspace demo: procedural body (%lld vertices, %lld shape dims, stature %.2f m; %.2f..%.2f m at beta1=-3..+3)\n",
-              static_cast<long long>(body->num_vertices()), static_cast<long long>(body->num_betas()), st[0].item<double>(),
+  std::printf("motionspace demo: %s body (%lld vertices, %lld shape dims, stature %.2f m; %.2f..%.2f m at beta1=-3..+3)\n",
+              body->kind().c_str(), static_cast<long long>(body->num_vertices()), static_cast<long long>(body->num_betas()), st[0].item<double>(),
               st[1].item<double>(), st[2].item<double>());
   std::printf("  %zu synthetic motions over %zu actions, anchored to %lld frames, in %.1f s\n", raw.size(), counts.size(),
               static_cast<long long>(anchored.theta.size(1)), j["seconds"].get<double>());
@@ -194,6 +195,7 @@ void add_demo_command(CLI::App& app) {
   auto args = std::make_shared<DemoArgs>();
   auto* demo = app.add_subcommand("demo", "run the main job on the built-in body and synthetic motions");
   demo->add_option("--out", args->out, "output folder")->capture_default_str();
+  demo->add_option("--body", args->body, "body SPEC: procedural (built in) | makehuman:ASSETS_DIR (e.g. ../shared/data/mpfb2) | smpl:PATH.npz")->capture_default_str();
   demo->add_option("--count", args->count, "synthetic motions")->capture_default_str();
   demo->add_option("--seed", args->seed, "random seed")->capture_default_str();
   demo->add_option("--test-count", args->test_count, "held-out synthetic motions")->capture_default_str();

@@ -1,6 +1,10 @@
 // Body model throughput: forward and forward+backward of the procedural body over batches of frames.
 #include <benchmark/benchmark.h>
 
+#include <cstdlib>
+#include <filesystem>
+#include <memory>
+
 #include "motionspace/body/body_spec.h"
 #include "motionspace/motion/rotation.h"
 
@@ -58,3 +62,49 @@ BENCHMARK(BM_RotationSixDToMatrix)->Unit(benchmark::kMicrosecond)->UseRealTime()
 }  // namespace
 }  // namespace motionspace
 
+
+namespace motionspace {
+namespace {
+
+/// The MakeHuman body from MPFB2 assets ($MOTIONSPACE_SHARED_DATA/mpfb2 or shared/data/mpfb2 next
+/// to the working directory or a folder above it); null when absent.
+BodyModel* makehuman_body() {
+  static std::unique_ptr<BodyModel> b = []() -> std::unique_ptr<BodyModel> {
+    namespace fs = std::filesystem;
+    std::vector<fs::path> roots;
+    if (const char* env = std::getenv("MOTIONSPACE_SHARED_DATA")) roots.emplace_back(env);
+    for (fs::path p = fs::current_path(); !p.empty(); p = p.parent_path()) {
+      roots.push_back(p / "shared" / "data");
+      if (p == p.parent_path()) break;
+    }
+    for (const auto& r : roots)
+      if (fs::is_directory(r / "mpfb2")) return std::make_unique<BodyModel>(load_body("makehuman:" + (r / "mpfb2").string()));
+    return nullptr;
+  }();
+  return b.get();
+}
+
+/// Forward pass of 100 frames on the MakeHuman body, against the procedural body in the same run.
+/// Arg 0: 0 = procedural, 1 = MakeHuman.
+void BM_BodyForwardByModel(benchmark::State& state) {
+  BodyModel* mh = makehuman_body();
+  if (state.range(0) == 1 && !mh) {
+    state.SkipWithError("MPFB2 assets not found (set MOTIONSPACE_SHARED_DATA)");
+    return;
+  }
+  BodyModel& b = state.range(0) == 1 ? *mh : body();
+  const int64_t frames = 100;
+  torch::manual_seed(0);
+  auto betas = torch::randn({frames, b->num_betas()});
+  auto R = axis_angle_to_matrix(0.3 * torch::randn({frames, 24, 3}));
+  auto trans = torch::randn({frames, 3});
+  torch::NoGradGuard no_grad;
+  for (int k = 0; k < 3; ++k) b->forward(betas, R, trans);  // warm-up: allocator pages
+  for (auto _ : state) benchmark::DoNotOptimize(b->forward(betas, R, trans).vertices.data_ptr());
+  state.counters["frames/s"] = benchmark::Counter(static_cast<double>(frames * state.iterations()), benchmark::Counter::kIsRate);
+  state.counters["vertices"] = static_cast<double>(b->num_vertices());
+}
+BENCHMARK(BM_BodyForwardByModel)->ArgName("makehuman")->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+}  // namespace
+}  // namespace motionspace

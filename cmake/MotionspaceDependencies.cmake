@@ -5,6 +5,7 @@ find_package(fmt REQUIRED)
 # libzip through pkg-config: its CMake package also demands the zipcmp tools.
 find_package(CLI11 REQUIRED)
 find_package(TinyGLTF REQUIRED)
+find_package(ZLIB REQUIRED)          # MakeHuman targets are gzip files
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
 

@@ -4,7 +4,7 @@ set -euo pipefail
 packages=(
   build-essential cmake ninja-build pkg-config
   libtorch-dev libopenblas0-pthread          # LibTorch 1.13 (CPU) on OpenBLAS, ~4x faster than reference BLAS
-  libcli11-dev nlohmann-json3-dev libzip-dev libfmt-dev libspdlog-dev
+  libcli11-dev nlohmann-json3-dev libzip-dev zlib1g-dev libfmt-dev libspdlog-dev
   libtinygltf-dev libgtest-dev libbenchmark-dev
   libosmesa6-dev libstb-dev                  # headless rendering to PNG
   libjemalloc-dev                            # allocator that keeps freed pages (see include/motionspace/runtime.h)

@@ -27,13 +27,17 @@ inline BodyModel& procedural_body() {
   return body;
 }
 
-/// A folder of the shared data (`../shared/data/<name>` next to the repository, or
-/// `$MOTIONSPACE_SHARED_DATA/<name>`); empty when absent, so tests can GTEST_SKIP with a message.
+/// A folder of the shared data: `$MOTIONSPACE_SHARED_DATA/<name>`, else `shared/data/<name>` next
+/// to the repository or next to any folder above it (a clone may sit deeper than `../`); empty
+/// when absent, so tests can GTEST_SKIP with a message.
 inline std::string shared_data(const std::string& name) {
   namespace fs = std::filesystem;
   std::vector<fs::path> roots;
   if (const char* env = std::getenv("MOTIONSPACE_SHARED_DATA")) roots.emplace_back(env);
-  roots.push_back(fs::path(MOTIONSPACE_SOURCE_DIR) / ".." / "shared" / "data");
+  for (fs::path p = fs::absolute(MOTIONSPACE_SOURCE_DIR); !p.empty(); p = p.parent_path()) {
+    roots.push_back(p.parent_path() / "shared" / "data");
+    if (p == p.parent_path()) break;
+  }
   for (const auto& r : roots)
     if (fs::is_directory(r / name)) return (r / name).string();
   return "";

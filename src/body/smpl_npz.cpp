@@ -61,10 +61,10 @@ BodyModelData load_smpl_npz(const std::string& path, int num_betas) {
   if (faces.numel() > 0 && (faces.min().item<int64_t>() < 0 || faces.max().item<int64_t>() >= V))
     throw ParseError(path, "f", "face indices must be in [0," + std::to_string(V) + ")");
   d.faces = faces;
-  // 4. Pose correctives, optional.
+  // 4. Pose correctives, optional (all zeros, as written for models without them, counts as none).
   if (f.has("posedirs")) {
     auto pd = f.tensor("posedirs", torch::kFloat, {V, 3, (J - 1) * 9});
-    d.posedirs = pd.reshape({V * 3, (J - 1) * 9}).t().contiguous();  // [P,V*3]
+    if (pd.abs().max().item<float>() > 0) d.posedirs = pd.reshape({V * 3, (J - 1) * 9}).t().contiguous();  // [P,V*3]
   }
   d.joint_names = f.has("joint_names") ? f.strings("joint_names") : smpl_family_joint_names(J);
   if (static_cast<int64_t>(d.joint_names.size()) != J) d.joint_names = smpl_family_joint_names(J);

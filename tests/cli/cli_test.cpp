@@ -81,6 +81,8 @@ TEST(Cli, BadInputGivesOneClearLine) {
   expect_error("synth --count 0 --out " + dir + "/x.npz", {"count must be >= 1"});
   expect_error("synth --count 2 --actions walk,moonwalk --out " + dir + "/x.npz", {"unknown action 'moonwalk'"});
   expect_error("body info --device tpu", {"--device", "tpu"});
+  expect_error("body build-makehuman --assets " + dir + "/no-assets --out " + dir + "/mh.npz", {"no-assets/3dobjs/base.obj", "cannot open"});
+  expect_error("body info --body makehuman:" + dir + "/no-assets", {"base.obj", "cannot open"});
   // A dataset with wrong shapes or NaN names the file and the field.
   NpzWriter w;
   w.add_string("format", "motionspace.raw.v1");
