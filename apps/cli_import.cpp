@@ -23,7 +23,7 @@ namespace {
 struct ImportArgs {
   CommonOptions common;
   std::vector<std::string> files;
-  std::string out, body = "procedural", map, report;
+  std::string out, body = "procedural", map, report, betas;
   AmassImportOptions amass;
   RetargetOptions retarget;
   int jobs = 0;
@@ -64,6 +64,9 @@ void run_import_bvh(ImportArgs& a) {
   const auto dev = apply_common_options(a.common);
   BodyModel body = load_body(a.body, dev);
   auto files = expand_inputs(a.files, ".bvh");
+  if (!a.betas.empty()) a.retarget.betas = parse_numbers(a.betas, "--betas");
+  if (static_cast<int64_t>(a.retarget.betas.size()) > body->num_betas())
+    throw ParseError("", "--betas", "the body has " + std::to_string(body->num_betas()) + " shape coefficients, got " + std::to_string(a.retarget.betas.size()));
   const auto t0 = std::chrono::steady_clock::now();
   std::vector<RetargetResult> reports;
   auto ds = import_bvh(files, *body, a.retarget, a.map, a.jobs, &reports);
@@ -163,6 +166,7 @@ void add_import_commands(CLI::App& app) {
   bvh->add_option("--lr", args->retarget.lr, "Adam step for rotations and translation")->capture_default_str();
   bvh->add_option("--smooth", args->retarget.smooth_weight, "temporal smoothness weight")->capture_default_str();
   bvh->add_flag("!--no-fit-betas", args->retarget.fit_betas, "keep beta fixed (zeros or --betas)");
+  bvh->add_option("--betas", args->betas, "initial (with --no-fit-betas: fixed) shape coefficients, comma-separated");
   bvh->add_option("--num-betas", args->retarget.num_betas, "beta coefficients to fit (0 = all)")->capture_default_str();
   bvh->add_option("--jobs", args->jobs, "files fitted in parallel (0 = hardware threads)")->capture_default_str();
   bvh->add_option("--report", args->report, "write per-file fit errors as JSON here");
