@@ -23,6 +23,16 @@
 namespace motionspace::cli {
 namespace fs = std::filesystem;
 
+std::pair<AnchoredDataset, AnchoredDataset> split_by_source(const AnchoredDataset& data, const TrainConfig& config) {
+  const auto val = validation_split(data.sources, config.val_fraction, config.seed);
+  std::vector<bool> is_val(static_cast<size_t>(data.size()), false);
+  for (int64_t i : val) is_val[static_cast<size_t>(i)] = true;
+  std::vector<int64_t> tr;
+  for (int64_t i = 0; i < data.size(); ++i)
+    if (!is_val[static_cast<size_t>(i)]) tr.push_back(i);
+  return {data.subset(tr), data.subset(val)};
+}
+
 AnchoredDataset load_anchored_or_raw(const std::string& path, BodyModelImpl& body, int anchors) {
   const NpzFile f = NpzFile::load(path);
   const std::string format = f.has("format") ? f.string("format") : "";
@@ -117,18 +127,14 @@ void run_train(const ModelArgs& a) {
   BodyModel body = load_body(a.body, run.device);
   auto data = load_anchored_or_raw(a.data, *body, a.anchors);
   auto summary = train(data, body, config, run);
+  // Where the training data came from, for `eval` (its PCA baseline is fitted on the same split).
+  write_file_atomically(a.out + "/data.json", nlohmann::json{{"data", std::filesystem::absolute(a.data).string()}, {"anchors", a.anchors}}.dump(2) + "\n");
   std::cout << summary.brief_report() << "\n";
   if (summary.interrupted) throw std::runtime_error("training interrupted; checkpoint saved in " + a.out + "/last.pt, continue with --resume");
   // Held-out reconstruction (the validation split, whole sources held out) against the PCA
   // baseline of Section 4.2 fitted on the training split.
-  const auto val = validation_split(data.sources, config.val_fraction, config.seed);
-  if (!val.empty()) {
-    std::vector<int64_t> tr;
-    std::vector<bool> is_val(static_cast<size_t>(data.size()), false);
-    for (int64_t i : val) is_val[static_cast<size_t>(i)] = true;
-    for (int64_t i = 0; i < data.size(); ++i)
-      if (!is_val[static_cast<size_t>(i)]) tr.push_back(i);
-    auto test = data.subset(val), train_part = data.subset(tr);
+  auto [train_part, test] = split_by_source(data, config);
+  if (test.size() > 0) {
     auto err = [&](const DecodedMotion& m) { return vertex_error(*body, test.theta, test.gamma, m.theta, m.gamma, test.betas); };
     const auto e1 = err(reconstruct(*load_trained_model(a.out, "phase1_best", run.device).model, test, run.device));
     const auto e2 = err(reconstruct(*load_trained_model(a.out, "best", run.device).model, test, run.device));

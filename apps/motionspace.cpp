@@ -20,6 +20,7 @@ int main(int argc, char** argv) {
   motionspace::cli::add_body_commands(app);
   motionspace::cli::add_data_commands(app);
   motionspace::cli::add_import_commands(app);
+  motionspace::cli::add_eval_commands(app);
   motionspace::cli::add_model_commands(app);
   motionspace::cli::add_demo_command(app);
   try {

@@ -10,6 +10,7 @@ packages=(
   libjemalloc-dev                            # allocator that keeps freed pages (see include/motionspace/runtime.h)
   python3-numpy                              # only for the test that opens our npz files with numpy
   clang libclang-rt-14-dev                   # libFuzzer for the BVH parser fuzz test (tests/fuzz)
+  gnuplot-nox                                # headless plots (PNG + SVG) of the analysis commands
 )
 missing=()
 for p in "${packages[@]}"; do

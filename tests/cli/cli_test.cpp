@@ -5,6 +5,10 @@
 #include <cstdio>
 #include <fstream>
 
+#include <nlohmann/json.hpp>
+
+#include <sstream>
+
 #include "motionspace/io/npz.h"
 #include "test_util.h"
 
@@ -150,6 +154,24 @@ TEST(Cli, TrainThenUseTheSpace) {
   r = run("decode --model " + dir + "/run --z " + dir + "/codes.npz --no-glb --out " + dir + "/decoded");
   ASSERT_EQ(r.code, 0) << r.output;
   EXPECT_TRUE(std::ifstream(dir + "/decoded/decoded_029.npz").good());
+  // Reconstruction analysis (Section 4.2): metrics and figures.
+  r = run("eval recon --model " + dir + "/run --data " + dir + "/a.npz --split validation --out " + dir + "/eval");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("PCA (16 dims)"), std::string::npos) << r.output;  // dim(z) + dim(β) = 8 + 8
+  {
+    std::ifstream in(dir + "/eval/metrics.json");
+    std::stringstream ss;
+    ss << in.rdbuf();
+    const auto m = nlohmann::json::parse(ss.str());
+    for (const char* k : {"ours", "ours_phase1", "pca"}) {
+      EXPECT_GT(m["models"][k]["mean_mm"].get<double>(), 0.0) << k;
+      EXPECT_EQ(m["models"][k]["per_frame_mm"].size(), 20u) << k;
+      EXPECT_GE(m["models"][k]["per_joint_mm"].size(), 20u) << k;
+    }
+    EXPECT_EQ(m["models"]["ours"]["per_motion_mm"].size(), m["motions"].get<size_t>());
+  }
+  EXPECT_TRUE(std::ifstream(dir + "/eval/recon_box.svg").good());
+  EXPECT_TRUE(std::ifstream(dir + "/eval/recon_per_frame.png").good());
   // Resume of a finished run is a no-op; another configuration is refused with one line.
   expect_error("train --data " + dir + "/a.npz --out " + dir + "/run --resume", {"last.pt", "another configuration"});
   expect_error("sample --model " + dir + "/nowhere --out " + dir + "/x", {"checkpoint not found"});

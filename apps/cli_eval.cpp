@@ -1,0 +1,135 @@
+// `motionspace eval …`: analysis of the space (Section 4). So far: `eval recon` (Section 4.2, Fig. 3).
+#include <nlohmann/json.hpp>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <memory>
+
+#include <fmt/format.h>
+
+#include "cli.h"
+#include "motionspace/analysis/plot.h"
+#include "motionspace/analysis/reconstruction.h"
+#include "motionspace/body/body_spec.h"
+#include "motionspace/body/smpl_skeleton.h"
+#include "motionspace/io/atomic_file.h"
+#include "motionspace/io/parse_error.h"
+
+namespace motionspace::cli {
+namespace {
+
+struct EvalArgs {
+  CommonOptions common;
+  std::string model, data, train, body, out, split = "all";
+};
+
+/// The training data of a run: --train, else RUN/data.json (written by `train`).
+std::string training_data_path(const EvalArgs& a) {
+  if (!a.train.empty()) return a.train;
+  const std::string meta = a.model + "/data.json";
+  if (!std::filesystem::exists(meta))
+    throw ParseError(meta, "", "the run does not record its training data (trained before this version?): pass --train DATA.npz");
+  const auto j = nlohmann::json::parse(read_file(meta), nullptr, false);
+  if (j.is_discarded() || !j.contains("data")) throw ParseError(meta, "data", "missing key");
+  return j["data"].get<std::string>();
+}
+
+nlohmann::json error_json(const ReconstructionError& e, const torch::Tensor& weights) {
+  auto pj = per_joint_mm(e.per_vertex_mm, weights);
+  nlohmann::json joints;
+  for (int64_t j = 0; j < pj.size(0); ++j)
+    if (std::isfinite(pj[j].item<double>())) joints[j < kSmplJoints ? kSmplJointNames[static_cast<size_t>(j)] : std::to_string(j)] = pj[j].item<double>();
+  auto to_vec = [](const torch::Tensor& t) {
+    auto c = t.to(torch::kCPU, torch::kDouble).contiguous();
+    return std::vector<double>(c.data_ptr<double>(), c.data_ptr<double>() + c.numel());
+  };
+  const auto per_motion = to_vec(e.per_motion_mm);
+  const auto box = tukey_box(per_motion);
+  return {{"mean_mm", e.mean_mm},
+          {"squared_m2", e.squared_m2},
+          {"box_mm", {{"q1", box.q1}, {"median", box.median}, {"q3", box.q3}, {"whisker_low", box.whisker_low}, {"whisker_high", box.whisker_high},
+                      {"outliers", box.outliers.size()}}},
+          {"per_motion_mm", per_motion},
+          {"per_frame_mm", to_vec(e.per_anchor_mm)},
+          {"per_joint_mm", joints}};
+}
+
+void run_recon(const EvalArgs& a) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto dev = apply_common_options(a.common);
+  // 1. Models, body, data.
+  auto phase2 = load_trained_model(a.model, "best", dev);
+  auto phase1 = load_trained_model(a.model, "phase1_best", dev);
+  BodyModel body = load_body(a.body.empty() ? phase2.config.body : a.body, dev);
+  const int anchors = static_cast<int>(phase2.config.model.num_anchors());
+  auto test = load_anchored_or_raw(a.data, *body, anchors);
+  if (a.split == "validation") test = split_by_source(test, phase2.config).second;  // the sources the run held out
+  if (test.size() == 0) throw ParseError(a.data, "", "no motions to evaluate (split '" + a.split + "')");
+  if (test.theta.size(1) != anchors)
+    throw ParseError(a.data, "theta", "expected " + std::to_string(anchors) + " anchors (the model's), got " + std::to_string(test.theta.size(1)));
+  const std::string train_path = training_data_path(a);
+  auto train_part = split_by_source(load_anchored_or_raw(train_path, *body, anchors), phase2.config).first;
+  // 2. Errors: ours (phase 2 and phase 1) and PCA on [χ, β] with dim(z) + dim(β) components.
+  torch::NoGradGuard no_grad;
+  auto err = [&](const DecodedMotion& m) { return vertex_error(*body, test.theta, test.gamma, m.theta, m.gamma, test.betas); };
+  const auto e2 = err(reconstruct(*phase2.model, test, dev));
+  const auto e1 = err(reconstruct(*phase1.model, test, dev));
+  const int64_t k = phase2.config.model.latent_dim() + phase2.config.model.beta_dim();
+  const auto ep = err(PcaBaseline(train_part, k).reconstruct(test));
+  const auto W = body->data().weights;
+  // 3. Figures and metrics.
+  std::filesystem::create_directories(a.out);
+  const std::string pca_name = fmt::format("PCA ({} dims)", k);
+  auto vec = [](const torch::Tensor& t) {
+    auto c = t.to(torch::kCPU, torch::kDouble).contiguous();
+    return std::vector<double>(c.data_ptr<double>(), c.data_ptr<double>() + c.numel());
+  };
+  std::vector<std::string> figures;
+  const std::string box = (std::filesystem::path(a.out) / "recon_box").string(), frames = (std::filesystem::path(a.out) / "recon_per_frame").string();
+  write_box_plot(box, {{"ours", vec(e2.per_motion_mm)}, {"ours, phase 1", vec(e1.per_motion_mm)}, {pca_name, vec(ep.per_motion_mm)}},
+                 fmt::format("Reconstruction error, {} held-out motions (Tukey boxes)", test.size()), "mean per-vertex error per motion (mm)");
+  write_line_plot(frames, {{"ours", vec(e2.per_anchor_mm)}, {"ours, phase 1", vec(e1.per_anchor_mm)}, {pca_name, vec(ep.per_anchor_mm)}},
+                  "Reconstruction error per anchor frame", "anchor frame", "mean per-vertex error (mm)", 1.0, 1.0);
+  for (const auto& s : {box, frames}) figures.insert(figures.end(), {s + ".png", s + ".svg"});
+  nlohmann::json j;
+  j["command"] = "eval recon";
+  j["model"] = a.model;
+  j["data"] = a.data;
+  j["training_data"] = train_path;
+  j["motions"] = test.size();
+  j["anchors"] = anchors;
+  j["pca_components"] = k;
+  j["pca_training_motions"] = train_part.size();
+  j["models"] = {{"ours", error_json(e2, W)}, {"ours_phase1", error_json(e1, W)}, {"pca", error_json(ep, W)}};
+  j["figures"] = figures;
+  j["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  write_file_atomically((std::filesystem::path(a.out) / "metrics.json").string(), j.dump(2) + "\n");
+  std::cout << fmt::format("reconstruction of {} motions ({} anchors), per-vertex error:\n", test.size(), anchors);
+  std::cout << fmt::format("  {:<18} {:>10} {:>10} {:>14}\n", "model", "mean (mm)", "median", "squared (m²)");
+  for (const auto& [name, e] : {std::pair{std::string("ours"), e2}, {std::string("ours, phase 1"), e1}, {pca_name, ep}})
+    std::cout << fmt::format("  {:<18} {:>10.1f} {:>10.1f} {:>14.3e}\n", name, e.mean_mm, tukey_box(vec(e.per_motion_mm)).median, e.squared_m2);
+  std::cout << fmt::format("wrote {}/metrics.json and {} figures in {:.1f} s\n", a.out, figures.size(), j["seconds"].get<double>());
+}
+
+}  // namespace
+
+void add_eval_commands(CLI::App& app) {
+  auto args = std::make_shared<EvalArgs>();
+  auto* eval = app.add_subcommand("eval", "analyse a trained motion space (Section 4): metrics.json and figures");
+  eval->require_subcommand(1);
+  auto* recon = eval->add_subcommand("recon", "reconstruction error against the phase-1 model and the PCA baseline (Section 4.2, Fig. 3)");
+  recon->add_option("--model", args->model, "run folder")->required();
+  recon->add_option("--data", args->data, "held-out dataset FILE.npz (anchored or raw)")->required();
+  recon->add_option("--split", args->split, "all: every motion of --data; validation: only the sources the run held out of it")
+      ->check(CLI::IsMember({"all", "validation"}))
+      ->capture_default_str();
+  recon->add_option("--train", args->train, "training data for the PCA baseline (default: the run's, from RUN/data.json)");
+  recon->add_option("--body", args->body, "body SPEC (default: the run's)");
+  recon->add_option("--out", args->out, "output folder")->required();
+  add_common_options(*recon, args->common);
+  recon->callback([args] { run_recon(*args); });
+}
+
+}  // namespace motionspace::cli
