@@ -1,4 +1,5 @@
-// `motionspace eval …`: analysis of the space (Section 4). So far: `eval recon` (Section 4.2, Fig. 3).
+// `motionspace eval …`: analysis of the space (Section 4). So far: `eval recon` (Section 4.2,
+// Fig. 3) and `eval structure` (Section 4.3, Fig. 1).
 #include <nlohmann/json.hpp>
 
 #include <chrono>
@@ -12,6 +13,7 @@
 #include "cli.h"
 #include "motionspace/analysis/plot.h"
 #include "motionspace/analysis/reconstruction.h"
+#include "motionspace/analysis/structure.h"
 #include "motionspace/body/body_spec.h"
 #include "motionspace/body/smpl_skeleton.h"
 #include "motionspace/io/atomic_file.h"
@@ -113,6 +115,74 @@ void run_recon(const EvalArgs& a) {
   std::cout << fmt::format("wrote {}/metrics.json and {} figures in {:.1f} s\n", a.out, figures.size(), j["seconds"].get<double>());
 }
 
+void run_structure(const EvalArgs& a) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto dev = apply_common_options(a.common);
+  // 1. Model, body, data (all motions, or the held-out sources).
+  auto tm = load_trained_model(a.model, "best", dev);
+  BodyModel body = load_body(a.body.empty() ? tm.config.body : a.body, dev);
+  const int anchors = static_cast<int>(tm.config.model.num_anchors());
+  auto data = load_anchored_or_raw(a.data, *body, anchors);
+  if (a.split == "validation") data = split_by_source(data, tm.config).second;
+  if (data.size() < 4) throw ParseError(a.data, "", "need at least 4 motions to measure structure, got " + std::to_string(data.size()));
+  // 2. The three spaces: latent μ, PCA-baseline coefficients (fitted on the run's training split), raw χ.
+  auto mu = encode_dataset(*tm.model, data, dev).first;
+  const int64_t k = tm.config.model.latent_dim() + tm.config.model.beta_dim();
+  auto train_part = split_by_source(load_anchored_or_raw(training_data_path(a), *body, anchors), tm.config).first;
+  auto pca = PcaBaseline(train_part, k).project(data).to(torch::kCPU);
+  auto chi = raw_chi_features(data);
+  const std::vector<std::pair<std::string, torch::Tensor>> spaces = {{"latent", mu}, {"pca", pca}, {"raw_chi", chi}};
+  // 3. Every labelling the data carries: labels and text attributes (e.g. style).
+  std::vector<std::pair<std::string, std::vector<std::string>>> labellings = {{"label", data.labels}};
+  for (const auto& [name, values] : data.text_attributes)
+    if (name != "take") labellings.emplace_back(name, values);  // a take number is no class
+  // Cross-validation folds keep every source (recording) whole.
+  const auto groups = label_classes(data.sources);
+  std::filesystem::create_directories(a.out);
+  auto xy = pca_2d(mu);
+  nlohmann::json j, figures = nlohmann::json::array();
+  std::cout << fmt::format("structure of {} motions (silhouette / {}-NN accuracy, {}-fold cross-validated by source):\n", data.size(), 5, 5);
+  std::cout << fmt::format("  {:<12} {:>8} {:>22} {:>22} {:>22}\n", "labels", "classes", "latent mu", fmt::format("PCA ({} dims)", k), "raw chi");
+  for (const auto& [name, labels] : labellings) {
+    std::vector<std::string> classes_names;
+    auto classes = label_classes(labels, &classes_names);
+    if (classes_names.size() < 2) continue;
+    nlohmann::json m;
+    std::string line = fmt::format("  {:<12} {:>8}", name, classes_names.size());
+    for (const auto& [space, X] : spaces) {
+      const double sil = silhouette_score(X, classes), acc = knn_accuracy(X, classes, 5, 5, 0, groups);
+      m[space] = {{"silhouette", sil}, {"knn5_accuracy", acc}};
+      line += fmt::format(" {:>10.3f} / {:>8.1f} %", sil, 100 * acc);
+    }
+    std::cout << line << "\n";
+    nlohmann::json counts;
+    std::vector<PointSeries> groups(classes_names.size());
+    for (size_t c = 0; c < classes_names.size(); ++c) groups[c].name = classes_names[c].empty() ? "(none)" : classes_names[c];
+    for (size_t i = 0; i < classes.size(); ++i) {
+      auto& g = groups[static_cast<size_t>(classes[i])];
+      g.x.push_back(xy[static_cast<int64_t>(i)][0].item<double>());
+      g.y.push_back(xy[static_cast<int64_t>(i)][1].item<double>());
+    }
+    for (const auto& g : groups) counts[g.name] = g.x.size();
+    m["classes"] = counts;
+    j["labellings"][name] = m;
+    const std::string stem = (std::filesystem::path(a.out) / ("structure_" + name)).string();
+    write_scatter_plot(stem, groups, fmt::format("Latent means (mu) of {} motions, first two principal components, by {}", data.size(), name), "PC 1", "PC 2");
+    figures.push_back(stem + ".png");
+    figures.push_back(stem + ".svg");
+  }
+  j["command"] = "eval structure";
+  j["model"] = a.model;
+  j["data"] = a.data;
+  j["motions"] = data.size();
+  j["pca_components"] = k;
+  j["raw_chi_features"] = chi.size(1);
+  j["figures"] = figures;
+  j["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  write_file_atomically((std::filesystem::path(a.out) / "metrics.json").string(), j.dump(2) + "\n");
+  std::cout << fmt::format("wrote {}/metrics.json and {} figures in {:.1f} s\n", a.out, figures.size(), j["seconds"].get<double>());
+}
+
 }  // namespace
 
 void add_eval_commands(CLI::App& app) {
@@ -130,6 +200,17 @@ void add_eval_commands(CLI::App& app) {
   recon->add_option("--out", args->out, "output folder")->required();
   add_common_options(*recon, args->common);
   recon->callback([args] { run_recon(*args); });
+
+  auto sargs = std::make_shared<EvalArgs>();
+  auto* structure = eval->add_subcommand("structure", "label clustering in the latent space vs the PCA baseline and raw chi (Section 4.3, Fig. 1)");
+  structure->add_option("--model", sargs->model, "run folder")->required();
+  structure->add_option("--data", sargs->data, "labelled dataset FILE.npz (anchored or raw)")->required();
+  structure->add_option("--split", sargs->split, "all | validation (the sources the run held out)")->check(CLI::IsMember({"all", "validation"}))->capture_default_str();
+  structure->add_option("--train", sargs->train, "training data for the PCA baseline (default: the run's, from RUN/data.json)");
+  structure->add_option("--body", sargs->body, "body SPEC (default: the run's)");
+  structure->add_option("--out", sargs->out, "output folder")->required();
+  add_common_options(*structure, sargs->common);
+  structure->callback([sargs] { run_structure(*sargs); });
 }
 
 }  // namespace motionspace::cli

@@ -11,6 +11,7 @@
 
 #include "cli.h"
 #include "motionspace/analysis/reconstruction.h"
+#include "motionspace/analysis/structure.h"
 #include "motionspace/body/body_spec.h"
 #include "motionspace/io/atomic_file.h"
 #include "motionspace/io/mesh_io.h"
@@ -155,18 +156,11 @@ void run_encode(const ModelArgs& a) {
   auto tm = load_trained_model(a.model, a.which, dev);
   BodyModel body = load_body(tm.config.body, dev);
   auto data = load_anchored_or_raw(a.data, *body, static_cast<int>(tm.config.model.num_anchors()));
-  torch::NoGradGuard no_grad;
-  std::vector<torch::Tensor> mu, sigma;
-  for (int64_t s = 0; s < data.size(); s += 64) {
-    const int64_t n = std::min<int64_t>(64, data.size() - s);
-    auto [m, lv] = tm.model->encode(data.theta.narrow(0, s, n).to(dev), data.gamma.narrow(0, s, n).to(dev), data.tau.narrow(0, s, n).to(dev));
-    mu.push_back(m.cpu());
-    sigma.push_back(torch::exp(0.5 * lv).cpu());
-  }
+  auto [mu, sigma] = encode_dataset(*tm.model, data, dev);
   NpzWriter w;
   w.add_string("format", "motionspace.encoding.v1");
-  w.add("mu", torch::cat(mu));
-  w.add("sigma", torch::cat(sigma));
+  w.add("mu", mu);
+  w.add("sigma", sigma);
   w.add("betas", data.betas);
   w.add("duration", data.tau.select(1, -1).contiguous());
   w.add_strings("labels", data.labels);

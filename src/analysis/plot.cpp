@@ -108,4 +108,23 @@ void write_line_plot(const std::string& stem, const std::vector<Series>& lines, 
   run_gnuplot(body, "svg size 900,600 font 'Sans,11'", stem + ".svg");
 }
 
+void write_scatter_plot(const std::string& stem, const std::vector<PointSeries>& groups, const std::string& title, const std::string& xlabel,
+                        const std::string& ylabel) {
+  if (groups.empty()) throw std::invalid_argument("write_scatter_plot: no groups");
+  std::string data, plot = "plot ";
+  const int kPoints[] = {7, 5, 9, 11, 13, 15};
+  for (size_t g = 0; g < groups.size(); ++g) {
+    data += fmt::format("$d{} << EOD\n", g);
+    for (size_t i = 0; i < groups[g].x.size() && i < groups[g].y.size(); ++i) data += fmt::format("{} {}\n", groups[g].x[i], groups[g].y[i]);
+    if (groups[g].x.empty()) data += "nan nan\n";
+    data += "EOD\n";
+    plot += fmt::format("{}$d{} using 1:2 with points pt {} ps 0.8 lc rgb '{}' title {}", g ? ", " : "", g, kPoints[(g / 10) % 6], kColors[g % 10],
+                        quote(groups[g].name));
+  }
+  const std::string body = fmt::format("set title {}\nset xlabel {}\nset ylabel {}\nset grid\nset key outside right top\n{}{}\n", quote(title),
+                                       quote(xlabel), quote(ylabel), data, plot);
+  run_gnuplot(body, "pngcairo size 1000,700 font 'Sans,11'", stem + ".png");
+  run_gnuplot(body, "svg size 1000,700 font 'Sans,11'", stem + ".svg");
+}
+
 }  // namespace motionspace

@@ -172,6 +172,21 @@ TEST(Cli, TrainThenUseTheSpace) {
   }
   EXPECT_TRUE(std::ifstream(dir + "/eval/recon_box.svg").good());
   EXPECT_TRUE(std::ifstream(dir + "/eval/recon_per_frame.png").good());
+  r = run("eval structure --model " + dir + "/run --data " + dir + "/a.npz --out " + dir + "/structure");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("latent mu"), std::string::npos) << r.output;
+  EXPECT_TRUE(std::ifstream(dir + "/structure/structure_label.svg").good());
+  {
+    std::ifstream in(dir + "/structure/metrics.json");
+    std::stringstream ss;
+    ss << in.rdbuf();
+    const auto m = nlohmann::json::parse(ss.str());
+    for (const char* space : {"latent", "pca", "raw_chi"}) {
+      const double acc = m["labellings"]["label"][space]["knn5_accuracy"].get<double>();
+      EXPECT_GE(acc, 0.0);
+      EXPECT_LE(acc, 1.0);
+    }
+  }
   // Resume of a finished run is a no-op; another configuration is refused with one line.
   expect_error("train --data " + dir + "/a.npz --out " + dir + "/run --resume", {"last.pt", "another configuration"});
   expect_error("sample --model " + dir + "/nowhere --out " + dir + "/x", {"checkpoint not found"});

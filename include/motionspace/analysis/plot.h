@@ -23,6 +23,12 @@ struct Series {
   std::vector<double> values;  ///< box plots: the data; line plots: y at x = 0, 1, …
 };
 
+/// Named points of a scatter plot.
+struct PointSeries {
+  std::string name;
+  std::vector<double> x, y;
+};
+
 /// Whether gnuplot can be run.
 bool gnuplot_available();
 
@@ -33,5 +39,9 @@ void write_box_plot(const std::string& stem, const std::vector<Series>& groups, 
 /// Line plots over a shared x axis (x_i = x0 + i·dx), as `<stem>.png` and `<stem>.svg`.
 void write_line_plot(const std::string& stem, const std::vector<Series>& lines, const std::string& title, const std::string& xlabel,
                      const std::string& ylabel, double x0 = 0.0, double dx = 1.0);
+
+/// Scatter plot, one colour per series with a legend, as `<stem>.png` and `<stem>.svg`.
+void write_scatter_plot(const std::string& stem, const std::vector<PointSeries>& groups, const std::string& title, const std::string& xlabel,
+                        const std::string& ylabel);
 
 }  // namespace motionspace

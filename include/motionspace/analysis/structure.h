@@ -1,0 +1,42 @@
+#pragma once
+/// @file structure.h
+/// Structure of the motion space (Section 4.3, Fig. 1): encode labelled motions, project to 2D,
+/// and measure what the picture claims — how well the labels cluster — with the silhouette score
+/// and cross-validated k-nearest-neighbour label accuracy, in any feature space (the latent μ, the
+/// PCA baseline's coefficients, raw χ).
+#include <torch/types.h>
+
+#include <string>
+#include <vector>
+
+#include "motionspace/data/motion_dataset.h"
+#include "motionspace/model/cvae.h"
+
+namespace motionspace {
+
+/// E(χ) of every motion (eval mode, no gradients), in batches. @return {μ [S,Z], σ [S,Z]} on the CPU
+std::pair<torch::Tensor, torch::Tensor> encode_dataset(CvaeImpl& model, const AnchoredDataset& data, torch::Device device, int64_t batch = 64);
+
+/// Raw χ per motion, flattened and standardised per feature (zero mean, unit variance over the
+/// dataset, constant features dropped), so rotations, metres and seconds weigh alike. @return [S,D]
+torch::Tensor raw_chi_features(const AnchoredDataset& data);
+
+/// Integer class of every label, classes in sorted order. @param[out] names the classes
+std::vector<int64_t> label_classes(const std::vector<std::string>& labels, std::vector<std::string>* names = nullptr);
+
+/// Mean silhouette (Rousseeuw 1987) with Euclidean distances, over points whose class has at
+/// least two members; in [−1, 1], high when classes form tight, separated clusters.
+/// @param[in] X [S,D] @param[in] classes [S]
+double silhouette_score(const torch::Tensor& X, const std::vector<int64_t>& classes);
+
+/// k-NN label accuracy, cross-validated over `folds` random folds (majority vote of the k nearest
+/// training points, ties to the nearer). With `groups` (e.g. the source file of each cycle) whole
+/// groups go to one fold, so near-duplicates from one recording never predict each other.
+/// @param[in] X [S,D] @param[in] classes [S] @param[in] groups [S] or empty
+double knn_accuracy(const torch::Tensor& X, const std::vector<int64_t>& classes, int k = 5, int folds = 5, uint64_t seed = 0,
+                    const std::vector<int64_t>& groups = {});
+
+/// First two principal components. @param[in] X [S,D] @return [S,2]
+torch::Tensor pca_2d(const torch::Tensor& X);
+
+}  // namespace motionspace

@@ -1,0 +1,112 @@
+#include "motionspace/analysis/structure.h"
+
+#include <torch/linalg.h>
+
+#include <algorithm>
+#include <map>
+#include <numeric>
+#include <random>
+
+namespace motionspace {
+
+std::pair<torch::Tensor, torch::Tensor> encode_dataset(CvaeImpl& model, const AnchoredDataset& data, torch::Device device, int64_t batch) {
+  torch::NoGradGuard no_grad;
+  model.eval();
+  std::vector<torch::Tensor> mu, sigma;
+  for (int64_t s = 0; s < data.size(); s += batch) {
+    const int64_t n = std::min(batch, data.size() - s);
+    auto [m, lv] = model.encode(data.theta.narrow(0, s, n).to(device), data.gamma.narrow(0, s, n).to(device), data.tau.narrow(0, s, n).to(device));
+    mu.push_back(m.to(torch::kCPU));
+    sigma.push_back(torch::exp(0.5 * lv).to(torch::kCPU));
+  }
+  return {torch::cat(mu), torch::cat(sigma)};
+}
+
+torch::Tensor raw_chi_features(const AnchoredDataset& data) {
+  const int64_t S = data.size();
+  auto x = torch::cat({data.theta.reshape({S, -1}), data.gamma.reshape({S, -1}), data.tau.reshape({S, -1})}, 1).to(torch::kCPU, torch::kDouble);
+  auto sd = x.std(0);
+  auto keep = torch::nonzero(sd > 1e-9).flatten();
+  x = x.index_select(1, keep);
+  return ((x - x.mean(0)) / sd.index_select(0, keep)).to(torch::kFloat);
+}
+
+std::vector<int64_t> label_classes(const std::vector<std::string>& labels, std::vector<std::string>* names) {
+  std::map<std::string, int64_t> index;
+  for (const auto& l : labels) index.emplace(l, 0);
+  int64_t k = 0;
+  for (auto& [name, i] : index) {
+    i = k++;
+    if (names) names->push_back(name);
+  }
+  std::vector<int64_t> out;
+  for (const auto& l : labels) out.push_back(index.at(l));
+  return out;
+}
+
+double silhouette_score(const torch::Tensor& X, const std::vector<int64_t>& classes) {
+  const int64_t S = X.size(0);
+  TORCH_CHECK(static_cast<int64_t>(classes.size()) == S, "silhouette_score: expected ", S, " classes, got ", classes.size());
+  auto c = torch::tensor(classes, torch::kLong);
+  const int64_t C = c.max().item<int64_t>() + 1;
+  if (C < 2) return 0.0;
+  auto Xd = X.to(torch::kCPU, torch::kDouble);
+  auto D = torch::cdist(Xd.unsqueeze(0), Xd.unsqueeze(0)).squeeze(0);          // [S,S]
+  auto onehot = torch::one_hot(c, C).to(torch::kDouble);                       // [S,C]
+  auto sums = torch::matmul(D, onehot);                                         // [S,C] Σ distances to each class
+  auto counts = onehot.sum(0);                                                  // [C]
+  auto own = onehot.to(torch::kBool);
+  auto own_count = (counts.unsqueeze(0).expand({S, C}) - onehot);              // own class excludes the point itself
+  auto mean_to = sums / own_count.clamp_min(1.0);
+  auto a = (mean_to * onehot).sum(1);                                           // [S]
+  auto b = std::get<0>(mean_to.masked_fill(own | (counts.unsqueeze(0).expand({S, C}) == 0), INFINITY).min(1));
+  auto s = (b - a) / torch::max(a, b).clamp_min(1e-12);
+  auto valid = counts.index_select(0, c) > 1;
+  return valid.any().item<bool>() ? s.masked_select(valid).mean().item<double>() : 0.0;
+}
+
+double knn_accuracy(const torch::Tensor& X, const std::vector<int64_t>& classes, int k, int folds, uint64_t seed,
+                    const std::vector<int64_t>& groups) {
+  const int64_t S = X.size(0);
+  TORCH_CHECK(static_cast<int64_t>(classes.size()) == S && S >= 2 && k >= 1 && folds >= 2, "knn_accuracy: bad arguments");
+  TORCH_CHECK(groups.empty() || static_cast<int64_t>(groups.size()) == S, "knn_accuracy: expected ", S, " groups, got ", groups.size());
+  // Fold of every sample: groups (or samples) in random order, dealt out round robin.
+  std::vector<int64_t> group(static_cast<size_t>(S));
+  for (int64_t i = 0; i < S; ++i) group[static_cast<size_t>(i)] = groups.empty() ? i : groups[static_cast<size_t>(i)];
+  std::vector<int64_t> ids(group);
+  std::sort(ids.begin(), ids.end());
+  ids.erase(std::unique(ids.begin(), ids.end()), ids.end());
+  std::mt19937_64 rng(seed);
+  std::shuffle(ids.begin(), ids.end(), rng);
+  std::map<int64_t, int> fold_of;
+  for (size_t r = 0; r < ids.size(); ++r) fold_of[ids[r]] = static_cast<int>(r % static_cast<size_t>(folds));
+  auto c = torch::tensor(classes, torch::kLong);
+  const int64_t C = c.max().item<int64_t>() + 1;
+  auto Xd = X.to(torch::kCPU, torch::kDouble);
+  int64_t correct = 0;
+  for (int f = 0; f < folds; ++f) {
+    std::vector<int64_t> test, train;
+    for (int64_t i = 0; i < S; ++i) (fold_of[group[static_cast<size_t>(i)]] == f ? test : train).push_back(i);
+    if (test.empty() || train.empty()) continue;
+    auto ti = torch::tensor(test, torch::kLong), tr = torch::tensor(train, torch::kLong);
+    auto D = torch::cdist(Xd.index_select(0, ti).unsqueeze(0), Xd.index_select(0, tr).unsqueeze(0)).squeeze(0);  // [n_test,n_train]
+    const int64_t kk = std::min<int64_t>(k, static_cast<int64_t>(train.size()));
+    auto nn = std::get<1>(D.topk(kk, 1, /*largest=*/false));  // [n_test,kk], nearest first
+    auto votes_for = c.index_select(0, tr).index_select(0, nn.flatten()).view({-1, kk});
+    // One vote each, plus a tie-break that favours nearer neighbours.
+    auto weight = 1.0 + 1e-3 * (kk - torch::arange(kk, torch::kDouble)).unsqueeze(0).expand({nn.size(0), kk});
+    auto votes = torch::zeros({nn.size(0), C}, torch::kDouble).scatter_add_(1, votes_for, weight);
+    auto pred = votes.argmax(1);
+    correct += (pred == c.index_select(0, ti)).sum().item<int64_t>();
+  }
+  return static_cast<double>(correct) / static_cast<double>(S);
+}
+
+torch::Tensor pca_2d(const torch::Tensor& X) {
+  auto Xc = X.to(torch::kCPU, torch::kDouble);
+  Xc = Xc - Xc.mean(0);
+  auto [U, Sv, Vh] = torch::linalg::svd(Xc, /*full_matrices=*/false, c10::nullopt);
+  return torch::matmul(Xc, Vh.narrow(0, 0, std::min<int64_t>(2, Vh.size(0))).t()).to(torch::kFloat);
+}
+
+}  // namespace motionspace

@@ -1,0 +1,64 @@
+#include "motionspace/analysis/structure.h"
+
+#include <gtest/gtest.h>
+
+#include "test_util.h"
+
+namespace motionspace {
+namespace {
+
+/// Three Gaussian blobs in 4-D, `spread` their standard deviation, 30 points each.
+std::pair<torch::Tensor, std::vector<int64_t>> blobs(double spread) {
+  torch::manual_seed(3);
+  std::vector<torch::Tensor> parts;
+  std::vector<int64_t> classes;
+  for (int c = 0; c < 3; ++c) {
+    auto centre = torch::zeros({4});
+    centre[c] = 10.0;
+    parts.push_back(centre + spread * torch::randn({30, 4}));
+    classes.insert(classes.end(), 30, c);
+  }
+  return {torch::cat(parts), classes};
+}
+
+TEST(Structure, SeparatedClustersScoreHighAndRandomLabelsLow) {
+  auto [X, c] = blobs(0.5);
+  EXPECT_GT(silhouette_score(X, c), 0.85);
+  EXPECT_DOUBLE_EQ(knn_accuracy(X, c), 1.0);
+  // Shuffled labels: no structure.
+  std::vector<int64_t> shuffled(c.size());
+  for (size_t i = 0; i < c.size(); ++i) shuffled[i] = static_cast<int64_t>((i * 7) % 3);
+  EXPECT_LT(std::abs(silhouette_score(X, shuffled)), 0.1);
+  EXPECT_LT(knn_accuracy(X, shuffled), 0.55);
+  // Grouped folds: if each group is a class, no test point has a training neighbour of its class.
+  EXPECT_DOUBLE_EQ(knn_accuracy(X, c, 5, 3, 0, c), 0.0);
+  // Overlapping clusters sit in between.
+  auto [Y, cy] = blobs(6.0);
+  const double s = silhouette_score(Y, cy);
+  EXPECT_GT(s, 0.0);
+  EXPECT_LT(s, 0.5);
+}
+
+TEST(Structure, SilhouetteMatchesTheDefinitionOnATinyExample) {
+  // Points 0, 1 (class 0) and 4, 6 (class 1) on a line.
+  auto X = torch::tensor({0.0f, 1.0f, 4.0f, 6.0f}).view({4, 1});
+  std::vector<int64_t> c = {0, 0, 1, 1};
+  // s(0) = (5 − 1)/5, s(1) = (4 − 1)/4, s(4) = (3.5 − 2)/3.5, s(6) = (5.5 − 2)/5.5.
+  const double expected = (4.0 / 5 + 3.0 / 4 + 1.5 / 3.5 + 3.5 / 5.5) / 4;
+  EXPECT_NEAR(silhouette_score(X, c), expected, 1e-9);
+  std::vector<std::string> names;
+  EXPECT_EQ(label_classes({"walk", "run", "walk"}, &names), (std::vector<int64_t>{1, 0, 1}));
+  EXPECT_EQ(names, (std::vector<std::string>{"run", "walk"}));
+}
+
+TEST(Structure, PcaTwoDimensionsKeepTheLargestSpread) {
+  torch::manual_seed(1);
+  auto X = torch::randn({200, 5}) * torch::tensor({10.0f, 0.1f, 5.0f, 0.1f, 0.1f});
+  auto P = pca_2d(X);
+  ASSERT_EQ(P.sizes(), (std::vector<int64_t>{200, 2}));
+  EXPECT_GT(P.select(1, 0).std().item<double>(), 8.0);
+  EXPECT_GT(P.select(1, 1).std().item<double>(), 4.0);
+}
+
+}  // namespace
+}  // namespace motionspace
