@@ -38,23 +38,25 @@ std::string training_data_path(const EvalArgs& a) {
   return j["data"].get<std::string>();
 }
 
+/// A tensor's values as doubles (CPU copy).
+std::vector<double> to_vector(const torch::Tensor& t) {
+  auto c = t.to(torch::kCPU, torch::kDouble).contiguous();
+  return std::vector<double>(c.data_ptr<double>(), c.data_ptr<double>() + c.numel());
+}
+
 nlohmann::json error_json(const ReconstructionError& e, const torch::Tensor& weights) {
   auto pj = per_joint_mm(e.per_vertex_mm, weights);
   nlohmann::json joints;
   for (int64_t j = 0; j < pj.size(0); ++j)
     if (std::isfinite(pj[j].item<double>())) joints[j < kSmplJoints ? kSmplJointNames[static_cast<size_t>(j)] : std::to_string(j)] = pj[j].item<double>();
-  auto to_vec = [](const torch::Tensor& t) {
-    auto c = t.to(torch::kCPU, torch::kDouble).contiguous();
-    return std::vector<double>(c.data_ptr<double>(), c.data_ptr<double>() + c.numel());
-  };
-  const auto per_motion = to_vec(e.per_motion_mm);
+  const auto per_motion = to_vector(e.per_motion_mm);
   const auto box = tukey_box(per_motion);
   return {{"mean_mm", e.mean_mm},
           {"squared_m2", e.squared_m2},
           {"box_mm", {{"q1", box.q1}, {"median", box.median}, {"q3", box.q3}, {"whisker_low", box.whisker_low}, {"whisker_high", box.whisker_high},
                       {"outliers", box.outliers.size()}}},
           {"per_motion_mm", per_motion},
-          {"per_frame_mm", to_vec(e.per_anchor_mm)},
+          {"per_frame_mm", to_vector(e.per_anchor_mm)},
           {"per_joint_mm", joints}};
 }
 
@@ -84,15 +86,11 @@ void run_recon(const EvalArgs& a) {
   // 3. Figures and metrics.
   std::filesystem::create_directories(a.out);
   const std::string pca_name = fmt::format("PCA ({} dims)", k);
-  auto vec = [](const torch::Tensor& t) {
-    auto c = t.to(torch::kCPU, torch::kDouble).contiguous();
-    return std::vector<double>(c.data_ptr<double>(), c.data_ptr<double>() + c.numel());
-  };
   std::vector<std::string> figures;
   const std::string box = (std::filesystem::path(a.out) / "recon_box").string(), frames = (std::filesystem::path(a.out) / "recon_per_frame").string();
-  write_box_plot(box, {{"ours", vec(e2.per_motion_mm)}, {"ours, phase 1", vec(e1.per_motion_mm)}, {pca_name, vec(ep.per_motion_mm)}},
+  write_box_plot(box, {{"ours", to_vector(e2.per_motion_mm)}, {"ours, phase 1", to_vector(e1.per_motion_mm)}, {pca_name, to_vector(ep.per_motion_mm)}},
                  fmt::format("Reconstruction error, {} held-out motions (Tukey boxes)", test.size()), "mean per-vertex error per motion (mm)");
-  write_line_plot(frames, {{"ours", vec(e2.per_anchor_mm)}, {"ours, phase 1", vec(e1.per_anchor_mm)}, {pca_name, vec(ep.per_anchor_mm)}},
+  write_line_plot(frames, {{"ours", to_vector(e2.per_anchor_mm)}, {"ours, phase 1", to_vector(e1.per_anchor_mm)}, {pca_name, to_vector(ep.per_anchor_mm)}},
                   "Reconstruction error per anchor frame", "anchor frame", "mean per-vertex error (mm)", 1.0, 1.0);
   for (const auto& s : {box, frames}) figures.insert(figures.end(), {s + ".png", s + ".svg"});
   nlohmann::json j;
@@ -111,7 +109,7 @@ void run_recon(const EvalArgs& a) {
   std::cout << fmt::format("reconstruction of {} motions ({} anchors), per-vertex error:\n", test.size(), anchors);
   std::cout << fmt::format("  {:<18} {:>10} {:>10} {:>14}\n", "model", "mean (mm)", "median", "squared (m²)");
   for (const auto& [name, e] : {std::pair{std::string("ours"), e2}, {std::string("ours, phase 1"), e1}, {pca_name, ep}})
-    std::cout << fmt::format("  {:<18} {:>10.1f} {:>10.1f} {:>14.3e}\n", name, e.mean_mm, tukey_box(vec(e.per_motion_mm)).median, e.squared_m2);
+    std::cout << fmt::format("  {:<18} {:>10.1f} {:>10.1f} {:>14.3e}\n", name, e.mean_mm, tukey_box(to_vector(e.per_motion_mm)).median, e.squared_m2);
   std::cout << fmt::format("wrote {}/metrics.json and {} figures in {:.1f} s\n", a.out, figures.size(), j["seconds"].get<double>());
 }
 

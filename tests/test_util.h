@@ -43,6 +43,20 @@ inline std::string shared_data(const std::string& name) {
   return "";
 }
 
+/// Generalised winding number (Van Oosterom–Strackee solid angles) of points w.r.t. a triangle
+/// mesh: 1 inside a closed surface, 0 outside.
+/// @param[in] points [P,3] @param[in] v [V,3] @param[in] f [F,3] @return [P]
+inline torch::Tensor winding_number(const torch::Tensor& points, const torch::Tensor& v, const torch::Tensor& f) {
+  auto vd = v.to(torch::kDouble);
+  auto a = vd.index_select(0, f.select(1, 0)).unsqueeze(0) - points.to(torch::kDouble).unsqueeze(1);  // [P,F,3]
+  auto b = vd.index_select(0, f.select(1, 1)).unsqueeze(0) - points.to(torch::kDouble).unsqueeze(1);
+  auto c = vd.index_select(0, f.select(1, 2)).unsqueeze(0) - points.to(torch::kDouble).unsqueeze(1);
+  auto la = a.norm(2, -1), lb = b.norm(2, -1), lc = c.norm(2, -1);
+  auto det = (a * torch::cross(b, c, -1)).sum(-1);
+  auto den = la * lb * lc + (a * b).sum(-1) * lc + (b * c).sum(-1) * la + (c * a).sum(-1) * lb;
+  return (2.0 * torch::atan2(det, den)).sum(1) / (4.0 * 3.14159265358979323846);
+}
+
 /// Maximum absolute difference.
 inline double max_abs_diff(const torch::Tensor& a, const torch::Tensor& b) {
   return (a.to(torch::kDouble) - b.to(torch::kDouble)).abs().max().item<double>();

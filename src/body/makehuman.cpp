@@ -209,14 +209,6 @@ std::vector<MacroTarget> macro_targets(const std::string& dir) {
   return out;
 }
 
-/// Minimal rotation turning directions a into b. @param[in] a,b [S,3] @return [S,3,3]
-torch::Tensor align(const torch::Tensor& a, const torch::Tensor& b) {
-  auto an = a / a.norm(2, -1, true).clamp_min(1e-9), bn = b / b.norm(2, -1, true).clamp_min(1e-9);
-  auto axis = torch::cross(an, bn, -1);
-  auto s = axis.norm(2, -1, true), c = (an * bn).sum(-1, true);
-  return axis_angle_to_matrix(axis / s.clamp_min(1e-9) * torch::atan2(s, c));
-}
-
 /// game_engine bone whose head is each SMPL joint; SMPL's hands at the middle finger's base.
 const std::array<const char*, kSmplJoints> kJointBones = {
     "pelvis", "thigh_l", "thigh_r", "spine_01", "calf_l", "calf_r", "spine_02", "foot_l", "foot_r", "spine_03", "ball_l", "ball_r",
@@ -379,7 +371,7 @@ BodyModelData build_makehuman_body(const std::string& assets, const MakeHumanOpt
     auto Gp = torch::eye(3).expand({S, 3, 3});  // collar and spine stay at rest
     for (int k = 0; k < 3; ++k) {
       auto a = torch::matmul(Gp, (J_A.select(1, child[k]) - J_A.select(1, chain[k])).unsqueeze(-1)).squeeze(-1);
-      auto G = torch::matmul(align(a, target), Gp);
+      auto G = torch::matmul(rotation_between(a, target), Gp);
       R.select(1, chain[k]).copy_(torch::matmul(Gp.transpose(-1, -2), G));
       Gp = G;
     }

@@ -53,7 +53,7 @@ RawMotion load_amass(const std::string& path, BodyModelImpl& body, const AmassIm
   // 3. Z up → Y up about the pelvis.
   if (up == "z") {
     torch::NoGradGuard no_grad;
-    auto Rc = torch::tensor({1.f, 0.f, 0.f, 0.f, 0.f, 1.f, 0.f, -1.f, 0.f}).view({3, 3});
+    auto Rc = z_up_to_y_up();
     const int64_t nb = std::min<int64_t>(betas.size(0), body.num_betas());
     auto b = torch::zeros({1, body.num_betas()});
     if (nb > 0) b.narrow(1, 0, nb).copy_(betas.narrow(0, 0, nb));

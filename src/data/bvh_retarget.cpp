@@ -31,22 +31,11 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
-/// Rotation taking Z-up coordinates to Y-up ones: (x, y, z) ↦ (x, z, −y).
-torch::Tensor z_up_to_y_up() { return torch::tensor({1.f, 0.f, 0.f, 0.f, 0.f, 1.f, 0.f, -1.f, 0.f}).view({3, 3}); }
 
 /// Strips a namespace prefix ("mixamorig:Hips" → "Hips").
 std::string base_name(const std::string& name) {
   const auto p = name.rfind(':');
   return p == std::string::npos ? name : name.substr(p + 1);
-}
-
-/// Minimal rotation turning directions a into b. @param[in] a,b [T,3] @return [T,3,3]
-torch::Tensor align_directions(const torch::Tensor& a, const torch::Tensor& b) {
-  auto an = a / a.norm(2, -1, true).clamp_min(1e-9), bn = b / b.norm(2, -1, true).clamp_min(1e-9);
-  auto axis = torch::cross(an, bn, -1);
-  auto s = axis.norm(2, -1, true), c = (an * bn).sum(-1, true);
-  auto angle = torch::atan2(s, c);
-  return axis_angle_to_matrix(axis / s.clamp_min(1e-9) * angle);
 }
 
 /// Kabsch: the rotation R with R·a_k ≈ b_tk. @param[in] a [K,3] @param[in] b [T,K,3] @return [T,3,3]
@@ -181,7 +170,7 @@ SkeletonMap resolve_skeleton_map(const std::string& name, const std::array<std::
   return m;
 }
 
-SkeletonMap SkeletonMap::from_json(const std::string& path) {
+std::array<std::vector<std::string>, kSmplJoints> SkeletonMap::candidates_from_json(const std::string& path) {
   nlohmann::json j;
   try {
     j = nlohmann::json::parse(read_file(path));
@@ -189,19 +178,31 @@ SkeletonMap SkeletonMap::from_json(const std::string& path) {
     throw ParseError(path, "", std::string("invalid JSON: ") + e.what());
   }
   if (!j.is_object()) throw ParseError(path, "", "expected an object {\"pelvis\": \"Hips\", …}");
-  SkeletonMap m;
-  m.name = "json:" + std::filesystem::path(path).filename().string();
+  std::array<std::vector<std::string>, kSmplJoints> candidates;
   for (const auto& [key, value] : j.items()) {
     const int idx = smpl_joint_index(key);
     if (idx < 0) throw ParseError(path, key, "unknown SMPL joint name (expected pelvis, left_hip, …, right_hand)");
+    auto& c = candidates[static_cast<size_t>(idx)];
     if (value.is_string()) {
-      m.bvh_joint[static_cast<size_t>(idx)] = value.get<std::string>();
+      c.push_back(value.get<std::string>());
     } else if (value.is_array() && !value.empty() && value[0].is_string()) {
-      m.bvh_joint[static_cast<size_t>(idx)] = value[0].get<std::string>();  // candidates: resolved in import_bvh
+      for (const auto& v : value)
+        if (v.is_string()) c.push_back(v.get<std::string>());
     } else {
       throw ParseError(path, key, "expected a joint name or a list of names");
     }
   }
+  return candidates;
+}
+
+std::string SkeletonMap::json_name(const std::string& path) { return "json:" + std::filesystem::path(path).filename().string(); }
+
+SkeletonMap SkeletonMap::from_json(const std::string& path) {
+  const auto candidates = candidates_from_json(path);
+  SkeletonMap m;
+  m.name = json_name(path);
+  for (size_t j = 0; j < candidates.size(); ++j)
+    if (!candidates[j].empty()) m.bvh_joint[j] = candidates[j][0];
   return m;
 }
 
@@ -348,7 +349,7 @@ std::vector<RetargetResult> retarget_bvh(const std::vector<const BvhFile*>& file
       // Rest bone direction, turned by the parent, against the observed direction.
       auto a = torch::matmul(G[static_cast<size_t>(p)], (Jr[c] - Jr[j]).view({3, 1})).squeeze(-1);
       auto b = P.select(1, slot[static_cast<size_t>(c)]) - pos[static_cast<size_t>(j)];
-      auto S = align_directions(a, b);
+      auto S = rotation_between(a, b);
       G[static_cast<size_t>(j)] = torch::matmul(S, G[static_cast<size_t>(p)]);
       local[static_cast<size_t>(j)] = torch::matmul(G[static_cast<size_t>(p)].transpose(-1, -2), G[static_cast<size_t>(j)]);
     }
@@ -468,20 +469,9 @@ RawDataset import_bvh(const std::vector<std::string>& files, BodyModelImpl& body
                       const std::string& map_json, int jobs, std::vector<RetargetResult>* reports) {
   options.validate();
   if (files.empty()) throw std::invalid_argument("import bvh: no input files");
-  std::optional<SkeletonMap> user_map;
-  std::array<std::vector<std::string>, kSmplJoints> user_candidates;
-  if (!map_json.empty()) {
-    // Lists of candidates are resolved per file.
-    user_map = SkeletonMap::from_json(map_json);  // validates
-    const auto j = nlohmann::json::parse(read_file(map_json));
-    for (const auto& [key, value] : j.items()) {
-      auto& c = user_candidates[static_cast<size_t>(smpl_joint_index(key))];
-      if (value.is_string()) c.push_back(value.get<std::string>());
-      else
-        for (const auto& v : value)
-          if (v.is_string()) c.push_back(v.get<std::string>());
-    }
-  }
+  // A user map's candidate lists are resolved per file.
+  std::optional<std::array<std::vector<std::string>, kSmplJoints>> user_candidates;
+  if (!map_json.empty()) user_candidates = SkeletonMap::candidates_from_json(map_json);
   // 1. Parse and choose maps, in parallel.
   std::vector<BvhFile> parsed(files.size());
   std::vector<SkeletonMap> maps(files.size());
@@ -507,7 +497,8 @@ RawDataset import_bvh(const std::vector<std::string>& files, BodyModelImpl& body
   };
   parallel(files.size(), [&](size_t i) {
     parsed[i] = load_bvh(files[i]);
-    maps[i] = user_map ? resolve_skeleton_map(user_map->name, user_candidates, parsed[i].joint_names()) : detect_skeleton_map(parsed[i]);
+    maps[i] = user_candidates ? resolve_skeleton_map(SkeletonMap::json_name(map_json), *user_candidates, parsed[i].joint_names())
+                              : detect_skeleton_map(parsed[i]);
   });
   // 2. Fit files with the same joint map together, in `n` batches of about equal frame counts.
   std::vector<std::vector<size_t>> batches;

@@ -140,4 +140,13 @@ torch::Tensor rotation_about_y(const torch::Tensor& angle) {
   return torch::stack({c, o, s, o, l, o, -s, o, c}, -1).unflatten(-1, {3, 3});
 }
 
+torch::Tensor rotation_between(const torch::Tensor& a, const torch::Tensor& b) {
+  auto an = a / a.norm(2, -1, true).clamp_min(1e-9), bn = b / b.norm(2, -1, true).clamp_min(1e-9);
+  auto axis = torch::cross(an, bn, -1);
+  auto s = axis.norm(2, -1, true), c = (an * bn).sum(-1, true);
+  return axis_angle_to_matrix(axis / s.clamp_min(1e-9) * torch::atan2(s, c));
+}
+
+torch::Tensor z_up_to_y_up() { return torch::tensor({1.f, 0.f, 0.f, 0.f, 0.f, 1.f, 0.f, -1.f, 0.f}).view({3, 3}); }
+
 }  // namespace motionspace

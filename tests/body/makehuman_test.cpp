@@ -61,19 +61,6 @@ const Built* built() {
 #define REQUIRE_ASSETS()                                                                                              \
   if (!built()) GTEST_SKIP() << "../shared/data/mpfb2 not found (set MOTIONSPACE_SHARED_DATA): skipping"
 
-/// Generalised winding number of points w.r.t. a triangle mesh (≈1 inside a closed surface).
-/// @param[in] p [P,3] @param[in] v [V,3] @param[in] f [F,3] @return [P]
-torch::Tensor winding_number(const torch::Tensor& p, const torch::Tensor& v, const torch::Tensor& f) {
-  auto d = v.to(torch::kDouble);
-  auto a = d.index_select(0, f.select(1, 0)).unsqueeze(0) - p.to(torch::kDouble).unsqueeze(1);  // [P,F,3]
-  auto b = d.index_select(0, f.select(1, 1)).unsqueeze(0) - p.to(torch::kDouble).unsqueeze(1);
-  auto c = d.index_select(0, f.select(1, 2)).unsqueeze(0) - p.to(torch::kDouble).unsqueeze(1);
-  auto la = a.norm(2, -1), lb = b.norm(2, -1), lc = c.norm(2, -1);
-  auto det = (a * torch::cross(b, c, -1)).sum(-1);
-  auto den = la * lb * lc + (a * b).sum(-1) * lc + (b * c).sum(-1) * la + (c * a).sum(-1) * lb;
-  return (2 * torch::atan2(det, den)).sum(1) / (4 * M_PI);
-}
-
 TEST(MakeHuman, MeshIsTheClosedBodyInMetres) {
   REQUIRE_ASSETS();
   const auto& d = built()->data;
@@ -106,7 +93,7 @@ TEST(MakeHuman, WeightsSumToOneAndJointsLieInsideTheBody) {
   EXPECT_GE(d.weights.min().item<double>(), 0.0);
   BodyModel body(d);
   auto J = body->rest_joints(torch::zeros({1, d.num_betas()}))[0];
-  auto w = winding_number(J, d.v_template, d.faces);
+  auto w = test::winding_number(J, d.v_template, d.faces);
   for (int j = 0; j < kSmplJoints; ++j) EXPECT_GT(w[j].item<double>(), 0.5) << kSmplJointNames[static_cast<size_t>(j)] << " lies outside the body";
   // The regressor follows the rig's joint cubes on bodies it was not fitted on.
   EXPECT_LT(built()->report.regressor_mm, 10.0);

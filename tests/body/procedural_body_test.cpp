@@ -12,19 +12,6 @@
 namespace motionspace {
 namespace {
 
-/// Generalised winding number of points w.r.t. a closed triangle mesh (1 inside, 0 outside).
-/// @param[in] points [P,3] @param[in] v [V,3] @param[in] f [F,3] @return [P]
-torch::Tensor winding_number(const torch::Tensor& points, const torch::Tensor& v, const torch::Tensor& f) {
-  auto vd = v.to(torch::kDouble);
-  auto a = vd.index_select(0, f.select(1, 0)).unsqueeze(0) - points.to(torch::kDouble).unsqueeze(1);  // [P,F,3]
-  auto b = vd.index_select(0, f.select(1, 1)).unsqueeze(0) - points.to(torch::kDouble).unsqueeze(1);
-  auto c = vd.index_select(0, f.select(1, 2)).unsqueeze(0) - points.to(torch::kDouble).unsqueeze(1);
-  auto la = a.norm(2, -1), lb = b.norm(2, -1), lc = c.norm(2, -1);
-  auto det = (a * torch::cross(b, c, -1)).sum(-1);
-  auto den = la * lb * lc + (a * b).sum(-1) * lc + (b * c).sum(-1) * la + (c * a).sum(-1) * lb;
-  return (2.0 * torch::atan2(det, den)).sum(1) / (4.0 * 3.14159265358979323846);
-}
-
 TEST(ProceduralBody, ClosedOrientedMeshOfAFewThousandVertices) {
   const auto& d = test::procedural_body()->data();
   EXPECT_GE(d.num_vertices(), 3000);
@@ -68,7 +55,7 @@ TEST(ProceduralBody, SmplSkeletonConventions) {
   // Feet point forward (+Z): the toe joint lies in front of the ankle.
   EXPECT_GT(J[10][2].item<double>(), J[7][2].item<double>());
   // Every joint lies inside the body.
-  auto w = winding_number(J, d.v_template, d.faces);
+  auto w = test::winding_number(J, d.v_template, d.faces);
   for (int j = 0; j < kSmplJoints; ++j) EXPECT_GT(w[j].item<double>(), 0.5) << d.joint_names[static_cast<size_t>(j)];
 }
 

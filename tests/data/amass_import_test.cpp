@@ -23,7 +23,7 @@ RawMotion write_amass(const std::string& path, int joints, double fps, bool with
   auto m = synthesize_locomotion(body, so).motions[0];
   const int64_t T = m.num_frames();
   // Y up → Z up: R_cᵀ, about the pelvis.
-  auto Rc = torch::tensor({1.f, 0.f, 0.f, 0.f, 0.f, 1.f, 0.f, -1.f, 0.f}).view({3, 3});
+  auto Rc = z_up_to_y_up();
   torch::NoGradGuard no_grad;
   auto J0 = body.rest_joints(m.betas.unsqueeze(0))[0][0];
   auto poses = m.poses.clone();

@@ -95,5 +95,18 @@ TEST(Rotation, RotationAboutYMatchesAxisAngle) {
   EXPECT_LT(max_abs_diff(rotation_about_y(a), axis_angle_to_matrix(aa)), 1e-12);
 }
 
+TEST(Rotation, RotationBetweenTurnsOneDirectionIntoTheOther) {
+  torch::manual_seed(2);
+  auto a = torch::randn({50, 3}), b = 3.0 * torch::randn({50, 3});
+  auto R = rotation_between(a, b);
+  auto ra = torch::matmul(R, a.unsqueeze(-1)).squeeze(-1);
+  EXPECT_LT(max_abs_diff(ra / ra.norm(2, -1, true), b / b.norm(2, -1, true)), 1e-5);
+  EXPECT_LT(max_abs_diff(torch::matmul(R, R.transpose(-1, -2)), torch::eye(3).expand({50, 3, 3})), 1e-5);
+  // Z up → Y up: +Z becomes +Y, +Y becomes −Z.
+  auto C = z_up_to_y_up();
+  EXPECT_LT(max_abs_diff(torch::matmul(C, torch::tensor({0.f, 0.f, 1.f})), torch::tensor({0.f, 1.f, 0.f})), 1e-7);
+  EXPECT_LT(max_abs_diff(torch::matmul(C, torch::tensor({0.f, 1.f, 0.f})), torch::tensor({0.f, 0.f, -1.f})), 1e-7);
+}
+
 }  // namespace
 }  // namespace motionspace

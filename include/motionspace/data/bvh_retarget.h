@@ -54,6 +54,11 @@ struct SkeletonMap {
   /// A JSON map {"pelvis": "Hips", "left_hip": ["LeftUpLeg", "LeftHip"], …} keyed by SMPL joint
   /// names (smpl_skeleton.h); ParseError on unknown keys or bad values.
   static SkeletonMap from_json(const std::string& path);
+  /// The candidate names per SMPL joint of such a JSON map (one or more each; `resolve_skeleton_map`
+  /// picks those present in a file). ParseError as `from_json`.
+  static std::array<std::vector<std::string>, kSmplJoints> candidates_from_json(const std::string& path);
+  /// The map name a JSON map gets ("json:<file name>").
+  static std::string json_name(const std::string& path);
 };
 
 /// Resolves candidate names against a file's joints (namespace prefixes such as "mixamorig:" are

@@ -36,5 +36,10 @@ torch::Tensor quaternion_slerp(const torch::Tensor& q0, const torch::Tensor& q1,
 torch::Tensor matrix_slerp(const torch::Tensor& R0, const torch::Tensor& R1, const torch::Tensor& t);
 /// Rotation about the vertical (+Y) axis. @param[in] angle [...] radians @return [...,3,3]
 torch::Tensor rotation_about_y(const torch::Tensor& angle);
+/// Minimal rotation turning directions a into b (about a × b; a and b need not be unit).
+/// @param[in] a,b [...,3] @return [...,3,3]
+torch::Tensor rotation_between(const torch::Tensor& a, const torch::Tensor& b);
+/// R_c = R_x(−90°), taking Z-up coordinates to Y-up ones: (x, y, z) ↦ (x, z, −y). @return [3,3]
+torch::Tensor z_up_to_y_up();
 
 }  // namespace motionspace
