@@ -104,8 +104,9 @@ void add_data_commands(CLI::App& app) {
   synth->add_option("--seed", args->synth.seed, "random seed")->capture_default_str();
   synth->add_option("--fps", args->synth.fps, "frame rate")->capture_default_str();
   synth->add_option("--cycles", args->synth.cycles, "gait cycles per motion")->capture_default_str();
-  synth->add_option("--actions", args->actions, "comma-separated subset of: walk,run,walk_backward,side_step_left,"
-                                                "side_step_right,skip,jumping_jacks,walk_turn_left,walk_turn_right");
+  std::string all_actions;
+  for (const auto& name : synthetic_actions()) all_actions += (all_actions.empty() ? "" : ",") + name;
+  synth->add_option("--actions", args->actions, "comma-separated subset of: " + all_actions);
   synth->add_option("--beta-std", args->synth.beta_std, "standard deviation of the drawn betas")->capture_default_str();
   synth->add_flag("!--no-coupling", args->synth.coupling, "disable the morphology-to-motion coupling");
   synth->add_option("--body", args->body, "body SPEC")->capture_default_str();

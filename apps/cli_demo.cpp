@@ -34,23 +34,15 @@ struct DemoArgs {
 
 /// A few frames of one motion, colour-coded by time, as one picture.
 void render_motion(const std::string& path, BodyModel& body, const RawMotion& m, int frames) {
-  std::vector<RenderMesh> meshes;
   const int64_t T = m.num_frames();
   auto dev = body->device();
-  for (int k = 0; k < frames; ++k) {
-    const int64_t f = k * (T - 1) / std::max(frames - 1, 1);
-    auto out = body->forward(m.betas.to(dev).unsqueeze(0), axis_angle_to_matrix(m.poses[f].to(dev)).unsqueeze(0),
-                             m.trans[f].to(dev).unsqueeze(0));
-    RenderMesh rm{out.vertices[0], body->faces()};
-    const float g = static_cast<float>(k) / static_cast<float>(std::max(frames - 1, 1));
-    rm.color = {0.25f + 0.7f * g, 0.35f, 0.95f - 0.7f * g};
-    meshes.push_back(rm);
-  }
+  auto out = body->forward(m.betas.to(dev).unsqueeze(0).expand({T, m.betas.size(0)}), axis_angle_to_matrix(m.poses.to(dev)), m.trans.to(dev));
+  auto times = torch::arange(T, torch::kFloat) / static_cast<float>(m.fps);
   RenderOptions o;
   o.azimuth_deg = 70;
   o.width = 960;
   o.height = 640;
-  render_png(path, meshes, o);
+  render_png(path, time_coded_meshes(out.vertices, times, body->faces(), frames), o);
 }
 
 void run_demo(const DemoArgs& a) {

@@ -2,6 +2,8 @@
 // Fig. 3) and `eval structure` (Section 4.3, Fig. 1).
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
@@ -10,7 +12,7 @@
 
 #include <fmt/format.h>
 
-#include "cli.h"
+#include "cli_eval.h"
 #include "motionspace/analysis/plot.h"
 #include "motionspace/analysis/reconstruction.h"
 #include "motionspace/analysis/structure.h"
@@ -20,14 +22,7 @@
 #include "motionspace/io/parse_error.h"
 
 namespace motionspace::cli {
-namespace {
 
-struct EvalArgs {
-  CommonOptions common;
-  std::string model, data, train, body, out, split = "all";
-};
-
-/// The training data of a run: --train, else RUN/data.json (written by `train`).
 std::string training_data_path(const EvalArgs& a) {
   if (!a.train.empty()) return a.train;
   const std::string meta = a.model + "/data.json";
@@ -38,11 +33,45 @@ std::string training_data_path(const EvalArgs& a) {
   return j["data"].get<std::string>();
 }
 
-/// A tensor's values as doubles (CPU copy).
 std::vector<double> to_vector(const torch::Tensor& t) {
   auto c = t.to(torch::kCPU, torch::kDouble).contiguous();
   return std::vector<double>(c.data_ptr<double>(), c.data_ptr<double>() + c.numel());
 }
+
+AnchoredDataset load_eval_data(const EvalArgs& a, BodyModelImpl& body, const TrainedModel& tm) {
+  const int anchors = static_cast<int>(tm.config.model.num_anchors());
+  auto data = load_anchored_or_raw(a.data, body, anchors);
+  if (a.split == "validation") data = split_by_source(data, tm.config).second;  // the sources the run held out
+  if (data.size() == 0) throw ParseError(a.data, "", "no motions to evaluate (split '" + a.split + "')");
+  if (data.theta.size(1) != anchors)
+    throw ParseError(a.data, "theta", "expected " + std::to_string(anchors) + " anchors (the model's), got " + std::to_string(data.theta.size(1)));
+  return data;
+}
+
+int64_t select_motion(const AnchoredDataset& data, const std::string& selector, const std::string& option) {
+  if (selector.empty()) throw ParseError("", option, "empty motion selector");
+  if (std::all_of(selector.begin(), selector.end(), [](unsigned char c) { return std::isdigit(c); })) {
+    const long long i = std::stoll(selector);
+    if (i >= data.size()) throw ParseError("", option, fmt::format("motion index {} out of range: the data has {} motions", i, data.size()));
+    return i;
+  }
+  const auto colon = selector.find(':');
+  const std::string label = selector.substr(0, colon), value = colon == std::string::npos ? "" : selector.substr(colon + 1);
+  std::vector<int64_t> match;
+  for (int64_t i = 0; i < data.size(); ++i) {
+    if (data.labels[static_cast<size_t>(i)] != label) continue;
+    bool ok = value.empty();
+    for (const auto& [name, values] : data.text_attributes) ok = ok || values[static_cast<size_t>(i)] == value;
+    if (ok) match.push_back(i);
+  }
+  if (match.empty()) throw ParseError("", option, "no motion matches '" + selector + "' (expected an index, LABEL or LABEL:ATTRIBUTE_VALUE)");
+  // Medoid in raw χ: the motion with the least summed distance to the others that match.
+  auto X = raw_chi_features(data).index_select(0, torch::tensor(match, torch::kLong));
+  const int64_t best = torch::cdist(X, X).sum(1).argmin().item<int64_t>();
+  return match[static_cast<size_t>(best)];
+}
+
+namespace {
 
 nlohmann::json error_json(const ReconstructionError& e, const torch::Tensor& weights) {
   auto pj = per_joint_mm(e.per_vertex_mm, weights);
@@ -60,7 +89,9 @@ nlohmann::json error_json(const ReconstructionError& e, const torch::Tensor& wei
           {"per_joint_mm", joints}};
 }
 
-void run_recon(const EvalArgs& a) {
+}  // namespace
+
+nlohmann::json run_recon(const EvalArgs& a) {
   const auto t0 = std::chrono::steady_clock::now();
   const auto dev = apply_common_options(a.common);
   // 1. Models, body, data.
@@ -68,11 +99,7 @@ void run_recon(const EvalArgs& a) {
   auto phase1 = load_trained_model(a.model, "phase1_best", dev);
   BodyModel body = load_body(a.body.empty() ? phase2.config.body : a.body, dev);
   const int anchors = static_cast<int>(phase2.config.model.num_anchors());
-  auto test = load_anchored_or_raw(a.data, *body, anchors);
-  if (a.split == "validation") test = split_by_source(test, phase2.config).second;  // the sources the run held out
-  if (test.size() == 0) throw ParseError(a.data, "", "no motions to evaluate (split '" + a.split + "')");
-  if (test.theta.size(1) != anchors)
-    throw ParseError(a.data, "theta", "expected " + std::to_string(anchors) + " anchors (the model's), got " + std::to_string(test.theta.size(1)));
+  auto test = load_eval_data(a, *body, phase2);
   const std::string train_path = training_data_path(a);
   auto train_part = split_by_source(load_anchored_or_raw(train_path, *body, anchors), phase2.config).first;
   // 2. Errors: ours (phase 2 and phase 1) and PCA on [χ, β] with dim(z) + dim(β) components.
@@ -111,25 +138,26 @@ void run_recon(const EvalArgs& a) {
   for (const auto& [name, e] : {std::pair{std::string("ours"), e2}, {std::string("ours, phase 1"), e1}, {pca_name, ep}})
     std::cout << fmt::format("  {:<18} {:>10.1f} {:>10.1f} {:>14.3e}\n", name, e.mean_mm, tukey_box(to_vector(e.per_motion_mm)).median, e.squared_m2);
   std::cout << fmt::format("wrote {}/metrics.json and {} figures in {:.1f} s\n", a.out, figures.size(), j["seconds"].get<double>());
+  return j;
 }
 
-void run_structure(const EvalArgs& a) {
+nlohmann::json run_structure(const EvalArgs& a) {
   const auto t0 = std::chrono::steady_clock::now();
   const auto dev = apply_common_options(a.common);
   // 1. Model, body, data (all motions, or the held-out sources).
   auto tm = load_trained_model(a.model, "best", dev);
   BodyModel body = load_body(a.body.empty() ? tm.config.body : a.body, dev);
   const int anchors = static_cast<int>(tm.config.model.num_anchors());
-  auto data = load_anchored_or_raw(a.data, *body, anchors);
-  if (a.split == "validation") data = split_by_source(data, tm.config).second;
+  auto data = load_eval_data(a, *body, tm);
   if (data.size() < 4) throw ParseError(a.data, "", "need at least 4 motions to measure structure, got " + std::to_string(data.size()));
   // 2. The three spaces: latent μ, PCA-baseline coefficients (fitted on the run's training split), raw χ.
-  auto mu = encode_dataset(*tm.model, data, dev).first;
+  auto [mu, sigma] = encode_dataset(*tm.model, data, dev);
   const int64_t k = tm.config.model.latent_dim() + tm.config.model.beta_dim();
   auto train_part = split_by_source(load_anchored_or_raw(training_data_path(a), *body, anchors), tm.config).first;
   auto pca = PcaBaseline(train_part, k).project(data).to(torch::kCPU);
   auto chi = raw_chi_features(data);
-  const std::vector<std::pair<std::string, torch::Tensor>> spaces = {{"latent", mu}, {"pca", pca}, {"raw_chi", chi}};
+  const std::vector<std::pair<std::string, torch::Tensor>> spaces = {
+      {"latent", mu}, {"latent_scaled", posterior_scaled(mu, sigma)}, {"pca", pca}, {"raw_chi", chi}};
   // 3. Every labelling the data carries: labels and text attributes (e.g. style).
   std::vector<std::pair<std::string, std::vector<std::string>>> labellings = {{"label", data.labels}};
   for (const auto& [name, values] : data.text_attributes)
@@ -137,10 +165,13 @@ void run_structure(const EvalArgs& a) {
   // Cross-validation folds keep every source (recording) whole.
   const auto groups = label_classes(data.sources);
   std::filesystem::create_directories(a.out);
-  auto xy = pca_2d(mu);
+  const auto scaled = posterior_scaled(mu, sigma);
+  const std::vector<std::tuple<std::string, std::string, torch::Tensor>> pictures = {
+      {"", "Latent means (mu)", pca_2d(mu)}, {"_scaled", "Latent means in posterior units (mu/sigma)", pca_2d(scaled)}};
   nlohmann::json j, figures = nlohmann::json::array();
   std::cout << fmt::format("structure of {} motions (silhouette / {}-NN accuracy, {}-fold cross-validated by source):\n", data.size(), 5, 5);
-  std::cout << fmt::format("  {:<12} {:>8} {:>22} {:>22} {:>22}\n", "labels", "classes", "latent mu", fmt::format("PCA ({} dims)", k), "raw chi");
+  std::cout << fmt::format("  {:<12} {:>8} {:>22} {:>22} {:>22} {:>22}\n", "labels", "classes", "latent mu", "latent mu/sigma",
+                           fmt::format("PCA ({} dims)", k), "raw chi");
   for (const auto& [name, labels] : labellings) {
     std::vector<std::string> classes_names;
     auto classes = label_classes(labels, &classes_names);
@@ -154,20 +185,23 @@ void run_structure(const EvalArgs& a) {
     }
     std::cout << line << "\n";
     nlohmann::json counts;
-    std::vector<PointSeries> groups(classes_names.size());
-    for (size_t c = 0; c < classes_names.size(); ++c) groups[c].name = classes_names[c].empty() ? "(none)" : classes_names[c];
-    for (size_t i = 0; i < classes.size(); ++i) {
-      auto& g = groups[static_cast<size_t>(classes[i])];
-      g.x.push_back(xy[static_cast<int64_t>(i)][0].item<double>());
-      g.y.push_back(xy[static_cast<int64_t>(i)][1].item<double>());
+    for (const auto& [suffix, title, xy] : pictures) {
+      std::vector<PointSeries> groups(classes_names.size());
+      for (size_t c = 0; c < classes_names.size(); ++c) groups[c].name = classes_names[c].empty() ? "(none)" : classes_names[c];
+      auto xy_cpu = xy.to(torch::kCPU, torch::kDouble).contiguous();
+      for (size_t i = 0; i < classes.size(); ++i) {
+        auto& g = groups[static_cast<size_t>(classes[i])];
+        g.x.push_back(xy_cpu[static_cast<int64_t>(i)][0].item<double>());
+        g.y.push_back(xy_cpu[static_cast<int64_t>(i)][1].item<double>());
+      }
+      for (const auto& g : groups) counts[g.name] = g.x.size();
+      const std::string stem = (std::filesystem::path(a.out) / ("structure_" + name + suffix)).string();
+      write_scatter_plot(stem, groups, fmt::format("{} of {} motions, first two principal components, by {}", title, data.size(), name), "PC 1", "PC 2");
+      figures.push_back(stem + ".png");
+      figures.push_back(stem + ".svg");
     }
-    for (const auto& g : groups) counts[g.name] = g.x.size();
     m["classes"] = counts;
     j["labellings"][name] = m;
-    const std::string stem = (std::filesystem::path(a.out) / ("structure_" + name)).string();
-    write_scatter_plot(stem, groups, fmt::format("Latent means (mu) of {} motions, first two principal components, by {}", data.size(), name), "PC 1", "PC 2");
-    figures.push_back(stem + ".png");
-    figures.push_back(stem + ".svg");
   }
   j["command"] = "eval structure";
   j["model"] = a.model;
@@ -179,36 +213,72 @@ void run_structure(const EvalArgs& a) {
   j["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   write_file_atomically((std::filesystem::path(a.out) / "metrics.json").string(), j.dump(2) + "\n");
   std::cout << fmt::format("wrote {}/metrics.json and {} figures in {:.1f} s\n", a.out, figures.size(), j["seconds"].get<double>());
+  return j;
+}
+
+namespace {
+
+/// Options every analysis takes.
+void add_eval_options(CLI::App& sub, EvalArgs& a, const std::string& data_help) {
+  sub.add_option("--model", a.model, "run folder")->required();
+  sub.add_option("--data", a.data, data_help)->required();
+  sub.add_option("--split", a.split, "all: every motion of --data; validation: only the sources the run held out of it")
+      ->check(CLI::IsMember({"all", "validation"}))
+      ->capture_default_str();
+  sub.add_option("--train", a.train, "training data for the PCA baseline (default: the run's, from RUN/data.json)");
+  sub.add_option("--body", a.body, "body SPEC (default: the run's)");
+  sub.add_option("--out", a.out, "output folder")->required();
+  add_common_options(sub, a.common);
+}
+
+void add_interpolation_options(CLI::App& sub, EvalArgs& a) {
+  sub.add_option("--from", a.from, "start motion: INDEX, LABEL or LABEL:ATTRIBUTE (the most typical match); default: the standard pairs");
+  sub.add_option("--to", a.to, "target motion, as --from");
+  sub.add_option("--steps", a.steps, "values of k from 0 to 1")->capture_default_str();
+}
+
+void add_morphology_options(CLI::App& sub, EvalArgs& a) {
+  sub.add_option("--motion", a.motion, "motion of z*: INDEX, LABEL or LABEL:ATTRIBUTE (default: the most typical run)");
+  sub.add_option("--components", a.components, "shape components, 1-based, comma-separated")->capture_default_str();
+  sub.add_option("--sigmas", a.sigmas, "beta = mean +- this many standard deviations")->capture_default_str();
+  sub.add_option("--beta-scale", a.beta_scale, "data: mean and standard deviation of the data's betas; unit: mean 0, deviation 1 (SMPL's convention)")
+      ->check(CLI::IsMember({"data", "unit"}))
+      ->capture_default_str();
 }
 
 }  // namespace
 
 void add_eval_commands(CLI::App& app) {
-  auto args = std::make_shared<EvalArgs>();
   auto* eval = app.add_subcommand("eval", "analyse a trained motion space (Section 4): metrics.json and figures");
   eval->require_subcommand(1);
+  auto ra = std::make_shared<EvalArgs>();
   auto* recon = eval->add_subcommand("recon", "reconstruction error against the phase-1 model and the PCA baseline (Section 4.2, Fig. 3)");
-  recon->add_option("--model", args->model, "run folder")->required();
-  recon->add_option("--data", args->data, "held-out dataset FILE.npz (anchored or raw)")->required();
-  recon->add_option("--split", args->split, "all: every motion of --data; validation: only the sources the run held out of it")
-      ->check(CLI::IsMember({"all", "validation"}))
-      ->capture_default_str();
-  recon->add_option("--train", args->train, "training data for the PCA baseline (default: the run's, from RUN/data.json)");
-  recon->add_option("--body", args->body, "body SPEC (default: the run's)");
-  recon->add_option("--out", args->out, "output folder")->required();
-  add_common_options(*recon, args->common);
-  recon->callback([args] { run_recon(*args); });
+  add_eval_options(*recon, *ra, "held-out dataset FILE.npz (anchored or raw)");
+  recon->callback([ra] { run_recon(*ra); });
 
-  auto sargs = std::make_shared<EvalArgs>();
+  auto sa = std::make_shared<EvalArgs>();
   auto* structure = eval->add_subcommand("structure", "label clustering in the latent space vs the PCA baseline and raw chi (Section 4.3, Fig. 1)");
-  structure->add_option("--model", sargs->model, "run folder")->required();
-  structure->add_option("--data", sargs->data, "labelled dataset FILE.npz (anchored or raw)")->required();
-  structure->add_option("--split", sargs->split, "all | validation (the sources the run held out)")->check(CLI::IsMember({"all", "validation"}))->capture_default_str();
-  structure->add_option("--train", sargs->train, "training data for the PCA baseline (default: the run's, from RUN/data.json)");
-  structure->add_option("--body", sargs->body, "body SPEC (default: the run's)");
-  structure->add_option("--out", sargs->out, "output folder")->required();
-  add_common_options(*structure, sargs->common);
-  structure->callback([sargs] { run_structure(*sargs); });
+  add_eval_options(*structure, *sa, "labelled dataset FILE.npz (anchored or raw)");
+  structure->callback([sa] { run_structure(*sa); });
+
+  auto ia = std::make_shared<EvalArgs>();
+  auto* itp = eval->add_subcommand("interpolate", "ours vs PCA and per-frame SLERP interpolation: duration, skating, penetration, jerk (Section 4.3, Fig. 4)");
+  add_eval_options(*itp, *ia, "dataset FILE.npz holding the motions (anchored or raw)");
+  add_interpolation_options(*itp, *ia);
+  itp->callback([ia] { run_interpolation(*ia); });
+
+  auto ma = std::make_shared<EvalArgs>();
+  auto* morph = eval->add_subcommand("morphology", "a fixed z* at beta +-3 sigma: gradient heat map and the body-swap baseline (Section 4.4, Fig. 5)");
+  add_eval_options(*morph, *ma, "dataset FILE.npz holding the motion of z* (anchored or raw)");
+  add_morphology_options(*morph, *ma);
+  morph->callback([ma] { run_morphology(*ma); });
+
+  auto pa = std::make_shared<EvalArgs>();
+  auto* report = app.add_subcommand("report", "run every analysis (recon, structure, interpolate, morphology) and write OUT/index.html");
+  add_eval_options(*report, *pa, "held-out labelled dataset FILE.npz (anchored or raw)");
+  add_interpolation_options(*report, *pa);
+  add_morphology_options(*report, *pa);
+  report->callback([pa] { run_report(*pa); });
 }
 
 }  // namespace motionspace::cli

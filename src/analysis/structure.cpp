@@ -22,6 +22,11 @@ std::pair<torch::Tensor, torch::Tensor> encode_dataset(CvaeImpl& model, const An
   return {torch::cat(mu), torch::cat(sigma)};
 }
 
+torch::Tensor posterior_scaled(const torch::Tensor& mu, const torch::Tensor& sigma) {
+  TORCH_CHECK(mu.dim() == 2 && mu.sizes() == sigma.sizes(), "posterior_scaled: expected mu and sigma [S,Z], got ", mu.sizes(), " and ", sigma.sizes());
+  return mu / sigma.mean(0, true).clamp_min(1e-8);
+}
+
 torch::Tensor raw_chi_features(const AnchoredDataset& data) {
   const int64_t S = data.size();
   auto x = torch::cat({data.theta.reshape({S, -1}), data.gamma.reshape({S, -1}), data.tau.reshape({S, -1})}, 1).to(torch::kCPU, torch::kDouble);

@@ -92,6 +92,17 @@ Curves action_curves(const std::string& action, const torch::Tensor& phi, const 
     c.heading = (action == "walk_turn_left" ? 1.0 : -1.0) * d.turn * cycles_phase;
     return c;
   }
+  if (action == "walk_arms_raised") {
+    // Walking while steadying an object on the head (Fig. 4(d)): upper arms raised sideways above
+    // the horizontal, elbows flexed so the hands meet over the head, almost no arm swing.
+    Curves c = walk_curves(phi, A, 0.15 * S);
+    c.arm_down_l = z - (kPi / 2 + 1.05);
+    c.arm_down_r = c.arm_down_l;
+    c.elbow_l = z + 1.5; c.elbow_r = z + 1.5;
+    c.swing_l = c.swing_l + 0.2; c.swing_r = c.swing_r + 0.2;
+    c.spine_yaw = 0.5 * c.spine_yaw;
+    return c;
+  }
   if (action == "run") {
     Curves c;
     auto flex = [&](const torch::Tensor& p) { return A * cos2pi(p) + 0.15; };
@@ -162,7 +173,7 @@ struct ActionRanges {
   double dur_lo, dur_hi, amp_lo, amp_hi, swing_lo, swing_hi, hop_lo, hop_hi;
 };
 ActionRanges ranges(const std::string& a) {
-  if (a == "walk") return {0.95, 1.3, 0.36, 0.48, 0.15, 0.45, 0, 0};
+  if (a == "walk" || a == "walk_arms_raised") return {0.95, 1.3, 0.36, 0.48, 0.15, 0.45, 0, 0};
   if (a == "run") return {0.6, 0.8, 0.5, 0.68, 0.4, 0.7, 0.04, 0.08};
   if (a == "walk_backward") return {1.0, 1.4, 0.26, 0.36, 0.1, 0.3, 0, 0};
   if (a == "side_step_left" || a == "side_step_right") return {0.9, 1.3, 0.25, 0.4, 0.05, 0.25, 0, 0};
@@ -185,7 +196,8 @@ std::pair<torch::Tensor, torch::Tensor> morphology(BodyModelImpl& body, const to
 
 const std::vector<std::string>& synthetic_actions() {
   static const std::vector<std::string> a = {"walk", "run", "walk_backward", "side_step_left", "side_step_right",
-                                             "skip", "jumping_jacks", "walk_turn_left", "walk_turn_right"};
+                                             "skip", "jumping_jacks", "walk_turn_left", "walk_turn_right",
+                                             "walk_arms_raised"};
   return a;
 }
 

@@ -1,5 +1,6 @@
 #include "motionspace/io/render.h"
 
+#include <algorithm>
 #include <cmath>
 #include <math.h>
 #include <stdexcept>
@@ -40,6 +41,73 @@ torch::Tensor vertex_normals(const torch::Tensor& vertices, const torch::Tensor&
 }
 
 void render_png(const std::string& path, const std::vector<RenderMesh>& meshes, const RenderOptions& o) {
+  write_png(path, render_image(meshes, o));
+}
+
+void write_png(const std::string& path, const Image& image) {
+  TORCH_CHECK(image.width > 0 && image.height > 0 && image.rgba.size() == static_cast<size_t>(image.width) * image.height * 4,
+              "write_png: expected a ", image.width, "x", image.height, " RGBA buffer, got ", image.rgba.size(), " bytes");
+  write_atomically(path, [&](const std::string& tmp) {
+    stbi_flip_vertically_on_write(0);
+    if (!stbi_write_png(tmp.c_str(), image.width, image.height, 4, image.rgba.data(), image.width * 4))
+      throw std::runtime_error(tmp + ": cannot write PNG");
+  });
+}
+
+Image tile_images(const std::vector<Image>& images, int columns, int gap, std::array<float, 3> background) {
+  TORCH_CHECK(!images.empty() && columns >= 1 && gap >= 0, "tile_images: expected pictures, columns >= 1 and gap >= 0");
+  int cw = 0, ch = 0;
+  for (const auto& im : images) cw = std::max(cw, im.width), ch = std::max(ch, im.height);
+  const int n = static_cast<int>(images.size()), cols = std::min(columns, n), rows = (n + cols - 1) / cols;
+  Image out;
+  out.width = cols * cw + (cols - 1) * gap;
+  out.height = rows * ch + (rows - 1) * gap;
+  out.rgba.resize(static_cast<size_t>(out.width) * out.height * 4);
+  for (size_t p = 0; p < out.rgba.size(); p += 4) {
+    for (int c = 0; c < 3; ++c) out.rgba[p + c] = static_cast<unsigned char>(std::lround(255 * std::clamp(background[c], 0.0f, 1.0f)));
+    out.rgba[p + 3] = 255;
+  }
+  for (int i = 0; i < n; ++i) {
+    const auto& im = images[static_cast<size_t>(i)];
+    const int x0 = (i % cols) * (cw + gap) + (cw - im.width) / 2, y0 = (i / cols) * (ch + gap) + (ch - im.height) / 2;
+    for (int y = 0; y < im.height; ++y)
+      std::copy_n(im.rgba.begin() + static_cast<std::ptrdiff_t>(y) * im.width * 4, im.width * 4,
+                  out.rgba.begin() + (static_cast<std::ptrdiff_t>(y0 + y) * out.width + x0) * 4);
+  }
+  return out;
+}
+
+torch::Tensor colormap(const torch::Tensor& t) {
+  // Viridis sampled at 0, 1/8, …, 1 (matplotlib's table), linearly interpolated.
+  static const float kStops[9][3] = {{0.267f, 0.005f, 0.329f}, {0.283f, 0.141f, 0.458f}, {0.254f, 0.265f, 0.530f},
+                                     {0.207f, 0.372f, 0.553f}, {0.164f, 0.471f, 0.558f}, {0.128f, 0.567f, 0.551f},
+                                     {0.135f, 0.659f, 0.518f}, {0.267f, 0.749f, 0.441f}, {0.993f, 0.906f, 0.144f}};
+  auto stops = torch::from_blob(const_cast<float*>(&kStops[0][0]), {9, 3}, torch::kFloat).clone().to(t.device());
+  auto x = t.to(torch::kFloat).clamp(0.0, 1.0) * 8.0;  // [K]
+  auto i0 = x.floor().clamp_max(7.0).to(torch::kLong);
+  auto w = (x - i0.to(torch::kFloat)).unsqueeze(-1);
+  return stops.index_select(0, i0) * (1 - w) + stops.index_select(0, i0 + 1) * w;
+}
+
+std::vector<RenderMesh> time_coded_meshes(const torch::Tensor& vertices, const torch::Tensor& tau, const torch::Tensor& faces, int count) {
+  TORCH_CHECK(vertices.dim() == 3 && vertices.size(2) == 3 && tau.dim() == 1 && tau.size(0) == vertices.size(0) && count >= 1,
+              "time_coded_meshes: expected vertices [N,V,3] and tau [N], got ", vertices.sizes(), " and ", tau.sizes());
+  const int64_t N = vertices.size(0);
+  const double duration = std::max(tau[-1].item<double>() - tau[0].item<double>(), 1e-9);
+  std::vector<RenderMesh> meshes;
+  for (int k = 0; k < count; ++k) {
+    const int64_t i = count == 1 ? 0 : k * (N - 1) / (count - 1);
+    RenderMesh m;
+    m.vertices = vertices[i];
+    m.faces = faces;
+    auto c = colormap(torch::full({1}, (tau[i].item<double>() - tau[0].item<double>()) / duration))[0];
+    m.color = {c[0].item<float>(), c[1].item<float>(), c[2].item<float>()};
+    meshes.push_back(m);
+  }
+  return meshes;
+}
+
+Image render_image(const std::vector<RenderMesh>& meshes, const RenderOptions& o) {
   o.validate();
 #if !MOTIONSPACE_HAVE_OSMESA
   throw std::runtime_error("render: this build has no OSMesa (install libosmesa6-dev and rebuild)");
@@ -47,8 +115,8 @@ void render_png(const std::string& path, const std::vector<RenderMesh>& meshes, 
   // 1. Bounds of everything.
   std::vector<torch::Tensor> all;
   for (const auto& m : meshes) all.push_back(m.vertices.detach().to(torch::kCPU, torch::kFloat).reshape({-1, 3}));
-  TORCH_CHECK(!all.empty(), "render_png: nothing to draw");
-  auto cat = torch::cat(all, 0);
+  TORCH_CHECK(!all.empty(), "render_image: nothing to draw");
+  auto cat = o.frame_points.defined() ? o.frame_points.detach().to(torch::kCPU, torch::kFloat).reshape({-1, 3}) : torch::cat(all, 0);
   auto lo = std::get<0>(cat.min(0)), hi = std::get<0>(cat.max(0));
   auto centre = ((lo + hi) * 0.5).contiguous();
   const float ground_y = lo[1].item<float>();
@@ -128,12 +196,15 @@ void render_png(const std::string& path, const std::vector<RenderMesh>& meshes, 
   }
   glFinish();
   OSMesaDestroyContext(ctx);
-  // 6. PNG (OSMesa's rows run bottom-up).
-  write_atomically(path, [&](const std::string& tmp) {
-    stbi_flip_vertically_on_write(1);
-    if (!stbi_write_png(tmp.c_str(), o.width, o.height, 4, buffer.data(), o.width * 4))
-      throw std::runtime_error(tmp + ": cannot write PNG");
-  });
+  // 6. OSMesa's rows run bottom-up.
+  Image image;
+  image.width = o.width;
+  image.height = o.height;
+  image.rgba.resize(buffer.size());
+  const size_t row = static_cast<size_t>(o.width) * 4;
+  for (int y = 0; y < o.height; ++y)
+    std::copy_n(buffer.begin() + static_cast<std::ptrdiff_t>((o.height - 1 - y) * row), row, image.rgba.begin() + static_cast<std::ptrdiff_t>(y * row));
+  return image;
 #endif
 }
 

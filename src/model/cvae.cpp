@@ -20,7 +20,8 @@ void CvaeOptions::validate() const {
     throw std::invalid_argument("cvae: architecture must be 'residual', 'mlp' or 'conv', got '" + architecture() + "'");
 }
 
-MotionStats MotionStats::from_data(const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& tau, int64_t pca_components) {
+MotionStats MotionStats::from_data(const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& tau, int64_t pca_components,
+                                   const torch::Tensor& betas) {
   MotionStats s;
   s.theta_mean = theta.mean(0);
   s.theta_std = theta.std(0).clamp_min(1e-3);
@@ -38,18 +39,52 @@ MotionStats MotionStats::from_data(const torch::Tensor& theta, const torch::Tens
   if (pca_components > 0) {
     const int64_t S = theta.size(0);
     auto x = torch::cat({((theta - s.theta_mean) / s.theta_std).flatten(1), ((gamma - s.gamma_mean) / s.gamma_std).flatten(1),
-                         (tau - s.tau_mean) / s.tau_std}, 1).to(torch::kDouble);
-    auto svd = at::linalg_svd(x, false);
-    const int64_t K = std::min<int64_t>(pca_components, std::get<1>(svd).size(0));
-    s.pca_directions = std::get<2>(svd).narrow(0, 0, K).t().to(torch::kFloat).contiguous();                     // [D,K]
-    s.pca_scales = (std::get<1>(svd).narrow(0, 0, K) / std::sqrt(std::max<double>(1.0, S - 1.0))).to(torch::kFloat);  // [K]
-    // Duration logit as a linear function of the whitened coordinates (least squares on the training set).
-    auto zc = torch::matmul(x, s.pca_directions.to(torch::kDouble)) / s.pca_scales.to(torch::kDouble);  // [S,K]
+                         (tau - s.tau_mean) / s.tau_std}, 1).to(torch::kDouble);  // [S,D], zero mean
+    auto eye = [](int64_t n) { return torch::eye(n, torch::kDouble); };
+    auto ridge = [&](const torch::Tensor& A, const torch::Tensor& Y, double lambda) {  // argmin ‖A·W − Y‖² + λ‖W‖²
+      return at::linalg_solve(torch::matmul(A.t(), A) + lambda * eye(A.size(1)), torch::matmul(A.t(), Y));
+    };
+    auto pca = [&](const torch::Tensor& X, int64_t K) {  // {U [D,K], s [K]}
+      auto svd = at::linalg_svd(X, false);
+      K = std::min<int64_t>(K, std::get<1>(svd).size(0));
+      return std::pair{std::get<2>(svd).narrow(0, 0, K).t().contiguous(),
+                       (std::get<1>(svd).narrow(0, 0, K) / std::sqrt(std::max<double>(1.0, S - 1.0))).clamp_min(1e-6)};
+    };
+    // 1.–2. Effect of β on x, and β as far as the motion shows it.
+    auto [U0, s0] = pca(x, pca_components);
+    auto style = x;
+    torch::Tensor bc;
+    if (betas.defined() && betas.size(1) > 0) {
+      TORCH_CHECK(betas.dim() == 2 && betas.size(0) == S, "MotionStats::from_data: expected betas [", S, ",k], got ", betas.sizes());
+      auto b = betas.to(torch::kDouble);
+      s.beta_mean = b.mean(0).to(torch::kFloat);
+      bc = b - b.mean(0);
+      auto A = ridge(bc, x, 1e-3 * S);                 // [k,D]
+      auto c0 = torch::matmul(x, U0) / s0;             // [S,K0] whitened principal coordinates
+      auto G = ridge(c0, bc, 1e-2 * S);                // [K0,k]
+      style = x - torch::matmul(torch::matmul(c0, G), A);
+      s.beta_effect = A.to(torch::kFloat).contiguous();
+      // 3. Style directions; 4. the encoder as one matrix on x: z = (Uᵀ − (A·U)ᵀ·Gᵀ·diag(1/s0)·U0ᵀ)·x / s.
+      auto [U, sc] = pca(style, pca_components);
+      auto W = U - torch::matmul(U0 / s0, torch::matmul(G, torch::matmul(A, U)));  // [D,K]
+      s.pca_directions = U.to(torch::kFloat).contiguous();
+      s.pca_scales = sc.to(torch::kFloat);
+      s.encoder_matrix = (W / sc).t().to(torch::kFloat).contiguous();
+    } else {
+      const int64_t K = std::min<int64_t>(pca_components, U0.size(1));
+      s.pca_directions = U0.narrow(1, 0, K).to(torch::kFloat).contiguous();
+      s.pca_scales = s0.narrow(0, 0, K).to(torch::kFloat);
+      s.encoder_matrix = (U0.narrow(1, 0, K) / s0.narrow(0, 0, K)).t().to(torch::kFloat).contiguous();
+    }
+    // Duration logit as a linear function of [z, β − β̄, 1] (least squares on the training set).
+    auto zc = torch::matmul(x, s.encoder_matrix.t().to(torch::kDouble));  // [S,K]
     auto frac = ((d.to(torch::kDouble) - s.duration_min) / (s.duration_max - s.duration_min)).clamp(0.02, 0.98);
     auto logit = torch::log(frac / (1 - frac)).unsqueeze(1);
-    auto A = torch::cat({zc, torch::ones({S, 1}, torch::kDouble)}, 1);
-    auto AtA = torch::matmul(A.t(), A) + 1e-6 * torch::eye(K + 1, torch::kDouble);
-    s.duration_weights = at::linalg_solve(AtA, torch::matmul(A.t(), logit)).squeeze(1).to(torch::kFloat);
+    std::vector<torch::Tensor> cols = {zc};
+    if (bc.defined()) cols.push_back(bc);
+    cols.push_back(torch::ones({S, 1}, torch::kDouble));
+    auto F = torch::cat(cols, 1);
+    s.duration_weights = ridge(F, logit, 1e-6).squeeze(1).to(torch::kFloat);
   }
   return s;
 }
@@ -82,6 +117,11 @@ CvaeImpl::CvaeImpl(const CvaeOptions& o) : options_(o) {
       enc_linear_->bias.set_requires_grad(false);
       dec_linear_ = register_module("dec_linear", Linear(Z, N * J * 6 + N * 3));
       dec_duration_ = register_module("dec_duration", Linear(Z, 1));
+      // Linear effect of morphology on the motion (and on the duration logit, as its last row).
+      dec_beta_ = register_module("dec_beta", Linear(o.beta_dim(), N * J * 6 + N * 3 + 1));
+      torch::NoGradGuard ng;
+      dec_beta_->weight.zero_();
+      dec_beta_->bias.zero_();
       // Non-linear parts start at zero and the posterior narrow: the model starts as the linear autoencoder.
       torch::NoGradGuard no_grad;
       mu_->weight.zero_();
@@ -117,22 +157,34 @@ void CvaeImpl::set_stats(const MotionStats& s) {
   tau_std_.copy_(s.tau_std);
   duration_range_.copy_(torch::tensor({static_cast<float>(s.duration_min), static_cast<float>(s.duration_max)}));
   if (enc_linear_ && s.pca_directions.defined()) {
-    // z = Uᵀx / s (whitened coordinates), x̂ = U·s·z on the Θ, Γ rows.
+    // z = encoder_matrix·x (whitened coordinates), x̂ = U·s·z + (β − β̄)·A on the Θ, Γ rows.
     const int64_t K = std::min<int64_t>(s.pca_directions.size(1), options_.latent_dim());
     const int64_t out_rows = dec_linear_->weight.size(0);
-    auto U = s.pca_directions.narrow(1, 0, K).to(enc_linear_->weight.device());
-    auto sc = s.pca_scales.narrow(0, 0, K).clamp_min(1e-6).to(U.device());
+    const auto dev = enc_linear_->weight.device();
+    auto U = s.pca_directions.narrow(1, 0, K).to(dev);
+    auto sc = s.pca_scales.narrow(0, 0, K).clamp_min(1e-6).to(dev);
     enc_linear_->weight.zero_();
     enc_linear_->bias.zero_();
     dec_linear_->weight.zero_();
     dec_linear_->bias.zero_();
-    enc_linear_->weight.narrow(0, 0, K).copy_(U.t() / sc.unsqueeze(1));
+    enc_linear_->weight.narrow(0, 0, K).copy_(s.encoder_matrix.narrow(0, 0, K).to(dev));
     dec_linear_->weight.narrow(1, 0, K).copy_(U.narrow(0, 0, out_rows) * sc.unsqueeze(0));
     dec_duration_->weight.zero_();
     dec_duration_->bias.zero_();
+    dec_beta_->weight.zero_();
+    dec_beta_->bias.zero_();
+    const int64_t kb = s.beta_effect.defined() ? std::min<int64_t>(s.beta_effect.size(0), options_.beta_dim()) : 0;
     if (s.duration_weights.defined()) {
-      dec_duration_->weight.narrow(1, 0, K).copy_(s.duration_weights.narrow(0, 0, K).unsqueeze(0).to(U.device()));
+      dec_duration_->weight.narrow(1, 0, K).copy_(s.duration_weights.narrow(0, 0, K).unsqueeze(0).to(dev));
       dec_duration_->bias.fill_(s.duration_weights[-1].item<float>());
+      if (kb > 0) dec_beta_->weight[out_rows].narrow(0, 0, kb).copy_(s.duration_weights.narrow(0, s.pca_directions.size(1), kb).to(dev));
+    }
+    if (kb > 0) {
+      auto A = s.beta_effect.narrow(0, 0, kb).to(dev);  // [k,D]
+      dec_beta_->weight.narrow(0, 0, out_rows).narrow(1, 0, kb).copy_(A.narrow(1, 0, out_rows).t());
+      // (β − β̄)·A = β·A − β̄·A: the mean goes into the bias (duration row included).
+      auto bm = s.beta_mean.narrow(0, 0, kb).to(dev);
+      dec_beta_->bias.copy_(-torch::matmul(dec_beta_->weight.narrow(1, 0, kb), bm));
     }
   }
 }
@@ -194,9 +246,11 @@ DecodedMotion CvaeImpl::decode(const torch::Tensor& z, const torch::Tensor& beta
   if (options_.architecture() != "conv") {
     auto h = F::elu(decoder_shared_->forward(decoder_->forward(in)));
     auto out = head_->forward(h);
-    if (dec_linear_)
-      out = torch::cat({out.narrow(1, 0, N * J * 6 + N * 3) + dec_linear_->forward(z),
-                        out.narrow(1, N * J * 6 + N * 3, 1) + dec_duration_->forward(z), out.narrow(1, N * J * 6 + N * 3 + 1, N - 1)}, 1);
+    if (dec_linear_) {
+      const int64_t R = N * J * 6 + N * 3;
+      auto lin = torch::cat({dec_linear_->forward(z), dec_duration_->forward(z)}, 1) + dec_beta_->forward(condition(betas));  // [B,R+1]
+      out = torch::cat({out.narrow(1, 0, R + 1) + lin, out.narrow(1, R + 1, N - 1)}, 1);
+    }
     int64_t o = 0;
     auto take = [&](int64_t n) { auto t = out.narrow(1, o, n); o += n; return t; };
     auto th = take(N * J * 6).view({B, N, J, 6});

@@ -187,6 +187,37 @@ TEST(Cli, TrainThenUseTheSpace) {
       EXPECT_LE(acc, 1.0);
     }
   }
+  // The report runs interpolation and morphology too, and links everything from one page.
+  r = run("report --model " + dir + "/run --data " + dir + "/a.npz --from 0 --to 1 --steps 5 --out " + dir + "/report");
+  ASSERT_EQ(r.code, 0) << r.output;
+  {
+    std::ifstream in(dir + "/report/index.html");
+    std::stringstream ss;
+    ss << in.rdbuf();
+    const std::string html = ss.str();
+    for (const char* id : {"id=\"recon\"", "id=\"structure\"", "id=\"interpolate\"", "id=\"morphology\"", "interpolate/metrics.json"})
+      EXPECT_NE(html.find(id), std::string::npos) << id;
+    EXPECT_EQ(html.find("failed"), std::string::npos) << html;
+    std::ifstream mi(dir + "/report/interpolate/metrics.json");
+    std::stringstream si;
+    si << mi.rdbuf();
+    const auto m = nlohmann::json::parse(si.str());
+    ASSERT_EQ(m["pairs"].size(), 1u);
+    for (const char* method : {"ours", "pca", "slerp"}) {
+      EXPECT_EQ(m["pairs"][0]["methods"][method]["duration_s"].size(), 5u) << method;
+      EXPECT_GE(m["pairs"][0]["methods"][method]["skating_cm_s"][2].get<double>(), 0.0) << method;
+    }
+    std::ifstream mm(dir + "/report/morphology/metrics.json");
+    std::stringstream sm;
+    sm << mm.rdbuf();
+    const auto g = nlohmann::json::parse(sm.str());
+    ASSERT_EQ(g["components"].size(), 2u);
+    EXPECT_GT(g["components"][0]["plus"]["distance_to_swap_mm"]["max"].get<double>(), 0.0);
+  }
+  expect_error("eval interpolate --model " + dir + "/run --data " + dir + "/a.npz --from nosuchaction --to 1 --out " + dir + "/x",
+               {"--from", "no motion matches 'nosuchaction'"});
+  expect_error("eval interpolate --model " + dir + "/run --data " + dir + "/a.npz --from 0 --out " + dir + "/x", {"--to", "both"});
+  expect_error("eval morphology --model " + dir + "/run --data " + dir + "/a.npz --components 9 --out " + dir + "/x", {"--components", "[1, 8]"});
   // Resume of a finished run is a no-op; another configuration is refused with one line.
   expect_error("train --data " + dir + "/a.npz --out " + dir + "/run --resume", {"last.pt", "another configuration"});
   expect_error("sample --model " + dir + "/nowhere --out " + dir + "/x", {"checkpoint not found"});

@@ -17,6 +17,13 @@ namespace motionspace {
 /// E(χ) of every motion (eval mode, no gradients), in batches. @return {μ [S,Z], σ [S,Z]} on the CPU
 std::pair<torch::Tensor, torch::Tensor> encode_dataset(CvaeImpl& model, const AnchoredDataset& data, torch::Device device, int64_t batch = 64);
 
+/// Latent means in units of the encoder's own uncertainty: μ_d / σ̄_d with σ̄_d the mean posterior
+/// standard deviation of dimension d over the motions. Euclidean distances then approximate the
+/// divergence between posteriors (for equal σ, 2·KL(q₁‖q₂) = Σ_d (μ₁ − μ₂)²/σ_d²): a dimension the
+/// encoder pins down tightly (small σ, one the decoder is sensitive to) counts more than one it
+/// leaves vague. This is the geometry the model itself uses; raw Euclidean μ weighs all dimensions
+/// alike although the VAE prior whitens them. @param[in] mu [S,Z] @param[in] sigma [S,Z] @return [S,Z]
+torch::Tensor posterior_scaled(const torch::Tensor& mu, const torch::Tensor& sigma);
 /// Raw χ per motion, flattened and standardised per feature (zero mean, unit variance over the
 /// dataset, constant features dropped), so rotations, metres and seconds weigh alike. @return [S,D]
 torch::Tensor raw_chi_features(const AnchoredDataset& data);

@@ -53,13 +53,25 @@ struct MotionStats {
   torch::Tensor gamma_mean, gamma_std;  ///< [N,3]
   torch::Tensor tau_mean, tau_std;      ///< [N]
   double duration_min = 0.3, duration_max = 3.0;
-  torch::Tensor pca_directions;  ///< [D,K] principal directions of the normalised motion features (optional)
+  // The linear autoencoder the "residual" architecture starts from (see `from_data`).
+  torch::Tensor pca_directions;  ///< [D,K] principal directions of the style part of the normalised features (optional)
   torch::Tensor pca_scales;      ///< [K] standard deviation along each
-  torch::Tensor duration_weights;  ///< [K+1] least-squares map from whitened coordinates (and 1) to the duration logit
+  torch::Tensor encoder_matrix;  ///< [K,D] z = encoder_matrix · x (whitened style coordinates, β estimated from x)
+  torch::Tensor beta_effect;     ///< [k,D] least-squares effect of (β − β̄) on x (undefined without betas)
+  torch::Tensor beta_mean;       ///< [k] β̄
+  torch::Tensor duration_weights;  ///< [K+k+1] least-squares map from [z, β − β̄, 1] to the duration logit
   /// From a training set: theta [S,N,J,6], gamma [S,N,3], tau [S,N]; `pca_components` > 0 also
-  /// computes that many principal directions (for the "residual" architecture).
+  /// fits the linear model the "residual" architecture starts from. With `betas` [S,k] (the
+  /// decoder's conditioning) it is a linear *conditional* autoencoder, so that the decoder starts
+  /// out knowing how morphology shapes motion (Section 4.4) instead of leaving it all to z:
+  ///  1. x = the normalised features; A = least squares of x on β − β̄ (x ≈ (β − β̄)·A);
+  ///  2. β̂(x) = least squares of β − β̄ on the K leading principal coordinates of x (what the
+  ///     motion itself tells about the body: root height, stride, …; the encoder sees no β);
+  ///  3. the style part x − β̂(x)·A gives the principal directions U and scales s;
+  ///  4. encoder z = Uᵀ(x − β̂(x)·A)/s, decoder x̂ = U·s·z + (β − β̄)·A.
+  /// Without betas, A = 0 and this is PCA.
   static MotionStats from_data(const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& tau,
-                               int64_t pca_components = 0);
+                               int64_t pca_components = 0, const torch::Tensor& betas = {});
 };
 
 class CvaeImpl : public torch::nn::Module {
@@ -94,7 +106,7 @@ class CvaeImpl : public torch::nn::Module {
   torch::nn::Sequential encoder_{nullptr}, decoder_{nullptr};
   torch::nn::Linear mu_{nullptr}, logvar_{nullptr}, decoder_shared_{nullptr}, head_{nullptr};
   // Residual: linear paths.
-  torch::nn::Linear enc_linear_{nullptr}, dec_linear_{nullptr}, dec_duration_{nullptr};
+  torch::nn::Linear enc_linear_{nullptr}, dec_linear_{nullptr}, dec_duration_{nullptr}, dec_beta_{nullptr};
   // Temporal convolution.
   torch::nn::Sequential conv_encoder_{nullptr}, conv_decoder_{nullptr};
   torch::nn::Linear conv_in_{nullptr}, conv_duration_{nullptr};

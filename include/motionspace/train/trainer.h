@@ -41,6 +41,11 @@ struct TrainConfig {
   uint64_t seed = 0;               ///< initialisation, split, shuffling and ε
   int spatial_vertices = 0;        ///< vertices in L_spatial (0 = all; K = every (V/K)-th vertex)
   double grad_clip = 10.0;         ///< global gradient-norm clip (0 = off)
+  /// "residual" architecture: start from the linear *conditional* autoencoder (the decoder knows
+  /// the least-squares effect of β on χ, `MotionStats::from_data`), so D(z, β) responds to
+  /// morphology (Section 4.4). false: start from plain PCA; z then carries the body's effect too,
+  /// reconstruction is closer (demo: 8.3 vs 11.6 mm) but D barely depends on β (docs/analysis.md).
+  bool morphology_init = true;
   std::string body = "procedural"; ///< body SPEC the run was trained with
 
   void validate() const;  ///< throws std::invalid_argument

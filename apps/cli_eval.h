@@ -1,0 +1,47 @@
+#pragma once
+// Shared pieces of `motionspace eval …` and `motionspace report`.
+#include <nlohmann/json.hpp>
+
+#include <string>
+#include <vector>
+
+#include "cli.h"
+
+namespace motionspace::cli {
+
+/// Arguments of every analysis.
+struct EvalArgs {
+  CommonOptions common;
+  std::string model, data, train, body, out, split = "all";
+  // interpolate
+  std::string from, to;  // motion selectors (see `select_motion`); both empty = the standard pairs the data has
+  int steps = 11;        // values of k in [0, 1]
+  // morphology
+  std::string motion;               // selector of z*'s motion (default: a run, else the first motion)
+  std::string components = "1,2";   // 1-based shape components
+  double sigmas = 3.0;
+  std::string beta_scale = "data";  // data: mean and spread of the data's betas; unit: beta = 0 +- sigmas
+};
+
+/// The training data of a run: --train, else RUN/data.json (written by `train`).
+std::string training_data_path(const EvalArgs& a);
+/// A tensor's values as doubles (CPU copy).
+std::vector<double> to_vector(const torch::Tensor& t);
+/// The evaluation data: `--data` (anchored or raw), restricted to the held-out sources with
+/// `--split validation`; checks the anchor count against the model's.
+AnchoredDataset load_eval_data(const EvalArgs& a, BodyModelImpl& body, const TrainedModel& tm);
+
+/// One motion of `data`: an index ("12"), a label ("run"), or a label and a text-attribute value
+/// ("walk:exhausted"). Among the matches the medoid in raw χ (the most typical) is taken.
+/// @throws ParseError naming `option` when nothing matches
+int64_t select_motion(const AnchoredDataset& data, const std::string& selector, const std::string& option);
+
+// Each analysis writes OUT/metrics.json and its figures and returns the metrics.
+nlohmann::json run_recon(const EvalArgs& a);
+nlohmann::json run_structure(const EvalArgs& a);
+nlohmann::json run_interpolation(const EvalArgs& a);
+nlohmann::json run_morphology(const EvalArgs& a);
+/// All four into OUT/<analysis>/ and OUT/index.html (offline: relative links, inline style).
+void run_report(const EvalArgs& a);
+
+}  // namespace motionspace::cli

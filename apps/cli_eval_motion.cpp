@@ -1,0 +1,372 @@
+// `motionspace eval interpolate` (Section 4.3, Fig. 4) and `eval morphology` (Section 4.4, Fig. 5).
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <functional>
+#include <map>
+#include <filesystem>
+#include <iostream>
+
+#include <fmt/format.h>
+
+#include "cli_eval.h"
+#include "motionspace/analysis/interpolation.h"
+#include "motionspace/analysis/morphology.h"
+#include "motionspace/analysis/motion_quality.h"
+#include "motionspace/analysis/plot.h"
+#include "motionspace/analysis/reconstruction.h"
+#include "motionspace/analysis/structure.h"
+#include "motionspace/body/body_spec.h"
+#include "motionspace/body/smpl_skeleton.h"
+#include "motionspace/io/atomic_file.h"
+#include "motionspace/io/parse_error.h"
+#include "motionspace/io/render.h"
+#include "motionspace/motion/motion.h"
+
+namespace motionspace::cli {
+namespace {
+
+namespace fs = std::filesystem;
+
+double seconds_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+/// The pairs of Fig. 4 (synthetic labels) and the ones the Bandai cycles offer.
+const std::vector<std::pair<std::string, std::string>>& standard_pairs() {
+  static const std::vector<std::pair<std::string, std::string>> p = {
+      {"run", "walk"},                 {"walk_backward", "walk"},         {"walk_turn_left", "walk_turn_right"},
+      {"walk", "walk_arms_raised"},    {"walk-turn-left", "walk-turn-right"}, {"walk:normal", "walk:exhausted"},
+      {"walk:youthful", "walk:elderly"}};
+  return p;
+}
+
+nlohmann::json quality_json(const MotionQuality& q) {
+  return {{"duration_s", to_vector(q.duration_s)},       {"skating_cm_s", to_vector(q.skating_cm_s)},
+          {"contact_fraction", to_vector(q.contact_fraction)}, {"penetration_mm", to_vector(q.penetration_mm)},
+          {"penetration_max_mm", to_vector(q.penetration_max_mm)}, {"jerk_m_s3", to_vector(q.jerk_m_s3)}};
+}
+
+/// Mean over the interior values of k (0 < k < 1) — the endpoints are reconstructions, not interpolations.
+double interior_mean(const torch::Tensor& t) { return t.numel() > 2 ? t.narrow(0, 1, t.numel() - 2).mean().item<double>() : t.mean().item<double>(); }
+
+/// Whether durations change monotonically from k = 0 to k = 1 (tolerance 1 ms).
+bool monotone(const torch::Tensor& d) {
+  auto diff = d.narrow(0, 1, d.numel() - 1) - d.narrow(0, 0, d.numel() - 1);
+  const double sign = (d[-1] - d[0]).item<double>() >= 0 ? 1.0 : -1.0;
+  return ((diff * sign) > -1e-3).all().item<bool>();
+}
+
+/// The 8 corners of the bounding box of point sets [...,3]: frame points shared by several panels.
+torch::Tensor box_corners(const std::vector<torch::Tensor>& sets) {
+  std::vector<torch::Tensor> flat;
+  for (const auto& t : sets) flat.push_back(t.detach().to(torch::kCPU, torch::kFloat).reshape({-1, 3}));
+  auto all = torch::cat(flat, 0);
+  auto lo = std::get<0>(all.min(0)), hi = std::get<0>(all.max(0));
+  std::vector<torch::Tensor> corners;
+  for (int c = 0; c < 8; ++c)
+    corners.push_back(torch::stack({(c & 1 ? hi : lo)[0], (c & 2 ? hi : lo)[1], (c & 4 ? hi : lo)[2]}));
+  return torch::stack(corners);
+}
+
+DecodedMotion select(const DecodedMotion& m, int64_t i) {
+  return {m.theta.narrow(0, i, 1), m.gamma.narrow(0, i, 1), m.tau.narrow(0, i, 1)};
+}
+
+/// One panel of a figure: the anchor meshes of one motion overlaid, coloured by frame time.
+Image motion_panel(BodyModelImpl& body, const DecodedMotion& m, const torch::Tensor& betas, const RenderOptions& o) {
+  torch::NoGradGuard no_grad;
+  const auto dev = body.device();
+  auto v = anchor_meshes(body, m.theta.to(dev), m.gamma.to(dev), betas.to(dev))[0];
+  return render_image(time_coded_meshes(v, m.tau[0], body.faces(), 6), o);
+}
+
+std::vector<int64_t> parse_components(const std::string& text, int64_t available) {
+  std::vector<int64_t> out;
+  for (double c : parse_numbers(text, "--components")) {
+    if (c != std::floor(c) || c < 1 || c > static_cast<double>(available))
+      throw ParseError("", "--components", fmt::format("expected 1-based component numbers in [1, {}] (the decoder's betas), got {}", available, c));
+    out.push_back(static_cast<int64_t>(c) - 1);
+  }
+  return out;
+}
+
+}  // namespace
+
+nlohmann::json run_interpolation(const EvalArgs& a) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto dev = apply_common_options(a.common);
+  if (a.steps < 3) throw ParseError("", "--steps", "expected at least 3 values of k, got " + std::to_string(a.steps));
+  if (a.from.empty() != a.to.empty()) throw ParseError("", a.from.empty() ? "--from" : "--to", "give both --from and --to, or neither");
+  // 1. Model, body, data, and the PCA baseline fitted on the run's training split.
+  auto tm = load_trained_model(a.model, "best", dev);
+  BodyModel body = load_body(a.body.empty() ? tm.config.body : a.body, dev);
+  const int anchors = static_cast<int>(tm.config.model.num_anchors());
+  auto data = load_eval_data(a, *body, tm);
+  const int64_t kdim = tm.config.model.latent_dim() + tm.config.model.beta_dim();
+  const PcaBaseline pca(split_by_source(load_anchored_or_raw(training_data_path(a), *body, anchors), tm.config).first, kdim);
+  // 2. The pairs: the given one, or every standard pair the data has.
+  struct Pair {
+    std::string from, to;
+    int64_t is, it;
+  };
+  std::vector<Pair> pairs;
+  if (!a.from.empty()) {
+    pairs.push_back({a.from, a.to, select_motion(data, a.from, "--from"), select_motion(data, a.to, "--to")});
+  } else {
+    for (const auto& [s, t] : standard_pairs()) {
+      try {
+        pairs.push_back({s, t, select_motion(data, s, "--from"), select_motion(data, t, "--to")});
+      } catch (const ParseError&) {
+      }
+    }
+    if (pairs.empty()) throw ParseError(a.data, "labels", "none of the standard pairs (run/walk, turns, …) is in the data: pass --from and --to");
+  }
+  fs::create_directories(a.out);
+  RenderOptions ro;
+  ro.width = 380;
+  ro.height = 420;
+  ro.azimuth_deg = 65;
+  ro.elevation_deg = 22;
+  const bool figures_on = render_available();
+  const int64_t K = a.steps, mid = (K - 1) / 2;
+  const double k_mid = static_cast<double>(mid) / static_cast<double>(K - 1);
+  nlohmann::json j, figures = nlohmann::json::array(), pj = nlohmann::json::array();
+  std::vector<Image> rows;
+  std::cout << fmt::format("interpolation, {} values of k; means over 0 < k < 1 (skating cm/s, penetration mm, jerk m/s^3):\n", K);
+  std::cout << fmt::format("  {:<34} {:<6} {:>22} {:>9} {:>11} {:>9}\n", "pair", "method", "duration k=0 → 1 (s)", "skating", "penetration", "jerk");
+  for (const auto& [from, to, is, it] : pairs) {
+    // 3. The motions and the three interpolations.
+    const auto pair = data.subset({is, it});
+    auto [ours, ours_b] = interpolate_motions(*tm.model, pair.theta.to(dev), pair.gamma.to(dev), pair.tau.to(dev), pair.betas.to(dev), K);
+    auto [lin, lin_b] = pca_interpolation(pca, pair, K);
+    auto [slerp, slerp_b] = slerp_interpolation(pair.theta, pair.gamma, pair.tau, pair.betas, K);
+    // 4. Measures, on the ground of the real start and target motions.
+    MotionQualityOptions qo;
+    {
+      torch::NoGradGuard no_grad;
+      qo.ground_y = estimate_ground(anchor_meshes(*body, pair.theta.to(dev), pair.gamma.to(dev), pair.betas.to(dev)));
+    }
+    const DecodedMotion real{pair.theta, pair.gamma, pair.tau};
+    const std::vector<std::tuple<std::string, DecodedMotion, torch::Tensor>> methods = {
+        {"ours", ours, ours_b}, {"pca", lin, lin_b}, {"slerp", slerp, slerp_b}};
+    std::string name = from + "_to_" + to;
+    std::replace(name.begin(), name.end(), ':', '-');
+    nlohmann::json e;
+    e["name"] = name;
+    e["from"] = {{"selector", from}, {"index", is}, {"label", pair.labels[0]}, {"source", pair.sources[0]}};
+    e["to"] = {{"selector", to}, {"index", it}, {"label", pair.labels[1]}, {"source", pair.sources[1]}};
+    e["k"] = to_vector(torch::linspace(0, 1, K));
+    e["ground_y"] = qo.ground_y;
+    e["reference"] = quality_json(motion_quality(*body, real, pair.betas, qo));
+    std::map<std::string, MotionQuality> q;
+    for (const auto& [method, m, b] : methods) {
+      q[method] = motion_quality(*body, m, b, qo);
+      const auto& mq = q[method];
+      auto mj = quality_json(mq);
+      mj["duration_monotone"] = monotone(mq.duration_s);
+      mj["interior_mean"] = {{"skating_cm_s", interior_mean(mq.skating_cm_s)}, {"penetration_mm", interior_mean(mq.penetration_mm)},
+                             {"jerk_m_s3", interior_mean(mq.jerk_m_s3)}};
+      e["methods"][method] = mj;
+      std::cout << fmt::format("  {:<34} {:<6} {:>9.3f} → {:<6.3f}{:>6} {:>9.2f} {:>11.1f} {:>9.1f}\n", name, method, mq.duration_s[0].item<double>(),
+                               mq.duration_s[-1].item<double>(), monotone(mq.duration_s) ? "" : " (!)", interior_mean(mq.skating_cm_s),
+                               interior_mean(mq.penetration_mm), interior_mean(mq.jerk_m_s3));
+    }
+    // 5. Curves over k, and the Fig. 4 row: start | PCA | SLERP | ours | target at k = 1/2.
+    const std::vector<std::tuple<std::string, std::string, std::function<torch::Tensor(const MotionQuality&)>>> curves = {
+        {"duration", "duration (s)", [](const MotionQuality& x) { return x.duration_s; }},
+        {"skating", "foot skating (cm/s)", [](const MotionQuality& x) { return x.skating_cm_s; }},
+        {"penetration", "ground penetration (mm)", [](const MotionQuality& x) { return x.penetration_mm; }},
+        {"jerk", "joint jerk (m/s^3)", [](const MotionQuality& x) { return x.jerk_m_s3; }}};
+    for (const auto& [metric, ylabel, get] : curves) {
+      std::vector<Series> lines;
+      for (const auto& method : {"ours", "pca", "slerp"}) lines.push_back({method == std::string("pca") ? "PCA" : method == std::string("slerp") ? "SLERP" : "ours", to_vector(get(q[method]))});
+      const std::string stem = (fs::path(a.out) / ("interp_" + name + "_" + metric)).string();
+      write_line_plot(stem, lines, fmt::format("{}: {} over k", name, metric), "k", ylabel, 0.0, 1.0 / static_cast<double>(K - 1));
+      figures.push_back(stem + ".png");
+      figures.push_back(stem + ".svg");
+    }
+    if (figures_on) {
+      // One camera for the row: step lengths and turns compare across panels.
+      const std::vector<std::pair<DecodedMotion, torch::Tensor>> shown = {{select(real, 0), pair.betas.narrow(0, 0, 1)},
+                                                                          {select(lin, mid), lin_b.narrow(0, mid, 1)},
+                                                                          {select(slerp, mid), slerp_b.narrow(0, mid, 1)},
+                                                                          {select(ours, mid), ours_b.narrow(0, mid, 1)},
+                                                                          {select(real, 1), pair.betas.narrow(0, 1, 1)}};
+      std::vector<torch::Tensor> roots;
+      for (const auto& [m, b] : shown) roots.push_back(m.gamma);
+      // Frame: the root paths, widened by the body's extent about its root (β of the start).
+      auto rest = body->shaped_vertices(pair.betas.narrow(0, 0, 1).to(dev))[0].to(torch::kCPU);
+      auto root0 = body->rest_joints(pair.betas.narrow(0, 0, 1).to(dev))[0][0].to(torch::kCPU);
+      auto ext = std::get<0>((rest - root0).abs().max(0));  // [3]
+      auto paths = torch::cat(roots, 1)[0].to(torch::kCPU) + root0;  // [5N,3]
+      RenderOptions row = ro;
+      row.frame_points = box_corners({paths - ext, paths + ext});
+      std::vector<Image> panels;
+      for (const auto& [m, b] : shown) panels.push_back(motion_panel(*body, m, b, row));
+      rows.push_back(tile_images(panels, 5, 6));
+      const std::string png = (fs::path(a.out) / ("interp_" + name + ".png")).string();
+      write_png(png, rows.back());
+      e["figure"] = png;
+      figures.push_back(png);
+    }
+    pj.push_back(e);
+  }
+  if (!rows.empty()) {
+    const std::string png = (fs::path(a.out) / "interpolation.png").string();
+    write_png(png, tile_images(rows, 1, 16));
+    figures.push_back(png);
+  }
+  j["command"] = "eval interpolate";
+  j["model"] = a.model;
+  j["data"] = a.data;
+  j["steps"] = K;
+  j["figure_k"] = k_mid;
+  j["figure_layout"] = "start | PCA | SLERP | ours | target, anchor meshes coloured by frame time (viridis: dark = start, yellow = end)";
+  j["pca_components"] = kdim;
+  j["pairs"] = pj;
+  j["figures"] = figures;
+  if (!figures_on) j["note"] = "this build has no OSMesa: the mesh figures were skipped";
+  j["seconds"] = seconds_since(t0);
+  write_file_atomically((fs::path(a.out) / "metrics.json").string(), j.dump(2) + "\n");
+  std::cout << fmt::format("wrote {}/metrics.json and {} figures in {:.1f} s\n", a.out, figures.size(), j["seconds"].get<double>());
+  return j;
+}
+
+nlohmann::json run_morphology(const EvalArgs& a) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto dev = apply_common_options(a.common);
+  // 1. Model, body, data, z* = μ of the chosen motion (default: the most typical run).
+  auto tm = load_trained_model(a.model, "best", dev);
+  BodyModel body = load_body(a.body.empty() ? tm.config.body : a.body, dev);
+  auto data = load_eval_data(a, *body, tm);
+  std::string selector = a.motion;
+  if (selector.empty()) selector = std::find(data.labels.begin(), data.labels.end(), "run") != data.labels.end() ? "run" : "0";
+  const int64_t index = select_motion(data, selector, "--motion");
+  auto z = encode_dataset(*tm.model, data.subset({index}), dev).first[0];
+  MorphologyOptions mo;
+  mo.components = parse_components(a.components, std::min<int64_t>(tm.config.model.beta_dim(), body->num_betas()));
+  mo.sigmas = a.sigmas;
+  // The mean shape and spread of the data: SMPL-style spaces have β ~ N(0, I), fitted data (one
+  // actor, a few subjects) a narrow cloud the decoder never saw beyond.
+  const int64_t kb = std::min<int64_t>(tm.config.model.beta_dim(), data.betas.size(1));
+  if (a.beta_scale == "data") {
+    mo.beta_mean = data.betas.narrow(1, 0, kb).mean(0);
+    for (auto c : mo.components) mo.beta_std.push_back(c < kb && data.size() > 1 ? std::max(data.betas.select(1, c).std().item<double>(), 1e-3) : 1.0);
+  }
+  // 2. Gradient, ±σ motions, swap baseline.
+  const auto e = morphology_effect(*tm.model, *body, z, mo);
+  std::cout << e.brief_report();
+  // 3. Where the motion responds: mean gradient per body part and per joint.
+  const auto W = body->data().weights;
+  const std::vector<std::pair<std::string, std::vector<int64_t>>> parts = {
+      {"legs", {1, 2, 4, 5, 7, 8, 10, 11}}, {"arms", {16, 17, 18, 19, 20, 21, 22, 23}}, {"torso", {0, 3, 6, 9, 13, 14}}, {"head", {12, 15}}};
+  const auto& shape_names = body->data().shape_names;
+  nlohmann::json cj = nlohmann::json::array();
+  for (const auto& c : e.components) {
+    nlohmann::json x;
+    x["component"] = c.component + 1;
+    x["sigma"] = c.sigma;
+    if (static_cast<size_t>(c.component) < shape_names.size()) x["name"] = shape_names[static_cast<size_t>(c.component)];
+    x["gradient_mm_per_unit"] = {{"max", c.gradient.max().item<double>() * 1000.0}, {"mean", c.gradient.mean().item<double>() * 1000.0}};
+    x["gradient_local_mm_per_unit"] = {{"max", c.gradient_local.max().item<double>() * 1000.0},
+                                       {"mean", c.gradient_local.mean().item<double>() * 1000.0}};
+    std::string line = fmt::format("  beta_{} articulation gradient by part (mm per unit, RMS over time):", c.component + 1);
+    for (const auto& [part, joints] : parts) {
+      const double v = part_mean(c.gradient_vertex, W, joints) * 1000.0;
+      x["gradient_by_part_mm"][part] = v;
+      line += fmt::format(" {} {:.2f}", part, v);
+    }
+    std::cout << line << "\n";
+    auto pj = per_joint_mm(c.gradient_vertex * 1000.0, W);
+    for (int64_t jn = 0; jn < pj.size(0); ++jn)
+      if (std::isfinite(pj[jn].item<double>()))
+        x["gradient_by_joint_mm"][jn < kSmplJoints ? kSmplJointNames[static_cast<size_t>(jn)] : std::to_string(jn)] = pj[jn].item<double>();
+    for (int s = 0; s < 2; ++s) {
+      const std::string key = s == 0 ? "minus" : "plus";
+      x[key] = {{"beta_offset", (s == 0 ? -1 : 1) * mo.sigmas * c.sigma}, {"duration_s", c.tau[s][-1].item<double>()},
+                {"distance_to_swap_mm", {{"max", c.distance_max_mm[s]}, {"mean", c.distance_mean_mm[s]}}}};
+    }
+    cj.push_back(x);
+  }
+  // 4. Figures (Fig. 5): gradient heat on the β = 0 motion; ours at ∓σ; the swap coloured by distance to ours.
+  fs::create_directories(a.out);
+  nlohmann::json figures = nlohmann::json::array(), colour_scale;
+  if (render_available()) {
+    RenderOptions ro;
+    ro.width = 380;
+    ro.height = 420;
+    ro.azimuth_deg = 65;
+    ro.elevation_deg = 18;
+    const auto faces = body->faces().to(torch::kCPU);
+    const int64_t N = e.mesh0.size(0);
+    const int frames = 5;
+    auto coloured = [&](const torch::Tensor& verts, const torch::Tensor& value, double vmax) {  // [N,V,3], [N,V]
+      std::vector<RenderMesh> meshes;
+      for (int f = 0; f < frames; ++f) {
+        const int64_t i = f * (N - 1) / (frames - 1);
+        RenderMesh m;
+        m.vertices = verts[i];
+        m.faces = faces;
+        m.colors = colormap(value[i] / std::max(vmax, 1e-12));
+        meshes.push_back(m);
+      }
+      return render_image(meshes, ro);
+    };
+    double gmax = 0, dmax = 0;
+    for (const auto& c : e.components) {
+      gmax = std::max(gmax, c.gradient_local.max().item<double>());
+      for (int s = 0; s < 2; ++s) dmax = std::max(dmax, c.distance[s].max().item<double>());
+    }
+    std::vector<torch::Tensor> drawn = {e.mesh0};
+    for (const auto& c : e.components)
+      for (int s = 0; s < 2; ++s) drawn.insert(drawn.end(), {c.ours[s], c.swap[s]});
+    ro.frame_points = box_corners(drawn);  // one camera for every panel: body sizes and strides compare
+    std::vector<Image> grad, ours, swap;
+    for (const auto& c : e.components) {
+      grad.push_back(coloured(e.mesh0, c.gradient_local, gmax));
+      for (int s = 0; s < 2; ++s) {
+        ours.push_back(render_image(time_coded_meshes(c.ours[s], c.tau[s], faces, frames), ro));
+        swap.push_back(coloured(c.swap[s], c.distance[s], dmax));
+      }
+    }
+    const std::vector<std::pair<std::string, Image>> rows = {
+        {"morphology_gradient", tile_images(grad, static_cast<int>(grad.size()), 6)},
+        {"morphology_ours", tile_images(ours, static_cast<int>(ours.size()), 6)},
+        {"morphology_swap", tile_images(swap, static_cast<int>(swap.size()), 6)}};
+    std::vector<Image> all;
+    for (const auto& [stem, im] : rows) {
+      const std::string png = (fs::path(a.out) / (stem + ".png")).string();
+      write_png(png, im);
+      figures.push_back(png);
+      all.push_back(im);
+    }
+    const std::string png = (fs::path(a.out) / "morphology.png").string();
+    write_png(png, tile_images(all, 1, 16));
+    figures.push_back(png);
+    colour_scale = {{"gradient_max_mm_per_unit", gmax * 1000.0}, {"distance_max_mm", dmax * 1000.0}};
+  }
+  nlohmann::json j;
+  j["command"] = "eval morphology";
+  j["model"] = a.model;
+  j["data"] = a.data;
+  j["motion"] = {{"selector", selector}, {"index", index}, {"label", data.labels[static_cast<size_t>(index)]},
+                 {"source", data.sources[static_cast<size_t>(index)]}, {"duration_s", e.tau0[-1].item<double>()}};
+  j["sigmas"] = mo.sigmas;
+  j["beta_scale"] = a.beta_scale;
+  j["beta_mean"] = mo.beta_mean.defined() ? to_vector(mo.beta_mean) : std::vector<double>(static_cast<size_t>(kb), 0.0);
+  j["gradient"] = "central difference (epsilon 1e-2) of the anchor meshes F(D(z*, beta), 0) w.r.t. beta_c at beta = 0: the motion's response only; "
+                  "'local' and the heat map and parts without each anchor's mean displacement (the whole body moving)";
+  j["components"] = cj;
+  j["figures"] = figures;
+  j["colour_scale"] = colour_scale;
+  j["figure_layout"] = "rows: articulation gradient norm on the beta = 0 motion (viridis, normalised by the largest); ours at -sigma, +sigma per component "
+                       "(coloured by frame time); body-swap baseline at -sigma, +sigma coloured by distance to ours (normalised by the largest)";
+  j["seconds"] = seconds_since(t0);
+  write_file_atomically((fs::path(a.out) / "metrics.json").string(), j.dump(2) + "\n");
+  std::cout << fmt::format("wrote {}/metrics.json and {} figures in {:.1f} s\n", a.out, figures.size(), j["seconds"].get<double>());
+  return j;
+}
+
+}  // namespace motionspace::cli
