@@ -34,6 +34,8 @@ struct MotionOutputOptions {
   bool glb = true;      // animated skinned glb per motion
   std::string meshes;   // "", "obj" or "ply": every anchor mesh
 };
+/// --fps, --no-glb, --meshes.
+void add_output_options(CLI::App* c, MotionOutputOptions& o);
 /// Writes npz (+ glb, + anchor meshes) per motion of `m` into `dir`; returns the paths.
 std::vector<std::string> write_motions(const std::string& dir, const std::string& prefix, const DecodedMotion& m,
                                        const torch::Tensor& betas, const std::vector<std::string>& labels, BodyModelImpl& body,
@@ -49,5 +51,6 @@ void add_data_commands(CLI::App& app);
 void add_demo_command(CLI::App& app);
 void add_import_commands(CLI::App& app);
 void add_eval_commands(CLI::App& app);
+void add_complete_commands(CLI::App& app);
 
 }  // namespace motionspace::cli

@@ -11,6 +11,7 @@ packages=(
   python3-numpy                              # only for the test that opens our npz files with numpy
   clang libclang-rt-14-dev                   # libFuzzer for the BVH parser fuzz test (tests/fuzz)
   gnuplot-nox                                # headless plots (PNG + SVG) of the analysis commands
+  libnanoflann-dev                           # exact k-d tree nearest neighbours (Chamfer in completion)
 )
 missing=()
 for p in "${packages[@]}"; do

@@ -10,15 +10,39 @@
 
 #include "motionspace/body/body_model.h"
 #include "motionspace/body/body_spec.h"
+#include "motionspace/data/motion_dataset.h"
+#include "motionspace/model/cvae.h"
 
 namespace motionspace::test {
 
-/// A fresh, empty temporary folder per call.
+/// A fresh, empty temporary folder per call, removed when the test program ends (set
+/// MOTIONSPACE_KEEP_TEST_DIRS to keep them for inspection).
 inline std::string temp_dir(const std::string& name) {
+  struct Cleanup {
+    std::vector<std::filesystem::path> dirs;
+    ~Cleanup() {
+      if (std::getenv("MOTIONSPACE_KEEP_TEST_DIRS")) return;
+      std::error_code ec;
+      for (const auto& d : dirs) std::filesystem::remove_all(d, ec);
+    }
+  };
+  static Cleanup cleanup;
   static std::mt19937_64 rng(std::random_device{}());
   auto p = std::filesystem::temp_directory_path() / ("motionspace-test-" + name + "-" + std::to_string(rng()));
   std::filesystem::create_directories(p);
+  cleanup.dirs.push_back(p);
   return p.string();
+}
+
+/// The linear conditional autoencoder the residual model starts from (`MotionStats::from_data`),
+/// fitted to `data` in eval mode: a motion space in seconds, without training.
+inline Cvae linear_motion_space(const AnchoredDataset& data, int64_t latent_dim = 32, int64_t beta_dim = 8) {
+  CvaeOptions o;
+  o.latent_dim(latent_dim).beta_dim(beta_dim).hidden(32).num_anchors(data.theta.size(1));
+  Cvae model(o);
+  model->set_stats(MotionStats::from_data(data.theta, data.gamma, data.tau, latent_dim, data.betas.narrow(1, 0, beta_dim)));
+  model->eval();
+  return model;
 }
 
 /// The procedural body, built once for the whole test run.

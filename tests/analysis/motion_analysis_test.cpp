@@ -103,16 +103,6 @@ TEST(Render, ColormapTilesAndTimeCoding) {
   EXPECT_NE(meshes[0].color, meshes[3].color);
 }
 
-/// The linear conditional autoencoder the residual model starts from, fitted to synthetic walks.
-Cvae linear_start(const AnchoredDataset& d) {
-  CvaeOptions o;
-  o.latent_dim(32).beta_dim(8).hidden(32).num_anchors(d.theta.size(1));
-  Cvae model(o);
-  model->set_stats(MotionStats::from_data(d.theta, d.gamma, d.tau, o.latent_dim(), d.betas.narrow(1, 0, 8)));
-  model->eval();
-  return model;
-}
-
 TEST(Morphology, GradientIsLargestOnTheCoupledBodyParts) {
   // The generator couples stride to leg length (β2 is mostly leg length) and arm abduction to
   // waist girth (β4 is mostly weight). A decoder that learnt the coupling moves the legs most for
@@ -123,7 +113,7 @@ TEST(Morphology, GradientIsLargestOnTheCoupledBodyParts) {
   double arm_response[2];
   for (bool coupling : {true, false}) {
     auto d = walks(240, coupling);
-    auto model = linear_start(d);
+    auto model = test::linear_motion_space(d);
     auto z = model->encode(d.theta.narrow(0, 0, 1), d.gamma.narrow(0, 0, 1), d.tau.narrow(0, 0, 1)).first[0].detach();
     MorphologyOptions mo;
     mo.components = {1, 3};

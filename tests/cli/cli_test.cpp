@@ -1,8 +1,10 @@
 // The command-line tool as a user meets it: exit codes and one-line messages for bad input.
 #include <gtest/gtest.h>
+#include <fmt/format.h>
 
 #include <array>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 
 #include <nlohmann/json.hpp>
@@ -218,6 +220,39 @@ TEST(Cli, TrainThenUseTheSpace) {
                {"--from", "no motion matches 'nosuchaction'"});
   expect_error("eval interpolate --model " + dir + "/run --data " + dir + "/a.npz --from 0 --out " + dir + "/x", {"--to", "both"});
   expect_error("eval morphology --model " + dir + "/run --data " + dir + "/a.npz --components 9 --out " + dir + "/x", {"--components", "[1, 8]"});
+  // Completion from scans of a decoded motion at every other anchor (anchor meshes as point clouds).
+  r = run("decode --model " + dir + "/run --z 0,0,0,0,0,0,0,0 --out " + dir + "/dec --meshes ply --no-glb");
+  ASSERT_EQ(r.code, 0) << r.output;
+  std::filesystem::create_directories(dir + "/scans");
+  for (int i = 1; i < 20; i += 2) {
+    const auto name = fmt::format("anchor_{:03d}.ply", i);
+    std::filesystem::copy_file(dir + "/dec/decoded_000_anchors/" + name, dir + "/scans/" + name);
+  }
+  std::ofstream(dir + "/times.txt") << "0\n0.1\n0.2\n0.3\n0.4\n0.5\n0.6\n0.7\n0.8\n0.9\n";
+  r = run("complete --model " + dir + "/run --scans " + dir + "/scans --frames 1:20:2 --times " + dir +
+          "/times.txt --iterations 20 --restarts 1 --out " + dir + "/completed");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("nearest-neighbour search"), std::string::npos) << r.output;
+  {
+    std::ifstream in(dir + "/completed/completion.json");
+    std::stringstream ss;
+    ss << in.rdbuf();
+    const auto m = nlohmann::json::parse(ss.str());
+    ASSERT_EQ(m["residuals"].size(), 10u);
+    EXPECT_EQ(m["residuals"][3]["anchor"].get<int>(), 7);
+    EXPECT_GT(m["residuals"][3]["residual_mm"].get<double>(), 0.0);
+    EXPECT_EQ(m["anchor_times_s"].size(), 20u);
+    EXPECT_GT(m["weights"]["time"].get<double>(), 0.0);
+  }
+  EXPECT_TRUE(std::ifstream(dir + "/completed/completed_000.npz").good());
+  EXPECT_TRUE(std::ifstream(dir + "/completed/completed_000.glb").good());
+  std::ofstream(dir + "/times3.txt") << "0\n0.1\n0.2\n";
+  expect_error("complete --model " + dir + "/run --scans " + dir + "/scans --times " + dir + "/times3.txt --out " + dir + "/x",
+               {"--times", "3 frames", "--scans gives 10"});
+  expect_error("complete --model " + dir + "/run --scans " + dir + "/scans --frames 0,1,2 --out " + dir + "/x", {"--frames", "3 anchor indices for 10"});
+  std::ofstream(dir + "/nan.xyz") << "0 0 0\n0 inf 0\n";
+  expect_error("complete --model " + dir + "/run --scans " + dir + "/nan.xyz --out " + dir + "/x", {"nan.xyz", "line 2", "finite"});
+  expect_error("complete --model " + dir + "/run --out " + dir + "/x", {"nothing to complete"});
   // Resume of a finished run is a no-op; another configuration is refused with one line.
   expect_error("train --data " + dir + "/a.npz --out " + dir + "/run --resume", {"last.pt", "another configuration"});
   expect_error("sample --model " + dir + "/nowhere --out " + dir + "/x", {"checkpoint not found"});

@@ -1,0 +1,161 @@
+// `motionspace complete`: motion completion from sparse 4D input (Section 5.1, Eq. 5–6).
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <iostream>
+#include <memory>
+
+#include <fmt/format.h>
+
+#include "cli.h"
+#include "motionspace/body/body_spec.h"
+#include "motionspace/complete/completion.h"
+#include "motionspace/io/atomic_file.h"
+#include "motionspace/io/parse_error.h"
+#include "motionspace/io/point_cloud.h"
+
+namespace motionspace::cli {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct CompleteArgs {
+  CommonOptions common;
+  std::string model, which = "best", times, markers, frames, out;
+  std::vector<std::string> scans;
+  CompletionOptions options;
+  MotionOutputOptions output;
+};
+
+/// "4,9,14" or "start:stop:step" (stop exclusive) → anchor indices.
+std::vector<int64_t> parse_frames(const std::string& text) {
+  std::vector<int64_t> out;
+  if (text.find(':') != std::string::npos) {
+    auto v = parse_numbers([&] { std::string t = text; std::replace(t.begin(), t.end(), ':', ','); return t; }(), "--frames");
+    if (v.size() < 2 || v.size() > 3 || (v.size() == 3 && v[2] < 1))
+      throw ParseError("", "--frames", "expected start:stop[:step] with step >= 1, got '" + text + "'");
+    for (double i = v[0]; i < v[1]; i += v.size() == 3 ? v[2] : 1.0) out.push_back(static_cast<int64_t>(i));
+  } else {
+    for (double v : parse_numbers(text, "--frames")) {
+      if (v != std::floor(v)) throw ParseError("", "--frames", fmt::format("expected integer anchor indices, got {}", v));
+      out.push_back(static_cast<int64_t>(v));
+    }
+  }
+  return out;
+}
+
+void run_complete(const CompleteArgs& a) {
+  const auto dev = apply_common_options(a.common);
+  a.options.validate();
+  // 1. Model, body, observations.
+  auto tm = load_trained_model(a.model, a.which, dev);
+  BodyModel body = load_body(tm.config.body, dev);
+  const int64_t N = tm.config.model.num_anchors();
+  CompletionInput in;
+  int64_t T = -1;
+  std::string counted_by;
+  auto count = [&](int64_t n, const std::string& what) {
+    if (T >= 0 && n != T)
+      throw ParseError("", what, fmt::format("{} frames, but {} gives {}: every input must cover the same observed frames", n, counted_by, T));
+    if (T < 0) T = n, counted_by = what;
+  };
+  if (!a.scans.empty()) {
+    in.scans = load_scans(a.scans);
+    count(static_cast<int64_t>(in.scans.size()), "--scans");
+  }
+  if (!a.markers.empty()) {
+    auto m = load_markers(a.markers, body->num_vertices());
+    count(m.num_frames(), "--markers");
+    in.markers = m.positions;
+    in.marker_observed = m.observed;
+    in.marker_vertices = m.vertex_ids;
+  }
+  if (!a.times.empty()) {
+    in.times = load_times(a.times);
+    count(static_cast<int64_t>(in.times.size()), "--times");
+  }
+  if (T < 0) throw ParseError("", "--scans", "nothing to complete from: give --scans, --markers or --times");
+  if (T > N) throw ParseError("", counted_by, fmt::format("{} frames given, but the model has {} anchors", T, N));
+  // 2. The observed anchors I: given, all N, or spread evenly over the motion.
+  if (!a.frames.empty()) {
+    in.frames = parse_frames(a.frames);
+    if (static_cast<int64_t>(in.frames.size()) != T)
+      throw ParseError("", "--frames", fmt::format("{} anchor indices for {} observed frames ({})", in.frames.size(), T, counted_by));
+  } else {
+    for (int64_t f = 0; f < T; ++f) in.frames.push_back(T == 1 ? 0 : static_cast<int64_t>(std::llround(static_cast<double>(f) * (N - 1) / (T - 1))));
+  }
+  for (size_t f = 0; f < in.frames.size(); ++f)
+    if (in.frames[f] < 0 || in.frames[f] >= N || (f > 0 && in.frames[f] <= in.frames[f - 1]))
+      throw ParseError("", "--frames", fmt::format("anchor indices must increase strictly within [0, {}), got {} at position {}", N, in.frames[f], f));
+  bool any_point = false;
+  for (const auto& s : in.scans) any_point = any_point || s.size(0) > 0;
+  if (!in.scans.empty() && !any_point && !in.markers.defined() && in.times.empty())
+    throw ParseError("", "--scans", "every scan is empty and nothing else is observed");
+  // 3. Optimise, write the motion and the residuals.
+  CompletionResult r;
+  try {
+    r = complete_motion(*tm.model, *body, in, a.options);
+  } catch (const std::invalid_argument& e) {
+    throw ParseError("", "input", e.what());
+  }
+  std::cout << r.brief_report();
+  fs::create_directories(a.out);
+  auto files = write_motions(a.out, "completed", r.motion, r.betas.unsqueeze(0), {"completed"}, *body, a.output);
+  nlohmann::json j;
+  j["command"] = "complete";
+  j["model"] = a.model;
+  j["observed_frames"] = in.frames;
+  j["terms"] = {{"dense", !in.scans.empty()}, {"markers", in.markers.defined()}, {"time", !in.times.empty()}};
+  j["final_losses"] = {{"dense_m2", r.loss_dense}, {"markers_m2", r.loss_mocap}, {"time_s2", r.loss_time}};
+  j["weights"] = {{"dense", r.weights[0].item<double>()}, {"markers", r.weights[1].item<double>()}, {"time", r.weights[2].item<double>()}};
+  nlohmann::json res = nlohmann::json::array();
+  for (size_t f = 0; f < in.frames.size(); ++f)
+    res.push_back({{"frame", f}, {"anchor", in.frames[f]},
+                   {"points", in.scans.empty() ? 0 : in.scans[f].size(0)},
+                   {"residual_mm", std::isfinite(r.residual_mm[f]) ? nlohmann::json(r.residual_mm[f]) : nlohmann::json(nullptr)}});
+  j["residuals"] = res;
+  std::vector<double> tau(r.motion.tau.size(1));
+  for (size_t i = 0; i < tau.size(); ++i) tau[i] = r.motion.tau[0][static_cast<int64_t>(i)].item<double>();
+  j["anchor_times_s"] = tau;
+  j["betas"] = std::vector<double>(r.betas.data_ptr<float>(), r.betas.data_ptr<float>() + r.betas.numel());
+  j["rigid"] = {{"yaw_rad", r.yaw}, {"translation_m", {r.translation[0].item<double>(), r.translation[1].item<double>(), r.translation[2].item<double>()}}};
+  j["iterations"] = r.iterations;
+  j["starts"] = r.starts;
+  j["best_start"] = r.best_start;
+  j["seconds"] = r.seconds;
+  j["step_ms"] = 1000.0 * r.step_seconds;
+  j["search_share"] = r.seconds > 0 ? r.search_seconds / r.seconds : 0.0;
+  j["files"] = files;
+  const std::string report = (fs::path(a.out) / "completion.json").string();
+  write_file_atomically(report, j.dump(2) + "\n");
+  for (const auto& f : files) std::cout << "  " << f << "\n";
+  std::cout << "  " << report << "\n";
+}
+
+}  // namespace
+
+void add_complete_commands(CLI::App& app) {
+  auto a = std::make_shared<CompleteArgs>();
+  auto* c = app.add_subcommand("complete", "complete a motion from sparse 4D input: scans, markers, timestamps at some anchors (Section 5)");
+  c->add_option("--model", a->model, "run folder")->required();
+  c->add_option("--checkpoint", a->which, "best | last | phase1_best")->capture_default_str();
+  c->add_option("--scans", a->scans, "scans, one per observed frame: FILES or DIRS (.ply .obj .xyz .txt .pts .npz), or one npz with points + offsets");
+  c->add_option("--markers", a->markers, "markers: AMASS-style npz (markers [T,K,3], vids [K]; NaN = missing) or CSV frame,vertex,x,y,z");
+  c->add_option("--times", a->times, "timestamps of the observed frames (s): text or npz 'times'");
+  c->add_option("--frames", a->frames, "anchor index of each observed frame: 4,9,14 or start:stop:step (default: spread evenly)");
+  c->add_option("--out", a->out, "output folder")->required();
+  c->add_option("--iterations", a->options.iterations, "Adam steps per start")->capture_default_str();
+  c->add_option("--restarts", a->options.restarts, "starts besides z = 0")->capture_default_str();
+  c->add_option("--lr", a->options.lr, "learning rate")->capture_default_str();
+  c->add_option("--seed", a->options.seed, "seed of the restarts")->capture_default_str();
+  c->add_flag("!--no-rigid", a->options.rigid, "input is already aligned with the model's canonical frame: no global rotation/translation");
+  c->add_flag("!--no-fit-betas", a->options.fit_betas, "keep the mean body shape");
+  c->add_flag("!--fixed-weights", a->options.adaptive_weights, "weights 1 instead of GradNorm");
+  add_output_options(c, a->output);
+  add_common_options(*c, a->common);
+  c->callback([a] { run_complete(*a); });
+}
+
+}  // namespace motionspace::cli

@@ -1,0 +1,63 @@
+#pragma once
+/// @file chamfer.h
+/// Bidirectional Chamfer distance between meshes and unordered point clouds (Section 5.1, Eq. 5),
+/// with exact nearest neighbours from a k-d tree (nanoflann, Debian `libnanoflann-dev`): the
+/// search is O((P + V)·log) instead of the O(P·V) of comparing every pair, which matters at
+/// 10 000 points per scan. Correspondences are found without gradients; the distances to them are
+/// differentiable in the mesh vertices (the standard ICP-style Chamfer gradient).
+///
+/// On CUDA the search runs on the device by chunked exact distances (no host copies in the
+/// optimisation loop); on the CPU by k-d trees, queries parallel over threads.
+#include <torch/types.h>
+
+#include <memory>
+#include <vector>
+
+namespace motionspace {
+
+/// A k-d tree over a fixed point set (e.g. one scan), reusable for many queries.
+class PointIndex {
+ public:
+  /// @param[in] points [P,3] (any device; the tree is built on a CPU copy). P = 0 is allowed.
+  explicit PointIndex(const torch::Tensor& points);
+  ~PointIndex();
+  PointIndex(PointIndex&&) noexcept;
+  PointIndex& operator=(PointIndex&&) noexcept;
+  /// Index of the nearest point for every query. @param[in] queries [Q,3] @return [Q] int64 on the queries' device
+  /// @throws std::invalid_argument when the index is empty
+  torch::Tensor nearest(const torch::Tensor& queries) const;
+  int64_t size() const { return size_; }
+  /// The points, on the device they were given on. [P,3]
+  const torch::Tensor& points() const { return points_; }
+
+ private:
+  struct Tree;
+  std::unique_ptr<Tree> tree_;
+  torch::Tensor points_, cpu_;
+  int64_t size_ = 0;
+};
+
+/// Exact nearest neighbours of `queries` among `reference`: a k-d tree on the CPU, chunked exact
+/// distances on CUDA. @param[in] reference [R,3], R ≥ 1 @param[in] queries [Q,3] @return [Q] int64
+torch::Tensor nearest_neighbors(const torch::Tensor& reference, const torch::Tensor& queries);
+
+/// The two directions of a Chamfer distance (mean squared distances, m²), differentiable in the mesh.
+struct ChamferTerms {
+  torch::Tensor scan_to_mesh;  ///< mean over scan points of the squared distance to the nearest mesh vertex
+  torch::Tensor mesh_to_scan;  ///< mean over mesh vertices of the squared distance to the nearest scan point
+  torch::Tensor total() const { return scan_to_mesh + mesh_to_scan; }
+};
+
+/// Bidirectional Chamfer between mesh vertices [V,3] (requires grad as needed) and a scan given
+/// by its index. An empty scan gives zero terms that still belong to the graph (no NaN).
+ChamferTerms chamfer(const torch::Tensor& mesh_vertices, const PointIndex& scan);
+
+/// The same by comparing every pair (O(P·V) memory and time): the reference the fast version is
+/// tested and benchmarked against.
+ChamferTerms chamfer_brute_force(const torch::Tensor& mesh_vertices, const torch::Tensor& scan_points);
+
+/// Mean Euclidean Chamfer distance (m) between two point sets, symmetric: ½(mean_a d(a, B) + mean_b d(b, A)),
+/// no gradients; the evaluation measure of the completion benchmark (Table 1). [A,3], [B,3], both non-empty.
+double chamfer_distance_m(const torch::Tensor& a, const torch::Tensor& b);
+
+}  // namespace motionspace

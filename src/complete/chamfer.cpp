@@ -1,0 +1,131 @@
+#include "motionspace/complete/chamfer.h"
+
+#include <ATen/Parallel.h>
+#include <nanoflann.hpp>
+
+#include <stdexcept>
+
+namespace motionspace {
+namespace {
+
+/// nanoflann's view of a contiguous [P,3] float buffer.
+struct Cloud {
+  const float* data = nullptr;
+  size_t n = 0;
+  size_t kdtree_get_point_count() const { return n; }
+  float kdtree_get_pt(size_t i, size_t d) const { return data[3 * i + d]; }
+  template <class B>
+  bool kdtree_get_bbox(B&) const { return false; }
+};
+using Tree3 = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, Cloud>, Cloud, 3, uint32_t>;
+
+torch::Tensor check_points(const torch::Tensor& p, const char* what) {
+  TORCH_CHECK(p.dim() == 2 && p.size(1) == 3, what, ": expected points [P,3], got ", p.sizes());
+  return p;
+}
+
+/// Exact nearest neighbours on the device, in chunks of queries (memory Q_chunk·R).
+torch::Tensor nearest_on_device(const torch::Tensor& reference, const torch::Tensor& queries) {
+  const int64_t Q = queries.size(0), R = reference.size(0);
+  const int64_t chunk = std::max<int64_t>(1, (int64_t{1} << 26) / std::max<int64_t>(R, 1));
+  std::vector<torch::Tensor> out;
+  auto ref = reference.detach().to(torch::kFloat);
+  for (int64_t s = 0; s < Q; s += chunk)
+    out.push_back(torch::cdist(queries.detach().narrow(0, s, std::min(chunk, Q - s)).to(torch::kFloat), ref).argmin(1));
+  return out.empty() ? torch::zeros({0}, queries.options().dtype(torch::kLong)) : torch::cat(out);
+}
+
+}  // namespace
+
+struct PointIndex::Tree {
+  Cloud cloud;
+  std::unique_ptr<Tree3> index;
+};
+
+PointIndex::PointIndex(const torch::Tensor& points) {
+  points_ = check_points(points, "PointIndex").detach();
+  size_ = points_.size(0);
+  cpu_ = points_.to(torch::kCPU, torch::kFloat).contiguous();
+  TORCH_CHECK(torch::isfinite(cpu_).all().item<bool>(), "PointIndex: points must be finite");
+  if (size_ > 0 && points_.device().is_cpu()) {
+    tree_ = std::make_unique<Tree>();
+    tree_->cloud = {cpu_.data_ptr<float>(), static_cast<size_t>(size_)};
+    tree_->index = std::make_unique<Tree3>(3, tree_->cloud, nanoflann::KDTreeSingleIndexAdaptorParams(16));
+    tree_->index->buildIndex();
+  }
+}
+PointIndex::~PointIndex() = default;
+PointIndex::PointIndex(PointIndex&&) noexcept = default;
+PointIndex& PointIndex::operator=(PointIndex&&) noexcept = default;
+
+torch::Tensor PointIndex::nearest(const torch::Tensor& queries) const {
+  check_points(queries, "PointIndex::nearest");
+  if (size_ == 0) throw std::invalid_argument("PointIndex::nearest: the index is empty");
+  if (!tree_) return nearest_on_device(points_, queries.to(points_.device()));
+  auto q = queries.detach().to(torch::kCPU, torch::kFloat).contiguous();
+  const int64_t Q = q.size(0);
+  auto out = torch::empty({Q}, torch::kLong);
+  const float* qp = q.data_ptr<float>();
+  int64_t* op = out.data_ptr<int64_t>();
+  at::parallel_for(0, Q, 256, [&](int64_t b, int64_t e) {
+    for (int64_t i = b; i < e; ++i) {
+      uint32_t idx = 0;
+      float d2 = 0;
+      tree_->index->knnSearch(qp + 3 * i, 1, &idx, &d2);
+      op[i] = idx;
+    }
+  });
+  return out.to(queries.device());
+}
+
+torch::Tensor nearest_neighbors(const torch::Tensor& reference, const torch::Tensor& queries) {
+  check_points(reference, "nearest_neighbors");
+  check_points(queries, "nearest_neighbors");
+  TORCH_CHECK(reference.size(0) > 0, "nearest_neighbors: empty reference set");
+  if (!reference.device().is_cpu()) return nearest_on_device(reference, queries.to(reference.device()));
+  return PointIndex(reference).nearest(queries);
+}
+
+ChamferTerms chamfer(const torch::Tensor& mesh_vertices, const PointIndex& scan) {
+  check_points(mesh_vertices, "chamfer");
+  ChamferTerms t;
+  if (scan.size() == 0) {
+    t.scan_to_mesh = (mesh_vertices * 0).sum();
+    t.mesh_to_scan = t.scan_to_mesh;
+    return t;
+  }
+  const auto& P = scan.points();
+  // Mesh → scan: the scan's tree is built once; scan → mesh: a tree over this iteration's vertices.
+  auto to_scan = scan.nearest(mesh_vertices);                 // [V]
+  auto to_mesh = nearest_neighbors(mesh_vertices, P);          // [P]
+  t.mesh_to_scan = (mesh_vertices - P.index_select(0, to_scan)).pow(2).sum(1).mean();
+  t.scan_to_mesh = (P - mesh_vertices.index_select(0, to_mesh)).pow(2).sum(1).mean();
+  return t;
+}
+
+ChamferTerms chamfer_brute_force(const torch::Tensor& mesh_vertices, const torch::Tensor& scan_points) {
+  check_points(mesh_vertices, "chamfer_brute_force");
+  check_points(scan_points, "chamfer_brute_force");
+  ChamferTerms t;
+  if (scan_points.size(0) == 0) {
+    t.scan_to_mesh = (mesh_vertices * 0).sum();
+    t.mesh_to_scan = t.scan_to_mesh;
+    return t;
+  }
+  auto d2 = (mesh_vertices.unsqueeze(1) - scan_points.unsqueeze(0)).pow(2).sum(-1);  // [V,P]
+  t.mesh_to_scan = std::get<0>(d2.min(1)).mean();
+  t.scan_to_mesh = std::get<0>(d2.min(0)).mean();
+  return t;
+}
+
+double chamfer_distance_m(const torch::Tensor& a, const torch::Tensor& b) {
+  check_points(a, "chamfer_distance_m");
+  check_points(b, "chamfer_distance_m");
+  TORCH_CHECK(a.size(0) > 0 && b.size(0) > 0, "chamfer_distance_m: both point sets must be non-empty");
+  torch::NoGradGuard no_grad;
+  auto ab = (a - b.index_select(0, nearest_neighbors(b, a))).norm(2, 1).mean();
+  auto ba = (b - a.index_select(0, nearest_neighbors(a, b))).norm(2, 1).mean();
+  return 0.5 * (ab + ba).item<double>();
+}
+
+}  // namespace motionspace

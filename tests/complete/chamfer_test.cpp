@@ -1,0 +1,50 @@
+#include "motionspace/complete/chamfer.h"
+
+#include <gtest/gtest.h>
+
+#include "test_util.h"
+
+namespace motionspace {
+namespace {
+using test::max_abs_diff;
+
+TEST(Chamfer, KdTreeMatchesBruteForceInValueAndGradient) {
+  torch::manual_seed(1);
+  auto mesh = torch::randn({500, 3}).requires_grad_(true);
+  auto scan = torch::randn({2000, 3}) * 1.3 + 0.2;
+  auto nn = nearest_neighbors(mesh.detach(), scan);
+  auto ref = torch::cdist(scan, mesh.detach()).argmin(1);
+  EXPECT_TRUE(torch::equal(nn, ref));
+  auto fast = chamfer(mesh, PointIndex(scan));
+  auto slow_mesh = mesh.detach().clone().requires_grad_(true);
+  auto slow = chamfer_brute_force(slow_mesh, scan);
+  EXPECT_NEAR(fast.scan_to_mesh.item<double>(), slow.scan_to_mesh.item<double>(), 1e-5);
+  EXPECT_NEAR(fast.mesh_to_scan.item<double>(), slow.mesh_to_scan.item<double>(), 1e-5);
+  fast.total().backward();
+  slow.total().backward();
+  EXPECT_LT(max_abs_diff(mesh.grad(), slow_mesh.grad()), 1e-6);
+  EXPECT_GT(mesh.grad().abs().sum().item<double>(), 0.0);
+}
+
+TEST(Chamfer, EmptyScanGivesZeroAndNoNan) {
+  auto mesh = torch::randn({50, 3}).requires_grad_(true);
+  auto t = chamfer(mesh, PointIndex(torch::zeros({0, 3})));
+  EXPECT_EQ(t.total().item<double>(), 0.0);
+  t.total().backward();
+  EXPECT_TRUE(torch::isfinite(mesh.grad()).all().item<bool>());
+  EXPECT_EQ(mesh.grad().abs().sum().item<double>(), 0.0);
+  EXPECT_THROW(PointIndex(torch::zeros({0, 3})).nearest(torch::zeros({1, 3})), std::invalid_argument);
+  EXPECT_THROW(PointIndex(torch::full({2, 3}, NAN)), c10::Error);
+}
+
+TEST(Chamfer, DistanceOfAShiftedSetIsTheShift) {
+  auto a = torch::rand({300, 3});
+  EXPECT_NEAR(chamfer_distance_m(a, a), 0.0, 1e-7);
+  // A far shift: every nearest neighbour is the shifted twin.
+  auto grid = torch::stack(torch::meshgrid({torch::arange(5.0), torch::arange(5.0), torch::arange(5.0)}, "ij"), -1).reshape({-1, 3}).to(torch::kFloat);
+  auto shift = torch::tensor({0.0f, 0.0f, 0.1f});
+  EXPECT_NEAR(chamfer_distance_m(grid, grid + shift), 0.1, 1e-6);
+}
+
+}  // namespace
+}  // namespace motionspace

@@ -1,0 +1,125 @@
+#include "motionspace/complete/completion.h"
+
+#include <gtest/gtest.h>
+
+#include "motionspace/data/synthetic_locomotion.h"
+#include "motionspace/motion/motion.h"
+#include "motionspace/motion/rotation.h"
+#include "test_util.h"
+
+namespace motionspace {
+namespace {
+using test::procedural_body;
+
+AnchoredDataset walks(int count, uint64_t seed) {
+  SyntheticOptions o;
+  o.count = count;
+  o.seed = seed;
+  o.actions = {"walk"};
+  return anchor_dataset(synthesize_locomotion(*procedural_body(), o), *procedural_body());
+}
+
+struct Fixture {
+  Cvae model{nullptr};
+  torch::Tensor truth;  // [N,V,3] the held-out walk, moved by the rigid transform below
+  double yaw = 0.4;
+  Fixture() {
+    model = test::linear_motion_space(walks(200, 5), 32);
+    auto d = walks(1, 11);
+    torch::NoGradGuard ng;
+    auto m = apply_rigid(*procedural_body(), {d.theta, d.gamma, d.tau}, d.betas, torch::full({1}, yaw), torch::tensor({0.5f, 0.0f, -1.0f}));
+    truth = anchor_meshes(*procedural_body(), m.theta, m.gamma, d.betas)[0];
+  }
+  std::vector<int64_t> every_fifth() const {
+    std::vector<int64_t> I;
+    for (int64_t i = 4; i < truth.size(0); i += 5) I.push_back(i);
+    return I;
+  }
+  double error_mm(const torch::Tensor& v) const { return 1000.0 * (v - truth).norm(2, -1).mean().item<double>(); }
+};
+
+Fixture& fixture() {
+  static Fixture f;
+  return f;
+}
+
+TEST(Completion, RigidTransformFoldsIntoTheMotion) {
+  auto d = walks(1, 3);
+  torch::NoGradGuard ng;
+  auto& body = *procedural_body();
+  auto yaw = torch::full({1}, 0.7f);
+  auto t = torch::tensor({0.1f, 0.2f, 0.3f});
+  auto moved = apply_rigid(body, {d.theta, d.gamma, d.tau}, d.betas, yaw, t);
+  auto M = anchor_meshes(body, d.theta, d.gamma, d.betas)[0], M2 = anchor_meshes(body, moved.theta, moved.gamma, d.betas)[0];
+  auto R = rotation_about_y(yaw)[0];
+  EXPECT_LT(test::max_abs_diff(torch::matmul(M, R.t()) + t, M2), 1e-4);
+}
+
+TEST(Completion, ScansAtOneFrameInFiveRecoverTheWholeMotion) {
+  auto& fx = fixture();
+  const auto I = fx.every_fifth();
+  CompletionInput in;
+  in.frames = I;
+  torch::manual_seed(0);
+  for (size_t f = 0; f < I.size(); ++f) {
+    // 400 points on the body with 3 mm noise; one frame seen by nobody (empty scan).
+    auto ids = torch::randint(fx.truth.size(1), {400}, torch::kLong);
+    in.scans.push_back(f == 7 ? torch::zeros({0, 3}) : fx.truth[I[f]].index_select(0, ids) + 0.003 * torch::randn({400, 3}));
+  }
+  CompletionOptions o;
+  o.iterations = 150;
+  o.restarts = 1;
+  auto r = complete_motion(*fx.model, *procedural_body(), in, o);
+  EXPECT_LT(fx.error_mm(r.vertices), 30.0) << r.brief_report();
+  EXPECT_NEAR(r.yaw, fx.yaw, 0.05);
+  ASSERT_EQ(r.residual_mm.size(), I.size());
+  EXPECT_TRUE(std::isnan(r.residual_mm[7]));  // nothing to compare with
+  EXPECT_LT(r.residual_mm[0], 20.0);
+  EXPECT_EQ(r.weights[1].item<double>(), 0.0);  // no markers, no time: zero weights
+  EXPECT_EQ(r.weights[2].item<double>(), 0.0);
+  EXPECT_GT(r.search_seconds, 0.0);
+  EXPECT_NE(r.brief_report().find("nearest-neighbour"), std::string::npos);
+}
+
+TEST(Completion, MarkersAndTimestampsAlone) {
+  auto& fx = fixture();
+  const auto I = fx.every_fifth();
+  const auto vids = torch::arange(0, fx.truth.size(1), fx.truth.size(1) / 16).narrow(0, 0, 16);
+  CompletionInput in;
+  in.frames = I;
+  in.markers = fx.truth.index_select(0, torch::tensor(I)).index_select(1, vids);
+  in.marker_vertices = vids;
+  in.marker_observed = torch::ones({static_cast<int64_t>(I.size()), 16}, torch::kBool);
+  in.marker_observed[3][2] = false;
+  in.markers[3][2][0] = 1e3;  // a missing marker's value is never read
+  auto d = walks(1, 11);
+  for (auto i : I) in.times.push_back(12.0 + d.tau[0][i].item<double>());  // any clock origin
+  CompletionOptions o;
+  o.iterations = 150;
+  o.restarts = 0;
+  auto r = complete_motion(*fx.model, *procedural_body(), in, o);
+  EXPECT_LT(fx.error_mm(r.vertices), 40.0) << r.brief_report();
+  EXPECT_NEAR(r.motion.tau[0][-1].item<double>(), d.tau[0][-1].item<double>(), 0.05);
+  EXPECT_GT(r.weights[1].item<double>(), 0.0);
+  EXPECT_GT(r.weights[2].item<double>(), 0.0);
+}
+
+TEST(Completion, RejectsInconsistentInput) {
+  auto& fx = fixture();
+  auto& body = *procedural_body();
+  CompletionInput in;
+  EXPECT_THROW(complete_motion(*fx.model, body, in), std::invalid_argument);  // nothing observed
+  in.frames = {3, 2};
+  in.times = {0.0, 0.1};
+  EXPECT_THROW(complete_motion(*fx.model, body, in), std::invalid_argument);  // not increasing
+  in.frames = {2, 300};
+  EXPECT_THROW(complete_motion(*fx.model, body, in), std::invalid_argument);  // out of range
+  in.frames = {2, 3};
+  in.scans = {torch::zeros({5, 3})};
+  EXPECT_THROW(complete_motion(*fx.model, body, in), std::invalid_argument);  // 1 scan, 2 frames
+  in.scans = {torch::zeros({5, 3}), torch::full({2, 3}, NAN)};
+  EXPECT_THROW(complete_motion(*fx.model, body, in), std::invalid_argument);  // NaN
+}
+
+}  // namespace
+}  // namespace motionspace
