@@ -59,11 +59,20 @@ void BM_CompletionStep(benchmark::State& state) {
     return m;
   }();
   const int64_t F = state.range(0), P = state.range(1);
+  // Scans near the motion the optimisation starts from (decoded z = 0, shifted 2 cm), as after
+  // the rigid initialisation: a k-d tree query far from its data costs much more.
   CompletionInput in;
-  auto [V, scan] = mesh_and_scan(P);
+  torch::manual_seed(0);
+  torch::Tensor M;
+  {
+    torch::NoGradGuard ng;
+    auto m = model->decode(torch::zeros({1, 64}), torch::zeros({1, 8}));
+    M = anchor_meshes(*body(), m.theta, m.gamma, torch::zeros({1, 8}))[0];
+  }
   for (int64_t f = 0; f < F; ++f) {
-    in.frames.push_back(f * (100 / F) + (100 / F) - 1);
-    in.scans.push_back(scan);
+    const int64_t i = f * (100 / F) + (100 / F) - 1;
+    in.frames.push_back(i);
+    in.scans.push_back(M[i].index_select(0, torch::randint(M.size(1), {P}, torch::kLong)) + 0.02 + 0.005 * torch::randn({P, 3}));
   }
   CompletionOptions o;
   o.iterations = 3;

@@ -1,6 +1,5 @@
 #include "motionspace/complete/completion.h"
 
-#include <ATen/Parallel.h>
 #include <torch/optim/adam.h>
 
 #include <fmt/format.h>
@@ -21,22 +20,23 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
-/// Nearest-neighbour correspondences of every frame (no gradients), in parallel over frames:
-/// for frame f, mesh vertex → nearest scan point [V] and scan point → nearest mesh vertex [P_f].
+/// Nearest-neighbour correspondences of every frame (no gradients): for frame f, mesh vertex →
+/// nearest scan point [V] and scan point → nearest mesh vertex [P_f]. Frames run one after the
+/// other and the queries of each in parallel (measured faster than parallel frames on 2 cores).
 void correspondences(const torch::Tensor& meshes, const std::vector<PointIndex>& scans, std::vector<torch::Tensor>& to_scan,
                      std::vector<torch::Tensor>& to_mesh) {
   const int64_t F = meshes.size(0);
   auto cpu = meshes.detach().to(torch::kCPU, torch::kFloat).contiguous();
   to_scan.assign(static_cast<size_t>(F), {});
   to_mesh.assign(static_cast<size_t>(F), {});
-  at::parallel_for(0, F, 1, [&](int64_t b, int64_t e) {
-    for (int64_t f = b; f < e; ++f) {
+  {
+    for (int64_t f = 0; f < F; ++f) {
       const auto& s = scans[static_cast<size_t>(f)];
       if (s.size() == 0) continue;
       to_scan[static_cast<size_t>(f)] = s.nearest(cpu[f]);
       to_mesh[static_cast<size_t>(f)] = PointIndex(cpu[f]).nearest(s.points().to(torch::kCPU));
     }
-  });
+  }
   const auto dev = meshes.device();
   for (int64_t f = 0; f < F; ++f)
     if (to_scan[static_cast<size_t>(f)].defined()) {
