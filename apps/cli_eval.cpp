@@ -38,6 +38,12 @@ std::vector<double> to_vector(const torch::Tensor& t) {
   return std::vector<double>(c.data_ptr<double>(), c.data_ptr<double>() + c.numel());
 }
 
+void write_metrics(nlohmann::json& j, const std::string& out, std::chrono::steady_clock::time_point t0) {
+  j["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  write_file_atomically((std::filesystem::path(out) / "metrics.json").string(), j.dump(2) + "\n");
+  std::cout << fmt::format("wrote {}/metrics.json and {} figures in {:.1f} s\n", out, j["figures"].size(), j["seconds"].get<double>());
+}
+
 AnchoredDataset load_eval_data(const EvalArgs& a, BodyModelImpl& body, const TrainedModel& tm) {
   const int anchors = static_cast<int>(tm.config.model.num_anchors());
   auto data = load_anchored_or_raw(a.data, body, anchors);
@@ -131,13 +137,11 @@ nlohmann::json run_recon(const EvalArgs& a) {
   j["pca_training_motions"] = train_part.size();
   j["models"] = {{"ours", error_json(e2, W)}, {"ours_phase1", error_json(e1, W)}, {"pca", error_json(ep, W)}};
   j["figures"] = figures;
-  j["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  write_file_atomically((std::filesystem::path(a.out) / "metrics.json").string(), j.dump(2) + "\n");
   std::cout << fmt::format("reconstruction of {} motions ({} anchors), per-vertex error:\n", test.size(), anchors);
   std::cout << fmt::format("  {:<18} {:>10} {:>10} {:>14}\n", "model", "mean (mm)", "median", "squared (m²)");
   for (const auto& [name, e] : {std::pair{std::string("ours"), e2}, {std::string("ours, phase 1"), e1}, {pca_name, ep}})
     std::cout << fmt::format("  {:<18} {:>10.1f} {:>10.1f} {:>14.3e}\n", name, e.mean_mm, tukey_box(to_vector(e.per_motion_mm)).median, e.squared_m2);
-  std::cout << fmt::format("wrote {}/metrics.json and {} figures in {:.1f} s\n", a.out, figures.size(), j["seconds"].get<double>());
+  write_metrics(j, a.out, t0);
   return j;
 }
 
@@ -210,9 +214,7 @@ nlohmann::json run_structure(const EvalArgs& a) {
   j["pca_components"] = k;
   j["raw_chi_features"] = chi.size(1);
   j["figures"] = figures;
-  j["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  write_file_atomically((std::filesystem::path(a.out) / "metrics.json").string(), j.dump(2) + "\n");
-  std::cout << fmt::format("wrote {}/metrics.json and {} figures in {:.1f} s\n", a.out, figures.size(), j["seconds"].get<double>());
+  write_metrics(j, a.out, t0);
   return j;
 }
 

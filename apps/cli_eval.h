@@ -2,6 +2,7 @@
 // Shared pieces of `motionspace eval …` and `motionspace report`.
 #include <nlohmann/json.hpp>
 
+#include <chrono>
 #include <string>
 #include <vector>
 
@@ -35,6 +36,10 @@ AnchoredDataset load_eval_data(const EvalArgs& a, BodyModelImpl& body, const Tra
 /// ("walk:exhausted"). Among the matches the medoid in raw χ (the most typical) is taken.
 /// @throws ParseError naming `option` when nothing matches
 int64_t select_motion(const AnchoredDataset& data, const std::string& selector, const std::string& option);
+
+/// Finishes an analysis: records the seconds since `t0`, writes OUT/metrics.json atomically and
+/// says so with the count of `j["figures"]`.
+void write_metrics(nlohmann::json& j, const std::string& out, std::chrono::steady_clock::time_point t0);
 
 // Each analysis writes OUT/metrics.json and its figures and returns the metrics.
 nlohmann::json run_recon(const EvalArgs& a);

@@ -19,7 +19,6 @@
 #include "motionspace/analysis/structure.h"
 #include "motionspace/body/body_spec.h"
 #include "motionspace/body/smpl_skeleton.h"
-#include "motionspace/io/atomic_file.h"
 #include "motionspace/io/parse_error.h"
 #include "motionspace/io/render.h"
 #include "motionspace/motion/motion.h"
@@ -28,10 +27,6 @@ namespace motionspace::cli {
 namespace {
 
 namespace fs = std::filesystem;
-
-double seconds_since(std::chrono::steady_clock::time_point t0) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-}
 
 /// The pairs of Fig. 4 (synthetic labels) and the ones the Bandai cycles offer.
 const std::vector<std::pair<std::string, std::string>>& standard_pairs() {
@@ -228,9 +223,7 @@ nlohmann::json run_interpolation(const EvalArgs& a) {
   j["pairs"] = pj;
   j["figures"] = figures;
   if (!figures_on) j["note"] = "this build has no OSMesa: the mesh figures were skipped";
-  j["seconds"] = seconds_since(t0);
-  write_file_atomically((fs::path(a.out) / "metrics.json").string(), j.dump(2) + "\n");
-  std::cout << fmt::format("wrote {}/metrics.json and {} figures in {:.1f} s\n", a.out, figures.size(), j["seconds"].get<double>());
+  write_metrics(j, a.out, t0);
   return j;
 }
 
@@ -363,9 +356,7 @@ nlohmann::json run_morphology(const EvalArgs& a) {
   j["colour_scale"] = colour_scale;
   j["figure_layout"] = "rows: articulation gradient norm on the beta = 0 motion (viridis, normalised by the largest); ours at -sigma, +sigma per component "
                        "(coloured by frame time); body-swap baseline at -sigma, +sigma coloured by distance to ours (normalised by the largest)";
-  j["seconds"] = seconds_since(t0);
-  write_file_atomically((fs::path(a.out) / "metrics.json").string(), j.dump(2) + "\n");
-  std::cout << fmt::format("wrote {}/metrics.json and {} figures in {:.1f} s\n", a.out, figures.size(), j["seconds"].get<double>());
+  write_metrics(j, a.out, t0);
   return j;
 }
 

@@ -3,6 +3,7 @@
 #include <ATen/Parallel.h>
 #include <nanoflann.hpp>
 
+#include <chrono>
 #include <stdexcept>
 
 namespace motionspace {
@@ -96,8 +97,10 @@ ChamferTerms chamfer(const torch::Tensor& mesh_vertices, const PointIndex& scan)
   }
   const auto& P = scan.points();
   // Mesh → scan: the scan's tree is built once; scan → mesh: a tree over this iteration's vertices.
+  const auto t0 = std::chrono::steady_clock::now();
   auto to_scan = scan.nearest(mesh_vertices);                 // [V]
   auto to_mesh = nearest_neighbors(mesh_vertices, P);          // [P]
+  t.search_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   t.mesh_to_scan = (mesh_vertices - P.index_select(0, to_scan)).pow(2).sum(1).mean();
   t.scan_to_mesh = (P - mesh_vertices.index_select(0, to_mesh)).pow(2).sum(1).mean();
   return t;

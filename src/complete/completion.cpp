@@ -20,31 +20,6 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
-/// Nearest-neighbour correspondences of every frame (no gradients): for frame f, mesh vertex →
-/// nearest scan point [V] and scan point → nearest mesh vertex [P_f]. Frames run one after the
-/// other and the queries of each in parallel (measured faster than parallel frames on 2 cores).
-void correspondences(const torch::Tensor& meshes, const std::vector<PointIndex>& scans, std::vector<torch::Tensor>& to_scan,
-                     std::vector<torch::Tensor>& to_mesh) {
-  const int64_t F = meshes.size(0);
-  auto cpu = meshes.detach().to(torch::kCPU, torch::kFloat).contiguous();
-  to_scan.assign(static_cast<size_t>(F), {});
-  to_mesh.assign(static_cast<size_t>(F), {});
-  {
-    for (int64_t f = 0; f < F; ++f) {
-      const auto& s = scans[static_cast<size_t>(f)];
-      if (s.size() == 0) continue;
-      to_scan[static_cast<size_t>(f)] = s.nearest(cpu[f]);
-      to_mesh[static_cast<size_t>(f)] = PointIndex(cpu[f]).nearest(s.points().to(torch::kCPU));
-    }
-  }
-  const auto dev = meshes.device();
-  for (int64_t f = 0; f < F; ++f)
-    if (to_scan[static_cast<size_t>(f)].defined()) {
-      to_scan[static_cast<size_t>(f)] = to_scan[static_cast<size_t>(f)].to(dev);
-      to_mesh[static_cast<size_t>(f)] = to_mesh[static_cast<size_t>(f)].to(dev);
-    }
-}
-
 }  // namespace
 
 void CompletionOptions::validate() const {
@@ -119,7 +94,7 @@ CompletionResult complete_motion(CvaeImpl& model, BodyModelImpl& body, const Com
   std::vector<PointIndex> scans;
   int64_t dense_frames = 0;
   for (const auto& s : in.scans) {
-    scans.emplace_back(s.to(torch::kFloat));
+    scans.emplace_back(s.to(fopt));  // on the device: no copies in the loop
     if (s.size(0) > 0) ++dense_frames;
   }
   const bool has_dense = dense_frames > 0;
@@ -186,23 +161,20 @@ CompletionResult complete_motion(CvaeImpl& model, BodyModelImpl& body, const Com
     gno.enabled = o.adaptive_weights && term_ids.size() > 1;
     GradNorm gradnorm(static_cast<int>(term_ids.size()), gno, dev);
     double terms[3] = {0, 0, 0};
-    std::vector<torch::Tensor> to_scan, to_mesh;
     for (int it = 0; it < o.iterations; ++it) {
       const auto t0 = Clock::now();
       // 3. Decode, pose the observed anchors, and the three terms (Eq. 5–6).
       auto [m, M] = meshes_at(z, beta, yaw, trans);
       std::vector<torch::Tensor> losses;
       if (has_dense) {
-        const auto ts = Clock::now();
-        correspondences(M, scans, to_scan, to_mesh);
-        search += since(ts);
+        // Frames in turn, each frame's nearest-neighbour queries in parallel (measured faster
+        // than parallel frames on 2 cores); on CUDA the searches stay on the device.
         torch::Tensor dense = torch::zeros({}, fopt);
         for (int64_t f = 0; f < F; ++f) {
-          if (!to_scan[static_cast<size_t>(f)].defined()) continue;
-          const auto& P = scans[static_cast<size_t>(f)].points();
-          auto Pd = P.to(fopt);
-          dense = dense + (M[f] - Pd.index_select(0, to_scan[static_cast<size_t>(f)])).pow(2).sum(1).mean() +
-                  (Pd - M[f].index_select(0, to_mesh[static_cast<size_t>(f)])).pow(2).sum(1).mean();
+          if (scans[static_cast<size_t>(f)].size() == 0) continue;
+          const auto c = chamfer(M[f], scans[static_cast<size_t>(f)]);
+          dense = dense + c.total();
+          search += c.search_seconds;
         }
         losses.push_back(dense / static_cast<double>(dense_frames));
       }

@@ -45,6 +45,7 @@ torch::Tensor nearest_neighbors(const torch::Tensor& reference, const torch::Ten
 struct ChamferTerms {
   torch::Tensor scan_to_mesh;  ///< mean over scan points of the squared distance to the nearest mesh vertex
   torch::Tensor mesh_to_scan;  ///< mean over mesh vertices of the squared distance to the nearest scan point
+  double search_seconds = 0;   ///< time spent finding the nearest neighbours (both directions)
   torch::Tensor total() const { return scan_to_mesh + mesh_to_scan; }
 };
 
