@@ -34,7 +34,7 @@ target_compile_options(motionspace_core PRIVATE -Wall -Wextra -Wno-unused-parame
 target_precompile_headers(motionspace_core PUBLIC cmake/torch_pch.h)
 
 # ---- command-line tool -----------------------------------------------------
-add_executable(motionspace apps/motionspace.cpp apps/cli_common.cpp apps/cli_body.cpp apps/cli_data.cpp apps/cli_model.cpp apps/cli_demo.cpp apps/cli_import.cpp apps/cli_eval.cpp apps/cli_eval_motion.cpp apps/cli_report.cpp apps/cli_complete.cpp)
+add_executable(motionspace apps/motionspace.cpp apps/cli_common.cpp apps/cli_body.cpp apps/cli_data.cpp apps/cli_model.cpp apps/cli_demo.cpp apps/cli_import.cpp apps/cli_eval.cpp apps/cli_eval_motion.cpp apps/cli_report.cpp apps/cli_complete.cpp apps/cli_bench.cpp)
 target_link_libraries(motionspace PRIVATE motionspace::core CLI11::CLI11)
 target_precompile_headers(motionspace REUSE_FROM motionspace_core)
 

@@ -52,5 +52,6 @@ void add_demo_command(CLI::App& app);
 void add_import_commands(CLI::App& app);
 void add_eval_commands(CLI::App& app);
 void add_complete_commands(CLI::App& app);
+void add_bench_commands(CLI::App& app);
 
 }  // namespace motionspace::cli

@@ -10,6 +10,8 @@
 #include <fmt/format.h>
 
 #include "cli.h"
+#include "cli_eval.h"
+#include "motionspace/analysis/structure.h"
 #include "motionspace/body/body_spec.h"
 #include "motionspace/complete/completion.h"
 #include "motionspace/io/atomic_file.h"
@@ -23,7 +25,8 @@ namespace fs = std::filesystem;
 
 struct CompleteArgs {
   CommonOptions common;
-  std::string model, which = "best", times, markers, frames, out;
+  std::string model, which = "best", times, markers, frames, out, train;
+  int64_t candidates = 32;
   std::vector<std::string> scans;
   CompletionOptions options;
   MotionOutputOptions output;
@@ -93,7 +96,23 @@ void run_complete(const CompleteArgs& a) {
   for (const auto& s : in.scans) any_point = any_point || s.size(0) > 0;
   if (!in.scans.empty() && !any_point && !in.markers.defined() && in.times.empty())
     throw ParseError("", "--scans", "every scan is empty and nothing else is observed");
-  // 3. Optimise, write the motion and the residuals.
+  // 3. Candidate starts: prototypes of the training motions' latent codes, when the run records its data.
+  if (a.candidates > 0) {
+    EvalArgs ea;
+    ea.model = a.model;
+    ea.train = a.train;
+    std::string path;
+    try {
+      path = training_data_path(ea);
+    } catch (const ParseError&) {
+      std::cout << "note: the run does not record its training data (pass --train DATA.npz): starting from z = 0 and random draws\n";
+    }
+    if (!path.empty()) {
+      auto train = split_by_source(load_anchored_or_raw(path, *body, static_cast<int>(N)), tm.config).first;
+      in.candidates = latent_prototypes(encode_dataset(*tm.model, train, dev).first, a.candidates);
+    }
+  }
+  // 4. Optimise, write the motion and the residuals.
   CompletionResult r;
   try {
     r = complete_motion(*tm.model, *body, in, a.options);
@@ -146,9 +165,12 @@ void add_complete_commands(CLI::App& app) {
   c->add_option("--times", a->times, "timestamps of the observed frames (s): text or npz 'times'");
   c->add_option("--frames", a->frames, "anchor index of each observed frame: 4,9,14 or start:stop:step (default: spread evenly)");
   c->add_option("--out", a->out, "output folder")->required();
+  c->add_option("--train", a->train, "training data whose motions seed the starts (default: the run's, from RUN/data.json)");
+  c->add_option("--candidates", a->candidates, "prototypes of the training motions tried as starts (0: z = 0 and random draws)")->capture_default_str();
   c->add_option("--iterations", a->options.iterations, "Adam steps per start")->capture_default_str();
   c->add_option("--restarts", a->options.restarts, "starts besides z = 0")->capture_default_str();
   c->add_option("--lr", a->options.lr, "learning rate")->capture_default_str();
+  c->add_option("--lr-final", a->options.lr_final_fraction, "cosine decay of the learning rate to lr times this (1 = constant)")->capture_default_str();
   c->add_option("--seed", a->options.seed, "seed of the restarts")->capture_default_str();
   c->add_flag("!--no-rigid", a->options.rigid, "input is already aligned with the model's canonical frame: no global rotation/translation");
   c->add_flag("!--no-fit-betas", a->options.fit_betas, "keep the mean body shape");

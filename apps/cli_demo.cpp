@@ -121,6 +121,9 @@ void run_demo(const DemoArgs& a) {
       j["training"] = {{"seconds", summary.seconds}, {"step_ms_phase1", summary.step_ms_phase1}, {"step_ms_phase2", summary.step_ms_phase2},
                        {"gradnorm_ms_phase1", summary.gradnorm_ms_phase1}, {"gradnorm_ms_phase2", summary.gradnorm_ms_phase2}};
     }
+    // As `train` does: the run records its training data (for the PCA baseline, completion starts).
+    write_file_atomically(run.run_dir + "/data.json",
+                          nlohmann::json{{"data", fs::absolute(path("synthetic_anchored.npz")).string()}, {"anchors", anchored.theta.size(1)}}.dump(2) + "\n");
     wrote.push_back(run.run_dir + "/");
     auto phase1 = load_trained_model(run.run_dir, "phase1_best", dev);
     auto phase2 = load_trained_model(run.run_dir, "best", dev);

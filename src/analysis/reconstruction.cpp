@@ -1,5 +1,8 @@
 #include "motionspace/analysis/reconstruction.h"
 
+#include <algorithm>
+#include <cmath>
+
 #include <ATen/ATen.h>
 
 #include "motionspace/motion/motion.h"
@@ -75,17 +78,27 @@ PcaBaseline::PcaBaseline(const AnchoredDataset& train, int64_t components) {
   auto Vh = std::get<2>(svd);  // [min(S,D),D]
   const int64_t K = std::min<int64_t>(components, Vh.size(0));
   basis_ = Vh.narrow(0, 0, K).t().contiguous();  // [D,K]
+  coefficient_std_ = (std::get<1>(svd).narrow(0, 0, K) / std::sqrt(std::max<double>(1.0, static_cast<double>(X.size(0) - 1)))).to(torch::kFloat);
+}
+
+void PcaBaseline::to(torch::Device device) {
+  mean_ = mean_.to(device);
+  std_ = std_.to(device);
+  basis_ = basis_.to(device);
+  coefficient_std_ = coefficient_std_.to(device);
 }
 
 torch::Tensor PcaBaseline::features(const AnchoredDataset& data) const {
   auto raw = torch::cat({data.theta.flatten(1), data.gamma.flatten(1), data.tau, data.betas}, 1).to(torch::kDouble);
-  return (raw - mean_) / std_;
+  return (raw.to(mean_.device()) - mean_) / std_;
 }
 
-torch::Tensor PcaBaseline::project(const AnchoredDataset& data) const { return torch::matmul(features(data), basis_); }
+torch::Tensor PcaBaseline::project(const AnchoredDataset& data) const {
+  return torch::matmul(features(data).to(basis_.device()), basis_).to(torch::kCPU);
+}
 
 DecodedMotion PcaBaseline::decode(const torch::Tensor& c) const {
-  auto x = (torch::matmul(c.to(torch::kDouble), basis_.t()) * std_ + mean_).to(torch::kFloat);
+  auto x = (torch::matmul(c.to(basis_.device(), torch::kDouble), basis_.t()) * std_ + mean_).to(torch::kFloat);
   const int64_t S = x.size(0);
   int64_t o = 0;
   auto take = [&](int64_t n) { auto t = x.narrow(1, o, n); o += n; return t; };

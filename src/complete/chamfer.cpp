@@ -25,6 +25,9 @@ torch::Tensor check_points(const torch::Tensor& p, const char* what) {
   return p;
 }
 
+/// Up to this many query–reference pairs `nearest_neighbors` compares them all (measured faster than a tree).
+constexpr int64_t kDensePairs = int64_t{1} << 19;
+
 /// Exact nearest neighbours on the device, in chunks of queries (memory Q_chunk·R).
 torch::Tensor nearest_on_device(const torch::Tensor& reference, const torch::Tensor& queries) {
   const int64_t Q = queries.size(0), R = reference.size(0);
@@ -83,7 +86,10 @@ torch::Tensor nearest_neighbors(const torch::Tensor& reference, const torch::Ten
   check_points(reference, "nearest_neighbors");
   check_points(queries, "nearest_neighbors");
   TORCH_CHECK(reference.size(0) > 0, "nearest_neighbors: empty reference set");
-  if (!reference.device().is_cpu()) return nearest_on_device(reference, queries.to(reference.device()));
+  // Few pairs (e.g. 100 scan points against a mesh): every distance at once is exact and cheaper
+  // than building a tree; many pairs: a k-d tree on the CPU.
+  if (!reference.device().is_cpu() || reference.size(0) * queries.size(0) <= kDensePairs)
+    return nearest_on_device(reference, queries.to(reference.device()));
   return PointIndex(reference).nearest(queries);
 }
 

@@ -146,6 +146,7 @@ void TrainConfig::validate() const {
   if (!(val_fraction > 0 && val_fraction < 1)) fail("val_fraction must be in (0, 1)");
   if (spatial_vertices < 0) fail("spatial_vertices must be >= 0");
   if (!(grad_clip >= 0)) fail("grad_clip must be >= 0");
+  if (init_components < 0) fail("init_components must be >= 0");
   gradnorm.validate();
 }
 
@@ -156,14 +157,14 @@ json TrainConfig::to_json() const {
           {"lr_final_fraction", lr_final_fraction}, {"kl_weight", kl_weight}, {"kl_squared", kl_squared},
           {"gradnorm", {{"alpha", gradnorm.alpha}, {"lr", gradnorm.lr}, {"enabled", gradnorm.enabled}}},
           {"val_fraction", val_fraction}, {"seed", seed}, {"spatial_vertices", spatial_vertices}, {"grad_clip", grad_clip},
-          {"morphology_init", morphology_init}, {"body", body}};
+          {"morphology_init", morphology_init}, {"init_components", init_components}, {"body", body}};
 }
 
 TrainConfig TrainConfig::from_json(const json& j) {
   TrainConfig c;
   static const std::set<std::string> top = {"model", "epochs_phase1", "epochs_phase2", "batch_size", "lr", "lr_phase2", "lr_final_fraction",
                                             "kl_weight", "kl_squared", "gradnorm", "val_fraction", "seed", "spatial_vertices",
-                                            "grad_clip", "morphology_init", "body"};
+                                            "grad_clip", "morphology_init", "init_components", "body"};
   if (!j.is_object()) throw std::invalid_argument("train config: expected a JSON object");
   for (const auto& [k, v] : j.items())
     if (!top.count(k)) throw std::invalid_argument("train config: unknown key '" + k + "'");
@@ -198,6 +199,7 @@ TrainConfig TrainConfig::from_json(const json& j) {
     c.seed = j.value("seed", c.seed);
     c.spatial_vertices = j.value("spatial_vertices", c.spatial_vertices);
     c.morphology_init = j.value("morphology_init", c.morphology_init);
+    c.init_components = j.value("init_components", c.init_components);
     c.grad_clip = j.value("grad_clip", c.grad_clip);
     c.body = j.value("body", c.body);
   } catch (const json::exception& e) {
@@ -274,7 +276,10 @@ TrainSummary train(const AnchoredDataset& data, BodyModel& body, const TrainConf
   // The linear start of the residual model is conditional on the βs the decoder sees.
   const int64_t kb = config.morphology_init ? std::min<int64_t>(config.model.beta_dim(), tr_betas.size(1)) : 0;
   const MotionStats stats = MotionStats::from_data(tr_theta.cpu(), tr_gamma.cpu(), tr_tau.cpu(),
-                                                   config.model.architecture() == "residual" ? config.model.latent_dim() : 0,
+                                                   config.model.architecture() == "residual"
+                                                       ? (config.init_components > 0 ? std::min(config.init_components, config.model.latent_dim())
+                                                                                     : config.model.latent_dim())
+                                                       : 0,
                                                    tr_betas.cpu().narrow(1, 0, kb));
   model->set_stats(stats);
   // Phase-1 errors are measured in units of each feature's standard deviation over the training set.

@@ -253,6 +253,30 @@ TEST(Cli, TrainThenUseTheSpace) {
   std::ofstream(dir + "/nan.xyz") << "0 0 0\n0 inf 0\n";
   expect_error("complete --model " + dir + "/run --scans " + dir + "/nan.xyz --out " + dir + "/x", {"nan.xyz", "line 2", "finite"});
   expect_error("complete --model " + dir + "/run --out " + dir + "/x", {"nothing to complete"});
+  // The completion benchmark (Table 1 protocol) on a tiny grid, resumed when rerun, and one trial's inputs.
+  r = run("bench scans --model " + dir + "/run --data " + dir + "/a.npz --points 100 --frames 10 --no-glb --out " + dir + "/bscans");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_TRUE(std::ifstream(dir + "/bscans/scans/scan_019.ply").good()) << r.output;  // I_10 = {2, 4, …, 20}, 1-based
+  EXPECT_TRUE(std::ifstream(dir + "/bscans/markers.npz").good());
+  EXPECT_TRUE(std::ifstream(dir + "/bscans/truth_000.npz").good());
+  const std::string bench = "bench completion --model " + dir + "/run --data " + dir + "/a.npz --motions 1 --points 0,30 --frames 5,20 "
+                            "--iterations 3 --candidates 4 --out " + dir + "/bench";
+  r = run(bench);
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("| static per-frame fit | "), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("N.A."), std::string::npos) << r.output;  // no static fit at f = 5
+  {
+    std::ifstream in(dir + "/bench/metrics.json");
+    std::stringstream ss;
+    ss << in.rdbuf();
+    const auto m = nlohmann::json::parse(ss.str());
+    EXPECT_EQ(m["cells"].size(), 8u);  // ours and PCA at (0, 20), (30, 20), (30, 5); static at f = 20
+    for (const auto& c : m["cells"]) EXPECT_GT(c["mean_mm"].get<double>(), 0.0) << c.dump();
+  }
+  r = run(bench);
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("resuming: 8 trials"), std::string::npos) << r.output;
+  expect_error("bench completion --model " + dir + "/run --data " + dir + "/a.npz --frames 3 --out " + dir + "/x", {"frame count 3", "20 anchors"});
   // Resume of a finished run is a no-op; another configuration is refused with one line.
   expect_error("train --data " + dir + "/a.npz --out " + dir + "/run --resume", {"last.pt", "another configuration"});
   expect_error("sample --model " + dir + "/nowhere --out " + dir + "/x", {"checkpoint not found"});

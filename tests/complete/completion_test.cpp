@@ -121,5 +121,50 @@ TEST(Completion, RejectsInconsistentInput) {
   EXPECT_THROW(complete_motion(*fx.model, body, in), std::invalid_argument);  // NaN
 }
 
+TEST(Completion, SearchesThePcaSpaceWithTheSameOptimiser) {
+  auto& fx = fixture();
+  const PcaBaseline pca(walks(200, 5), 40);
+  const auto I = fx.every_fifth();
+  CompletionInput in;
+  in.frames = I;
+  torch::manual_seed(1);
+  for (auto i : I) in.scans.push_back(fx.truth[i].index_select(0, torch::randint(fx.truth.size(1), {400}, torch::kLong)));
+  CompletionOptions o;
+  o.iterations = 100;
+  o.restarts = 0;
+  auto r = complete_motion(MotionDecoder::from_pca(pca, 8), *procedural_body(), in, o);
+  EXPECT_EQ(r.z.size(0), 40);
+  EXPECT_GT(r.z.abs().max().item<double>(), 0.05);  // the coefficients moved
+  EXPECT_LT(fx.error_mm(r.vertices), 40.0) << r.brief_report();
+}
+
+TEST(Completion, StartsFromTheBestCandidatePrototypes) {
+  auto& fx = fixture();
+  auto train = walks(200, 5);
+  torch::Tensor protos;
+  {
+    torch::NoGradGuard ng;
+    protos = latent_prototypes(fx.model->encode(train.theta, train.gamma, train.tau).first, 8);  // of [200,32]
+  }
+  ASSERT_EQ(protos.sizes(), (std::vector<int64_t>{8, 32}));
+  EXPECT_GT(torch::cdist(protos, protos).add(torch::eye(8) * 1e9).min().item<double>(), 0.0);  // distinct codes
+  // Markers at every fifth anchor: with the candidates, the starts are the best two of z = 0 and them.
+  const auto I = fx.every_fifth();
+  CompletionInput in;
+  in.frames = I;
+  auto vids = torch::arange(0, fx.truth.size(1), 400, torch::kLong);
+  in.markers = fx.truth.index_select(0, torch::tensor(I)).index_select(1, vids);
+  in.marker_vertices = vids;
+  in.candidates = protos;
+  CompletionOptions o;
+  o.iterations = 40;
+  o.restarts = 1;
+  auto r = complete_motion(*fx.model, *procedural_body(), in, o);
+  EXPECT_EQ(r.starts, 2);
+  EXPECT_LT(fx.error_mm(r.vertices), 40.0) << r.brief_report();
+  in.candidates = torch::zeros({3, 5});
+  EXPECT_THROW(complete_motion(*fx.model, *procedural_body(), in, o), c10::Error);  // wrong dim z
+}
+
 }  // namespace
 }  // namespace motionspace

@@ -46,5 +46,16 @@ TEST(ScanSimulation, MarkersSpreadOverTheBody) {
   EXPECT_TRUE(torch::equal(ids, spread_vertices(V, 16)));
 }
 
+TEST(ScanSimulation, FarthestPointSamplingWorksInAnyDimension) {
+  // Three tight clusters in 5-D: three samples take one point of each.
+  torch::manual_seed(0);
+  auto centres = torch::tensor({0.0f, 10.0f, -10.0f}).reshape({3, 1}) * torch::ones({3, 5});
+  auto pts = (centres.unsqueeze(1) + 0.01 * torch::randn({3, 20, 5})).reshape({60, 5});
+  auto idx = farthest_point_sampling(pts, 3);
+  auto cluster = torch::floor_divide(idx, 20);
+  EXPECT_EQ(std::get<0>(at::_unique(cluster)).numel(), 3);
+  EXPECT_THROW(farthest_point_sampling(pts, 61), c10::Error);
+}
+
 }  // namespace
 }  // namespace motionspace

@@ -41,12 +41,17 @@ class PcaBaseline {
   DecodedMotion reconstruct(const AnchoredDataset& data) const;
   /// Coefficients of motions [S,K] and back; used for interpolation in PCA space.
   torch::Tensor project(const AnchoredDataset& data) const;
+  /// χ of coefficients [S,K] (any device the baseline is on; differentiable in them).
   DecodedMotion decode(const torch::Tensor& coefficients) const;
   int64_t components() const { return basis_.size(1); }
+  /// Standard deviation of each coefficient over the training set [K]: whitens the space for optimisation.
+  const torch::Tensor& coefficient_std() const { return coefficient_std_; }
+  /// Moves the baseline to `device` (for decoding there without copies).
+  void to(torch::Device device);
 
  private:
   torch::Tensor features(const AnchoredDataset& data) const;
-  torch::Tensor mean_, std_, basis_;  // [D], [D], [D,K]
+  torch::Tensor mean_, std_, basis_, coefficient_std_;  // [D], [D], [D,K], [K]
   int64_t N_ = 0, J_ = 0, NB_ = 0;
 };
 

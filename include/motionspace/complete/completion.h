@@ -13,10 +13,13 @@
 /// from z = 0 and from a few random restarts; the lowest final loss wins.
 #include <torch/types.h>
 
+#include <functional>
 #include <string>
 #include <vector>
 
+#include "motionspace/analysis/reconstruction.h"
 #include "motionspace/body/body_model.h"
+#include "motionspace/complete/chamfer.h"
 #include "motionspace/model/cvae.h"
 
 namespace motionspace {
@@ -24,8 +27,9 @@ namespace motionspace {
 /// Options of `complete_motion`.
 struct CompletionOptions {
   int iterations = 300;          ///< Adam steps per start
-  double lr = 0.03;              ///< learning rate of z, β and the rigid transform
-  int restarts = 2;              ///< starts besides z = 0, from z ~ N(0, restart_std² I)
+  double lr = 0.1;               ///< initial learning rate of z, β and the rigid transform
+  double lr_final_fraction = 1;  ///< cosine decay of the learning rate to lr·this at the last step (1 = constant)
+  int restarts = 2;              ///< further starts: the next-best candidates, else z ~ N(0, restart_std² I)
   double restart_std = 0.7;
   bool rigid = true;             ///< optimise the global rotation about +Y and translation
   bool fit_betas = true;         ///< false: β stays at `initial_betas` (or 0)
@@ -46,8 +50,53 @@ struct CompletionInput {
   torch::Tensor marker_vertices;         ///< [K] int64 body vertex of each marker
   std::vector<double> times;             ///< τ per frame (s), or empty: no time term
   torch::Tensor initial_betas;           ///< optional [k]
+  /// Optional candidate starts [C,Z] (e.g. the latent codes of training motions,
+  /// `latent_prototypes`): the data terms are evaluated at z = 0 and at each candidate, and the
+  /// completion starts from the restarts + 1 lowest. Without them, starts are z = 0 and random.
+  torch::Tensor candidates;
   /// Checks counts, indices and finiteness; throws std::invalid_argument naming what is wrong.
   void validate(int64_t num_anchors, int64_t num_vertices) const;
+};
+
+/// The motion space a completion searches: χ = decode(z, β) for z [1,Z] and β [1,k] on the body's
+/// device, differentiable in both. `from_cvae` wraps D(z, β) of a trained model; the PCA baseline
+/// gives another (`analysis/reconstruction.h`), so both are optimised by the same code.
+struct MotionDecoder {
+  int64_t latent_dim = 0;  ///< dim z
+  int64_t beta_dim = 0;    ///< k, the shape components β fed to the body model
+  std::function<DecodedMotion(const torch::Tensor& z, const torch::Tensor& betas)> decode;
+  /// D(z, β) of `model` (which must outlive the decoder; `complete_motion` puts it in eval mode).
+  static MotionDecoder from_cvae(CvaeImpl& model, int64_t num_betas);
+  /// The PCA baseline's space in whitened coefficients, χ = PCA⁻¹(z ⊙ σ_c); β is not decoded from
+  /// it but optimised as a separate variable, exactly as with the CVAE. `pca` must outlive the
+  /// decoder and sit on the body's device.
+  static MotionDecoder from_pca(const PcaBaseline& pca, int64_t beta_dim);
+};
+
+/// The data terms of Eq. 6 for meshes at the observed frames, shared by the completion and the
+/// per-frame static fit: the observations on the device, one k-d tree per scan built once.
+class ObservationTerms {
+ public:
+  ObservationTerms(const CompletionInput& input, torch::Device device);
+  bool has_dense() const { return dense_frames_ > 0; }
+  bool has_mocap() const { return markers_.defined(); }
+  bool has_time() const { return times_.defined(); }
+  /// Mean over the frames with points of the bidirectional Chamfer (m²). @param[in] M [F,V,3]
+  torch::Tensor dense(const torch::Tensor& M);
+  /// Mean squared marker distance over the observed markers (m²). @param[in] M [F,V,3]
+  torch::Tensor mocap(const torch::Tensor& M) const;
+  /// Mean squared error of the anchor times, both counted from the first observed frame (s²). @param[in] tau [F]
+  torch::Tensor time(const torch::Tensor& tau) const;
+  /// Centroid of the observed points (scans, else markers) [3], undefined when there are none.
+  const torch::Tensor& centroid() const { return centroid_; }
+  /// Per frame: the mean scan→mesh distance and the mean marker error, averaged (mm; NaN where nothing is observed). @param[in] M [F,V,3]
+  std::vector<double> residual_mm(const torch::Tensor& M) const;
+  double search_seconds = 0;  ///< accumulated nearest-neighbour time of `dense`
+
+ private:
+  std::vector<PointIndex> scans_;
+  int64_t dense_frames_ = 0;
+  torch::Tensor markers_, seen_, vids_, times_, centroid_;
 };
 
 /// Result of a completion (tensors on the CPU).
@@ -69,6 +118,13 @@ struct CompletionResult {
 
 /// Completes a motion. @param[in] model the trained motion space @param[in] body its body model
 CompletionResult complete_motion(CvaeImpl& model, BodyModelImpl& body, const CompletionInput& input, const CompletionOptions& options = {});
+/// The same in any motion space (e.g. the PCA baseline's).
+CompletionResult complete_motion(const MotionDecoder& decoder, BodyModelImpl& body, const CompletionInput& input,
+                                 const CompletionOptions& options = {});
+
+/// `count` latent codes spread over a set (farthest-point sampling from the one nearest the
+/// mean): candidate starts that cover the space's motions. @param[in] codes [S,Z] @return [min(count,S),Z]
+torch::Tensor latent_prototypes(const torch::Tensor& codes, int64_t count);
 
 /// Folds a rigid transform (yaw about +Y through the origin, then translation) into a motion: the
 /// root rotations turn and Γ moves so that F(χ', β) = R·F(χ, β) + t. theta [B,N,J,6], gamma [B,N,3], betas [B,k].

@@ -46,6 +46,11 @@ struct TrainConfig {
   /// morphology (Section 4.4). false: start from plain PCA; z then carries the body's effect too,
   /// reconstruction is closer (demo: 8.3 vs 11.6 mm) but D barely depends on β (docs/analysis.md).
   bool morphology_init = true;
+  /// Principal directions the linear start uses, at most dim z (0 = dim z). The other latent
+  /// dimensions start unused and are left to the non-linear part: whitening trailing,
+  /// barely-sampled directions amplifies noise on held-out motions (dim z = 256 on the demo data:
+  /// 39.3 mm phase-1 validation error with all 256, 13.5 mm with 64; docs/model.md).
+  int64_t init_components = 64;
   std::string body = "procedural"; ///< body SPEC the run was trained with
 
   void validate() const;  ///< throws std::invalid_argument

@@ -1,0 +1,126 @@
+#pragma once
+/// @file completion_benchmark.h
+/// A completion benchmark in the spirit of Table 1 (Section 5.3). The paper's CHUM scans are not
+/// public, so the observations are simulated from held-out motions: each test motion χ is posed
+/// on a body of sampled shape β (from the data's shape distribution), giving the ground-truth
+/// anchor meshes M₁…M_N; an anchor's scan is p points drawn uniformly over M_i's surface area
+/// with Gaussian noise, not in correspondence over time; 16 markers sit on fixed, well-spread
+/// vertices (with the same noise); the timestamps τ_i are given. The observed anchors are
+/// I_f = {N/f, 2N/f, …, N} (1-based; I₅ = {20, 40, …, 100}, I₂₀ = {5, 10, …, 100} for N = 100).
+/// Each method completes the motion, and the score is the mean over all N anchors of the
+/// symmetric Chamfer distance (mm) between the completed and the ground-truth anchor meshes.
+///
+/// Methods: a motion space searched by `complete_motion` (ours at any dim z, the PCA baseline),
+/// or the per-frame static fit (`static_fit.h`), which only applies when every anchor is observed.
+#include <torch/types.h>
+
+#include <functional>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "motionspace/body/body_model.h"
+#include "motionspace/complete/completion.h"
+#include "motionspace/complete/static_fit.h"
+#include "motionspace/data/motion_dataset.h"
+
+namespace motionspace {
+
+/// Options of the benchmark protocol.
+struct CompletionBenchmarkOptions {
+  std::vector<int64_t> points = {0, 50, 100, 1000, 10000};  ///< p per observed scan (0: markers and timestamps only)
+  std::vector<int64_t> frames = {5, 20, 100};               ///< f, the sizes of I_f (each must divide N)
+  /// false: Table 1's layout — every p at f = max(frames) (spatial), every f at p = max(points)
+  /// (temporal); true: every (p, f) pair.
+  bool grid = false;
+  int64_t markers = 16;       ///< markers on fixed vertices (0: none)
+  double noise_std = 0.002;   ///< Gaussian noise of scan points and markers (m)
+  bool timestamps = true;     ///< τ given at the observed anchors (a static fit cannot use them)
+  int64_t motions = 4;        ///< test motions, spread evenly over the data
+  uint64_t seed = 0;          ///< shapes, scans and restarts
+  /// Completion in a motion space: fewer steps and no restarts than the command's defaults (the
+  /// grid is large), inputs already aligned with the canonical frame as in the paper.
+  CompletionOptions completion = [] {
+    CompletionOptions o;
+    o.iterations = 150;
+    o.restarts = 0;
+    o.rigid = false;
+    return o;
+  }();
+  StaticFitOptions static_fit = [] {
+    StaticFitOptions o;
+    o.iterations = 150;
+    return o;
+  }();
+  /// Throws std::invalid_argument on bad values (e.g. f not dividing N).
+  void validate(int64_t num_anchors) const;
+  /// The (p, f) cells measured, in table order.
+  std::vector<std::pair<int64_t, int64_t>> cells() const;
+};
+
+/// One row of the table: a motion space, or the static fit (empty decoder).
+struct BenchmarkMethod {
+  std::string name;       ///< e.g. "ours (dim z = 256)", "PCA", "static per-frame fit"
+  MotionDecoder decoder;  ///< empty `decode`: the per-frame static fit
+  torch::Tensor candidates;  ///< optional [C,Z] candidate starts (`CompletionInput::candidates`)
+  bool is_static() const { return !decoder.decode; }
+};
+
+/// A held-out motion with its ground truth.
+struct BenchmarkMotion {
+  int64_t index = 0;       ///< in the test data
+  std::string label;
+  torch::Tensor betas;     ///< [NB] the sampled shape
+  torch::Tensor vertices;  ///< [N,V,3] ground-truth anchor meshes (body device)
+  torch::Tensor tau;       ///< [N]
+};
+
+/// One completion: method × (p, f) × motion.
+struct BenchmarkTrial {
+  double chamfer_mm = 0;  ///< mean over the evaluated anchors
+  double seconds = 0;
+};
+
+/// A cell of the table: one method at one (p, f), over the motions.
+struct BenchmarkCell {
+  std::string method;
+  int64_t points = 0, frames = 0;
+  std::vector<double> chamfer_mm;  ///< per motion
+  double mean_mm = 0, std_mm = 0;  ///< over motions (std: sample standard deviation; 0 for one motion)
+  double seconds = 0;              ///< summed completion time
+};
+
+/// The benchmark's table.
+struct CompletionBenchmarkResult {
+  std::vector<std::string> methods;
+  std::vector<BenchmarkCell> cells;  ///< measured cells only (a static fit has none at f < N)
+  int64_t num_anchors = 0;
+  /// Markdown: Table 1's layout (methods × [p at f = N | f at p = max]), N.A. where a method does not apply.
+  std::string table() const;
+  std::string brief_report() const;
+};
+
+/// The test motions: `options.motions` spread evenly over `data`, each posed with β drawn from
+/// N(mean, std²) of the data's shapes per component (the data's own β where it does not vary).
+std::vector<BenchmarkMotion> benchmark_motions(BodyModelImpl& body, const AnchoredDataset& data, const CompletionBenchmarkOptions& options);
+
+/// The benchmark's fixed marker vertices: `count` spread over the rest body by farthest-point
+/// sampling. @return [count] int64 (undefined for count = 0)
+torch::Tensor benchmark_marker_vertices(BodyModelImpl& body, int64_t count);
+
+/// The simulated observations of `motion` at (p, f). @param[in] marker_vertices [K] int64
+CompletionInput benchmark_input(BodyModelImpl& body, const BenchmarkMotion& motion, int64_t points, int64_t frames,
+                                const torch::Tensor& marker_vertices, const CompletionBenchmarkOptions& options);
+
+/// Runs every method on every cell and motion. `done` holds trials of an earlier, interrupted
+/// run of the same protocol (key: `trial_key`), which are reused; `on_trial` is called after
+/// each new one (to save progress).
+CompletionBenchmarkResult run_completion_benchmark(
+    BodyModelImpl& body, const std::vector<BenchmarkMethod>& methods, const std::vector<BenchmarkMotion>& motions,
+    const CompletionBenchmarkOptions& options, const std::map<std::string, BenchmarkTrial>& done = {},
+    const std::function<void(const std::string& key, const BenchmarkTrial& trial)>& on_trial = {});
+
+/// "METHOD|p=P|f=F|motion=I".
+std::string trial_key(const std::string& method, int64_t points, int64_t frames, int64_t motion);
+
+}  // namespace motionspace

@@ -1,0 +1,236 @@
+#include "motionspace/complete/completion_benchmark.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <set>
+#include <stdexcept>
+
+#include "motionspace/complete/chamfer.h"
+#include "motionspace/complete/scan_simulation.h"
+#include "motionspace/motion/motion.h"
+
+namespace motionspace {
+namespace {
+
+/// A seed for one (motion, anchor, kind) draw, so that a scan is the same in every cell it
+/// appears in (the f = 20 scans are those of f = 100 at the same anchors).
+uint64_t draw_seed(uint64_t seed, int64_t motion, int64_t anchor, int64_t kind) {
+  uint64_t h = seed * 0x9E3779B97F4A7C15ull + 0x632BE59BD9B4E019ull;
+  for (uint64_t v : {static_cast<uint64_t>(motion), static_cast<uint64_t>(anchor), static_cast<uint64_t>(kind)}) {
+    h ^= v + 0x9E3779B97F4A7C15ull + (h << 6) + (h >> 2);
+  }
+  return h;
+}
+
+/// Mean over anchors of the symmetric Chamfer distance (mm). [A,V,3] both.
+double mean_chamfer_mm(const torch::Tensor& completed, const torch::Tensor& truth) {
+  double sum = 0;
+  for (int64_t i = 0; i < truth.size(0); ++i) sum += chamfer_distance_m(completed[i].to(truth.device()), truth[i]);
+  return 1000.0 * sum / static_cast<double>(truth.size(0));
+}
+
+std::string cell_text(const BenchmarkCell* c) { return c ? fmt::format("{:.1f} ± {:.1f}", c->mean_mm, c->std_mm) : "N.A."; }
+
+}  // namespace
+
+void CompletionBenchmarkOptions::validate(int64_t N) const {
+  if (points.empty() || frames.empty()) throw std::invalid_argument("completion benchmark: give at least one point count and one frame count");
+  for (auto p : points)
+    if (p < 0) throw std::invalid_argument(fmt::format("completion benchmark: points per scan must be >= 0, got {}", p));
+  for (auto f : frames)
+    if (f < 1 || f > N || N % f != 0)
+      throw std::invalid_argument(fmt::format("completion benchmark: frame count {} must divide the {} anchors", f, N));
+  if (markers < 0) throw std::invalid_argument("completion benchmark: markers must be >= 0");
+  if (!(noise_std >= 0) || !std::isfinite(noise_std)) throw std::invalid_argument("completion benchmark: noise must be finite and >= 0");
+  if (motions < 1) throw std::invalid_argument("completion benchmark: motions must be >= 1");
+  if (markers == 0 && !timestamps && *std::min_element(points.begin(), points.end()) == 0)
+    throw std::invalid_argument("completion benchmark: p = 0 with no markers and no timestamps observes nothing");
+  completion.validate();
+  static_fit.validate();
+}
+
+std::vector<std::pair<int64_t, int64_t>> CompletionBenchmarkOptions::cells() const {
+  std::vector<std::pair<int64_t, int64_t>> out;
+  auto ps = points, fs = frames;
+  std::sort(ps.begin(), ps.end());
+  ps.erase(std::unique(ps.begin(), ps.end()), ps.end());
+  std::sort(fs.begin(), fs.end());
+  fs.erase(std::unique(fs.begin(), fs.end()), fs.end());
+  if (grid) {
+    for (auto p : ps)
+      for (auto f : fs) out.emplace_back(p, f);
+    return out;
+  }
+  for (auto p : ps) out.emplace_back(p, fs.back());  // spatial completion at the most frames
+  for (auto f : fs)
+    if (f != fs.back()) out.emplace_back(ps.back(), f);  // temporal completion at the densest scans
+  return out;
+}
+
+std::vector<BenchmarkMotion> benchmark_motions(BodyModelImpl& body, const AnchoredDataset& data, const CompletionBenchmarkOptions& o) {
+  TORCH_CHECK(data.size() > 0, "benchmark_motions: no motions");
+  torch::NoGradGuard no_grad;
+  const auto dev = body.device();
+  const int64_t S = data.size(), count = std::min<int64_t>(o.motions, S);
+  auto mean = data.betas.mean(0), std = S > 1 ? data.betas.std(0) : torch::zeros_like(mean);
+  auto gen = at::detail::createCPUGenerator(o.seed);
+  std::vector<BenchmarkMotion> out;
+  for (int64_t m = 0; m < count; ++m) {
+    BenchmarkMotion b;
+    b.index = (m * S) / count;  // evenly spread
+    b.label = data.labels.empty() ? "" : data.labels[static_cast<size_t>(b.index)];
+    b.betas = mean + std * torch::randn(mean.sizes(), gen);
+    b.vertices = anchor_meshes(body, data.theta[b.index].unsqueeze(0).to(dev), data.gamma[b.index].unsqueeze(0).to(dev),
+                               b.betas.unsqueeze(0).to(dev))[0];  // [N,V,3]
+    b.tau = data.tau[b.index].to(dev);
+    out.push_back(std::move(b));
+  }
+  return out;
+}
+
+torch::Tensor benchmark_marker_vertices(BodyModelImpl& body, int64_t count) {
+  if (count <= 0) return {};
+  torch::NoGradGuard ng;
+  return spread_vertices(body.shaped_vertices(torch::zeros({1, 1}, torch::TensorOptions().device(body.device())))[0], count);
+}
+
+CompletionInput benchmark_input(BodyModelImpl& body, const BenchmarkMotion& motion, int64_t points, int64_t frames,
+                                const torch::Tensor& marker_vertices, const CompletionBenchmarkOptions& o) {
+  torch::NoGradGuard no_grad;
+  const int64_t N = motion.vertices.size(0), step = N / frames;
+  CompletionInput in;
+  for (int64_t j = 1; j <= frames; ++j) in.frames.push_back(j * step - 1);  // I_f, 1-based {step, 2·step, …, N}
+  if (points > 0)
+    for (auto i : in.frames)
+      in.scans.push_back(sample_surface(motion.vertices[i], body.faces(), points, o.noise_std, draw_seed(o.seed, motion.index, i, points)));
+  if (marker_vertices.defined() && marker_vertices.numel() > 0) {
+    auto I = torch::tensor(in.frames, torch::kLong).to(motion.vertices.device());
+    auto truth = motion.vertices.index_select(0, I).index_select(1, marker_vertices.to(motion.vertices.device()));  // [F,K,3]
+    // Noise drawn per anchor so that a marker's noise does not depend on f.
+    std::vector<torch::Tensor> noise;
+    for (auto i : in.frames) {
+      auto g = at::detail::createCPUGenerator(draw_seed(o.seed, motion.index, i, -1));
+      noise.push_back(torch::randn({marker_vertices.numel(), 3}, g));
+    }
+    in.markers = truth + o.noise_std * torch::stack(noise).to(truth.device());
+    in.marker_vertices = marker_vertices.to(torch::kCPU);
+  }
+  if (o.timestamps) {
+    auto tau = motion.tau.to(torch::kCPU, torch::kDouble);
+    for (auto i : in.frames) in.times.push_back(tau[i].item<double>());
+  }
+  return in;
+}
+
+std::string trial_key(const std::string& method, int64_t points, int64_t frames, int64_t motion) {
+  return fmt::format("{}|p={}|f={}|motion={}", method, points, frames, motion);
+}
+
+CompletionBenchmarkResult run_completion_benchmark(BodyModelImpl& body, const std::vector<BenchmarkMethod>& methods,
+                                                   const std::vector<BenchmarkMotion>& motions, const CompletionBenchmarkOptions& o,
+                                                   const std::map<std::string, BenchmarkTrial>& done,
+                                                   const std::function<void(const std::string&, const BenchmarkTrial&)>& on_trial) {
+  TORCH_CHECK(!methods.empty() && !motions.empty(), "run_completion_benchmark: no methods or no motions");
+  const int64_t N = motions[0].vertices.size(0);
+  o.validate(N);
+  std::set<std::string> names;
+  for (const auto& m : methods)
+    if (!names.insert(m.name).second) throw std::invalid_argument("completion benchmark: two methods named '" + m.name + "'");
+  // 1. Fixed marker vertices, spread over the rest body.
+  const auto vids = benchmark_marker_vertices(body, o.markers);
+  CompletionBenchmarkResult r;
+  r.num_anchors = N;
+  for (const auto& m : methods) r.methods.push_back(m.name);
+  // 2. Every method × cell × motion, reusing finished trials.
+  for (const auto& [p, f] : o.cells()) {
+    for (const auto& method : methods) {
+      if (method.is_static() && f != N) continue;  // a static fit completes observed frames only
+      BenchmarkCell cell{method.name, p, f, {}, 0, 0, 0};
+      for (const auto& motion : motions) {
+        const auto key = trial_key(method.name, p, f, motion.index);
+        BenchmarkTrial t;
+        if (auto it = done.find(key); it != done.end()) {
+          t = it->second;
+        } else {
+          auto in = benchmark_input(body, motion, p, f, vids, o);
+          torch::Tensor completed;
+          if (method.is_static()) {
+            auto s = fit_static_frames(body, in, o.static_fit);
+            completed = s.vertices;
+            t.seconds = s.seconds;
+          } else {
+            in.candidates = method.candidates;
+            auto c = complete_motion(method.decoder, body, in, o.completion);
+            completed = c.vertices;
+            t.seconds = c.seconds;
+          }
+          t.chamfer_mm = mean_chamfer_mm(completed, motion.vertices);
+          if (on_trial) on_trial(key, t);
+        }
+        cell.chamfer_mm.push_back(t.chamfer_mm);
+        cell.seconds += t.seconds;
+      }
+      auto v = torch::tensor(cell.chamfer_mm, torch::kDouble);
+      cell.mean_mm = v.mean().item<double>();
+      cell.std_mm = v.numel() > 1 ? v.std().item<double>() : 0.0;
+      r.cells.push_back(std::move(cell));
+    }
+  }
+  return r;
+}
+
+std::string CompletionBenchmarkResult::table() const {
+  auto find = [&](const std::string& m, int64_t p, int64_t f) -> const BenchmarkCell* {
+    for (const auto& c : cells)
+      if (c.method == m && c.points == p && c.frames == f) return &c;
+    return nullptr;
+  };
+  std::set<int64_t> ps, fs;
+  for (const auto& c : cells) ps.insert(c.points), fs.insert(c.frames);
+  const int64_t fmax = *fs.rbegin(), pmax = *ps.rbegin();
+  // Table 1's layout when the cells are its two sweeps, else one p × f block per method.
+  bool sweeps = true;
+  for (const auto& c : cells) sweeps = sweeps && (c.frames == fmax || c.points == pmax);
+  std::string s;
+  if (sweeps) {
+    s += "| method |";
+    for (auto p : ps) s += fmt::format(" p = {} |", p);
+    for (auto f : fs) s += fmt::format(" f = {} |", f);
+    s += "\n|---|";
+    for (size_t q = 0; q < ps.size() + fs.size(); ++q) s += "---|";
+    s += "\n";
+    for (const auto& m : methods) {
+      s += "| " + m + " |";
+      for (auto p : ps) s += " " + cell_text(find(m, p, fmax)) + " |";
+      for (auto f : fs) s += " " + cell_text(find(m, pmax, f)) + " |";
+      s += "\n";
+    }
+    s += fmt::format("\nChamfer distance (mm), mean ± std over motions; p columns at f = {}, f columns at p = {}.\n", fmax, pmax);
+    return s;
+  }
+  for (const auto& m : methods) {
+    s += "\n" + m + "\n\n| p \\ f |";
+    for (auto f : fs) s += fmt::format(" {} |", f);
+    s += "\n|---|";
+    for (size_t q = 0; q < fs.size(); ++q) s += "---|";
+    s += "\n";
+    for (auto p : ps) {
+      s += fmt::format("| {} |", p);
+      for (auto f : fs) s += " " + cell_text(find(m, p, f)) + " |";
+      s += "\n";
+    }
+  }
+  return s + "\nChamfer distance (mm), mean ± std over motions.\n";
+}
+
+std::string CompletionBenchmarkResult::brief_report() const {
+  double seconds = 0;
+  for (const auto& c : cells) seconds += c.seconds;
+  return fmt::format("completion benchmark: {} methods, {} cells, {} anchors, {:.0f} s of completion\n", methods.size(), cells.size(), num_anchors,
+                     seconds) +
+         table();
+}
+
+}  // namespace motionspace

@@ -1,0 +1,73 @@
+#include "motionspace/complete/static_fit.h"
+
+#include <gtest/gtest.h>
+
+#include "motionspace/complete/chamfer.h"
+#include "motionspace/complete/scan_simulation.h"
+#include "motionspace/data/synthetic_locomotion.h"
+#include "motionspace/motion/motion.h"
+#include "test_util.h"
+
+namespace motionspace {
+namespace {
+using test::procedural_body;
+
+/// Two anchors of a synthetic walk on a body of shape β₁ = 1: [2,V,3].
+torch::Tensor walk_frames() {
+  SyntheticOptions o;
+  o.count = 1;
+  o.actions = {"walk"};
+  auto d = anchor_dataset(synthesize_locomotion(*procedural_body(), o), *procedural_body());
+  auto betas = torch::zeros_like(d.betas);
+  betas[0][0] = 1.0;
+  torch::NoGradGuard ng;
+  auto I = torch::tensor({10L, 60L});
+  return anchor_meshes(*procedural_body(), d.theta.index_select(1, I), d.gamma.index_select(1, I), betas)[0];
+}
+
+TEST(StaticFit, DenseScansAreFittedFrameByFrame) {
+  auto truth = walk_frames();
+  const auto& faces = procedural_body()->faces();
+  CompletionInput in;
+  in.frames = {0, 1};
+  for (int64_t f = 0; f < 2; ++f) in.scans.push_back(sample_surface(truth[f], faces, 3000, 0.002, 7 + f));
+  // A rest body on the same spot: how far the fit has to go.
+  StaticFitOptions o;
+  o.iterations = 1;
+  o.lr = 1e-9;
+  auto start = fit_static_frames(*procedural_body(), in, o);
+  o = {};
+  o.iterations = 200;
+  auto r = fit_static_frames(*procedural_body(), in, o);
+  for (int64_t f = 0; f < 2; ++f) {
+    const double before = 1000 * chamfer_distance_m(start.vertices[f], truth[f]), after = 1000 * chamfer_distance_m(r.vertices[f], truth[f]);
+    EXPECT_LT(after, 12.0) << r.brief_report();
+    EXPECT_LT(after, 0.5 * before) << r.brief_report();
+  }
+  ASSERT_EQ(r.residual_mm.size(), 2u);
+  EXPECT_LT(r.residual_mm[0], 12.0);
+  EXPECT_EQ(r.theta.sizes(), (std::vector<int64_t>{2, 24, 6}));
+  EXPECT_EQ(r.betas.size(0), 2);  // one shape per frame
+  EXPECT_GT(r.search_seconds, 0.0);
+}
+
+TEST(StaticFit, MarkersAloneAreFittedAndAFrameWithoutDataIsRejected) {
+  auto truth = walk_frames();
+  auto vids = spread_vertices(truth[0], 16);
+  CompletionInput in;
+  in.frames = {0, 1};
+  in.markers = truth.index_select(1, vids);
+  in.marker_vertices = vids;
+  StaticFitOptions o;
+  o.iterations = 150;
+  auto r = fit_static_frames(*procedural_body(), in, o);
+  EXPECT_LT(r.loss_mocap, 1e-3) << r.brief_report();
+  EXPECT_TRUE(std::isfinite(r.residual_mm[1]));
+  // Frame 1's markers all missing and no scans: nothing to fit it to.
+  in.marker_observed = torch::tensor({1, 1}, torch::kBool).reshape({2, 1}).expand({2, 16}).clone();
+  in.marker_observed[1].fill_(false);
+  EXPECT_THROW(fit_static_frames(*procedural_body(), in, o), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace motionspace
