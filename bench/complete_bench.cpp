@@ -87,7 +87,7 @@ void BM_CompletionStep(benchmark::State& state) {
   state.counters["search_share"] = share;
   state.counters["step_ms"] = 1000.0 * step;
 }
-BENCHMARK(BM_CompletionStep)->ArgNames({"F", "P"})->Args({20, 1000})->Args({100, 1000})->Args({100, 10000})
+BENCHMARK(BM_CompletionStep)->ArgNames({"F", "P"})->Args({100, 50})->Args({20, 1000})->Args({100, 1000})->Args({100, 10000})
     ->Unit(benchmark::kMillisecond)->UseManualTime()->Iterations(2);
 
 }  // namespace

@@ -112,6 +112,55 @@ ChamferTerms chamfer(const torch::Tensor& mesh_vertices, const PointIndex& scan)
   return t;
 }
 
+torch::Tensor chamfer_frames(const torch::Tensor& meshes, const std::vector<PointIndex>& scans, double* search_seconds) {
+  TORCH_CHECK(meshes.dim() == 3 && meshes.size(2) == 3 && meshes.size(0) == static_cast<int64_t>(scans.size()),
+              "chamfer_frames: expected meshes [", scans.size(), ",V,3], got ", meshes.sizes());
+  const int64_t F = meshes.size(0), V = meshes.size(1);
+  const auto dev = meshes.device();
+  // 1. The frames with points, and their scans concatenated: S [ΣP,3], frame of each point.
+  std::vector<int64_t> dense, offsets{0};
+  std::vector<torch::Tensor> pts, owner;
+  for (int64_t f = 0; f < F; ++f) {
+    const auto& sc = scans[static_cast<size_t>(f)];
+    if (sc.size() == 0) continue;
+    dense.push_back(f);
+    pts.push_back(sc.points().to(dev, meshes.scalar_type()));
+    owner.push_back(torch::full({sc.size()}, static_cast<int64_t>(dense.size() - 1), torch::TensorOptions().dtype(torch::kLong).device(dev)));
+    offsets.push_back(offsets.back() + sc.size());
+  }
+  auto out = (meshes.sum({1, 2}) * 0);  // [F], in the graph even when nothing is observed
+  if (dense.empty()) return out;
+  const int64_t D = static_cast<int64_t>(dense.size());
+  auto S = torch::cat(pts), frame_of = torch::cat(owner);  // [ΣP,3], [ΣP]
+  auto Md = meshes.index_select(0, torch::tensor(dense, torch::kLong).to(dev));  // [D,V,3]
+  // 2. Exact nearest neighbours: on the CPU frames in parallel (each frame's search then runs
+  //    inline), on CUDA frame after frame on the device.
+  const auto t0 = std::chrono::steady_clock::now();
+  auto Mq = Md.detach().contiguous();
+  std::vector<torch::Tensor> to_scan(static_cast<size_t>(D)), to_mesh(static_cast<size_t>(D));
+  auto search = [&](int64_t d) {
+    const auto& sc = scans[static_cast<size_t>(dense[static_cast<size_t>(d)])];
+    to_scan[static_cast<size_t>(d)] = sc.nearest(Mq[d]) + offsets[static_cast<size_t>(d)];         // [V] into S
+    to_mesh[static_cast<size_t>(d)] = nearest_neighbors(Mq[d], sc.points()) + d * V;               // [P_d] into Md
+  };
+  if (dev.is_cpu()) {
+    at::parallel_for(0, D, 1, [&](int64_t b, int64_t e) {
+      for (int64_t d = b; d < e; ++d) search(d);
+    });
+  } else {
+    for (int64_t d = 0; d < D; ++d) search(d);
+  }
+  auto i_scan = torch::cat(to_scan), i_mesh = torch::cat(to_mesh);
+  if (search_seconds) *search_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  // 3. Both directions as batched ops: mesh → scan per vertex, scan → mesh per point.
+  auto m2s = (Md - S.index_select(0, i_scan).reshape({D, V, 3})).pow(2).sum(-1).mean(1);  // [D]
+  auto d2 = (S - Md.reshape({-1, 3}).index_select(0, i_mesh)).pow(2).sum(-1);           // [ΣP]
+  auto counts = torch::tensor(std::vector<int64_t>(offsets.begin() + 1, offsets.end()), torch::kLong) -
+                torch::tensor(std::vector<int64_t>(offsets.begin(), offsets.end() - 1), torch::kLong);
+  auto s2m = torch::zeros({D}, d2.options()).index_add(0, frame_of, d2) / counts.to(dev, d2.scalar_type());
+  return out.index_add(0, torch::tensor(dense, torch::kLong).to(dev), m2s + s2m);
+}
+
 ChamferTerms chamfer_brute_force(const torch::Tensor& mesh_vertices, const torch::Tensor& scan_points) {
   check_points(mesh_vertices, "chamfer_brute_force");
   check_points(scan_points, "chamfer_brute_force");

@@ -129,16 +129,7 @@ ObservationTerms::ObservationTerms(const CompletionInput& in, torch::Device dev)
 torch::Tensor ObservationTerms::dense(const torch::Tensor& M) {
   TORCH_CHECK(M.dim() == 3 && M.size(0) == static_cast<int64_t>(scans_.size()), "ObservationTerms::dense: expected [", scans_.size(),
               ",V,3], got ", M.sizes());
-  // Frames in turn, each frame's nearest-neighbour queries in parallel (measured faster than
-  // parallel frames on 2 cores); on CUDA the searches stay on the device.
-  auto sum = (M.narrow(0, 0, 1) * 0).sum();
-  for (size_t f = 0; f < scans_.size(); ++f) {
-    if (scans_[f].size() == 0) continue;
-    const auto c = chamfer(M[static_cast<int64_t>(f)], scans_[f]);
-    sum = sum + c.total();
-    search_seconds += c.search_seconds;
-  }
-  return sum / static_cast<double>(std::max<int64_t>(dense_frames_, 1));
+  return chamfer_frames(M, scans_, &search_seconds).sum() / static_cast<double>(std::max<int64_t>(dense_frames_, 1));
 }
 
 torch::Tensor ObservationTerms::mocap(const torch::Tensor& M) const {

@@ -46,5 +46,26 @@ TEST(Chamfer, DistanceOfAShiftedSetIsTheShift) {
   EXPECT_NEAR(chamfer_distance_m(grid, grid + shift), 0.1, 1e-6);
 }
 
+TEST(Chamfer, FramesAtOnceMatchFrameByFrame) {
+  torch::manual_seed(3);
+  auto meshes = torch::randn({3, 400, 3}).requires_grad_(true);
+  std::vector<PointIndex> scans;
+  scans.emplace_back(torch::randn({50, 3}));    // few pairs: every distance
+  scans.emplace_back(torch::zeros({0, 3}));     // nobody saw this frame
+  scans.emplace_back(torch::randn({3000, 3}));  // many pairs: k-d trees
+  double seconds = 0;
+  auto per_frame = chamfer_frames(meshes, scans, &seconds);
+  ASSERT_EQ(per_frame.sizes(), (std::vector<int64_t>{3}));
+  EXPECT_EQ(per_frame[1].item<double>(), 0.0);
+  EXPECT_GT(seconds, 0.0);
+  per_frame.sum().backward();
+  auto g = meshes.grad().clone();
+  meshes.mutable_grad().zero_();
+  auto ref = chamfer_brute_force(meshes[0], scans[0].points()).total() + chamfer_brute_force(meshes[2], scans[2].points()).total();
+  EXPECT_NEAR(per_frame.sum().item<double>(), ref.item<double>(), 1e-4);
+  ref.backward();
+  EXPECT_LT((g - meshes.grad()).abs().max().item<double>(), 1e-5);
+}
+
 }  // namespace
 }  // namespace motionspace

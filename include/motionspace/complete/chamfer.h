@@ -53,6 +53,12 @@ struct ChamferTerms {
 /// by its index. An empty scan gives zero terms that still belong to the graph (no NaN).
 ChamferTerms chamfer(const torch::Tensor& mesh_vertices, const PointIndex& scan);
 
+/// Chamfer of F meshes against F scans at once (the completion's dense term): the searches run
+/// in parallel over frames, the distances as a few batched ops. Frames whose scan is empty give 0.
+/// @param[in] meshes [F,V,3] @param[in] scans F indices @param[out] search_seconds time in the searches (optional)
+/// @return [F] per-frame totals scan_to_mesh + mesh_to_scan (m²), differentiable in the meshes
+torch::Tensor chamfer_frames(const torch::Tensor& meshes, const std::vector<PointIndex>& scans, double* search_seconds = nullptr);
+
 /// The same by comparing every pair (O(P·V) memory and time): the reference the fast version is
 /// tested and benchmarked against.
 ChamferTerms chamfer_brute_force(const torch::Tensor& mesh_vertices, const torch::Tensor& scan_points);
