@@ -96,7 +96,7 @@ void run_bench_completion(BenchArgs& a) {
       runs[r].model->eval();
       for (auto& p : runs[r].model->parameters()) p.set_requires_grad(false);
       rows.push_back({name, MotionDecoder::from_cvae(*runs[r].model, body->num_betas()),
-                      latent_prototypes(encode_dataset(*runs[r].model, train, dev).first, a.candidates)});
+                      latent_prototypes(encode_dataset(*runs[r].model, train, dev).first, a.candidates), train.betas.mean(0)});
     }
   std::unique_ptr<PcaBaseline> pca;
   if (methods.count("pca")) {
@@ -105,9 +105,9 @@ void run_bench_completion(BenchArgs& a) {
     auto codes = pca->project(train) / pca->coefficient_std().to(torch::kCPU);  // whitened, as the decoder takes them
     pca->to(dev);
     rows.push_back({fmt::format("PCA ({} components)", pca->components()), MotionDecoder::from_pca(*pca, cfg.model.beta_dim()),
-                    latent_prototypes(codes, a.candidates)});
+                    latent_prototypes(codes, a.candidates), train.betas.mean(0)});
   }
-  if (methods.count("static")) rows.push_back({"static per-frame fit", {}});
+  if (methods.count("static")) rows.push_back({"static per-frame fit (scans only)", {}});
   // 3. Resume the trials of an interrupted run of the same protocol; save after each new one.
   fs::create_directories(a.eval.out);
   const std::string trials_path = (fs::path(a.eval.out) / "trials.json").string();
@@ -119,25 +119,24 @@ void run_bench_completion(BenchArgs& a) {
     if (!j.is_discarded() && j.value("protocol", nlohmann::json()) == protocol) {
       saved = j;
       for (const auto& [key, t] : j["trials"].items()) done[key] = {t["chamfer_mm"].get<double>(), t["seconds"].get<double>()};
-      std::cout << fmt::format("resuming: {} trials already done in {}\n", done.size(), trials_path);
+      std::cout << fmt::format("resuming from {}\n", trials_path);
     } else {
       std::cout << "a different protocol's trials.json is in " << a.eval.out << ": starting over\n";
     }
   }
+  size_t total = 0, reused = 0;
+  for (const auto& [p, f] : o.cells())
+    for (const auto& row : rows)
+      if (row.applies(p, f, cfg.model.num_anchors()))
+        for (const auto& m : motions) ++total, reused += done.count(trial_key(row.name, p, f, m.index));
   size_t count = 0;
-  const size_t total = [&] {
-    size_t n = 0;
-    for (const auto& [p, f] : o.cells())
-      for (const auto& row : rows) n += (row.is_static() && f != cfg.model.num_anchors()) ? 0 : motions.size();
-    return n;
-  }();
   auto on_trial = [&](const std::string& key, const BenchmarkTrial& t) {
     saved["trials"][key] = {{"chamfer_mm", t.chamfer_mm}, {"seconds", t.seconds}};
     write_file_atomically(trials_path, saved.dump(1) + "\n");
-    std::cout << fmt::format("  [{}/{}] {}: {:.1f} mm in {:.1f} s\n", done.size() + ++count, total, key, t.chamfer_mm, t.seconds) << std::flush;
+    std::cout << fmt::format("  [{}/{}] {}: {:.1f} mm in {:.1f} s\n", reused + ++count, total, key, t.chamfer_mm, t.seconds) << std::flush;
   };
-  std::cout << fmt::format("completion benchmark: {} methods x {} cells x {} motions of {} ({} trials)\n", rows.size(), o.cells().size(),
-                           motions.size(), a.eval.data, total);
+  std::cout << fmt::format("completion benchmark: {} methods x {} cells x {} motions of {} ({} trials, {} already done)\n", rows.size(),
+                           o.cells().size(), motions.size(), a.eval.data, total, reused);
   const auto r = run_completion_benchmark(*body, rows, motions, o, done, on_trial);
   // 4. The table and the cells.
   std::cout << r.brief_report();

@@ -110,6 +110,9 @@ void run_complete(const CompleteArgs& a) {
     if (!path.empty()) {
       auto train = split_by_source(load_anchored_or_raw(path, *body, static_cast<int>(N)), tm.config).first;
       in.candidates = latent_prototypes(encode_dataset(*tm.model, train, dev).first, a.candidates);
+      // β starts at the training mean: a decoder trained on one body (e.g. retargeted mocap) has
+      // never seen β = 0.
+      in.initial_betas = train.betas.mean(0);
     }
   }
   // 4. Optimise, write the motion and the residuals.

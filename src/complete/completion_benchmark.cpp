@@ -146,7 +146,7 @@ CompletionBenchmarkResult run_completion_benchmark(BodyModelImpl& body, const st
   // 2. Every method × cell × motion, reusing finished trials.
   for (const auto& [p, f] : o.cells()) {
     for (const auto& method : methods) {
-      if (method.is_static() && f != N) continue;  // a static fit completes observed frames only
+      if (!method.applies(p, f, N)) continue;
       BenchmarkCell cell{method.name, p, f, {}, 0, 0, 0};
       for (const auto& motion : motions) {
         const auto key = trial_key(method.name, p, f, motion.index);
@@ -156,12 +156,15 @@ CompletionBenchmarkResult run_completion_benchmark(BodyModelImpl& body, const st
         } else {
           auto in = benchmark_input(body, motion, p, f, vids, o);
           torch::Tensor completed;
-          if (method.is_static()) {
+          if (method.is_static()) {  // from the scans only, as [44] in Table 1
+            in.markers = in.marker_observed = in.marker_vertices = torch::Tensor();
+            in.times.clear();
             auto s = fit_static_frames(body, in, o.static_fit);
             completed = s.vertices;
             t.seconds = s.seconds;
           } else {
             in.candidates = method.candidates;
+            in.initial_betas = method.initial_betas;
             auto c = complete_motion(method.decoder, body, in, o.completion);
             completed = c.vertices;
             t.seconds = c.seconds;

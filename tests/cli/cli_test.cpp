@@ -263,19 +263,19 @@ TEST(Cli, TrainThenUseTheSpace) {
                             "--iterations 3 --candidates 4 --out " + dir + "/bench";
   r = run(bench);
   ASSERT_EQ(r.code, 0) << r.output;
-  EXPECT_NE(r.output.find("| static per-frame fit | "), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("| static per-frame fit (scans only) | N.A. | "), std::string::npos) << r.output;  // p = 0
   EXPECT_NE(r.output.find("N.A."), std::string::npos) << r.output;  // no static fit at f = 5
   {
     std::ifstream in(dir + "/bench/metrics.json");
     std::stringstream ss;
     ss << in.rdbuf();
     const auto m = nlohmann::json::parse(ss.str());
-    EXPECT_EQ(m["cells"].size(), 8u);  // ours and PCA at (0, 20), (30, 20), (30, 5); static at f = 20
+    EXPECT_EQ(m["cells"].size(), 7u);  // ours and PCA at (0, 20), (30, 20), (30, 5); static at (30, 20)
     for (const auto& c : m["cells"]) EXPECT_GT(c["mean_mm"].get<double>(), 0.0) << c.dump();
   }
   r = run(bench);
   ASSERT_EQ(r.code, 0) << r.output;
-  EXPECT_NE(r.output.find("resuming: 8 trials"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("7 trials, 7 already done"), std::string::npos) << r.output;
   expect_error("bench completion --model " + dir + "/run --data " + dir + "/a.npz --frames 3 --out " + dir + "/x", {"frame count 3", "20 anchors"});
   // Resume of a finished run is a no-op; another configuration is refused with one line.
   expect_error("train --data " + dir + "/a.npz --out " + dir + "/run --resume", {"last.pt", "another configuration"});

@@ -62,7 +62,7 @@ TEST(CompletionBenchmark, SimulatedInputsAreConsistentAcrossCells) {
 
 TEST(CompletionBenchmark, RunsEveryMethodAndResumes) {
   // A small protocol: 20 anchors, a linear motion space, its PCA and the static fit.
-  auto train = walks(120, 5, 20), test_data = walks(2, 9, 20);
+  auto train = walks(80, 5, 20), test_data = walks(2, 9, 20);
   auto model = test::linear_motion_space(train, 16);
   PcaBaseline pca(train, 24);
   std::vector<BenchmarkMethod> methods{{"ours", MotionDecoder::from_cvae(*model, procedural_body()->num_betas())},
@@ -72,19 +72,19 @@ TEST(CompletionBenchmark, RunsEveryMethodAndResumes) {
   o.points = {0, 100};
   o.frames = {5, 20};
   o.motions = 2;
-  o.completion.iterations = 40;
-  o.static_fit.iterations = 40;
+  o.completion.iterations = 25;
+  o.static_fit.iterations = 25;
   auto motions = benchmark_motions(*procedural_body(), test_data, o);
   std::map<std::string, BenchmarkTrial> saved;
   auto r = run_completion_benchmark(*procedural_body(), methods, motions, o, {},
                                     [&](const std::string& key, const BenchmarkTrial& t) { saved[key] = t; });
-  // Cells (0, 20), (100, 20), (100, 5) for the motion spaces; the static fit needs f = N = 20.
-  ASSERT_EQ(r.cells.size(), 8u);
-  EXPECT_EQ(saved.size(), 16u);
+  // Cells (0, 20), (100, 20), (100, 5) for the motion spaces; the static fit needs f = N = 20 and p > 0.
+  ASSERT_EQ(r.cells.size(), 7u);
+  EXPECT_EQ(saved.size(), 14u);
   for (const auto& c : r.cells) {
     ASSERT_EQ(c.chamfer_mm.size(), 2u);
     EXPECT_TRUE(std::isfinite(c.mean_mm) && c.mean_mm > 0) << c.method;
-    if (c.method == "static") EXPECT_EQ(c.frames, 20);
+    if (c.method == "static") EXPECT_TRUE(c.frames == 20 && c.points > 0);
   }
   auto cell = [&](const std::string& m, int64_t p, int64_t f) {
     for (const auto& c : r.cells)

@@ -11,7 +11,9 @@
 /// symmetric Chamfer distance (mm) between the completed and the ground-truth anchor meshes.
 ///
 /// Methods: a motion space searched by `complete_motion` (ours at any dim z, the PCA baseline),
-/// or the per-frame static fit (`static_fit.h`), which only applies when every anchor is observed.
+/// which gets the scans, markers and timestamps; or the per-frame static fit (`static_fit.h`),
+/// which, like the point-cloud method [44] it stands in for, gets the scans only and applies only
+/// when every anchor is observed and p > 0.
 #include <torch/types.h>
 
 #include <functional>
@@ -62,8 +64,11 @@ struct CompletionBenchmarkOptions {
 struct BenchmarkMethod {
   std::string name;       ///< e.g. "ours (dim z = 256)", "PCA", "static per-frame fit"
   MotionDecoder decoder;  ///< empty `decode`: the per-frame static fit
-  torch::Tensor candidates;  ///< optional [C,Z] candidate starts (`CompletionInput::candidates`)
+  torch::Tensor candidates;     ///< optional [C,Z] candidate starts (`CompletionInput::candidates`)
+  torch::Tensor initial_betas;  ///< optional [k] start of β (`CompletionInput::initial_betas`), e.g. the training mean
   bool is_static() const { return !decoder.decode; }
+  /// Whether the method has a cell at (p, f): a static fit needs every anchor observed and p > 0.
+  bool applies(int64_t points, int64_t frames, int64_t num_anchors) const { return !is_static() || (frames == num_anchors && points > 0); }
 };
 
 /// A held-out motion with its ground truth.
