@@ -182,9 +182,9 @@ void run_bench_scans(ScansArgs& a) {
   fs::create_directories(fs::path(a.eval.out) / "scans");
   for (size_t f = 0; f < in.scans.size(); ++f)
     save_point_cloud((fs::path(a.eval.out) / "scans" / fmt::format("scan_{:03d}.ply", in.frames[f])).string(), in.scans[f]);
-  std::string frames;
-  for (auto i : in.frames) frames += (frames.empty() ? "" : ",") + std::to_string(i);
-  std::string args = fmt::format("--frames {}", frames);
+  // I_f is evenly spaced: start:stop:step, as `complete --frames` reads it.
+  const int64_t step = in.frames.size() > 1 ? in.frames[1] - in.frames[0] : 1;
+  std::string args = fmt::format("--frames {}:{}:{}", in.frames.front(), in.frames.back() + 1, step);
   if (in.markers.defined()) {
     NpzWriter w;
     w.add("markers", in.markers);
