@@ -205,6 +205,14 @@ CompletionResult complete_motion(const MotionDecoder& decoder, BodyModelImpl& bo
     auto m = apply_rigid(body, decoder.decode(z, beta), beta, yaw, trans);
     return std::pair{m, anchor_meshes(body, m.theta.index_select(1, I), m.gamma.index_select(1, I), beta)[0]};  // [F,V,3]
   };
+  // The present terms of Eq. 6, in the order of term_ids.
+  auto data_terms = [&](const DecodedMotion& m, const torch::Tensor& M) {
+    std::vector<torch::Tensor> losses;
+    if (obs.has_dense()) losses.push_back(obs.dense(M));
+    if (obs.has_mocap()) losses.push_back(obs.mocap(M));
+    if (obs.has_time()) losses.push_back(obs.time(m.tau[0].index_select(0, I)));
+    return losses;
+  };
   // 2. The starts: z = 0 and random draws, or the lowest of z = 0 and the candidates.
   std::vector<torch::Tensor> starts;
   auto beta0 = torch::zeros({1, k}, fopt);
@@ -223,9 +231,7 @@ CompletionResult complete_motion(const MotionDecoder& decoder, BodyModelImpl& bo
       if (o.rigid && obs.centroid().defined()) trans = obs.centroid() - meshes_at(z, beta0, yaw, trans).second.reshape({-1, 3}).mean(0);
       auto [m, M] = meshes_at(z, beta0, yaw, trans);
       double score = 0;
-      if (obs.has_dense()) score += obs.dense(M).item<double>();
-      if (obs.has_mocap()) score += obs.mocap(M).item<double>();
-      if (obs.has_time()) score += obs.time(m.tau[0].index_select(0, I)).item<double>();
+      for (const auto& l : data_terms(m, M)) score += l.item<double>();
       scored.emplace_back(score, c);
     }
     std::sort(scored.begin(), scored.end());
@@ -260,10 +266,7 @@ CompletionResult complete_motion(const MotionDecoder& decoder, BodyModelImpl& bo
       const auto t0 = Clock::now();
       // 4. Decode, pose the observed anchors, and the three terms (Eq. 5–6).
       auto [m, M] = meshes_at(z, beta, yaw, trans);
-      std::vector<torch::Tensor> losses;
-      if (obs.has_dense()) losses.push_back(obs.dense(M));
-      if (obs.has_mocap()) losses.push_back(obs.mocap(M));
-      if (obs.has_time()) losses.push_back(obs.time(m.tau[0].index_select(0, I)));
+      const auto losses = data_terms(m, M);
       auto data = gno.enabled ? gradnorm.step(losses, z) : [&] { auto s = losses[0]; for (size_t q = 1; q < losses.size(); ++q) s = s + losses[q]; return s; }();
       auto loss = data + o.prior_z * z.pow(2).mean() + (o.fit_betas ? o.prior_beta * beta.pow(2).mean() : torch::zeros({}, fopt));
       adam.zero_grad();
@@ -311,18 +314,22 @@ CompletionResult complete_motion(const MotionDecoder& decoder, BodyModelImpl& bo
   return best;
 }
 
-std::string CompletionResult::brief_report() const {
-  double mean = 0;
+double mean_finite(const std::vector<double>& values) {
+  double sum = 0;
   int n = 0;
-  for (double r : residual_mm)
-    if (std::isfinite(r)) mean += r, ++n;
+  for (double v : values)
+    if (std::isfinite(v)) sum += v, ++n;
+  return n > 0 ? sum / n : 0.0;
+}
+
+std::string CompletionResult::brief_report() const {
   return fmt::format(
       "completion: {} starts x {} iterations (best: start {}), {:.1f} s ({:.0f} % in nearest-neighbour search, {:.1f} ms per step)\n"
       "  final terms: dense {:.3e} m², markers {:.3e} m², time {:.3e} s²; weights {:.2f} / {:.2f} / {:.2f}\n"
       "  duration {:.3f} s, yaw {:.3f} rad, mean residual over {} observed frames {:.1f} mm\n",
       starts, iterations, best_start, seconds, seconds > 0 ? 100.0 * search_seconds / seconds : 0.0, 1000.0 * step_seconds, loss_dense, loss_mocap,
       loss_time, weights[0].item<double>(), weights[1].item<double>(), weights[2].item<double>(), motion.tau[0][-1].item<double>(), yaw,
-      residual_mm.size(), n > 0 ? mean / n : 0.0);
+      residual_mm.size(), mean_finite(residual_mm));
 }
 
 }  // namespace motionspace

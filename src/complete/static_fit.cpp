@@ -88,13 +88,9 @@ StaticFitResult fit_static_frames(BodyModelImpl& body, const CompletionInput& in
 }
 
 std::string StaticFitResult::brief_report() const {
-  double mean = 0;
-  int n = 0;
-  for (double v : residual_mm)
-    if (std::isfinite(v)) mean += v, ++n;
   return fmt::format("static fit: {} frames x {} iterations, {:.1f} s ({:.0f} % in nearest-neighbour search); final dense {:.3e} m², markers {:.3e} m²; mean residual {:.1f} mm\n",
                      residual_mm.size(), iterations, seconds, seconds > 0 ? 100.0 * search_seconds / seconds : 0.0, loss_dense, loss_mocap,
-                     n > 0 ? mean / n : 0.0);
+                     mean_finite(residual_mm));
 }
 
 }  // namespace motionspace

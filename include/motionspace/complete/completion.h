@@ -116,6 +116,9 @@ struct CompletionResult {
   std::string brief_report() const;
 };
 
+/// Mean of the finite entries (0 when none): the summary of per-frame residuals, NaN where unobserved.
+double mean_finite(const std::vector<double>& values);
+
 /// Completes a motion. @param[in] model the trained motion space @param[in] body its body model
 CompletionResult complete_motion(CvaeImpl& model, BodyModelImpl& body, const CompletionInput& input, const CompletionOptions& options = {});
 /// The same in any motion space (e.g. the PCA baseline's).
