@@ -5,6 +5,9 @@
 #include <torch/cuda.h>
 
 #include <ATen/Parallel.h>
+#include <unistd.h>
+
+#include <fstream>
 #include <stdexcept>
 
 #include "motionspace/config.h"
@@ -12,8 +15,13 @@
 #if MOTIONSPACE_HAVE_JEMALLOC
 // Read by jemalloc when it initialises (before main): never purge freed pages back to the kernel,
 // so a training loop that frees and re-allocates the same large tensors never page-faults again.
+// Kept pages must also be reusable: with no purging, freed neighbours coalesce into ever larger
+// free extents, and by default (lg_extent_max_active_fit:6) an extent over 64x a request's size
+// may not serve it, so such requests mapped fresh pages and a completion at 100 frames x 10 000
+// points grew ~20 MB per step (live memory flat: 0.68 GB after 10 steps, 1.28 GB after 40).
+// 16 lets any kept extent up to 65 536x a request serve it: 0.51 GB after 10 and after 40 steps.
 extern "C" {
-const char* malloc_conf = "dirty_decay_ms:-1,muzzy_decay_ms:-1,background_thread:false";
+const char* malloc_conf = "dirty_decay_ms:-1,muzzy_decay_ms:-1,background_thread:false,lg_extent_max_active_fit:16";
 }
 #endif
 
@@ -32,6 +40,13 @@ void configure_memory_allocator() {
     return true;
   }();
   (void)done;
+}
+
+int64_t resident_bytes() {
+  std::ifstream statm("/proc/self/statm");
+  int64_t size = 0, resident = 0;
+  if (!(statm >> size >> resident)) return -1;
+  return resident * static_cast<int64_t>(sysconf(_SC_PAGESIZE));
 }
 
 void configure_threads(int threads) {

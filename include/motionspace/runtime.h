@@ -10,10 +10,15 @@ namespace motionspace {
 /// Keeps freed memory in the process instead of returning it to the kernel. On these VMs every
 /// fresh page faults slowly (~12 µs per 4 KiB page measured here), so LibTorch on glibc's default
 /// malloc re-faults every large temporary. Builds link jemalloc (Debian) configured never to purge
-/// (`malloc_conf` in runtime.cpp, applied before main); without jemalloc this falls back to glibc
+/// and to reuse any kept extent (`malloc_conf` in runtime.cpp, applied before main; without the
+/// reuse, a long completion grew ~20 MB per step); without jemalloc this falls back to glibc
 /// `mallopt` (M_MMAP_THRESHOLD at its 32 MiB maximum, no trimming). Idempotent; called by the CLI,
 /// the tests and the benchmarks.
 void configure_memory_allocator();
+
+/// The process's resident memory now (bytes, from /proc/self/statm; -1 where that is unavailable).
+/// The tests use it to check that repeated steps keep memory flat under the allocator settings above.
+int64_t resident_bytes();
 
 /// Sets the intra-op CPU thread count (≤ 0 keeps LibTorch's default).
 void configure_threads(int threads);

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include "motionspace/runtime.h"
 #include "test_util.h"
 
 namespace motionspace {
@@ -65,6 +66,28 @@ TEST(Chamfer, FramesAtOnceMatchFrameByFrame) {
   EXPECT_NEAR(per_frame.sum().item<double>(), ref.item<double>(), 1e-4);
   ref.backward();
   EXPECT_LT((g - meshes.grad()).abs().max().item<double>(), 1e-5);
+}
+
+// The dense term of a long completion, step after step: live memory is the same every step, so
+// the process must not grow either. At this size it grew 118 MB over these 6 steps while jemalloc
+// kept freed pages it would not reuse (MALLOC_CONF=lg_extent_max_active_fit:6 brings that back;
+// see configure_memory_allocator); 0.0 MB with the fix.
+TEST(Chamfer, RepeatedStepsKeepMemoryFlat) {
+  if (resident_bytes() < 0) GTEST_SKIP() << "no /proc/self/statm on this system";
+  torch::manual_seed(4);
+  const int64_t F = 100, V = 6000, P = 10000;
+  auto meshes = torch::rand({F, V, 3}).requires_grad_(true);
+  std::vector<PointIndex> scans;
+  for (int64_t f = 0; f < F; ++f) scans.emplace_back(torch::rand({P, 3}));
+  auto step = [&] {
+    chamfer_frames(meshes * 1.01, scans, nullptr).sum().backward();
+    meshes.mutable_grad().zero_();
+  };
+  for (int i = 0; i < 2; ++i) step();  // the first steps reach the steady state's peak
+  const double before_mb = resident_bytes() / 1e6;
+  for (int i = 0; i < 6; ++i) step();
+  const double growth_mb = resident_bytes() / 1e6 - before_mb;
+  EXPECT_LT(growth_mb, 16.0) << "resident memory grew from " << before_mb << " MB over 6 identical steps";
 }
 
 }  // namespace
