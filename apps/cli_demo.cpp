@@ -7,6 +7,7 @@
 #include <memory>
 
 #include "cli.h"
+#include "cli_eval.h"
 #include "motionspace/body/body_spec.h"
 #include "motionspace/body/smpl_npz.h"
 #include "motionspace/data/synthetic_locomotion.h"
@@ -122,8 +123,7 @@ void run_demo(const DemoArgs& a) {
                        {"gradnorm_ms_phase1", summary.gradnorm_ms_phase1}, {"gradnorm_ms_phase2", summary.gradnorm_ms_phase2}};
     }
     // As `train` does: the run records its training data (for the PCA baseline, completion starts).
-    write_file_atomically(run.run_dir + "/data.json",
-                          nlohmann::json{{"data", fs::absolute(path("synthetic_anchored.npz")).string()}, {"anchors", anchored.theta.size(1)}}.dump(2) + "\n");
+    write_training_data_record(run.run_dir, path("synthetic_anchored.npz"), anchored.theta.size(1));
     wrote.push_back(run.run_dir + "/");
     auto phase1 = load_trained_model(run.run_dir, "phase1_best", dev);
     auto phase2 = load_trained_model(run.run_dir, "best", dev);

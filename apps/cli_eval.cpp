@@ -33,6 +33,11 @@ std::string training_data_path(const EvalArgs& a) {
   return j["data"].get<std::string>();
 }
 
+void write_training_data_record(const std::string& run_dir, const std::string& data, int64_t anchors) {
+  write_file_atomically(run_dir + "/data.json",
+                        nlohmann::json{{"data", std::filesystem::absolute(data).string()}, {"anchors", anchors}}.dump(2) + "\n");
+}
+
 std::vector<double> to_vector(const torch::Tensor& t) {
   auto c = t.to(torch::kCPU, torch::kDouble).contiguous();
   return std::vector<double>(c.data_ptr<double>(), c.data_ptr<double>() + c.numel());

@@ -10,6 +10,7 @@
 #include <fmt/format.h>
 
 #include "cli.h"
+#include "cli_eval.h"
 #include "motionspace/analysis/reconstruction.h"
 #include "motionspace/analysis/structure.h"
 #include "motionspace/body/body_spec.h"
@@ -129,7 +130,7 @@ void run_train(const ModelArgs& a) {
   auto data = load_anchored_or_raw(a.data, *body, a.anchors);
   auto summary = train(data, body, config, run);
   // Where the training data came from, for `eval` (its PCA baseline is fitted on the same split).
-  write_file_atomically(a.out + "/data.json", nlohmann::json{{"data", std::filesystem::absolute(a.data).string()}, {"anchors", a.anchors}}.dump(2) + "\n");
+  write_training_data_record(a.out, a.data, a.anchors);
   std::cout << summary.brief_report() << "\n";
   if (summary.interrupted) throw std::runtime_error("training interrupted; checkpoint saved in " + a.out + "/last.pt, continue with --resume");
   // Held-out reconstruction (the validation split, whole sources held out) against the PCA

@@ -275,7 +275,9 @@ CompletionResult complete_motion(const MotionDecoder& decoder, BodyModelImpl& bo
       for (auto& g : adam.param_groups())
         static_cast<torch::optim::AdamOptions&>(g.options()).lr(o.lr * (o.lr_final_fraction + (1 - o.lr_final_fraction) * 0.5 * (1 + std::cos(M_PI * progress))));
       adam.step();
-      for (size_t q = 0; q < losses.size(); ++q) terms[term_ids[q]] = losses[q].item<double>();
+      // The last step's terms, read once (a host copy every step would sync a CUDA device).
+      if (it + 1 == o.iterations)
+        for (size_t q = 0; q < losses.size(); ++q) terms[term_ids[q]] = losses[q].item<double>();
       step_time += since(t0);
       ++steps;
     }

@@ -70,8 +70,10 @@ StaticFitResult fit_static_frames(BodyModelImpl& body, const CompletionInput& in
     adam.zero_grad();
     loss.backward();
     adam.step();
-    r.loss_dense = dense.defined() ? dense.item<double>() : 0.0;
-    r.loss_mocap = mocap.defined() ? mocap.item<double>() : 0.0;
+    if (it + 1 == o.iterations) {  // read once: a host copy every step would sync a CUDA device
+      r.loss_dense = dense.defined() ? dense.item<double>() : 0.0;
+      r.loss_mocap = mocap.defined() ? mocap.item<double>() : 0.0;
+    }
   }
   // 4. The fitted meshes and their residuals.
   torch::NoGradGuard no_grad;
