@@ -30,12 +30,20 @@ if(MOTIONSPACE_HAVE_JEMALLOC)
   target_link_libraries(motionspace_core PUBLIC ${JEMALLOC_LIBRARY})
 endif()
 target_compile_options(motionspace_core PRIVATE -Wall -Wextra -Wno-unused-parameter)
+# at::parallel_for is a header template that runs in parallel only where OpenMP is enabled (ATen
+# is built on OpenMP): the files that call it compile with it (outside the shared precompiled
+# header, whose flags must match every target's), and the fused optimiser loop vectorises
+# without errno-setting sqrt.
+set_source_files_properties(src/complete/chamfer.cpp PROPERTIES COMPILE_OPTIONS "${OpenMP_CXX_FLAGS}" SKIP_PRECOMPILE_HEADERS ON)
+set_source_files_properties(src/train/fused_adam.cpp PROPERTIES COMPILE_OPTIONS "${OpenMP_CXX_FLAGS};-fno-math-errno" SKIP_PRECOMPILE_HEADERS ON)
+target_link_libraries(motionspace_core PRIVATE ${OpenMP_CXX_LIBRARIES})
 # Torch headers are heavy: one precompiled header that every target reuses.
 target_precompile_headers(motionspace_core PUBLIC cmake/torch_pch.h)
 
 # ---- command-line tool -----------------------------------------------------
 add_executable(motionspace apps/motionspace.cpp apps/cli_common.cpp apps/cli_body.cpp apps/cli_data.cpp apps/cli_model.cpp apps/cli_demo.cpp apps/cli_import.cpp apps/cli_eval.cpp apps/cli_eval_motion.cpp apps/cli_report.cpp apps/cli_complete.cpp apps/cli_bench.cpp)
 target_link_libraries(motionspace PRIVATE motionspace::core CLI11::CLI11)
+target_link_options(motionspace PRIVATE ${MOTIONSPACE_EXECUTABLE_LINK_OPTIONS})
 target_precompile_headers(motionspace REUSE_FROM motionspace_core)
 
 if(MOTIONSPACE_BUILD_TESTS)

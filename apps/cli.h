@@ -42,8 +42,6 @@ std::vector<std::string> write_motions(const std::string& dir, const std::string
                                        const MotionOutputOptions& o);
 /// An anchored dataset, or a raw one anchored on the fly with `anchors` anchors.
 AnchoredDataset load_anchored_or_raw(const std::string& path, BodyModelImpl& body, int anchors);
-/// {training split, validation split} as `train` makes them (whole sources held out).
-std::pair<AnchoredDataset, AnchoredDataset> split_by_source(const AnchoredDataset& data, const TrainConfig& config);
 
 void add_body_commands(CLI::App& app);
 void add_model_commands(CLI::App& app);

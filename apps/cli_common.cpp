@@ -13,7 +13,7 @@ namespace motionspace::cli {
 
 void add_common_options(CLI::App& app, CommonOptions& common) {
   app.add_option("--device", common.device, "cpu, cuda or cuda:N")->capture_default_str();
-  app.add_option("--threads", common.threads, "CPU threads for tensor work (0 = LibTorch's default: OMP_NUM_THREADS, else its own choice)")->capture_default_str();
+  app.add_option("--threads", common.threads, "CPU threads for tensor work (0 = OMP_NUM_THREADS when set, else all cores)")->capture_default_str();
 }
 
 torch::Device apply_common_options(const CommonOptions& common) {

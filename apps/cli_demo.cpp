@@ -125,16 +125,17 @@ void run_demo(const DemoArgs& a) {
     // As `train` does: the run records its training data (for the PCA baseline, completion starts).
     write_training_data_record(run.run_dir, path("synthetic_anchored.npz"), anchored.theta.size(1));
     wrote.push_back(run.run_dir + "/");
-    auto phase1 = load_trained_model(run.run_dir, "phase1_best", dev);
     auto phase2 = load_trained_model(run.run_dir, "best", dev);
-    auto err = [&](const DecodedMotion& m) { return vertex_error(*body, test.theta, test.gamma, m.theta, m.gamma, test.betas); };
-    const auto e1 = err(reconstruct(*phase1.model, test, dev));
-    const auto e2 = err(reconstruct(*phase2.model, test, dev));
-    PcaBaseline pca(anchored, cfg.model.latent_dim() + cfg.model.beta_dim());
-    const auto ep = err(pca.reconstruct(test));
-    recon = {{"phase1", e1.mean_mm}, {"phase2", e2.mean_mm}, {"pca", ep.mean_mm}};
+    // The held-out protocol of `train` and `eval recon`: PCA and the linear start fitted on the run's training split.
+    const auto comparison = compare_reconstruction(*body, run.run_dir, split_by_source(anchored, cfg).first, test, dev);
+    std::cout << comparison.brief_report();
+    const std::map<std::string, std::string> demo_key = {{"pca", "pca"}, {"linear_start", "linear_start"}, {"ours_phase1", "phase1"}, {"ours", "phase2"}};
+    for (const auto& r : comparison.rows) {
+      recon[demo_key.at(r.key)] = r.error.mean_mm;
+      j["recon_median_mm"][demo_key.at(r.key)] = r.error.median_mm;
+      j["recon_squared_m2"][demo_key.at(r.key)] = r.error.squared_m2;
+    }
     j["recon_mm"] = recon;
-    j["recon_squared_m2"] = {{"phase1", e1.squared_m2}, {"phase2", e2.squared_m2}, {"pca", ep.squared_m2}};
     // Samples and a walk → run interpolation.
     MotionOutputOptions mo;
     auto gen = at::detail::createCPUGenerator(a.seed + 5);
@@ -173,9 +174,8 @@ void run_demo(const DemoArgs& a) {
   std::printf("  %zu synthetic motions over %zu actions, anchored to %lld frames, in %.1f s\n", raw.size(), counts.size(),
               static_cast<long long>(anchored.theta.size(1)), j["seconds"].get<double>());
   if (!recon.is_null()) {
-    std::printf("  held-out reconstruction, mean per-vertex error (%d motions):\n", a.test_count);
-    std::printf("    %-22s %8.1f mm\n    %-22s %8.1f mm\n    %-22s %8.1f mm\n", "phase 1 (chi loss)", recon["phase1"].get<double>(),
-                "phase 2 (vertex loss)", recon["phase2"].get<double>(), "PCA baseline (72 dims)", recon["pca"].get<double>());
+    std::printf("  held-out reconstruction, mean per-vertex error (%d motions): PCA %.1f mm, linear start %.1f mm, phase 1 %.1f mm, phase 2 %.1f mm\n",
+                a.test_count, recon["pca"].get<double>(), recon["linear_start"].get<double>(), recon["phase1"].get<double>(), recon["phase2"].get<double>());
     std::printf("  walk->run interpolation durations (s):");
     for (double d : interp_durations) std::printf(" %.2f", d);
     std::printf("\n");

@@ -92,6 +92,7 @@ nlohmann::json error_json(const ReconstructionError& e, const torch::Tensor& wei
   const auto per_motion = to_vector(e.per_motion_mm);
   const auto box = tukey_box(per_motion);
   return {{"mean_mm", e.mean_mm},
+          {"median_mm", e.median_mm},
           {"squared_m2", e.squared_m2},
           {"box_mm", {{"q1", box.q1}, {"median", box.median}, {"q3", box.q3}, {"whisker_low", box.whisker_low}, {"whisker_high", box.whisker_high},
                       {"outliers", box.outliers.size()}}},
@@ -105,31 +106,28 @@ nlohmann::json error_json(const ReconstructionError& e, const torch::Tensor& wei
 nlohmann::json run_recon(const EvalArgs& a) {
   const auto t0 = std::chrono::steady_clock::now();
   const auto dev = apply_common_options(a.common);
-  // 1. Models, body, data.
+  // 1. Model, body, data.
   auto phase2 = load_trained_model(a.model, "best", dev);
-  auto phase1 = load_trained_model(a.model, "phase1_best", dev);
   BodyModel body = load_body(a.body.empty() ? phase2.config.body : a.body, dev);
   const int anchors = static_cast<int>(phase2.config.model.num_anchors());
   auto test = load_eval_data(a, *body, phase2);
   const std::string train_path = training_data_path(a);
   auto train_part = split_by_source(load_anchored_or_raw(train_path, *body, anchors), phase2.config).first;
-  // 2. Errors: ours (phase 2 and phase 1) and PCA on [χ, β] with dim(z) + dim(β) components.
-  torch::NoGradGuard no_grad;
-  auto err = [&](const DecodedMotion& m) { return vertex_error(*body, test.theta, test.gamma, m.theta, m.gamma, test.betas); };
-  const auto e2 = err(reconstruct(*phase2.model, test, dev));
-  const auto e1 = err(reconstruct(*phase1.model, test, dev));
-  const int64_t k = phase2.config.model.latent_dim() + phase2.config.model.beta_dim();
-  const auto ep = err(PcaBaseline(train_part, k).reconstruct(test));
+  // 2. Errors: PCA, the linear start, phase 1 and phase 2 (one protocol for every command).
+  const auto comparison = compare_reconstruction(*body, a.model, train_part, test, dev);
   const auto W = body->data().weights;
   // 3. Figures and metrics.
   std::filesystem::create_directories(a.out);
-  const std::string pca_name = fmt::format("PCA ({} dims)", k);
   std::vector<std::string> figures;
   const std::string box = (std::filesystem::path(a.out) / "recon_box").string(), frames = (std::filesystem::path(a.out) / "recon_per_frame").string();
-  write_box_plot(box, {{"ours", to_vector(e2.per_motion_mm)}, {"ours, phase 1", to_vector(e1.per_motion_mm)}, {pca_name, to_vector(ep.per_motion_mm)}},
-                 fmt::format("Reconstruction error, {} held-out motions (Tukey boxes)", test.size()), "mean per-vertex error per motion (mm)");
-  write_line_plot(frames, {{"ours", to_vector(e2.per_anchor_mm)}, {"ours, phase 1", to_vector(e1.per_anchor_mm)}, {pca_name, to_vector(ep.per_anchor_mm)}},
-                  "Reconstruction error per anchor frame", "anchor frame", "mean per-vertex error (mm)", 1.0, 1.0);
+  std::vector<Series> per_motion, per_frame;
+  for (auto r = comparison.rows.rbegin(); r != comparison.rows.rend(); ++r) {  // ours first
+    per_motion.push_back({r->name, to_vector(r->error.per_motion_mm)});
+    per_frame.push_back({r->name, to_vector(r->error.per_anchor_mm)});
+  }
+  write_box_plot(box, per_motion, fmt::format("Reconstruction error, {} held-out motions (Tukey boxes)", test.size()),
+                 "mean per-vertex error per motion (mm)");
+  write_line_plot(frames, per_frame, "Reconstruction error per anchor frame", "anchor frame", "mean per-vertex error (mm)", 1.0, 1.0);
   for (const auto& s : {box, frames}) figures.insert(figures.end(), {s + ".png", s + ".svg"});
   nlohmann::json j;
   j["command"] = "eval recon";
@@ -138,14 +136,11 @@ nlohmann::json run_recon(const EvalArgs& a) {
   j["training_data"] = train_path;
   j["motions"] = test.size();
   j["anchors"] = anchors;
-  j["pca_components"] = k;
-  j["pca_training_motions"] = train_part.size();
-  j["models"] = {{"ours", error_json(e2, W)}, {"ours_phase1", error_json(e1, W)}, {"pca", error_json(ep, W)}};
+  j["pca_components"] = comparison.pca_components;
+  j["pca_training_motions"] = comparison.training_motions;
+  for (const auto& r : comparison.rows) j["models"][r.key] = error_json(r.error, W);
   j["figures"] = figures;
-  std::cout << fmt::format("reconstruction of {} motions ({} anchors), per-vertex error:\n", test.size(), anchors);
-  std::cout << fmt::format("  {:<18} {:>10} {:>10} {:>14}\n", "model", "mean (mm)", "median", "squared (m²)");
-  for (const auto& [name, e] : {std::pair{std::string("ours"), e2}, {std::string("ours, phase 1"), e1}, {pca_name, ep}})
-    std::cout << fmt::format("  {:<18} {:>10.1f} {:>10.1f} {:>14.3e}\n", name, e.mean_mm, tukey_box(to_vector(e.per_motion_mm)).median, e.squared_m2);
+  std::cout << comparison.brief_report();
   write_metrics(j, a.out, t0);
   return j;
 }

@@ -130,7 +130,9 @@ void run_cycles(CycleArgs& a) {
     for (size_t i = 0; i < r.cycles.size(); ++i) {
       const auto& c = r.cycles[i];
       j["cycles"].push_back({{"source", r.dataset.sources[i]}, {"label", r.dataset.labels[i]}, {"motion", c.motion}, {"start", c.start},
-                             {"end", c.end}, {"duration", c.duration}, {"template", c.template_index}, {"distance", c.distance}});
+                             {"end", c.end}, {"duration", c.duration}, {"template", c.template_index}, {"distance", c.distance},
+                             {"heading_change_deg", r.dataset.attributes.at("heading_change_deg")[i]},
+                             {"file_label", r.dataset.text_attributes.at("file_label")[i]}});
     }
     j["per_motion"] = r.per_motion;
     j["summary"] = {{"cycles", r.cycles.size()}, {"motions", raw.size()}, {"frames", r.frames}, {"dtw_seconds", r.dtw_seconds}, {"seconds", r.seconds}};
@@ -179,6 +181,9 @@ void add_import_commands(CLI::App& app) {
   cycles->add_option("--out", cargs->out, "output anchored dataset FILE.npz")->required();
   cycles->add_option("--templates", cargs->templates, "raw dataset whose motions are the templates (default: built-in left/right-foot walking cycles)");
   cycles->add_option("--threshold", cargs->options.threshold, "keep subsequences with DTW distance below this")->capture_default_str();
+  cycles->add_option("--turn-threshold", cargs->options.turn_threshold_deg,
+                     "degrees of heading change from which a cycle is labelled a turn (the file's label is kept as attribute file_label)")
+      ->capture_default_str();
   cycles->add_option("--min-duration", cargs->options.min_duration, "shortest cycle, seconds")->capture_default_str();
   cycles->add_option("--max-duration", cargs->options.max_duration, "longest cycle, seconds")->capture_default_str();
   cycles->add_option("--anchors", cargs->options.anchoring.num_anchors, "anchor frames n per cycle")->capture_default_str();

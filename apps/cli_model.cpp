@@ -25,16 +25,6 @@
 namespace motionspace::cli {
 namespace fs = std::filesystem;
 
-std::pair<AnchoredDataset, AnchoredDataset> split_by_source(const AnchoredDataset& data, const TrainConfig& config) {
-  const auto val = validation_split(data.sources, config.val_fraction, config.seed);
-  std::vector<bool> is_val(static_cast<size_t>(data.size()), false);
-  for (int64_t i : val) is_val[static_cast<size_t>(i)] = true;
-  std::vector<int64_t> tr;
-  for (int64_t i = 0; i < data.size(); ++i)
-    if (!is_val[static_cast<size_t>(i)]) tr.push_back(i);
-  return {data.subset(tr), data.subset(val)};
-}
-
 AnchoredDataset load_anchored_or_raw(const std::string& path, BodyModelImpl& body, int anchors) {
   const NpzFile f = NpzFile::load(path);
   const std::string format = f.has("format") ? f.string("format") : "";
@@ -137,17 +127,17 @@ void run_train(const ModelArgs& a) {
   // baseline of Section 4.2 fitted on the training split.
   auto [train_part, test] = split_by_source(data, config);
   if (test.size() > 0) {
-    auto err = [&](const DecodedMotion& m) { return vertex_error(*body, test.theta, test.gamma, m.theta, m.gamma, test.betas); };
-    const auto e1 = err(reconstruct(*load_trained_model(a.out, "phase1_best", run.device).model, test, run.device));
-    const auto e2 = err(reconstruct(*load_trained_model(a.out, "best", run.device).model, test, run.device));
-    const int64_t k = config.model.latent_dim() + config.model.beta_dim();
-    const auto ep = err(PcaBaseline(train_part, k).reconstruct(test));
+    const auto comparison = compare_reconstruction(*body, a.out, train_part, test, run.device);
     std::set<std::string> sources(test.sources.begin(), test.sources.end());
-    std::cout << fmt::format("held-out reconstruction ({} motions from {} sources), mean per-vertex error: phase 1 {:.1f} mm, phase 2 {:.1f} mm, "
-                             "PCA ({} components, fitted on the {} training motions) {:.1f} mm\n",
-                             test.size(), sources.size(), e1.mean_mm, e2.mean_mm, k, train_part.size(), ep.mean_mm);
-    nlohmann::json j = {{"motions", test.size()}, {"sources", sources.size()}, {"mean_mm", {{"phase1", e1.mean_mm}, {"phase2", e2.mean_mm}, {"pca", ep.mean_mm}}},
-                        {"squared_m2", {{"phase1", e1.squared_m2}, {"phase2", e2.squared_m2}, {"pca", ep.squared_m2}}}, {"pca_components", k}};
+    std::cout << comparison.brief_report();
+    nlohmann::json j = {{"motions", test.size()}, {"sources", sources.size()}, {"pca_components", comparison.pca_components},
+                        {"training_motions", comparison.training_motions}};
+    for (const auto& r : comparison.rows) {
+      j["mean_mm"][r.key] = r.error.mean_mm;
+      j["median_mm"][r.key] = r.error.median_mm;
+      j["squared_m2"][r.key] = r.error.squared_m2;
+      j["per_frame_mm"][r.key] = to_vector(r.error.per_anchor_mm);
+    }
     write_file_atomically(a.out + "/heldout.json", j.dump(2) + "\n");
   }
 }

@@ -46,7 +46,9 @@ std::string recon_html(const json& j, const std::string& root) {
   std::string h = fmt::format("<p>{} motions, {} anchors; PCA baseline with {} components fitted on {} training motions.</p>\n", j["motions"].get<int>(),
                               j["anchors"].get<int>(), j["pca_components"].get<int>(), j["pca_training_motions"].get<int>());
   h += "<table><tr><th>model</th><th>mean (mm)</th><th>median (mm)</th><th>squared (m²)</th></tr>\n";
-  for (const auto& [key, name] : std::vector<std::pair<std::string, std::string>>{{"ours", "ours"}, {"ours_phase1", "ours, phase 1"}, {"pca", "PCA"}}) {
+  for (const auto& [key, name] : std::vector<std::pair<std::string, std::string>>{
+           {"ours", "ours"}, {"ours_phase1", "ours, phase 1"}, {"linear_start", "linear start (untrained)"}, {"pca", "PCA"}}) {
+    if (!j["models"].contains(key)) continue;
     const auto& m = j["models"][key];
     h += fmt::format("<tr><td>{}</td><td>{}</td><td>{}</td><td>{:.3e}</td></tr>\n", name, num(m["mean_mm"]), num(m["box_mm"]["median"]), m["squared_m2"].get<double>());
   }

@@ -1,12 +1,12 @@
 // Training-step and decoding throughput of the motion space (batch 32, n = 100 anchors, procedural body).
 #include <benchmark/benchmark.h>
-#include <torch/optim/adam.h>
 
 #include "motionspace/body/body_spec.h"
 #include "motionspace/data/synthetic_locomotion.h"
 #include "motionspace/model/cvae.h"
 #include "motionspace/motion/motion.h"
-#include "motionspace/train/gradnorm.h"
+#include "motionspace/train/train_step.h"
+#include "motionspace/train/trainer.h"
 
 namespace motionspace {
 namespace {
@@ -25,55 +25,42 @@ const AnchoredDataset& data() {
   return d;
 }
 
-Cvae make_model() {
+Cvae make_model(const CvaeOptions& options, const MotionStats& stats) {
   torch::manual_seed(0);
-  Cvae m(CvaeOptions{});
-  m->set_stats(MotionStats::from_data(data().theta, data().gamma, data().tau));
+  Cvae m(options);
+  m->set_stats(stats);
   return m;
 }
 
-torch::Tensor sq(const torch::Tensor& a, const torch::Tensor& b) { return (a - b).pow(2).flatten(1).sum(1).mean(); }
-
-/// One optimisation step; phase 1 (χ loss) or phase 2 (vertex loss over all vertices); GradNorm on/off.
+/// The trainer's own step (`TrainStep::run`, as `motionspace train` runs it) with the default
+/// configuration: phase 1, or phase 2 on all vertices (arg 1 = 0) or on `spatial_vertices` rows.
 void BM_TrainStep(benchmark::State& state) {
   const int phase = static_cast<int>(state.range(0));
-  const bool use_gradnorm = state.range(1) != 0;
-  auto model = make_model();
-  torch::optim::Adam opt(model->parameters(), torch::optim::AdamOptions(1e-4));
-  GradNormOptions go;
-  go.enabled = use_gradnorm;
-  GradNorm gn(phase == 1 ? 3 : 2, go, torch::kCPU);
+  TrainConfig config;
+  config.spatial_vertices = static_cast<int>(state.range(1));
   const auto& d = data();
-  torch::Tensor target;
-  if (phase == 2) {
-    torch::NoGradGuard ng;
-    target = anchor_meshes(*body(), d.theta, d.gamma, d.betas);
+  config.model.num_anchors(d.theta.size(1)).num_joints(d.theta.size(2));
+  const auto stats = MotionStats::from_data(d.theta, d.gamma, d.tau, config.init_components, d.betas.narrow(1, 0, config.model.beta_dim()));
+  TrainStep step(make_model(config.model, stats), body(), config, stats, torch::kCPU);
+  step.start_phase(phase);
+  const MotionBatch batch{d.theta, d.gamma, d.tau, d.betas};
+  for (int w = 0; w < 2; ++w) step.run(batch);  // warm-up: first touches of the allocator's pages are slow
+  double gradnorm_seconds = 0;
+  for (auto _ : state) {
+    step.run(batch);
+    gradnorm_seconds += step.gradnorm().last_overhead_seconds();
   }
-  auto step = [&] {
-    auto out = model->forward(d.theta, d.gamma, d.tau, d.betas);
-    auto kl = kl_divergence(out.mu, out.logvar);
-    auto lt = sq(out.motion.tau, d.tau);
-    torch::Tensor total;
-    if (phase == 1) {
-      total = gn.step({sq(out.motion.theta, d.theta), sq(out.motion.gamma, d.gamma), lt}, model->last_shared_weight()) + 0.01 * kl;
-    } else {
-      auto pred = anchor_meshes(*body(), out.motion.theta, out.motion.gamma, d.betas);
-      total = gn.step({sq(pred, target), lt}, model->last_shared_weight()) + 0.01 * kl;
-    }
-    opt.zero_grad();
-    total.backward();
-    opt.step();
-  };
-  for (int w = 0; w < 2; ++w) step();  // warm-up: first touches of the allocator's pages are slow
-  for (auto _ : state) step();
   state.counters["sequences/s"] = benchmark::Counter(32.0 * static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+  state.counters["gradnorm_ms"] = 1000 * gradnorm_seconds / static_cast<double>(state.iterations());
 }
-BENCHMARK(BM_TrainStep)->Args({1, 0})->Args({1, 1})->Args({2, 0})->Args({2, 1})->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_TrainStep)->ArgNames({"phase", "spatial_vertices"})->Args({1, 0})->Args({2, 0})->Args({2, 1024})
+    ->Unit(benchmark::kMillisecond)->UseRealTime();
 
 /// z → 100 anchor meshes: decoder plus body model.
 void BM_DecodeToMeshes(benchmark::State& state) {
   const int64_t B = state.range(0);
-  auto model = make_model();
+  const auto& d = data();
+  auto model = make_model(CvaeOptions{}, MotionStats::from_data(d.theta, d.gamma, d.tau));
   model->eval();
   torch::NoGradGuard ng;
   auto z = torch::randn({B, 64});

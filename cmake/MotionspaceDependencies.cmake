@@ -1,5 +1,6 @@
 # All third-party dependencies come from Debian packages (see README / .ci/install-deps).
 find_package(Torch REQUIRED)
+find_package(OpenMP REQUIRED)        # the same libgomp LibTorch runs on
 find_package(nlohmann_json 3 REQUIRED)
 find_package(fmt REQUIRED)
 # libzip through pkg-config: its CMake package also demands the zipcmp tools.
@@ -32,4 +33,17 @@ if(JEMALLOC_LIBRARY)
   set(MOTIONSPACE_HAVE_JEMALLOC ON)
 else()
   message(WARNING "jemalloc not found: falling back to glibc mallopt tuning")
+endif()
+
+# OpenBLAS's OpenMP build (Debian's libopenblas0-openmp) runs its GEMMs on LibTorch's own OpenMP
+# thread pool; the default pthread build keeps a second pool whose threads compete with it on the
+# same cores (a phase-1 step got 2.3x slower with 2 threads; docs/training.md). The executables
+# look for the OpenMP build first: an RPATH (not RUNPATH) also resolves LibTorch's own libblas.so.3
+# and liblapack.so.3 there. The library itself imposes nothing on the programs that embed it.
+set(MOTIONSPACE_OPENMP_BLAS_DIR /usr/lib/${CMAKE_LIBRARY_ARCHITECTURE}/openblas-openmp)
+set(MOTIONSPACE_EXECUTABLE_LINK_OPTIONS)
+if(EXISTS ${MOTIONSPACE_OPENMP_BLAS_DIR}/libblas.so.3)
+  set(MOTIONSPACE_EXECUTABLE_LINK_OPTIONS "LINKER:--disable-new-dtags" "LINKER:-rpath,${MOTIONSPACE_OPENMP_BLAS_DIR}")
+else()
+  message(WARNING "OpenBLAS's OpenMP build not found (libopenblas0-openmp): more than one thread may slow training down")
 endif()

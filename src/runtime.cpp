@@ -1,12 +1,15 @@
 #include "motionspace/runtime.h"
 
 #include <dlfcn.h>
+#include <sched.h>
 #include <malloc.h>
 #include <torch/cuda.h>
 
 #include <ATen/Parallel.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <cstdlib>
 #include <fstream>
 #include <stdexcept>
 
@@ -49,8 +52,19 @@ int64_t resident_bytes() {
   return resident * static_cast<int64_t>(sysconf(_SC_PAGESIZE));
 }
 
+int available_cores() {
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  if (sched_getaffinity(0, sizeof set, &set) != 0) return 1;
+  return std::max(1, CPU_COUNT(&set));
+}
+
 void configure_threads(int threads) {
-  if (threads > 0) at::set_num_threads(threads);
+  if (threads <= 0) {
+    const char* env = std::getenv("OMP_NUM_THREADS");
+    threads = env && std::atoi(env) > 0 ? std::atoi(env) : available_cores();
+  }
+  at::set_num_threads(threads);
 }
 
 int blas_threads() {

@@ -5,6 +5,7 @@ file(GLOB_RECURSE MOTIONSPACE_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOU
 add_executable(motionspace_tests test_main.cpp ${MOTIONSPACE_TEST_SOURCES})
 target_include_directories(motionspace_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(motionspace_tests PRIVATE motionspace::core GTest::gtest PkgConfig::STB TinyGLTF::TinyGLTF)
+target_link_options(motionspace_tests PRIVATE ${MOTIONSPACE_EXECUTABLE_LINK_OPTIONS})
 target_precompile_headers(motionspace_tests REUSE_FROM motionspace_core)
 target_compile_definitions(motionspace_tests PRIVATE
   MOTIONSPACE_CLI_PATH="$<TARGET_FILE:motionspace>"

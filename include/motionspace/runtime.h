@@ -20,8 +20,13 @@ void configure_memory_allocator();
 /// The tests use it to check that repeated steps keep memory flat under the allocator settings above.
 int64_t resident_bytes();
 
-/// Sets the intra-op CPU thread count (≤ 0 keeps LibTorch's default).
+/// Sets the intra-op CPU thread count: `threads` > 0, else OMP_NUM_THREADS when set, else every
+/// core this process may run on (LibTorch 1.13 alone starts with one thread here). Two threads
+/// help only with OpenBLAS's OpenMP build, which the executables load (docs/training.md).
 void configure_threads(int threads);
+
+/// Cores this process may run on (its CPU affinity mask).
+int available_cores();
 
 /// Threads of the BLAS library LibTorch calls (OpenBLAS keeps its own pool, whose idle threads
 /// spin in sched_yield and steal the cores of code that parallelises itself). Found at run time

@@ -4,10 +4,25 @@
 #include <cmath>
 
 #include <ATen/ATen.h>
+#include <fmt/format.h>
+
+#include <stdexcept>
 
 #include "motionspace/motion/motion.h"
+#include "motionspace/train/trainer.h"
 
 namespace motionspace {
+namespace {
+
+/// The median of a 1-D tensor (the mean of the two middle values for an even count, as Tukey boxes take it).
+double median_of(const torch::Tensor& values) {
+  auto v = std::get<0>(values.to(torch::kDouble).flatten().sort());
+  const int64_t n = v.numel();
+  if (n == 0) return std::nan("");
+  return n % 2 ? v[n / 2].item<double>() : 0.5 * (v[n / 2 - 1].item<double>() + v[n / 2].item<double>());
+}
+
+}  // namespace
 
 ReconstructionError vertex_error(BodyModelImpl& body, const torch::Tensor& theta, const torch::Tensor& gamma,
                                  const torch::Tensor& theta_hat, const torch::Tensor& gamma_hat, const torch::Tensor& betas,
@@ -31,6 +46,7 @@ ReconstructionError vertex_error(BodyModelImpl& body, const torch::Tensor& theta
   ReconstructionError e;
   e.per_motion_mm = torch::cat(dist) * 1000.0;
   e.mean_mm = e.per_motion_mm.mean().item<double>();
+  e.median_mm = median_of(e.per_motion_mm);
   e.squared_m2 = torch::cat(sq).mean().item<double>();
   auto mean_nv = (sum_nv / static_cast<double>(S)).to(torch::kCPU) * 1000.0;
   e.per_anchor_mm = mean_nv.mean(1);
@@ -110,5 +126,50 @@ DecodedMotion PcaBaseline::decode(const torch::Tensor& c) const {
 }
 
 DecodedMotion PcaBaseline::reconstruct(const AnchoredDataset& data) const { return decode(project(data)); }
+
+const ReconstructionError& ReconstructionComparison::at(const std::string& key) const {
+  for (const auto& r : rows)
+    if (r.key == key) return r.error;
+  throw std::out_of_range("ReconstructionComparison: no row '" + key + "'");
+}
+
+std::string ReconstructionComparison::brief_report() const {
+  std::string s = fmt::format("held-out reconstruction of {} motions, per-vertex error (PCA and linear start fitted on {} training motions):\n",
+                              heldout_motions, training_motions);
+  s += fmt::format("  {:<26} {:>9} {:>9} {:>9} {:>13}\n", "model", "mean mm", "median", "vs PCA", "vs lin. start");
+  const double pca = at("pca").mean_mm;
+  const bool has_linear = std::any_of(rows.begin(), rows.end(), [](const ReconstructionRow& r) { return r.key == "linear_start"; });
+  for (const auto& r : rows) {
+    const double m = r.error.mean_mm;
+    s += fmt::format("  {:<26} {:>9.1f} {:>9.1f} {:>+8.0f}% {:>12}\n", r.name, m, r.error.median_mm, 100 * (m / pca - 1),
+                     has_linear ? fmt::format("{:+.0f}%", 100 * (m / at("linear_start").mean_mm - 1)) : "-");
+  }
+  return s;
+}
+
+ReconstructionComparison compare_reconstruction(BodyModelImpl& body, const std::string& run_dir, const AnchoredDataset& train_part,
+                                                const AnchoredDataset& heldout, torch::Device device) {
+  TORCH_CHECK(heldout.size() > 0 && train_part.size() > 0, "compare_reconstruction: empty training split or held-out set");
+  auto phase2 = load_trained_model(run_dir, "best", device);
+  auto phase1 = load_trained_model(run_dir, "phase1_best", device);
+  const auto& config = phase2.config;
+  torch::NoGradGuard no_grad;
+  auto error_of = [&](const DecodedMotion& m) {
+    return vertex_error(body, heldout.theta, heldout.gamma, m.theta, m.gamma, heldout.betas);
+  };
+  ReconstructionComparison c;
+  c.pca_components = config.model.latent_dim() + config.model.beta_dim();
+  c.training_motions = train_part.size();
+  c.heldout_motions = heldout.size();
+  c.rows.push_back({"pca", fmt::format("PCA ({} dims)", c.pca_components), error_of(PcaBaseline(train_part, c.pca_components).reconstruct(heldout))});
+  if (config.model.architecture() == "residual") {
+    auto start = initial_model(train_part, config).first;
+    start->to(device);
+    c.rows.push_back({"linear_start", "linear start (untrained)", error_of(reconstruct(*start, heldout, device))});
+  }
+  c.rows.push_back({"ours_phase1", "ours, phase 1", error_of(reconstruct(*phase1.model, heldout, device))});
+  c.rows.push_back({"ours", "ours", error_of(reconstruct(*phase2.model, heldout, device))});
+  return c;
+}
 
 }  // namespace motionspace

@@ -50,6 +50,10 @@ BodyModelImpl::BodyModelImpl(const BodyModelData& data) : data_(data) {
   weights_ = register_buffer("weights", data.weights.to(f).contiguous());
   faces_ = register_buffer("faces", data.faces.to(torch::kLong).contiguous());
   if (data.posedirs.defined()) posedirs_ = register_buffer("posedirs", data.posedirs.to(f).contiguous());
+  // Joint regression is linear in the vertices, so J(β) needs only the regressed blend shapes.
+  auto Jreg = data.J_regressor.to(torch::kDouble);
+  J_template_ = register_buffer("J_template", torch::matmul(Jreg, data.v_template.to(torch::kDouble)).to(f).contiguous());
+  J_shapedirs_ = register_buffer("J_shapedirs", torch::einsum("jv,vkl->jkl", {Jreg, data.shapedirs.to(torch::kDouble)}).to(f).contiguous());
 }
 
 torch::Tensor BodyModelImpl::pad_betas(const torch::Tensor& betas) const {
@@ -82,30 +86,74 @@ torch::Tensor BodyModelImpl::shaped_vertices(const torch::Tensor& betas) {
 }
 
 torch::Tensor BodyModelImpl::rest_joints(const torch::Tensor& betas) {
-  return vertices_to_joints(J_regressor_, shaped_vertices(betas));
+  return J_template_.unsqueeze(0) + blend_shapes(pad_betas(betas), J_shapedirs_);
+}
+
+BodyModelImpl::VertexRows BodyModelImpl::vertex_rows(const torch::Tensor& vertex_ids) const {
+  if (!vertex_ids.defined()) return {v_template_, shapedirs_, posedirs_, weights_};
+  VertexRows r;
+  r.v_template = v_template_.index_select(0, vertex_ids);
+  r.shapedirs = shapedirs_.index_select(0, vertex_ids);
+  r.weights = weights_.index_select(0, vertex_ids);
+  if (posedirs_.defined())
+    r.posedirs = posedirs_.view({posedirs_.size(0), num_vertices_, 3}).index_select(1, vertex_ids).reshape({posedirs_.size(0), -1});
+  return r;
 }
 
 BodyOutput BodyModelImpl::forward(const torch::Tensor& betas, const torch::Tensor& rotations, const torch::Tensor& trans,
                                   const torch::Tensor& vertex_ids) {
-  auto R = prepare_rotations(rotations);
-  const int64_t B = R.size(0);
-  TORCH_CHECK(betas.size(0) == B && trans.dim() == 2 && trans.size(0) == B && trans.size(1) == 3,
-              "BodyModel: expected betas [B,k] and trans [B,3] with B=", B, ", got ", betas.sizes(), " and ", trans.sizes());
-  // 1. Shape: v_shaped [B,V,3], joints J [B,J,3].
-  auto v_shaped = shaped_vertices(betas);
-  auto J = vertices_to_joints(J_regressor_, v_shaped);
-  // 2. Pose correctives.
-  auto v_posed = posedirs_.defined() ? v_shaped + pose_blend_shapes(R, posedirs_) : v_shaped;
-  auto W = weights_;
-  if (vertex_ids.defined()) {
-    v_posed = v_posed.index_select(1, vertex_ids);
-    W = W.index_select(0, vertex_ids);
-  }
-  // 3. Forward kinematics and skinning.
-  auto fk = rigid_transform(R, J, parents_);
-  auto verts = skin(v_posed, W, fk.A);
-  auto t = trans.unsqueeze(1);
-  return {verts + t, fk.posed_joints + t};
+  TORCH_CHECK(rotations.dim() == 4 && trans.dim() == 2, "BodyModel: expected rotations [B,J,3,3] and trans [B,3], got ", rotations.sizes(),
+              " and ", trans.sizes());
+  auto out = forward_sequences(betas, rotations.unsqueeze(1), trans.unsqueeze(1), vertex_ids);
+  return {out.vertices.squeeze(1), out.joints.squeeze(1)};
+}
+
+BodyOutput BodyModelImpl::forward_sequences(const torch::Tensor& betas, const torch::Tensor& rotations, const torch::Tensor& trans,
+                                            const torch::Tensor& vertex_ids) {
+  TORCH_CHECK(rotations.dim() == 5 && trans.dim() == 3 && trans.size(2) == 3 && rotations.size(0) == trans.size(0) &&
+                  rotations.size(1) == trans.size(1) && betas.dim() == 2 && betas.size(0) == rotations.size(0),
+              "BodyModel: expected betas [B,k], rotations [B,T,J,3,3] and trans [B,T,3], got ", betas.sizes(), ", ", rotations.sizes(),
+              " and ", trans.sizes());
+  const int64_t B = rotations.size(0), T = rotations.size(1);
+  auto R = prepare_rotations(rotations.flatten(0, 1));  // [B·T,J,3,3]
+  const int64_t NJ = R.size(1);
+  // 1. Shape, once per body: v_shaped [B,K,3] on the chosen rows, J [B,J,3].
+  const auto rows = vertex_rows(vertex_ids);
+  const auto b = pad_betas(betas);
+  auto v_shaped = rows.v_template.unsqueeze(0) + blend_shapes(b, rows.shapedirs);
+  // 2. Forward kinematics per frame.
+  auto fk = rigid_transform(R, rest_joints_per_frame(b, T), parents_);
+  auto joints = fk.posed_joints.view({B, T, NJ, 3}) + trans.unsqueeze(2);
+  // 3. Skinning. Without pose correctives, one rest mesh per body is skinned in all its poses at
+  //    once (`skin_rest_mesh`), whose [B,K,J·4+1] coefficients are smaller than `skin`'s
+  //    [K,B·T,12] blended transforms from T = 8 on; correctives make the rest mesh differ per frame.
+  const int64_t K = v_shaped.size(1);
+  if (!rows.posedirs.defined() && T >= 8) return {skin_rest_mesh(v_shaped, rows.weights, fk.A.view({B, T, NJ, 4, 4}), trans), joints};
+  auto v_posed = v_shaped.unsqueeze(1).expand({B, T, K, 3});
+  if (rows.posedirs.defined()) v_posed = v_posed + pose_blend_shapes(R, rows.posedirs).view({B, T, K, 3});
+  auto verts = skin(v_posed.reshape({B * T, K, 3}), rows.weights, fk.A).view({B, T, K, 3});
+  return {verts + trans.unsqueeze(2), joints};
+}
+
+torch::Tensor BodyModelImpl::joint_transforms(const torch::Tensor& betas, const torch::Tensor& rotations) {
+  TORCH_CHECK(rotations.dim() == 5 && betas.dim() == 2 && betas.size(0) == rotations.size(0),
+              "BodyModel::joint_transforms: expected betas [B,k] and rotations [B,T,J,3,3], got ", betas.sizes(), " and ", rotations.sizes());
+  const int64_t B = rotations.size(0), T = rotations.size(1);
+  auto R = prepare_rotations(rotations.flatten(0, 1));
+  return rigid_transform(R, rest_joints_per_frame(betas, T), parents_).A.view({B, T, R.size(1), 4, 4});
+}
+
+torch::Tensor BodyModelImpl::rest_joints_per_frame(const torch::Tensor& betas, int64_t T) {
+  auto J = rest_joints(betas);  // [B,J,3]
+  return J.unsqueeze(1).expand({J.size(0), T, J.size(1), 3}).reshape({-1, J.size(1), 3});
+}
+
+torch::Tensor BodyModelImpl::skinning_gram(const torch::Tensor& betas, const torch::Tensor& vertex_ids) {
+  TORCH_CHECK(!posedirs_.defined(), "BodyModel::skinning_gram: the model has pose correctives, so its meshes are not linear in the transforms");
+  const auto rows = vertex_rows(vertex_ids);
+  auto v_shaped = rows.v_template.unsqueeze(0) + blend_shapes(pad_betas(betas), rows.shapedirs);
+  auto K = rest_mesh_coefficients(v_shaped, rows.weights);  // [B,V,J·4+1]
+  return torch::bmm(K.transpose(1, 2), K);
 }
 
 torch::Tensor BodyModelImpl::posed_joints(const torch::Tensor& betas, const torch::Tensor& rotations, const torch::Tensor& trans) {

@@ -80,4 +80,30 @@ torch::Tensor skin(const torch::Tensor& v_posed, const torch::Tensor& W, const t
   return torch::matmul(T, vh).squeeze(-1).permute({1, 0, 2});
 }
 
+torch::Tensor rest_mesh_coefficients(const torch::Tensor& v_shaped, const torch::Tensor& W) {
+  const int64_t B = v_shaped.size(0), V = v_shaped.size(1), NJ = W.size(1);
+  TORCH_CHECK(v_shaped.dim() == 3 && v_shaped.size(2) == 3 && W.dim() == 2 && W.size(0) == V,
+              "rest_mesh_coefficients: expected v_shaped [B,V,3] and W [V,J], got ", v_shaped.sizes(), " and ", W.sizes());
+  auto ones = torch::ones({B, V, 1}, v_shaped.options());
+  auto vh = torch::cat({v_shaped, ones}, -1);                                                  // [B,V,4]
+  auto K = (W.unsqueeze(0).unsqueeze(-1) * vh.unsqueeze(2)).reshape({B, V, NJ * 4});          // [B,V,J·4]
+  return torch::cat({K, ones}, -1);
+}
+
+torch::Tensor stacked_transforms(const torch::Tensor& A, const torch::Tensor& trans) {
+  TORCH_CHECK(A.dim() == 5 && A.size(3) == 4 && A.size(4) == 4 && trans.dim() == 3 && trans.size(0) == A.size(0) && trans.size(1) == A.size(1) &&
+                  trans.size(2) == 3,
+              "stacked_transforms: expected A [B,T,J,4,4] and trans [B,T,3], got ", A.sizes(), " and ", trans.sizes());
+  const int64_t B = A.size(0), T = A.size(1), NJ = A.size(2);
+  auto A3 = A.index({Slice(), Slice(), Slice(), Slice(0, 3), Slice()});  // [B,T,J,3,4]
+  auto rows = A3.permute({0, 2, 4, 1, 3}).reshape({B, NJ * 4, T * 3});
+  return torch::cat({rows, trans.reshape({B, 1, T * 3})}, 1);
+}
+
+torch::Tensor skin_rest_mesh(const torch::Tensor& v_shaped, const torch::Tensor& W, const torch::Tensor& A, const torch::Tensor& trans) {
+  const int64_t B = v_shaped.size(0), V = v_shaped.size(1), T = A.size(1);
+  // [B,V,J·4+1] x [B,J·4+1,T·3] -> [B,V,T,3] -> [B,T,V,3].
+  return torch::bmm(rest_mesh_coefficients(v_shaped, W), stacked_transforms(A, trans)).view({B, V, T, 3}).permute({0, 2, 1, 3});
+}
+
 }  // namespace motionspace

@@ -267,7 +267,7 @@ CompletionResult complete_motion(const MotionDecoder& decoder, BodyModelImpl& bo
       // 4. Decode, pose the observed anchors, and the three terms (Eq. 5–6).
       auto [m, M] = meshes_at(z, beta, yaw, trans);
       const auto losses = data_terms(m, M);
-      auto data = gno.enabled ? gradnorm.step(losses, z) : [&] { auto s = losses[0]; for (size_t q = 1; q < losses.size(); ++q) s = s + losses[q]; return s; }();
+      auto data = gno.enabled ? gradnorm.step(losses, {M, m.tau}, z) : [&] { auto s = losses[0]; for (size_t q = 1; q < losses.size(); ++q) s = s + losses[q]; return s; }();
       auto loss = data + o.prior_z * z.pow(2).mean() + (o.fit_betas ? o.prior_beta * beta.pow(2).mean() : torch::zeros({}, fopt));
       adam.zero_grad();
       loss.backward();

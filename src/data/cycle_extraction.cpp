@@ -31,6 +31,32 @@ torch::Tensor shifted_index(const torch::Tensor& S, int64_t k) {
 }
 }  // namespace
 
+double heading_change_deg(const torch::Tensor& poses, int64_t start, int64_t end) {
+  TORCH_CHECK(poses.dim() >= 2 && start >= 0 && end >= start && end < poses.size(0), "heading_change_deg: expected poses [T,…] and 0 <= start <= end < T, got ",
+              poses.sizes(), ", ", start, ", ", end);
+  auto root = poses.narrow(0, start, end - start + 1).reshape({end - start + 1, -1}).narrow(1, 0, 3).to(torch::kCPU, torch::kDouble);
+  auto forward = axis_angle_to_matrix(root).select(2, 2);                            // [T,3] = R·(0,0,1)
+  auto yaw = torch::atan2(forward.select(1, 0), forward.select(1, 2));               // [T]
+  if (yaw.size(0) < 2) return 0.0;
+  auto step = yaw.narrow(0, 1, yaw.size(0) - 1) - yaw.narrow(0, 0, yaw.size(0) - 1);
+  step = torch::remainder(step + M_PI, 2 * M_PI) - M_PI;                              // unwrap
+  return step.sum().item<double>() * 180.0 / M_PI;
+}
+
+std::string label_by_heading(const std::string& file_label, double heading_deg, double threshold_deg) {
+  std::string base = file_label;
+  for (const char* suffix : {"-turn-left", "-turn-right", "_turn_left", "_turn_right"}) {
+    const std::string s = suffix;
+    if (base.size() > s.size() && base.compare(base.size() - s.size(), s.size(), s) == 0) {
+      base.resize(base.size() - s.size());
+      break;
+    }
+  }
+  if (std::abs(heading_deg) < threshold_deg) return base;
+  const char sep = file_label.find('_') != std::string::npos ? '_' : '-';
+  return base + sep + "turn" + sep + (heading_deg > 0 ? "left" : "right");
+}
+
 std::vector<CycleTemplate> default_cycle_templates(BodyModelImpl& body, double fps) { return synthetic_cycle_templates(body, "walk", fps); }
 
 std::vector<CycleTemplate> synthetic_cycle_templates(BodyModelImpl& body, const std::string& action, double fps) {
@@ -116,6 +142,7 @@ void CycleExtractionOptions::validate() const {
   if (!(analysis_fps > 0) || !std::isfinite(analysis_fps)) fail("analysis_fps must be positive");
   if (!(gap_speed > 0) || !(gap_rotation > 0)) fail("gap thresholds must be positive");
   if (overlap_frames < 0) fail("overlap_frames must be >= 0");
+  if (!(turn_threshold_deg > 0) || !std::isfinite(turn_threshold_deg)) fail("turn_threshold_deg must be positive");
   anchoring.validate();
 }
 
@@ -234,9 +261,15 @@ CycleExtractionResult extract_cycles(const RawDataset& raw, BodyModelImpl& body,
       for (const auto& c : accepted) res.dataset.attributes[name].push_back(values[static_cast<size_t>(c.motion)]);
     for (const auto& [name, values] : raw.text_attributes)
       for (const auto& c : accepted) res.dataset.text_attributes[name].push_back(values[static_cast<size_t>(c.motion)]);
-    for (const auto& c : accepted) {
+    for (size_t i = 0; i < accepted.size(); ++i) {
+      const auto& c = accepted[i];
+      const RawMotion& m = raw.motions[static_cast<size_t>(c.motion)];
+      const double heading = heading_change_deg(m.poses, c.start, c.end);
       res.dataset.attributes["cycle_template"].push_back(c.template_index);
       res.dataset.attributes["dtw_distance"].push_back(c.distance);
+      res.dataset.attributes["heading_change_deg"].push_back(heading);
+      res.dataset.text_attributes["file_label"].push_back(m.label);
+      res.dataset.labels[i] = label_by_heading(m.label, heading, options.turn_threshold_deg);
     }
   }
   res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -4,6 +4,7 @@
 #include <stdexcept>
 
 #include "motionspace/body/body_model.h"
+#include "motionspace/body/lbs.h"
 #include "motionspace/io/npz.h"
 #include "motionspace/io/parse_error.h"
 #include "motionspace/motion/rotation.h"
@@ -141,11 +142,25 @@ torch::Tensor anchor_meshes(BodyModelImpl& body, const torch::Tensor& theta, con
                   theta.size(0) == betas.size(0) && theta.size(1) == gamma.size(1),
               "anchor_meshes: expected theta [B,N,J,6], gamma [B,N,3], betas [B,NB], got ", theta.sizes(), ", ", gamma.sizes(),
               ", ", betas.sizes());
-  const int64_t B = theta.size(0), N = theta.size(1), J = theta.size(2);
-  auto R = rotation_6d_to_matrix(theta).view({B * N, J, 3, 3});
-  auto b = betas.unsqueeze(1).expand({B, N, betas.size(1)}).reshape({B * N, betas.size(1)});
-  auto out = body.forward(b, R, gamma.reshape({B * N, 3}), vertex_ids);
-  return out.vertices.view({B, N, -1, 3});
+  // Shape once per motion, pose per anchor.
+  return body.forward_sequences(betas, rotation_6d_to_matrix(theta), gamma, vertex_ids).vertices;
+}
+
+torch::Tensor anchor_mesh_squared_error(BodyModelImpl& body, const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& theta_hat,
+                                        const torch::Tensor& gamma_hat, const torch::Tensor& betas, const torch::Tensor& vertex_ids) {
+  TORCH_CHECK(theta.sizes() == theta_hat.sizes() && gamma.sizes() == gamma_hat.sizes(), "anchor_mesh_squared_error: expected motions of equal shape, got ",
+              theta.sizes(), " and ", theta_hat.sizes());
+  if (body.has_pose_correctives()) {
+    auto M = anchor_meshes(body, theta, gamma, betas, vertex_ids), M_hat = anchor_meshes(body, theta_hat, gamma_hat, betas, vertex_ids);
+    return (M_hat - M).square().sum({1, 2, 3});
+  }
+  // ΔÃ [B,J·4+1,N·3]; Σ_(t,r) ΔÃ[:,t,r]ᵀ G ΔÃ[:,t,r].
+  auto stacked = [&](const torch::Tensor& th, const torch::Tensor& ga) {
+    return stacked_transforms(body.joint_transforms(betas, rotation_6d_to_matrix(th)), ga);
+  };
+  auto dA = stacked(theta_hat, gamma_hat) - stacked(theta, gamma);
+  auto G = body.skinning_gram(betas, vertex_ids);
+  return (dA * torch::bmm(G, dA)).sum({1, 2});
 }
 
 }  // namespace motionspace

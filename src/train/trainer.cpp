@@ -22,6 +22,7 @@
 #include "motionspace/io/atomic_file.h"
 #include "motionspace/io/parse_error.h"
 #include "motionspace/motion/motion.h"
+#include "motionspace/train/train_step.h"
 
 namespace motionspace {
 namespace {
@@ -130,9 +131,6 @@ void load_model_from(torch::serialize::InputArchive& a, CvaeImpl& model, const s
   }
 }
 
-/// (a − b)² summed over each motion's elements, averaged over the batch: the paper's (χ − χ̂)².
-torch::Tensor sq_error(const torch::Tensor& a, const torch::Tensor& b) { return (a - b).pow(2).flatten(1).sum(1).mean(); }
-
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------
@@ -155,7 +153,7 @@ json TrainConfig::to_json() const {
                      {"architecture", model.architecture()}, {"num_anchors", model.num_anchors()}, {"num_joints", model.num_joints()}}},
           {"epochs_phase1", epochs_phase1}, {"epochs_phase2", epochs_phase2}, {"batch_size", batch_size}, {"lr", lr}, {"lr_phase2", lr_phase2},
           {"lr_final_fraction", lr_final_fraction}, {"kl_weight", kl_weight}, {"kl_squared", kl_squared},
-          {"gradnorm", {{"alpha", gradnorm.alpha}, {"lr", gradnorm.lr}, {"enabled", gradnorm.enabled}}},
+          {"gradnorm", {{"alpha", gradnorm.alpha}, {"lr", gradnorm.lr}, {"enabled", gradnorm.enabled}, {"min_weight", gradnorm.min_weight}}},
           {"val_fraction", val_fraction}, {"seed", seed}, {"spatial_vertices", spatial_vertices}, {"grad_clip", grad_clip},
           {"morphology_init", morphology_init}, {"init_components", init_components}, {"body", body}};
 }
@@ -191,9 +189,12 @@ TrainConfig TrainConfig::from_json(const json& j) {
     c.kl_squared = j.value("kl_squared", c.kl_squared);
     if (j.contains("gradnorm")) {
       const auto& g = j["gradnorm"];
+      for (const auto& [k, v] : g.items())
+        if (k != "alpha" && k != "lr" && k != "enabled" && k != "min_weight") throw std::invalid_argument("train config: unknown key 'gradnorm." + k + "'");
       c.gradnorm.alpha = g.value("alpha", c.gradnorm.alpha);
       c.gradnorm.lr = g.value("lr", c.gradnorm.lr);
       c.gradnorm.enabled = g.value("enabled", c.gradnorm.enabled);
+      c.gradnorm.min_weight = g.value("min_weight", c.gradnorm.min_weight);
     }
     c.val_fraction = j.value("val_fraction", c.val_fraction);
     c.seed = j.value("seed", c.seed);
@@ -236,6 +237,29 @@ std::vector<int64_t> validation_split(const std::vector<std::string>& sources, d
   return idx;
 }
 
+std::pair<AnchoredDataset, AnchoredDataset> split_by_source(const AnchoredDataset& data, const TrainConfig& config) {
+  const auto val = validation_split(data.sources, config.val_fraction, config.seed);
+  std::vector<bool> is_val(static_cast<size_t>(data.size()), false);
+  for (int64_t i : val) is_val[static_cast<size_t>(i)] = true;
+  std::vector<int64_t> tr;
+  for (int64_t i = 0; i < data.size(); ++i)
+    if (!is_val[static_cast<size_t>(i)]) tr.push_back(i);
+  return {data.subset(tr), data.subset(val)};
+}
+
+std::pair<Cvae, MotionStats> initial_model(const AnchoredDataset& train_part, const TrainConfig& config) {
+  Cvae model(config.model);
+  // The linear start of the residual model is conditional on the βs the decoder sees.
+  const int64_t kb = config.morphology_init ? std::min<int64_t>(config.model.beta_dim(), train_part.betas.size(1)) : 0;
+  const int64_t components = config.model.architecture() != "residual" ? 0
+                             : config.init_components > 0       ? std::min(config.init_components, config.model.latent_dim())
+                                                                : config.model.latent_dim();
+  MotionStats stats = MotionStats::from_data(train_part.theta.cpu(), train_part.gamma.cpu(), train_part.tau.cpu(), components,
+                                             train_part.betas.cpu().narrow(1, 0, kb));
+  model->set_stats(stats);
+  return {model, stats};
+}
+
 // ---------------------------------------------------------------------------------------------
 TrainSummary train(const AnchoredDataset& data, BodyModel& body, const TrainConfig& config_in, const TrainRunOptions& run) {
   const auto t_start = Clock::now();
@@ -272,36 +296,21 @@ TrainSummary train(const AnchoredDataset& data, BodyModel& body, const TrainConf
 
   // 2. Model, optimiser, GradNorm, RNG.
   torch::manual_seed(config.seed);
-  Cvae model(config.model);
-  // The linear start of the residual model is conditional on the βs the decoder sees.
-  const int64_t kb = config.morphology_init ? std::min<int64_t>(config.model.beta_dim(), tr_betas.size(1)) : 0;
-  const MotionStats stats = MotionStats::from_data(tr_theta.cpu(), tr_gamma.cpu(), tr_tau.cpu(),
-                                                   config.model.architecture() == "residual"
-                                                       ? (config.init_components > 0 ? std::min(config.init_components, config.model.latent_dim())
-                                                                                     : config.model.latent_dim())
-                                                       : 0,
-                                                   tr_betas.cpu().narrow(1, 0, kb));
-  model->set_stats(stats);
-  // Phase-1 errors are measured in units of each feature's standard deviation over the training set.
-  const auto theta_std = stats.theta_std.to(dev), gamma_std = stats.gamma_std.to(dev), tau_std = stats.tau_std.to(dev);
+  auto initial = initial_model(data.subset(train_idx_v), config);
+  Cvae model = initial.first;
+  const MotionStats stats = initial.second;
   model->to(dev);
   auto shuffle_gen = at::detail::createCPUGenerator(config.seed + 1);
-  auto optimizer = std::make_unique<torch::optim::Adam>(model->parameters(), torch::optim::AdamOptions(config.lr));
-  auto gradnorm = std::make_unique<GradNorm>(3, config.gradnorm, dev);
+  TrainStep trainer(model, body, config, stats, dev);
   RunState st;
-  torch::Tensor spatial_ids;
-  double vertex_scale = 1.0;
-  if (config.spatial_vertices > 0 && config.spatial_vertices < body->num_vertices()) {
-    spatial_ids = torch::linspace(0, body->num_vertices() - 1, config.spatial_vertices).round().to(torch::kLong).to(dev);
-    vertex_scale = static_cast<double>(body->num_vertices()) / config.spatial_vertices;
-  }
 
   // 3. Resume.
   if (run.resume) {
     torch::serialize::InputArchive a;
     load_archive(a, last_path);
     const json meta = read_meta(a, last_path);
-    if (meta["config"] != config.to_json())
+    // Compared through from_json, so keys added since the checkpoint was written take their defaults.
+    if (TrainConfig::from_json(meta["config"]).to_json() != config.to_json())
       throw ParseError(last_path, "config", "the checkpoint was trained with another configuration: " + meta["config"].dump() +
                                                 " (now " + config.to_json().dump() + ")");
     load_model_from(a, *model, last_path);
@@ -316,12 +325,12 @@ TrainSummary train(const AnchoredDataset& data, BodyModel& body, const TrainConf
       st.gradnorm_time[p] = meta["gradnorm_time"][p];
       st.steps[p] = meta["steps"][p];
     }
-    if (st.phase == 2) gradnorm = std::make_unique<GradNorm>(2, config.gradnorm, dev);
+    if (st.phase == 2) trainer.start_phase(2);
     try {
       torch::serialize::InputArchive o;
       a.read("optimizer", o);
-      optimizer->load(o);
-      gradnorm->load(a);
+      trainer.optimizer().load(o);
+      trainer.gradnorm().load(a);
       torch::Tensor g, s;
       a.read("rng_global", g);
       a.read("rng_shuffle", s);
@@ -344,16 +353,13 @@ TrainSummary train(const AnchoredDataset& data, BodyModel& body, const TrainConf
   summary.train_motions = n_train;
   summary.val_motions = static_cast<int64_t>(val_idx_v.size());
   const bool tty = run.progress && ::isatty(STDERR_FILENO);
+  auto last_progress = Clock::now();
   const int64_t steps_per_epoch = (n_train + config.batch_size - 1) / config.batch_size;
-  auto kl_term = [&](const torch::Tensor& mu, const torch::Tensor& logvar) {
-    auto kl = kl_divergence(mu, logvar);
-    return config.kl_squared ? kl.pow(2) : kl;
-  };
   auto validate = [&]() {
     model->eval();
     torch::NoGradGuard no_grad;
     auto out = model->forward(va_theta, va_gamma, va_tau, va_betas);
-    auto err = vertex_error(*body, va_theta, va_gamma, out.motion.theta, out.motion.gamma, va_betas, 16, spatial_ids);
+    auto err = vertex_error(*body, va_theta, va_gamma, out.motion.theta, out.motion.gamma, va_betas, 16, trainer.spatial_vertex_ids());
     model->train();
     return err.mean_mm;
   };
@@ -368,8 +374,7 @@ TrainSummary train(const AnchoredDataset& data, BodyModel& body, const TrainConf
       st.step = 0;
       st.permutation = torch::Tensor();
       if (st.phase == 2) {
-        optimizer = std::make_unique<torch::optim::Adam>(model->parameters(), torch::optim::AdamOptions(config.lr_phase2));
-        gradnorm = std::make_unique<GradNorm>(2, config.gradnorm, dev);
+        trainer.start_phase(2);
         if (config.epochs_phase2 > 0 && fs::exists(fs::path(run.run_dir) / "phase1_best.pt")) {
           // Phase 2 starts from the best phase-1 model.
           torch::serialize::InputArchive a;
@@ -383,63 +388,38 @@ TrainSummary train(const AnchoredDataset& data, BodyModel& body, const TrainConf
     const double progress_frac = epochs > 1 ? static_cast<double>(st.epoch) / (epochs - 1) : 0.0;
     const double lr0 = phase == 1 ? config.lr : config.lr_phase2;
     const double lr = lr0 * (config.lr_final_fraction + (1 - config.lr_final_fraction) * 0.5 * (1 + std::cos(M_PI * progress_frac)));
-    for (auto& g : optimizer->param_groups()) static_cast<torch::optim::AdamOptions&>(g.options()).lr(lr);
+    trainer.set_learning_rate(lr);
     if (!st.permutation.defined() || st.step == 0) st.permutation = torch::randperm(n_train, shuffle_gen, torch::kLong).to(dev);
     const auto t_epoch = Clock::now();
     double seen = 0;
-    std::map<std::string, double> acc;
+    std::map<std::string, torch::Tensor> acc;  // Σ over the epoch's motions, on the device
     for (; st.step < steps_per_epoch; ++st.step) {
       const auto t_step = Clock::now();
       auto idx = st.permutation.narrow(0, st.step * config.batch_size, std::min<int64_t>(config.batch_size, n_train - st.step * config.batch_size));
-      auto theta = tr_theta.index_select(0, idx), gamma = tr_gamma.index_select(0, idx), tau = tr_tau.index_select(0, idx),
-           betas = tr_betas.index_select(0, idx);
-      auto out = model->forward(theta, gamma, tau, betas);
-      auto kl = kl_term(out.mu, out.logvar);
-      auto l_time = sq_error(out.motion.tau / tau_std, tau / tau_std);
-      torch::Tensor total;
-      std::map<std::string, torch::Tensor> parts = {{"kl", kl}, {"time", l_time}};
-      if (phase == 1) {
-        auto l_pose = sq_error(out.motion.theta / theta_std, theta / theta_std), l_trans = sq_error(out.motion.gamma / gamma_std, gamma / gamma_std);
-        parts["pose"] = l_pose;
-        parts["trans"] = l_trans;
-        total = gradnorm->step({l_pose, l_trans, l_time}, model->last_shared_weight()) + config.kl_weight * kl;
-      } else {
-        torch::Tensor target;
-        {
-          torch::NoGradGuard no_grad;
-          target = anchor_meshes(*body, theta, gamma, betas, spatial_ids);
-        }
-        auto pred = anchor_meshes(*body, out.motion.theta, out.motion.gamma, betas, spatial_ids);
-        // Σ over anchors and vertices of ‖m − m̂‖² (scaled to the full mesh when a subset is used).
-        auto l_spatial = sq_error(pred, target) * vertex_scale;
-        parts["spatial"] = l_spatial;
-        total = gradnorm->step({l_spatial, l_time}, model->last_shared_weight()) + config.kl_weight * kl;
-      }
-      optimizer->zero_grad();
-      total.backward();
-      if (config.grad_clip > 0) torch::nn::utils::clip_grad_norm_(model->parameters(), config.grad_clip);
-      optimizer->step();
-      // Book-keeping (one host sync per step for the progress display).
+      const MotionBatch batch{tr_theta.index_select(0, idx), tr_gamma.index_select(0, idx), tr_tau.index_select(0, idx),
+                              tr_betas.index_select(0, idx)};
+      StepLosses losses = trainer.run(batch);
       const double n = static_cast<double>(idx.size(0));
-      acc["loss"] += total.item<double>() * n;
-      for (auto& [k, v] : parts) acc[k] += v.item<double>() * n;
+      losses.parts["loss"] = losses.total;
+      for (auto& [k, v] : losses.parts) acc[k] = acc.count(k) ? acc[k] + v.detach() * n : v.detach() * n;
       seen += n;
       st.step_time[phase] += seconds_since(t_step);
-      st.gradnorm_time[phase] += gradnorm->last_overhead_seconds();
+      st.gradnorm_time[phase] += trainer.gradnorm().last_overhead_seconds();
       st.steps[phase] += 1;
-      if (tty) {
+      if (tty && seconds_since(last_progress) > 0.5) {  // the display's host sync, at most twice a second
+        last_progress = Clock::now();
         const double frac = static_cast<double>(st.step + 1) / steps_per_epoch;
         const double per_step = st.step_time[phase] / static_cast<double>(st.steps[phase]);
         const double remaining = per_step * static_cast<double>((epochs - st.epoch - 1) * steps_per_epoch + (steps_per_epoch - st.step - 1));
         const int bar = static_cast<int>(frac * 24);
         std::fprintf(stderr, "\r[phase %d] epoch %d/%d [%s%s] %3.0f%% ETA %s loss %.4g   ", phase, st.epoch + 1, epochs,
                      std::string(static_cast<size_t>(bar), '#').c_str(), std::string(static_cast<size_t>(24 - bar), '.').c_str(), 100 * frac,
-                     format_duration(remaining).c_str(), acc["loss"] / seen);
+                     format_duration(remaining).c_str(), acc["loss"].item<double>() / seen);
         std::fflush(stderr);
       }
       if (g_stop_signal || (run.stop_after_steps >= 0 && st.steps[1] + st.steps[2] >= run.stop_after_steps)) {
         st.step += 1;
-        save_checkpoint(last_path, *model, *optimizer, *gradnorm, st, config, shuffle_gen);
+        save_checkpoint(last_path, *model, trainer.optimizer(), trainer.gradnorm(), st, config, shuffle_gen);
         if (tty) std::fprintf(stderr, "\n");
         summary.interrupted = true;
         summary.seconds = seconds_since(t_start);
@@ -451,24 +431,24 @@ TrainSummary train(const AnchoredDataset& data, BodyModel& body, const TrainConf
     st.epoch += 1;
     st.step = 0;
     json rec = {{"phase", phase}, {"epoch", st.epoch}, {"lr", lr}, {"val_vertex_mm", val_mm}, {"seconds", seconds_since(t_epoch)}};
-    for (auto& [k, v] : acc) rec["train"][k] = v / seen;
-    auto w = gradnorm->weights().cpu();
-    const std::vector<std::string> names = phase == 1 ? std::vector<std::string>{"pose", "trans", "time"} : std::vector<std::string>{"spatial", "time"};
+    for (auto& [k, v] : acc) rec["train"][k] = v.item<double>() / seen;
+    auto w = trainer.gradnorm().weights().cpu();
+    const std::vector<std::string> names = trainer.weighted_terms();
     for (size_t i = 0; i < names.size(); ++i) rec["weights"][names[i]] = w[static_cast<int64_t>(i)].item<double>();
     st.log.push_back(rec);
     double& best = phase == 1 ? st.best_phase1 : st.best_phase2;
     if (val_mm < best) {
       best = val_mm;
-      save_checkpoint((fs::path(run.run_dir) / (phase == 1 ? "phase1_best.pt" : "best.pt")).string(), *model, *optimizer, *gradnorm, st,
-                      config, shuffle_gen);
+      save_checkpoint((fs::path(run.run_dir) / (phase == 1 ? "phase1_best.pt" : "best.pt")).string(), *model, trainer.optimizer(),
+                      trainer.gradnorm(), st, config, shuffle_gen);
     }
-    save_checkpoint(last_path, *model, *optimizer, *gradnorm, st, config, shuffle_gen);
+    save_checkpoint(last_path, *model, trainer.optimizer(), trainer.gradnorm(), st, config, shuffle_gen);
     std::string lines;
     for (const auto& r : st.log) lines += r.dump() + "\n";
     write_file_atomically((fs::path(run.run_dir) / "log.jsonl").string(), lines);
     if (run.progress) {
       if (tty) std::fprintf(stderr, "\r");
-      std::fprintf(stderr, "[phase %d] epoch %d/%d loss %.4g val %.1f mm (best %.1f) %.1fs%s\n", phase, st.epoch, epochs, acc["loss"] / seen,
+      std::fprintf(stderr, "[phase %d] epoch %d/%d loss %.4g val %.1f mm (best %.1f) %.1fs%s\n", phase, st.epoch, epochs, acc["loss"].item<double>() / seen,
                    val_mm, best, seconds_since(t_epoch), tty ? "                    " : "");
     }
   }

@@ -81,13 +81,39 @@ TEST(CycleExtraction, FindsKnownBoundariesWithinTwoFrames) {
   ASSERT_EQ(r.dataset.size(), static_cast<int64_t>(r.cycles.size()));
   for (int64_t i = 0; i < r.dataset.size(); ++i) {
     const auto& c = r.cycles[static_cast<size_t>(i)];
-    EXPECT_EQ(r.dataset.labels[static_cast<size_t>(i)], raw.motions[static_cast<size_t>(c.motion)].label);
+    // Labelled by what the cycle does; the file's label is kept.
+    const auto& file_label = raw.motions[static_cast<size_t>(c.motion)].label;
+    const double heading = r.dataset.attributes.at("heading_change_deg")[static_cast<size_t>(i)];
+    EXPECT_EQ(r.dataset.text_attributes.at("file_label")[static_cast<size_t>(i)], file_label);
+    EXPECT_EQ(r.dataset.labels[static_cast<size_t>(i)], label_by_heading(file_label, heading, 30.0));
+    if (file_label == "walk") EXPECT_LT(std::abs(heading), 5.0);
+    if (file_label == "walk_turn_left") EXPECT_GT(heading, 20.0);    // 0.5–1.4 rad per cycle
+    if (file_label == "walk_turn_right") EXPECT_LT(heading, -20.0);
     EXPECT_EQ(r.dataset.source_start[i].item<int64_t>(), c.start);
     EXPECT_EQ(r.dataset.source_end[i].item<int64_t>(), c.end);
     EXPECT_NEAR(r.dataset.tau[i][-1].item<double>(), c.duration, 1e-4);
   }
   EXPECT_EQ(r.dataset.attributes.at("dtw_distance").size(), r.cycles.size());
   EXPECT_EQ(r.dataset.attributes.at("stride").size(), r.cycles.size());
+}
+
+TEST(CycleExtraction, HeadingChangeAndTurnLabels) {
+  // A root turning about +Y (Y up) by 90° to the left over 11 frames, then 45° back.
+  auto poses = torch::zeros({16, 24, 3});
+  for (int t = 0; t <= 10; ++t) poses[t][0][1] = 0.5 * M_PI * t / 10.0;
+  for (int t = 11; t < 16; ++t) poses[t][0][1] = 0.5 * M_PI - 0.25 * M_PI * (t - 10) / 5.0;
+  EXPECT_NEAR(heading_change_deg(poses, 0, 10), 90.0, 1e-4);
+  EXPECT_NEAR(heading_change_deg(poses, 10, 15), -45.0, 1e-4);
+  EXPECT_NEAR(heading_change_deg(poses.reshape({16, 72}), 0, 15), 45.0, 1e-4);
+  // Across ±180° the yaw is unwrapped.
+  auto spin = torch::zeros({5, 24, 3});
+  for (int t = 0; t < 5; ++t) spin[t][0][1] = 2.8 + 0.2 * t;  // 160° … 206°
+  EXPECT_NEAR(heading_change_deg(spin, 0, 4), 0.8 * 180.0 / M_PI, 1e-3);
+  EXPECT_EQ(label_by_heading("walk-turn-left", 6.0, 30.0), "walk");
+  EXPECT_EQ(label_by_heading("walk-turn-left", -50.0, 30.0), "walk-turn-right");
+  EXPECT_EQ(label_by_heading("walk", 31.0, 30.0), "walk-turn-left");
+  EXPECT_EQ(label_by_heading("walk_turn_right", -40.0, 30.0), "walk_turn_right");
+  EXPECT_EQ(label_by_heading("run", -10.0, 30.0), "run");
 }
 
 TEST(CycleExtraction, NoCycleSpansAGapAndDurationsArePruned) {

@@ -4,6 +4,9 @@
 /// F(D(E(χ)), β) against F(χ, β), and the linear PCA baseline on [χ, β].
 #include <torch/types.h>
 
+#include <string>
+#include <vector>
+
 #include "motionspace/body/body_model.h"
 #include "motionspace/data/motion_dataset.h"
 #include "motionspace/model/cvae.h"
@@ -13,6 +16,7 @@ namespace motionspace {
 /// Per-vertex errors of a set of reconstructions.
 struct ReconstructionError {
   double mean_mm = 0;        ///< mean Euclidean vertex distance, millimetres
+  double median_mm = 0;      ///< median over motions of each motion's mean (the Tukey box's median)
   double squared_m2 = 0;     ///< the paper's (1/nk)·Σ‖M − M̂‖², m²
   torch::Tensor per_motion_mm;  ///< [S] mean over anchors and vertices
   torch::Tensor per_anchor_mm;  ///< [N] mean over motions and vertices (the per-frame breakdown)
@@ -54,5 +58,36 @@ class PcaBaseline {
   torch::Tensor mean_, std_, basis_, coefficient_std_;  // [D], [D], [D,K], [K]
   int64_t N_ = 0, J_ = 0, NB_ = 0;
 };
+
+/// One model's row of the held-out comparison.
+struct ReconstructionRow {
+  std::string key;    ///< "pca", "linear_start", "ours_phase1" or "ours" (JSON keys)
+  std::string name;   ///< for tables and figures, e.g. "PCA (72 dims)"
+  ReconstructionError error;
+};
+
+/// Section 4.2's held-out protocol, the one every command that reports reconstruction uses
+/// (`train`, `eval recon`, `demo`): each row's per-vertex error on the same held-out motions.
+struct ReconstructionComparison {
+  /// In this order: PCA on [χ, β] with dim z + dim β components fitted on the run's training split;
+  /// the linear start the residual model begins from, before any step (`initial_model` on the same
+  /// split; "residual" architecture only); the best phase-1 model; the best model (phase 2).
+  std::vector<ReconstructionRow> rows;
+  int64_t pca_components = 0;
+  int64_t training_motions = 0;  ///< the training split PCA and the linear start were fitted on
+  int64_t heldout_motions = 0;
+  /// The row with `key`; throws std::out_of_range when absent.
+  const ReconstructionError& at(const std::string& key) const;
+  /// One line per row: mean and median (mm), and the change against PCA and the linear start.
+  std::string brief_report() const;
+};
+
+/// Runs the protocol for the run in `run_dir` (its best.pt and phase1_best.pt).
+/// @param[in] body          the run's body model
+/// @param[in] train_part    the run's training split (`split_by_source(data, config).first`)
+/// @param[in] heldout       motions none of whose sources were trained on
+/// @param[in] device        where to evaluate
+ReconstructionComparison compare_reconstruction(BodyModelImpl& body, const std::string& run_dir, const AnchoredDataset& train_part,
+                                                const AnchoredDataset& heldout, torch::Device device);
 
 }  // namespace motionspace

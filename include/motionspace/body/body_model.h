@@ -54,6 +54,32 @@ class BodyModelImpl : public torch::nn::Module {
   BodyOutput forward(const torch::Tensor& betas, const torch::Tensor& rotations, const torch::Tensor& trans,
                      const torch::Tensor& vertex_ids = {});
 
+  /// The same for B bodies each in T poses (e.g. the anchors of B motions): the shape stage runs
+  /// once per body, and only the chosen vertices' rows of the template, shape and pose blend
+  /// shapes and skinning weights are evaluated (the joints come from the regressor applied to the
+  /// blend shapes, J(β) = 𝒥 v_template + Σ β_l 𝒥 S_l, so they match the full mesh's exactly).
+  /// @param[in] betas      [B,k]
+  /// @param[in] rotations  [B,T,J,3,3] (or the SMPL layout [B,T,24,3,3])
+  /// @param[in] trans      [B,T,3]
+  /// @param[in] vertex_ids optional [K] int64
+  /// @return vertices [B,T,K,3] (K = V without `vertex_ids`), joints [B,T,J,3]
+  BodyOutput forward_sequences(const torch::Tensor& betas, const torch::Tensor& rotations, const torch::Tensor& trans,
+                               const torch::Tensor& vertex_ids = {});
+
+  /// Whether the model has pose-corrective blend shapes (then a posed mesh is not linear in the
+  /// joint transforms, and `skinning_gram` does not apply).
+  bool has_pose_correctives() const { return posedirs_.defined(); }
+
+  /// The joint transforms of B bodies in T poses (forward kinematics on J(β)).
+  /// @param[in] betas [B,k]  @param[in] rotations [B,T,J,3,3] (or SMPL layout)  @return A [B,T,J,4,4]
+  torch::Tensor joint_transforms(const torch::Tensor& betas, const torch::Tensor& rotations);
+
+  /// G = K̃ᵀK̃ of `rest_mesh_coefficients` for each body's rest mesh (model without pose correctives):
+  /// for two posings of the same body, Σ_i ‖m_i − m̂_i‖² = tr(ΔÃᵀ G ΔÃ) with ΔÃ the difference of
+  /// their `stacked_transforms`, a vertex loss that forms no mesh.
+  /// @param[in] betas [B,k]  @param[in] vertex_ids optional [K] (rows summed over)  @return [B,J·4+1,J·4+1]
+  torch::Tensor skinning_gram(const torch::Tensor& betas, const torch::Tensor& vertex_ids = {});
+
   /// Posed joints only (no skinning): [B,J,3]. Same inputs as forward.
   torch::Tensor posed_joints(const torch::Tensor& betas, const torch::Tensor& rotations, const torch::Tensor& trans);
   /// Shaped rest-pose vertices v_shaped [B,V,3].
@@ -81,6 +107,13 @@ class BodyModelImpl : public torch::nn::Module {
  private:
   torch::Tensor pad_betas(const torch::Tensor& betas) const;
   torch::Tensor prepare_rotations(const torch::Tensor& rotations) const;
+  /// The model's per-vertex arrays restricted to `vertex_ids` (all of them when undefined).
+  struct VertexRows {
+    torch::Tensor v_template, shapedirs, posedirs, weights;  // [K,3], [K,3,NB], [P,K*3] or undefined, [K,J]
+  };
+  VertexRows vertex_rows(const torch::Tensor& vertex_ids) const;
+  /// J(β) of each body repeated for its T frames: [B·T,J,3].
+  torch::Tensor rest_joints_per_frame(const torch::Tensor& betas, int64_t T);
 
   BodyModelData data_;
   std::string kind_;
@@ -88,6 +121,7 @@ class BodyModelImpl : public torch::nn::Module {
   std::vector<std::string> joint_names_;
   int64_t num_vertices_ = 0, num_betas_ = 0;
   torch::Tensor v_template_, shapedirs_, posedirs_, J_regressor_, weights_, faces_;
+  torch::Tensor J_template_, J_shapedirs_;  // [J,3] = 𝒥 v_template, [J,3,NB] = 𝒥 S
 };
 TORCH_MODULE(BodyModel);
 

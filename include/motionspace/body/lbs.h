@@ -49,4 +49,24 @@ RigidTransformResult rigid_transform(const torch::Tensor& rotations, const torch
 /// @return            [B,V,3]
 torch::Tensor skin(const torch::Tensor& v_posed, const torch::Tensor& W, const torch::Tensor& A);
 
+/// Coefficients of rest-mesh skinning with translation, K̃ = [W ⊗ [v;1], 1]: without per-frame
+/// correctives a posed mesh is linear in the joint transforms, m = K̃ · Ã (`stacked_transforms`).
+/// @param[in] v_shaped [B,V,3] rest vertices of each body
+/// @param[in] W        [V,J] skinning weights
+/// @return K̃           [B,V,J·4+1], column (j,c) = W_ij ṽ_ic, last column 1
+torch::Tensor rest_mesh_coefficients(const torch::Tensor& v_shaped, const torch::Tensor& W);
+
+/// The transforms of T poses as `rest_mesh_coefficients` multiplies them.
+/// @param[in] A     [B,T,J,4,4] (only the top three rows are used)
+/// @param[in] trans [B,T,3] global translation
+/// @return Ã        [B,J·4+1,T·3]: row (j,c), column (t,r) = A_tj[r,c]; last row t_t[r]
+torch::Tensor stacked_transforms(const torch::Tensor& A, const torch::Tensor& trans);
+
+/// Linear blend skinning of one rest mesh per body in T poses (no per-frame correctives) as one
+/// batched GEMM per body, K̃ · Ã: equal in value to `skin` of the mesh repeated over the frames
+/// plus the translation, without its [V,B·T,3,4] blended transforms.
+/// @param[in] v_shaped [B,V,3]  @param[in] W [V,J]  @param[in] A [B,T,J,4,4]  @param[in] trans [B,T,3]
+/// @return             [B,T,V,3]
+torch::Tensor skin_rest_mesh(const torch::Tensor& v_shaped, const torch::Tensor& W, const torch::Tensor& A, const torch::Tensor& trans);
+
 }  // namespace motionspace

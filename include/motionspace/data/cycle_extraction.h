@@ -69,6 +69,7 @@ struct CycleExtractionOptions {
   int overlap_frames = 2;       ///< a candidate may be trimmed by this many frames (analysis rate) where it runs into a kept cycle
   double gap_speed = 10.0;      ///< m/s: a root jump faster than this between frames is a gap
   double gap_rotation = 1.5;    ///< rad: a hip/knee rotation jump larger than this between frames is a gap
+  double turn_threshold_deg = 30.0;  ///< a cycle whose heading changes by at least this much is labelled a turn (`label_by_heading`)
   AnchoringOptions anchoring;   ///< n anchors, canonicalisation
   /// Throws std::invalid_argument on bad values.
   void validate() const;
@@ -94,8 +95,20 @@ struct CycleExtractionResult {
   std::string brief_report() const;
 };
 
+/// Heading change of the root over frames [start, end]: the unwrapped yaw of the body's forward
+/// axis (+Z, Y up), in degrees, positive to the left (counter-clockwise seen from above).
+/// @param[in] poses [T,J,3] or [T,J·3] axis-angle, SMPL layout (joint 0 = global orientation)
+double heading_change_deg(const torch::Tensor& poses, int64_t start, int64_t end);
+
+/// What a cycle does, from the label of its file and its measured heading change: the file's
+/// locomotion without a turn suffix ("walk-turn-left" → "walk"), plus "-turn-left" or
+/// "-turn-right" ("_turn_left" … for labels written with underscores) when |Δ| ≥ threshold.
+/// File names say what a take was meant to be; most cycles of Bandai's turn takes are straight.
+std::string label_by_heading(const std::string& file_label, double heading_change_deg, double threshold_deg);
+
 /// Extracts the cycles of every motion of `raw` (Section 4.1). Attributes (numeric and text) are
-/// carried over from each motion; `cycle_template` (index), `dtw_distance` are added.
+/// carried over from each motion; `cycle_template` (index), `dtw_distance`, `heading_change_deg`
+/// and the text attribute `file_label` are added, and each cycle is labelled by `label_by_heading`.
 /// @param[in] templates empty = default_cycle_templates(body)
 CycleExtractionResult extract_cycles(const RawDataset& raw, BodyModelImpl& body, const std::vector<CycleTemplate>& templates = {},
                                      const CycleExtractionOptions& options = {});

@@ -94,4 +94,16 @@ RawMotion playback(const AnchoredMotion& motion, double fps);
 torch::Tensor anchor_meshes(BodyModelImpl& body, const torch::Tensor& theta, const torch::Tensor& gamma,
                             const torch::Tensor& betas, const torch::Tensor& vertex_ids = {});
 
+/// Σ over anchors and vertices of ‖M − M̂‖² between the anchor meshes of two motions of the same
+/// bodies (L_spatial of Section 3.3), per motion. Without pose correctives a mesh is linear in the
+/// stacked joint transforms, M = K̃Ã (lbs.h), so the sum is tr(ΔÃᵀ G ΔÃ) with G = K̃ᵀK̃
+/// (`BodyModelImpl::skinning_gram`): exact, and no mesh is formed; with correctives both are skinned.
+/// @param[in] theta, gamma          [B,N,J,6], [B,N,3] one motion per body
+/// @param[in] theta_hat, gamma_hat  [B,N,J,6], [B,N,3] the other
+/// @param[in] betas                 [B,NB]
+/// @param[in] vertex_ids            optional [K]: sum over these vertices only
+/// @return                          [B]
+torch::Tensor anchor_mesh_squared_error(BodyModelImpl& body, const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& theta_hat,
+                                        const torch::Tensor& gamma_hat, const torch::Tensor& betas, const torch::Tensor& vertex_ids = {});
+
 }  // namespace motionspace

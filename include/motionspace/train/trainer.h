@@ -96,4 +96,13 @@ TrainedModel load_trained_model(const std::string& run_dir, const std::string& w
 /// Indices of the motions whose source is held out for validation (by source, never by frames).
 std::vector<int64_t> validation_split(const std::vector<std::string>& sources, double fraction, uint64_t seed);
 
+/// {training part, validation part} of `data` as a run with `config` splits it (`validation_split`).
+std::pair<AnchoredDataset, AnchoredDataset> split_by_source(const AnchoredDataset& data, const TrainConfig& config);
+
+/// The model a run starts from, before any step: normalisation from `train_part` and, for the
+/// "residual" architecture, the linear conditional autoencoder fitted on it (`MotionStats::from_data`
+/// with `init_components` directions and the decoder's βs). Parameters the linear start leaves
+/// free are drawn from LibTorch's global generator. @return the model (CPU, training mode) and its statistics
+std::pair<Cvae, MotionStats> initial_model(const AnchoredDataset& train_part, const TrainConfig& config);
+
 }  // namespace motionspace

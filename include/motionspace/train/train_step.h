@@ -1,0 +1,80 @@
+#pragma once
+/// @file train_step.h
+/// One optimisation step of the two training phases (Section 3.3): the function `train` runs for
+/// every batch and `bench/` times, so a benchmark of it is a benchmark of training.
+#include <torch/types.h>
+
+#include <map>
+#include <memory>
+#include <string>
+
+#include "motionspace/body/body_model.h"
+#include "motionspace/model/cvae.h"
+#include "motionspace/train/fused_adam.h"
+#include "motionspace/train/gradnorm.h"
+
+namespace motionspace {
+
+struct TrainConfig;
+
+/// A batch of anchored motions on the training device.
+struct MotionBatch {
+  torch::Tensor theta;  ///< [B,N,J,6]
+  torch::Tensor gamma;  ///< [B,N,3]
+  torch::Tensor tau;    ///< [B,N]
+  torch::Tensor betas;  ///< [B,NB]
+};
+
+/// What one step computed, as device scalars (reading them is the caller's host sync).
+struct StepLosses {
+  torch::Tensor total;                          ///< Σ ωᵢ Lᵢ + ω_KL L_KL
+  std::map<std::string, torch::Tensor> parts;   ///< kl, time and pose, trans (phase 1) or spatial (phase 2)
+};
+
+/// The step of both phases with its optimiser and GradNorm state:
+///  phase 1: L_init = ω_pose L_pose + ω_trans L_trans + ω_time L_time + ω_KL L_KL on χ in units of
+///           each feature's training-set standard deviation;
+///  phase 2: L = ω_spatial L_spatial + ω_time L_time + ω_KL L_KL, L_spatial the squared vertex
+///           error of the anchor meshes (on `spatial_vertices` rows, rescaled to the full mesh).
+/// Each squared error is summed over a motion's elements and averaged over the batch. GradNorm
+/// differentiates the terms at the decoded χ̂ (gradnorm.h), so skinning is differentiated once.
+class TrainStep {
+ public:
+  /// @param[in] model  the CVAE (its statistics set)  @param[in] body the body model
+  /// @param[in] config training configuration  @param[in] stats the training set's statistics
+  /// (their standard deviations are phase 1's units)  @param[in] device where the batches live
+  TrainStep(Cvae model, BodyModel body, const TrainConfig& config, const MotionStats& stats, torch::Device device);
+  ~TrainStep();
+
+  /// Fresh Adam at the phase's initial learning rate and fresh GradNorm weights for `phase` (1 or 2).
+  void start_phase(int phase);
+  /// Sets the learning rate of the current optimiser (the cosine schedule).
+  void set_learning_rate(double lr);
+  /// One step on `batch`: forward, losses, GradNorm update, backward, clipping and Adam in one pass.
+  StepLosses run(const MotionBatch& batch);
+
+  int phase() const { return phase_; }
+  torch::optim::Adam& optimizer() { return *optimizer_; }
+  GradNorm& gradnorm() { return *gradnorm_; }
+  /// Names of the GradNorm-weighted terms of the current phase, in weight order.
+  std::vector<std::string> weighted_terms() const;
+  /// The vertex rows L_spatial is evaluated on (undefined = all).
+  const torch::Tensor& spatial_vertex_ids() const { return spatial_ids_; }
+
+ private:
+  StepLosses phase1_losses(const CvaeOutput& out, const MotionBatch& batch);
+  StepLosses phase2_losses(const CvaeOutput& out, const MotionBatch& batch);
+
+  Cvae model_;
+  BodyModel body_;
+  std::unique_ptr<TrainConfig> config_;
+  torch::Tensor theta_std_, gamma_std_, tau_std_;  // [N,J,6], [N,3], [N]
+  torch::Tensor spatial_ids_;                      // [K] or undefined
+  double vertex_scale_ = 1.0;                      // V / K
+  int phase_ = 1;
+  std::unique_ptr<FusedAdam> optimizer_;
+  std::unique_ptr<GradNorm> gradnorm_;
+  torch::Device device_;
+};
+
+}  // namespace motionspace
