@@ -29,7 +29,7 @@ struct DemoArgs {
   int test_count = 90;    // held-out motions (another seed)
   uint64_t seed = 0;
   int epochs_phase1 = 20;
-  int epochs_phase2 = 3;
+  int epochs_phase2 = 30;
   bool train = true;
 };
 
@@ -108,7 +108,6 @@ void run_demo(const DemoArgs& a) {
     TrainConfig cfg;
     cfg.epochs_phase1 = a.epochs_phase1;
     cfg.epochs_phase2 = a.epochs_phase2;
-    cfg.spatial_vertices = 1024;
     cfg.seed = a.seed;
     TrainRunOptions run;
     run.run_dir = (fs::path(a.out) / "run").string();

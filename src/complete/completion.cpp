@@ -260,6 +260,7 @@ CompletionResult complete_motion(const MotionDecoder& decoder, BodyModelImpl& bo
     torch::optim::Adam adam(params, torch::optim::AdamOptions(o.lr));
     GradNormOptions gno;
     gno.enabled = o.adaptive_weights && term_ids.size() > 1;
+    gno.min_weight = 1e-3;  // the completion's measurements (docs/completion.md) were taken with this floor
     GradNorm gradnorm(static_cast<int>(term_ids.size()), gno, dev);
     double terms[3] = {0, 0, 0};
     for (int it = 0; it < o.iterations; ++it) {

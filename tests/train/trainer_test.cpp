@@ -109,26 +109,28 @@ TEST(Trainer, ConfigJsonRoundTripAndValidation) {
 TEST(Trainer, QualityBars) {
   auto train_data = small_data(600, 21, 25);
   auto test_data = small_data(60, 22, 25);
-  TrainConfig c;  // defaults: residual CVAE, hidden 256, lr 2e-4 / 1e-4
+  TrainConfig c;  // defaults: residual CVAE, hidden 256, lr 2e-4 / 3e-4, GradNorm weights ≥ 0.3
   c.epochs_phase1 = 20;
-  c.epochs_phase2 = 8;
+  c.epochs_phase2 = 15;
   c.spatial_vertices = 512;
   c.seed = 1;
   TrainRunOptions run;
   run.progress = false;
   run.run_dir = test::temp_dir("quality");
   train(train_data, test::procedural_body(), c, run);
-  auto p1 = load_trained_model(run.run_dir, "phase1_best"), p2 = load_trained_model(run.run_dir, "best");
+  auto p2 = load_trained_model(run.run_dir, "best");
   auto& body = *test::procedural_body();
-  auto err = [&](const DecodedMotion& m) {
-    return vertex_error(body, test_data.theta, test_data.gamma, m.theta, m.gamma, test_data.betas).mean_mm;
-  };
+  // The held-out protocol of train / eval recon / demo: PCA and the linear start on the training split.
+  const auto cmp = compare_reconstruction(body, run.run_dir, split_by_source(train_data, c).first, test_data, torch::kCPU);
+  std::cout << cmp.brief_report();
+  ASSERT_EQ(cmp.rows.size(), 4u);
+  EXPECT_EQ(cmp.rows[0].key, "pca");
+  EXPECT_EQ(cmp.rows[1].key, "linear_start");
+  const double e1 = cmp.at("ours_phase1").mean_mm, e2 = cmp.at("ours").mean_mm;
+  EXPECT_LT(e2, 0.9 * e1);  // phase 2 earns ≥ 10 %
+  EXPECT_LT(e1, cmp.at("linear_start").mean_mm);
+  EXPECT_LT(e2, cmp.at("pca").mean_mm);
   auto r2 = reconstruct(*p2.model, test_data, torch::kCPU);
-  const double e1 = err(reconstruct(*p1.model, test_data, torch::kCPU)), e2 = err(r2);
-  const double ep = err(PcaBaseline(train_data, c.model.latent_dim() + c.model.beta_dim()).reconstruct(test_data));
-  std::cout << "held-out per-vertex error: phase 1 " << e1 << " mm, phase 2 " << e2 << " mm, PCA " << ep << " mm\n";
-  EXPECT_LT(e2, e1);
-  EXPECT_LT(e2, ep);
   // encode → decode keeps the duration within 5 %.
   auto rel = ((r2.tau.select(1, -1) - test_data.tau.select(1, -1)).abs() / test_data.tau.select(1, -1));
   std::cout << "duration error: mean " << rel.mean().item<double>() * 100 << " %, max " << rel.max().item<double>() * 100 << " %\n";

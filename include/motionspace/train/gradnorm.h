@@ -29,9 +29,9 @@ struct GradNormOptions {
   bool enabled = true;     ///< false: fixed weights 1.0
   /// Floor of every weight (the weights sum to the number of terms). GradNorm equalises the
   /// weighted gradient norms, so a term whose gradient is orders of magnitude larger (phase 2's
-  /// vertex loss against the timing loss) is otherwise driven to the 1e-3 clamp within epochs
-  /// and the phase stops training it (docs/training.md).
-  double min_weight = 1e-3;
+  /// vertex loss against the timing loss) is otherwise driven to ~0 within epochs and the phase
+  /// stops training it, leaving the KL term in charge (docs/training.md).
+  double min_weight = 0.3;
   void validate() const;   ///< throws std::invalid_argument
 };
 

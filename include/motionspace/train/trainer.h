@@ -29,10 +29,10 @@ namespace motionspace {
 struct TrainConfig {
   CvaeOptions model = CvaeOptions().hidden(256);  ///< latent_dim 64, beta_dim 8, hidden 256, architecture "residual"
   int epochs_phase1 = 30;          ///< epochs on the parameter loss
-  int epochs_phase2 = 8;           ///< epochs on the vertex loss
+  int epochs_phase2 = 30;          ///< epochs on the vertex loss
   int batch_size = 32;             ///< motions per step
   double lr = 2e-4;                ///< Adam learning rate at the start of phase 1
-  double lr_phase2 = 3e-5;         ///< at the start of phase 2 (it fine-tunes the phase-1 model)
+  double lr_phase2 = 3e-4;         ///< at the start of phase 2 (it fine-tunes the phase-1 model)
   double lr_final_fraction = 0.1;  ///< cosine decay to lr·fraction at the end of each phase
   double kl_weight = 0.01;         ///< ω_KL (fixed, Section 3.3)
   bool kl_squared = false;         ///< the paper's "squared KL" instead of the standard KL
