@@ -8,21 +8,11 @@
 
 #include <stdexcept>
 
+#include "motionspace/analysis/plot.h"
 #include "motionspace/motion/motion.h"
 #include "motionspace/train/trainer.h"
 
 namespace motionspace {
-namespace {
-
-/// The median of a 1-D tensor (the mean of the two middle values for an even count, as Tukey boxes take it).
-double median_of(const torch::Tensor& values) {
-  auto v = std::get<0>(values.to(torch::kDouble).flatten().sort());
-  const int64_t n = v.numel();
-  if (n == 0) return std::nan("");
-  return n % 2 ? v[n / 2].item<double>() : 0.5 * (v[n / 2 - 1].item<double>() + v[n / 2].item<double>());
-}
-
-}  // namespace
 
 ReconstructionError vertex_error(BodyModelImpl& body, const torch::Tensor& theta, const torch::Tensor& gamma,
                                  const torch::Tensor& theta_hat, const torch::Tensor& gamma_hat, const torch::Tensor& betas,
@@ -46,7 +36,10 @@ ReconstructionError vertex_error(BodyModelImpl& body, const torch::Tensor& theta
   ReconstructionError e;
   e.per_motion_mm = torch::cat(dist) * 1000.0;
   e.mean_mm = e.per_motion_mm.mean().item<double>();
-  e.median_mm = median_of(e.per_motion_mm);
+  {
+    auto v = e.per_motion_mm.to(torch::kDouble).contiguous();
+    e.median_mm = tukey_box(std::vector<double>(v.data_ptr<double>(), v.data_ptr<double>() + v.numel())).median;
+  }
   e.squared_m2 = torch::cat(sq).mean().item<double>();
   auto mean_nv = (sum_nv / static_cast<double>(S)).to(torch::kCPU) * 1000.0;
   e.per_anchor_mm = mean_nv.mean(1);

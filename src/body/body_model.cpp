@@ -81,8 +81,10 @@ torch::Tensor BodyModelImpl::prepare_rotations(const torch::Tensor& rotations) c
   return rotations.size(1) == num_joints() ? rotations : expand_smpl_rotations(rotations);
 }
 
-torch::Tensor BodyModelImpl::shaped_vertices(const torch::Tensor& betas) {
-  return v_template_.unsqueeze(0) + blend_shapes(pad_betas(betas), shapedirs_);
+torch::Tensor BodyModelImpl::shaped_vertices(const torch::Tensor& betas) { return vertex_rows({}).shaped(pad_betas(betas)); }
+
+torch::Tensor BodyModelImpl::VertexRows::shaped(const torch::Tensor& betas) const {
+  return v_template.unsqueeze(0) + blend_shapes(betas, shapedirs);
 }
 
 torch::Tensor BodyModelImpl::rest_joints(const torch::Tensor& betas) {
@@ -120,7 +122,7 @@ BodyOutput BodyModelImpl::forward_sequences(const torch::Tensor& betas, const to
   // 1. Shape, once per body: v_shaped [B,K,3] on the chosen rows, J [B,J,3].
   const auto rows = vertex_rows(vertex_ids);
   const auto b = pad_betas(betas);
-  auto v_shaped = rows.v_template.unsqueeze(0) + blend_shapes(b, rows.shapedirs);
+  auto v_shaped = rows.shaped(b);
   // 2. Forward kinematics per frame.
   auto fk = rigid_transform(R, rest_joints_per_frame(b, T), parents_);
   auto joints = fk.posed_joints.view({B, T, NJ, 3}) + trans.unsqueeze(2);
@@ -151,8 +153,7 @@ torch::Tensor BodyModelImpl::rest_joints_per_frame(const torch::Tensor& betas, i
 torch::Tensor BodyModelImpl::skinning_gram(const torch::Tensor& betas, const torch::Tensor& vertex_ids) {
   TORCH_CHECK(!posedirs_.defined(), "BodyModel::skinning_gram: the model has pose correctives, so its meshes are not linear in the transforms");
   const auto rows = vertex_rows(vertex_ids);
-  auto v_shaped = rows.v_template.unsqueeze(0) + blend_shapes(pad_betas(betas), rows.shapedirs);
-  auto K = rest_mesh_coefficients(v_shaped, rows.weights);  // [B,V,J·4+1]
+  auto K = rest_mesh_coefficients(rows.shaped(pad_betas(betas)), rows.weights);  // [B,V,J·4+1]
   return torch::bmm(K.transpose(1, 2), K);
 }
 

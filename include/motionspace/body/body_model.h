@@ -110,6 +110,8 @@ class BodyModelImpl : public torch::nn::Module {
   /// The model's per-vertex arrays restricted to `vertex_ids` (all of them when undefined).
   struct VertexRows {
     torch::Tensor v_template, shapedirs, posedirs, weights;  // [K,3], [K,3,NB], [P,K*3] or undefined, [K,J]
+    /// v_shaped = v_template + Σ β_l S_l on these rows. @param[in] betas [B,NB] (padded) @return [B,K,3]
+    torch::Tensor shaped(const torch::Tensor& betas) const;
   };
   VertexRows vertex_rows(const torch::Tensor& vertex_ids) const;
   /// J(β) of each body repeated for its T frames: [B·T,J,3].
