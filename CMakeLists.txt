@@ -34,7 +34,7 @@ target_compile_options(motionspace_core PRIVATE -Wall -Wextra -Wno-unused-parame
 # is built on OpenMP): the files that call it compile with it (outside the shared precompiled
 # header, whose flags must match every target's), and the fused optimiser loop vectorises
 # without errno-setting sqrt.
-set_source_files_properties(src/complete/chamfer.cpp PROPERTIES COMPILE_OPTIONS "${OpenMP_CXX_FLAGS}" SKIP_PRECOMPILE_HEADERS ON)
+set_source_files_properties(src/complete/chamfer.cpp src/body/sparse_skin.cpp PROPERTIES COMPILE_OPTIONS "${OpenMP_CXX_FLAGS}" SKIP_PRECOMPILE_HEADERS ON)
 set_source_files_properties(src/train/fused_adam.cpp PROPERTIES COMPILE_OPTIONS "${OpenMP_CXX_FLAGS};-fno-math-errno" SKIP_PRECOMPILE_HEADERS ON)
 target_link_libraries(motionspace_core PRIVATE ${OpenMP_CXX_LIBRARIES})
 # Torch headers are heavy: one precompiled header that every target reuses.

@@ -33,6 +33,7 @@ struct BenchArgs {
   double noise_mm = 2.0;
   int64_t pca_components = 0;  // 0: dim z + dim β of the first run
   int64_t candidates = 32;     // prototypes of the training motions tried as starts
+  bool quick = false;          // 2 motions, p ∈ {0, 100, 10 000}, f ∈ {5, N}
   CompletionBenchmarkOptions options;
 };
 
@@ -76,6 +77,11 @@ void run_bench_completion(BenchArgs& a) {
     if (runs[r].config.body != cfg.body || runs[r].config.model.num_anchors() != cfg.model.num_anchors())
       throw ParseError(a.models[r], "config", fmt::format("body '{}' with {} anchors, but {} has '{}' with {}", runs[r].config.body,
                                                           runs[r].config.model.num_anchors(), a.models[0], cfg.body, cfg.model.num_anchors()));
+  if (a.quick) {  // the short protocol: spatial completion at three densities, temporal at f = 5
+    o.points = {0, 100, 10000};
+    o.frames = {std::min<int64_t>(5, cfg.model.num_anchors()), cfg.model.num_anchors()};
+    o.motions = 2;
+  }
   BodyModel body = load_body(a.eval.body.empty() ? cfg.body : a.eval.body, dev);
   a.eval.model = a.models[0];
   if (a.eval.data.empty()) {  // the sources the first run held out of its own training data
@@ -95,8 +101,13 @@ void run_bench_completion(BenchArgs& a) {
       for (const auto& row : rows) if (row.name == name) name += " " + fs::path(a.models[r]).filename().string();
       runs[r].model->eval();
       for (auto& p : runs[r].model->parameters()) p.set_requires_grad(false);
-      rows.push_back({name, MotionDecoder::from_cvae(*runs[r].model, body->num_betas()),
-                      latent_prototypes(encode_dataset(*runs[r].model, train, dev).first, a.candidates), train.betas.mean(0)});
+      auto& model = *runs[r].model;
+      auto encode = [&model](const BenchmarkMotion& m) {
+        torch::NoGradGuard no_grad;
+        return model.encode(m.theta.unsqueeze(0), m.gamma.unsqueeze(0), m.tau.unsqueeze(0)).first[0];
+      };
+      rows.push_back({name, MotionDecoder::from_cvae(model, body->num_betas()), latent_prototypes(encode_dataset(model, train, dev).first, a.candidates),
+                      train.betas.mean(0), encode});
     }
   std::unique_ptr<PcaBaseline> pca;
   if (methods.count("pca")) {
@@ -104,8 +115,13 @@ void run_bench_completion(BenchArgs& a) {
     pca = std::make_unique<PcaBaseline>(train, k);
     auto codes = pca->project(train) / pca->coefficient_std().to(torch::kCPU);  // whitened, as the decoder takes them
     pca->to(dev);
+    auto encode = [&pca = *pca, &data](const BenchmarkMotion& m) {  // the motion with its own β, whitened
+      auto one = data.subset({m.index});
+      one.betas = m.betas.unsqueeze(0).to(one.betas.options());
+      return pca.project(one)[0] / pca.coefficient_std().to(torch::kCPU);
+    };
     rows.push_back({fmt::format("PCA ({} components)", pca->components()), MotionDecoder::from_pca(*pca, cfg.model.beta_dim()),
-                    latent_prototypes(codes, a.candidates), train.betas.mean(0)});
+                    latent_prototypes(codes, a.candidates), train.betas.mean(0), encode});
   }
   if (methods.count("static")) rows.push_back({"static per-frame fit (scans only)", {}});
   // 3. Resume the trials of an interrupted run of the same protocol; save after each new one.
@@ -118,7 +134,9 @@ void run_bench_completion(BenchArgs& a) {
     auto j = nlohmann::json::parse(read_file(trials_path), nullptr, false);
     if (!j.is_discarded() && j.value("protocol", nlohmann::json()) == protocol) {
       saved = j;
-      for (const auto& [key, t] : j["trials"].items()) done[key] = {t["chamfer_mm"].get<double>(), t["seconds"].get<double>()};
+      for (const auto& [key, t] : j["trials"].items())
+        if (t.contains("chamfer_mm") && t.contains("v2v_mm") && t.contains("seconds"))  // else scored before v2v: run again
+          done[key] = {t["chamfer_mm"].get<double>(), t["v2v_mm"].get<double>(), t["seconds"].get<double>()};
       std::cout << fmt::format("resuming from {}\n", trials_path);
     } else {
       std::cout << "a different protocol's trials.json is in " << a.eval.out << ": starting over\n";
@@ -131,9 +149,11 @@ void run_bench_completion(BenchArgs& a) {
         for (const auto& m : motions) ++total, reused += done.count(trial_key(row.name, p, f, m.index));
   size_t count = 0;
   auto on_trial = [&](const std::string& key, const BenchmarkTrial& t) {
-    saved["trials"][key] = {{"chamfer_mm", t.chamfer_mm}, {"seconds", t.seconds}};
+    saved["trials"][key] = {{"chamfer_mm", t.chamfer_mm}, {"v2v_mm", t.v2v_mm}, {"seconds", t.seconds}};
     write_file_atomically(trials_path, saved.dump(1) + "\n");
-    std::cout << fmt::format("  [{}/{}] {}: {:.1f} mm in {:.1f} s\n", reused + ++count, total, key, t.chamfer_mm, t.seconds) << std::flush;
+    std::cout << fmt::format("  [{}/{}] {}: Chamfer {:.1f} mm, per vertex {:.1f} mm, in {:.1f} s\n", reused + ++count, total, key, t.chamfer_mm,
+                             t.v2v_mm, t.seconds)
+              << std::flush;
   };
   std::cout << fmt::format("completion benchmark: {} methods x {} cells x {} motions of {} ({} trials, {} already done)\n", rows.size(),
                            o.cells().size(), motions.size(), a.eval.data, total, reused);
@@ -142,9 +162,12 @@ void run_bench_completion(BenchArgs& a) {
   std::cout << r.brief_report();
   nlohmann::json j{{"command", "bench completion"}, {"protocol", protocol}, {"table_markdown", r.table()}};
   nlohmann::json cells = nlohmann::json::array();
-  for (const auto& c : r.cells)
-    cells.push_back({{"method", c.method}, {"points", c.points}, {"frames", c.frames}, {"mean_mm", c.mean_mm}, {"std_mm", c.std_mm},
-                     {"per_motion_mm", c.chamfer_mm}, {"seconds", c.seconds}});
+  for (const auto& c : r.cells) {
+    nlohmann::json per_motion = nlohmann::json::array();
+    for (const auto& t : c.trials) per_motion.push_back({{"chamfer_mm", t.chamfer_mm}, {"v2v_mm", t.v2v_mm}, {"seconds", t.seconds}});
+    cells.push_back({{"method", c.method}, {"points", c.points}, {"frames", c.frames}, {"chamfer_mm", c.chamfer_mm}, {"chamfer_std_mm", c.chamfer_std_mm},
+                     {"v2v_mm", c.v2v_mm}, {"v2v_std_mm", c.v2v_std_mm}, {"seconds", c.seconds}, {"per_motion", per_motion}});
+  }
   j["cells"] = cells;
   nlohmann::json ms = nlohmann::json::array();
   for (const auto& m : motions) ms.push_back({{"index", m.index}, {"label", m.label}, {"betas", to_vector(m.betas)}});
@@ -199,7 +222,7 @@ void run_bench_scans(ScansArgs& a) {
     args += fmt::format(" --times {}/times.txt", a.eval.out);
   }
   if (!in.scans.empty()) args += fmt::format(" --scans {}/scans", a.eval.out);
-  // The ground truth: the motion on the sampled body, and its anchor meshes as in the benchmark.
+  // The ground truth: the motion on its own body, and its anchor meshes as in the benchmark.
   const auto m = data.get(index);
   auto files = write_motions(a.eval.out, "truth", {m.theta.unsqueeze(0), m.gamma.unsqueeze(0), m.tau.unsqueeze(0)}, motion.betas.unsqueeze(0),
                              {data.labels.empty() ? "truth" : data.labels[static_cast<size_t>(index)]}, *body, a.output);
@@ -214,7 +237,7 @@ void add_bench_commands(CLI::App& app) {
   auto* bench = app.add_subcommand("bench", "benchmarks of a trained motion space");
   bench->require_subcommand(1);
   auto a = std::make_shared<BenchArgs>();
-  auto* c = bench->add_subcommand("completion", "Table 1 protocol (Section 5.3): complete simulated scans of held-out motions; Chamfer (mm) per method, p and f");
+  auto* c = bench->add_subcommand("completion", "Table 1 protocol (Section 5.3): complete simulated scans of held-out motions; Chamfer and per-vertex error (mm) per method, p and f, with each space's oracle");
   c->add_option("--model", a->models, "run folder; repeat for one row per run (e.g. dim z = 256 and 64)")->required();
   c->add_option("--checkpoint", a->which, "best | last | phase1_best")->capture_default_str();
   c->add_option("--data", a->eval.data, "test motions FILE.npz (default: the validation sources of the first run's training data)");
@@ -222,13 +245,17 @@ void add_bench_commands(CLI::App& app) {
   c->add_option("--train", a->eval.train, "training data of the PCA baseline (default: the first run's, from RUN/data.json)");
   c->add_option("--out", a->eval.out, "output folder: metrics.json, table.md, trials.json (resumed when rerun)")->required();
   c->add_option("--methods", a->methods, "rows: ours (each --model), pca, static")->capture_default_str();
-  c->add_option("--points", a->points, "points per scan p (0: markers and timestamps only)")->capture_default_str();
-  c->add_option("--frames", a->frames, "observed anchors f (each divides N): I_f = {N/f, 2N/f, ..., N}")->capture_default_str();
+  auto* points = c->add_option("--points", a->points, "points per scan p (0: markers and timestamps only)")->capture_default_str();
+  auto* frames = c->add_option("--frames", a->frames, "observed anchors f (each divides N): I_f = {N/f, 2N/f, ..., N}")->capture_default_str();
   c->add_flag("--grid", a->options.grid, "every (p, f) pair instead of Table 1's two sweeps");
   c->add_option("--markers", a->options.markers, "markers on fixed vertices")->capture_default_str();
   c->add_option("--noise-mm", a->noise_mm, "Gaussian noise of points and markers (mm)")->capture_default_str();
   c->add_flag("!--no-timestamps", a->options.timestamps, "do not give the anchors' timestamps");
-  c->add_option("--motions", a->options.motions, "test motions, spread evenly over the data")->capture_default_str();
+  auto* motions = c->add_option("--motions", a->options.motions, "test motions, spread evenly over the data")->capture_default_str();
+  c->add_flag("--quick", a->quick, "short protocol: 2 motions, p = 0, 100, 10000 at f = N, and f = 5 at p = 10000")
+      ->excludes(points)
+      ->excludes(frames)
+      ->excludes(motions);
   c->add_option("--iterations", a->options.completion.iterations, "Adam steps per completion (and per static fit)")->capture_default_str();
   c->add_option("--restarts", a->options.completion.restarts, "random starts besides z = 0")->capture_default_str();
   c->add_option("--lr", a->options.completion.lr, "learning rate")->capture_default_str();

@@ -28,7 +28,9 @@ int main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+    if (e.get_exit_code() == 0) return app.exit(e);  // --help, --version
+    std::cerr << "motionspace: error: " << first_line(e.what()) << " (see --help)\n";  // one line, as every other error
+    return e.get_exit_code();
   } catch (const motionspace::ParseError& e) {
     std::cerr << "motionspace: error: " << first_line(e.what()) << "\n";
     return 2;

@@ -7,7 +7,7 @@ What a PyTorch user would write for the same computation, at the sizes `motionsp
                          dim beta 8, the residual model's linear paths), squared errors in feature
                          units, KL, global gradient clipping, Adam.
   phase2_step            the same network; decoded 6D rotations -> matrices -> SMPL-order LBS with
-                         pose correctives (smplx's lbs.py) on model.npz for 32 x 100 meshes with all
+                         pose correctives where model.npz has any (smplx's lbs.py) for 32 x 100 meshes with all
                          vertices, vertex MSE against the target meshes, Adam.
   body_forward_backward  LBS of 100 frames (per-frame betas, rotations, translation) and backward of
                          sum(v^2) to all inputs.
@@ -38,6 +38,8 @@ def load_body(path):
         "parents": [int(p) for p in f["kintree_table"][0]],
     }
     body["parents"][0] = -1
+    if not body["posedirs"].any():  # a body without pose correctives (motionspace skips them too)
+        body["posedirs"] = None
     return body
 
 
@@ -56,7 +58,9 @@ def lbs(body, betas, R, trans):
     Jr = torch.einsum("bik,ji->bjk", v_shaped, body["J_regressor"])
     ident = torch.eye(3)
     pose_feature = (R[:, 1:] - ident).reshape(B, -1)
-    v_posed = v_shaped + torch.matmul(pose_feature, body["posedirs"]).view(B, -1, 3)
+    v_posed = v_shaped
+    if body["posedirs"] is not None:
+        v_posed = v_posed + torch.matmul(pose_feature, body["posedirs"]).view(B, -1, 3)
     parents = body["parents"]
     rel = Jr.clone()
     rel[:, 1:] = Jr[:, 1:] - Jr[:, parents[1:]]

@@ -1,5 +1,7 @@
 #include "motionspace/body/lbs.h"
 
+#include "motionspace/body/sparse_skin.h"
+
 #include <ATen/ATen.h>
 
 namespace motionspace {
@@ -69,6 +71,8 @@ torch::Tensor skin(const torch::Tensor& v_posed, const torch::Tensor& W, const t
   const int64_t B = v_posed.size(0), V = v_posed.size(1), NJ = W.size(1);
   TORCH_CHECK(W.dim() == 2 && W.size(0) == V && A.size(0) == B && A.size(1) == NJ,
               "skin: expected v_posed [B,V,3], W [V,J], A [B,J,4,4], got ", v_posed.sizes(), ", ", W.sizes(), ", ", A.sizes());
+  // On CPU, a vertex's few joints blended on the fly beat the dense GEMM and K·B tiny products.
+  if (v_posed.device().is_cpu() && !W.requires_grad()) return skin_sparse(v_posed, W, A);
   // 1. Blend the transforms with one GEMM for the whole batch: [V,J] x [J,B*12] -> [V,B,3,4]
   //    (only the top three rows of A matter). W broadcast in a batched matmul is ~10x slower
   //    in the backward pass.

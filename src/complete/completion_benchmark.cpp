@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <set>
 #include <stdexcept>
@@ -31,7 +32,60 @@ double mean_chamfer_mm(const torch::Tensor& completed, const torch::Tensor& trut
   return 1000.0 * sum / static_cast<double>(truth.size(0));
 }
 
-std::string cell_text(const BenchmarkCell* c) { return c ? fmt::format("{:.1f} ± {:.1f}", c->mean_mm, c->std_mm) : "N.A."; }
+/// Mean over anchors and vertices of ‖completed − truth‖ (mm): the meshes are in correspondence. [A,V,3] both.
+double mean_vertex_distance_mm(const torch::Tensor& completed, const torch::Tensor& truth) {
+  return 1000.0 * (completed.to(truth.device()) - truth).norm(2, -1).mean().item<double>();
+}
+
+BenchmarkTrial score(const torch::Tensor& completed, const torch::Tensor& truth, double seconds) {
+  return {mean_chamfer_mm(completed, truth), mean_vertex_distance_mm(completed, truth), seconds};
+}
+
+/// The cell's means and sample standard deviations over its trials.
+void summarise(BenchmarkCell& cell) {
+  std::vector<double> chamfer, v2v;
+  double seconds = 0;
+  for (const auto& t : cell.trials) chamfer.push_back(t.chamfer_mm), v2v.push_back(t.v2v_mm), seconds += t.seconds;
+  auto mean_std = [](const std::vector<double>& x) {
+    auto v = torch::tensor(x, torch::kDouble);
+    return std::pair{v.mean().item<double>(), v.numel() > 1 ? v.std().item<double>() : 0.0};
+  };
+  std::tie(cell.chamfer_mm, cell.chamfer_std_mm) = mean_std(chamfer);
+  std::tie(cell.v2v_mm, cell.v2v_std_mm) = mean_std(v2v);
+  cell.seconds = seconds / static_cast<double>(cell.trials.size());
+}
+
+/// The space's reconstruction of the ground truth, D(E(χ), β) with β as the completion fits it
+/// (its first k components), posed at the anchors. [N,V,3]
+torch::Tensor oracle_meshes(BodyModelImpl& body, const BenchmarkMethod& method, const BenchmarkMotion& motion) {
+  torch::NoGradGuard no_grad;
+  const auto dev = body.device();
+  const int64_t k = std::min<int64_t>(method.decoder.beta_dim, body.num_betas());
+  auto betas = motion.betas.narrow(0, 0, k).unsqueeze(0).to(dev, torch::kFloat);
+  auto m = method.decoder.decode(method.encode(motion).reshape({1, -1}).to(dev), betas);
+  return anchor_meshes(body, m.theta, m.gamma, betas)[0];
+}
+
+/// One completion of `motion` at (p, f) by `method`, scored.
+BenchmarkTrial run_trial(BodyModelImpl& body, const BenchmarkMethod& method, const BenchmarkMotion& motion, int64_t points, int64_t frames,
+                         const torch::Tensor& marker_vertices, const CompletionBenchmarkOptions& o) {
+  auto in = benchmark_input(body, motion, points, frames, marker_vertices, o);
+  if (method.is_static()) {  // from the scans only, as [44] in Table 1
+    in.markers = in.marker_observed = in.marker_vertices = torch::Tensor();
+    in.times.clear();
+    auto s = fit_static_frames(body, in, o.static_fit);
+    return score(s.vertices, motion.vertices, s.seconds);
+  }
+  in.candidates = method.candidates;
+  in.initial_betas = method.initial_betas;
+  auto c = complete_motion(method.decoder, body, in, o.completion);
+  return score(c.vertices, motion.vertices, c.seconds);
+}
+
+std::string cell_text(const BenchmarkCell* c, double BenchmarkCell::*mean, double BenchmarkCell::*std) {
+  if (!c) return "N.A.";
+  return std ? fmt::format("{:.1f} ± {:.1f}", c->*mean, c->*std) : fmt::format("{:.1f}", c->*mean);
+}
 
 }  // namespace
 
@@ -74,16 +128,15 @@ std::vector<BenchmarkMotion> benchmark_motions(BodyModelImpl& body, const Anchor
   torch::NoGradGuard no_grad;
   const auto dev = body.device();
   const int64_t S = data.size(), count = std::min<int64_t>(o.motions, S);
-  auto mean = data.betas.mean(0), std = S > 1 ? data.betas.std(0) : torch::zeros_like(mean);
-  auto gen = at::detail::createCPUGenerator(o.seed);
   std::vector<BenchmarkMotion> out;
   for (int64_t m = 0; m < count; ++m) {
     BenchmarkMotion b;
     b.index = (m * S) / count;  // evenly spread
     b.label = data.labels.empty() ? "" : data.labels[static_cast<size_t>(b.index)];
-    b.betas = mean + std * torch::randn(mean.sizes(), gen);
-    b.vertices = anchor_meshes(body, data.theta[b.index].unsqueeze(0).to(dev), data.gamma[b.index].unsqueeze(0).to(dev),
-                               b.betas.unsqueeze(0).to(dev))[0];  // [N,V,3]
+    b.betas = data.betas[b.index].to(torch::kFloat);
+    b.theta = data.theta[b.index].to(dev);
+    b.gamma = data.gamma[b.index].to(dev);
+    b.vertices = anchor_meshes(body, b.theta.unsqueeze(0), b.gamma.unsqueeze(0), b.betas.unsqueeze(0).to(dev))[0];  // [N,V,3]
     b.tau = data.tau[b.index].to(dev);
     out.push_back(std::move(b));
   }
@@ -147,56 +200,57 @@ CompletionBenchmarkResult run_completion_benchmark(BodyModelImpl& body, const st
   for (const auto& [p, f] : o.cells()) {
     for (const auto& method : methods) {
       if (!method.applies(p, f, N)) continue;
-      BenchmarkCell cell{method.name, p, f, {}, 0, 0, 0};
+      BenchmarkCell cell{method.name, p, f};
       for (const auto& motion : motions) {
         const auto key = trial_key(method.name, p, f, motion.index);
-        BenchmarkTrial t;
         if (auto it = done.find(key); it != done.end()) {
-          t = it->second;
-        } else {
-          auto in = benchmark_input(body, motion, p, f, vids, o);
-          torch::Tensor completed;
-          if (method.is_static()) {  // from the scans only, as [44] in Table 1
-            in.markers = in.marker_observed = in.marker_vertices = torch::Tensor();
-            in.times.clear();
-            auto s = fit_static_frames(body, in, o.static_fit);
-            completed = s.vertices;
-            t.seconds = s.seconds;
-          } else {
-            in.candidates = method.candidates;
-            in.initial_betas = method.initial_betas;
-            auto c = complete_motion(method.decoder, body, in, o.completion);
-            completed = c.vertices;
-            t.seconds = c.seconds;
-          }
-          t.chamfer_mm = mean_chamfer_mm(completed, motion.vertices);
-          if (on_trial) on_trial(key, t);
+          cell.trials.push_back(it->second);
+          continue;
         }
-        cell.chamfer_mm.push_back(t.chamfer_mm);
-        cell.seconds += t.seconds;
+        cell.trials.push_back(run_trial(body, method, motion, p, f, vids, o));
+        if (on_trial) on_trial(key, cell.trials.back());
       }
-      auto v = torch::tensor(cell.chamfer_mm, torch::kDouble);
-      cell.mean_mm = v.mean().item<double>();
-      cell.std_mm = v.numel() > 1 ? v.std().item<double>() : 0.0;
+      summarise(cell);
+      r.cells.push_back(std::move(cell));
+    }
+  }
+  // 3. The oracles: each space's own reconstruction of the ground truth, the same in every cell.
+  for (const auto& method : methods) {
+    if (method.is_static() || !method.encode) continue;
+    const auto name = oracle_name(method.name);
+    r.methods.push_back(name);
+    std::vector<BenchmarkTrial> trials;
+    for (const auto& motion : motions) {
+      const auto start = std::chrono::steady_clock::now();
+      auto meshes = oracle_meshes(body, method, motion);
+      trials.push_back(score(meshes, motion.vertices, std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count()));
+    }
+    for (const auto& [p, f] : o.cells()) {
+      BenchmarkCell cell{name, p, f, trials};
+      summarise(cell);
       r.cells.push_back(std::move(cell));
     }
   }
   return r;
 }
 
-std::string CompletionBenchmarkResult::table() const {
+namespace {
+
+/// One metric's table: Table 1's layout when the cells are its two sweeps, else one p × f block per method.
+std::string metric_table(const CompletionBenchmarkResult& r, const std::string& title, double BenchmarkCell::*mean,
+                         double BenchmarkCell::*std) {
   auto find = [&](const std::string& m, int64_t p, int64_t f) -> const BenchmarkCell* {
-    for (const auto& c : cells)
+    for (const auto& c : r.cells)
       if (c.method == m && c.points == p && c.frames == f) return &c;
     return nullptr;
   };
   std::set<int64_t> ps, fs;
-  for (const auto& c : cells) ps.insert(c.points), fs.insert(c.frames);
+  for (const auto& c : r.cells) ps.insert(c.points), fs.insert(c.frames);
   const int64_t fmax = *fs.rbegin(), pmax = *ps.rbegin();
-  // Table 1's layout when the cells are its two sweeps, else one p × f block per method.
   bool sweeps = true;
-  for (const auto& c : cells) sweeps = sweeps && (c.frames == fmax || c.points == pmax);
-  std::string s;
+  for (const auto& c : r.cells) sweeps = sweeps && (c.frames == fmax || c.points == pmax);
+  const std::string spread = std ? ", mean ± std over motions" : ", mean over motions";
+  std::string s = "### " + title + "\n\n";
   if (sweeps) {
     s += "| method |";
     for (auto p : ps) s += fmt::format(" p = {} |", p);
@@ -204,16 +258,15 @@ std::string CompletionBenchmarkResult::table() const {
     s += "\n|---|";
     for (size_t q = 0; q < ps.size() + fs.size(); ++q) s += "---|";
     s += "\n";
-    for (const auto& m : methods) {
+    for (const auto& m : r.methods) {
       s += "| " + m + " |";
-      for (auto p : ps) s += " " + cell_text(find(m, p, fmax)) + " |";
-      for (auto f : fs) s += " " + cell_text(find(m, pmax, f)) + " |";
+      for (auto p : ps) s += " " + cell_text(find(m, p, fmax), mean, std) + " |";
+      for (auto f : fs) s += " " + cell_text(find(m, pmax, f), mean, std) + " |";
       s += "\n";
     }
-    s += fmt::format("\nChamfer distance (mm), mean ± std over motions; p columns at f = {}, f columns at p = {}.\n", fmax, pmax);
-    return s;
+    return s + fmt::format("\n{}{}; p columns at f = {}, f columns at p = {}.\n", title, spread, fmax, pmax);
   }
-  for (const auto& m : methods) {
+  for (const auto& m : r.methods) {
     s += "\n" + m + "\n\n| p \\ f |";
     for (auto f : fs) s += fmt::format(" {} |", f);
     s += "\n|---|";
@@ -221,16 +274,24 @@ std::string CompletionBenchmarkResult::table() const {
     s += "\n";
     for (auto p : ps) {
       s += fmt::format("| {} |", p);
-      for (auto f : fs) s += " " + cell_text(find(m, p, f)) + " |";
+      for (auto f : fs) s += " " + cell_text(find(m, p, f), mean, std) + " |";
       s += "\n";
     }
   }
-  return s + "\nChamfer distance (mm), mean ± std over motions.\n";
+  return s + "\n" + title + spread + ".\n";
+}
+
+}  // namespace
+
+std::string CompletionBenchmarkResult::table() const {
+  return metric_table(*this, "Chamfer distance (mm)", &BenchmarkCell::chamfer_mm, &BenchmarkCell::chamfer_std_mm) + "\n" +
+         metric_table(*this, "Per-vertex error (mm)", &BenchmarkCell::v2v_mm, &BenchmarkCell::v2v_std_mm) + "\n" +
+         metric_table(*this, "Seconds per trial", &BenchmarkCell::seconds, nullptr);
 }
 
 std::string CompletionBenchmarkResult::brief_report() const {
   double seconds = 0;
-  for (const auto& c : cells) seconds += c.seconds;
+  for (const auto& c : cells) seconds += c.seconds * static_cast<double>(c.trials.size());
   return fmt::format("completion benchmark: {} methods, {} cells, {} anchors, {:.0f} s of completion\n", methods.size(), cells.size(), num_anchors,
                      seconds) +
          table();

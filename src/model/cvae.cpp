@@ -3,6 +3,7 @@
 #include <torch/nn/functional/activation.h>
 #include <torch/nn/functional/upsampling.h>
 #include <torch/nn/modules/activation.h>
+#include <torch/serialize/archive.h>
 
 #include <ATen/ATen.h>
 
@@ -108,7 +109,9 @@ CvaeImpl::CvaeImpl(const CvaeOptions& o) : options_(o) {
     encoder_ = register_module("encoder", Sequential(Linear(motion_dim_, H), ELU(), Linear(H, H), ELU()));
     decoder_ = register_module("decoder", Sequential(Linear(Z + o.beta_dim(), H), ELU()));
     decoder_shared_ = register_module("decoder_shared", Linear(H, H));
-    head_ = register_module("head", Linear(H, N * J * 6 + N * 3 + 1 + (N - 1)));
+    head_theta_ = register_module("head_theta", Linear(H, N * J * 6));
+    head_gamma_ = register_module("head_gamma", Linear(H, N * 3));
+    head_time_ = register_module("head_time", Linear(H, 1 + (N - 1)));  // duration logit, increment logits
     if (o.architecture() == "residual") {
       enc_linear_ = register_module("enc_linear", Linear(motion_dim_, Z));
       // The linear encoder stays the fixed PCA projection: Adam's per-weight steps on D ≈ 15 000
@@ -126,8 +129,10 @@ CvaeImpl::CvaeImpl(const CvaeOptions& o) : options_(o) {
       torch::NoGradGuard no_grad;
       mu_->weight.zero_();
       mu_->bias.zero_();
-      head_->weight.zero_();
-      head_->bias.zero_();
+      for (auto* head : {&head_theta_, &head_gamma_, &head_time_}) {
+        (*head)->weight.zero_();
+        (*head)->bias.zero_();
+      }
       logvar_->weight.zero_();
       logvar_->bias.fill_(-6.0);
     }
@@ -245,18 +250,18 @@ DecodedMotion CvaeImpl::decode(const torch::Tensor& z, const torch::Tensor& beta
   auto in = torch::cat({z, condition(betas)}, 1);
   if (options_.architecture() != "conv") {
     auto h = F::elu(decoder_shared_->forward(decoder_->forward(in)));
-    auto out = head_->forward(h);
+    auto th = head_theta_->forward(h);  // [B,N·J·6]
+    auto ga = head_gamma_->forward(h);  // [B,N·3]
+    auto ti = head_time_->forward(h);   // [B,N]: duration logit, N−1 increment logits
+    auto du = ti.narrow(1, 0, 1);
     if (dec_linear_) {
       const int64_t R = N * J * 6 + N * 3;
       auto lin = torch::cat({dec_linear_->forward(z), dec_duration_->forward(z)}, 1) + dec_beta_->forward(condition(betas));  // [B,R+1]
-      out = torch::cat({out.narrow(1, 0, R + 1) + lin, out.narrow(1, R + 1, N - 1)}, 1);
+      th = th + lin.narrow(1, 0, N * J * 6);
+      ga = ga + lin.narrow(1, N * J * 6, N * 3);
+      du = du + lin.narrow(1, R, 1);
     }
-    int64_t o = 0;
-    auto take = [&](int64_t n) { auto t = out.narrow(1, o, n); o += n; return t; };
-    auto th = take(N * J * 6).view({B, N, J, 6});
-    auto ga = take(N * 3).view({B, N, 3});
-    auto du = take(1);
-    return heads(th, ga, du, take(N - 1));
+    return heads(th.view({B, N, J, 6}), ga.view({B, N, 3}), du, ti.narrow(1, 1, N - 1));
   }
   const int64_t H = options_.hidden();
   auto h = conv_in_->forward(in).view({B, H, conv_length_});
@@ -282,6 +287,41 @@ CvaeOutput CvaeImpl::forward(const torch::Tensor& theta, const torch::Tensor& ga
 
 torch::Tensor CvaeImpl::last_shared_weight() {
   return options_.architecture() == "conv" ? conv_shared_->weight : decoder_shared_->weight;
+}
+
+void CvaeImpl::load(torch::serialize::InputArchive& archive) {
+  torch::serialize::InputArchive old_head;
+  if (!head_theta_ || !archive.try_read("head", old_head)) {
+    torch::nn::Module::load(archive);
+    return;
+  }
+  // The earlier layout: everything as usual except the three output layers, stacked as `head`.
+  for (auto& p : named_parameters(/*recurse=*/false)) archive.read(p.key(), p.value());
+  for (auto& b : named_buffers(/*recurse=*/false)) archive.read(b.key(), b.value(), /*is_buffer=*/true);
+  const std::vector<torch::nn::Linear> split = {head_theta_, head_gamma_, head_time_};
+  for (const auto& child : named_children()) {
+    bool is_head = false;
+    for (const auto& head : split) is_head = is_head || child.value().get() == head.ptr().get();
+    if (is_head) continue;
+    torch::serialize::InputArchive child_archive;
+    archive.read(child.key(), child_archive);
+    child.value()->load(child_archive);
+  }
+  torch::Tensor weight, bias;
+  old_head.read("weight", weight);
+  old_head.read("bias", bias);
+  int64_t rows = 0;
+  for (const auto& head : split) rows += head->weight.size(0);
+  TORCH_CHECK(weight.dim() == 2 && weight.size(0) == rows && weight.size(1) == head_theta_->weight.size(1) && bias.numel() == rows,
+              "Cvae::load: expected head.weight [", rows, ",", head_theta_->weight.size(1), "], got ", weight.sizes());
+  torch::NoGradGuard no_grad;
+  int64_t offset = 0;
+  for (const auto& head : split) {
+    const int64_t n = head->weight.size(0);
+    head->weight.copy_(weight.narrow(0, offset, n));
+    head->bias.copy_(bias.narrow(0, offset, n));
+    offset += n;
+  }
 }
 
 std::pair<DecodedMotion, torch::Tensor> interpolate_motions(CvaeImpl& model, const torch::Tensor& theta, const torch::Tensor& gamma,

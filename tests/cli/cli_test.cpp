@@ -270,13 +270,22 @@ TEST(Cli, TrainThenUseTheSpace) {
     std::stringstream ss;
     ss << in.rdbuf();
     const auto m = nlohmann::json::parse(ss.str());
-    EXPECT_EQ(m["cells"].size(), 7u);  // ours and PCA at (0, 20), (30, 20), (30, 5); static at (30, 20)
-    for (const auto& c : m["cells"]) EXPECT_GT(c["mean_mm"].get<double>(), 0.0) << c.dump();
+    // ours and PCA at (0, 20), (30, 20), (30, 5); static at (30, 20); the two oracles at all three.
+    EXPECT_EQ(m["cells"].size(), 13u);
+    size_t oracles = 0;
+    for (const auto& c : m["cells"]) {
+      EXPECT_GT(c["chamfer_mm"].get<double>(), 0.0) << c.dump();
+      EXPECT_GE(c["v2v_mm"].get<double>(), c["chamfer_mm"].get<double>()) << c.dump();
+      EXPECT_TRUE(c.contains("chamfer_std_mm") && c.contains("v2v_std_mm") && c.contains("seconds")) << c.dump();
+      oracles += c["method"].get<std::string>().rfind("oracle: ", 0) == 0;
+    }
+    EXPECT_EQ(oracles, 6u);
   }
   r = run(bench);
   ASSERT_EQ(r.code, 0) << r.output;
   EXPECT_NE(r.output.find("7 trials, 7 already done"), std::string::npos) << r.output;
   expect_error("bench completion --model " + dir + "/run --data " + dir + "/a.npz --frames 3 --out " + dir + "/x", {"frame count 3", "20 anchors"});
+  expect_error("bench completion --model " + dir + "/run --quick --points 5 --out " + dir + "/x", {"--quick", "--points"});
   // Resume of a finished run is a no-op; another configuration is refused with one line.
   expect_error("train --data " + dir + "/a.npz --out " + dir + "/run --resume", {"last.pt", "another configuration"});
   expect_error("sample --model " + dir + "/nowhere --out " + dir + "/x", {"checkpoint not found"});

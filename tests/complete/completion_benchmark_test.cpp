@@ -65,8 +65,17 @@ TEST(CompletionBenchmark, RunsEveryMethodAndResumes) {
   auto train = walks(80, 5, 20), test_data = walks(2, 9, 20);
   auto model = test::linear_motion_space(train, 16);
   PcaBaseline pca(train, 24);
-  std::vector<BenchmarkMethod> methods{{"ours", MotionDecoder::from_cvae(*model, procedural_body()->num_betas())},
-                                       {"PCA", MotionDecoder::from_pca(pca, 8)},
+  auto encode_ours = [&](const BenchmarkMotion& m) {
+    torch::NoGradGuard no_grad;
+    return model->encode(m.theta.unsqueeze(0), m.gamma.unsqueeze(0), m.tau.unsqueeze(0)).first[0];
+  };
+  auto encode_pca = [&](const BenchmarkMotion& m) {
+    auto one = test_data.subset({m.index});
+    one.betas = m.betas.unsqueeze(0);
+    return pca.project(one)[0] / pca.coefficient_std();
+  };
+  std::vector<BenchmarkMethod> methods{{"ours", MotionDecoder::from_cvae(*model, procedural_body()->num_betas()), {}, {}, encode_ours},
+                                       {"PCA", MotionDecoder::from_pca(pca, 8), {}, {}, encode_pca},
                                        {"static", {}}};
   CompletionBenchmarkOptions o;
   o.points = {0, 100};
@@ -78,21 +87,39 @@ TEST(CompletionBenchmark, RunsEveryMethodAndResumes) {
   std::map<std::string, BenchmarkTrial> saved;
   auto r = run_completion_benchmark(*procedural_body(), methods, motions, o, {},
                                     [&](const std::string& key, const BenchmarkTrial& t) { saved[key] = t; });
-  // Cells (0, 20), (100, 20), (100, 5) for the motion spaces; the static fit needs f = N = 20 and p > 0.
-  ASSERT_EQ(r.cells.size(), 7u);
+  // Cells (0, 20), (100, 20), (100, 5) for the motion spaces; the static fit needs f = N = 20 and
+  // p > 0; each space's oracle fills the three cells.
+  ASSERT_EQ(r.cells.size(), 13u);
   EXPECT_EQ(saved.size(), 14u);
   for (const auto& c : r.cells) {
-    ASSERT_EQ(c.chamfer_mm.size(), 2u);
-    EXPECT_TRUE(std::isfinite(c.mean_mm) && c.mean_mm > 0) << c.method;
+    ASSERT_EQ(c.trials.size(), 2u);
+    EXPECT_TRUE(std::isfinite(c.chamfer_mm) && c.chamfer_mm > 0) << c.method;
+    // Each vertex's distance to the other mesh is at most that to its counterpart.
+    for (const auto& t : c.trials) EXPECT_GE(t.v2v_mm, t.chamfer_mm - 1e-9) << c.method;
     if (c.method == "static") EXPECT_TRUE(c.frames == 20 && c.points > 0);
   }
   auto cell = [&](const std::string& m, int64_t p, int64_t f) {
     for (const auto& c : r.cells)
-      if (c.method == m && c.points == p && c.frames == f) return c.mean_mm;
-    return -1.0;
+      if (c.method == m && c.points == p && c.frames == f) return c;
+    ADD_FAILURE() << "no cell " << m << " p = " << p << " f = " << f;
+    return BenchmarkCell{};
   };
+  EXPECT_EQ(r.methods, (std::vector<std::string>{"ours", "PCA", "static", "oracle: ours", "oracle: PCA"}));
+  EXPECT_EQ(cell("oracle: ours", 0, 20).v2v_mm, cell("oracle: ours", 100, 5).v2v_mm);
+  // The PCA oracle is the baseline's own reconstruction of each motion, posed with the k = 8 shape
+  // components its completion fits.
+  for (size_t i = 0; i < motions.size(); ++i) {
+    auto one = test_data.subset({motions[i].index});
+    one.betas = motions[i].betas.unsqueeze(0);
+    auto rec = pca.reconstruct(one);
+    auto betas = motions[i].betas.narrow(0, 0, 8).unsqueeze(0);
+    auto meshes = anchor_meshes(*procedural_body(), rec.theta, rec.gamma, betas)[0];
+    const double v2v = 1000.0 * (meshes - motions[i].vertices).norm(2, -1).mean().item<double>();
+    EXPECT_NEAR(cell("oracle: PCA", 100, 20).trials[i].v2v_mm, v2v, 1e-3);
+  }
   // The motion prior completes from 100 points per anchor within a few centimetres.
-  EXPECT_LT(cell("ours", 100, 20), 40.0) << r.table();
+  EXPECT_LT(cell("ours", 100, 20).chamfer_mm, 40.0) << r.table();
+  EXPECT_NE(r.table().find("### Per-vertex error (mm)"), std::string::npos);
   EXPECT_NE(r.table().find("N.A."), std::string::npos);  // static at f = 5
   // Resuming with every trial done recomputes nothing and gives the same table.
   int calls = 0;

@@ -1,6 +1,9 @@
 #include "motionspace/model/cvae.h"
 
 #include <gtest/gtest.h>
+#include <torch/serialize/archive.h>
+
+#include <sstream>
 
 #include "test_util.h"
 
@@ -48,6 +51,51 @@ TEST(Cvae, InitialisationIsReproducibleFromTheSeed) {
   ASSERT_EQ(pa.size(), pb.size());
   for (size_t i = 0; i < pa.size(); ++i) EXPECT_TRUE(torch::equal(pa[i], pb[i]));
   EXPECT_THROW(Cvae(small("transformer")), std::invalid_argument);
+}
+
+TEST(Cvae, LoadsTheEarlierSingleHeadCheckpointLayout) {
+  torch::manual_seed(3);
+  Cvae model(small("residual"));
+  std::vector<torch::Tensor> weights, biases;
+  {
+    torch::NoGradGuard no_grad;
+    for (const char* name : {"head_theta", "head_gamma", "head_time"}) {
+      auto& head = *model->named_children()[name];
+      for (auto& p : head.parameters()) p.normal_(0, 0.1);
+      weights.push_back(head.named_parameters()["weight"]);
+      biases.push_back(head.named_parameters()["bias"]);
+    }
+  }
+  // The earlier layout: the three output layers stacked as one `head`.
+  torch::serialize::OutputArchive old_layout, old_head;
+  for (const auto& p : model->named_parameters(/*recurse=*/false)) old_layout.write(p.key(), p.value());
+  for (const auto& b : model->named_buffers(/*recurse=*/false)) old_layout.write(b.key(), b.value(), /*is_buffer=*/true);
+  for (const auto& child : model->named_children()) {
+    if (child.key().rfind("head_", 0) == 0) continue;
+    torch::serialize::OutputArchive child_archive;
+    child.value()->save(child_archive);
+    old_layout.write(child.key(), child_archive);
+  }
+  old_head.write("weight", torch::cat(weights, 0));
+  old_head.write("bias", torch::cat(biases, 0));
+  old_layout.write("head", old_head);
+  std::stringstream bytes;
+  old_layout.save_to(bytes);
+
+  torch::manual_seed(4);
+  Cvae loaded(small("residual"));
+  torch::serialize::InputArchive in;
+  in.load_from(bytes);
+  loaded->load(in);
+  model->eval();
+  loaded->eval();
+  auto z = torch::randn({3, 16});
+  auto betas = torch::randn({3, 8});
+  auto a = model->decode(z, betas), b = loaded->decode(z, betas);
+  EXPECT_TRUE(torch::allclose(a.theta, b.theta));
+  EXPECT_TRUE(torch::allclose(a.gamma, b.gamma));
+  EXPECT_TRUE(torch::allclose(a.tau, b.tau));
+  EXPECT_GT(a.theta.abs().max().item<double>(), 0.0);
 }
 
 TEST(Cvae, KlDivergence) {

@@ -2,13 +2,14 @@
 /// @file completion_benchmark.h
 /// A completion benchmark in the spirit of Table 1 (Section 5.3). The paper's CHUM scans are not
 /// public, so the observations are simulated from held-out motions: each test motion χ is posed
-/// on a body of sampled shape β (from the data's shape distribution), giving the ground-truth
-/// anchor meshes M₁…M_N; an anchor's scan is p points drawn uniformly over M_i's surface area
+/// on its own body β, giving the ground-truth anchor meshes M₁…M_N; an anchor's scan is p points drawn uniformly over M_i's surface area
 /// with Gaussian noise, not in correspondence over time; 16 markers sit on fixed, well-spread
 /// vertices (with the same noise); the timestamps τ_i are given. The observed anchors are
 /// I_f = {N/f, 2N/f, …, N} (1-based; I₅ = {20, 40, …, 100}, I₂₀ = {5, 10, …, 100} for N = 100).
-/// Each method completes the motion, and the score is the mean over all N anchors of the
-/// symmetric Chamfer distance (mm) between the completed and the ground-truth anchor meshes.
+/// Each method completes the motion, scored over all N anchors against the ground-truth anchor
+/// meshes by the symmetric Chamfer distance (the paper's metric) and by the mean per-vertex
+/// error (the meshes correspond). A space's oracle row is its own reconstruction of the ground
+/// truth, the floor of a completion in it.
 ///
 /// Methods: a motion space searched by `complete_motion` (ours at any dim z, the PCA baseline),
 /// which gets the scans, markers and timestamps; or the per-frame static fit (`static_fit.h`),
@@ -60,29 +61,38 @@ struct CompletionBenchmarkOptions {
   std::vector<std::pair<int64_t, int64_t>> cells() const;
 };
 
+/// A held-out motion with its ground truth.
+struct BenchmarkMotion {
+  int64_t index = 0;       ///< in the test data
+  std::string label;
+  torch::Tensor betas;     ///< [NB] the motion's own shape
+  torch::Tensor theta;     ///< [N,J,6] (body device)
+  torch::Tensor gamma;     ///< [N,3]
+  torch::Tensor vertices;  ///< [N,V,3] ground-truth anchor meshes (body device)
+  torch::Tensor tau;       ///< [N]
+};
+
 /// One row of the table: a motion space, or the static fit (empty decoder).
 struct BenchmarkMethod {
   std::string name;       ///< e.g. "ours (dim z = 256)", "PCA", "static per-frame fit"
   MotionDecoder decoder;  ///< empty `decode`: the per-frame static fit
   torch::Tensor candidates;     ///< optional [C,Z] candidate starts (`CompletionInput::candidates`)
   torch::Tensor initial_betas;  ///< optional [k] start of β (`CompletionInput::initial_betas`), e.g. the training mean
+  /// Optional: the ground truth's code in this space ([Z], as `decoder` takes it). Gives the row's
+  /// oracle, "oracle: NAME": D(code, β) with the true β, the floor a completion in the space reaches.
+  std::function<torch::Tensor(const BenchmarkMotion&)> encode;
   bool is_static() const { return !decoder.decode; }
   /// Whether the method has a cell at (p, f): a static fit needs every anchor observed and p > 0.
   bool applies(int64_t points, int64_t frames, int64_t num_anchors) const { return !is_static() || (frames == num_anchors && points > 0); }
 };
 
-/// A held-out motion with its ground truth.
-struct BenchmarkMotion {
-  int64_t index = 0;       ///< in the test data
-  std::string label;
-  torch::Tensor betas;     ///< [NB] the sampled shape
-  torch::Tensor vertices;  ///< [N,V,3] ground-truth anchor meshes (body device)
-  torch::Tensor tau;       ///< [N]
-};
+/// The name of a space's oracle row.
+inline std::string oracle_name(const std::string& method) { return "oracle: " + method; }
 
-/// One completion: method × (p, f) × motion.
+/// One completion: method × (p, f) × motion, scored against the ground-truth anchor meshes.
 struct BenchmarkTrial {
-  double chamfer_mm = 0;  ///< mean over the evaluated anchors
+  double chamfer_mm = 0;  ///< symmetric Chamfer distance, mean over the anchors (the paper's metric)
+  double v2v_mm = 0;      ///< mean per-vertex distance over anchors and vertices (the meshes correspond)
   double seconds = 0;
 };
 
@@ -90,23 +100,26 @@ struct BenchmarkTrial {
 struct BenchmarkCell {
   std::string method;
   int64_t points = 0, frames = 0;
-  std::vector<double> chamfer_mm;  ///< per motion
-  double mean_mm = 0, std_mm = 0;  ///< over motions (std: sample standard deviation; 0 for one motion)
-  double seconds = 0;              ///< summed completion time
+  std::vector<BenchmarkTrial> trials;         ///< per motion
+  double chamfer_mm = 0, chamfer_std_mm = 0;  ///< over motions (std: sample standard deviation; 0 for one motion)
+  double v2v_mm = 0, v2v_std_mm = 0;
+  double seconds = 0;  ///< mean per trial
 };
 
-/// The benchmark's table.
+/// The benchmark's tables.
 struct CompletionBenchmarkResult {
-  std::vector<std::string> methods;
+  std::vector<std::string> methods;  ///< table rows: the methods, then their oracles
   std::vector<BenchmarkCell> cells;  ///< measured cells only (a static fit has none at f < N)
   int64_t num_anchors = 0;
-  /// Markdown: Table 1's layout (methods × [p at f = N | f at p = max]), N.A. where a method does not apply.
+  /// Markdown, one table per metric (Chamfer, per-vertex, seconds per trial): Table 1's layout
+  /// (methods × [p at f = N | f at p = max]), N.A. where a method does not apply.
   std::string table() const;
   std::string brief_report() const;
 };
 
-/// The test motions: `options.motions` spread evenly over `data`, each posed with β drawn from
-/// N(mean, std²) of the data's shapes per component (the data's own β where it does not vary).
+/// The test motions: `options.motions` spread evenly over `data`, each on its own body β (the
+/// body it was made or retargeted for: a motion and a shape drawn apart would be a pair no
+/// β-conditioned space, nor the data, contains).
 std::vector<BenchmarkMotion> benchmark_motions(BodyModelImpl& body, const AnchoredDataset& data, const CompletionBenchmarkOptions& options);
 
 /// The benchmark's fixed marker vertices: `count` spread over the rest body by farthest-point

@@ -92,6 +92,9 @@ class CvaeImpl : public torch::nn::Module {
   torch::Tensor last_shared_weight();
   const CvaeOptions& options() const { return options_; }
 
+  /// Reads a checkpoint's parameters; also reads the earlier layout with one output layer `head`.
+  void load(torch::serialize::InputArchive& archive) override;
+
  private:
   torch::Tensor flatten_normalised(const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& tau) const;
   torch::Tensor condition(const torch::Tensor& betas) const;
@@ -104,7 +107,10 @@ class CvaeImpl : public torch::nn::Module {
   torch::Tensor theta_mean_, theta_std_, gamma_mean_, gamma_std_, tau_mean_, tau_std_, duration_range_;
   // MLP.
   torch::nn::Sequential encoder_{nullptr}, decoder_{nullptr};
-  torch::nn::Linear mu_{nullptr}, logvar_{nullptr}, decoder_shared_{nullptr}, head_{nullptr};
+  torch::nn::Linear mu_{nullptr}, logvar_{nullptr}, decoder_shared_{nullptr};
+  // One output layer per loss term's outputs (Θ; Γ; duration and increments), so that GradNorm's
+  // pass from a term's outputs back to the shared layer reads only that term's rows.
+  torch::nn::Linear head_theta_{nullptr}, head_gamma_{nullptr}, head_time_{nullptr};
   // Residual: linear paths.
   torch::nn::Linear enc_linear_{nullptr}, dec_linear_{nullptr}, dec_duration_{nullptr}, dec_beta_{nullptr};
   // Temporal convolution.
