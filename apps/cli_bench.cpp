@@ -53,7 +53,7 @@ nlohmann::json options_json(const BenchArgs& a, const std::string& data) {
           {"methods", a.methods}, {"points", o.points}, {"frames", o.frames}, {"grid", o.grid}, {"markers", o.markers},
           {"noise_m", o.noise_std}, {"timestamps", o.timestamps}, {"motions", o.motions}, {"seed", o.seed},
           {"pca_components", a.pca_components}, {"candidates", a.candidates}, {"iterations", o.completion.iterations}, {"restarts", o.completion.restarts},
-          {"lr", o.completion.lr}, {"rigid", o.completion.rigid}, {"static_iterations", o.static_fit.iterations}};
+          {"lr", o.completion.lr}, {"lr_final", o.completion.lr_final_fraction}, {"coverage_weighted", o.completion.coverage_weighted}, {"rigid", o.completion.rigid}, {"static_iterations", o.static_fit.iterations}};
 }
 
 void run_bench_completion(BenchArgs& a) {
@@ -259,6 +259,8 @@ void add_bench_commands(CLI::App& app) {
   c->add_option("--iterations", a->options.completion.iterations, "Adam steps per completion (and per static fit)")->capture_default_str();
   c->add_option("--restarts", a->options.completion.restarts, "random starts besides z = 0")->capture_default_str();
   c->add_option("--lr", a->options.completion.lr, "learning rate")->capture_default_str();
+  c->add_option("--lr-final", a->options.completion.lr_final_fraction, "cosine decay of the learning rate to lr times this (1 = constant)")->capture_default_str();
+  c->add_flag("!--no-coverage-weight", a->options.completion.coverage_weighted, "mesh-to-scan Chamfer term at full weight for sparse scans too");
   c->add_flag("--rigid", a->options.completion.rigid, "also optimise a global rotation about +Y and translation (inputs here are aligned)");
   c->add_option("--pca-components", a->pca_components, "components of the PCA baseline (0: dim z + dim beta of the first run)")->capture_default_str();
   c->add_option("--candidates", a->candidates, "prototypes of the training motions tried as starts (farthest-point in z)")->check(CLI::PositiveNumber)->capture_default_str();

@@ -174,6 +174,7 @@ void add_complete_commands(CLI::App& app) {
   c->add_option("--restarts", a->options.restarts, "starts besides z = 0")->capture_default_str();
   c->add_option("--lr", a->options.lr, "learning rate")->capture_default_str();
   c->add_option("--lr-final", a->options.lr_final_fraction, "cosine decay of the learning rate to lr times this (1 = constant)")->capture_default_str();
+  c->add_flag("!--no-coverage-weight", a->options.coverage_weighted, "mesh-to-scan Chamfer term at full weight for sparse scans too");
   c->add_option("--seed", a->options.seed, "seed of the restarts")->capture_default_str();
   c->add_flag("!--no-rigid", a->options.rigid, "input is already aligned with the model's canonical frame: no global rotation/translation");
   c->add_flag("!--no-fit-betas", a->options.fit_betas, "keep the mean body shape");

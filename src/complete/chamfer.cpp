@@ -112,7 +112,7 @@ ChamferTerms chamfer(const torch::Tensor& mesh_vertices, const PointIndex& scan)
   return t;
 }
 
-torch::Tensor chamfer_frames(const torch::Tensor& meshes, const std::vector<PointIndex>& scans, double* search_seconds) {
+torch::Tensor chamfer_frames(const torch::Tensor& meshes, const std::vector<PointIndex>& scans, double* search_seconds, bool coverage_weighted) {
   TORCH_CHECK(meshes.dim() == 3 && meshes.size(2) == 3 && meshes.size(0) == static_cast<int64_t>(scans.size()),
               "chamfer_frames: expected meshes [", scans.size(), ",V,3], got ", meshes.sizes());
   const int64_t F = meshes.size(0), V = meshes.size(1);
@@ -158,6 +158,7 @@ torch::Tensor chamfer_frames(const torch::Tensor& meshes, const std::vector<Poin
   auto counts = torch::tensor(std::vector<int64_t>(offsets.begin() + 1, offsets.end()), torch::kLong) -
                 torch::tensor(std::vector<int64_t>(offsets.begin(), offsets.end() - 1), torch::kLong);
   auto s2m = torch::zeros({D}, d2.options()).index_add(0, frame_of, d2) / counts.to(dev, d2.scalar_type());
+  if (coverage_weighted) m2s = m2s * (counts.to(dev, m2s.scalar_type()) / static_cast<double>(V)).clamp_max(1.0);
   return out.index_add(0, torch::tensor(dense, torch::kLong).to(dev), m2s + s2m);
 }
 

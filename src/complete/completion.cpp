@@ -101,7 +101,7 @@ MotionDecoder MotionDecoder::from_pca(const PcaBaseline& pca, int64_t beta_dim) 
   return d;
 }
 
-ObservationTerms::ObservationTerms(const CompletionInput& in, torch::Device dev) {
+ObservationTerms::ObservationTerms(const CompletionInput& in, torch::Device dev, bool coverage_weighted) : coverage_weighted_(coverage_weighted) {
   const auto fopt = torch::TensorOptions().dtype(torch::kFloat).device(dev);
   const int64_t F = static_cast<int64_t>(in.frames.size());
   std::vector<torch::Tensor> pts;
@@ -129,7 +129,7 @@ ObservationTerms::ObservationTerms(const CompletionInput& in, torch::Device dev)
 torch::Tensor ObservationTerms::dense(const torch::Tensor& M) {
   TORCH_CHECK(M.dim() == 3 && M.size(0) == static_cast<int64_t>(scans_.size()), "ObservationTerms::dense: expected [", scans_.size(),
               ",V,3], got ", M.sizes());
-  return chamfer_frames(M, scans_, &search_seconds).sum() / static_cast<double>(std::max<int64_t>(dense_frames_, 1));
+  return chamfer_frames(M, scans_, &search_seconds, coverage_weighted_).sum() / static_cast<double>(std::max<int64_t>(dense_frames_, 1));
 }
 
 torch::Tensor ObservationTerms::mocap(const torch::Tensor& M) const {
@@ -190,7 +190,7 @@ CompletionResult complete_motion(const MotionDecoder& decoder, BodyModelImpl& bo
   }();
   in.validate(N, body.num_vertices());
   auto I = torch::tensor(in.frames, torch::kLong).to(dev);
-  ObservationTerms obs(in, dev);
+  ObservationTerms obs(in, dev, o.coverage_weighted);
   if (!obs.has_dense() && !obs.has_mocap() && !obs.has_time())
     throw std::invalid_argument("completion: nothing observed (all scans empty, no marker observed)");
   std::vector<int> term_ids;

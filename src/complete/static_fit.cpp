@@ -31,7 +31,7 @@ StaticFitResult fit_static_frames(BodyModelImpl& body, const CompletionInput& in
   const auto fopt = torch::TensorOptions().dtype(torch::kFloat).device(dev);
   const int64_t F = static_cast<int64_t>(in.frames.size()), J = kSmplJoints, k = std::min<int64_t>(o.num_betas, body.num_betas());
   // 1. Every frame must be observed; its centroid places the rest body.
-  ObservationTerms obs(in, dev);
+  ObservationTerms obs(in, dev, /*coverage_weighted=*/true);  // the same Chamfer objective as the completion
   auto centroid = torch::zeros({F, 3}, fopt);
   for (int64_t f = 0; f < F; ++f) {
     std::vector<torch::Tensor> pts;

@@ -68,6 +68,19 @@ TEST(Chamfer, FramesAtOnceMatchFrameByFrame) {
   EXPECT_LT((g - meshes.grad()).abs().max().item<double>(), 1e-5);
 }
 
+TEST(Chamfer, CoverageWeightScalesTheMeshToScanTermOfSparseScans) {
+  torch::manual_seed(7);
+  auto meshes = torch::randn({2, 400, 3}).requires_grad_(true);
+  std::vector<PointIndex> scans;
+  scans.emplace_back(torch::randn({100, 3}));  // sparse: weight 100 / 400
+  scans.emplace_back(torch::randn({800, 3}));  // denser than the mesh: weight 1
+  auto weighted = chamfer_frames(meshes, scans, nullptr, /*coverage_weighted=*/true);
+  auto sparse = chamfer_brute_force(meshes[0], scans[0].points()), dense = chamfer_brute_force(meshes[1], scans[1].points());
+  EXPECT_NEAR(weighted[0].item<double>(), (sparse.scan_to_mesh + 0.25 * sparse.mesh_to_scan).item<double>(), 1e-4);
+  EXPECT_NEAR(weighted[1].item<double>(), dense.total().item<double>(), 1e-4);
+  EXPECT_LT(weighted[0].item<double>(), chamfer_frames(meshes, scans)[0].item<double>());
+}
+
 // The dense term of a long completion, step after step: live memory is the same every step, so
 // the process must not grow either. At this size it grew 118 MB over these 6 steps while jemalloc
 // kept freed pages it would not reuse (MALLOC_CONF=lg_extent_max_active_fit:6 brings that back;

@@ -56,8 +56,12 @@ ChamferTerms chamfer(const torch::Tensor& mesh_vertices, const PointIndex& scan)
 /// Chamfer of F meshes against F scans at once (the completion's dense term): the searches run
 /// in parallel over frames, the distances as a few batched ops. Frames whose scan is empty give 0.
 /// @param[in] meshes [F,V,3] @param[in] scans F indices @param[out] search_seconds time in the searches (optional)
+/// @param[in] coverage_weighted weight each frame's mesh → scan term by min(1, P_f / V): a sparse
+///   scan leaves most vertices far from any point (about the points' spacing), a floor that pulls
+///   the mesh towards the few points; dense scans keep both directions in full
 /// @return [F] per-frame totals scan_to_mesh + mesh_to_scan (m²), differentiable in the meshes
-torch::Tensor chamfer_frames(const torch::Tensor& meshes, const std::vector<PointIndex>& scans, double* search_seconds = nullptr);
+torch::Tensor chamfer_frames(const torch::Tensor& meshes, const std::vector<PointIndex>& scans, double* search_seconds = nullptr,
+                             bool coverage_weighted = false);
 
 /// The same by comparing every pair (O(P·V) memory and time): the reference the fast version is
 /// tested and benchmarked against.

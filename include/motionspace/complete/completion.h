@@ -37,6 +37,7 @@ struct CompletionOptions {
   double prior_z = 1e-4;         ///< weight of ‖z‖² / dim z
   double prior_beta = 1e-4;      ///< weight of ‖β‖² / dim β
   uint64_t seed = 0;             ///< restarts
+  bool coverage_weighted = true; ///< mesh → scan Chamfer term weighted by min(1, P/V) per frame (`chamfer_frames`)
   /// Throws std::invalid_argument on bad values.
   void validate() const;
 };
@@ -77,7 +78,8 @@ struct MotionDecoder {
 /// per-frame static fit: the observations on the device, one k-d tree per scan built once.
 class ObservationTerms {
  public:
-  ObservationTerms(const CompletionInput& input, torch::Device device);
+  /// @param[in] coverage_weighted see `chamfer_frames`
+  ObservationTerms(const CompletionInput& input, torch::Device device, bool coverage_weighted = false);
   bool has_dense() const { return dense_frames_ > 0; }
   bool has_mocap() const { return markers_.defined(); }
   bool has_time() const { return times_.defined(); }
@@ -95,6 +97,7 @@ class ObservationTerms {
 
  private:
   std::vector<PointIndex> scans_;
+  bool coverage_weighted_ = false;
   int64_t dense_frames_ = 0;
   torch::Tensor markers_, seen_, vids_, times_, centroid_;
 };
