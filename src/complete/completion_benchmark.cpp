@@ -60,7 +60,7 @@ void summarise(BenchmarkCell& cell) {
 torch::Tensor oracle_meshes(BodyModelImpl& body, const BenchmarkMethod& method, const BenchmarkMotion& motion) {
   torch::NoGradGuard no_grad;
   const auto dev = body.device();
-  const int64_t k = std::min<int64_t>(method.decoder.beta_dim, body.num_betas());
+  const int64_t k = std::min({method.decoder.beta_dim, body.num_betas(), motion.betas.size(0)});  // the decoder and body pad
   auto betas = motion.betas.narrow(0, 0, k).unsqueeze(0).to(dev, torch::kFloat);
   auto m = method.decoder.decode(method.encode(motion).reshape({1, -1}).to(dev), betas);
   return anchor_meshes(body, m.theta, m.gamma, betas)[0];
