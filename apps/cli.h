@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "motionspace/body/body_model.h"
+#include "motionspace/complete/completion.h"
 #include "motionspace/data/motion_dataset.h"
 #include "motionspace/model/cvae.h"
 #include "motionspace/train/trainer.h"
@@ -42,6 +43,10 @@ std::vector<std::string> write_motions(const std::string& dir, const std::string
                                        const MotionOutputOptions& o);
 /// An anchored dataset, or a raw one anchored on the fly with `anchors` anchors.
 AnchoredDataset load_anchored_or_raw(const std::string& path, BodyModelImpl& body, int anchors);
+
+/// The descent options `complete` and `bench completion` share: --optimizer, --iterations, --lr,
+/// --lr-final, --tolerance, --no-coverage-weight. @param[in] iterations_help what one iteration is there
+void add_descent_options(CLI::App* c, CompletionOptions& o, const std::string& iterations_help);
 
 void add_body_commands(CLI::App& app);
 void add_model_commands(CLI::App& app);

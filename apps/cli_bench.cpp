@@ -53,7 +53,8 @@ nlohmann::json options_json(const BenchArgs& a, const std::string& data) {
           {"methods", a.methods}, {"points", o.points}, {"frames", o.frames}, {"grid", o.grid}, {"markers", o.markers},
           {"noise_m", o.noise_std}, {"timestamps", o.timestamps}, {"motions", o.motions}, {"seed", o.seed},
           {"pca_components", a.pca_components}, {"candidates", a.candidates}, {"iterations", o.completion.iterations}, {"restarts", o.completion.restarts},
-          {"lr", o.completion.lr}, {"lr_final", o.completion.lr_final_fraction}, {"coverage_weighted", o.completion.coverage_weighted}, {"rigid", o.completion.rigid}, {"static_iterations", o.static_fit.iterations}};
+          {"lr", o.completion.lr}, {"lr_final", o.completion.lr_final_fraction},
+          {"optimizer", o.completion.optimizer == CompletionOptimizer::kLbfgs ? "lbfgs" : "adam"}, {"tolerance", o.completion.tolerance}, {"observed_start", o.completion.observed_start}, {"coverage_weighted", o.completion.coverage_weighted}, {"rigid", o.completion.rigid}, {"static_iterations", o.static_fit.iterations}};
 }
 
 void run_bench_completion(BenchArgs& a) {
@@ -102,12 +103,8 @@ void run_bench_completion(BenchArgs& a) {
       runs[r].model->eval();
       for (auto& p : runs[r].model->parameters()) p.set_requires_grad(false);
       auto& model = *runs[r].model;
-      auto encode = [&model](const BenchmarkMotion& m) {
-        torch::NoGradGuard no_grad;
-        return model.encode(m.theta.unsqueeze(0), m.gamma.unsqueeze(0), m.tau.unsqueeze(0)).first[0];
-      };
       rows.push_back({name, MotionDecoder::from_cvae(model, body->num_betas()), latent_prototypes(encode_dataset(model, train, dev).first, a.candidates),
-                      train.betas.mean(0), encode});
+                      train.betas.mean(0)});
     }
   std::unique_ptr<PcaBaseline> pca;
   if (methods.count("pca")) {
@@ -115,13 +112,8 @@ void run_bench_completion(BenchArgs& a) {
     pca = std::make_unique<PcaBaseline>(train, k);
     auto codes = pca->project(train) / pca->coefficient_std().to(torch::kCPU);  // whitened, as the decoder takes them
     pca->to(dev);
-    auto encode = [&pca = *pca, &data](const BenchmarkMotion& m) {  // the motion with its own β, whitened
-      auto one = data.subset({m.index});
-      one.betas = m.betas.unsqueeze(0).to(one.betas.options());
-      return pca.project(one)[0] / pca.coefficient_std().to(torch::kCPU);
-    };
     rows.push_back({fmt::format("PCA ({} components)", pca->components()), MotionDecoder::from_pca(*pca, cfg.model.beta_dim()),
-                    latent_prototypes(codes, a.candidates), train.betas.mean(0), encode});
+                    latent_prototypes(codes, a.candidates), train.betas.mean(0)});
   }
   if (methods.count("static")) rows.push_back({"static per-frame fit (scans only)", {}});
   // 3. Resume the trials of an interrupted run of the same protocol; save after each new one.
@@ -256,11 +248,8 @@ void add_bench_commands(CLI::App& app) {
       ->excludes(points)
       ->excludes(frames)
       ->excludes(motions);
-  c->add_option("--iterations", a->options.completion.iterations, "Adam steps per completion (and per static fit)")->capture_default_str();
+  add_descent_options(c, a->options.completion, "steps per completion (and Adam steps per static fit)");
   c->add_option("--restarts", a->options.completion.restarts, "random starts besides z = 0")->capture_default_str();
-  c->add_option("--lr", a->options.completion.lr, "learning rate")->capture_default_str();
-  c->add_option("--lr-final", a->options.completion.lr_final_fraction, "cosine decay of the learning rate to lr times this (1 = constant)")->capture_default_str();
-  c->add_flag("!--no-coverage-weight", a->options.completion.coverage_weighted, "mesh-to-scan Chamfer term at full weight for sparse scans too");
   c->add_flag("--rigid", a->options.completion.rigid, "also optimise a global rotation about +Y and translation (inputs here are aligned)");
   c->add_option("--pca-components", a->pca_components, "components of the PCA baseline (0: dim z + dim beta of the first run)")->capture_default_str();
   c->add_option("--candidates", a->candidates, "prototypes of the training motions tried as starts (farthest-point in z)")->check(CLI::PositiveNumber)->capture_default_str();

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <filesystem>
 #include <iostream>
+#include <map>
 #include <memory>
 
 #include <fmt/format.h>
@@ -158,6 +159,20 @@ void run_complete(const CompleteArgs& a) {
 
 }  // namespace
 
+void add_descent_options(CLI::App* c, CompletionOptions& o, const std::string& iterations_help) {
+  const std::map<std::string, CompletionOptimizer> optimizers{{"adam", CompletionOptimizer::kAdam}, {"lbfgs", CompletionOptimizer::kLbfgs}};
+  c->add_option("--optimizer", o.optimizer, "adam (GradNorm weights) | lbfgs (strong-Wolfe line search, terms scaled by 1/L(0))")
+      ->transform(CLI::CheckedTransformer(optimizers))
+      ->capture_default_str();
+  c->add_option("--iterations", o.iterations, iterations_help + " (L-BFGS: objective evaluations)")->capture_default_str();
+  c->add_option("--lr", o.lr, "Adam's learning rate")->capture_default_str();
+  c->add_option("--lr-final", o.lr_final_fraction, "cosine decay of the learning rate to lr times this (1 = constant)")->capture_default_str();
+  c->add_option("--tolerance", o.tolerance, "stop once the data loss fell by less than this fraction over 10 steps (0: run every iteration)")
+      ->capture_default_str();
+  c->add_flag("!--no-coverage-weight", o.coverage_weighted, "mesh-to-scan Chamfer term at full weight for sparse scans too");
+  c->add_flag("--observed-start", o.observed_start, "also start from the observations: per-frame fit, interpolated, encoded");
+}
+
 void add_complete_commands(CLI::App& app) {
   auto a = std::make_shared<CompleteArgs>();
   auto* c = app.add_subcommand("complete", "complete a motion from sparse 4D input: scans, markers, timestamps at some anchors (Section 5)");
@@ -170,11 +185,8 @@ void add_complete_commands(CLI::App& app) {
   c->add_option("--out", a->out, "output folder")->required();
   c->add_option("--train", a->train, "training data whose motions seed the starts (default: the run's, from RUN/data.json)");
   c->add_option("--candidates", a->candidates, "prototypes of the training motions tried as starts (0: z = 0 and random draws)")->capture_default_str();
-  c->add_option("--iterations", a->options.iterations, "Adam steps per start")->capture_default_str();
+  add_descent_options(c, a->options, "steps per start");
   c->add_option("--restarts", a->options.restarts, "starts besides z = 0")->capture_default_str();
-  c->add_option("--lr", a->options.lr, "learning rate")->capture_default_str();
-  c->add_option("--lr-final", a->options.lr_final_fraction, "cosine decay of the learning rate to lr times this (1 = constant)")->capture_default_str();
-  c->add_flag("!--no-coverage-weight", a->options.coverage_weighted, "mesh-to-scan Chamfer term at full weight for sparse scans too");
   c->add_option("--seed", a->options.seed, "seed of the restarts")->capture_default_str();
   c->add_flag("!--no-rigid", a->options.rigid, "input is already aligned with the model's canonical frame: no global rotation/translation");
   c->add_flag("!--no-fit-betas", a->options.fit_betas, "keep the mean body shape");

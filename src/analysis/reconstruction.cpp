@@ -97,14 +97,20 @@ void PcaBaseline::to(torch::Device device) {
   coefficient_std_ = coefficient_std_.to(device);
 }
 
-torch::Tensor PcaBaseline::features(const AnchoredDataset& data) const {
-  auto raw = torch::cat({data.theta.flatten(1), data.gamma.flatten(1), data.tau, data.betas}, 1).to(torch::kDouble);
-  return (raw.to(mean_.device()) - mean_) / std_;
+torch::Tensor PcaBaseline::project(const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& tau, const torch::Tensor& betas) const {
+  const int64_t S = theta.size(0);
+  TORCH_CHECK(theta.dim() == 4 && theta.size(1) == N_ && theta.size(2) == J_ && gamma.sizes() == torch::IntArrayRef({S, N_, 3}) &&
+                  tau.sizes() == torch::IntArrayRef({S, N_}) && betas.dim() == 2 && betas.size(0) == S && betas.size(1) <= NB_,
+              "PcaBaseline::project: expected theta [S,", N_, ",", J_, ",6], gamma [S,", N_, ",3], tau [S,", N_, "], betas [S,<=", NB_, "], got ",
+              theta.sizes(), ", ", gamma.sizes(), ", ", tau.sizes(), ", ", betas.sizes());
+  const auto dev = mean_.device();
+  auto b = torch::zeros({S, NB_}, torch::TensorOptions().dtype(torch::kDouble).device(dev));
+  b.narrow(1, 0, betas.size(1)).copy_(betas);
+  auto raw = torch::cat({theta.flatten(1).to(dev, torch::kDouble), gamma.flatten(1).to(dev, torch::kDouble), tau.to(dev, torch::kDouble), b}, 1);
+  return torch::matmul((raw - mean_) / std_, basis_);
 }
 
-torch::Tensor PcaBaseline::project(const AnchoredDataset& data) const {
-  return torch::matmul(features(data).to(basis_.device()), basis_).to(torch::kCPU);
-}
+torch::Tensor PcaBaseline::project(const AnchoredDataset& data) const { return project(data.theta, data.gamma, data.tau, data.betas).to(torch::kCPU); }
 
 DecodedMotion PcaBaseline::decode(const torch::Tensor& c) const {
   auto x = (torch::matmul(c.to(basis_.device(), torch::kDouble), basis_.t()) * std_ + mean_).to(torch::kFloat);

@@ -1,6 +1,7 @@
 #include "motionspace/complete/completion.h"
 
 #include <torch/optim/adam.h>
+#include <torch/optim/lbfgs.h>
 
 #include <fmt/format.h>
 
@@ -12,6 +13,7 @@
 
 #include "motionspace/complete/chamfer.h"
 #include "motionspace/complete/scan_simulation.h"
+#include "motionspace/complete/static_fit.h"
 #include "motionspace/motion/motion.h"
 #include "motionspace/motion/rotation.h"
 #include "motionspace/train/gradnorm.h"
@@ -29,6 +31,9 @@ void CompletionOptions::validate() const {
   if (!(lr > 0)) throw std::invalid_argument("completion: lr must be positive");
   if (!(lr_final_fraction > 0 && lr_final_fraction <= 1)) throw std::invalid_argument("completion: lr_final_fraction must be in (0, 1]");
   if (restarts < 0) throw std::invalid_argument("completion: restarts must be >= 0");
+  if (observed_start_iterations < 1 || observed_start_points < 1)
+    throw std::invalid_argument("completion: observed_start_iterations and observed_start_points must be >= 1");
+  if (!(tolerance >= 0 && tolerance < 1)) throw std::invalid_argument("completion: tolerance must be in [0, 1)");
   if (!(restart_std >= 0) || !(prior_z >= 0) || !(prior_beta >= 0)) throw std::invalid_argument("completion: restart_std and priors must be >= 0");
 }
 
@@ -85,6 +90,7 @@ MotionDecoder MotionDecoder::from_cvae(CvaeImpl& model, int64_t num_betas) {
   d.latent_dim = model.options().latent_dim();
   d.beta_dim = std::min<int64_t>(model.options().beta_dim(), num_betas);
   d.decode = [&model](const torch::Tensor& z, const torch::Tensor& betas) { return model.decode(z, betas); };
+  d.encode = [&model](const DecodedMotion& chi, const torch::Tensor&) { return model.encode(chi.theta, chi.gamma, chi.tau).first; };
   return d;
 }
 
@@ -98,6 +104,9 @@ MotionDecoder MotionDecoder::from_pca(const PcaBaseline& pca, int64_t beta_dim) 
   d.latent_dim = pca.components();
   d.beta_dim = beta_dim;
   d.decode = [&pca](const torch::Tensor& z, const torch::Tensor&) { return pca.decode(z * pca.coefficient_std()); };
+  d.encode = [&pca](const DecodedMotion& chi, const torch::Tensor& betas) {
+    return (pca.project(chi.theta, chi.gamma, chi.tau, betas) / pca.coefficient_std()).to(torch::kFloat);
+  };
   return d;
 }
 
@@ -176,6 +185,315 @@ CompletionResult complete_motion(CvaeImpl& model, BodyModelImpl& body, const Com
   return complete_motion(MotionDecoder::from_cvae(model, body.num_betas()), body, in, o);
 }
 
+namespace {
+
+/// The objective of one completion (Eq. 5–6): the decoder, the body, and the observations at
+/// the observed anchors I.
+struct CompletionProblem {
+  const MotionDecoder& decoder;
+  BodyModelImpl& body;
+  ObservationTerms& obs;
+  const CompletionOptions& options;
+  torch::Tensor I;            ///< [F] observed anchors
+  std::vector<int> term_ids;  ///< the present terms: 0 dense, 1 markers, 2 time
+  torch::TensorOptions fopt;
+
+  /// The decoded motion in the input's frame and its meshes at the observed anchors [F,V,3].
+  std::pair<DecodedMotion, torch::Tensor> meshes_at(const torch::Tensor& z, const torch::Tensor& beta, const torch::Tensor& yaw,
+                                                   const torch::Tensor& trans) const {
+    auto m = apply_rigid(body, decoder.decode(z, beta), beta, yaw, trans);
+    return {m, anchor_meshes(body, m.theta.index_select(1, I), m.gamma.index_select(1, I), beta)[0]};
+  }
+  /// The present terms of Eq. 6, in the order of term_ids.
+  std::vector<torch::Tensor> data_terms(const DecodedMotion& m, const torch::Tensor& M) const {
+    std::vector<torch::Tensor> losses;
+    if (obs.has_dense()) losses.push_back(obs.dense(M));
+    if (obs.has_mocap()) losses.push_back(obs.mocap(M));
+    if (obs.has_time()) losses.push_back(obs.time(m.tau[0].index_select(0, I)));
+    return losses;
+  }
+  /// The weak prior that keeps z and β where the decoder has seen data.
+  torch::Tensor prior(const torch::Tensor& z, const torch::Tensor& beta) const {
+    auto p = options.prior_z * z.pow(2).mean();
+    return options.fit_betas ? p + options.prior_beta * beta.pow(2).mean() : p;
+  }
+  /// The translation that puts the decoded meshes' centroid (turned by `yaw` [1]) on the observations' (zero without rigid).
+  torch::Tensor centred_translation(const torch::Tensor& z, const torch::Tensor& beta, const torch::Tensor& yaw) const {
+    auto trans = torch::zeros({3}, fopt);
+    if (!options.rigid || !obs.centroid().defined()) return trans;
+    torch::NoGradGuard ng;
+    return obs.centroid() - meshes_at(z, beta, yaw, trans).second.reshape({-1, 3}).mean(0);
+  }
+};
+
+torch::Tensor sum_of(const std::vector<torch::Tensor>& terms) {
+  auto s = terms[0];
+  for (size_t q = 1; q < terms.size(); ++q) s = s + terms[q];
+  return s;
+}
+
+/// The variables of one start and what its descent ended with.
+struct StartState {
+  torch::Tensor z, beta, yaw, trans;  ///< [1,Z], [1,k], [1], [3]
+  double terms[3] = {0, 0, 0};        ///< final data terms (dense, markers, time), 0 where absent
+  torch::Tensor weights;              ///< [3] final weights
+  int steps = 0;
+  double step_seconds = 0;            ///< summed
+};
+
+/// Where a descent starts: a code and a rotation about +Y (the translation is centred on the data).
+struct StartGuess {
+  torch::Tensor z;    ///< [1,Z]
+  torch::Tensor yaw;  ///< [1]
+};
+
+StartState initial_state(const CompletionProblem& pb, const StartGuess& guess, const torch::Tensor& beta0) {
+  StartState s;
+  s.z = guess.z.clone().requires_grad_(true);
+  s.beta = beta0.clone().requires_grad_(pb.options.fit_betas);
+  s.yaw = guess.yaw.clone().requires_grad_(pb.options.rigid);
+  s.trans = pb.centred_translation(s.z, s.beta, s.yaw).requires_grad_(pb.options.rigid);
+  return s;
+}
+
+std::vector<torch::Tensor> variables(const CompletionProblem& pb, const StartState& s) {
+  std::vector<torch::Tensor> params{s.z};
+  if (pb.options.fit_betas) params.push_back(s.beta);
+  if (pb.options.rigid) params.push_back(s.yaw), params.push_back(s.trans);
+  return params;
+}
+
+/// Relative convergence over a sliding window of the (unweighted) data loss, read from the
+/// device once per window.
+class ConvergenceTest {
+ public:
+  explicit ConvergenceTest(double tolerance) : tolerance_(tolerance) {}
+  /// @return true when the loss of `step` (0-based) fell by less than the tolerance since the last window
+  bool converged(int step, const torch::Tensor& data_loss) {
+    if (tolerance_ <= 0 || (step + 1) % CompletionOptions::kConvergenceWindow != 0) return false;
+    const double now = data_loss.item<double>();
+    const bool flat = std::isfinite(last_) && last_ - now < tolerance_ * std::abs(last_);
+    last_ = now;
+    return flat;
+  }
+
+ private:
+  double tolerance_;
+  double last_ = std::numeric_limits<double>::quiet_NaN();
+};
+
+void record_terms(const CompletionProblem& pb, const std::vector<torch::Tensor>& losses, StartState& s) {
+  for (size_t q = 0; q < losses.size(); ++q) s.terms[pb.term_ids[q]] = losses[q].item<double>();
+}
+
+/// Adam on z, β and the rigid transform, the terms weighted by GradNorm on z (Section 5.1).
+void descend_adam(const CompletionProblem& pb, StartState& s) {
+  const auto& o = pb.options;
+  torch::optim::Adam adam(variables(pb, s), torch::optim::AdamOptions(o.lr));
+  GradNormOptions gno;
+  gno.enabled = o.adaptive_weights && pb.term_ids.size() > 1;
+  gno.min_weight = 1e-3;  // the completion's measurements (docs/completion.md) were taken with this floor
+  GradNorm gradnorm(static_cast<int>(pb.term_ids.size()), gno, pb.fopt.device());
+  ConvergenceTest convergence(o.tolerance);
+  for (int it = 0; it < o.iterations; ++it) {
+    const auto t0 = Clock::now();
+    auto [m, M] = pb.meshes_at(s.z, s.beta, s.yaw, s.trans);
+    const auto losses = pb.data_terms(m, M);
+    auto data = gno.enabled ? gradnorm.step(losses, {M, m.tau}, s.z) : sum_of(losses);
+    auto loss = data + pb.prior(s.z, s.beta);
+    adam.zero_grad();
+    loss.backward();
+    const double progress = o.iterations > 1 ? static_cast<double>(it) / (o.iterations - 1) : 1.0;
+    for (auto& g : adam.param_groups())
+      static_cast<torch::optim::AdamOptions&>(g.options()).lr(o.lr * (o.lr_final_fraction + (1 - o.lr_final_fraction) * 0.5 * (1 + std::cos(M_PI * progress))));
+    adam.step();
+    s.step_seconds += since(t0);
+    ++s.steps;
+    // The terms are read at the last step only (a host copy every step would sync a CUDA device).
+    const bool last = it + 1 == o.iterations || convergence.converged(it, sum_of(losses).detach());
+    if (last) {
+      record_terms(pb, losses, s);
+      break;
+    }
+  }
+  s.weights = gradnorm.weights().to(torch::kCPU);
+  if (!gno.enabled) s.weights = torch::ones({static_cast<int64_t>(pb.term_ids.size())});
+}
+
+/// L-BFGS with a strong-Wolfe line search on the terms scaled by their values at the start (so
+/// that every present term starts at 1 and their units do not matter), weights then fixed.
+void descend_lbfgs(const CompletionProblem& pb, StartState& s) {
+  const auto& o = pb.options;
+  std::vector<torch::Tensor> scale;  // 1 / L_q(0)
+  torch::Tensor prior_scale;         // 1 / mean_q L_q(0): the prior keeps its ratio to the data of the raw sum
+  {
+    torch::NoGradGuard ng;
+    auto [m, M] = pb.meshes_at(s.z, s.beta, s.yaw, s.trans);
+    const auto initial = pb.data_terms(m, M);
+    for (const auto& l : initial) scale.push_back(1.0 / l.clamp_min(1e-12));
+    prior_scale = static_cast<double>(initial.size()) / sum_of(initial).clamp_min(1e-12);
+  }
+  const double n_terms = static_cast<double>(scale.size());
+  torch::optim::LBFGSOptions lo(1.0);
+  lo.max_iter(o.iterations).max_eval(o.iterations).history_size(20).line_search_fn("strong_wolfe");
+  lo.tolerance_change(o.tolerance > 0 ? o.tolerance * 1e-2 : 1e-12).tolerance_grad(1e-9);
+  torch::optim::LBFGS lbfgs(variables(pb, s), lo);
+  std::vector<torch::Tensor> last_losses;
+  auto closure = [&] {
+    const auto t0 = Clock::now();
+    lbfgs.zero_grad();
+    auto [m, M] = pb.meshes_at(s.z, s.beta, s.yaw, s.trans);
+    last_losses = pb.data_terms(m, M);
+    auto weighted = last_losses[0] * scale[0];
+    for (size_t q = 1; q < last_losses.size(); ++q) weighted = weighted + last_losses[q] * scale[q];
+    auto loss = weighted / n_terms + pb.prior(s.z, s.beta) * prior_scale;
+    loss.backward();
+    s.step_seconds += since(t0);
+    ++s.steps;
+    return loss;
+  };
+  lbfgs.step(closure);
+  record_terms(pb, last_losses, s);
+  s.weights = (torch::stack(scale) / (prior_scale * n_terms)).to(torch::kCPU);  // relative to the raw sum's unit weights
+}
+
+/// Whether every observed frame has scan points or an observed marker (what a per-frame fit needs).
+bool every_frame_observed(const CompletionInput& in) {
+  for (size_t f = 0; f < in.frames.size(); ++f) {
+    const bool points = !in.scans.empty() && in.scans[f].size(0) > 0;
+    const bool marker = in.markers.defined() && in.markers.size(1) > 0 &&
+                        (!in.marker_observed.defined() || in.marker_observed[static_cast<int64_t>(f)].any().item<bool>());
+    if (!points && !marker) return false;
+  }
+  return true;
+}
+
+/// The observations for the quick per-frame fit: at most `max_points` random points per scan, the markers, no times.
+CompletionInput subsampled_input(const CompletionInput& in, int64_t max_points, uint64_t seed) {
+  CompletionInput sub;
+  sub.frames = in.frames;
+  sub.markers = in.markers;
+  sub.marker_observed = in.marker_observed;
+  sub.marker_vertices = in.marker_vertices;
+  auto gen = at::detail::createCPUGenerator(seed);
+  for (const auto& scan : in.scans) {
+    if (scan.size(0) <= max_points) {
+      sub.scans.push_back(scan);
+      continue;
+    }
+    auto keep = torch::randperm(scan.size(0), gen, torch::TensorOptions().dtype(torch::kLong)).narrow(0, 0, max_points);
+    sub.scans.push_back(scan.index_select(0, keep.to(scan.device())));
+  }
+  return sub;
+}
+
+/// The start from the observations (`CompletionOptions::observed_start`): the motion decoded at
+/// `z_guess`, placed on the data, refined frame by frame at the observed anchors; the refinement
+/// (a rotation per joint, a translation, a time offset) is interpolated over the anchors in
+/// between and held beyond the first and last, then the motion is brought to the canonical frame
+/// (with `rigid`: its heading becomes the start's yaw) and encoded.
+StartGuess observed_start(const CompletionProblem& pb, const CompletionInput& in, const StartGuess& from, const torch::Tensor& beta0) {
+  const auto& o = pb.options;
+  // 1. The guess in the input's frame (centred), χ̂ [N,…].
+  auto trans = pb.centred_translation(from.z, beta0, from.yaw);
+  DecodedMotion guess;
+  {
+    torch::NoGradGuard ng;
+    guess = apply_rigid(pb.body, pb.decoder.decode(from.z, beta0), beta0, from.yaw, trans);
+  }
+  auto R_hat = rotation_6d_to_matrix(guess.theta[0]), gamma_hat = guess.gamma[0], tau_hat = guess.tau[0];  // [N,J,3,3], [N,3], [N]
+  // 2. Refine each observed frame on its own, from the guess.
+  StaticFitOptions so;
+  so.iterations = o.observed_start_iterations;
+  so.num_betas = beta0.size(1);
+  StaticFitStart start{guess.theta[0].index_select(0, pb.I), gamma_hat.index_select(0, pb.I), beta0.expand({pb.I.size(0), beta0.size(1)})};
+  auto fit = fit_static_frames(pb.body, subsampled_input(in, o.observed_start_points, o.seed), so, start);
+  // 3. The refinement at the observed anchors: ΔR = R·R̂ᵀ per joint, Δγ, and Δτ where times are given.
+  const auto I = pb.I;
+  auto dR = torch::matmul(rotation_6d_to_matrix(fit.theta.to(pb.fopt)), R_hat.index_select(0, I).transpose(-1, -2));  // [F,J,3,3]
+  auto dgamma = fit.gamma.to(pb.fopt) - gamma_hat.index_select(0, I);                                                   // [F,3]
+  auto dtau = torch::zeros({I.size(0), 1}, pb.fopt);
+  if (pb.obs.has_time()) {
+    auto observed = torch::tensor(in.times, torch::kDouble).to(pb.fopt);
+    auto decoded = tau_hat.index_select(0, I);
+    dtau = ((observed - observed[0]) - (decoded - decoded[0])).unsqueeze(1);
+  }
+  // 4. Interpolated over the anchor index and applied to the guess.
+  const int64_t N = tau_hat.size(0);
+  auto [dR_all, d_all] = interpolate_anchors(dR, torch::cat({dgamma, dtau}, 1), I.to(torch::kFloat), torch::arange(N, pb.fopt));
+  auto R = torch::matmul(dR_all, R_hat);
+  auto gamma = gamma_hat + d_all.narrow(1, 0, 3);
+  // 5. Back to the model's frame: without `rigid` the input is in it; with it, canonicalised
+  //    (first heading +Z, first pelvis above the origin) and its heading kept as the yaw.
+  StartGuess out{torch::Tensor(), torch::zeros({1}, pb.fopt)};
+  if (o.rigid) {
+    torch::NoGradGuard ng;
+    out.yaw = heading_angle(R[0][0]).reshape({1});
+    std::tie(R, gamma) = canonicalise(R, gamma, pb.body.rest_joints(beta0)[0][0]);
+  }
+  DecodedMotion chi{matrix_to_rotation_6d(R).unsqueeze(0), gamma.unsqueeze(0), (tau_hat + d_all.select(1, 3)).unsqueeze(0)};
+  torch::NoGradGuard ng;
+  out.z = pb.decoder.encode(chi, beta0).to(pb.fopt).reshape({1, -1});
+  return out;
+}
+
+/// The objective at a start, its translation centred on the observations: the unweighted data
+/// terms and the prior (which keeps an encoder's far extrapolations from winning).
+double start_score(const CompletionProblem& pb, const StartGuess& g, const torch::Tensor& beta0) {
+  torch::NoGradGuard ng;
+  auto [m, M] = pb.meshes_at(g.z, beta0, g.yaw, pb.centred_translation(g.z, beta0, g.yaw));
+  return (sum_of(pb.data_terms(m, M)) + pb.prior(g.z, beta0)).item<double>();
+}
+
+/// The starts: the restarts + 1 lowest by their data terms of z = 0, the candidates and the start
+/// from the observations; without candidates z = 0, the start from the observations and random draws.
+std::vector<StartGuess> choose_starts(const CompletionProblem& pb, const CompletionInput& in, const torch::Tensor& beta0) {
+  const auto& o = pb.options;
+  const int64_t Z = pb.decoder.latent_dim;
+  auto guess = [&](const torch::Tensor& z) { return StartGuess{z, torch::zeros({1}, pb.fopt)}; };
+  std::vector<std::pair<double, StartGuess>> scored;  // (data loss, start)
+  auto add = [&](const StartGuess& g) { scored.emplace_back(start_score(pb, g, beta0), g); };
+  add(guess(torch::zeros({1, Z}, pb.fopt)));
+  if (in.candidates.defined() && in.candidates.size(0) > 0) {
+    TORCH_CHECK(in.candidates.dim() == 2 && in.candidates.size(1) == Z, "complete_motion: expected candidates [C,", Z, "], got ", in.candidates.sizes());
+    auto C = in.candidates.to(pb.fopt);
+    for (int64_t c = 0; c < C.size(0); ++c) add(guess(C.narrow(0, c, 1).clone()));
+  }
+  auto by_score = [](const auto& a, const auto& b) { return a.first < b.first; };
+  std::stable_sort(scored.begin(), scored.end(), by_score);
+  if (o.observed_start && pb.decoder.encode && in.frames.size() >= 2 && every_frame_observed(in)) {
+    // The encoder's step from the best start is a good direction whose length an off-data χ can
+    // exaggerate: the best of four fractions of it competes.
+    const auto from = scored.front().second, observed = observed_start(pb, in, from, beta0);
+    for (double alpha : {0.25, 0.5, 0.75, 1.0}) add({from.z + alpha * (observed.z - from.z), from.yaw + alpha * (observed.yaw - from.yaw)});
+    std::stable_sort(scored.begin(), scored.end(), by_score);
+  }
+  // With candidates the restarts + 1 lowest; without, z = 0 and the observed start, then random draws.
+  const bool sampled = !in.candidates.defined() || in.candidates.size(0) == 0;
+  const size_t keep = sampled ? 2 : static_cast<size_t>(o.restarts) + 1;
+  std::vector<StartGuess> starts;
+  for (size_t s = 0; s < keep && s < scored.size(); ++s) starts.push_back(scored[s].second);
+  if (sampled) {
+    auto gen = at::detail::createCPUGenerator(o.seed);
+    for (int s = 0; s < o.restarts; ++s) starts.push_back(guess((torch::randn({1, Z}, gen) * o.restart_std).to(pb.fopt)));
+  }
+  return starts;
+}
+
+/// The completed motion on every anchor from the best start's variables, with its residuals.
+void finish_result(const CompletionProblem& pb, CompletionResult& best) {
+  torch::NoGradGuard no_grad;
+  const auto dev = pb.fopt.device();
+  auto z = best.z.to(dev).unsqueeze(0), beta = best.betas.to(dev).unsqueeze(0);
+  auto m = apply_rigid(pb.body, pb.decoder.decode(z, beta), beta, torch::full({1}, best.yaw, pb.fopt), best.translation.to(dev));
+  best.motion = {m.theta.to(torch::kCPU), m.gamma.to(torch::kCPU), m.tau.to(torch::kCPU)};
+  auto V = anchor_meshes(pb.body, m.theta, m.gamma, beta)[0];  // [N,V,3]
+  best.residual_mm = pb.obs.residual_mm(V.index_select(0, pb.I));
+  best.vertices = V.to(torch::kCPU);
+}
+
+}  // namespace
+
 CompletionResult complete_motion(const MotionDecoder& decoder, BodyModelImpl& body, const CompletionInput& in, const CompletionOptions& o) {
   const auto t_start = Clock::now();
   o.validate();
@@ -189,131 +507,52 @@ CompletionResult complete_motion(const MotionDecoder& decoder, BodyModelImpl& bo
     return decoder.decode(torch::zeros({1, Z}, fopt), torch::zeros({1, k}, fopt)).tau.size(1);
   }();
   in.validate(N, body.num_vertices());
-  auto I = torch::tensor(in.frames, torch::kLong).to(dev);
   ObservationTerms obs(in, dev, o.coverage_weighted);
   if (!obs.has_dense() && !obs.has_mocap() && !obs.has_time())
     throw std::invalid_argument("completion: nothing observed (all scans empty, no marker observed)");
-  std::vector<int> term_ids;
-  if (obs.has_dense()) term_ids.push_back(0);
-  if (obs.has_mocap()) term_ids.push_back(1);
-  if (obs.has_time()) term_ids.push_back(2);
-
-  double step_time = 0;
-  int steps = 0;
-  auto gen = at::detail::createCPUGenerator(o.seed);
-  auto meshes_at = [&](const torch::Tensor& z, const torch::Tensor& beta, const torch::Tensor& yaw, const torch::Tensor& trans) {
-    auto m = apply_rigid(body, decoder.decode(z, beta), beta, yaw, trans);
-    return std::pair{m, anchor_meshes(body, m.theta.index_select(1, I), m.gamma.index_select(1, I), beta)[0]};  // [F,V,3]
-  };
-  // The present terms of Eq. 6, in the order of term_ids.
-  auto data_terms = [&](const DecodedMotion& m, const torch::Tensor& M) {
-    std::vector<torch::Tensor> losses;
-    if (obs.has_dense()) losses.push_back(obs.dense(M));
-    if (obs.has_mocap()) losses.push_back(obs.mocap(M));
-    if (obs.has_time()) losses.push_back(obs.time(m.tau[0].index_select(0, I)));
-    return losses;
-  };
-  // 2. The starts: z = 0 and random draws, or the lowest of z = 0 and the candidates.
-  std::vector<torch::Tensor> starts;
+  CompletionProblem pb{decoder, body, obs, o, torch::tensor(in.frames, torch::kLong).to(dev), {}, fopt};
+  if (obs.has_dense()) pb.term_ids.push_back(0);
+  if (obs.has_mocap()) pb.term_ids.push_back(1);
+  if (obs.has_time()) pb.term_ids.push_back(2);
+  // 2. The starts, from the mean shape or the given one.
   auto beta0 = torch::zeros({1, k}, fopt);
   if (in.initial_betas.defined()) {
     const int64_t kb = std::min<int64_t>(k, in.initial_betas.size(0));
     beta0.narrow(1, 0, kb).copy_(in.initial_betas.narrow(0, 0, kb));
   }
-  if (in.candidates.defined() && in.candidates.size(0) > 0) {
-    TORCH_CHECK(in.candidates.dim() == 2 && in.candidates.size(1) == Z, "complete_motion: expected candidates [C,", Z, "], got ", in.candidates.sizes());
-    torch::NoGradGuard ng;
-    auto C = torch::cat({torch::zeros({1, Z}, fopt), in.candidates.to(fopt)});
-    std::vector<std::pair<double, int64_t>> scored;
-    for (int64_t c = 0; c < C.size(0); ++c) {
-      auto z = C.narrow(0, c, 1);
-      auto yaw = torch::zeros({1}, fopt), trans = torch::zeros({3}, fopt);
-      if (o.rigid && obs.centroid().defined()) trans = obs.centroid() - meshes_at(z, beta0, yaw, trans).second.reshape({-1, 3}).mean(0);
-      auto [m, M] = meshes_at(z, beta0, yaw, trans);
-      double score = 0;
-      for (const auto& l : data_terms(m, M)) score += l.item<double>();
-      scored.emplace_back(score, c);
-    }
-    std::sort(scored.begin(), scored.end());
-    for (int s = 0; s <= o.restarts && s < static_cast<int>(scored.size()); ++s) starts.push_back(C.narrow(0, scored[static_cast<size_t>(s)].second, 1).clone());
-  } else {
-    starts.push_back(torch::zeros({1, Z}, fopt));
-    for (int s = 0; s < o.restarts; ++s) starts.push_back((torch::randn({1, Z}, gen) * o.restart_std).to(fopt));
-  }
-
+  const auto starts = choose_starts(pb, in, beta0);
+  // 3. Descend from each; keep the start whose data terms end lowest (unweighted: the same units for every start).
   CompletionResult best;
   best.loss_total = std::numeric_limits<double>::infinity();
+  int total_steps = 0;
+  double step_time = 0;
   for (int start = 0; start < static_cast<int>(starts.size()); ++start) {
-    // 3. Variables: z, β, and the rigid transform.
-    auto z = starts[static_cast<size_t>(start)].clone().requires_grad_(true);
-    auto beta = beta0.clone().requires_grad_(o.fit_betas);
-    auto yaw = torch::zeros({1}, fopt), trans = torch::zeros({3}, fopt);
-    if (o.rigid && obs.centroid().defined()) {
-      torch::NoGradGuard ng;
-      trans.copy_(obs.centroid() - meshes_at(z, beta, yaw, trans).second.reshape({-1, 3}).mean(0));
-    }
-    yaw.requires_grad_(o.rigid);
-    trans.requires_grad_(o.rigid);
-    std::vector<torch::Tensor> params{z};
-    if (o.fit_betas) params.push_back(beta);
-    if (o.rigid) params.push_back(yaw), params.push_back(trans);
-    torch::optim::Adam adam(params, torch::optim::AdamOptions(o.lr));
-    GradNormOptions gno;
-    gno.enabled = o.adaptive_weights && term_ids.size() > 1;
-    gno.min_weight = 1e-3;  // the completion's measurements (docs/completion.md) were taken with this floor
-    GradNorm gradnorm(static_cast<int>(term_ids.size()), gno, dev);
-    double terms[3] = {0, 0, 0};
-    for (int it = 0; it < o.iterations; ++it) {
-      const auto t0 = Clock::now();
-      // 4. Decode, pose the observed anchors, and the three terms (Eq. 5–6).
-      auto [m, M] = meshes_at(z, beta, yaw, trans);
-      const auto losses = data_terms(m, M);
-      auto data = gno.enabled ? gradnorm.step(losses, {M, m.tau}, z) : [&] { auto s = losses[0]; for (size_t q = 1; q < losses.size(); ++q) s = s + losses[q]; return s; }();
-      auto loss = data + o.prior_z * z.pow(2).mean() + (o.fit_betas ? o.prior_beta * beta.pow(2).mean() : torch::zeros({}, fopt));
-      adam.zero_grad();
-      loss.backward();
-      const double progress = o.iterations > 1 ? static_cast<double>(it) / (o.iterations - 1) : 1.0;
-      for (auto& g : adam.param_groups())
-        static_cast<torch::optim::AdamOptions&>(g.options()).lr(o.lr * (o.lr_final_fraction + (1 - o.lr_final_fraction) * 0.5 * (1 + std::cos(M_PI * progress))));
-      adam.step();
-      // The last step's terms, read once (a host copy every step would sync a CUDA device).
-      if (it + 1 == o.iterations)
-        for (size_t q = 0; q < losses.size(); ++q) terms[term_ids[q]] = losses[q].item<double>();
-      step_time += since(t0);
-      ++steps;
-    }
-    // 5. Keep the start whose data terms end lowest (unweighted: the same units for every start).
-    const double total = terms[0] + terms[1] + terms[2];
-    if (total < best.loss_total) {
-      best.loss_total = total;
-      best.loss_dense = terms[0];
-      best.loss_mocap = terms[1];
-      best.loss_time = terms[2];
-      best.best_start = start;
-      best.z = z.detach().to(torch::kCPU).squeeze(0);
-      best.betas = beta.detach().to(torch::kCPU).squeeze(0);
-      best.yaw = yaw.item<double>();
-      best.translation = trans.detach().to(torch::kCPU);
-      auto w = torch::zeros({3});
-      auto gw = gradnorm.weights().to(torch::kCPU);
-      for (size_t q = 0; q < term_ids.size(); ++q) w[term_ids[q]] = gno.enabled ? gw[static_cast<int64_t>(q)].item<float>() : 1.0f;
-      best.weights = w;
-    }
+    auto s = initial_state(pb, starts[static_cast<size_t>(start)], beta0);
+    if (o.optimizer == CompletionOptimizer::kLbfgs) descend_lbfgs(pb, s);
+    else descend_adam(pb, s);
+    total_steps += s.steps;
+    step_time += s.step_seconds;
+    const double total = s.terms[0] + s.terms[1] + s.terms[2];
+    if (!(total < best.loss_total)) continue;
+    best.loss_total = total;
+    best.loss_dense = s.terms[0];
+    best.loss_mocap = s.terms[1];
+    best.loss_time = s.terms[2];
+    best.best_start = start;
+    best.z = s.z.detach().to(torch::kCPU).squeeze(0);
+    best.betas = s.beta.detach().to(torch::kCPU).squeeze(0);
+    best.yaw = s.yaw.item<double>();
+    best.translation = s.trans.detach().to(torch::kCPU);
+    best.weights = torch::zeros({3});
+    for (size_t q = 0; q < pb.term_ids.size(); ++q) best.weights[pb.term_ids[q]] = s.weights[static_cast<int64_t>(q)].item<float>();
+    best.iterations = s.steps;
   }
-  // 6. The completed motion on every anchor, and per-frame residuals.
-  torch::NoGradGuard no_grad;
-  auto z = best.z.to(dev).unsqueeze(0), beta = best.betas.to(dev).unsqueeze(0);
-  auto yaw = torch::full({1}, best.yaw, fopt), trans = best.translation.to(dev);
-  auto m = apply_rigid(body, decoder.decode(z, beta), beta, yaw, trans);
-  best.motion = {m.theta.to(torch::kCPU), m.gamma.to(torch::kCPU), m.tau.to(torch::kCPU)};
-  auto V = anchor_meshes(body, m.theta, m.gamma, beta)[0];  // [N,V,3]
-  best.residual_mm = obs.residual_mm(V.index_select(0, I));
-  best.vertices = V.to(torch::kCPU);
-  best.iterations = o.iterations;
+  // 4. The completed motion on every anchor, and per-frame residuals.
+  finish_result(pb, best);
   best.starts = static_cast<int>(starts.size());
   best.seconds = since(t_start);
   best.search_seconds = obs.search_seconds;
-  best.step_seconds = steps > 0 ? step_time / steps : 0.0;
+  best.step_seconds = total_steps > 0 ? step_time / total_steps : 0.0;
   return best;
 }
 

@@ -62,7 +62,8 @@ torch::Tensor oracle_meshes(BodyModelImpl& body, const BenchmarkMethod& method, 
   const auto dev = body.device();
   const int64_t k = std::min({method.decoder.beta_dim, body.num_betas(), motion.betas.size(0)});  // the decoder and body pad
   auto betas = motion.betas.narrow(0, 0, k).unsqueeze(0).to(dev, torch::kFloat);
-  auto m = method.decoder.decode(method.encode(motion).reshape({1, -1}).to(dev), betas);
+  auto chi = DecodedMotion{motion.theta.unsqueeze(0), motion.gamma.unsqueeze(0), motion.tau.unsqueeze(0)};
+  auto m = method.decoder.decode(method.decoder.encode(chi, motion.betas.unsqueeze(0).to(dev)).reshape({1, -1}).to(dev), betas);
   return anchor_meshes(body, m.theta, m.gamma, betas)[0];
 }
 
@@ -200,7 +201,7 @@ CompletionBenchmarkResult run_completion_benchmark(BodyModelImpl& body, const st
   for (const auto& [p, f] : o.cells()) {
     for (const auto& method : methods) {
       if (!method.applies(p, f, N)) continue;
-      BenchmarkCell cell{method.name, p, f};
+      BenchmarkCell cell{method.name, p, f, {}};
       for (const auto& motion : motions) {
         const auto key = trial_key(method.name, p, f, motion.index);
         if (auto it = done.find(key); it != done.end()) {
@@ -216,7 +217,7 @@ CompletionBenchmarkResult run_completion_benchmark(BodyModelImpl& body, const st
   }
   // 3. The oracles: each space's own reconstruction of the ground truth, the same in every cell.
   for (const auto& method : methods) {
-    if (method.is_static() || !method.encode) continue;
+    if (method.is_static() || !method.decoder.encode) continue;
     const auto name = oracle_name(method.name);
     r.methods.push_back(name);
     std::vector<BenchmarkTrial> trials;

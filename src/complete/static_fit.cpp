@@ -22,7 +22,7 @@ void StaticFitOptions::validate() const {
   if (!(prior_pose >= 0) || !(prior_beta >= 0)) throw std::invalid_argument("static fit: priors must be >= 0");
 }
 
-StaticFitResult fit_static_frames(BodyModelImpl& body, const CompletionInput& in, const StaticFitOptions& o) {
+StaticFitResult fit_static_frames(BodyModelImpl& body, const CompletionInput& in, const StaticFitOptions& o, const StaticFitStart& start) {
   using Clock = std::chrono::steady_clock;
   const auto t_start = Clock::now();
   o.validate();
@@ -43,15 +43,24 @@ StaticFitResult fit_static_frames(BodyModelImpl& body, const CompletionInput& in
     if (pts.empty()) throw std::invalid_argument(fmt::format("static fit: frame {} (anchor {}) has no points and no marker", f, in.frames[static_cast<size_t>(f)]));
     centroid[f] = torch::cat(pts).mean(0);
   }
-  // 2. Variables: rest pose (identity rotations), translation onto the observations, mean shape.
+  // 2. Variables: the given start, else the rest pose (identity rotations) translated onto the observations, mean shape.
   auto identity6 = matrix_to_rotation_6d(torch::eye(3, fopt)).reshape({1, 1, 6});
-  auto theta = identity6.expand({F, J, 6}).clone().requires_grad_(true);
-  auto beta = torch::zeros({F, k}, fopt).requires_grad_(k > 0);
+  const auto theta0 = start.theta.defined() ? start.theta.to(fopt) : identity6.expand({F, J, 6}).clone();
+  TORCH_CHECK(theta0.sizes() == torch::IntArrayRef({F, J, 6}), "fit_static_frames: start theta: expected [", F, ",", J, ",6], got ", theta0.sizes());
+  auto theta = theta0.clone().requires_grad_(true);
+  auto beta = torch::zeros({F, k}, fopt);
+  if (start.betas.defined() && k > 0) {
+    const int64_t kb = std::min<int64_t>(k, start.betas.size(1));
+    beta.narrow(1, 0, kb).copy_(start.betas.narrow(1, 0, kb));
+  }
+  beta.requires_grad_(k > 0);
   auto gamma = torch::zeros({F, 3}, fopt);
-  auto mesh = [&] { return anchor_meshes(body, theta.unsqueeze(0), gamma.unsqueeze(0), torch::zeros({1, k}, fopt)).squeeze(0); };
-  {
+  if (start.gamma.defined()) {
+    gamma.copy_(start.gamma);
+  } else {
     torch::NoGradGuard ng;
-    gamma.copy_(centroid - mesh().mean(1));
+    auto M0 = anchor_meshes(body, theta.unsqueeze(0), gamma.unsqueeze(0), torch::zeros({1, k}, fopt)).squeeze(0);
+    gamma.copy_(centroid - M0.mean(1));
   }
   gamma.requires_grad_(true);
   std::vector<torch::Tensor> params{theta, gamma};
@@ -63,7 +72,7 @@ StaticFitResult fit_static_frames(BodyModelImpl& body, const CompletionInput& in
   for (int it = 0; it < o.iterations; ++it) {
     // Frames as a batch of one-anchor motions, each with its own β: [F,1,…] → [F,V,3].
     M = anchor_meshes(body, theta.unsqueeze(1), gamma.unsqueeze(1), beta).squeeze(1);
-    auto loss = o.prior_pose * (theta - identity6).pow(2).mean() + (k > 0 ? o.prior_beta * beta.pow(2).mean() : torch::zeros({}, fopt));
+    auto loss = o.prior_pose * (theta - theta0).pow(2).mean() + (k > 0 ? o.prior_beta * beta.pow(2).mean() : torch::zeros({}, fopt));
     torch::Tensor dense, mocap;
     if (obs.has_dense()) loss = loss + (dense = obs.dense(M));
     if (obs.has_mocap()) loss = loss + (mocap = obs.mocap(M));

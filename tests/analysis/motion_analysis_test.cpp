@@ -78,6 +78,13 @@ TEST(Interpolation, BaselinesStartAndEndAtTheirEndpoints) {
   const PcaBaseline pca(train, 20);
   auto [p, pb] = pca_interpolation(pca, d, 3);
   const auto rec = pca.reconstruct(d);
+  // Projecting tensors (β zero-padded) is projecting the dataset.
+  auto coefficients = pca.project(d);
+  EXPECT_LT(max_abs_diff(pca.project(d.theta, d.gamma, d.tau, d.betas), coefficients), 1e-9);
+  auto padded = d.betas.clone();
+  padded.narrow(1, 4, padded.size(1) - 4).zero_();
+  EXPECT_LT(max_abs_diff(pca.project(d.theta, d.gamma, d.tau, d.betas.narrow(1, 0, 4)), pca.project(d.theta, d.gamma, d.tau, padded)), 1e-9);
+  EXPECT_THROW(pca.project(d.theta, d.gamma, d.tau.narrow(1, 0, 3), d.betas), c10::Error);
   EXPECT_LT(max_abs_diff(p.theta[0], rec.theta[0]), 1e-4);
   EXPECT_LT(max_abs_diff(p.gamma[2], rec.gamma[1]), 1e-4);
   EXPECT_LT(max_abs_diff(p.tau[1], 0.5 * (rec.tau[0] + rec.tau[1])), 1e-4);

@@ -65,17 +65,8 @@ TEST(CompletionBenchmark, RunsEveryMethodAndResumes) {
   auto train = walks(80, 5, 20), test_data = walks(2, 9, 20);
   auto model = test::linear_motion_space(train, 16);
   PcaBaseline pca(train, 24);
-  auto encode_ours = [&](const BenchmarkMotion& m) {
-    torch::NoGradGuard no_grad;
-    return model->encode(m.theta.unsqueeze(0), m.gamma.unsqueeze(0), m.tau.unsqueeze(0)).first[0];
-  };
-  auto encode_pca = [&](const BenchmarkMotion& m) {
-    auto one = test_data.subset({m.index});
-    one.betas = m.betas.unsqueeze(0);
-    return pca.project(one)[0] / pca.coefficient_std();
-  };
-  std::vector<BenchmarkMethod> methods{{"ours", MotionDecoder::from_cvae(*model, procedural_body()->num_betas()), {}, {}, encode_ours},
-                                       {"PCA", MotionDecoder::from_pca(pca, 8), {}, {}, encode_pca},
+  std::vector<BenchmarkMethod> methods{{"ours", MotionDecoder::from_cvae(*model, procedural_body()->num_betas())},
+                                       {"PCA", MotionDecoder::from_pca(pca, 8)},
                                        {"static", {}}};
   CompletionBenchmarkOptions o;
   o.points = {0, 100};

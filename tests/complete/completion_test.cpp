@@ -166,5 +166,68 @@ TEST(Completion, StartsFromTheBestCandidatePrototypes) {
   EXPECT_THROW(complete_motion(*fx.model, *procedural_body(), in, o), c10::Error);  // wrong dim z
 }
 
+/// Scans of 400 noisy points at every fifth anchor of the fixture's walk.
+CompletionInput fifth_frame_scans(const Fixture& fx, uint64_t seed) {
+  CompletionInput in;
+  in.frames = fx.every_fifth();
+  torch::manual_seed(seed);
+  for (auto i : in.frames) in.scans.push_back(fx.truth[i].index_select(0, torch::randint(fx.truth.size(1), {400}, torch::kLong)) + 0.003 * torch::randn({400, 3}));
+  return in;
+}
+
+TEST(Completion, AdamAndLbfgsBothComplete) {
+  // The same input and evaluation budget for the paper's Adam + GradNorm and for L-BFGS.
+  auto& fx = fixture();
+  auto in = fifth_frame_scans(fx, 3);
+  CompletionOptions o;
+  o.iterations = 100;
+  o.restarts = 0;
+  o.optimizer = CompletionOptimizer::kAdam;
+  auto adam = complete_motion(*fx.model, *procedural_body(), in, o);
+  o.optimizer = CompletionOptimizer::kLbfgs;
+  auto lbfgs = complete_motion(*fx.model, *procedural_body(), in, o);
+  EXPECT_LT(fx.error_mm(adam.vertices), 40.0) << adam.brief_report();
+  EXPECT_LT(fx.error_mm(lbfgs.vertices), 40.0) << lbfgs.brief_report();
+  EXPECT_NEAR(lbfgs.yaw, fx.yaw, 0.05);
+  EXPECT_LE(lbfgs.iterations, 100);  // evaluations, line search included
+  EXPECT_GT(lbfgs.weights[0].item<double>(), 0.0);
+}
+
+TEST(Completion, StopsOnceTheLossIsFlat) {
+  auto& fx = fixture();
+  auto in = fifth_frame_scans(fx, 4);
+  CompletionOptions o;
+  o.optimizer = CompletionOptimizer::kAdam;
+  o.iterations = 400;
+  o.restarts = 0;
+  o.tolerance = 0.05;  // 5 % over 10 steps: reached long before 400
+  auto r = complete_motion(*fx.model, *procedural_body(), in, o);
+  EXPECT_LT(r.iterations, 400);
+  EXPECT_EQ(r.iterations % CompletionOptions::kConvergenceWindow, 0);
+  EXPECT_LT(fx.error_mm(r.vertices), 60.0) << r.brief_report();
+  o.tolerance = 1.5;
+  EXPECT_THROW(complete_motion(*fx.model, *procedural_body(), in, o), std::invalid_argument);
+}
+
+TEST(Completion, StartsFromTheObservationsWhenAsked) {
+  // Markers at every fifth anchor; z = 0 is the only other start. After one evaluation the
+  // completion is where it started: the start from the observations must be nearer the truth.
+  auto& fx = fixture();
+  const auto I = fx.every_fifth();
+  CompletionInput in;
+  in.frames = I;
+  auto vids = torch::arange(0, fx.truth.size(1), 200, torch::kLong);
+  in.markers = fx.truth.index_select(0, torch::tensor(I)).index_select(1, vids);
+  in.marker_vertices = vids;
+  CompletionOptions o;
+  o.iterations = 1;
+  o.restarts = 0;
+  auto plain = complete_motion(*fx.model, *procedural_body(), in, o);
+  o.observed_start = true;
+  auto observed = complete_motion(*fx.model, *procedural_body(), in, o);
+  EXPECT_EQ(observed.starts, 2);
+  EXPECT_LT(fx.error_mm(observed.vertices), fx.error_mm(plain.vertices) - 5.0) << observed.brief_report();
+}
+
 }  // namespace
 }  // namespace motionspace

@@ -69,5 +69,35 @@ TEST(StaticFit, MarkersAloneAreFittedAndAFrameWithoutDataIsRejected) {
   EXPECT_THROW(fit_static_frames(*procedural_body(), in, o), std::invalid_argument);
 }
 
+TEST(StaticFit, StartsFromAGivenPose) {
+  // Two anchors of a walk on shape β₁ = 1, and their markers.
+  SyntheticOptions so;
+  so.count = 1;
+  so.actions = {"walk"};
+  auto d = anchor_dataset(synthesize_locomotion(*procedural_body(), so), *procedural_body());
+  auto I = torch::tensor({10L, 60L});
+  auto theta = d.theta[0].index_select(0, I), gamma = d.gamma[0].index_select(0, I);
+  auto betas = torch::zeros({2, 8});
+  betas.select(1, 0).fill_(1.0);
+  torch::Tensor truth;
+  {
+    torch::NoGradGuard ng;
+    truth = anchor_meshes(*procedural_body(), theta.unsqueeze(1), gamma.unsqueeze(1), betas).squeeze(1);  // [2,V,3]
+  }
+  auto vids = spread_vertices(truth[0], 16);
+  CompletionInput in;
+  in.frames = {0, 1};
+  in.markers = truth.index_select(1, vids);
+  in.marker_vertices = vids;
+  StaticFitOptions o;
+  o.iterations = 1;
+  o.lr = 1e-9;  // stays where it starts
+  auto at_truth = fit_static_frames(*procedural_body(), in, o, {theta, gamma, betas});
+  EXPECT_LT(1000 * (at_truth.vertices - truth).norm(2, -1).max().item<double>(), 0.1);
+  auto at_rest = fit_static_frames(*procedural_body(), in, o);
+  EXPECT_GT(1000 * (at_rest.vertices - truth).norm(2, -1).mean().item<double>(), 20.0);
+  EXPECT_THROW(fit_static_frames(*procedural_body(), in, o, {theta.narrow(0, 0, 1), gamma, betas}), c10::Error);
+}
+
 }  // namespace
 }  // namespace motionspace

@@ -45,6 +45,9 @@ class PcaBaseline {
   DecodedMotion reconstruct(const AnchoredDataset& data) const;
   /// Coefficients of motions [S,K] and back; used for interpolation in PCA space.
   torch::Tensor project(const AnchoredDataset& data) const;
+  /// The same for motions as tensors: theta [S,N,J,6], gamma [S,N,3], tau [S,N], betas [S,k]
+  /// (k ≤ the training set's, zero-padded). @return [S,K] on the baseline's device
+  torch::Tensor project(const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& tau, const torch::Tensor& betas) const;
   /// χ of coefficients [S,K] (any device the baseline is on; differentiable in them).
   DecodedMotion decode(const torch::Tensor& coefficients) const;
   int64_t components() const { return basis_.size(1); }
@@ -54,7 +57,6 @@ class PcaBaseline {
   void to(torch::Device device);
 
  private:
-  torch::Tensor features(const AnchoredDataset& data) const;
   torch::Tensor mean_, std_, basis_, coefficient_std_;  // [D], [D], [D,K], [K]
   int64_t N_ = 0, J_ = 0, NB_ = 0;
 };

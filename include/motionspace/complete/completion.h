@@ -6,11 +6,15 @@
 ///
 ///   L = ω_dense·Σᵢ Chamfer(Mᵢ, Sᵢ) + ω_mocap·Σᵢ Σₖ ‖Mᵢ[vₖ] − mᵢₖ‖² + ω_time·Σᵢ (τ̂ᵢ − τᵢ)²,
 ///
-/// with the weights adapted by GradNorm on z as in training (`train/gradnorm.h`) and zero for a
-/// missing term. Beyond the paper, one global rigid transform (rotation about the vertical,
-/// as the model's motions are canonicalised, plus a translation) is optimised too, so the input
-/// need not be pre-aligned; a weak prior keeps z and β where the decoder has seen data. Starts
-/// from z = 0 and from a few random restarts; the lowest final loss wins.
+/// with zero weight for a missing term. The paper adapts the weights by GradNorm on z as in
+/// training (`train/gradnorm.h`), descending with Adam (`CompletionOptimizer::kAdam`); the
+/// default here is L-BFGS on the terms scaled by their values at the start, which reaches lower
+/// error in the same number of evaluations. Beyond the paper, one global rigid transform (rotation
+/// about the vertical, as the model's motions are canonicalised, plus a translation) is optimised
+/// too, so the input need not be pre-aligned; a weak prior keeps z and β where the decoder has
+/// seen data. Starts from the lowest by data loss + prior of z = 0, the given candidates and
+/// (optionally) the observations' own encoding, or from z = 0 and random restarts; the lowest
+/// final data loss wins.
 #include <torch/types.h>
 
 #include <functional>
@@ -24,10 +28,17 @@
 
 namespace motionspace {
 
+/// How `complete_motion` descends.
+enum class CompletionOptimizer {
+  kAdam,   ///< Adam with GradNorm's adaptive term weights (Section 5.1)
+  kLbfgs,  ///< L-BFGS with a strong-Wolfe line search; the terms weighted by 1 / L(0) and fixed (a line search needs one objective)
+};
+
 /// Options of `complete_motion`.
 struct CompletionOptions {
-  int iterations = 300;          ///< Adam steps per start
-  double lr = 0.1;               ///< initial learning rate of z, β and the rigid transform
+  CompletionOptimizer optimizer = CompletionOptimizer::kLbfgs;  ///< L-BFGS: lower error for both spaces in the same evaluations (docs/completion.md)
+  int iterations = 300;          ///< steps per start (L-BFGS: objective evaluations, line search included)
+  double lr = 0.1;               ///< Adam: initial learning rate of z, β and the rigid transform
   double lr_final_fraction = 1;  ///< cosine decay of the learning rate to lr·this at the last step (1 = constant)
   int restarts = 2;              ///< further starts: the next-best candidates, else z ~ N(0, restart_std² I)
   double restart_std = 0.7;
@@ -37,7 +48,20 @@ struct CompletionOptions {
   double prior_z = 1e-4;         ///< weight of ‖z‖² / dim z
   double prior_beta = 1e-4;      ///< weight of ‖β‖² / dim β
   uint64_t seed = 0;             ///< restarts
+  /// Also start from the observations (when the decoder can encode and ≥ 2 frames are observed):
+  /// the best candidate's poses refined frame by frame on the data (`fit_static_frames` on at most
+  /// `observed_start_points` points per scan and the markers), filled in between by interpolation
+  /// in time, and encoded; four fractions of its step from that candidate compete with the other
+  /// starts by data loss + prior. Off by default: it wins at the start and loses at the end
+  /// (docs/completion.md).
+  bool observed_start = false;
+  int observed_start_iterations = 50;      ///< Adam steps of the per-frame refinement
+  int64_t observed_start_points = 500;     ///< scan points per frame it uses (a random subset)
   bool coverage_weighted = true; ///< mesh → scan Chamfer term weighted by min(1, P/V) per frame (`chamfer_frames`)
+  /// Stop a start once its data loss fell by less than this fraction over the last
+  /// `kConvergenceWindow` steps (0: always run `iterations`).
+  double tolerance = 0;
+  static constexpr int kConvergenceWindow = 10;
   /// Throws std::invalid_argument on bad values.
   void validate() const;
 };
@@ -66,6 +90,10 @@ struct MotionDecoder {
   int64_t latent_dim = 0;  ///< dim z
   int64_t beta_dim = 0;    ///< k, the shape components β fed to the body model
   std::function<DecodedMotion(const torch::Tensor& z, const torch::Tensor& betas)> decode;
+  /// Optional: the code of a motion, z [1,Z] as `decode` takes it, for χ [1,N,…] (theta, gamma,
+  /// tau) and β [1,≤k]: μ = E(χ) for the CVAE, the whitened projection for PCA. Gives the start
+  /// from the observations and the benchmark's oracle.
+  std::function<torch::Tensor(const DecodedMotion& chi, const torch::Tensor& betas)> encode;
   /// D(z, β) of `model` (which must outlive the decoder; `complete_motion` puts it in eval mode).
   static MotionDecoder from_cvae(CvaeImpl& model, int64_t num_betas);
   /// The PCA baseline's space in whitened coefficients, χ = PCA⁻¹(z ⊙ σ_c); β is not decoded from

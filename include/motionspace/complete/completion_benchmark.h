@@ -78,9 +78,8 @@ struct BenchmarkMethod {
   MotionDecoder decoder;  ///< empty `decode`: the per-frame static fit
   torch::Tensor candidates;     ///< optional [C,Z] candidate starts (`CompletionInput::candidates`)
   torch::Tensor initial_betas;  ///< optional [k] start of β (`CompletionInput::initial_betas`), e.g. the training mean
-  /// Optional: the ground truth's code in this space ([Z], as `decoder` takes it). Gives the row's
-  /// oracle, "oracle: NAME": D(code, β) with the true β, the floor a completion in the space reaches.
-  std::function<torch::Tensor(const BenchmarkMotion&)> encode;
+  // A decoder that can encode gives the row's oracle, "oracle: NAME": D(E(χ), β) with the true β,
+  // the floor a completion in the space reaches.
   bool is_static() const { return !decoder.decode; }
   /// Whether the method has a cell at (p, f): a static fit needs every anchor observed and p > 0.
   bool applies(int64_t points, int64_t frames, int64_t num_anchors) const { return !is_static() || (frames == num_anchors && points > 0); }

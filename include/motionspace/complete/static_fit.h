@@ -20,7 +20,7 @@ struct StaticFitOptions {
   int iterations = 300;      ///< Adam steps (all frames at once; they do not interact)
   double lr = 0.03;          ///< learning rate of θ, γ, β
   int64_t num_betas = 8;     ///< k shape components fitted per frame (at most the body's)
-  double prior_pose = 1e-3;  ///< weight of the mean squared 6D deviation from the rest pose
+  double prior_pose = 1e-3;  ///< weight of the mean squared 6D deviation from the start pose
   double prior_beta = 1e-4;  ///< weight of ‖β‖² / k
   /// Throws std::invalid_argument on bad values.
   void validate() const;
@@ -39,9 +39,18 @@ struct StaticFitResult {
   std::string brief_report() const;
 };
 
+/// Where a static fit starts, per observed frame (all on the body's device).
+struct StaticFitStart {
+  torch::Tensor theta;  ///< [F,J,6]
+  torch::Tensor gamma;  ///< [F,3]
+  torch::Tensor betas;  ///< [F,k'] (k' ≤ the fit's k, zero-padded), or undefined: the mean shape
+};
+
 /// Fits the body to every observed frame of `input` independently (batched over frames). Starts
-/// from the rest pose facing the model's canonical direction, translated onto each frame's
-/// observations. @throws std::invalid_argument when a frame has neither points nor a marker
-StaticFitResult fit_static_frames(BodyModelImpl& body, const CompletionInput& input, const StaticFitOptions& options = {});
+/// from `start` when given (e.g. a motion space's guess, refined frame by frame), else from the
+/// rest pose facing the model's canonical direction, translated onto each frame's observations.
+/// @throws std::invalid_argument when a frame has neither points nor a marker
+StaticFitResult fit_static_frames(BodyModelImpl& body, const CompletionInput& input, const StaticFitOptions& options = {},
+                                  const StaticFitStart& start = {});
 
 }  // namespace motionspace
