@@ -65,8 +65,11 @@ void run_complete(const CompleteArgs& a) {
       throw ParseError("", what, fmt::format("{} frames, but {} gives {}: every input must cover the same observed frames", n, counted_by, T));
     if (T < 0) T = n, counted_by = what;
   };
+  std::vector<double> recorded_times;  // from a scan file with a frame rate
   if (!a.scans.empty()) {
-    in.scans = load_scans(a.scans);
+    auto seq = load_scans(a.scans);
+    in.scans = std::move(seq.scans);
+    recorded_times = std::move(seq.times);
     count(static_cast<int64_t>(in.scans.size()), "--scans");
   }
   if (!a.markers.empty()) {
@@ -79,15 +82,19 @@ void run_complete(const CompleteArgs& a) {
   if (!a.times.empty()) {
     in.times = load_times(a.times);
     count(static_cast<int64_t>(in.times.size()), "--times");
+  } else {
+    in.times = recorded_times;
   }
   if (T < 0) throw ParseError("", "--scans", "nothing to complete from: give --scans, --markers or --times");
-  if (T > N) throw ParseError("", counted_by, fmt::format("{} frames given, but the model has {} anchors", T, N));
-  // 2. The observed anchors I: given, all N, or spread evenly over the motion.
+  // 2. A recording (times, no anchor indices): each frame is compared with the motion at its
+  //    time. Else the observed anchors I: given, or spread evenly over the motion.
+  in.at_times = a.frames.empty() && !in.times.empty() && (!in.scans.empty() || in.markers.defined());
+  if (!in.at_times && T > N) throw ParseError("", counted_by, fmt::format("{} frames given, but the model has {} anchors", T, N));
   if (!a.frames.empty()) {
     in.frames = parse_frames(a.frames);
     if (static_cast<int64_t>(in.frames.size()) != T)
       throw ParseError("", "--frames", fmt::format("{} anchor indices for {} observed frames ({})", in.frames.size(), T, counted_by));
-  } else {
+  } else if (!in.at_times) {
     for (int64_t f = 0; f < T; ++f) in.frames.push_back(T == 1 ? 0 : static_cast<int64_t>(std::llround(static_cast<double>(f) * (N - 1) / (T - 1))));
   }
   for (size_t f = 0; f < in.frames.size(); ++f)
@@ -130,12 +137,13 @@ void run_complete(const CompleteArgs& a) {
   j["command"] = "complete";
   j["model"] = a.model;
   j["observed_frames"] = in.frames;
-  j["terms"] = {{"dense", !in.scans.empty()}, {"markers", in.markers.defined()}, {"time", !in.times.empty()}};
+  if (in.at_times) j["observed_times_s"] = in.times;
+  j["terms"] = {{"dense", !in.scans.empty()}, {"markers", in.markers.defined()}, {"time", !in.times.empty() && !in.at_times}};
   j["final_losses"] = {{"dense_m2", r.loss_dense}, {"markers_m2", r.loss_mocap}, {"time_s2", r.loss_time}};
   j["weights"] = {{"dense", r.weights[0].item<double>()}, {"markers", r.weights[1].item<double>()}, {"time", r.weights[2].item<double>()}};
   nlohmann::json res = nlohmann::json::array();
-  for (size_t f = 0; f < in.frames.size(); ++f)
-    res.push_back({{"frame", f}, {"anchor", in.frames[f]},
+  for (size_t f = 0; f < r.residual_mm.size(); ++f)
+    res.push_back({{"frame", f}, {in.at_times ? "time_s" : "anchor", in.at_times ? nlohmann::json(in.times[f]) : nlohmann::json(in.frames[f])},
                    {"points", in.scans.empty() ? 0 : in.scans[f].size(0)},
                    {"residual_mm", std::isfinite(r.residual_mm[f]) ? nlohmann::json(r.residual_mm[f]) : nlohmann::json(nullptr)}});
   j["residuals"] = res;
@@ -178,9 +186,9 @@ void add_complete_commands(CLI::App& app) {
   auto* c = app.add_subcommand("complete", "complete a motion from sparse 4D input: scans, markers, timestamps at some anchors (Section 5)");
   c->add_option("--model", a->model, "run folder")->required();
   c->add_option("--checkpoint", a->which, "best | last | phase1_best")->capture_default_str();
-  c->add_option("--scans", a->scans, "scans, one per observed frame: FILES or DIRS (.ply .obj .xyz .txt .pts .npz), or one npz with points + offsets");
+  c->add_option("--scans", a->scans, "scans, one per observed frame: FILES or DIRS (.ply .obj .xyz .txt .pts .npz), one npz with points + offsets, or AMASS-style mocap npz (markers [T,K,3] without vids: unlabelled points, times from mocap_framerate)");
   c->add_option("--markers", a->markers, "markers: AMASS-style npz (markers [T,K,3], vids [K]; NaN = missing) or CSV frame,vertex,x,y,z");
-  c->add_option("--times", a->times, "timestamps of the observed frames (s): text or npz 'times'");
+  c->add_option("--times", a->times, "timestamps of the observed frames (s): text or npz 'times'; without --frames, a recording at any frame rate, each frame compared with the motion at its time");
   c->add_option("--frames", a->frames, "anchor index of each observed frame: 4,9,14 or start:stop:step (default: spread evenly)");
   c->add_option("--out", a->out, "output folder")->required();
   c->add_option("--train", a->train, "training data whose motions seed the starts (default: the run's, from RUN/data.json)");

@@ -112,7 +112,8 @@ ChamferTerms chamfer(const torch::Tensor& mesh_vertices, const PointIndex& scan)
   return t;
 }
 
-torch::Tensor chamfer_frames(const torch::Tensor& meshes, const std::vector<PointIndex>& scans, double* search_seconds, bool coverage_weighted) {
+torch::Tensor chamfer_frames(const torch::Tensor& meshes, const std::vector<PointIndex>& scans, double* search_seconds, bool coverage_weighted,
+                             const torch::Tensor& mesh_to_scan_vertices) {
   TORCH_CHECK(meshes.dim() == 3 && meshes.size(2) == 3 && meshes.size(0) == static_cast<int64_t>(scans.size()),
               "chamfer_frames: expected meshes [", scans.size(), ",V,3], got ", meshes.sizes());
   const int64_t F = meshes.size(0), V = meshes.size(1);
@@ -133,14 +134,17 @@ torch::Tensor chamfer_frames(const torch::Tensor& meshes, const std::vector<Poin
   const int64_t D = static_cast<int64_t>(dense.size());
   auto S = torch::cat(pts), frame_of = torch::cat(owner);  // [ΣP,3], [ΣP]
   auto Md = meshes.index_select(0, torch::tensor(dense, torch::kLong).to(dev));  // [D,V,3]
+  // The vertices of the mesh → scan direction: all, or the given subset [D,S,3].
+  auto Ms = mesh_to_scan_vertices.defined() ? Md.index_select(1, mesh_to_scan_vertices.to(dev)) : Md;
+  const int64_t S_count = Ms.size(1);
   // 2. Exact nearest neighbours: on the CPU frames in parallel (each frame's search then runs
   //    inline), on CUDA frame after frame on the device.
   const auto t0 = std::chrono::steady_clock::now();
-  auto Mq = Md.detach().contiguous();
+  auto Mq = Md.detach().contiguous(), Msq = Ms.detach().contiguous();
   std::vector<torch::Tensor> to_scan(static_cast<size_t>(D)), to_mesh(static_cast<size_t>(D));
   auto search = [&](int64_t d) {
     const auto& sc = scans[static_cast<size_t>(dense[static_cast<size_t>(d)])];
-    to_scan[static_cast<size_t>(d)] = sc.nearest(Mq[d]) + offsets[static_cast<size_t>(d)];         // [V] into S
+    to_scan[static_cast<size_t>(d)] = sc.nearest(Msq[d]) + offsets[static_cast<size_t>(d)];        // [S] into the scans
     to_mesh[static_cast<size_t>(d)] = nearest_neighbors(Mq[d], sc.points()) + d * V;               // [P_d] into Md
   };
   if (dev.is_cpu()) {
@@ -153,7 +157,7 @@ torch::Tensor chamfer_frames(const torch::Tensor& meshes, const std::vector<Poin
   auto i_scan = torch::cat(to_scan), i_mesh = torch::cat(to_mesh);
   if (search_seconds) *search_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   // 3. Both directions as batched ops: mesh → scan per vertex, scan → mesh per point.
-  auto m2s = (Md - S.index_select(0, i_scan).reshape({D, V, 3})).pow(2).sum(-1).mean(1);  // [D]
+  auto m2s = (Ms - S.index_select(0, i_scan).reshape({D, S_count, 3})).pow(2).sum(-1).mean(1);  // [D]
   auto d2 = (S - Md.reshape({-1, 3}).index_select(0, i_mesh)).pow(2).sum(-1);           // [ΣP]
   auto counts = torch::tensor(std::vector<int64_t>(offsets.begin() + 1, offsets.end()), torch::kLong) -
                 torch::tensor(std::vector<int64_t>(offsets.begin(), offsets.end() - 1), torch::kLong);

@@ -33,14 +33,17 @@ void CompletionOptions::validate() const {
   if (restarts < 0) throw std::invalid_argument("completion: restarts must be >= 0");
   if (observed_start_iterations < 1 || observed_start_points < 1)
     throw std::invalid_argument("completion: observed_start_iterations and observed_start_points must be >= 1");
+  if (coarse_points < 0 || !(coarse_fraction >= 0 && coarse_fraction < 1))
+    throw std::invalid_argument("completion: coarse_points must be >= 0 and coarse_fraction in [0, 1)");
   if (!(tolerance >= 0 && tolerance < 1)) throw std::invalid_argument("completion: tolerance must be in [0, 1)");
   if (!(restart_std >= 0) || !(prior_z >= 0) || !(prior_beta >= 0)) throw std::invalid_argument("completion: restart_std and priors must be >= 0");
 }
 
 void CompletionInput::validate(int64_t num_anchors, int64_t num_vertices) const {
-  const int64_t F = static_cast<int64_t>(frames.size());
-  if (F == 0) throw std::invalid_argument("completion: no observed frames");
-  for (int64_t f = 0; f < F; ++f) {
+  const int64_t F = num_observed();
+  if (F == 0) throw std::invalid_argument(at_times ? "completion: no observation times" : "completion: no observed frames");
+  if (at_times && !frames.empty()) throw std::invalid_argument("completion: observations at times take no anchor indices");
+  for (int64_t f = 0; f < static_cast<int64_t>(frames.size()); ++f) {
     const auto i = frames[static_cast<size_t>(f)];
     if (i < 0 || i >= num_anchors) throw std::invalid_argument(fmt::format("completion: frame index {} out of range [0, {})", i, num_anchors));
     if (f > 0 && i <= frames[static_cast<size_t>(f - 1)]) throw std::invalid_argument("completion: frame indices must increase strictly");
@@ -112,11 +115,12 @@ MotionDecoder MotionDecoder::from_pca(const PcaBaseline& pca, int64_t beta_dim) 
 
 ObservationTerms::ObservationTerms(const CompletionInput& in, torch::Device dev, bool coverage_weighted) : coverage_weighted_(coverage_weighted) {
   const auto fopt = torch::TensorOptions().dtype(torch::kFloat).device(dev);
-  const int64_t F = static_cast<int64_t>(in.frames.size());
+  const int64_t F = in.num_observed();
   std::vector<torch::Tensor> pts;
   for (const auto& s : in.scans) {
     scans_.emplace_back(s.to(fopt));  // on the device: no copies in the loop
     if (s.size(0) > 0) ++dense_frames_, pts.push_back(scans_.back().points());
+    max_points_ = std::max(max_points_, s.size(0));
   }
   if (in.markers.defined() && in.markers.size(1) > 0) {
     auto seen = (in.marker_observed.defined() ? in.marker_observed : torch::ones({F, in.markers.size(1)}, torch::kBool)).to(dev);
@@ -131,6 +135,8 @@ ObservationTerms::ObservationTerms(const CompletionInput& in, torch::Device dev,
   if (F >= 2 && !in.times.empty()) {
     times_ = torch::tensor(in.times, torch::kDouble).to(fopt);
     times_ = times_ - times_[0];  // offsets from the first observed frame (the clock's origin is unknown)
+    // A recording spans the motion: its duration is the last offset plus one mean frame interval.
+    if (in.at_times) times_ = (times_[-1] * (static_cast<double>(F) / static_cast<double>(F - 1))).reshape({1}), recording_ = true;
   }
   if (!pts.empty()) centroid_ = torch::cat(pts).mean(0);
 }
@@ -138,7 +144,15 @@ ObservationTerms::ObservationTerms(const CompletionInput& in, torch::Device dev,
 torch::Tensor ObservationTerms::dense(const torch::Tensor& M) {
   TORCH_CHECK(M.dim() == 3 && M.size(0) == static_cast<int64_t>(scans_.size()), "ObservationTerms::dense: expected [", scans_.size(),
               ",V,3], got ", M.sizes());
-  return chamfer_frames(M, scans_, &search_seconds, coverage_weighted_).sum() / static_cast<double>(std::max<int64_t>(dense_frames_, 1));
+  if (!subset_chosen_) {
+    subset_chosen_ = true;
+    const int64_t V = M.size(1), count = std::max(kMinMeshToScanVertices, 2 * max_points_);
+    if (coverage_weighted_ && count < V) {
+      auto gen = at::detail::createCPUGenerator(0);
+      mesh_subset_ = std::get<0>(torch::randperm(V, gen, torch::TensorOptions().dtype(torch::kLong)).narrow(0, 0, count).sort()).to(M.device());
+    }
+  }
+  return chamfer_frames(M, scans_, &search_seconds, coverage_weighted_, mesh_subset_).sum() / static_cast<double>(std::max<int64_t>(dense_frames_, 1));
 }
 
 torch::Tensor ObservationTerms::mocap(const torch::Tensor& M) const {
@@ -146,7 +160,10 @@ torch::Tensor ObservationTerms::mocap(const torch::Tensor& M) const {
   return ((Mv - markers_).pow(2).sum(-1) * seen_).sum() / seen_.sum();
 }
 
-torch::Tensor ObservationTerms::time(const torch::Tensor& tau) const { return (tau - tau[0] - times_).pow(2).mean(); }
+torch::Tensor ObservationTerms::time(const torch::Tensor& tau) const {
+  if (recording_) return (tau[-1] - tau[0] - times_[0]).pow(2);
+  return (tau - tau[0] - times_).pow(2).mean();
+}
 
 std::vector<double> ObservationTerms::residual_mm(const torch::Tensor& M) const {
   torch::NoGradGuard no_grad;
@@ -194,22 +211,31 @@ struct CompletionProblem {
   BodyModelImpl& body;
   ObservationTerms& obs;
   const CompletionOptions& options;
-  torch::Tensor I;            ///< [F] observed anchors
+  torch::Tensor I;            ///< [F] observed anchors (empty with `at_times`)
   std::vector<int> term_ids;  ///< the present terms: 0 dense, 1 markers, 2 time
   torch::TensorOptions fopt;
+  torch::Tensor sample_times;  ///< [F] with `at_times`: the observations' times from the first (s); else undefined
 
-  /// The decoded motion in the input's frame and its meshes at the observed anchors [F,V,3].
+  /// The body posed at the observed frames [F,V,3] for a decoded motion χ [1,N,…].
+  torch::Tensor observed_meshes(const DecodedMotion& m, const torch::Tensor& beta) const {
+    if (!sample_times.defined()) return anchor_meshes(body, m.theta.index_select(1, I), m.gamma.index_select(1, I), beta)[0];
+    // A recording: the motion between its anchors at the decoded times τ̂ (differentiable in τ̂),
+    // its clock starting at the first anchor.
+    auto [R, gamma] = interpolate_anchors(rotation_6d_to_matrix(m.theta[0]), m.gamma[0], m.tau[0], sample_times + m.tau[0][0]);
+    return anchor_meshes(body, matrix_to_rotation_6d(R).unsqueeze(0), gamma.unsqueeze(0), beta)[0];
+  }
+  /// The decoded motion in the input's frame and its meshes at the observed frames [F,V,3].
   std::pair<DecodedMotion, torch::Tensor> meshes_at(const torch::Tensor& z, const torch::Tensor& beta, const torch::Tensor& yaw,
                                                    const torch::Tensor& trans) const {
     auto m = apply_rigid(body, decoder.decode(z, beta), beta, yaw, trans);
-    return {m, anchor_meshes(body, m.theta.index_select(1, I), m.gamma.index_select(1, I), beta)[0]};
+    return {m, observed_meshes(m, beta)};
   }
   /// The present terms of Eq. 6, in the order of term_ids.
   std::vector<torch::Tensor> data_terms(const DecodedMotion& m, const torch::Tensor& M) const {
     std::vector<torch::Tensor> losses;
     if (obs.has_dense()) losses.push_back(obs.dense(M));
     if (obs.has_mocap()) losses.push_back(obs.mocap(M));
-    if (obs.has_time()) losses.push_back(obs.time(m.tau[0].index_select(0, I)));
+    if (obs.has_time()) losses.push_back(obs.time(sample_times.defined() ? m.tau[0] : m.tau[0].index_select(0, I)));
     return losses;
   }
   /// The weak prior that keeps z and β where the decoder has seen data.
@@ -286,8 +312,9 @@ void record_terms(const CompletionProblem& pb, const std::vector<torch::Tensor>&
   for (size_t q = 0; q < losses.size(); ++q) s.terms[pb.term_ids[q]] = losses[q].item<double>();
 }
 
-/// Adam on z, β and the rigid transform, the terms weighted by GradNorm on z (Section 5.1).
-void descend_adam(const CompletionProblem& pb, StartState& s) {
+/// Adam on z, β and the rigid transform, the terms weighted by GradNorm on z (Section 5.1):
+/// steps [first, first + count) of the `iterations` of the learning-rate schedule.
+void descend_adam(const CompletionProblem& pb, StartState& s, int first, int count) {
   const auto& o = pb.options;
   torch::optim::Adam adam(variables(pb, s), torch::optim::AdamOptions(o.lr));
   GradNormOptions gno;
@@ -295,7 +322,7 @@ void descend_adam(const CompletionProblem& pb, StartState& s) {
   gno.min_weight = 1e-3;  // the completion's measurements (docs/completion.md) were taken with this floor
   GradNorm gradnorm(static_cast<int>(pb.term_ids.size()), gno, pb.fopt.device());
   ConvergenceTest convergence(o.tolerance);
-  for (int it = 0; it < o.iterations; ++it) {
+  for (int it = first; it < first + count; ++it) {
     const auto t0 = Clock::now();
     auto [m, M] = pb.meshes_at(s.z, s.beta, s.yaw, s.trans);
     const auto losses = pb.data_terms(m, M);
@@ -310,7 +337,7 @@ void descend_adam(const CompletionProblem& pb, StartState& s) {
     s.step_seconds += since(t0);
     ++s.steps;
     // The terms are read at the last step only (a host copy every step would sync a CUDA device).
-    const bool last = it + 1 == o.iterations || convergence.converged(it, sum_of(losses).detach());
+    const bool last = it + 1 == first + count || convergence.converged(it - first, sum_of(losses).detach());
     if (last) {
       record_terms(pb, losses, s);
       break;
@@ -322,7 +349,7 @@ void descend_adam(const CompletionProblem& pb, StartState& s) {
 
 /// L-BFGS with a strong-Wolfe line search on the terms scaled by their values at the start (so
 /// that every present term starts at 1 and their units do not matter), weights then fixed.
-void descend_lbfgs(const CompletionProblem& pb, StartState& s) {
+void descend_lbfgs(const CompletionProblem& pb, StartState& s, int evaluations) {
   const auto& o = pb.options;
   std::vector<torch::Tensor> scale;  // 1 / L_q(0)
   torch::Tensor prior_scale;         // 1 / mean_q L_q(0): the prior keeps its ratio to the data of the raw sum
@@ -335,7 +362,7 @@ void descend_lbfgs(const CompletionProblem& pb, StartState& s) {
   }
   const double n_terms = static_cast<double>(scale.size());
   torch::optim::LBFGSOptions lo(1.0);
-  lo.max_iter(o.iterations).max_eval(o.iterations).history_size(20).line_search_fn("strong_wolfe");
+  lo.max_iter(evaluations).max_eval(evaluations).history_size(20).line_search_fn("strong_wolfe");
   lo.tolerance_change(o.tolerance > 0 ? o.tolerance * 1e-2 : 1e-12).tolerance_grad(1e-9);
   torch::optim::LBFGS lbfgs(variables(pb, s), lo);
   std::vector<torch::Tensor> last_losses;
@@ -368,10 +395,12 @@ bool every_frame_observed(const CompletionInput& in) {
   return true;
 }
 
-/// The observations for the quick per-frame fit: at most `max_points` random points per scan, the markers, no times.
-CompletionInput subsampled_input(const CompletionInput& in, int64_t max_points, uint64_t seed) {
+/// The observations through at most `max_points` random points per scan, with the markers (and the times if asked).
+CompletionInput subsampled_input(const CompletionInput& in, int64_t max_points, uint64_t seed, bool keep_times) {
   CompletionInput sub;
   sub.frames = in.frames;
+  sub.at_times = in.at_times;
+  if (keep_times || in.at_times) sub.times = in.times;
   sub.markers = in.markers;
   sub.marker_observed = in.marker_observed;
   sub.marker_vertices = in.marker_vertices;
@@ -407,7 +436,7 @@ StartGuess observed_start(const CompletionProblem& pb, const CompletionInput& in
   so.iterations = o.observed_start_iterations;
   so.num_betas = beta0.size(1);
   StaticFitStart start{guess.theta[0].index_select(0, pb.I), gamma_hat.index_select(0, pb.I), beta0.expand({pb.I.size(0), beta0.size(1)})};
-  auto fit = fit_static_frames(pb.body, subsampled_input(in, o.observed_start_points, o.seed), so, start);
+  auto fit = fit_static_frames(pb.body, subsampled_input(in, o.observed_start_points, o.seed, /*keep_times=*/false), so, start);
   // 3. The refinement at the observed anchors: ΔR = R·R̂ᵀ per joint, Δγ, and Δτ where times are given.
   const auto I = pb.I;
   auto dR = torch::matmul(rotation_6d_to_matrix(fit.theta.to(pb.fopt)), R_hat.index_select(0, I).transpose(-1, -2));  // [F,J,3,3]
@@ -461,7 +490,7 @@ std::vector<StartGuess> choose_starts(const CompletionProblem& pb, const Complet
   }
   auto by_score = [](const auto& a, const auto& b) { return a.first < b.first; };
   std::stable_sort(scored.begin(), scored.end(), by_score);
-  if (o.observed_start && pb.decoder.encode && in.frames.size() >= 2 && every_frame_observed(in)) {
+  if (o.observed_start && !in.at_times && pb.decoder.encode && in.frames.size() >= 2 && every_frame_observed(in)) {
     // The encoder's step from the best start is a good direction whose length an off-data χ can
     // exaggerate: the best of four fractions of it competes.
     const auto from = scored.front().second, observed = observed_start(pb, in, from, beta0);
@@ -488,8 +517,10 @@ void finish_result(const CompletionProblem& pb, CompletionResult& best) {
   auto m = apply_rigid(pb.body, pb.decoder.decode(z, beta), beta, torch::full({1}, best.yaw, pb.fopt), best.translation.to(dev));
   best.motion = {m.theta.to(torch::kCPU), m.gamma.to(torch::kCPU), m.tau.to(torch::kCPU)};
   auto V = anchor_meshes(pb.body, m.theta, m.gamma, beta)[0];  // [N,V,3]
-  best.residual_mm = pb.obs.residual_mm(V.index_select(0, pb.I));
+  auto observed = pb.observed_meshes(m, beta);                 // [F,V,3]
+  best.residual_mm = pb.obs.residual_mm(observed);
   best.vertices = V.to(torch::kCPU);
+  best.observed_vertices = observed.to(torch::kCPU);
 }
 
 }  // namespace
@@ -510,17 +541,27 @@ CompletionResult complete_motion(const MotionDecoder& decoder, BodyModelImpl& bo
   ObservationTerms obs(in, dev, o.coverage_weighted);
   if (!obs.has_dense() && !obs.has_mocap() && !obs.has_time())
     throw std::invalid_argument("completion: nothing observed (all scans empty, no marker observed)");
-  CompletionProblem pb{decoder, body, obs, o, torch::tensor(in.frames, torch::kLong).to(dev), {}, fopt};
+  CompletionProblem pb{decoder, body, obs, o, torch::tensor(in.frames, torch::kLong).to(dev), {}, fopt, {}};
+  if (in.at_times) {
+    auto t = torch::tensor(in.times, torch::kDouble);
+    pb.sample_times = (t - t[0]).to(fopt);
+  }
   if (obs.has_dense()) pb.term_ids.push_back(0);
   if (obs.has_mocap()) pb.term_ids.push_back(1);
   if (obs.has_time()) pb.term_ids.push_back(2);
+  // Coarse to fine: the same problem through a subset of the points of dense scans.
+  const bool coarse = o.coarse_points > 0 && std::any_of(in.scans.begin(), in.scans.end(), [&](const torch::Tensor& scan) { return scan.size(0) > o.coarse_points; });
+  ObservationTerms coarse_obs = coarse ? ObservationTerms(subsampled_input(in, o.coarse_points, o.seed, /*keep_times=*/true), dev, o.coverage_weighted)
+                                       : ObservationTerms(CompletionInput{}, dev);
+  CompletionProblem pb_coarse{decoder, body, coarse ? coarse_obs : obs, o, pb.I, pb.term_ids, fopt, pb.sample_times};
+  const int coarse_iterations = coarse ? std::min(o.iterations - 1, static_cast<int>(std::lround(o.coarse_fraction * o.iterations))) : 0;
   // 2. The starts, from the mean shape or the given one.
   auto beta0 = torch::zeros({1, k}, fopt);
   if (in.initial_betas.defined()) {
     const int64_t kb = std::min<int64_t>(k, in.initial_betas.size(0));
     beta0.narrow(1, 0, kb).copy_(in.initial_betas.narrow(0, 0, kb));
   }
-  const auto starts = choose_starts(pb, in, beta0);
+  const auto starts = choose_starts(pb_coarse, in, beta0);
   // 3. Descend from each; keep the start whose data terms end lowest (unweighted: the same units for every start).
   CompletionResult best;
   best.loss_total = std::numeric_limits<double>::infinity();
@@ -528,8 +569,11 @@ CompletionResult complete_motion(const MotionDecoder& decoder, BodyModelImpl& bo
   double step_time = 0;
   for (int start = 0; start < static_cast<int>(starts.size()); ++start) {
     auto s = initial_state(pb, starts[static_cast<size_t>(start)], beta0);
-    if (o.optimizer == CompletionOptimizer::kLbfgs) descend_lbfgs(pb, s);
-    else descend_adam(pb, s);
+    for (const auto& [problem, first, count] : {std::tuple{&pb_coarse, 0, coarse_iterations}, std::tuple{&pb, coarse_iterations, o.iterations - coarse_iterations}}) {
+      if (count == 0) continue;
+      if (o.optimizer == CompletionOptimizer::kLbfgs) descend_lbfgs(*problem, s, count);
+      else descend_adam(*problem, s, first, count);
+    }
     total_steps += s.steps;
     step_time += s.step_seconds;
     const double total = s.terms[0] + s.terms[1] + s.terms[2];
@@ -551,7 +595,7 @@ CompletionResult complete_motion(const MotionDecoder& decoder, BodyModelImpl& bo
   finish_result(pb, best);
   best.starts = static_cast<int>(starts.size());
   best.seconds = since(t_start);
-  best.search_seconds = obs.search_seconds;
+  best.search_seconds = obs.search_seconds + (coarse ? coarse_obs.search_seconds : 0.0);
   best.step_seconds = total_steps > 0 ? step_time / total_steps : 0.0;
   return best;
 }

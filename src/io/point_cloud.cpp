@@ -95,8 +95,28 @@ torch::Tensor load_point_cloud(const std::string& path) {
   return p.contiguous();
 }
 
-std::vector<torch::Tensor> load_scans(const std::vector<std::string>& paths) {
-  std::vector<torch::Tensor> out;
+namespace {
+
+/// T frames of unlabelled points from AMASS-style `markers [T,K,3]` (NaN: not seen), appended to `seq`.
+void append_unlabelled_markers(const NpzFile& f, const std::string& path, ScanSequence& seq) {
+  auto raw = f.tensor("markers").to(torch::kFloat);
+  require_shape(raw, {-1, -1, 3}, path, "markers");
+  if (torch::isinf(raw).any().item<bool>()) throw ParseError(path, "markers", "Inf is not a position (NaN marks a missing marker)");
+  auto seen = torch::isfinite(raw).all(2);  // [T,K]
+  for (int64_t t = 0; t < raw.size(0); ++t) seq.scans.push_back(raw[t].index({seen[t]}).contiguous());
+  if (!f.has("mocap_framerate")) return;
+  const double fps = f.scalar("mocap_framerate");
+  if (!(fps > 0)) throw ParseError(path, "mocap_framerate", "expected a positive frame rate, got " + std::to_string(fps));
+  if (!seq.times.empty() || seq.scans.size() != static_cast<size_t>(raw.size(0)))
+    throw ParseError(path, "mocap_framerate", "a file with a frame rate must be the only scan input");
+  for (int64_t t = 0; t < raw.size(0); ++t) seq.times.push_back(static_cast<double>(t) / fps);
+}
+
+}  // namespace
+
+ScanSequence load_scans(const std::vector<std::string>& paths) {
+  ScanSequence seq;
+  auto& out = seq.scans;
   for (const auto& path : paths) {
     if (fs::is_directory(path)) {
       std::vector<fs::path> files;
@@ -118,11 +138,16 @@ std::vector<torch::Tensor> load_scans(const std::vector<std::string>& paths) {
         for (int64_t t = 0; t < T; ++t) out.push_back(pts.narrow(0, off[t].item<int64_t>(), off[t + 1].item<int64_t>() - off[t].item<int64_t>()).contiguous());
         continue;
       }
+      if (f.has("markers") && !f.has("vids")) {
+        append_unlabelled_markers(f, path, seq);
+        continue;
+      }
     }
     out.push_back(load_point_cloud(path));
   }
   if (out.empty()) throw ParseError("", "--scans", "no scans given");
-  return out;
+  if (!seq.times.empty() && seq.times.size() != out.size()) throw ParseError("", "--scans", "a file with a frame rate must be the only scan input");
+  return seq;
 }
 
 void save_point_cloud(const std::string& path, const torch::Tensor& points) {

@@ -81,6 +81,29 @@ TEST(Chamfer, CoverageWeightScalesTheMeshToScanTermOfSparseScans) {
   EXPECT_LT(weighted[0].item<double>(), chamfer_frames(meshes, scans)[0].item<double>());
 }
 
+TEST(Chamfer, MeshToScanTermOverAVertexSubset) {
+  torch::manual_seed(8);
+  auto meshes = torch::randn({2, 400, 3}).requires_grad_(true);
+  std::vector<PointIndex> scans;
+  scans.emplace_back(torch::randn({100, 3}));
+  scans.emplace_back(torch::randn({3000, 3}));
+  auto subset = torch::arange(0, 400, 3, torch::kLong);  // 134 of the 400 vertices
+  auto terms = chamfer_frames(meshes, scans, nullptr, /*coverage_weighted=*/false, subset);
+  terms.sum().backward();
+  auto g = meshes.grad().clone();
+  meshes.mutable_grad().zero_();
+  auto ref = torch::zeros({}, torch::kFloat);
+  for (int64_t f = 0; f < 2; ++f) {
+    // scan → mesh still against every vertex, mesh → scan over the subset only
+    const auto& P = scans[static_cast<size_t>(f)].points();
+    auto full = chamfer_brute_force(meshes[f], P), part = chamfer_brute_force(meshes[f].index_select(0, subset), P);
+    EXPECT_NEAR(terms[f].item<double>(), (full.scan_to_mesh + part.mesh_to_scan).item<double>(), 1e-4);
+    ref = ref + full.scan_to_mesh + part.mesh_to_scan;
+  }
+  ref.backward();
+  EXPECT_LT((g - meshes.grad()).abs().max().item<double>(), 1e-5);
+}
+
 // The dense term of a long completion, step after step: live memory is the same every step, so
 // the process must not grow either. At this size it grew 118 MB over these 6 steps while jemalloc
 // kept freed pages it would not reuse (MALLOC_CONF=lg_extent_max_active_fit:6 brings that back;

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include "motionspace/complete/scan_simulation.h"
 #include "motionspace/data/synthetic_locomotion.h"
 #include "motionspace/motion/motion.h"
 #include "motionspace/motion/rotation.h"
@@ -191,6 +192,76 @@ TEST(Completion, AdamAndLbfgsBothComplete) {
   EXPECT_NEAR(lbfgs.yaw, fx.yaw, 0.05);
   EXPECT_LE(lbfgs.iterations, 100);  // evaluations, line search included
   EXPECT_GT(lbfgs.weights[0].item<double>(), 0.0);
+}
+
+TEST(Completion, CoarseToFineMatchesEveryPoint) {
+  // 400-point scans seen through 100 of their points for 80 % of the evaluations: as accurate as
+  // every point throughout (within 5 mm), and faster per evaluation.
+  auto& fx = fixture();
+  auto in = fifth_frame_scans(fx, 5);
+  CompletionOptions o;
+  o.iterations = 100;
+  o.restarts = 0;
+  o.coarse_points = 0;
+  auto fine = complete_motion(*fx.model, *procedural_body(), in, o);
+  o.coarse_points = 100;
+  auto coarse = complete_motion(*fx.model, *procedural_body(), in, o);
+  EXPECT_LT(fx.error_mm(coarse.vertices), fx.error_mm(fine.vertices) + 5.0) << coarse.brief_report() << fine.brief_report();
+  EXPECT_LT(fx.error_mm(coarse.vertices), 40.0);
+  o.coarse_fraction = 1.0;
+  EXPECT_THROW(complete_motion(*fx.model, *procedural_body(), in, o), std::invalid_argument);
+}
+
+/// Meshes of the fixture's walk (turned and shifted as `fx.truth`) sampled at `times` (s from its start). [T,V,3]
+torch::Tensor walk_at(const Fixture& fx, const torch::Tensor& times) {
+  auto& body = *procedural_body();
+  auto d = walks(1, 11);
+  torch::NoGradGuard ng;
+  auto m = apply_rigid(body, {d.theta, d.gamma, d.tau}, d.betas, torch::full({1}, fx.yaw), torch::tensor({0.5f, 0.0f, -1.0f}));
+  auto [R, gamma] = interpolate_anchors(rotation_6d_to_matrix(m.theta[0]), m.gamma[0], m.tau[0], times);
+  return anchor_meshes(body, matrix_to_rotation_6d(R).unsqueeze(0), gamma.unsqueeze(0), d.betas)[0];
+}
+
+TEST(Completion, ARecordingAt120FpsCompletesAtItsOwnTimes) {
+  // The held-out walk recorded at 120 fps over its duration as 40 noisy points per frame: frames
+  // between the anchors, not resampled to them. It must complete as well as the same density of
+  // points at the 100 anchors with their timestamps.
+  auto& fx = fixture();
+  auto& body = *procedural_body();
+  auto d = walks(1, 11);
+  const double duration = d.tau[0][-1].item<double>();
+  auto frame_times = torch::arange(0.0, duration, 1.0 / 120.0, torch::kFloat);
+  auto recorded = walk_at(fx, frame_times), anchored = walk_at(fx, d.tau[0]);
+  ASSERT_GT(recorded.size(0), 140);
+  auto scans_of = [&](const torch::Tensor& meshes) {
+    std::vector<torch::Tensor> scans;
+    for (int64_t i = 0; i < meshes.size(0); ++i) scans.push_back(sample_surface(meshes[i], body.faces(), 40, 0.002, 100 + static_cast<uint64_t>(i)));
+    return scans;
+  };
+  CompletionInput recording, at_anchors;
+  recording.at_times = true;
+  for (int64_t i = 0; i < frame_times.size(0); ++i) recording.times.push_back(3.0 + frame_times[i].item<double>());  // any clock origin
+  recording.scans = scans_of(recorded);
+  for (int64_t i = 0; i < anchored.size(0); ++i) at_anchors.frames.push_back(i), at_anchors.times.push_back(d.tau[0][i].item<double>());
+  at_anchors.scans = scans_of(anchored);
+  {
+    torch::NoGradGuard ng;
+    auto train = walks(200, 5);
+    recording.candidates = at_anchors.candidates = latent_prototypes(fx.model->encode(train.theta, train.gamma, train.tau).first, 8);
+  }
+  CompletionOptions o;
+  o.iterations = 120;
+  o.restarts = 0;
+  auto r = complete_motion(*fx.model, body, recording, o);
+  auto reference = complete_motion(*fx.model, body, at_anchors, o);
+  EXPECT_LT(fx.error_mm(r.vertices), 1.1 * fx.error_mm(reference.vertices) + 1.0) << r.brief_report() << reference.brief_report();
+  EXPECT_LT(fx.error_mm(r.vertices), 25.0);
+  EXPECT_NEAR(r.motion.tau[0][-1].item<double>(), duration, 0.02);  // the recording's span fixes the duration
+  EXPECT_NEAR(r.yaw, fx.yaw, 0.05);
+  ASSERT_EQ(r.residual_mm.size(), recording.times.size());
+  EXPECT_EQ(r.observed_vertices.size(0), recorded.size(0));
+  recording.frames = {0};
+  EXPECT_THROW(complete_motion(*fx.model, body, recording, o), std::invalid_argument);  // times or anchors, not both
 }
 
 TEST(Completion, StopsOnceTheLossIsFlat) {

@@ -41,7 +41,7 @@ TEST(PointCloud, ReadsEveryFormatAndKeepsEmptyFrames) {
   w.add("points", torch::rand({7, 3}));
   w.add("offsets", torch::tensor({0, 3, 3, 7}, torch::kLong));
   w.save(dir + "/seq.npz");
-  auto seq = load_scans({dir + "/seq.npz"});
+  auto seq = load_scans({dir + "/seq.npz"}).scans;
   ASSERT_EQ(seq.size(), 3u);
   EXPECT_EQ(seq[1].size(0), 0);
   EXPECT_EQ(seq[2].size(0), 4);
@@ -49,9 +49,24 @@ TEST(PointCloud, ReadsEveryFormatAndKeepsEmptyFrames) {
   std::filesystem::create_directories(dir + "/f");
   save_point_cloud(dir + "/f/frame_002.ply", pts.narrow(0, 0, 5));
   save_point_cloud(dir + "/f/frame_001.ply", pts.narrow(0, 0, 3));
-  auto folder = load_scans({dir + "/f"});
+  auto folder = load_scans({dir + "/f"}).scans;
   ASSERT_EQ(folder.size(), 2u);
   EXPECT_EQ(folder[0].size(0), 3);
+  EXPECT_TRUE(load_scans({dir + "/f"}).times.empty());
+  // AMASS-style mocap without vids: unlabelled points per frame, times from the frame rate.
+  auto markers = torch::rand({4, 5, 3});
+  markers[2][1][0] = NAN;  // not seen in frame 2
+  NpzWriter m;
+  m.add("markers", markers);
+  m.add("mocap_framerate", torch::tensor(120.0));
+  m.save(dir + "/mocap.npz");
+  auto mocap = load_scans({dir + "/mocap.npz"});
+  ASSERT_EQ(mocap.scans.size(), 4u);
+  EXPECT_EQ(mocap.scans[2].size(0), 4);
+  EXPECT_LT(max_abs_diff(mocap.scans[0], markers[0]), 1e-7);
+  ASSERT_EQ(mocap.times.size(), 4u);
+  EXPECT_DOUBLE_EQ(mocap.times[3], 3.0 / 120.0);
+  EXPECT_NE(parse_error_of([&] { load_scans({dir + "/mocap.npz", dir + "/f"}); }).find("only scan input"), std::string::npos);
 }
 
 TEST(PointCloud, BadInputNamesFileAndPlace) {

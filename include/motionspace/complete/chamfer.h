@@ -59,9 +59,12 @@ ChamferTerms chamfer(const torch::Tensor& mesh_vertices, const PointIndex& scan)
 /// @param[in] coverage_weighted weight each frame's mesh → scan term by min(1, P_f / V): a sparse
 ///   scan leaves most vertices far from any point (about the points' spacing), a floor that pulls
 ///   the mesh towards the few points; dense scans keep both directions in full
+/// @param[in] mesh_to_scan_vertices optional [S] vertex indices: the mesh → scan term is the mean
+///   over these vertices only (an unbiased estimate of the mean over all V when they are drawn at
+///   random), which saves most queries when that term weighs little (sparse scans, coverage weighted)
 /// @return [F] per-frame totals scan_to_mesh + mesh_to_scan (m²), differentiable in the meshes
 torch::Tensor chamfer_frames(const torch::Tensor& meshes, const std::vector<PointIndex>& scans, double* search_seconds = nullptr,
-                             bool coverage_weighted = false);
+                             bool coverage_weighted = false, const torch::Tensor& mesh_to_scan_vertices = {});
 
 /// The same by comparing every pair (O(P·V) memory and time): the reference the fast version is
 /// tested and benchmarked against.

@@ -58,6 +58,11 @@ struct CompletionOptions {
   int observed_start_iterations = 50;      ///< Adam steps of the per-frame refinement
   int64_t observed_start_points = 500;     ///< scan points per frame it uses (a random subset)
   bool coverage_weighted = true; ///< mesh → scan Chamfer term weighted by min(1, P/V) per frame (`chamfer_frames`)
+  /// Coarse to fine: scans denser than this are first matched through a random subset of this
+  /// many points per frame, for `coarse_fraction` of the iterations (and to rank the starts);
+  /// the rest see every point. 0: always every point.
+  int64_t coarse_points = 1000;
+  double coarse_fraction = 0.8;
   /// Stop a start once its data loss fell by less than this fraction over the last
   /// `kConvergenceWindow` steps (0: always run `iterations`).
   double tolerance = 0;
@@ -66,9 +71,15 @@ struct CompletionOptions {
   void validate() const;
 };
 
-/// The observations, one entry per observed frame f (anchor index frames[f]).
+/// The observations, one entry per observed frame f: at anchor frames[f], or (`at_times`) at
+/// time times[f] of a recording at any frame rate.
 struct CompletionInput {
-  std::vector<int64_t> frames;           ///< I, strictly increasing anchor indices in [0, N)
+  std::vector<int64_t> frames;           ///< I, strictly increasing anchor indices in [0, N) (empty with `at_times`)
+  /// true: frame f is compared with the decoded motion at time times[f] − times[0] of its clock
+  /// (the recording covers the motion from its start; anchors interpolated by the decoded τ̂ as in
+  /// `interpolate_anchors`), so a recording need not be resampled to the anchors. The time term
+  /// then compares the durations.
+  bool at_times = false;
   std::vector<torch::Tensor> scans;      ///< [P_f,3] per frame (P_f = 0 allowed), or empty: no dense term
   torch::Tensor markers;                 ///< [F,K,3] or undefined: no marker term
   torch::Tensor marker_observed;         ///< [F,K] bool (undefined = all observed)
@@ -79,6 +90,8 @@ struct CompletionInput {
   /// `latent_prototypes`): the data terms are evaluated at z = 0 and at each candidate, and the
   /// completion starts from the restarts + 1 lowest. Without them, starts are z = 0 and random.
   torch::Tensor candidates;
+  /// The number of observed frames F.
+  int64_t num_observed() const { return static_cast<int64_t>(at_times ? times.size() : frames.size()); }
   /// Checks counts, indices and finiteness; throws std::invalid_argument naming what is wrong.
   void validate(int64_t num_anchors, int64_t num_vertices) const;
 };
@@ -111,11 +124,17 @@ class ObservationTerms {
   bool has_dense() const { return dense_frames_ > 0; }
   bool has_mocap() const { return markers_.defined(); }
   bool has_time() const { return times_.defined(); }
-  /// Mean over the frames with points of the bidirectional Chamfer (m²). @param[in] M [F,V,3]
+  /// Mean over the frames with points of the bidirectional Chamfer (m²). Coverage weighted, the
+  /// mesh → scan term of scans sparser than the mesh is taken over a fixed random subset of
+  /// max(kMinMeshToScanVertices, 2·P_max) vertices (see `chamfer_frames`). @param[in] M [F,V,3]
   torch::Tensor dense(const torch::Tensor& M);
+  static constexpr int64_t kMinMeshToScanVertices = 1024;
   /// Mean squared marker distance over the observed markers (m²). @param[in] M [F,V,3]
   torch::Tensor mocap(const torch::Tensor& M) const;
-  /// Mean squared error of the anchor times, both counted from the first observed frame (s²). @param[in] tau [F]
+  /// Mean squared error of the anchor times, both counted from the first observed frame (s²);
+  /// for a recording (`at_times`), the squared error of the motion's duration against the
+  /// recording's (its span plus one mean frame interval: it covers the motion).
+  /// @param[in] tau [F] decoded times at the observed anchors, or [N] at every anchor for a recording
   torch::Tensor time(const torch::Tensor& tau) const;
   /// Centroid of the observed points (scans, else markers) [3], undefined when there are none.
   const torch::Tensor& centroid() const { return centroid_; }
@@ -126,8 +145,11 @@ class ObservationTerms {
  private:
   std::vector<PointIndex> scans_;
   bool coverage_weighted_ = false;
-  int64_t dense_frames_ = 0;
+  int64_t dense_frames_ = 0, max_points_ = 0;
+  torch::Tensor mesh_subset_;  // [S] vertices of the mesh → scan term, chosen at the first `dense` (undefined: all)
+  bool subset_chosen_ = false;
   torch::Tensor markers_, seen_, vids_, times_, centroid_;
+  bool recording_ = false;
 };
 
 /// Result of a completion (tensors on the CPU).
@@ -141,6 +163,7 @@ struct CompletionResult {
   torch::Tensor weights;      ///< [3] final ω_dense, ω_mocap, ω_time (0 for a missing term)
   double loss_dense = 0, loss_mocap = 0, loss_time = 0, loss_total = 0;
   std::vector<double> residual_mm;  ///< per observed frame: mean scan→mesh distance and marker error (mm)
+  torch::Tensor observed_vertices;  ///< [F,V,3] the completed meshes at the observed frames (anchors, or times with `at_times`)
   int iterations = 0, starts = 0, best_start = 0;
   double seconds = 0, search_seconds = 0;  ///< total, and the part spent in nearest-neighbour search
   double step_seconds = 0;                 ///< mean time of one optimisation step

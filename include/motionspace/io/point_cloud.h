@@ -15,10 +15,17 @@ namespace motionspace {
 /// `.npz` (`points [P,3]`). P = 0 is allowed (an empty frame). @return [P,3] float32
 torch::Tensor load_point_cloud(const std::string& path);
 
+/// A scan sequence and, where the file records them, its frame times.
+struct ScanSequence {
+  std::vector<torch::Tensor> scans;  ///< one [P_t,3] tensor per frame, in order
+  std::vector<double> times;         ///< seconds per frame when the input gives a frame rate, else empty
+};
+
 /// A scan sequence. Each path is a file (one frame) or a directory (its scan files, sorted by
-/// name, one frame each); an `.npz` holding `points [ΣP,3]` and `offsets [T+1]` is T frames.
-/// @return one [P_t,3] tensor per frame, in order
-std::vector<torch::Tensor> load_scans(const std::vector<std::string>& paths);
+/// name, one frame each); an `.npz` holding `points [ΣP,3]` and `offsets [T+1]` is T frames; an
+/// AMASS-style mocap `.npz` holding `markers [T,K,3]` without `vids` is T frames of unlabelled
+/// points (NaN = a marker not seen in that frame), its `mocap_framerate` giving the times t/fps.
+ScanSequence load_scans(const std::vector<std::string>& paths);
 
 /// Writes a scan as binary little-endian PLY (atomically), e.g. for the completion benchmark.
 void save_point_cloud(const std::string& path, const torch::Tensor& points);
