@@ -54,7 +54,8 @@ nlohmann::json options_json(const BenchArgs& a, const std::string& data) {
           {"noise_m", o.noise_std}, {"timestamps", o.timestamps}, {"motions", o.motions}, {"seed", o.seed},
           {"pca_components", a.pca_components}, {"candidates", a.candidates}, {"iterations", o.completion.iterations}, {"restarts", o.completion.restarts},
           {"lr", o.completion.lr}, {"lr_final", o.completion.lr_final_fraction},
-          {"optimizer", o.completion.optimizer == CompletionOptimizer::kLbfgs ? "lbfgs" : "adam"}, {"tolerance", o.completion.tolerance}, {"observed_start", o.completion.observed_start}, {"coverage_weighted", o.completion.coverage_weighted}, {"rigid", o.completion.rigid}, {"static_iterations", o.static_fit.iterations}};
+          {"optimizer", o.completion.optimizer == CompletionOptimizer::kLbfgs ? "lbfgs" : "adam"}, {"tolerance", o.completion.tolerance}, {"observed_start", o.completion.observed_start},
+          {"coarse_points", o.completion.coarse_points}, {"coarse_fraction", o.completion.coarse_fraction}, {"coverage_weighted", o.completion.coverage_weighted}, {"rigid", o.completion.rigid}, {"static_iterations", o.static_fit.iterations}};
 }
 
 void run_bench_completion(BenchArgs& a) {

@@ -179,6 +179,9 @@ void add_descent_options(CLI::App* c, CompletionOptions& o, const std::string& i
       ->capture_default_str();
   c->add_flag("!--no-coverage-weight", o.coverage_weighted, "mesh-to-scan Chamfer term at full weight for sparse scans too");
   c->add_flag("--observed-start", o.observed_start, "also start from the observations: per-frame fit, interpolated, encoded");
+  c->add_option("--coarse-points", o.coarse_points, "coarse to fine: denser scans are first matched through this many points per frame (0: off)")
+      ->capture_default_str();
+  c->add_option("--coarse-fraction", o.coarse_fraction, "share of the iterations matched through the coarse subset")->capture_default_str();
 }
 
 void add_complete_commands(CLI::App& app) {

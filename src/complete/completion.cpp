@@ -265,6 +265,10 @@ struct StartState {
   torch::Tensor weights;              ///< [3] final weights
   int steps = 0;
   double step_seconds = 0;            ///< summed
+  /// L-BFGS' fixed scaling, from the data terms where the start's descent began (kept across the
+  /// coarse and fine stages, so the prior's share does not grow as the data terms shrink).
+  std::vector<torch::Tensor> term_scale;  ///< 1 / L_q(0)
+  torch::Tensor prior_scale;              ///< (number of terms) / Σ_q L_q(0)
 };
 
 /// Where a descent starts: a code and a rotation about +Y (the translation is centred on the data).
@@ -351,15 +355,15 @@ void descend_adam(const CompletionProblem& pb, StartState& s, int first, int cou
 /// that every present term starts at 1 and their units do not matter), weights then fixed.
 void descend_lbfgs(const CompletionProblem& pb, StartState& s, int evaluations) {
   const auto& o = pb.options;
-  std::vector<torch::Tensor> scale;  // 1 / L_q(0)
-  torch::Tensor prior_scale;         // 1 / mean_q L_q(0): the prior keeps its ratio to the data of the raw sum
-  {
+  if (s.term_scale.empty()) {
     torch::NoGradGuard ng;
     auto [m, M] = pb.meshes_at(s.z, s.beta, s.yaw, s.trans);
     const auto initial = pb.data_terms(m, M);
-    for (const auto& l : initial) scale.push_back(1.0 / l.clamp_min(1e-12));
-    prior_scale = static_cast<double>(initial.size()) / sum_of(initial).clamp_min(1e-12);
+    for (const auto& l : initial) s.term_scale.push_back(1.0 / l.clamp_min(1e-12));
+    s.prior_scale = static_cast<double>(initial.size()) / sum_of(initial).clamp_min(1e-12);  // the prior keeps its ratio to the raw sum
   }
+  const auto& scale = s.term_scale;
+  const auto& prior_scale = s.prior_scale;
   const double n_terms = static_cast<double>(scale.size());
   torch::optim::LBFGSOptions lo(1.0);
   lo.max_iter(evaluations).max_eval(evaluations).history_size(20).line_search_fn("strong_wolfe");

@@ -246,6 +246,27 @@ TEST(Cli, TrainThenUseTheSpace) {
   }
   EXPECT_TRUE(std::ifstream(dir + "/completed/completed_000.npz").good());
   EXPECT_TRUE(std::ifstream(dir + "/completed/completed_000.glb").good());
+  // A recording at any frame rate: AMASS-style mocap without vids, unlabelled points at 60 fps.
+  {
+    NpzWriter w;
+    auto markers = torch::rand({12, 30, 3}) * torch::tensor({0.4f, 1.7f, 0.3f});
+    markers[5][3][1] = NAN;  // a marker not seen in frame 5
+    w.add("markers", markers);
+    w.add("mocap_framerate", torch::tensor(60.0));
+    w.save(dir + "/mocap.npz");
+  }
+  r = run("complete --model " + dir + "/run --scans " + dir + "/mocap.npz --iterations 5 --candidates 0 --out " + dir + "/recorded");
+  ASSERT_EQ(r.code, 0) << r.output;
+  {
+    std::ifstream in(dir + "/recorded/completion.json");
+    std::stringstream ss;
+    ss << in.rdbuf();
+    const auto m = nlohmann::json::parse(ss.str());
+    ASSERT_EQ(m["observed_times_s"].size(), 12u);
+    EXPECT_NEAR(m["residuals"][3]["time_s"].get<double>(), 3.0 / 60.0, 1e-9);
+    EXPECT_EQ(m["residuals"][5]["points"].get<int>(), 29);
+    EXPECT_TRUE(m["observed_frames"].empty());
+  }
   std::ofstream(dir + "/times3.txt") << "0\n0.1\n0.2\n";
   expect_error("complete --model " + dir + "/run --scans " + dir + "/scans --times " + dir + "/times3.txt --out " + dir + "/x",
                {"--times", "3 frames", "--scans gives 10"});
