@@ -43,7 +43,8 @@ BENCHMARK(BM_Chamfer)->ArgNames({"P", "kdtree"})->Args({1000, 0})->Args({1000, 1
     ->Unit(benchmark::kMillisecond)->UseRealTime();
 
 /// One completion step at F observed frames of P points each (a linear conditional motion space
-/// fitted to 200 synthetic walks): decode, skin the F anchors, nearest neighbours, backward, Adam.
+/// fitted to 200 synthetic walks): decode, skin the F anchors, nearest neighbours, backward, and
+/// the optimiser's update (an L-BFGS objective evaluation, the default).
 /// Arg 0: F; arg 1: P. Reported: ms per step and the share spent in nearest-neighbour search.
 void BM_CompletionStep(benchmark::State& state) {
   static Cvae model = [] {
@@ -74,9 +75,10 @@ void BM_CompletionStep(benchmark::State& state) {
     in.frames.push_back(i);
     in.scans.push_back(M[i].index_select(0, torch::randint(M.size(1), {P}, torch::kLong)) + 0.02 + 0.005 * torch::randn({P, 3}));
   }
-  CompletionOptions o;
+  CompletionOptions o;  // the defaults (L-BFGS: a step is one objective evaluation) at full density
   o.iterations = 3;
   o.restarts = 0;
+  o.coarse_points = 0;
   double step = 0, share = 0;
   for (auto _ : state) {
     auto r = complete_motion(*model, *body(), in, o);
