@@ -45,7 +45,7 @@ BENCHMARK(BM_Chamfer)->ArgNames({"P", "kdtree"})->Args({1000, 0})->Args({1000, 1
 /// One completion step at F observed frames of P points each (a linear conditional motion space
 /// fitted to 200 synthetic walks): decode, skin the F anchors, nearest neighbours, backward, and
 /// the optimiser's update (an L-BFGS objective evaluation, the default).
-/// Arg 0: F; arg 1: P. Reported: ms per step and the share spent in nearest-neighbour search.
+/// Arg 0: F; arg 1: P. Reported: ms per step and the share of the call spent in nearest-neighbour search.
 void BM_CompletionStep(benchmark::State& state) {
   static Cvae model = [] {
     SyntheticOptions so;
@@ -83,7 +83,7 @@ void BM_CompletionStep(benchmark::State& state) {
   for (auto _ : state) {
     auto r = complete_motion(*model, *body(), in, o);
     step = r.step_seconds;
-    share = r.search_seconds / (r.step_seconds * r.iterations);
+    share = r.search_seconds / r.seconds;  // of the whole call (scaling and residual evaluations included)
     state.SetIterationTime(r.step_seconds);
   }
   state.counters["search_share"] = share;
