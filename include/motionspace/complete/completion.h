@@ -37,10 +37,10 @@ enum class CompletionOptimizer {
 /// Options of `complete_motion`.
 struct CompletionOptions {
   CompletionOptimizer optimizer = CompletionOptimizer::kLbfgs;  ///< L-BFGS: lower error for both spaces in the same evaluations (docs/completion.md)
-  int iterations = 300;          ///< steps per start (L-BFGS: objective evaluations, line search included)
+  int iterations = 150;          ///< steps per start (L-BFGS: objective evaluations, line search included)
   double lr = 0.1;               ///< Adam: initial learning rate of z, β and the rigid transform
   double lr_final_fraction = 1;  ///< cosine decay of the learning rate to lr·this at the last step (1 = constant)
-  int restarts = 2;              ///< further starts: the next-best candidates, else z ~ N(0, restart_std² I)
+  int restarts = 0;              ///< further starts: the next-best candidates, else z ~ N(0, restart_std² I)
   double restart_std = 0.7;
   bool rigid = true;             ///< optimise the global rotation about +Y and translation
   bool fit_betas = true;         ///< false: β stays at `initial_betas` (or 0)
