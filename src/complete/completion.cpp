@@ -369,14 +369,13 @@ void descend_lbfgs(const CompletionProblem& pb, StartState& s, int evaluations) 
   lo.max_iter(evaluations).max_eval(evaluations).history_size(20).line_search_fn("strong_wolfe");
   lo.tolerance_change(o.tolerance > 0 ? o.tolerance * 1e-2 : 1e-12).tolerance_grad(1e-9);
   torch::optim::LBFGS lbfgs(variables(pb, s), lo);
-  std::vector<torch::Tensor> last_losses;
   auto closure = [&] {
     const auto t0 = Clock::now();
     lbfgs.zero_grad();
     auto [m, M] = pb.meshes_at(s.z, s.beta, s.yaw, s.trans);
-    last_losses = pb.data_terms(m, M);
-    auto weighted = last_losses[0] * scale[0];
-    for (size_t q = 1; q < last_losses.size(); ++q) weighted = weighted + last_losses[q] * scale[q];
+    const auto losses = pb.data_terms(m, M);
+    auto weighted = losses[0] * scale[0];
+    for (size_t q = 1; q < losses.size(); ++q) weighted = weighted + losses[q] * scale[q];
     auto loss = weighted / n_terms + pb.prior(s.z, s.beta) * prior_scale;
     loss.backward();
     s.step_seconds += since(t0);
@@ -384,7 +383,11 @@ void descend_lbfgs(const CompletionProblem& pb, StartState& s, int evaluations) 
     return loss;
   };
   lbfgs.step(closure);
-  record_terms(pb, last_losses, s);
+  // The terms where L-BFGS left the variables: the strong-Wolfe search may end on a point it
+  // evaluated before its last evaluation.
+  torch::NoGradGuard ng;
+  auto [m, M] = pb.meshes_at(s.z, s.beta, s.yaw, s.trans);
+  record_terms(pb, pb.data_terms(m, M), s);
   s.weights = (torch::stack(scale) / (prior_scale * n_terms)).to(torch::kCPU);  // relative to the raw sum's unit weights
 }
 
