@@ -355,16 +355,7 @@ void descend_adam(const CompletionProblem& pb, StartState& s, int first, int cou
 /// that every present term starts at 1 and their units do not matter), weights then fixed.
 void descend_lbfgs(const CompletionProblem& pb, StartState& s, int evaluations) {
   const auto& o = pb.options;
-  if (s.term_scale.empty()) {
-    torch::NoGradGuard ng;
-    auto [m, M] = pb.meshes_at(s.z, s.beta, s.yaw, s.trans);
-    const auto initial = pb.data_terms(m, M);
-    for (const auto& l : initial) s.term_scale.push_back(1.0 / l.clamp_min(1e-12));
-    s.prior_scale = static_cast<double>(initial.size()) / sum_of(initial).clamp_min(1e-12);  // the prior keeps its ratio to the raw sum
-  }
-  const auto& scale = s.term_scale;
-  const auto& prior_scale = s.prior_scale;
-  const double n_terms = static_cast<double>(scale.size());
+  const double n_terms = static_cast<double>(pb.term_ids.size());
   torch::optim::LBFGSOptions lo(1.0);
   lo.max_iter(evaluations).max_eval(evaluations).history_size(20).line_search_fn("strong_wolfe");
   lo.tolerance_change(o.tolerance > 0 ? o.tolerance * 1e-2 : 1e-12).tolerance_grad(1e-9);
@@ -374,9 +365,13 @@ void descend_lbfgs(const CompletionProblem& pb, StartState& s, int evaluations) 
     lbfgs.zero_grad();
     auto [m, M] = pb.meshes_at(s.z, s.beta, s.yaw, s.trans);
     const auto losses = pb.data_terms(m, M);
-    auto weighted = losses[0] * scale[0];
-    for (size_t q = 1; q < losses.size(); ++q) weighted = weighted + losses[q] * scale[q];
-    auto loss = weighted / n_terms + pb.prior(s.z, s.beta) * prior_scale;
+    if (s.term_scale.empty()) {  // the start's first evaluation fixes the scaling
+      for (const auto& l : losses) s.term_scale.push_back(1.0 / l.detach().clamp_min(1e-12));
+      s.prior_scale = n_terms / sum_of(losses).detach().clamp_min(1e-12);  // the prior keeps its ratio to the raw sum
+    }
+    auto weighted = losses[0] * s.term_scale[0];
+    for (size_t q = 1; q < losses.size(); ++q) weighted = weighted + losses[q] * s.term_scale[q];
+    auto loss = weighted / n_terms + pb.prior(s.z, s.beta) * s.prior_scale;
     loss.backward();
     s.step_seconds += since(t0);
     ++s.steps;
@@ -388,7 +383,7 @@ void descend_lbfgs(const CompletionProblem& pb, StartState& s, int evaluations) 
   torch::NoGradGuard ng;
   auto [m, M] = pb.meshes_at(s.z, s.beta, s.yaw, s.trans);
   record_terms(pb, pb.data_terms(m, M), s);
-  s.weights = (torch::stack(scale) / (prior_scale * n_terms)).to(torch::kCPU);  // relative to the raw sum's unit weights
+  s.weights = (torch::stack(s.term_scale) / (s.prior_scale * n_terms)).to(torch::kCPU);  // relative to the raw sum's unit weights
 }
 
 /// Whether every observed frame has scan points or an observed marker (what a per-frame fit needs).

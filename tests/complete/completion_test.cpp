@@ -196,7 +196,7 @@ TEST(Completion, AdamAndLbfgsBothComplete) {
 
 TEST(Completion, CoarseToFineMatchesEveryPoint) {
   // 400-point scans seen through 100 of their points for 80 % of the evaluations: as accurate as
-  // every point throughout (within 5 mm), and faster per evaluation.
+  // every point throughout (within 5 mm).
   auto& fx = fixture();
   auto in = fifth_frame_scans(fx, 5);
   CompletionOptions o;

@@ -12,17 +12,23 @@ namespace motionspace {
 namespace {
 using test::procedural_body;
 
-/// Two anchors of a synthetic walk on a body of shape β₁ = 1: [2,V,3].
-torch::Tensor walk_frames() {
+/// Two anchors (10 and 60) of a synthetic walk on a body of shape β₁ = 1, as per-frame poses:
+/// theta [2,J,6], gamma [2,3], betas [2,NB].
+StaticFitStart walk_poses() {
   SyntheticOptions o;
   o.count = 1;
   o.actions = {"walk"};
   auto d = anchor_dataset(synthesize_locomotion(*procedural_body(), o), *procedural_body());
-  auto betas = torch::zeros_like(d.betas);
-  betas[0][0] = 1.0;
-  torch::NoGradGuard ng;
   auto I = torch::tensor({10L, 60L});
-  return anchor_meshes(*procedural_body(), d.theta.index_select(1, I), d.gamma.index_select(1, I), betas)[0];
+  auto betas = torch::zeros({2, d.betas.size(1)});
+  betas.select(1, 0).fill_(1.0);
+  return {d.theta[0].index_select(0, I), d.gamma[0].index_select(0, I), betas};
+}
+
+/// The meshes of `walk_poses`: [2,V,3].
+torch::Tensor walk_frames(const StaticFitStart& poses = walk_poses()) {
+  torch::NoGradGuard ng;
+  return anchor_meshes(*procedural_body(), poses.theta.unsqueeze(1), poses.gamma.unsqueeze(1), poses.betas).squeeze(1);
 }
 
 TEST(StaticFit, DenseScansAreFittedFrameByFrame) {
@@ -70,20 +76,8 @@ TEST(StaticFit, MarkersAloneAreFittedAndAFrameWithoutDataIsRejected) {
 }
 
 TEST(StaticFit, StartsFromAGivenPose) {
-  // Two anchors of a walk on shape β₁ = 1, and their markers.
-  SyntheticOptions so;
-  so.count = 1;
-  so.actions = {"walk"};
-  auto d = anchor_dataset(synthesize_locomotion(*procedural_body(), so), *procedural_body());
-  auto I = torch::tensor({10L, 60L});
-  auto theta = d.theta[0].index_select(0, I), gamma = d.gamma[0].index_select(0, I);
-  auto betas = torch::zeros({2, 8});
-  betas.select(1, 0).fill_(1.0);
-  torch::Tensor truth;
-  {
-    torch::NoGradGuard ng;
-    truth = anchor_meshes(*procedural_body(), theta.unsqueeze(1), gamma.unsqueeze(1), betas).squeeze(1);  // [2,V,3]
-  }
+  const auto poses = walk_poses();
+  const auto truth = walk_frames(poses);
   auto vids = spread_vertices(truth[0], 16);
   CompletionInput in;
   in.frames = {0, 1};
@@ -92,11 +86,11 @@ TEST(StaticFit, StartsFromAGivenPose) {
   StaticFitOptions o;
   o.iterations = 1;
   o.lr = 1e-9;  // stays where it starts
-  auto at_truth = fit_static_frames(*procedural_body(), in, o, {theta, gamma, betas});
+  auto at_truth = fit_static_frames(*procedural_body(), in, o, poses);
   EXPECT_LT(1000 * (at_truth.vertices - truth).norm(2, -1).max().item<double>(), 0.1);
   auto at_rest = fit_static_frames(*procedural_body(), in, o);
   EXPECT_GT(1000 * (at_rest.vertices - truth).norm(2, -1).mean().item<double>(), 20.0);
-  EXPECT_THROW(fit_static_frames(*procedural_body(), in, o, {theta.narrow(0, 0, 1), gamma, betas}), c10::Error);
+  EXPECT_THROW(fit_static_frames(*procedural_body(), in, o, {poses.theta.narrow(0, 0, 1), poses.gamma, poses.betas}), c10::Error);
 }
 
 }  // namespace
