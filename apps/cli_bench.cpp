@@ -96,7 +96,7 @@ void run_bench_completion(BenchArgs& a) {
   // 2. The methods: ours per run, PCA on the first run's training data, the static fit. The
   //    motion spaces start from the best of z = 0 and prototypes of their training motions.
   std::vector<BenchmarkMethod> rows;
-  const auto train = split_by_source(load_anchored_or_raw(training_data_path(a.eval), *body, static_cast<int>(cfg.model.num_anchors())), cfg).first;
+  const auto train = split_by_source(load_anchored_or_raw(training_data_path(a.eval), *body, static_cast<int>(cfg.model.num_anchors())), cfg, *body).first;
   if (methods.count("ours"))
     for (size_t r = 0; r < runs.size(); ++r) {
       std::string name = fmt::format("ours (dim z = {})", runs[r].config.model.latent_dim());

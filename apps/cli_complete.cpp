@@ -116,7 +116,7 @@ void run_complete(const CompleteArgs& a) {
       std::cout << "note: the run does not record its training data (pass --train DATA.npz): starting from z = 0 and random draws\n";
     }
     if (!path.empty()) {
-      auto train = split_by_source(load_anchored_or_raw(path, *body, static_cast<int>(N)), tm.config).first;
+      auto train = split_by_source(load_anchored_or_raw(path, *body, static_cast<int>(N)), tm.config, *body).first;
       in.candidates = latent_prototypes(encode_dataset(*tm.model, train, dev).first, a.candidates);
       // β starts at the training mean: a decoder trained on one body (e.g. retargeted mocap) has
       // never seen β = 0.

@@ -126,7 +126,7 @@ void run_demo(const DemoArgs& a) {
     wrote.push_back(run.run_dir + "/");
     auto phase2 = load_trained_model(run.run_dir, "best", dev);
     // The held-out protocol of `train` and `eval recon`: PCA and the linear start fitted on the run's training split.
-    const auto comparison = compare_reconstruction(*body, run.run_dir, split_by_source(anchored, cfg).first, test, dev);
+    const auto comparison = compare_reconstruction(*body, run.run_dir, split_by_source(anchored, cfg, *body).first, test, dev);
     std::cout << comparison.brief_report();
     const std::map<std::string, std::string> demo_key = {{"pca", "pca"}, {"linear_start", "linear_start"}, {"ours_phase1", "phase1"}, {"ours", "phase2"}};
     for (const auto& r : comparison.rows) {

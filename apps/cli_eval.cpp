@@ -8,7 +8,9 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <map>
 #include <memory>
+#include <set>
 
 #include <fmt/format.h>
 
@@ -52,7 +54,7 @@ void write_metrics(nlohmann::json& j, const std::string& out, std::chrono::stead
 AnchoredDataset load_eval_data(const EvalArgs& a, BodyModelImpl& body, const TrainedModel& tm) {
   const int anchors = static_cast<int>(tm.config.model.num_anchors());
   auto data = load_anchored_or_raw(a.data, body, anchors);
-  if (a.split == "validation") data = split_by_source(data, tm.config).second;  // the sources the run held out
+  if (a.split == "validation") data = split_by_source(data, tm.config, body).second;  // the sources the run held out
   if (data.size() == 0) throw ParseError(a.data, "", "no motions to evaluate (split '" + a.split + "')");
   if (data.theta.size(1) != anchors)
     throw ParseError(a.data, "theta", "expected " + std::to_string(anchors) + " anchors (the model's), got " + std::to_string(data.theta.size(1)));
@@ -101,6 +103,25 @@ nlohmann::json error_json(const ReconstructionError& e, const torch::Tensor& wei
           {"per_joint_mm", joints}};
 }
 
+/// Query and reference features in each space of `eval structure` for the held-out protocol:
+/// `data` (encoded as mu, sigma) against the run's training split. The posterior units and the
+/// standardisation of raw χ are taken over both sets together, so both share one geometry.
+/// Empty when a motion of `data` shares a source with the training split.
+std::map<std::string, std::pair<torch::Tensor, torch::Tensor>> heldout_reference_spaces(
+    CvaeImpl& model, const PcaBaseline& pca, const AnchoredDataset& data, const AnchoredDataset& train_part, const torch::Tensor& mu,
+    const torch::Tensor& sigma, torch::Device device) {
+  const std::set<std::string> train_sources(train_part.sources.begin(), train_part.sources.end());
+  for (const auto& s : data.sources)
+    if (train_sources.count(s)) return {};
+  const int64_t Q = data.size(), R = train_part.size();
+  auto [mu_ref, sigma_ref] = encode_dataset(model, train_part, device);
+  auto split = [&](const torch::Tensor& both) { return std::pair{both.narrow(0, 0, Q), both.narrow(0, Q, R)}; };
+  return {{"latent", {mu, mu_ref}},
+          {"latent_scaled", split(posterior_scaled(torch::cat({mu, mu_ref}), torch::cat({sigma, sigma_ref})))},
+          {"pca", {pca.project(data).to(torch::kCPU), pca.project(train_part).to(torch::kCPU)}},
+          {"raw_chi", split(raw_chi_features(concatenate(data, train_part)))}};
+}
+
 }  // namespace
 
 nlohmann::json run_recon(const EvalArgs& a) {
@@ -112,7 +133,7 @@ nlohmann::json run_recon(const EvalArgs& a) {
   const int anchors = static_cast<int>(phase2.config.model.num_anchors());
   auto test = load_eval_data(a, *body, phase2);
   const std::string train_path = training_data_path(a);
-  auto train_part = split_by_source(load_anchored_or_raw(train_path, *body, anchors), phase2.config).first;
+  auto train_part = split_by_source(load_anchored_or_raw(train_path, *body, anchors), phase2.config, *body).first;
   // 2. Errors: PCA, the linear start, phase 1 and phase 2 (one protocol for every command).
   const auto comparison = compare_reconstruction(*body, a.model, train_part, test, dev);
   const auto W = body->data().weights;
@@ -157,11 +178,15 @@ nlohmann::json run_structure(const EvalArgs& a) {
   // 2. The three spaces: latent μ, PCA-baseline coefficients (fitted on the run's training split), raw χ.
   auto [mu, sigma] = encode_dataset(*tm.model, data, dev);
   const int64_t k = tm.config.model.latent_dim() + tm.config.model.beta_dim();
-  auto train_part = split_by_source(load_anchored_or_raw(training_data_path(a), *body, anchors), tm.config).first;
-  auto pca = PcaBaseline(train_part, k).project(data).to(torch::kCPU);
+  auto train_part = split_by_source(load_anchored_or_raw(training_data_path(a), *body, anchors), tm.config, *body).first;
+  const PcaBaseline pca_baseline(train_part, k);
+  auto pca = pca_baseline.project(data).to(torch::kCPU);
   auto chi = raw_chi_features(data);
   const std::vector<std::pair<std::string, torch::Tensor>> spaces = {
       {"latent", mu}, {"latent_scaled", posterior_scaled(mu, sigma)}, {"pca", pca}, {"raw_chi", chi}};
+  // The held-out protocol, when no motion shares a source with the training split: each motion
+  // classified by its nearest training motions, in the same four spaces.
+  const auto reference = heldout_reference_spaces(*tm.model, pca_baseline, data, train_part, mu, sigma, dev);
   // 3. Every labelling the data carries: labels and text attributes (e.g. style).
   std::vector<std::pair<std::string, std::vector<std::string>>> labellings = {{"label", data.labels}};
   for (const auto& [name, values] : data.text_attributes)
@@ -173,6 +198,9 @@ nlohmann::json run_structure(const EvalArgs& a) {
   const std::vector<std::tuple<std::string, std::string, torch::Tensor>> pictures = {
       {"", "Latent means (mu)", pca_2d(mu)}, {"_scaled", "Latent means in posterior units (mu/sigma)", pca_2d(scaled)}};
   nlohmann::json j, figures = nlohmann::json::array();
+  std::string heldout_lines;
+  std::map<std::string, std::vector<std::string>> reference_labellings = {{"label", train_part.labels}};
+  for (const auto& [name, values] : train_part.text_attributes) reference_labellings[name] = values;
   std::cout << fmt::format("structure of {} motions (silhouette / {}-NN accuracy, {}-fold cross-validated by source):\n", data.size(), 5, 5);
   std::cout << fmt::format("  {:<12} {:>8} {:>22} {:>22} {:>22} {:>22}\n", "labels", "classes", "latent mu", "latent mu/sigma",
                            fmt::format("PCA ({} dims)", k), "raw chi");
@@ -188,6 +216,23 @@ nlohmann::json run_structure(const EvalArgs& a) {
       line += fmt::format(" {:>10.3f} / {:>8.1f} %", sil, 100 * acc);
     }
     std::cout << line << "\n";
+    if (!reference.empty() && reference_labellings.count(name)) {
+      // Classes over both sets, so a class only the training split has still counts.
+      std::vector<std::string> both = labels;
+      const auto& ref_labels = reference_labellings.at(name);
+      both.insert(both.end(), ref_labels.begin(), ref_labels.end());
+      const auto all_classes = label_classes(both);
+      const std::vector<int64_t> query_classes(all_classes.begin(), all_classes.begin() + static_cast<int64_t>(labels.size()));
+      const std::vector<int64_t> ref_classes(all_classes.begin() + static_cast<int64_t>(labels.size()), all_classes.end());
+      std::string held = fmt::format("  {:<12} {:>8}", name, "held out");
+      for (const auto& [space, X] : spaces) {
+        const auto& [query_X, reference_X] = reference.at(space);
+        const double acc = knn_accuracy_against(query_X, query_classes, reference_X, ref_classes, 5);
+        m[space]["knn5_heldout_accuracy"] = acc;
+        held += fmt::format(" {:>10} / {:>8.1f} %", "", 100 * acc);
+      }
+      heldout_lines += held + "\n";
+    }
     nlohmann::json counts;
     for (const auto& [suffix, title, xy] : pictures) {
       std::vector<PointSeries> groups(classes_names.size());
@@ -207,6 +252,13 @@ nlohmann::json run_structure(const EvalArgs& a) {
     m["classes"] = counts;
     j["labellings"][name] = m;
   }
+  if (!heldout_lines.empty())
+    std::cout << fmt::format("held-out {}-NN accuracy: each motion classified by its nearest motions of the run's training split ({}):\n", 5,
+                             train_part.size())
+              << heldout_lines;
+  else
+    std::cout << "(no held-out 5-NN accuracy: the data shares sources with the run's training split; use --split validation)\n";
+  j["heldout_reference_motions"] = reference.empty() ? 0 : train_part.size();
   j["command"] = "eval structure";
   j["model"] = a.model;
   j["data"] = a.data;

@@ -100,7 +100,7 @@ nlohmann::json run_interpolation(const EvalArgs& a) {
   const int anchors = static_cast<int>(tm.config.model.num_anchors());
   auto data = load_eval_data(a, *body, tm);
   const int64_t kdim = tm.config.model.latent_dim() + tm.config.model.beta_dim();
-  const PcaBaseline pca(split_by_source(load_anchored_or_raw(training_data_path(a), *body, anchors), tm.config).first, kdim);
+  const PcaBaseline pca(split_by_source(load_anchored_or_raw(training_data_path(a), *body, anchors), tm.config, *body).first, kdim);
   // 2. The pairs: the given one, or every standard pair the data has.
   struct Pair {
     std::string from, to;

@@ -125,7 +125,7 @@ void run_train(const ModelArgs& a) {
   if (summary.interrupted) throw std::runtime_error("training interrupted; checkpoint saved in " + a.out + "/last.pt, continue with --resume");
   // Held-out reconstruction (the validation split, whole sources held out) against the PCA
   // baseline of Section 4.2 fitted on the training split.
-  auto [train_part, test] = split_by_source(data, config);
+  auto [train_part, test] = split_by_source(data, config, *body);
   if (test.size() > 0) {
     const auto comparison = compare_reconstruction(*body, a.out, train_part, test, run.device);
     std::set<std::string> sources(test.sources.begin(), test.sources.end());

@@ -70,6 +70,21 @@ double silhouette_score(const torch::Tensor& X, const std::vector<int64_t>& clas
   return valid.any().item<bool>() ? s.masked_select(valid).mean().item<double>() : 0.0;
 }
 
+namespace {
+
+/// Class of each query point by the k nearest reference points: one vote each, plus a tie-break
+/// that favours nearer neighbours. @param[in] query [Q,D] @param[in] reference [R,D] @param[in] reference_classes [R] @return [Q]
+torch::Tensor knn_predict(const torch::Tensor& query, const torch::Tensor& reference, const torch::Tensor& reference_classes, int64_t C, int k) {
+  auto D = torch::cdist(query.unsqueeze(0), reference.unsqueeze(0)).squeeze(0);  // [Q,R]
+  const int64_t kk = std::min<int64_t>(k, reference.size(0));
+  auto nn = std::get<1>(D.topk(kk, 1, /*largest=*/false));  // [Q,kk], nearest first
+  auto votes_for = reference_classes.index_select(0, nn.flatten()).view({-1, kk});
+  auto weight = 1.0 + 1e-3 * (kk - torch::arange(kk, torch::kDouble)).unsqueeze(0).expand({nn.size(0), kk});
+  return torch::zeros({nn.size(0), C}, torch::kDouble).scatter_add_(1, votes_for, weight).argmax(1);
+}
+
+}  // namespace
+
 double knn_accuracy(const torch::Tensor& X, const std::vector<int64_t>& classes, int k, int folds, uint64_t seed,
                     const std::vector<int64_t>& groups) {
   const int64_t S = X.size(0);
@@ -94,17 +109,22 @@ double knn_accuracy(const torch::Tensor& X, const std::vector<int64_t>& classes,
     for (int64_t i = 0; i < S; ++i) (fold_of[group[static_cast<size_t>(i)]] == f ? test : train).push_back(i);
     if (test.empty() || train.empty()) continue;
     auto ti = torch::tensor(test, torch::kLong), tr = torch::tensor(train, torch::kLong);
-    auto D = torch::cdist(Xd.index_select(0, ti).unsqueeze(0), Xd.index_select(0, tr).unsqueeze(0)).squeeze(0);  // [n_test,n_train]
-    const int64_t kk = std::min<int64_t>(k, static_cast<int64_t>(train.size()));
-    auto nn = std::get<1>(D.topk(kk, 1, /*largest=*/false));  // [n_test,kk], nearest first
-    auto votes_for = c.index_select(0, tr).index_select(0, nn.flatten()).view({-1, kk});
-    // One vote each, plus a tie-break that favours nearer neighbours.
-    auto weight = 1.0 + 1e-3 * (kk - torch::arange(kk, torch::kDouble)).unsqueeze(0).expand({nn.size(0), kk});
-    auto votes = torch::zeros({nn.size(0), C}, torch::kDouble).scatter_add_(1, votes_for, weight);
-    auto pred = votes.argmax(1);
+    auto pred = knn_predict(Xd.index_select(0, ti), Xd.index_select(0, tr), c.index_select(0, tr), C, k);
     correct += (pred == c.index_select(0, ti)).sum().item<int64_t>();
   }
   return static_cast<double>(correct) / static_cast<double>(S);
+}
+
+double knn_accuracy_against(const torch::Tensor& query, const std::vector<int64_t>& query_classes, const torch::Tensor& reference,
+                            const std::vector<int64_t>& reference_classes, int k) {
+  TORCH_CHECK(query.dim() == 2 && reference.dim() == 2 && query.size(1) == reference.size(1) && query.size(0) > 0 && reference.size(0) > 0 &&
+                  static_cast<int64_t>(query_classes.size()) == query.size(0) &&
+                  static_cast<int64_t>(reference_classes.size()) == reference.size(0) && k >= 1,
+              "knn_accuracy_against: expected query [Q,D], reference [R,D] with one class each, got ", query.sizes(), ", ", reference.sizes());
+  auto qc = torch::tensor(query_classes, torch::kLong), rc = torch::tensor(reference_classes, torch::kLong);
+  const int64_t C = std::max(qc.max().item<int64_t>(), rc.max().item<int64_t>()) + 1;
+  auto pred = knn_predict(query.to(torch::kCPU, torch::kDouble), reference.to(torch::kCPU, torch::kDouble), rc, C, k);
+  return (pred == qc).to(torch::kDouble).mean().item<double>();
 }
 
 torch::Tensor pca_2d(const torch::Tensor& X) {

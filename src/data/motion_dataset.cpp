@@ -257,4 +257,66 @@ AnchoredDataset anchor_dataset(const RawDataset& raw, BodyModelImpl& body, const
   return d;
 }
 
+namespace {
+
+/// "left" ↔ "right" in a label (walk-turn-left, walk_turn_left, left, …).
+std::string swap_left_right(const std::string& text) {
+  std::string out;
+  for (size_t i = 0; i < text.size();) {
+    if (text.compare(i, 4, "left") == 0) {
+      out += "right";
+      i += 4;
+    } else if (text.compare(i, 5, "right") == 0) {
+      out += "left";
+      i += 5;
+    } else {
+      out += text[i++];
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+AnchoredDataset mirror_dataset(const AnchoredDataset& data, BodyModelImpl& body) {
+  torch::NoGradGuard no_grad;
+  const int64_t nb = std::min<int64_t>(data.betas.size(1), body.num_betas());
+  auto root_offset = body.rest_joints(data.betas.to(body.device()).narrow(1, 0, nb)).select(1, 0).to(data.gamma.device());  // [S,3]
+  AnchoredDataset out = data;
+  std::tie(out.theta, out.gamma) = mirror_motions(data.theta, data.gamma, root_offset);
+  for (auto& label : out.labels) label = swap_left_right(label);
+  for (auto& [name, values] : out.text_attributes)
+    for (auto& v : values) v = swap_left_right(v);
+  if (out.attributes.count("heading_change_deg"))
+    for (auto& v : out.attributes["heading_change_deg"]) v = -v;
+  return out;
+}
+
+AnchoredDataset concatenate(const AnchoredDataset& a, const AnchoredDataset& b) {
+  TORCH_CHECK(a.theta.sizes().slice(1) == b.theta.sizes().slice(1) && a.betas.size(1) == b.betas.size(1),
+              "concatenate: datasets differ in shape: ", a.theta.sizes(), " vs ", b.theta.sizes());
+  AnchoredDataset d;
+  d.theta = torch::cat({a.theta, b.theta});
+  d.gamma = torch::cat({a.gamma, b.gamma});
+  d.tau = torch::cat({a.tau, b.tau});
+  d.betas = torch::cat({a.betas, b.betas});
+  d.source_start = torch::cat({a.source_start, b.source_start});
+  d.source_end = torch::cat({a.source_end, b.source_end});
+  d.labels = a.labels;
+  d.labels.insert(d.labels.end(), b.labels.begin(), b.labels.end());
+  d.sources = a.sources;
+  d.sources.insert(d.sources.end(), b.sources.begin(), b.sources.end());
+  for (const auto& [name, v] : a.attributes)
+    if (b.attributes.count(name)) {
+      d.attributes[name] = v;
+      d.attributes[name].insert(d.attributes[name].end(), b.attributes.at(name).begin(), b.attributes.at(name).end());
+    }
+  for (const auto& [name, v] : a.text_attributes)
+    if (b.text_attributes.count(name)) {
+      d.text_attributes[name] = v;
+      d.text_attributes[name].insert(d.text_attributes[name].end(), b.text_attributes.at(name).begin(), b.text_attributes.at(name).end());
+    }
+  return d;
+}
+
 }  // namespace motionspace

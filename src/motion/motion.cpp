@@ -5,6 +5,7 @@
 
 #include "motionspace/body/body_model.h"
 #include "motionspace/body/lbs.h"
+#include "motionspace/body/smpl_skeleton.h"
 #include "motionspace/io/npz.h"
 #include "motionspace/io/parse_error.h"
 #include "motionspace/motion/rotation.h"
@@ -49,6 +50,29 @@ std::pair<torch::Tensor, torch::Tensor> canonicalise(const torch::Tensor& rotati
   auto shift = p.index({Slice(0, 1)}).clone();
   shift.select(1, 1).zero_();
   return {R, p - shift - off};
+}
+
+std::pair<torch::Tensor, torch::Tensor> mirror_motions(const torch::Tensor& theta, const torch::Tensor& gamma,
+                                                       const torch::Tensor& root_offset) {
+  TORCH_CHECK(theta.dim() >= 3 && theta.size(-2) == kSmplJoints && theta.size(-1) == 6 && gamma.size(-1) == 3 && root_offset.size(-1) == 3,
+              "mirror_motions: expected theta [...,N,24,6], gamma [...,N,3], root_offset [...,3], got ", theta.sizes(), ", ",
+              gamma.sizes(), ", ", root_offset.sizes());
+  // 1. The mirrored joint of each joint: left_* <-> right_*.
+  std::vector<int64_t> mirrored_joint(kSmplJoints);
+  for (int j = 0; j < kSmplJoints; ++j) {
+    std::string name = kSmplJointNames[static_cast<size_t>(j)];
+    if (name.rfind("left_", 0) == 0) name = "right_" + name.substr(5);
+    else if (name.rfind("right_", 0) == 0) name = "left_" + name.substr(6);
+    mirrored_joint[static_cast<size_t>(j)] = smpl_joint_index(name);
+  }
+  auto S = torch::diag(torch::tensor({-1.0f, 1.0f, 1.0f}, theta.options()));
+  // 2. S·R·S on every joint, then the permutation.
+  auto R = rotation_6d_to_matrix(theta);
+  auto R_mirrored = torch::matmul(torch::matmul(S, R), S).index_select(-3, torch::tensor(mirrored_joint, torch::kLong).to(theta.device()));
+  // 3. The pelvis path p = γ + J₀ reflected.
+  auto J0 = root_offset.to(gamma.options()).unsqueeze(-2);  // [...,1,3]
+  auto gamma_mirrored = torch::matmul(gamma + J0, S.to(gamma.options())) - J0;
+  return {matrix_to_rotation_6d(R_mirrored).contiguous(), gamma_mirrored.contiguous()};
 }
 
 AnchoredMotion anchor_motion(const RawMotion& motion, int64_t start, int64_t end, const torch::Tensor& root_offset,

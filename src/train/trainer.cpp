@@ -154,14 +154,14 @@ json TrainConfig::to_json() const {
           {"lr_final_fraction", lr_final_fraction}, {"kl_weight", kl_weight}, {"kl_squared", kl_squared},
           {"gradnorm", {{"alpha", gradnorm.alpha}, {"lr", gradnorm.lr}, {"enabled", gradnorm.enabled}, {"min_weight", gradnorm.min_weight}}},
           {"val_fraction", val_fraction}, {"seed", seed}, {"spatial_vertices", spatial_vertices}, {"grad_clip", grad_clip},
-          {"morphology_init", morphology_init}, {"init_components", init_components}, {"body", body}};
+          {"morphology_init", morphology_init}, {"init_components", init_components}, {"augment_mirror", augment_mirror}, {"body", body}};
 }
 
 TrainConfig TrainConfig::from_json(const json& j) {
   TrainConfig c;
   static const std::set<std::string> top = {"model", "epochs_phase1", "epochs_phase2", "batch_size", "lr", "lr_phase2", "lr_final_fraction",
                                             "kl_weight", "kl_squared", "gradnorm", "val_fraction", "seed", "spatial_vertices",
-                                            "grad_clip", "morphology_init", "init_components", "body"};
+                                            "grad_clip", "morphology_init", "init_components", "augment_mirror", "body"};
   if (!j.is_object()) throw std::invalid_argument("train config: expected a JSON object");
   for (const auto& [k, v] : j.items())
     if (!top.count(k)) throw std::invalid_argument("train config: unknown key '" + k + "'");
@@ -201,6 +201,7 @@ TrainConfig TrainConfig::from_json(const json& j) {
     c.morphology_init = j.value("morphology_init", c.morphology_init);
     c.init_components = j.value("init_components", c.init_components);
     c.grad_clip = j.value("grad_clip", c.grad_clip);
+    c.augment_mirror = j.value("augment_mirror", c.augment_mirror);
     c.body = j.value("body", c.body);
   } catch (const json::exception& e) {
     throw std::invalid_argument(std::string("train config: ") + e.what());
@@ -236,14 +237,17 @@ std::vector<int64_t> validation_split(const std::vector<std::string>& sources, d
   return idx;
 }
 
-std::pair<AnchoredDataset, AnchoredDataset> split_by_source(const AnchoredDataset& data, const TrainConfig& config) {
+std::pair<AnchoredDataset, AnchoredDataset> split_by_source(const AnchoredDataset& data, const TrainConfig& config, BodyModelImpl& body) {
   const auto val = validation_split(data.sources, config.val_fraction, config.seed);
   std::vector<bool> is_val(static_cast<size_t>(data.size()), false);
   for (int64_t i : val) is_val[static_cast<size_t>(i)] = true;
   std::vector<int64_t> tr;
   for (int64_t i = 0; i < data.size(); ++i)
     if (!is_val[static_cast<size_t>(i)]) tr.push_back(i);
-  return {data.subset(tr), data.subset(val)};
+  if (tr.empty()) throw std::invalid_argument("train: no training motions left after the validation split");
+  AnchoredDataset train_part = data.subset(tr);
+  if (config.augment_mirror) train_part = concatenate(train_part, mirror_dataset(train_part, body));
+  return {train_part, data.subset(val)};
 }
 
 std::pair<Cvae, MotionStats> initial_model(const AnchoredDataset& train_part, const TrainConfig& config) {
@@ -271,31 +275,22 @@ TrainSummary train(const AnchoredDataset& data, BodyModel& body, const TrainConf
   const std::string last_path = (fs::path(run.run_dir) / "last.pt").string();
 
   // 1. Split by source; training tensors live on the device for the whole run.
-  const auto val_idx_v = validation_split(data.sources, config.val_fraction, config.seed);
-  std::vector<int64_t> train_idx_v;
-  {
-    std::set<int64_t> v(val_idx_v.begin(), val_idx_v.end());
-    for (int64_t i = 0; i < data.size(); ++i)
-      if (!v.count(i)) train_idx_v.push_back(i);
-  }
-  if (train_idx_v.empty()) throw std::invalid_argument("train: no training motions left after the validation split");
-  auto take = [&](const torch::Tensor& t, const std::vector<int64_t>& idx) { return t.index_select(0, torch::tensor(idx, torch::kLong)).to(dev); };
-  const auto tr_theta = take(data.theta, train_idx_v), tr_gamma = take(data.gamma, train_idx_v), tr_tau = take(data.tau, train_idx_v),
-             tr_betas = take(data.betas, train_idx_v);
-  const auto va_theta = take(data.theta, val_idx_v), va_gamma = take(data.gamma, val_idx_v), va_betas = take(data.betas, val_idx_v),
-             va_tau = take(data.tau, val_idx_v);
+  const auto [train_part, val_part] = split_by_source(data, config, *body);
+  const auto tr_theta = train_part.theta.to(dev), tr_gamma = train_part.gamma.to(dev), tr_tau = train_part.tau.to(dev),
+             tr_betas = train_part.betas.to(dev);
+  const auto va_theta = val_part.theta.to(dev), va_gamma = val_part.gamma.to(dev), va_betas = val_part.betas.to(dev),
+             va_tau = val_part.tau.to(dev);
   const int64_t n_train = tr_theta.size(0);
   {
-    json split = {{"validation_sources", json::array()}, {"train_motions", n_train}, {"validation_motions", val_idx_v.size()}};
-    std::set<std::string> vs;
-    for (auto i : val_idx_v) vs.insert(data.sources[static_cast<size_t>(i)]);
+    json split = {{"validation_sources", json::array()}, {"train_motions", n_train}, {"validation_motions", val_part.size()}};
+    std::set<std::string> vs(val_part.sources.begin(), val_part.sources.end());
     for (const auto& s : vs) split["validation_sources"].push_back(s);
     write_file_atomically((fs::path(run.run_dir) / "split.json").string(), split.dump(2) + "\n");
   }
 
   // 2. Model, optimiser, GradNorm, RNG.
   torch::manual_seed(config.seed);
-  auto initial = initial_model(data.subset(train_idx_v), config);
+  auto initial = initial_model(train_part, config);
   Cvae model = initial.first;
   const MotionStats stats = initial.second;
   model->to(dev);
@@ -350,7 +345,7 @@ TrainSummary train(const AnchoredDataset& data, BodyModel& body, const TrainConf
   SignalScope signals;
   TrainSummary summary;
   summary.train_motions = n_train;
-  summary.val_motions = static_cast<int64_t>(val_idx_v.size());
+  summary.val_motions = val_part.size();
   const bool tty = run.progress && ::isatty(STDERR_FILENO);
   auto last_progress = Clock::now();
   const int64_t steps_per_epoch = (n_train + config.batch_size - 1) / config.batch_size;

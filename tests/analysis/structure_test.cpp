@@ -39,6 +39,27 @@ TEST(Structure, SeparatedClustersScoreHighAndRandomLabelsLow) {
   EXPECT_LT(s, 0.5);
 }
 
+TEST(Structure, HeldOutPointsAreClassifiedByTheReferenceSet) {
+  auto [X, c] = blobs(0.5);
+  // Every third point is a query; the others are the reference.
+  std::vector<int64_t> q_idx, r_idx, qc, rc;
+  for (int64_t i = 0; i < X.size(0); ++i) {
+    (i % 3 == 0 ? q_idx : r_idx).push_back(i);
+    (i % 3 == 0 ? qc : rc).push_back(c[static_cast<size_t>(i)]);
+  }
+  auto Q = X.index_select(0, torch::tensor(q_idx)), R = X.index_select(0, torch::tensor(r_idx));
+  EXPECT_DOUBLE_EQ(knn_accuracy_against(Q, qc, R, rc), 1.0);
+  // A reference labelled with the wrong classes predicts them.
+  std::vector<int64_t> rotated(rc.size());
+  for (size_t i = 0; i < rc.size(); ++i) rotated[i] = (rc[i] + 1) % 3;
+  EXPECT_DOUBLE_EQ(knn_accuracy_against(Q, qc, R, rotated), 0.0);
+  // The nearest neighbour decides a 1-NN vote.
+  auto one = torch::tensor({{0.0, 0.0}}, torch::kDouble), ref = torch::tensor({{1.0, 0.0}, {3.0, 0.0}}, torch::kDouble);
+  EXPECT_DOUBLE_EQ(knn_accuracy_against(one, {1}, ref, {1, 0}, 1), 1.0);
+  EXPECT_DOUBLE_EQ(knn_accuracy_against(one, {0}, ref, {1, 0}, 1), 0.0);
+  EXPECT_THROW(knn_accuracy_against(one, {0}, torch::zeros({2, 3}), {1, 0}), c10::Error);
+}
+
 TEST(Structure, SilhouetteMatchesTheDefinitionOnATinyExample) {
   // Points 0, 1 (class 0) and 4, 6 (class 1) on a line.
   auto X = torch::tensor({0.0f, 1.0f, 4.0f, 6.0f}).view({4, 1});

@@ -93,5 +93,26 @@ TEST(MotionDataset, CorruptFilesGiveErrorsNamingTheKey) {
   EXPECT_THROW(AnchoredDataset::load(dir + "/raw.npz"), ParseError);  // wrong format
 }
 
+TEST(MotionDataset, MirrorImagesSwapLeftAndRightAndKeepTheirSources) {
+  auto d = anchor_dataset(small_dataset(), *test::procedural_body());
+  d.labels[0] = "walk_turn_left";
+  d.labels[1] = "dataset-2_walk-turn-right";
+  d.attributes["heading_change_deg"] = std::vector<double>(static_cast<size_t>(d.size()), 30.0);
+  auto m = mirror_dataset(d, *test::procedural_body());
+  EXPECT_EQ(m.labels[0], "walk_turn_right");
+  EXPECT_EQ(m.labels[1], "dataset-2_walk-turn-left");
+  EXPECT_EQ(m.sources, d.sources);
+  EXPECT_EQ(m.attributes["heading_change_deg"][0], -30.0);
+  // The mirror image is another motion of the same body, not a copy.
+  EXPECT_TRUE(torch::equal(m.betas, d.betas));
+  EXPECT_GT(test::max_abs_diff(m.theta, d.theta), 0.1);
+  auto both = concatenate(d, m);
+  EXPECT_EQ(both.size(), 2 * d.size());
+  EXPECT_TRUE(torch::equal(both.theta.narrow(0, d.size(), d.size()), m.theta));
+  EXPECT_EQ(both.labels[static_cast<size_t>(d.size())], "walk_turn_right");
+  EXPECT_EQ(both.attributes["heading_change_deg"].size(), static_cast<size_t>(2 * d.size()));
+  EXPECT_NO_THROW(both.validate("mirrored"));
+}
+
 }  // namespace
 }  // namespace motionspace

@@ -103,5 +103,33 @@ TEST(Anchoring, SubSegmentAndBadInput) {
   EXPECT_THROW(anchor_motion(m, 0, 10, root_offset(m), bad), std::invalid_argument);
 }
 
+TEST(Mirror, ReflectsTheJointsAndTurnsLeftIntoRight) {
+  auto m = walk(4, "walk_turn_left");
+  auto root = root_offset(m);
+  auto a = anchor_motion(m, 0, m.num_frames() - 1, root);
+  auto [theta_m, gamma_m] = mirror_motions(a.theta, a.gamma, root);
+  auto& body = *test::procedural_body();
+  const int64_t N = a.num_anchors();
+  auto joints_of = [&](const torch::Tensor& theta, const torch::Tensor& gamma) {
+    return body.posed_joints(a.betas.unsqueeze(0).expand({N, -1}), rotation_6d_to_matrix(theta), gamma);  // [N,J,3]
+  };
+  auto J = joints_of(a.theta, a.gamma), J_m = joints_of(theta_m, gamma_m);
+  // The mirrored joints are the original's left/right partners reflected in x.
+  std::vector<int64_t> partner = {0, 2, 1, 3, 5, 4, 6, 8, 7, 9, 11, 10, 12, 14, 13, 15, 17, 16, 19, 18, 21, 20, 23, 22};
+  auto expected = J.index_select(1, torch::tensor(partner)) * torch::tensor({-1.0f, 1.0f, 1.0f});
+  EXPECT_LT(max_abs_diff(J_m, expected), 1e-3);  // the procedural skeleton is symmetric to < 1 mm over β
+  // A left turn (heading increases about +Y) becomes a right turn of the same angle.
+  auto heading = [](const torch::Tensor& theta) { return heading_angle(rotation_6d_to_matrix(theta.select(1, 0))); };
+  const double turn = (heading(a.theta)[-1] - heading(a.theta)[0]).item<double>();
+  const double turn_m = (heading(theta_m)[-1] - heading(theta_m)[0]).item<double>();
+  EXPECT_GT(std::abs(turn), 0.3);
+  EXPECT_NEAR(turn_m, -turn, 1e-4);
+  // Mirroring twice gives the motion back.
+  auto [theta_mm, gamma_mm] = mirror_motions(theta_m, gamma_m, root);
+  EXPECT_LT(max_abs_diff(theta_mm, a.theta), 1e-5);
+  EXPECT_LT(max_abs_diff(gamma_mm, a.gamma), 1e-5);
+  EXPECT_THROW(mirror_motions(a.theta.narrow(1, 0, 22), a.gamma, root), c10::Error);
+}
+
 }  // namespace
 }  // namespace motionspace

@@ -96,6 +96,19 @@ TEST(Trainer, RunFolderAndResumeGiveTheSameResult) {
   EXPECT_THROW(load_trained_model(dir + "/nowhere"), ParseError);
 }
 
+TEST(Trainer, MirrorAugmentationDoublesTheTrainingSplitOnly) {
+  auto data = small_data(40, 5, 20);
+  TrainConfig c = tiny_config();
+  auto [train_plain, val_plain] = split_by_source(data, c, *test::procedural_body());
+  c.augment_mirror = true;
+  EXPECT_TRUE(TrainConfig::from_json(c.to_json()).augment_mirror);
+  auto [train_mirrored, val_mirrored] = split_by_source(data, c, *test::procedural_body());
+  EXPECT_EQ(train_mirrored.size(), 2 * train_plain.size());
+  EXPECT_EQ(val_mirrored.size(), val_plain.size());
+  EXPECT_TRUE(torch::equal(val_mirrored.theta, val_plain.theta));
+  EXPECT_TRUE(torch::equal(train_mirrored.theta.narrow(0, 0, train_plain.size()), train_plain.theta));
+}
+
 TEST(Trainer, ConfigJsonRoundTripAndValidation) {
   auto c = tiny_config();
   auto back = TrainConfig::from_json(c.to_json());
@@ -121,7 +134,7 @@ TEST(Trainer, QualityBars) {
   auto p2 = load_trained_model(run.run_dir, "best");
   auto& body = *test::procedural_body();
   // The held-out protocol of train / eval recon / demo: PCA and the linear start on the training split.
-  const auto cmp = compare_reconstruction(body, run.run_dir, split_by_source(train_data, c).first, test_data, torch::kCPU);
+  const auto cmp = compare_reconstruction(body, run.run_dir, split_by_source(train_data, c, body).first, test_data, torch::kCPU);
   std::cout << cmp.brief_report();
   ASSERT_EQ(cmp.rows.size(), 4u);
   EXPECT_EQ(cmp.rows[0].key, "pca");

@@ -43,6 +43,13 @@ double silhouette_score(const torch::Tensor& X, const std::vector<int64_t>& clas
 double knn_accuracy(const torch::Tensor& X, const std::vector<int64_t>& classes, int k = 5, int folds = 5, uint64_t seed = 0,
                     const std::vector<int64_t>& groups = {});
 
+/// k-NN label accuracy of `query` motions classified by the k nearest `reference` motions
+/// (majority vote, ties to the nearer): the held-out protocol, e.g. a run's validation motions
+/// against its training split, so every class has the training set's examples to match.
+/// @param[in] query [Q,D] @param[in] query_classes [Q] @param[in] reference [R,D] @param[in] reference_classes [R]
+double knn_accuracy_against(const torch::Tensor& query, const std::vector<int64_t>& query_classes, const torch::Tensor& reference,
+                            const std::vector<int64_t>& reference_classes, int k = 5);
+
 /// First two principal components. @param[in] X [S,D] @return [S,2]
 torch::Tensor pca_2d(const torch::Tensor& X);
 

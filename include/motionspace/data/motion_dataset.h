@@ -61,4 +61,13 @@ struct AnchoredDataset {
 /// offset J₀(β) from `body` for canonicalisation. Attributes (numeric and text) are carried over.
 AnchoredDataset anchor_dataset(const RawDataset& raw, BodyModelImpl& body, const AnchoringOptions& options = {});
 
+/// The left–right mirror images of a dataset's motions (`mirror_motions`, root offsets J₀(β) from
+/// `body`). Sources and provenance stay those of the originals, so a split by source keeps a motion
+/// and its mirror image on one side; "left" and "right" swap in labels and text attributes
+/// (walk-turn-left → walk-turn-right), and the numeric attribute `heading_change_deg` changes sign.
+AnchoredDataset mirror_dataset(const AnchoredDataset& data, BodyModelImpl& body);
+
+/// The motions of `a` followed by those of `b` (same N, J and NB; the attributes both have).
+AnchoredDataset concatenate(const AnchoredDataset& a, const AnchoredDataset& b);
+
 }  // namespace motionspace

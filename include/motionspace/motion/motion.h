@@ -63,6 +63,19 @@ struct AnchoringOptions {
 std::pair<torch::Tensor, torch::Tensor> canonicalise(const torch::Tensor& rotations, const torch::Tensor& trans,
                                                      const torch::Tensor& root_offset);
 
+/// The left–right mirror image of motions: the reflection x → −x of the canonical frame (the
+/// subject's left is +X), so a left turn becomes a right turn and the left leg's swing the right
+/// one's. Joint rotations become S·R·S (S = diag(−1, 1, 1)) and move to the mirrored joint
+/// (left_hip ↔ right_hip, …); the pelvis path is reflected, p' = S·(γ + J₀) − J₀. Exact for a
+/// body whose rest skeleton is mirror-symmetric, as SMPL's and the procedural body's are.
+/// Used to double the training motions (`TrainConfig::augment_mirror`).
+/// @param[in] theta       [...,N,24,6] SMPL layout
+/// @param[in] gamma       [...,N,3]
+/// @param[in] root_offset [...,3] rest location J₀(β) of each motion's root
+/// @return {theta, gamma} mirrored, same shapes
+std::pair<torch::Tensor, torch::Tensor> mirror_motions(const torch::Tensor& theta, const torch::Tensor& gamma,
+                                                       const torch::Tensor& root_offset);
+
 /// Heading angle (radians about +Y) of root rotations. @param[in] root_rotations [...,3,3] @return [...]
 torch::Tensor heading_angle(const torch::Tensor& root_rotations);
 

@@ -51,6 +51,9 @@ struct TrainConfig {
   /// barely-sampled directions amplifies noise on held-out motions (dim z = 256 on the demo data:
   /// 39.3 mm phase-1 validation error with all 256, 13.5 mm with 64; docs/model.md).
   int64_t init_components = 64;
+  /// Train on every training motion and its left–right mirror image (`mirror_dataset`): twice
+  /// the motions, left and right turns balanced. Validation motions are never mirrored.
+  bool augment_mirror = false;
   std::string body = "procedural"; ///< body SPEC the run was trained with
 
   void validate() const;  ///< throws std::invalid_argument
@@ -96,8 +99,10 @@ TrainedModel load_trained_model(const std::string& run_dir, const std::string& w
 /// Indices of the motions whose source is held out for validation (by source, never by frames).
 std::vector<int64_t> validation_split(const std::vector<std::string>& sources, double fraction, uint64_t seed);
 
-/// {training part, validation part} of `data` as a run with `config` splits it (`validation_split`).
-std::pair<AnchoredDataset, AnchoredDataset> split_by_source(const AnchoredDataset& data, const TrainConfig& config);
+/// {training set, validation part} of `data` as a run with `config` splits it (`validation_split`):
+/// the training set is what the run trained on, with the mirror images when `augment_mirror`
+/// (their root offsets from `body`), so baselines fitted on it see the same motions.
+std::pair<AnchoredDataset, AnchoredDataset> split_by_source(const AnchoredDataset& data, const TrainConfig& config, BodyModelImpl& body);
 
 /// The model a run starts from, before any step: normalisation from `train_part` and, for the
 /// "residual" architecture, the linear conditional autoencoder fitted on it (`MotionStats::from_data`
