@@ -48,7 +48,7 @@ void BM_TrainStep(benchmark::State& state) {
   double gradnorm_seconds = 0;
   for (auto _ : state) {
     step.run(batch);
-    gradnorm_seconds += step.gradnorm().last_overhead_seconds();
+    gradnorm_seconds += step.last_gradnorm_seconds();
   }
   state.counters["sequences/s"] = benchmark::Counter(32.0 * static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
   state.counters["gradnorm_ms"] = 1000 * gradnorm_seconds / static_cast<double>(state.iterations());

@@ -1,5 +1,6 @@
 #include "motionspace/complete/completion.h"
 
+#include <torch/csrc/autograd/autograd.h>
 #include <torch/optim/adam.h>
 #include <torch/optim/lbfgs.h>
 
@@ -252,6 +253,13 @@ struct CompletionProblem {
   }
 };
 
+/// The terms' values [T] (detached).
+torch::Tensor values_of(const std::vector<torch::Tensor>& terms) {
+  std::vector<torch::Tensor> v;
+  for (const auto& t : terms) v.push_back(t.detach());
+  return torch::stack(v);
+}
+
 torch::Tensor sum_of(const std::vector<torch::Tensor>& terms) {
   auto s = terms[0];
   for (size_t q = 1; q < terms.size(); ++q) s = s + terms[q];
@@ -312,6 +320,17 @@ class ConvergenceTest {
   double last_ = std::numeric_limits<double>::quiet_NaN();
 };
 
+/// GradNorm's Gᵢ = ‖∇_z (wᵢ Lᵢ)‖ with z as the shared layer: one pass per term (the step's
+/// backward gives only their sum, and no network layer separates the terms here).
+torch::Tensor weighted_gradient_norms_on_z(const std::vector<torch::Tensor>& losses, const torch::Tensor& weights, const torch::Tensor& z) {
+  std::vector<torch::Tensor> norms;
+  for (size_t i = 0; i < losses.size(); ++i) {
+    auto g = torch::autograd::grad({losses[i]}, {z}, {}, /*retain_graph=*/true, /*create_graph=*/false, /*allow_unused=*/true)[0];
+    norms.push_back(g.defined() ? weights[static_cast<int64_t>(i)] * g.norm() : torch::zeros({}, z.options()));
+  }
+  return torch::stack(norms).detach();
+}
+
 void record_terms(const CompletionProblem& pb, const std::vector<torch::Tensor>& losses, StartState& s) {
   for (size_t q = 0; q < losses.size(); ++q) s.terms[pb.term_ids[q]] = losses[q].item<double>();
 }
@@ -330,7 +349,8 @@ void descend_adam(const CompletionProblem& pb, StartState& s, int first, int cou
     const auto t0 = Clock::now();
     auto [m, M] = pb.meshes_at(s.z, s.beta, s.yaw, s.trans);
     const auto losses = pb.data_terms(m, M);
-    auto data = gno.enabled ? gradnorm.step(losses, {M, m.tau}, s.z) : sum_of(losses);
+    if (gno.enabled) gradnorm.update(values_of(losses), weighted_gradient_norms_on_z(losses, gradnorm.weights().to(s.z.device()), s.z));
+    auto data = gno.enabled ? gradnorm.weighted_sum(losses) : sum_of(losses);
     auto loss = data + pb.prior(s.z, s.beta);
     adam.zero_grad();
     loss.backward();

@@ -1,5 +1,6 @@
 #include "motionspace/model/cvae.h"
 
+#include <torch/csrc/autograd/autograd.h>
 #include <torch/nn/functional/activation.h>
 #include <torch/nn/functional/upsampling.h>
 #include <torch/nn/modules/activation.h>
@@ -249,10 +250,11 @@ DecodedMotion CvaeImpl::decode(const torch::Tensor& z, const torch::Tensor& beta
               options_.latent_dim(), "] and betas [B,k], got ", z.sizes(), " and ", betas.sizes());
   auto in = torch::cat({z, condition(betas)}, 1);
   if (options_.architecture() != "conv") {
-    auto h = F::elu(decoder_shared_->forward(decoder_->forward(in)));
-    auto th = head_theta_->forward(h);  // [B,N·J·6]
-    auto ga = head_gamma_->forward(h);  // [B,N·3]
-    auto ti = head_time_->forward(h);   // [B,N]: duration logit, N−1 increment logits
+    auto shared_input = decoder_->forward(in);
+    auto [h_theta, h_gamma, h_time] = tap_heads(shared_input, F::elu(decoder_shared_->forward(shared_input)));
+    auto th = head_theta_->forward(h_theta);  // [B,N·J·6]
+    auto ga = head_gamma_->forward(h_gamma);  // [B,N·3]
+    auto ti = head_time_->forward(h_time);    // [B,N]: duration logit, N−1 increment logits
     auto du = ti.narrow(1, 0, 1);
     if (dec_linear_) {
       const int64_t R = N * J * 6 + N * 3;
@@ -268,13 +270,53 @@ DecodedMotion CvaeImpl::decode(const torch::Tensor& z, const torch::Tensor& beta
   h = F::interpolate(h, F::InterpolateFuncOptions().size(std::vector<int64_t>{2 * conv_length_}).mode(torch::kLinear).align_corners(false));
   h = conv_decoder_->forward(h);
   h = F::interpolate(h, F::InterpolateFuncOptions().size(std::vector<int64_t>{N}).mode(torch::kLinear).align_corners(false));
-  h = F::elu(conv_shared_->forward(h));  // [B,H,N]
-  auto out = conv_head_->forward(h).transpose(1, 2);  // [B,N,C]
-  auto th = out.narrow(2, 0, J * 6).reshape({B, N, J, 6});
-  auto ga = out.narrow(2, J * 6, 3);
-  auto inc = out.select(2, J * 6 + 3).narrow(1, 1, N - 1);
-  auto du = conv_duration_->forward(h.mean(2));
+  auto [h_theta, h_gamma, h_time] = tap_heads(h, F::elu(conv_shared_->forward(h)));  // [B,H,N]
+  // The 1×1 output convolution, each term's channels from its own view of h.
+  auto head = [&](const torch::Tensor& x, int64_t first, int64_t count) {
+    return torch::conv1d(x, conv_head_->weight.narrow(0, first, count), conv_head_->bias.narrow(0, first, count)).transpose(1, 2);  // [B,N,count]
+  };
+  auto th = head(h_theta, 0, J * 6).reshape({B, N, J, 6});
+  auto ga = head(h_gamma, J * 6, 3);
+  auto inc = head(h_time, J * 6 + 3, 1).select(2, 0).narrow(1, 1, N - 1);
+  auto du = conv_duration_->forward(h_time.mean(2));
   return heads(th, ga, du, inc);
+}
+
+std::array<torch::Tensor, 3> CvaeImpl::tap_heads(const torch::Tensor& shared_input, const torch::Tensor& h) {
+  if (!tap_enabled_ || !is_training() || !h.requires_grad()) return {h, h, h};
+  tap_->input = shared_input.detach();
+  tap_->output = h.detach();
+  std::array<torch::Tensor, 3> views;
+  for (size_t t = 0; t < views.size(); ++t) {
+    tap_->head_gradients[t] = torch::Tensor();
+    views[t] = h.view(h.sizes());  // its own autograd node: its gradient is what head t sends back
+    views[t].register_hook([tap = tap_, t](const torch::Tensor& grad) { tap->head_gradients[t] = grad.clone(); });
+  }
+  return views;
+}
+
+torch::Tensor CvaeImpl::shared_preactivation(const torch::Tensor& x) {
+  return options_.architecture() == "conv" ? conv_shared_->forward(x) : decoder_shared_->forward(x);
+}
+
+torch::Tensor CvaeImpl::shared_gradient_norms(const std::vector<torch::Tensor>& output_gradients) {
+  const auto& tap = *tap_;
+  TORCH_CHECK(tap.input.defined(), "Cvae::shared_gradient_norms: no recorded pass (set_tap_shared_layer and a training forward first)");
+  // ELU′ at the pre-activation, from the output: 1 where h > 0, exp(pre) = h + 1 elsewhere.
+  auto slope = torch::where(tap.output > 0, torch::ones_like(tap.output), tap.output + 1);
+  torch::AutoGradMode grad_mode(true);
+  auto W = last_shared_weight();
+  auto pre = shared_preactivation(tap.input);
+  std::vector<torch::Tensor> norms;
+  for (size_t i = 0; i < output_gradients.size(); ++i) {
+    if (!output_gradients[i].defined()) {
+      norms.push_back(torch::zeros({}, W.options()));
+      continue;
+    }
+    auto dW = torch::autograd::grad({pre}, {W}, {output_gradients[i] * slope}, /*retain_graph=*/i + 1 < output_gradients.size())[0];
+    norms.push_back(dW.norm());
+  }
+  return torch::stack(norms).detach();
 }
 
 CvaeOutput CvaeImpl::forward(const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& tau, const torch::Tensor& betas) {

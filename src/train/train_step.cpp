@@ -1,5 +1,6 @@
 #include "motionspace/train/train_step.h"
 
+#include <chrono>
 
 #include "motionspace/motion/motion.h"
 #include "motionspace/train/trainer.h"
@@ -22,6 +23,7 @@ TrainStep::TrainStep(Cvae model, BodyModel body, const TrainConfig& config, cons
     spatial_ids_ = torch::linspace(0, V - 1, config.spatial_vertices).round().to(torch::kLong).to(device);
     vertex_scale_ = static_cast<double>(V) / config.spatial_vertices;
   }
+  model_->set_tap_shared_layer(config.gradnorm.enabled);
   start_phase(1);
 }
 
@@ -48,7 +50,7 @@ StepLosses TrainStep::phase1_losses(const CvaeOutput& out, const MotionBatch& ba
   s.parts["pose"] = sq_error(m.theta / theta_std_, batch.theta / theta_std_);
   s.parts["trans"] = sq_error(m.gamma / gamma_std_, batch.gamma / gamma_std_);
   s.parts["time"] = sq_error(m.tau / tau_std_, batch.tau / tau_std_);
-  s.total = gradnorm_->step({s.parts["pose"], s.parts["trans"], s.parts["time"]}, {m.theta, m.gamma, m.tau}, model_->last_shared_weight());
+  s.total = gradnorm_->weighted_sum({s.parts["pose"], s.parts["trans"], s.parts["time"]});
   return s;
 }
 
@@ -58,7 +60,7 @@ StepLosses TrainStep::phase2_losses(const CvaeOutput& out, const MotionBatch& ba
   // Σ over anchors and vertices of ‖m − m̂‖², averaged over the batch (scaled to the full mesh when a subset is used).
   s.parts["spatial"] = anchor_mesh_squared_error(*body_, batch.theta, batch.gamma, m.theta, m.gamma, batch.betas, spatial_ids_).mean() * vertex_scale_;
   s.parts["time"] = sq_error(m.tau / tau_std_, batch.tau / tau_std_);
-  s.total = gradnorm_->step({s.parts["spatial"], s.parts["time"]}, {m.theta, m.gamma, m.tau}, model_->last_shared_weight());
+  s.total = gradnorm_->weighted_sum({s.parts["spatial"], s.parts["time"]});
   return s;
 }
 
@@ -71,8 +73,30 @@ StepLosses TrainStep::run(const MotionBatch& batch) {
   s.total = s.total + config_->kl_weight * kl;
   optimizer_->clear_gradients();
   s.total.backward();
+  update_gradnorm(s);
   optimizer_->step_scaled(gradient_clip_scale(model_->parameters(), config_->grad_clip));
   return s;
+}
+
+void TrainStep::update_gradnorm(const StepLosses& losses) {
+  if (!gradnorm_->enabled()) return;
+  const auto t0 = std::chrono::steady_clock::now();
+  // The heads (Θ 0, Γ 1, timing 2) each term's outputs leave the network by: its gradient at the
+  // shared layer is theirs, since no other term reads those outputs.
+  const auto& grads = model_->shared_layer_tap().head_gradients;
+  auto sum = [&](std::initializer_list<size_t> heads) {
+    torch::Tensor g;
+    for (size_t h : heads)
+      if (grads[h].defined()) g = g.defined() ? g + grads[h] : grads[h];
+    return g;
+  };
+  const std::vector<std::string> names = weighted_terms();
+  const std::vector<torch::Tensor> term_gradients = phase_ == 1 ? std::vector<torch::Tensor>{sum({0}), sum({1}), sum({2})}
+                                                                : std::vector<torch::Tensor>{sum({0, 1}), sum({2})};
+  std::vector<torch::Tensor> values;
+  for (const auto& n : names) values.push_back(losses.parts.at(n).detach());
+  gradnorm_->update(torch::stack(values), model_->shared_gradient_norms(term_gradients));
+  last_gradnorm_seconds_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
 }  // namespace motionspace

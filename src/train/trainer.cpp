@@ -398,7 +398,7 @@ TrainSummary train(const AnchoredDataset& data, BodyModel& body, const TrainConf
       for (auto& [k, v] : losses.parts) acc[k] = acc.count(k) ? acc[k] + v.detach() * n : v.detach() * n;
       seen += n;
       st.step_time[phase] += seconds_since(t_step);
-      st.gradnorm_time[phase] += trainer.gradnorm().last_overhead_seconds();
+      st.gradnorm_time[phase] += trainer.last_gradnorm_seconds();
       st.steps[phase] += 1;
       if (tty && seconds_since(last_progress) > 0.5) {  // the display's host sync, at most twice a second
         last_progress = Clock::now();

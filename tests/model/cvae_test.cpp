@@ -1,6 +1,7 @@
 #include "motionspace/model/cvae.h"
 
 #include <gtest/gtest.h>
+#include <torch/csrc/autograd/autograd.h>
 #include <torch/serialize/archive.h>
 
 #include <sstream>
@@ -39,6 +40,46 @@ TEST(Cvae, DecodedTimestampsAreValidForBothArchitectures) {
     auto ev = model->forward(torch::randn({4, 20, 24, 6}), torch::randn({4, 20, 3}), m.tau.narrow(0, 0, 4), torch::zeros({4, 10}));
     EXPECT_TRUE(torch::equal(ev.z, ev.mu));
     EXPECT_TRUE(model->last_shared_weight().requires_grad());
+  }
+}
+
+TEST(Cvae, SharedLayerTapGivesEachTermsGradientNormFromOneBackward) {
+  for (const std::string arch : {"residual", "mlp", "conv"}) {
+    torch::manual_seed(1);
+    Cvae model(small(arch));
+    MotionStats st = MotionStats::from_data(torch::randn({30, 20, 24, 6}), torch::randn({30, 20, 3}),
+                                            torch::linspace(0, 1, 20).unsqueeze(0) * torch::linspace(0.6, 1.4, 30).unsqueeze(1),
+                                            arch == "residual" ? 8 : 0);
+    model->set_stats(st);
+    {
+      torch::NoGradGuard no_grad;  // the residual model's heads start at zero: give them a gradient to pass on
+      for (auto& p : model->parameters()) p.add_(0.05 * torch::randn_like(p));
+    }
+    model->set_tap_shared_layer(true);
+    model->train();
+    auto z = torch::randn({6, 16});
+    auto betas = torch::randn({6, 8});
+    auto m = model->decode(z, betas);
+    std::vector<torch::Tensor> L = {m.theta.sin().pow(2).sum(), (m.gamma - 1).pow(2).sum(), m.tau.pow(2).sum()};
+    const std::vector<double> w = {2.0, 0.5, 1.5};
+    auto W = model->last_shared_weight();
+    auto norm_of = [&](const torch::Tensor& loss) { return torch::autograd::grad({loss}, {W}, {}, true)[0].norm().item<double>(); };
+    const double ref0 = norm_of(w[0] * L[0]), ref1 = norm_of(w[1] * L[1]), ref2 = norm_of(w[2] * L[2]);
+    const double ref01 = norm_of(w[0] * L[0] + w[1] * L[1]);
+    (w[0] * L[0] + w[1] * L[1] + w[2] * L[2]).backward();  // the step's one backward
+    const auto& g = model->shared_layer_tap().head_gradients;
+    auto norms = model->shared_gradient_norms({g[0], g[1], g[2], g[0] + g[1]});
+    EXPECT_NEAR(norms[0].item<double>(), ref0, 1e-4 * ref0) << arch;
+    EXPECT_NEAR(norms[1].item<double>(), ref1, 1e-4 * ref1) << arch;
+    EXPECT_NEAR(norms[2].item<double>(), ref2, 1e-4 * ref2) << arch;
+    EXPECT_NEAR(norms[3].item<double>(), ref01, 1e-4 * ref01) << arch;  // a term read through two heads (phase 2's L_spatial)
+    EXPECT_GT(ref2, 0.0) << arch;
+    // Recording changes no value.
+    model->eval();
+    torch::NoGradGuard no_grad;
+    auto plain = model->decode(z, betas);
+    EXPECT_TRUE(torch::allclose(plain.theta, m.theta.detach())) << arch;
+    EXPECT_TRUE(torch::allclose(plain.tau, m.tau.detach())) << arch;
   }
 }
 

@@ -6,16 +6,29 @@
 namespace motionspace {
 namespace {
 
+/// Gᵢ = ‖∇_W (wᵢ Lᵢ)‖ as the step's backward would give them, by autograd.
+torch::Tensor weighted_norms(const std::vector<torch::Tensor>& losses, const torch::Tensor& w, const torch::Tensor& W) {
+  std::vector<torch::Tensor> G;
+  for (size_t i = 0; i < losses.size(); ++i)
+    G.push_back(w[static_cast<int64_t>(i)] * torch::autograd::grad({losses[i]}, {W}, {}, /*retain_graph=*/true)[0].norm());
+  return torch::stack(G).detach();
+}
+
+torch::Tensor values(const std::vector<torch::Tensor>& losses) {
+  std::vector<torch::Tensor> v;
+  for (const auto& l : losses) v.push_back(l.detach());
+  return torch::stack(v);
+}
+
 TEST(GradNorm, WeightsStartAtOneStayPositiveAndSumToTheTermCount) {
   GradNorm gn(3, GradNormOptions{}, torch::kCPU);
   EXPECT_TRUE(torch::equal(gn.weights(), torch::ones({3})));
   auto W = torch::randn({4, 4}).requires_grad_(true);
   for (int it = 0; it < 50; ++it) {
-    auto y = 2 * W;  // the "network output" the losses are computed from
+    auto y = 2 * W;
     auto s = y.sum();
     std::vector<torch::Tensor> losses = {s.pow(2), 100 * s.pow(2), 0.01 * (y * y).sum()};
-    auto total = gn.step(losses, {y}, W);
-    EXPECT_TRUE(total.requires_grad());
+    gn.update(values(losses), weighted_norms(losses, gn.weights(), W));
     auto w = gn.weights();
     EXPECT_GT(w.min().item<double>(), 0.0);
     EXPECT_NEAR(w.sum().item<double>(), 3.0, 1e-4);
@@ -31,17 +44,16 @@ TEST(GradNorm, SlowerTermGainsWeight) {
   GradNorm gn(2, o, torch::kCPU);
   auto W = torch::ones({3}).requires_grad_(true);
   // Equal gradient norms; term 0 keeps its initial loss while term 1 drops to a tenth.
-  torch::Tensor y;
   auto losses = [&](double f0, double f1) {
-    y = 3 * W;
+    auto y = 3 * W;
     auto q = (y * y).sum();
     return std::vector<torch::Tensor>{f0 * q, f1 * q};
   };
   auto first = losses(1.0, 1.0);
-  gn.step(first, {y}, W);  // records L(0)
+  gn.update(values(first), weighted_norms(first, gn.weights(), W));  // records L(0)
   for (int it = 0; it < 20; ++it) {
     auto l = losses(1.0, 0.1);
-    gn.step(l, {y}, W);
+    gn.update(values(l), weighted_norms(l, gn.weights(), W));
   }
   auto w = gn.weights();
   EXPECT_GT(w[0].item<double>(), w[1].item<double>());
@@ -51,31 +63,25 @@ TEST(GradNorm, SlowerTermGainsWeight) {
   GradNorm fixed(2, off, torch::kCPU);
   for (int it = 0; it < 5; ++it) {
     auto l = losses(1.0, 0.1);
-    fixed.step(l, {y}, W);
+    fixed.update(values(l), weighted_norms(l, fixed.weights(), W));
   }
   EXPECT_TRUE(torch::equal(fixed.weights(), torch::ones({2})));
 }
 
-TEST(GradNorm, ReturnedLossHasTheValueAndGradientOfTheWeightedSum) {
-  // Losses behind a non-linear map of the outputs (as skinning is): the returned loss must carry
-  // exactly ∇ Σ wᵢ Lᵢ although its backward stops at the outputs.
-  torch::manual_seed(0);
-  auto P = torch::randn({5, 3}).requires_grad_(true);  // parameters
-  auto W = torch::randn({3, 3}).requires_grad_(true);  // shared layer
-  auto x = torch::randn({7, 5});
+TEST(GradNorm, WeightedSumHasTheWeightsAsConstants) {
   GradNorm gn(2, GradNormOptions{}, torch::kCPU);
-  for (int it = 0; it < 3; ++it) {
-    auto y = torch::matmul(torch::tanh(torch::matmul(x, P)), W);  // [7,3] outputs
-    std::vector<torch::Tensor> losses = {torch::sin(y).pow(2).sum(), (y.pow(3) - 1).pow(2).mean()};
-    auto total = gn.step(losses, {y}, W);
-    auto w = gn.weights();
-    auto reference = w[0] * losses[0] + w[1] * losses[1];
-    EXPECT_NEAR(total.item<double>(), reference.item<double>(), 1e-5 * std::abs(reference.item<double>()));
-    auto g = torch::autograd::grad({total}, {P, W}, {}, true);
-    auto g_ref = torch::autograd::grad({reference}, {P, W});
-    EXPECT_TRUE(torch::allclose(g[0], g_ref[0], 1e-4, 1e-6));
-    EXPECT_TRUE(torch::allclose(g[1], g_ref[1], 1e-4, 1e-6));
-  }
+  auto W = torch::randn({3}).requires_grad_(true);
+  std::vector<torch::Tensor> losses = {W.pow(2).sum(), W.sin().sum()};
+  gn.update(values(losses), torch::tensor({1.0f, 3.0f}));  // moves the weights off 1
+  auto w = gn.weights();
+  EXPECT_GT(std::abs(w[0].item<double>() - 1.0), 1e-4);
+  auto total = gn.weighted_sum(losses);
+  auto reference = w[0] * losses[0] + w[1] * losses[1];
+  EXPECT_NEAR(total.item<double>(), reference.item<double>(), 1e-5);
+  auto g = torch::autograd::grad({total}, {W}, {}, true)[0];
+  EXPECT_TRUE(torch::allclose(g, torch::autograd::grad({reference}, {W})[0]));
+  EXPECT_THROW(gn.weighted_sum({losses[0]}), c10::Error);
+  EXPECT_THROW(gn.update(torch::ones({3}), torch::ones({2})), c10::Error);
 }
 
 }  // namespace

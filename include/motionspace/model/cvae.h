@@ -17,6 +17,8 @@
 #include <torch/nn/modules/conv.h>
 #include <torch/nn/pimpl.h>
 
+#include <array>
+#include <memory>
 #include <string>
 
 namespace motionspace {
@@ -39,6 +41,16 @@ struct DecodedMotion {
   torch::Tensor theta;  ///< [B,N,J,6]
   torch::Tensor gamma;  ///< [B,N,3]
   torch::Tensor tau;    ///< [B,N], τ₁ = 0, increasing
+};
+
+/// What a training pass leaves at the decoder's last shared layer h = ELU(W·x + b), so that
+/// GradNorm (Section 3.3) reads each term's gradient norm on W from the network's own backward
+/// instead of a pass per term: the layer's input and output, and the gradient that reached h
+/// through each output head — Θ, Γ and the timing (𝒯) — filled in when that backward runs.
+struct SharedLayerTap {
+  torch::Tensor input;   ///< x [B,…] (detached)
+  torch::Tensor output;  ///< h [B,…] (detached)
+  std::array<torch::Tensor, 3> head_gradients;  ///< ∂loss/∂h through the Θ, Γ and 𝒯 heads; undefined until backward
 };
 
 /// Output of a full pass.
@@ -90,6 +102,15 @@ class CvaeImpl : public torch::nn::Module {
 
   /// The last layer shared by all outputs (GradNorm measures gradient norms on it).
   torch::Tensor last_shared_weight();
+  /// From now on every forward in training mode records `shared_layer_tap` (off by default: a
+  /// model that is not trained with GradNorm keeps no activations).
+  void set_tap_shared_layer(bool on) { tap_enabled_ = on; }
+  /// What the last recording forward, and the backward through it, left at the shared layer.
+  const SharedLayerTap& shared_layer_tap() const { return *tap_; }
+  /// ‖∂ℓᵢ/∂W‖ on the last shared layer's weight for losses ℓᵢ whose gradients at its output h were
+  /// `output_gradients` [B,…] (e.g. sums of the tap's head gradients), from the tap's input and
+  /// output: ∂ℓᵢ/∂W = ∂/∂W ⟨W·x + b, ∂ℓᵢ/∂h ⊙ ELU′⟩. @return [T]
+  torch::Tensor shared_gradient_norms(const std::vector<torch::Tensor>& output_gradients);
   const CvaeOptions& options() const { return options_; }
 
   /// Reads a checkpoint's parameters; also reads the earlier layout with one output layer `head`.
@@ -101,8 +122,15 @@ class CvaeImpl : public torch::nn::Module {
   DecodedMotion heads(const torch::Tensor& theta_n, const torch::Tensor& gamma_n, const torch::Tensor& duration_logit,
                       const torch::Tensor& increment_logits) const;
 
+  /// h seen by the three heads: h itself, or (recording) three aliases whose gradients the tap keeps.
+  std::array<torch::Tensor, 3> tap_heads(const torch::Tensor& shared_input, const torch::Tensor& h);
+  /// W·x + b of the last shared layer.
+  torch::Tensor shared_preactivation(const torch::Tensor& x);
+
   CvaeOptions options_;
   int64_t motion_dim_ = 0;
+  bool tap_enabled_ = false;
+  std::shared_ptr<SharedLayerTap> tap_ = std::make_shared<SharedLayerTap>();
   // Normalisation buffers.
   torch::Tensor theta_mean_, theta_std_, gamma_mean_, gamma_std_, tau_mean_, tau_std_, duration_range_;
   // MLP.

@@ -25,7 +25,7 @@ class FusedAdam : public torch::optim::Adam {
   void clear_gradients();
 };
 
-/// max(1, clip / ‖g‖) over all gradients of `params` (global norm, as clip_grad_norm_), as a
+/// min(1, clip / ‖g‖) over all gradients of `params` (global norm, as clip_grad_norm_), as a
 /// scalar tensor on the parameters' device; 1 when `clip` ≤ 0.
 torch::Tensor gradient_clip_scale(const std::vector<torch::Tensor>& params, double clip);
 

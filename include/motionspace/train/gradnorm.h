@@ -3,8 +3,8 @@
 /// GradNorm adaptive loss weights (Chen et al., ICML 2018), used for ω_pose, ω_trans, ω_time
 /// (phase 1) and ω_spatial, ω_time (phase 2) of Section 3.3.
 ///
-/// Weights start at 1.0. Each step measures Gᵢ = ‖∇_W (wᵢ Lᵢ)‖ on the last shared layer W, the
-/// relative inverse training rates rᵢ = L̃ᵢ / mean(L̃) with L̃ᵢ = Lᵢ / Lᵢ(0), and moves the weights
+/// Weights start at 1.0. Each step's backward gives Gᵢ = ‖∇_W (wᵢ Lᵢ)‖ on the last shared layer W;
+/// with the relative inverse training rates rᵢ = L̃ᵢ / mean(L̃), L̃ᵢ = Lᵢ / Lᵢ(0), the weights move
 /// to reduce Σ |Gᵢ − mean(G)·rᵢ^α| (the target held constant, as in the paper). The weights are
 /// kept at or above `min_weight` and renormalised to sum to the number of terms.
 #include <torch/types.h>
@@ -40,22 +40,20 @@ class GradNorm {
   GradNorm(int num_terms, const GradNormOptions& options, torch::Device device);
   ~GradNorm();
 
-  /// The network's loss Σ wᵢ Lᵢ (weights detached), after updating the weights from the gradient
-  /// norms of every Lᵢ on the shared layer. Each Lᵢ is differentiated once, at `outputs` — the
-  /// network outputs the losses are computed from (e.g. the decoded χ̂ before skinning): ∇_W Lᵢ
-  /// then follows from Lᵢ's output gradient by a pass through the network alone, and the returned
-  /// loss carries Σ wᵢ ∂Lᵢ/∂outputs, so its backward never re-enters what lies between the
-  /// outputs and the losses (differentiable skinning). Its value is Σ wᵢ Lᵢ; the losses must
-  /// depend on the parameters only through `outputs`.
+  /// The network's loss Σ wᵢ Lᵢ with the current weights (constants to the backward).
   /// @param[in] losses scalar losses Lᵢ
-  /// @param[in] outputs tensors the losses are functions of
-  /// @param[in] shared the last shared layer's weight W
-  torch::Tensor step(const std::vector<torch::Tensor>& losses, const std::vector<torch::Tensor>& outputs, const torch::Tensor& shared);
+  torch::Tensor weighted_sum(const std::vector<torch::Tensor>& losses) const;
+
+  /// Moves the weights after the backward of `weighted_sum`, from what that backward gave on the
+  /// last shared layer W — Gᵢ = ‖∇_W (wᵢ Lᵢ)‖, as in Chen et al., the gradients of the step itself
+  /// (`CvaeImpl::shared_gradient_norms`) — and the losses' values. The new weights apply from the
+  /// next step. No-op when disabled.
+  /// @param[in] losses [T] Lᵢ of the step @param[in] weighted_gradient_norms [T] Gᵢ
+  void update(const torch::Tensor& losses, const torch::Tensor& weighted_gradient_norms);
 
   /// Current weights [T] (a copy).
   torch::Tensor weights() const { return weights_.detach().clone(); }
-  /// Seconds the last step spent on GradNorm's own work: the gradient norms on W and the update.
-  double last_overhead_seconds() const { return last_overhead_; }
+  bool enabled() const { return options_.enabled; }
 
   void save(torch::serialize::OutputArchive& archive) const;
   void load(torch::serialize::InputArchive& archive);
@@ -64,7 +62,6 @@ class GradNorm {
   GradNormOptions options_;
   torch::Tensor weights_, initial_;  // [T], initial_ empty until the first step
   std::unique_ptr<torch::optim::Adam> optimizer_;
-  double last_overhead_ = 0;
 };
 
 }  // namespace motionspace

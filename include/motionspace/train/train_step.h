@@ -36,8 +36,10 @@ struct StepLosses {
 ///           each feature's training-set standard deviation;
 ///  phase 2: L = ω_spatial L_spatial + ω_time L_time + ω_KL L_KL, L_spatial the squared vertex
 ///           error of the anchor meshes (on `spatial_vertices` rows, rescaled to the full mesh).
-/// Each squared error is summed over a motion's elements and averaged over the batch. GradNorm
-/// differentiates the terms at the decoded χ̂ (gradnorm.h), so skinning is differentiated once.
+/// Each squared error is summed over a motion's elements and averaged over the batch. One backward
+/// of the weighted sum serves both the update and GradNorm: the model records the gradient each
+/// output head sends to the shared layer (`SharedLayerTap`), and each term's gradient norm on
+/// the layer follows from its heads' share, so nothing is differentiated twice.
 class TrainStep {
  public:
   /// @param[in] model  the CVAE (its statistics set)  @param[in] body the body model
@@ -50,8 +52,10 @@ class TrainStep {
   void start_phase(int phase);
   /// Sets the learning rate of the current optimiser (the cosine schedule).
   void set_learning_rate(double lr);
-  /// One step on `batch`: forward, losses, GradNorm update, backward, clipping and Adam in one pass.
+  /// One step on `batch`: forward, losses, backward, GradNorm update, clipping and Adam.
   StepLosses run(const MotionBatch& batch);
+  /// Seconds the last step spent on GradNorm's own work: the terms' gradient norms and the update.
+  double last_gradnorm_seconds() const { return last_gradnorm_seconds_; }
 
   int phase() const { return phase_; }
   torch::optim::Adam& optimizer() { return *optimizer_; }
@@ -64,6 +68,8 @@ class TrainStep {
  private:
   StepLosses phase1_losses(const CvaeOutput& out, const MotionBatch& batch);
   StepLosses phase2_losses(const CvaeOutput& out, const MotionBatch& batch);
+  /// GradNorm's update from the backward just run: Gᵢ from the heads each term's outputs leave by.
+  void update_gradnorm(const StepLosses& losses);
 
   Cvae model_;
   BodyModel body_;
@@ -75,6 +81,7 @@ class TrainStep {
   std::unique_ptr<FusedAdam> optimizer_;
   std::unique_ptr<GradNorm> gradnorm_;
   torch::Device device_;
+  double last_gradnorm_seconds_ = 0;
 };
 
 }  // namespace motionspace
