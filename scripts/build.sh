@@ -1,7 +1,12 @@
 #!/usr/bin/env bash
-# Configures and builds the release preset (library, CLI, tests, benchmarks).
+# Configures and builds the release preset: everything (library, CLI, tests, benchmarks), or only
+# the targets named, e.g. `scripts/build.sh motionspace` for the CLI alone.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/install-deps.sh
 cmake --preset release > /dev/null
-cmake --build --preset release
+if [ "$#" -gt 0 ]; then
+  cmake --build --preset release --target "$@"
+else
+  cmake --build --preset release
+fi
