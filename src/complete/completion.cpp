@@ -253,13 +253,6 @@ struct CompletionProblem {
   }
 };
 
-/// The terms' values [T] (detached).
-torch::Tensor values_of(const std::vector<torch::Tensor>& terms) {
-  std::vector<torch::Tensor> v;
-  for (const auto& t : terms) v.push_back(t.detach());
-  return torch::stack(v);
-}
-
 torch::Tensor sum_of(const std::vector<torch::Tensor>& terms) {
   auto s = terms[0];
   for (size_t q = 1; q < terms.size(); ++q) s = s + terms[q];
@@ -349,7 +342,7 @@ void descend_adam(const CompletionProblem& pb, StartState& s, int first, int cou
     const auto t0 = Clock::now();
     auto [m, M] = pb.meshes_at(s.z, s.beta, s.yaw, s.trans);
     const auto losses = pb.data_terms(m, M);
-    if (gno.enabled) gradnorm.update(values_of(losses), weighted_gradient_norms_on_z(losses, gradnorm.weights().to(s.z.device()), s.z));
+    if (gno.enabled) gradnorm.update(losses, weighted_gradient_norms_on_z(losses, gradnorm.weights().to(s.z.device()), s.z));
     auto data = gno.enabled ? gradnorm.weighted_sum(losses) : sum_of(losses);
     auto loss = data + pb.prior(s.z, s.beta);
     adam.zero_grad();

@@ -30,13 +30,13 @@ torch::Tensor GradNorm::weighted_sum(const std::vector<torch::Tensor>& losses) c
   return total;
 }
 
-void GradNorm::update(const torch::Tensor& losses, const torch::Tensor& weighted_gradient_norms) {
+void GradNorm::update(const std::vector<torch::Tensor>& losses, const torch::Tensor& weighted_gradient_norms) {
   const int64_t T = weights_.size(0);
-  TORCH_CHECK(losses.numel() == T && weighted_gradient_norms.numel() == T, "GradNorm::update: expected ", T, " losses and norms, got ",
-              losses.sizes(), " and ", weighted_gradient_norms.sizes());
+  TORCH_CHECK(static_cast<int64_t>(losses.size()) == T && weighted_gradient_norms.numel() == T, "GradNorm::update: expected ", T,
+              " losses and norms, got ", losses.size(), " and ", weighted_gradient_norms.sizes());
   if (!options_.enabled) return;
   torch::NoGradGuard no_grad;
-  auto L = losses.detach().to(weights_.device()).flatten();
+  auto L = torch::stack(losses).detach().to(weights_.device()).flatten();
   auto G = weighted_gradient_norms.detach().to(weights_.device()).flatten();
   if (!initial_.defined()) initial_ = L.clamp_min(1e-12).clone();
   // 1. gᵢ = ‖∇_W Lᵢ‖ of the weights the step used; targets from the relative inverse training rates.

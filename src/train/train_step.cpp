@@ -90,12 +90,11 @@ void TrainStep::update_gradnorm(const StepLosses& losses) {
       if (grads[h].defined()) g = g.defined() ? g + grads[h] : grads[h];
     return g;
   };
-  const std::vector<std::string> names = weighted_terms();
   const std::vector<torch::Tensor> term_gradients = phase_ == 1 ? std::vector<torch::Tensor>{sum({0}), sum({1}), sum({2})}
                                                                 : std::vector<torch::Tensor>{sum({0, 1}), sum({2})};
   std::vector<torch::Tensor> values;
-  for (const auto& n : names) values.push_back(losses.parts.at(n).detach());
-  gradnorm_->update(torch::stack(values), model_->shared_gradient_norms(term_gradients));
+  for (const auto& n : weighted_terms()) values.push_back(losses.parts.at(n));
+  gradnorm_->update(values, model_->shared_gradient_norms(term_gradients));
   last_gradnorm_seconds_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 

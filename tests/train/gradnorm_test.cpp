@@ -14,12 +14,6 @@ torch::Tensor weighted_norms(const std::vector<torch::Tensor>& losses, const tor
   return torch::stack(G).detach();
 }
 
-torch::Tensor values(const std::vector<torch::Tensor>& losses) {
-  std::vector<torch::Tensor> v;
-  for (const auto& l : losses) v.push_back(l.detach());
-  return torch::stack(v);
-}
-
 TEST(GradNorm, WeightsStartAtOneStayPositiveAndSumToTheTermCount) {
   GradNorm gn(3, GradNormOptions{}, torch::kCPU);
   EXPECT_TRUE(torch::equal(gn.weights(), torch::ones({3})));
@@ -28,7 +22,7 @@ TEST(GradNorm, WeightsStartAtOneStayPositiveAndSumToTheTermCount) {
     auto y = 2 * W;
     auto s = y.sum();
     std::vector<torch::Tensor> losses = {s.pow(2), 100 * s.pow(2), 0.01 * (y * y).sum()};
-    gn.update(values(losses), weighted_norms(losses, gn.weights(), W));
+    gn.update(losses, weighted_norms(losses, gn.weights(), W));
     auto w = gn.weights();
     EXPECT_GT(w.min().item<double>(), 0.0);
     EXPECT_NEAR(w.sum().item<double>(), 3.0, 1e-4);
@@ -50,10 +44,10 @@ TEST(GradNorm, SlowerTermGainsWeight) {
     return std::vector<torch::Tensor>{f0 * q, f1 * q};
   };
   auto first = losses(1.0, 1.0);
-  gn.update(values(first), weighted_norms(first, gn.weights(), W));  // records L(0)
+  gn.update(first, weighted_norms(first, gn.weights(), W));  // records L(0)
   for (int it = 0; it < 20; ++it) {
     auto l = losses(1.0, 0.1);
-    gn.update(values(l), weighted_norms(l, gn.weights(), W));
+    gn.update(l, weighted_norms(l, gn.weights(), W));
   }
   auto w = gn.weights();
   EXPECT_GT(w[0].item<double>(), w[1].item<double>());
@@ -63,7 +57,7 @@ TEST(GradNorm, SlowerTermGainsWeight) {
   GradNorm fixed(2, off, torch::kCPU);
   for (int it = 0; it < 5; ++it) {
     auto l = losses(1.0, 0.1);
-    fixed.update(values(l), weighted_norms(l, fixed.weights(), W));
+    fixed.update(l, weighted_norms(l, fixed.weights(), W));
   }
   EXPECT_TRUE(torch::equal(fixed.weights(), torch::ones({2})));
 }
@@ -72,7 +66,7 @@ TEST(GradNorm, WeightedSumHasTheWeightsAsConstants) {
   GradNorm gn(2, GradNormOptions{}, torch::kCPU);
   auto W = torch::randn({3}).requires_grad_(true);
   std::vector<torch::Tensor> losses = {W.pow(2).sum(), W.sin().sum()};
-  gn.update(values(losses), torch::tensor({1.0f, 3.0f}));  // moves the weights off 1
+  gn.update(losses, torch::tensor({1.0f, 3.0f}));  // moves the weights off 1
   auto w = gn.weights();
   EXPECT_GT(std::abs(w[0].item<double>() - 1.0), 1e-4);
   auto total = gn.weighted_sum(losses);
@@ -81,7 +75,7 @@ TEST(GradNorm, WeightedSumHasTheWeightsAsConstants) {
   auto g = torch::autograd::grad({total}, {W}, {}, true)[0];
   EXPECT_TRUE(torch::allclose(g, torch::autograd::grad({reference}, {W})[0]));
   EXPECT_THROW(gn.weighted_sum({losses[0]}), c10::Error);
-  EXPECT_THROW(gn.update(torch::ones({3}), torch::ones({2})), c10::Error);
+  EXPECT_THROW(gn.update({losses[0], losses[1], losses[0]}, torch::ones({2})), c10::Error);
 }
 
 }  // namespace

@@ -48,8 +48,8 @@ class GradNorm {
   /// last shared layer W — Gᵢ = ‖∇_W (wᵢ Lᵢ)‖, as in Chen et al., the gradients of the step itself
   /// (`CvaeImpl::shared_gradient_norms`) — and the losses' values. The new weights apply from the
   /// next step. No-op when disabled.
-  /// @param[in] losses [T] Lᵢ of the step @param[in] weighted_gradient_norms [T] Gᵢ
-  void update(const torch::Tensor& losses, const torch::Tensor& weighted_gradient_norms);
+  /// @param[in] losses the step's scalar Lᵢ (their values are read) @param[in] weighted_gradient_norms [T] Gᵢ
+  void update(const std::vector<torch::Tensor>& losses, const torch::Tensor& weighted_gradient_norms);
 
   /// Current weights [T] (a copy).
   torch::Tensor weights() const { return weights_.detach().clone(); }
