@@ -13,22 +13,30 @@ option(MOTIONSPACE_BUILD_BENCH "Build the Google Benchmark suite" ON)
 option(MOTIONSPACE_WITH_RENDER "Headless mesh rendering through OSMesa" ON)
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+include(GNUInstallDirs)
 include(MotionspaceDependencies)
 configure_file(cmake/config.h.in ${CMAKE_CURRENT_BINARY_DIR}/generated/motionspace/config.h)
 
 
-# ---- the one library target ------------------------------------------------
+# Every object is position-independent, so the static library also links into the Python module
+# (a shared object), and every target shares one precompiled header (its flags must match).
+# -fno-semantic-interposition keeps calls inside the library inlinable as without -fPIC.
+add_compile_options(-fPIC -fno-semantic-interposition)
+
+# ---- the library: motionspace::motionspace ---------------------------------
 file(GLOB_RECURSE MOTIONSPACE_SOURCES CONFIGURE_DEPENDS src/*.cpp)
+list(FILTER MOTIONSPACE_SOURCES EXCLUDE REGEX "/src/process/")
 add_library(motionspace_core STATIC ${MOTIONSPACE_SOURCES})
 add_library(motionspace::core ALIAS motionspace_core)
+add_library(motionspace::motionspace ALIAS motionspace_core)
+set_target_properties(motionspace_core PROPERTIES OUTPUT_NAME motionspace EXPORT_NAME motionspace)
 target_include_directories(motionspace_core PUBLIC
-  ${CMAKE_CURRENT_SOURCE_DIR}/include ${CMAKE_CURRENT_BINARY_DIR}/generated)
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_BINARY_DIR}/generated>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(motionspace_core
   PUBLIC ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json fmt::fmt
-  PRIVATE PkgConfig::LIBZIP TinyGLTF::TinyGLTF ZLIB::ZLIB nanoflann::nanoflann ${MOTIONSPACE_RENDER_LIBS} ${CMAKE_DL_LIBS})
-if(MOTIONSPACE_HAVE_JEMALLOC)
-  target_link_libraries(motionspace_core PUBLIC ${JEMALLOC_LIBRARY})
-endif()
+  PRIVATE PkgConfig::MOTIONSPACE_LIBZIP TinyGLTF::TinyGLTF ZLIB::ZLIB nanoflann::nanoflann ${MOTIONSPACE_RENDER_LIBS} ${CMAKE_DL_LIBS})
 target_compile_options(motionspace_core PRIVATE -Wall -Wextra -Wno-unused-parameter)
 # at::parallel_for is a header template that runs in parallel only where OpenMP is enabled (ATen
 # is built on OpenMP): the files that call it compile with it (outside the shared precompiled
@@ -37,17 +45,39 @@ target_compile_options(motionspace_core PRIVATE -Wall -Wextra -Wno-unused-parame
 set_source_files_properties(src/complete/chamfer.cpp src/body/sparse_skin.cpp PROPERTIES COMPILE_OPTIONS "${OpenMP_CXX_FLAGS}" SKIP_PRECOMPILE_HEADERS ON)
 set_source_files_properties(src/train/fused_adam.cpp PROPERTIES COMPILE_OPTIONS "${OpenMP_CXX_FLAGS};-fno-math-errno" SKIP_PRECOMPILE_HEADERS ON)
 target_link_libraries(motionspace_core PRIVATE ${OpenMP_CXX_LIBRARIES})
-# Torch headers are heavy: one precompiled header that every target reuses.
-target_precompile_headers(motionspace_core PUBLIC cmake/torch_pch.h)
+# Torch headers are heavy: one precompiled header that this project's targets reuse (PRIVATE: an
+# embedder's build is its own business).
+target_precompile_headers(motionspace_core PRIVATE cmake/torch_pch.h)
+
+# ---- process settings for programs: motionspace::process (process.h) --------
+# The allocator configuration and the stop signals, which a library must not impose on its
+# embedders: the executables link this, an embedder may opt in.
+add_library(motionspace_process STATIC src/process/process.cpp)
+add_library(motionspace::process ALIAS motionspace_process)
+set_target_properties(motionspace_process PROPERTIES OUTPUT_NAME motionspace_process EXPORT_NAME process)
+target_link_libraries(motionspace_process PUBLIC motionspace_core)
+if(MOTIONSPACE_HAVE_JEMALLOC)
+  target_link_libraries(motionspace_process PUBLIC ${JEMALLOC_LIBRARY})
+endif()
 
 # ---- command-line tool -----------------------------------------------------
 add_executable(motionspace apps/motionspace.cpp apps/cli_common.cpp apps/cli_body.cpp apps/cli_data.cpp apps/cli_model.cpp apps/cli_demo.cpp apps/cli_import.cpp apps/cli_eval.cpp apps/cli_eval_motion.cpp apps/cli_report.cpp apps/cli_complete.cpp apps/cli_bench.cpp)
-target_link_libraries(motionspace PRIVATE motionspace::core CLI11::CLI11)
+target_link_libraries(motionspace PRIVATE motionspace::core motionspace::process CLI11::CLI11)
 target_link_options(motionspace PRIVATE ${MOTIONSPACE_EXECUTABLE_LINK_OPTIONS})
 target_precompile_headers(motionspace REUSE_FROM motionspace_core)
 
 if(MOTIONSPACE_BUILD_TESTS)
   enable_testing()
+endif()
+
+option(MOTIONSPACE_BUILD_PYTHON "Build the Python module (needs python3-torch and pybind11-dev)" ON)
+if(MOTIONSPACE_BUILD_PYTHON)
+  add_subdirectory(python)
+endif()
+
+include(MotionspaceInstall)
+
+if(MOTIONSPACE_BUILD_TESTS)
   add_subdirectory(tests)
 endif()
 if(MOTIONSPACE_BUILD_BENCH)

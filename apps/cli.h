@@ -9,6 +9,7 @@
 #include "motionspace/complete/completion.h"
 #include "motionspace/data/motion_dataset.h"
 #include "motionspace/model/cvae.h"
+#include "motionspace/io/motion_export.h"
 #include "motionspace/train/trainer.h"
 
 namespace motionspace::cli {
@@ -29,20 +30,11 @@ std::vector<double> parse_numbers(const std::string& text, const std::string& op
 /// `motion`, frame `frame`) or an AMASS-style npz with `poses [T,72|156|165]` (frame `frame`).
 std::pair<torch::Tensor, torch::Tensor> load_pose(const std::string& spec, BodyModelImpl& body, int64_t motion, int64_t frame);
 
-/// Output formats of commands that write motions.
-struct MotionOutputOptions {
-  double fps = 30.0;    // AMASS-style npz playback rate
-  bool glb = true;      // animated skinned glb per motion
-  std::string meshes;   // "", "obj" or "ply": every anchor mesh
-};
 /// --fps, --no-glb, --meshes.
 void add_output_options(CLI::App* c, MotionOutputOptions& o);
-/// Writes npz (+ glb, + anchor meshes) per motion of `m` into `dir`; returns the paths.
-std::vector<std::string> write_motions(const std::string& dir, const std::string& prefix, const DecodedMotion& m,
-                                       const torch::Tensor& betas, const std::vector<std::string>& labels, BodyModelImpl& body,
-                                       const MotionOutputOptions& o);
-/// An anchored dataset, or a raw one anchored on the fly with `anchors` anchors.
-AnchoredDataset load_anchored_or_raw(const std::string& path, BodyModelImpl& body, int anchors);
+/// The training callback of `train` and `demo`: a progress bar with the ETA on a terminal, one
+/// line per epoch (validation error, best, time) on stderr.
+TrainCallback training_progress_printer();
 
 /// The descent options `complete` and `bench completion` share: --optimizer, --iterations, --lr,
 /// --lr-final, --tolerance, --no-coverage-weight. @param[in] iterations_help what one iteration is there

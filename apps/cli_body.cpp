@@ -66,7 +66,7 @@ void run_info(const BodyArgs& a) {
   auto b = torch::zeros({3, body->num_betas()}, torch::TensorOptions().device(dev));
   b[1][0] = -3.0;
   b[2][0] = 3.0;
-  auto st = stature(body, b).to(torch::kCPU);
+  auto st = stature(*body, b).to(torch::kCPU);
   nlohmann::json j;
   j["body"] = a.body;
   j["kind"] = body->kind();

@@ -1,4 +1,7 @@
+#include <unistd.h>
+
 #include <cmath>
+#include <cstdio>
 #include <stdexcept>
 
 #include "cli.h"
@@ -19,6 +22,34 @@ void add_common_options(CLI::App& app, CommonOptions& common) {
 torch::Device apply_common_options(const CommonOptions& common) {
   configure_threads(common.threads);
   return parse_device(common.device);
+}
+
+namespace {
+std::string format_duration(double s) {
+  char buf[32];
+  if (s >= 3600) std::snprintf(buf, sizeof buf, "%dh%02dm", static_cast<int>(s / 3600), static_cast<int>(s / 60) % 60);
+  else if (s >= 60) std::snprintf(buf, sizeof buf, "%dm%02ds", static_cast<int>(s / 60), static_cast<int>(s) % 60);
+  else std::snprintf(buf, sizeof buf, "%.0fs", s);
+  return buf;
+}
+}  // namespace
+
+TrainCallback training_progress_printer() {
+  const bool tty = ::isatty(STDERR_FILENO);
+  return [tty](const TrainProgress& p) {
+    if (p.end_of_epoch) {
+      std::fprintf(stderr, "%s[phase %d] epoch %d/%d loss %.4g val %.1f mm (best %.1f) %.1fs%s\n", tty ? "\r" : "", p.phase, p.epoch,
+                   p.epochs, p.loss, p.val_mm, p.best_mm, p.epoch_seconds, tty ? "                    " : "");
+    } else if (tty && !std::isnan(p.loss)) {  // the loss arrives at most twice a second
+      const double fraction = static_cast<double>(p.step) / static_cast<double>(p.steps_per_epoch);
+      const int bar = static_cast<int>(fraction * 24);
+      std::fprintf(stderr, "\r[phase %d] epoch %d/%d [%s%s] %3.0f%% ETA %s loss %.4g   ", p.phase, p.epoch + 1, p.epochs,
+                   std::string(static_cast<size_t>(bar), '#').c_str(), std::string(static_cast<size_t>(24 - bar), '.').c_str(),
+                   100 * fraction, format_duration(p.seconds_remaining).c_str(), p.loss);
+    }
+    std::fflush(stderr);
+    return CallbackReturn::kContinue;
+  };
 }
 
 std::vector<double> parse_numbers(const std::string& text, const std::string& option) {

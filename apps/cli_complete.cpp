@@ -1,7 +1,10 @@
 // `motionspace complete`: motion completion from sparse 4D input (Section 5.1, Eq. 5–6).
 #include <nlohmann/json.hpp>
 
+#include <unistd.h>
+
 #include <algorithm>
+#include <cstdio>
 #include <cmath>
 #include <filesystem>
 #include <iostream>
@@ -18,6 +21,7 @@
 #include "motionspace/io/atomic_file.h"
 #include "motionspace/io/parse_error.h"
 #include "motionspace/io/point_cloud.h"
+#include "motionspace/process.h"
 
 namespace motionspace::cli {
 namespace {
@@ -125,12 +129,22 @@ void run_complete(const CompleteArgs& a) {
   }
   // 4. Optimise, write the motion and the residuals.
   CompletionResult r;
+  StopOnSignals stop;  // Ctrl-C: the best start so far is written
+  CompletionOptions options = a.options;
+  options.stop = &stop.requested();
+  if (::isatty(STDERR_FILENO))
+    options.callback = [](const CompletionProgress& p) {
+      std::fprintf(stderr, "\r[complete] start %d/%d, best data loss %.3e, %.0f s   %s", p.start + 1, p.starts, p.best_loss, p.seconds,
+                   p.start + 1 == p.starts ? "\n" : "");
+      return CallbackReturn::kContinue;
+    };
   try {
-    r = complete_motion(*tm.model, *body, in, a.options);
+    r = complete_motion(*tm.model, *body, in, options);
   } catch (const std::invalid_argument& e) {
     throw ParseError("", "input", e.what());
   }
   std::cout << r.brief_report();
+  if (r.stopped) std::cout << "note: stopped before every start was descended; the best so far is written\n";
   fs::create_directories(a.out);
   auto files = write_motions(a.out, "completed", r.motion, r.betas.unsqueeze(0), {"completed"}, *body, a.output);
   nlohmann::json j;

@@ -7,6 +7,7 @@
 #include <memory>
 
 #include "cli.h"
+#include "motionspace/process.h"
 #include "cli_eval.h"
 #include "motionspace/body/body_spec.h"
 #include "motionspace/body/smpl_npz.h"
@@ -66,7 +67,7 @@ void run_demo(const DemoArgs& a) {
   write_mesh(path("body_beta0.obj"), shapes[0], body->faces());
   write_mesh(path("body_beta1_minus3.obj"), shapes[1], body->faces());
   write_mesh(path("body_beta1_plus3.obj"), shapes[2], body->faces());
-  auto st = stature(body, betas).to(torch::kCPU);
+  auto st = stature(*body, betas).to(torch::kCPU);
   // 2. Synthetic dataset, raw and anchored.
   SyntheticOptions so;
   so.count = a.count;
@@ -112,10 +113,13 @@ void run_demo(const DemoArgs& a) {
     TrainRunOptions run;
     run.run_dir = (fs::path(a.out) / "run").string();
     run.device = dev;
+    run.callback = training_progress_printer();
     std::cout << "training (phase 1: " << cfg.epochs_phase1 << " epochs, phase 2: " << cfg.epochs_phase2 << " epochs) …" << std::endl;
     {
       torch::AutoGradMode grad(true);
-      auto summary = train(anchored, body, cfg, run);
+      StopOnSignals stop;
+      run.stop = &stop.requested();
+      auto summary = train(anchored, *body, cfg, run);
       std::cout << summary.brief_report() << "\n";
       if (summary.interrupted) throw std::runtime_error("interrupted");
       j["training"] = {{"seconds", summary.seconds}, {"step_ms_phase1", summary.step_ms_phase1}, {"step_ms_phase2", summary.step_ms_phase2},

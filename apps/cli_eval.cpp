@@ -27,17 +27,11 @@ namespace motionspace::cli {
 
 std::string training_data_path(const EvalArgs& a) {
   if (!a.train.empty()) return a.train;
-  const std::string meta = a.model + "/data.json";
-  if (!std::filesystem::exists(meta))
-    throw ParseError(meta, "", "the run does not record its training data (trained before this version?): pass --train DATA.npz");
-  const auto j = nlohmann::json::parse(read_file(meta), nullptr, false);
-  if (j.is_discarded() || !j.contains("data")) throw ParseError(meta, "data", "missing key");
-  return j["data"].get<std::string>();
-}
-
-void write_training_data_record(const std::string& run_dir, const std::string& data, int64_t anchors) {
-  write_file_atomically(run_dir + "/data.json",
-                        nlohmann::json{{"data", std::filesystem::absolute(data).string()}, {"anchors", anchors}}.dump(2) + "\n");
+  try {
+    return read_training_data_record(a.model);
+  } catch (const ParseError& e) {
+    throw ParseError(e.file(), e.position(), e.message() + ": pass --train DATA.npz");
+  }
 }
 
 std::vector<double> to_vector(const torch::Tensor& t) {

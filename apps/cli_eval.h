@@ -24,11 +24,8 @@ struct EvalArgs {
   std::string beta_scale = "data";  // data: mean and spread of the data's betas; unit: beta = 0 +- sigmas
 };
 
-/// The training data of a run: --train, else RUN/data.json (written by `write_training_data_record`).
+/// The training data of a run: --train, else the run's record (`read_training_data_record`).
 std::string training_data_path(const EvalArgs& a);
-/// Records where a run's training data came from (RUN/data.json), for `eval`, `bench` and the
-/// completion's candidate starts. Written by `train` and `demo`.
-void write_training_data_record(const std::string& run_dir, const std::string& data, int64_t anchors);
 /// A tensor's values as doubles (CPU copy).
 std::vector<double> to_vector(const torch::Tensor& t);
 /// The evaluation data: `--data` (anchored or raw), restricted to the held-out sources with

@@ -10,6 +10,7 @@
 #include <fmt/format.h>
 
 #include "cli.h"
+#include "motionspace/process.h"
 #include "cli_eval.h"
 #include "motionspace/analysis/reconstruction.h"
 #include "motionspace/analysis/structure.h"
@@ -24,56 +25,6 @@
 
 namespace motionspace::cli {
 namespace fs = std::filesystem;
-
-AnchoredDataset load_anchored_or_raw(const std::string& path, BodyModelImpl& body, int anchors) {
-  const NpzFile f = NpzFile::load(path);
-  const std::string format = f.has("format") ? f.string("format") : "";
-  if (format == "motionspace.anchored.v1") return AnchoredDataset::load(path);
-  if (format == "motionspace.raw.v1") {
-    AnchoringOptions o;
-    o.num_anchors = anchors;
-    return anchor_dataset(RawDataset::load(path), body, o);
-  }
-  throw ParseError(path, "format", "expected a motionspace anchored or raw dataset, got '" + format + "'");
-}
-
-std::vector<std::string> write_motions(const std::string& dir, const std::string& prefix, const DecodedMotion& m, const torch::Tensor& betas,
-                                       const std::vector<std::string>& labels, BodyModelImpl& body, const MotionOutputOptions& o) {
-  fs::create_directories(dir);
-  std::vector<std::string> wrote;
-  const int64_t S = m.theta.size(0);
-  for (int64_t s = 0; s < S; ++s) {
-    AnchoredMotion a;
-    a.theta = m.theta[s].to(torch::kCPU);
-    a.gamma = m.gamma[s].to(torch::kCPU);
-    a.tau = m.tau[s].to(torch::kCPU);
-    a.betas = betas[s].to(torch::kCPU);
-    a.label = s < static_cast<int64_t>(labels.size()) ? labels[static_cast<size_t>(s)] : "";
-    char base[64];
-    std::snprintf(base, sizeof base, "%s_%03lld", prefix.c_str(), static_cast<long long>(s));
-    const std::string stem = (fs::path(dir) / base).string();
-    write_amass_npz(stem + ".npz", a, o.fps);
-    wrote.push_back(stem + ".npz");
-    if (o.glb) {
-      write_glb(stem + ".glb", body, a, base);
-      wrote.push_back(stem + ".glb");
-    }
-    if (!o.meshes.empty()) {
-      torch::NoGradGuard no_grad;
-      const auto dev = body.device();
-      auto V = anchor_meshes(body, a.theta.unsqueeze(0).to(dev), a.gamma.unsqueeze(0).to(dev),
-                             a.betas.unsqueeze(0).narrow(1, 0, std::min<int64_t>(a.betas.size(0), body.num_betas())).to(dev))[0];
-      fs::create_directories(stem + "_anchors");
-      for (int64_t i = 0; i < V.size(0); ++i) {
-        char n[32];
-        std::snprintf(n, sizeof n, "anchor_%03lld.%s", static_cast<long long>(i), o.meshes.c_str());
-        write_mesh((fs::path(stem + "_anchors") / n).string(), V[i], body.faces());
-      }
-      wrote.push_back(stem + "_anchors/");
-    }
-  }
-  return wrote;
-}
 
 void add_output_options(CLI::App* c, MotionOutputOptions& o) {
   c->add_option("--fps", o.fps, "frame rate of the AMASS-style npz playback")->capture_default_str();
@@ -99,6 +50,7 @@ void run_train(const ModelArgs& a) {
   run.device = apply_common_options(a.common);
   run.run_dir = a.out;
   run.resume = a.resume;
+  run.callback = training_progress_printer();
   TrainConfig config;
   if (!a.config.empty()) {
     std::ifstream in(a.config);
@@ -118,7 +70,9 @@ void run_train(const ModelArgs& a) {
   config.body = a.body;
   BodyModel body = load_body(a.body, run.device);
   auto data = load_anchored_or_raw(a.data, *body, a.anchors);
-  auto summary = train(data, body, config, run);
+  StopOnSignals stop;  // Ctrl-C or SIGTERM: last.pt is saved, --resume continues
+  run.stop = &stop.requested();
+  auto summary = train(data, *body, config, run);
   // Where the training data came from, for `eval` (its PCA baseline is fitted on the same split).
   write_training_data_record(a.out, a.data, a.anchors);
   std::cout << summary.brief_report() << "\n";

@@ -5,7 +5,7 @@
 
 #include "cli.h"
 #include "motionspace/io/parse_error.h"
-#include "motionspace/runtime.h"
+#include "motionspace/process.h"
 #include "motionspace/config.h"
 
 namespace {

@@ -1,6 +1,6 @@
 find_package(benchmark REQUIRED)
 file(GLOB MOTIONSPACE_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_bench.cpp)
 add_executable(motionspace_bench bench_main.cpp ${MOTIONSPACE_BENCH_SOURCES})
-target_link_libraries(motionspace_bench PRIVATE motionspace::core benchmark::benchmark)
+target_link_libraries(motionspace_bench PRIVATE motionspace::core motionspace::process benchmark::benchmark)
 target_link_options(motionspace_bench PRIVATE ${MOTIONSPACE_EXECUTABLE_LINK_OPTIONS})
 target_precompile_headers(motionspace_bench REUSE_FROM motionspace_core)

@@ -1,5 +1,6 @@
 #include <benchmark/benchmark.h>
 
+#include "motionspace/process.h"
 #include "motionspace/runtime.h"
 
 int main(int argc, char** argv) {

@@ -41,7 +41,7 @@ void BM_TrainStep(benchmark::State& state) {
   const auto& d = data();
   config.model.num_anchors(d.theta.size(1)).num_joints(d.theta.size(2));
   const auto stats = MotionStats::from_data(d.theta, d.gamma, d.tau, config.init_components, d.betas.narrow(1, 0, config.model.beta_dim()));
-  TrainStep step(make_model(config.model, stats), body(), config, stats, torch::kCPU);
+  TrainStep step(make_model(config.model, stats), *body(), config, stats, torch::kCPU);
   step.start_phase(phase);
   const MotionBatch batch{d.theta, d.gamma, d.tau, d.betas};
   for (int w = 0; w < 2; ++w) step.run(batch);  // warm-up: first touches of the allocator's pages are slow

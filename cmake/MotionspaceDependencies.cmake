@@ -9,24 +9,24 @@ find_package(TinyGLTF REQUIRED)
 find_package(ZLIB REQUIRED)          # MakeHuman targets are gzip files
 find_package(nanoflann REQUIRED)     # k-d trees: exact nearest neighbours for the Chamfer distance
 find_package(PkgConfig REQUIRED)
-pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
+pkg_check_modules(MOTIONSPACE_LIBZIP REQUIRED IMPORTED_TARGET libzip)
 
 # stb_image_write (PNG output) and OSMesa (headless OpenGL) for rendering.
-pkg_check_modules(STB REQUIRED IMPORTED_TARGET stb)
-set(MOTIONSPACE_RENDER_LIBS PkgConfig::STB)
+pkg_check_modules(MOTIONSPACE_STB REQUIRED IMPORTED_TARGET stb)
+set(MOTIONSPACE_RENDER_LIBS PkgConfig::MOTIONSPACE_STB)
 set(MOTIONSPACE_HAVE_OSMESA OFF)
 if(MOTIONSPACE_WITH_RENDER)
-  pkg_check_modules(OSMESA IMPORTED_TARGET osmesa)
-  if(OSMESA_FOUND)
+  pkg_check_modules(MOTIONSPACE_OSMESA IMPORTED_TARGET osmesa)
+  if(MOTIONSPACE_OSMESA_FOUND)
     set(MOTIONSPACE_HAVE_OSMESA ON)
-    list(APPEND MOTIONSPACE_RENDER_LIBS PkgConfig::OSMESA)
+    list(APPEND MOTIONSPACE_RENDER_LIBS PkgConfig::MOTIONSPACE_OSMESA)
   else()
     message(WARNING "OSMesa not found: `motionspace render` will report that rendering is unavailable")
   endif()
 endif()
 
 # jemalloc (Debian's libjemalloc-dev) replaces malloc in every motionspace program: freed memory
-# stays in the process (configured in src/runtime.cpp), because fresh pages fault slowly on VMs.
+# stays in the process (configured in src/process/process.cpp, linked by the executables only), because fresh pages fault slowly on VMs.
 find_library(JEMALLOC_LIBRARY NAMES jemalloc)
 set(MOTIONSPACE_HAVE_JEMALLOC OFF)
 if(JEMALLOC_LIBRARY)

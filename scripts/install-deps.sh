@@ -9,7 +9,9 @@ packages=(
   libtinygltf-dev libgtest-dev libbenchmark-dev
   libosmesa6-dev libstb-dev                  # headless rendering to PNG
   libjemalloc-dev                            # allocator that keeps freed pages (see include/motionspace/runtime.h)
-  python3-numpy                              # only for the test that opens our npz files with numpy
+  python3-numpy                              # the tests that open our npz files with numpy
+  python3-torch python3-dev pybind11-dev     # the Python module (same LibTorch as libtorch-dev; python/)
+  python3-pytest                             # its tests (python/tests)
   clang libclang-rt-14-dev                   # libFuzzer for the BVH parser fuzz test (tests/fuzz)
   gnuplot-nox                                # headless plots (PNG + SVG) of the analysis commands
   libnanoflann-dev                           # exact k-d tree nearest neighbours (Chamfer in completion)

@@ -2,7 +2,6 @@
 
 #include <dlfcn.h>
 #include <sched.h>
-#include <malloc.h>
 #include <torch/cuda.h>
 
 #include <ATen/Parallel.h>
@@ -13,37 +12,8 @@
 #include <fstream>
 #include <stdexcept>
 
-#include "motionspace/config.h"
-
-#if MOTIONSPACE_HAVE_JEMALLOC
-// Read by jemalloc when it initialises (before main): never purge freed pages back to the kernel,
-// so a training loop that frees and re-allocates the same large tensors never page-faults again.
-// Kept pages must also be reusable: with no purging, freed neighbours coalesce into ever larger
-// free extents, and by default (lg_extent_max_active_fit:6) an extent over 64x a request's size
-// may not serve it, so such requests mapped fresh pages and a completion at 100 frames x 10 000
-// points grew ~20 MB per step (live memory flat: 0.68 GB after 10 steps, 1.28 GB after 40).
-// 16 lets any kept extent up to 65 536x a request serve it: 0.51 GB after 10 and after 40 steps.
-extern "C" {
-const char* malloc_conf = "dirty_decay_ms:-1,muzzy_decay_ms:-1,background_thread:false,lg_extent_max_active_fit:16";
-}
-#endif
 
 namespace motionspace {
-
-void configure_memory_allocator() {
-#if MOTIONSPACE_HAVE_JEMALLOC
-  return;  // configured through malloc_conf above
-#endif
-  static const bool done = [] {
-    // glibc caps M_MMAP_THRESHOLD at HEAP_MAX_SIZE/2 (32 MiB on 64-bit); larger blocks still use
-    // mmap, smaller ones are recycled from the heap, which is never trimmed.
-    mallopt(M_MMAP_THRESHOLD, 32 * 1024 * 1024);
-    mallopt(M_TRIM_THRESHOLD, 1024 * 1024 * 1024);
-    mallopt(M_TOP_PAD, 256 * 1024 * 1024);
-    return true;
-  }();
-  (void)done;
-}
 
 int64_t resident_bytes() {
   std::ifstream statm("/proc/self/statm");

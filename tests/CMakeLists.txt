@@ -4,7 +4,7 @@ include(GoogleTest)
 file(GLOB_RECURSE MOTIONSPACE_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
 add_executable(motionspace_tests test_main.cpp ${MOTIONSPACE_TEST_SOURCES})
 target_include_directories(motionspace_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(motionspace_tests PRIVATE motionspace::core GTest::gtest PkgConfig::STB TinyGLTF::TinyGLTF)
+target_link_libraries(motionspace_tests PRIVATE motionspace::core motionspace::process GTest::gtest PkgConfig::MOTIONSPACE_STB TinyGLTF::TinyGLTF)
 target_link_options(motionspace_tests PRIVATE ${MOTIONSPACE_EXECUTABLE_LINK_OPTIONS})
 target_precompile_headers(motionspace_tests REUSE_FROM motionspace_core)
 target_compile_definitions(motionspace_tests PRIVATE
@@ -22,3 +22,9 @@ if(MOTIONSPACE_CLANGXX)
 else()
   message(STATUS "clang++ not found: the BVH fuzz test is not built (install clang and libclang-rt-14-dev)")
 endif()
+
+# The installed package: `cmake --install` into a scratch prefix, then the embedding example
+# (examples/cpp_embedding) configured with find_package(motionspace), built and run against it.
+add_test(NAME InstalledPackage COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.sh ${PROJECT_BINARY_DIR}
+  ${PROJECT_SOURCE_DIR}/examples/cpp_embedding ${CMAKE_CURRENT_BINARY_DIR}/consumer)
+set_tests_properties(InstalledPackage PROPERTIES TIMEOUT 600)

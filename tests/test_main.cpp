@@ -1,6 +1,6 @@
 #include <gtest/gtest.h>
 
-#include "motionspace/runtime.h"
+#include "motionspace/process.h"
 
 int main(int argc, char** argv) {
   motionspace::configure_memory_allocator();

@@ -1,23 +1,16 @@
 #pragma once
 /// @file runtime.h
-/// Process-wide settings every motionspace program applies at start-up.
+/// Threads, devices and memory queries. Nothing here changes the process unless called; the
+/// allocator and signal settings of programs are in process.h.
 #include <torch/types.h>
 
 #include <string>
 
 namespace motionspace {
 
-/// Keeps freed memory in the process instead of returning it to the kernel. On these VMs every
-/// fresh page faults slowly (~12 µs per 4 KiB page measured here), so LibTorch on glibc's default
-/// malloc re-faults every large temporary. Builds link jemalloc (Debian) configured never to purge
-/// and to reuse any kept extent (`malloc_conf` in runtime.cpp, applied before main; without the
-/// reuse, a long completion grew ~20 MB per step); without jemalloc this falls back to glibc
-/// `mallopt` (M_MMAP_THRESHOLD at its 32 MiB maximum, no trimming). Idempotent; called by the CLI,
-/// the tests and the benchmarks.
-void configure_memory_allocator();
-
 /// The process's resident memory now (bytes, from /proc/self/statm; -1 where that is unavailable).
-/// The tests use it to check that repeated steps keep memory flat under the allocator settings above.
+/// The tests use it to check that repeated steps keep memory flat under the allocator settings
+/// of `configure_memory_allocator` (process.h).
 int64_t resident_bytes();
 
 /// Sets the intra-op CPU thread count: `threads` > 0, else OMP_NUM_THREADS when set, else every

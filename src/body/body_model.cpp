@@ -163,8 +163,8 @@ torch::Tensor BodyModelImpl::posed_joints(const torch::Tensor& betas, const torc
   return rigid_transform(R, J, parents_).posed_joints + trans.unsqueeze(1);
 }
 
-torch::Tensor stature(BodyModel& model, const torch::Tensor& betas) {
-  auto v = model->shaped_vertices(betas);
+torch::Tensor stature(BodyModelImpl& model, const torch::Tensor& betas) {
+  auto v = model.shaped_vertices(betas);
   auto y = v.select(2, 1);
   return std::get<0>(y.max(1)) - std::get<0>(y.min(1));
 }

@@ -399,6 +399,22 @@ void descend_lbfgs(const CompletionProblem& pb, StartState& s, int evaluations) 
   s.weights = (torch::stack(s.term_scale) / (s.prior_scale * n_terms)).to(torch::kCPU);  // relative to the raw sum's unit weights
 }
 
+/// The result's variables and terms from start `start`'s final state `s` (data loss `total`).
+void keep_start(const CompletionProblem& pb, const StartState& s, int start, double total, CompletionResult& best) {
+  best.loss_total = total;
+  best.loss_dense = s.terms[0];
+  best.loss_mocap = s.terms[1];
+  best.loss_time = s.terms[2];
+  best.best_start = start;
+  best.z = s.z.detach().to(torch::kCPU).squeeze(0);
+  best.betas = s.beta.detach().to(torch::kCPU).squeeze(0);
+  best.yaw = s.yaw.item<double>();
+  best.translation = s.trans.detach().to(torch::kCPU);
+  best.weights = torch::zeros({3});
+  for (size_t q = 0; q < pb.term_ids.size(); ++q) best.weights[pb.term_ids[q]] = s.weights[static_cast<int64_t>(q)].item<float>();
+  best.iterations = s.steps;
+}
+
 /// Whether every observed frame has scan points or an observed marker (what a per-frame fit needs).
 bool every_frame_observed(const CompletionInput& in) {
   for (size_t f = 0; f < in.frames.size(); ++f) {
@@ -592,19 +608,13 @@ CompletionResult complete_motion(const MotionDecoder& decoder, BodyModelImpl& bo
     total_steps += s.steps;
     step_time += s.step_seconds;
     const double total = s.terms[0] + s.terms[1] + s.terms[2];
-    if (!(total < best.loss_total)) continue;
-    best.loss_total = total;
-    best.loss_dense = s.terms[0];
-    best.loss_mocap = s.terms[1];
-    best.loss_time = s.terms[2];
-    best.best_start = start;
-    best.z = s.z.detach().to(torch::kCPU).squeeze(0);
-    best.betas = s.beta.detach().to(torch::kCPU).squeeze(0);
-    best.yaw = s.yaw.item<double>();
-    best.translation = s.trans.detach().to(torch::kCPU);
-    best.weights = torch::zeros({3});
-    for (size_t q = 0; q < pb.term_ids.size(); ++q) best.weights[pb.term_ids[q]] = s.weights[static_cast<int64_t>(q)].item<float>();
-    best.iterations = s.steps;
+    if (total < best.loss_total) keep_start(pb, s, start, total, best);
+    const CompletionProgress progress{start, static_cast<int>(starts.size()), total, best.loss_total, since(t_start)};
+    const bool callback_stop = o.callback && o.callback(progress) == CallbackReturn::kStop;
+    if ((callback_stop || (o.stop && o.stop->load())) && start + 1 < static_cast<int>(starts.size())) {
+      best.stopped = true;
+      break;
+    }
   }
   // 4. The completed motion on every anchor, and per-frame residuals.
   finish_result(pb, best);

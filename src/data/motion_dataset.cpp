@@ -56,7 +56,7 @@ void check_format(const NpzFile& f, const std::string& expected) {
 }
 }  // namespace
 
-void RawDataset::save(const std::string& path) const {
+NpzWriter RawDataset::to_npz() const {
   const size_t S = motions.size();
   if (S == 0) throw std::invalid_argument("raw dataset: nothing to save");
   const int64_t J = motions[0].poses.size(1), NB = motions[0].betas.size(0);
@@ -90,15 +90,18 @@ void RawDataset::save(const std::string& path) const {
   w.add("source_end", torch::tensor(end, torch::kLong));
   write_attributes(w, attributes, S);
   write_text_attributes(w, text_attributes, S);
-  w.save(path);
+  return w;
 }
 
-RawDataset RawDataset::load(const std::string& path) {
-  const NpzFile f = NpzFile::load(path);
+void RawDataset::save(const std::string& path) const { to_npz().save(path); }
+
+RawDataset RawDataset::load(const std::string& path) { return from_npz(NpzFile::load(path)); }
+
+RawDataset RawDataset::from_npz(const NpzFile& f) {
   check_format(f, kRawFormat);
   auto offsets = f.tensor("offsets", torch::kLong, {-1});
   const int64_t S = offsets.size(0) - 1;
-  if (S < 1) throw ParseError(path, "offsets", "expected at least 2 entries, got " + std::to_string(offsets.size(0)));
+  if (S < 1) throw ParseError(f.path(), "offsets", "expected at least 2 entries, got " + std::to_string(offsets.size(0)));
   auto poses = f.tensor("poses", torch::kFloat, {-1, -1, 3});
   const int64_t total = poses.size(0);
   auto trans = f.tensor("trans", torch::kFloat, {total, 3});
@@ -109,10 +112,10 @@ RawDataset RawDataset::load(const std::string& path) {
   const auto labels = read_strings(f, "labels", S), sources = read_strings(f, "sources", S);
   auto off = offsets.accessor<int64_t, 1>();
   if (off[0] != 0 || off[S] != total)
-    throw ParseError(path, "offsets", "must start at 0 and end at the frame count " + std::to_string(total) + ", got " + std::to_string(off[0]) + " and " + std::to_string(off[S]));
+    throw ParseError(f.path(), "offsets", "must start at 0 and end at the frame count " + std::to_string(total) + ", got " + std::to_string(off[0]) + " and " + std::to_string(off[S]));
   RawDataset d;
   for (int64_t s = 0; s < S; ++s) {
-    if (off[s + 1] <= off[s]) throw ParseError(path, "offsets", "must be strictly increasing (sequence " + std::to_string(s) + " is empty)");
+    if (off[s + 1] <= off[s]) throw ParseError(f.path(), "offsets", "must be strictly increasing (sequence " + std::to_string(s) + " is empty)");
     RawMotion m;
     m.fps = fps[s].item<double>();
     m.poses = poses.slice(0, off[s], off[s + 1]).clone();
@@ -122,7 +125,7 @@ RawDataset RawDataset::load(const std::string& path) {
     m.source = sources[static_cast<size_t>(s)];
     m.source_start = start[s].item<int64_t>();
     m.source_end = end[s].item<int64_t>();
-    m.validate(path + " (sequence " + std::to_string(s) + ")");
+    m.validate(f.path() + " (sequence " + std::to_string(s) + ")");
     d.motions.push_back(std::move(m));
   }
   d.attributes = read_attributes(f, S);
@@ -204,8 +207,8 @@ void AnchoredDataset::validate(const std::string& where) const {
   if (!(tau.diff(1, 1) > 0).all().item<bool>()) throw ParseError(where, "tau", "timestamps must increase");
 }
 
-void AnchoredDataset::save(const std::string& path) const {
-  validate(path);
+NpzWriter AnchoredDataset::to_npz() const {
+  validate("anchored dataset");
   NpzWriter w;
   w.add_string("format", kAnchoredFormat);
   w.add("theta", theta);
@@ -218,11 +221,17 @@ void AnchoredDataset::save(const std::string& path) const {
   w.add("source_end", source_end);
   write_attributes(w, attributes, static_cast<size_t>(size()));
   write_text_attributes(w, text_attributes, static_cast<size_t>(size()));
-  w.save(path);
+  return w;
 }
 
-AnchoredDataset AnchoredDataset::load(const std::string& path) {
-  const NpzFile f = NpzFile::load(path);
+void AnchoredDataset::save(const std::string& path) const {
+  validate(path);
+  to_npz().save(path);
+}
+
+AnchoredDataset AnchoredDataset::load(const std::string& path) { return from_npz(NpzFile::load(path)); }
+
+AnchoredDataset AnchoredDataset::from_npz(const NpzFile& f) {
   check_format(f, kAnchoredFormat);
   AnchoredDataset d;
   d.theta = f.tensor("theta", torch::kFloat, {-1, -1, -1, 6});
@@ -236,7 +245,7 @@ AnchoredDataset AnchoredDataset::load(const std::string& path) {
   d.source_end = f.tensor("source_end", torch::kLong, {S});
   d.attributes = read_attributes(f, S);
   d.text_attributes = read_text_attributes(f, S);
-  d.validate(path);
+  d.validate(f.path());
   return d;
 }
 
@@ -317,6 +326,18 @@ AnchoredDataset concatenate(const AnchoredDataset& a, const AnchoredDataset& b) 
       d.text_attributes[name].insert(d.text_attributes[name].end(), b.text_attributes.at(name).begin(), b.text_attributes.at(name).end());
     }
   return d;
+}
+
+AnchoredDataset load_anchored_or_raw(const std::string& path, BodyModelImpl& body, int anchors) {
+  const NpzFile f = NpzFile::load(path);
+  const std::string format = f.has("format") ? f.string("format") : "";
+  if (format == "motionspace.anchored.v1") return AnchoredDataset::load(path);
+  if (format == "motionspace.raw.v1") {
+    AnchoringOptions o;
+    o.num_anchors = anchors;
+    return anchor_dataset(RawDataset::load(path), body, o);
+  }
+  throw ParseError(path, "format", "expected a motionspace anchored or raw dataset, got '" + format + "'");
 }
 
 }  // namespace motionspace

@@ -2,9 +2,12 @@
 
 #include <tiny_gltf.h>
 
+#include <cstdio>
 #include <cstring>
+#include <filesystem>
 
 #include "motionspace/io/atomic_file.h"
+#include "motionspace/io/mesh_io.h"
 #include "motionspace/io/npz.h"
 #include "motionspace/motion/rotation.h"
 
@@ -162,6 +165,44 @@ void write_glb(const std::string& path, BodyModelImpl& body, const AnchoredMotio
     tinygltf::TinyGLTF writer;
     if (!writer.WriteGltfSceneToFile(&m, tmp, true, true, false, true)) throw std::runtime_error(tmp + ": cannot write glb");
   });
+}
+
+std::vector<std::string> write_motions(const std::string& dir, const std::string& prefix, const DecodedMotion& m, const torch::Tensor& betas,
+                                       const std::vector<std::string>& labels, BodyModelImpl& body, const MotionOutputOptions& o) {
+  std::filesystem::create_directories(dir);
+  std::vector<std::string> wrote;
+  const int64_t S = m.theta.size(0);
+  for (int64_t s = 0; s < S; ++s) {
+    AnchoredMotion a;
+    a.theta = m.theta[s].to(torch::kCPU);
+    a.gamma = m.gamma[s].to(torch::kCPU);
+    a.tau = m.tau[s].to(torch::kCPU);
+    a.betas = betas[s].to(torch::kCPU);
+    a.label = s < static_cast<int64_t>(labels.size()) ? labels[static_cast<size_t>(s)] : "";
+    char base[64];
+    std::snprintf(base, sizeof base, "%s_%03lld", prefix.c_str(), static_cast<long long>(s));
+    const std::string stem = (std::filesystem::path(dir) / base).string();
+    write_amass_npz(stem + ".npz", a, o.fps);
+    wrote.push_back(stem + ".npz");
+    if (o.glb) {
+      write_glb(stem + ".glb", body, a, base);
+      wrote.push_back(stem + ".glb");
+    }
+    if (!o.meshes.empty()) {
+      torch::NoGradGuard no_grad;
+      const auto dev = body.device();
+      auto V = anchor_meshes(body, a.theta.unsqueeze(0).to(dev), a.gamma.unsqueeze(0).to(dev),
+                             a.betas.unsqueeze(0).narrow(1, 0, std::min<int64_t>(a.betas.size(0), body.num_betas())).to(dev))[0];
+      std::filesystem::create_directories(stem + "_anchors");
+      for (int64_t i = 0; i < V.size(0); ++i) {
+        char n[32];
+        std::snprintf(n, sizeof n, "anchor_%03lld.%s", static_cast<long long>(i), o.meshes.c_str());
+        write_mesh((std::filesystem::path(stem + "_anchors") / n).string(), V[i], body.faces());
+      }
+      wrote.push_back(stem + "_anchors/");
+    }
+  }
+  return wrote;
 }
 
 }  // namespace motionspace

@@ -211,6 +211,13 @@ NpyArray decode_npy(const std::string& blob, const std::string& file, const std:
   return a;
 }
 
+NpzFile NpzFile::from_arrays(std::string path, std::map<std::string, NpyArray> arrays) {
+  NpzFile f;
+  f.path_ = std::move(path);
+  f.arrays_ = std::move(arrays);
+  return f;
+}
+
 NpzFile NpzFile::load(const std::string& path) {
   int err = 0;
   zip_t* z = zip_open(path.c_str(), ZIP_RDONLY, &err);

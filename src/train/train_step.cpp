@@ -13,8 +13,8 @@ torch::Tensor sq_error(const torch::Tensor& a, const torch::Tensor& b) { return 
 
 }  // namespace
 
-TrainStep::TrainStep(Cvae model, BodyModel body, const TrainConfig& config, const MotionStats& stats, torch::Device device)
-    : model_(std::move(model)), body_(std::move(body)), config_(std::make_unique<TrainConfig>(config)), device_(device) {
+TrainStep::TrainStep(Cvae model, BodyModelImpl& body, const TrainConfig& config, const MotionStats& stats, torch::Device device)
+    : model_(std::move(model)), body_(std::static_pointer_cast<BodyModelImpl>(body.shared_from_this())), config_(std::make_unique<TrainConfig>(config)), device_(device) {
   theta_std_ = stats.theta_std.to(device);
   gamma_std_ = stats.gamma_std.to(device);
   tau_std_ = stats.tau_std.to(device);

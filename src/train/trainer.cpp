@@ -5,15 +5,10 @@
 #include <nlohmann/json.hpp>
 #include <torch/optim/adam.h>
 #include <torch/serialize.h>
-#include <unistd.h>
 
-#include <atomic>
 #include <chrono>
 #include <cmath>
-#include <csignal>
-#include <cstdio>
 #include <filesystem>
-#include <iostream>
 #include <set>
 #include <sstream>
 
@@ -29,24 +24,6 @@ namespace fs = std::filesystem;
 using json = nlohmann::json;
 using Clock = std::chrono::steady_clock;
 
-std::atomic<int> g_stop_signal{0};
-extern "C" void on_stop_signal(int sig) { g_stop_signal = sig; }
-
-/// Installs SIGINT/SIGTERM handlers for the lifetime of a training run.
-struct SignalScope {
-  using Handler = void (*)(int);
-  Handler old_int, old_term;
-  SignalScope() {
-    g_stop_signal = 0;
-    old_int = std::signal(SIGINT, on_stop_signal);
-    old_term = std::signal(SIGTERM, on_stop_signal);
-  }
-  ~SignalScope() {
-    std::signal(SIGINT, old_int);
-    std::signal(SIGTERM, old_term);
-  }
-};
-
 double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
 torch::Tensor string_to_tensor(const std::string& s) {
@@ -55,14 +32,6 @@ torch::Tensor string_to_tensor(const std::string& s) {
 std::string tensor_to_string(const torch::Tensor& t) {
   auto c = t.contiguous();
   return std::string(reinterpret_cast<const char*>(c.data_ptr<uint8_t>()), static_cast<size_t>(c.numel()));
-}
-
-std::string format_duration(double s) {
-  char buf[32];
-  if (s >= 3600) std::snprintf(buf, sizeof buf, "%dh%02dm", static_cast<int>(s / 3600), static_cast<int>(s / 60) % 60);
-  else if (s >= 60) std::snprintf(buf, sizeof buf, "%dm%02ds", static_cast<int>(s / 60), static_cast<int>(s) % 60);
-  else std::snprintf(buf, sizeof buf, "%.0fs", s);
-  return buf;
 }
 
 /// Everything that defines where a run is: written to last.pt.
@@ -264,202 +233,294 @@ std::pair<Cvae, MotionStats> initial_model(const AnchoredDataset& train_part, co
 }
 
 // ---------------------------------------------------------------------------------------------
-TrainSummary train(const AnchoredDataset& data, BodyModel& body, const TrainConfig& config_in, const TrainRunOptions& run) {
-  const auto t_start = Clock::now();
+namespace {
+
+/// The training and validation motions of a run, on its device for the whole run.
+struct RunData {
+  AnchoredDataset train_part, val_part;
+  torch::Tensor tr_theta, tr_gamma, tr_tau, tr_betas;  ///< [S,N,J,6], [S,N,3], [S,N], [S,NB]
+  torch::Tensor va_theta, va_gamma, va_tau, va_betas;
+  int64_t num_train() const { return tr_theta.size(0); }
+};
+
+/// Step 1 of a run: split by source (never by frames) and record the split in split.json.
+RunData split_run_data(const AnchoredDataset& data, const TrainConfig& config, BodyModelImpl& body, const TrainRunOptions& run) {
+  RunData d;
+  std::tie(d.train_part, d.val_part) = split_by_source(data, config, body);
+  const auto dev = run.device;
+  d.tr_theta = d.train_part.theta.to(dev), d.tr_gamma = d.train_part.gamma.to(dev), d.tr_tau = d.train_part.tau.to(dev);
+  d.tr_betas = d.train_part.betas.to(dev);
+  d.va_theta = d.val_part.theta.to(dev), d.va_gamma = d.val_part.gamma.to(dev), d.va_tau = d.val_part.tau.to(dev);
+  d.va_betas = d.val_part.betas.to(dev);
+  json split = {{"validation_sources", json::array()}, {"train_motions", d.num_train()}, {"validation_motions", d.val_part.size()}};
+  const std::set<std::string> sources(d.val_part.sources.begin(), d.val_part.sources.end());
+  for (const auto& s : sources) split["validation_sources"].push_back(s);
+  write_file_atomically((fs::path(run.run_dir) / "split.json").string(), split.dump(2) + "\n");
+  return d;
+}
+
+/// One call of `train`: the model, its optimiser and GradNorm, and where the run is (RunState).
+class TrainingRun {
+ public:
+  TrainingRun(const AnchoredDataset& data, BodyModelImpl& body, const TrainConfig& config, const TrainRunOptions& run)
+      : config_(config),
+        run_(run),
+        body_(body),
+        data_(split_run_data(data, config, body, run)),
+        last_path_((fs::path(run.run_dir) / "last.pt").string()),
+        shuffle_gen_(at::detail::createCPUGenerator(config.seed + 1)) {
+    torch::manual_seed(config.seed);
+    auto [model, stats] = initial_model(data_.train_part, config);
+    model_ = model;
+    model_->to(run.device);
+    trainer_ = std::make_unique<TrainStep>(model_, body, config, stats, run.device);
+    steps_per_epoch_ = (data_.num_train() + config.batch_size - 1) / config.batch_size;
+  }
+
+  /// Step 2 (with --resume): model, optimiser, GradNorm, RNG states and the position in the epoch from last.pt.
+  void resume();
+  /// Step 3: the loops over both phases. @return false when stopped (last.pt saved)
+  bool run_phases();
+  /// Step 4: best.pt and config.json of a finished run; the summary.
+  TrainSummary finish(bool completed, Clock::time_point start);
+
+ private:
+  /// Moves on to the next phase (fresh optimiser and GradNorm; phase 2 starts from the best phase-1 model).
+  void next_phase();
+  /// One epoch's steps from st_.step on. @return false when stopped
+  bool run_epoch(int epochs, double& seen, std::map<std::string, torch::Tensor>& sums);
+  /// After an epoch: validation, best checkpoints, last.pt, log.jsonl, the callback's end-of-epoch report.
+  /// @return false when the callback asks to stop
+  bool end_epoch(int epochs, double lr, double seconds, double seen, const std::map<std::string, torch::Tensor>& sums);
+  double validation_error_mm();
+  bool stop_requested(const TrainProgress& progress) const;
+  void save(const std::string& path) { save_checkpoint(path, *model_, trainer_->optimizer(), trainer_->gradnorm(), st_, config_, shuffle_gen_); }
+
+  const TrainConfig& config_;
+  const TrainRunOptions& run_;
+  BodyModelImpl& body_;
+  RunData data_;
+  std::string last_path_;
+  at::Generator shuffle_gen_;
+  Cvae model_{nullptr};
+  std::unique_ptr<TrainStep> trainer_;
+  RunState st_;
+  int64_t steps_per_epoch_ = 0;
+  Clock::time_point last_loss_read_ = Clock::now();
+};
+
+void TrainingRun::resume() {
+  torch::serialize::InputArchive a;
+  load_archive(a, last_path_);
+  const json meta = read_meta(a, last_path_);
+  // Compared through from_json, so keys added since the checkpoint was written take their defaults.
+  if (TrainConfig::from_json(meta["config"]).to_json() != config_.to_json())
+    throw ParseError(last_path_, "config", "the checkpoint was trained with another configuration: " + meta["config"].dump() +
+                                              " (now " + config_.to_json().dump() + ")");
+  load_model_from(a, *model_, last_path_);
+  st_.phase = meta["phase"];
+  st_.epoch = meta["epoch"];
+  st_.step = meta["step"];
+  st_.best_phase1 = meta["best_phase1"];
+  st_.best_phase2 = meta["best_phase2"];
+  st_.log = meta["log"];
+  for (int p = 0; p < 3; ++p) {
+    st_.step_time[p] = meta["step_time"][p];
+    st_.gradnorm_time[p] = meta["gradnorm_time"][p];
+    st_.steps[p] = meta["steps"][p];
+  }
+  if (st_.phase == 2) trainer_->start_phase(2);
+  try {
+    torch::serialize::InputArchive o;
+    a.read("optimizer", o);
+    trainer_->optimizer().load(o);
+    trainer_->gradnorm().load(a);
+    torch::Tensor global_state, shuffle_state;
+    a.read("rng_global", global_state);
+    a.read("rng_shuffle", shuffle_state);
+    auto global = at::detail::getDefaultCPUGenerator();
+    global.set_state(global_state);
+    shuffle_gen_.set_state(shuffle_state);
+    a.read("permutation", st_.permutation);
+    st_.permutation = st_.permutation.numel() ? st_.permutation.to(run_.device) : torch::Tensor();
+  } catch (const c10::Error& e) {
+    std::string what = e.what_without_backtrace();
+    throw ParseError(last_path_, "optimizer", "corrupt checkpoint: " + what.substr(0, what.find('\n')));
+  }
+}
+
+void TrainingRun::next_phase() {
+  st_.phase += 1;
+  st_.epoch = 0;
+  st_.step = 0;
+  st_.permutation = torch::Tensor();
+  if (st_.phase != 2) return;
+  trainer_->start_phase(2);
+  const std::string phase1_best = (fs::path(run_.run_dir) / "phase1_best.pt").string();
+  if (config_.epochs_phase2 > 0 && fs::exists(phase1_best)) {
+    torch::serialize::InputArchive a;
+    load_archive(a, phase1_best);
+    load_model_from(a, *model_, phase1_best);
+  }
+}
+
+double TrainingRun::validation_error_mm() {
+  model_->eval();
+  torch::NoGradGuard no_grad;
+  auto out = model_->forward(data_.va_theta, data_.va_gamma, data_.va_tau, data_.va_betas);
+  auto err = vertex_error(body_, data_.va_theta, data_.va_gamma, out.motion.theta, out.motion.gamma, data_.va_betas, 16,
+                          trainer_->spatial_vertex_ids());
+  model_->train();
+  return err.mean_mm;
+}
+
+bool TrainingRun::stop_requested(const TrainProgress& progress) const {
+  const bool callback_stop = run_.callback && run_.callback(progress) == CallbackReturn::kStop;
+  return callback_stop || (run_.stop && run_.stop->load());
+}
+
+bool TrainingRun::run_epoch(int epochs, double& seen, std::map<std::string, torch::Tensor>& sums) {
+  const int phase = st_.phase;
+  const int64_t n_train = data_.num_train();
+  for (; st_.step < steps_per_epoch_; ++st_.step) {
+    const auto step_start = Clock::now();
+    auto idx = st_.permutation.narrow(0, st_.step * config_.batch_size, std::min<int64_t>(config_.batch_size, n_train - st_.step * config_.batch_size));
+    const MotionBatch batch{data_.tr_theta.index_select(0, idx), data_.tr_gamma.index_select(0, idx), data_.tr_tau.index_select(0, idx),
+                            data_.tr_betas.index_select(0, idx)};
+    StepLosses losses = trainer_->run(batch);
+    const double n = static_cast<double>(idx.size(0));
+    losses.parts["loss"] = losses.total;
+    for (auto& [k, v] : losses.parts) sums[k] = sums.count(k) ? sums[k] + v.detach() * n : v.detach() * n;
+    seen += n;
+    st_.step_time[phase] += seconds_since(step_start);
+    st_.gradnorm_time[phase] += trainer_->last_gradnorm_seconds();
+    st_.steps[phase] += 1;
+
+    TrainProgress progress{phase, st_.epoch, epochs, st_.step + 1, steps_per_epoch_};
+    const double per_step = st_.step_time[phase] / static_cast<double>(st_.steps[phase]);
+    progress.seconds_remaining = per_step * static_cast<double>((epochs - st_.epoch - 1) * steps_per_epoch_ + (steps_per_epoch_ - st_.step - 1));
+    if (run_.callback && seconds_since(last_loss_read_) >= run_.loss_interval_s) {  // the loss's host sync, rarely
+      last_loss_read_ = Clock::now();
+      progress.loss = sums["loss"].item<double>() / seen;
+    }
+    if (stop_requested(progress)) {
+      st_.step += 1;
+      save(last_path_);
+      return false;
+    }
+  }
+  return true;
+}
+
+bool TrainingRun::end_epoch(int epochs, double lr, double seconds, double seen, const std::map<std::string, torch::Tensor>& sums) {
+  const int phase = st_.phase;
+  const double val_mm = validation_error_mm();
+  st_.epoch += 1;
+  st_.step = 0;
+  json record = {{"phase", phase}, {"epoch", st_.epoch}, {"lr", lr}, {"val_vertex_mm", val_mm}, {"seconds", seconds}};
+  // An epoch resumed after its last step has no steps of its own left to average.
+  if (seen > 0)
+    for (auto& [k, v] : sums) record["train"][k] = v.item<double>() / seen;
+  const auto weights = trainer_->gradnorm().weights().cpu();
+  const std::vector<std::string> names = trainer_->weighted_terms();
+  for (size_t i = 0; i < names.size(); ++i) record["weights"][names[i]] = weights[static_cast<int64_t>(i)].item<double>();
+  st_.log.push_back(record);
+  double& best = phase == 1 ? st_.best_phase1 : st_.best_phase2;
+  if (val_mm < best) {
+    best = val_mm;
+    save((fs::path(run_.run_dir) / (phase == 1 ? "phase1_best.pt" : "best.pt")).string());
+  }
+  save(last_path_);
+  std::string lines;
+  for (const auto& r : st_.log) lines += r.dump() + "\n";
+  write_file_atomically((fs::path(run_.run_dir) / "log.jsonl").string(), lines);
+
+  TrainProgress progress{phase, st_.epoch, epochs, steps_per_epoch_, steps_per_epoch_};
+  progress.loss = seen > 0 ? record["train"]["loss"].get<double>() : std::numeric_limits<double>::quiet_NaN();
+  progress.end_of_epoch = true;
+  progress.val_mm = val_mm;
+  progress.best_mm = best;
+  progress.epoch_seconds = seconds;
+  return !stop_requested(progress);
+}
+
+bool TrainingRun::run_phases() {
+  model_->train();
+  while (st_.phase <= 2) {
+    const int epochs = st_.phase == 1 ? config_.epochs_phase1 : config_.epochs_phase2;
+    if (st_.epoch >= epochs) {
+      next_phase();
+      continue;
+    }
+    // Cosine learning-rate schedule over the phase.
+    const double progress_fraction = epochs > 1 ? static_cast<double>(st_.epoch) / (epochs - 1) : 0.0;
+    const double lr0 = st_.phase == 1 ? config_.lr : config_.lr_phase2;
+    const double lr = lr0 * (config_.lr_final_fraction + (1 - config_.lr_final_fraction) * 0.5 * (1 + std::cos(M_PI * progress_fraction)));
+    trainer_->set_learning_rate(lr);
+    if (!st_.permutation.defined() || st_.step == 0)
+      st_.permutation = torch::randperm(data_.num_train(), shuffle_gen_, torch::kLong).to(run_.device);
+    const auto epoch_start = Clock::now();
+    double seen = 0;
+    std::map<std::string, torch::Tensor> sums;  // Σ over the epoch's motions, on the device
+    if (!run_epoch(epochs, seen, sums)) return false;
+    if (!end_epoch(epochs, lr, seconds_since(epoch_start), seen, sums)) {
+      save(last_path_);
+      return false;
+    }
+  }
+  return true;
+}
+
+TrainSummary TrainingRun::finish(bool completed, Clock::time_point start) {
+  TrainSummary summary;
+  summary.train_motions = data_.num_train();
+  summary.val_motions = data_.val_part.size();
+  summary.interrupted = !completed;
+  if (completed) {
+    // Without phase 2 the phase-1 best is the best model.
+    if (config_.epochs_phase2 == 0)
+      fs::copy_file(fs::path(run_.run_dir) / "phase1_best.pt", fs::path(run_.run_dir) / "best.pt", fs::copy_options::overwrite_existing);
+    write_file_atomically((fs::path(run_.run_dir) / "config.json").string(), config_.to_json().dump(2) + "\n");
+    summary.epochs_phase1 = config_.epochs_phase1;
+    summary.epochs_phase2 = config_.epochs_phase2;
+    summary.best_val_mm_phase1 = st_.best_phase1;
+    summary.best_val_mm_phase2 = config_.epochs_phase2 > 0 ? st_.best_phase2 : st_.best_phase1;
+    for (int p = 1; p <= 2; ++p) {
+      const double n = std::max<double>(1, static_cast<double>(st_.steps[p]));
+      (p == 1 ? summary.step_ms_phase1 : summary.step_ms_phase2) = 1000 * st_.step_time[p] / n;
+      (p == 1 ? summary.gradnorm_ms_phase1 : summary.gradnorm_ms_phase2) = 1000 * st_.gradnorm_time[p] / n;
+    }
+  }
+  summary.seconds = seconds_since(start);
+  return summary;
+}
+
+}  // namespace
+
+TrainSummary train(const AnchoredDataset& data, BodyModelImpl& body, const TrainConfig& config_in, const TrainRunOptions& run) {
+  const auto start = Clock::now();
   TrainConfig config = config_in;
   data.validate("training data");
   config.model.num_anchors(data.theta.size(1)).num_joints(data.theta.size(2));
   config.validate();
-  const auto dev = run.device;
   fs::create_directories(run.run_dir);
-  const std::string last_path = (fs::path(run.run_dir) / "last.pt").string();
+  TrainingRun training(data, body, config, run);
+  if (run.resume) training.resume();
+  const bool completed = training.run_phases();
+  return training.finish(completed, start);
+}
 
-  // 1. Split by source; training tensors live on the device for the whole run.
-  const auto [train_part, val_part] = split_by_source(data, config, *body);
-  const auto tr_theta = train_part.theta.to(dev), tr_gamma = train_part.gamma.to(dev), tr_tau = train_part.tau.to(dev),
-             tr_betas = train_part.betas.to(dev);
-  const auto va_theta = val_part.theta.to(dev), va_gamma = val_part.gamma.to(dev), va_betas = val_part.betas.to(dev),
-             va_tau = val_part.tau.to(dev);
-  const int64_t n_train = tr_theta.size(0);
-  {
-    json split = {{"validation_sources", json::array()}, {"train_motions", n_train}, {"validation_motions", val_part.size()}};
-    std::set<std::string> vs(val_part.sources.begin(), val_part.sources.end());
-    for (const auto& s : vs) split["validation_sources"].push_back(s);
-    write_file_atomically((fs::path(run.run_dir) / "split.json").string(), split.dump(2) + "\n");
-  }
+void write_training_data_record(const std::string& run_dir, const std::string& data_path, int64_t anchors) {
+  write_file_atomically((fs::path(run_dir) / "data.json").string(),
+                        json{{"data", fs::absolute(data_path).string()}, {"anchors", anchors}}.dump(2) + "\n");
+}
 
-  // 2. Model, optimiser, GradNorm, RNG.
-  torch::manual_seed(config.seed);
-  auto initial = initial_model(train_part, config);
-  Cvae model = initial.first;
-  const MotionStats stats = initial.second;
-  model->to(dev);
-  auto shuffle_gen = at::detail::createCPUGenerator(config.seed + 1);
-  TrainStep trainer(model, body, config, stats, dev);
-  RunState st;
-
-  // 3. Resume.
-  if (run.resume) {
-    torch::serialize::InputArchive a;
-    load_archive(a, last_path);
-    const json meta = read_meta(a, last_path);
-    // Compared through from_json, so keys added since the checkpoint was written take their defaults.
-    if (TrainConfig::from_json(meta["config"]).to_json() != config.to_json())
-      throw ParseError(last_path, "config", "the checkpoint was trained with another configuration: " + meta["config"].dump() +
-                                                " (now " + config.to_json().dump() + ")");
-    load_model_from(a, *model, last_path);
-    st.phase = meta["phase"];
-    st.epoch = meta["epoch"];
-    st.step = meta["step"];
-    st.best_phase1 = meta["best_phase1"];
-    st.best_phase2 = meta["best_phase2"];
-    st.log = meta["log"];
-    for (int p = 0; p < 3; ++p) {
-      st.step_time[p] = meta["step_time"][p];
-      st.gradnorm_time[p] = meta["gradnorm_time"][p];
-      st.steps[p] = meta["steps"][p];
-    }
-    if (st.phase == 2) trainer.start_phase(2);
-    try {
-      torch::serialize::InputArchive o;
-      a.read("optimizer", o);
-      trainer.optimizer().load(o);
-      trainer.gradnorm().load(a);
-      torch::Tensor g, s;
-      a.read("rng_global", g);
-      a.read("rng_shuffle", s);
-      {
-        auto global = at::detail::getDefaultCPUGenerator();
-        global.set_state(g);
-      }
-      shuffle_gen.set_state(s);
-      a.read("permutation", st.permutation);
-      st.permutation = st.permutation.numel() ? st.permutation.to(dev) : torch::Tensor();
-    } catch (const c10::Error& e) {
-      std::string what = e.what_without_backtrace();
-      throw ParseError(last_path, "optimizer", "corrupt checkpoint: " + what.substr(0, what.find('\n')));
-    }
-  }
-
-  // 4. The loops.
-  SignalScope signals;
-  TrainSummary summary;
-  summary.train_motions = n_train;
-  summary.val_motions = val_part.size();
-  const bool tty = run.progress && ::isatty(STDERR_FILENO);
-  auto last_progress = Clock::now();
-  const int64_t steps_per_epoch = (n_train + config.batch_size - 1) / config.batch_size;
-  auto validate = [&]() {
-    model->eval();
-    torch::NoGradGuard no_grad;
-    auto out = model->forward(va_theta, va_gamma, va_tau, va_betas);
-    auto err = vertex_error(*body, va_theta, va_gamma, out.motion.theta, out.motion.gamma, va_betas, 16, trainer.spatial_vertex_ids());
-    model->train();
-    return err.mean_mm;
-  };
-  model->train();
-  while (st.phase <= 2) {
-    const int phase = st.phase;
-    const int epochs = phase == 1 ? config.epochs_phase1 : config.epochs_phase2;
-    if (st.epoch >= epochs) {
-      // Phase finished: move on (fresh optimiser and GradNorm for the new loss).
-      st.phase += 1;
-      st.epoch = 0;
-      st.step = 0;
-      st.permutation = torch::Tensor();
-      if (st.phase == 2) {
-        trainer.start_phase(2);
-        if (config.epochs_phase2 > 0 && fs::exists(fs::path(run.run_dir) / "phase1_best.pt")) {
-          // Phase 2 starts from the best phase-1 model.
-          torch::serialize::InputArchive a;
-          load_archive(a, (fs::path(run.run_dir) / "phase1_best.pt").string());
-          load_model_from(a, *model, (fs::path(run.run_dir) / "phase1_best.pt").string());
-        }
-      }
-      continue;
-    }
-    // Cosine learning-rate schedule over the phase.
-    const double progress_frac = epochs > 1 ? static_cast<double>(st.epoch) / (epochs - 1) : 0.0;
-    const double lr0 = phase == 1 ? config.lr : config.lr_phase2;
-    const double lr = lr0 * (config.lr_final_fraction + (1 - config.lr_final_fraction) * 0.5 * (1 + std::cos(M_PI * progress_frac)));
-    trainer.set_learning_rate(lr);
-    if (!st.permutation.defined() || st.step == 0) st.permutation = torch::randperm(n_train, shuffle_gen, torch::kLong).to(dev);
-    const auto t_epoch = Clock::now();
-    double seen = 0;
-    std::map<std::string, torch::Tensor> acc;  // Σ over the epoch's motions, on the device
-    for (; st.step < steps_per_epoch; ++st.step) {
-      const auto t_step = Clock::now();
-      auto idx = st.permutation.narrow(0, st.step * config.batch_size, std::min<int64_t>(config.batch_size, n_train - st.step * config.batch_size));
-      const MotionBatch batch{tr_theta.index_select(0, idx), tr_gamma.index_select(0, idx), tr_tau.index_select(0, idx),
-                              tr_betas.index_select(0, idx)};
-      StepLosses losses = trainer.run(batch);
-      const double n = static_cast<double>(idx.size(0));
-      losses.parts["loss"] = losses.total;
-      for (auto& [k, v] : losses.parts) acc[k] = acc.count(k) ? acc[k] + v.detach() * n : v.detach() * n;
-      seen += n;
-      st.step_time[phase] += seconds_since(t_step);
-      st.gradnorm_time[phase] += trainer.last_gradnorm_seconds();
-      st.steps[phase] += 1;
-      if (tty && seconds_since(last_progress) > 0.5) {  // the display's host sync, at most twice a second
-        last_progress = Clock::now();
-        const double frac = static_cast<double>(st.step + 1) / steps_per_epoch;
-        const double per_step = st.step_time[phase] / static_cast<double>(st.steps[phase]);
-        const double remaining = per_step * static_cast<double>((epochs - st.epoch - 1) * steps_per_epoch + (steps_per_epoch - st.step - 1));
-        const int bar = static_cast<int>(frac * 24);
-        std::fprintf(stderr, "\r[phase %d] epoch %d/%d [%s%s] %3.0f%% ETA %s loss %.4g   ", phase, st.epoch + 1, epochs,
-                     std::string(static_cast<size_t>(bar), '#').c_str(), std::string(static_cast<size_t>(24 - bar), '.').c_str(), 100 * frac,
-                     format_duration(remaining).c_str(), acc["loss"].item<double>() / seen);
-        std::fflush(stderr);
-      }
-      if (g_stop_signal || (run.stop_after_steps >= 0 && st.steps[1] + st.steps[2] >= run.stop_after_steps)) {
-        st.step += 1;
-        save_checkpoint(last_path, *model, trainer.optimizer(), trainer.gradnorm(), st, config, shuffle_gen);
-        if (tty) std::fprintf(stderr, "\n");
-        summary.interrupted = true;
-        summary.seconds = seconds_since(t_start);
-        return summary;
-      }
-    }
-    // End of epoch: validation, best checkpoints, last.pt, log.
-    const double val_mm = validate();
-    st.epoch += 1;
-    st.step = 0;
-    json rec = {{"phase", phase}, {"epoch", st.epoch}, {"lr", lr}, {"val_vertex_mm", val_mm}, {"seconds", seconds_since(t_epoch)}};
-    for (auto& [k, v] : acc) rec["train"][k] = v.item<double>() / seen;
-    auto w = trainer.gradnorm().weights().cpu();
-    const std::vector<std::string> names = trainer.weighted_terms();
-    for (size_t i = 0; i < names.size(); ++i) rec["weights"][names[i]] = w[static_cast<int64_t>(i)].item<double>();
-    st.log.push_back(rec);
-    double& best = phase == 1 ? st.best_phase1 : st.best_phase2;
-    if (val_mm < best) {
-      best = val_mm;
-      save_checkpoint((fs::path(run.run_dir) / (phase == 1 ? "phase1_best.pt" : "best.pt")).string(), *model, trainer.optimizer(),
-                      trainer.gradnorm(), st, config, shuffle_gen);
-    }
-    save_checkpoint(last_path, *model, trainer.optimizer(), trainer.gradnorm(), st, config, shuffle_gen);
-    std::string lines;
-    for (const auto& r : st.log) lines += r.dump() + "\n";
-    write_file_atomically((fs::path(run.run_dir) / "log.jsonl").string(), lines);
-    if (run.progress) {
-      if (tty) std::fprintf(stderr, "\r");
-      std::fprintf(stderr, "[phase %d] epoch %d/%d loss %.4g val %.1f mm (best %.1f) %.1fs%s\n", phase, st.epoch, epochs, acc["loss"].item<double>() / seen,
-                   val_mm, best, seconds_since(t_epoch), tty ? "                    " : "");
-    }
-  }
-  // 5. Without phase 2 the phase-1 best is the best model.
-  if (config.epochs_phase2 == 0) fs::copy_file(fs::path(run.run_dir) / "phase1_best.pt", fs::path(run.run_dir) / "best.pt", fs::copy_options::overwrite_existing);
-  write_file_atomically((fs::path(run.run_dir) / "config.json").string(), config.to_json().dump(2) + "\n");
-  summary.epochs_phase1 = config.epochs_phase1;
-  summary.epochs_phase2 = config.epochs_phase2;
-  summary.best_val_mm_phase1 = st.best_phase1;
-  summary.best_val_mm_phase2 = config.epochs_phase2 > 0 ? st.best_phase2 : st.best_phase1;
-  for (int p = 1; p <= 2; ++p) {
-    const double n = std::max<double>(1, static_cast<double>(st.steps[p]));
-    (p == 1 ? summary.step_ms_phase1 : summary.step_ms_phase2) = 1000 * st.step_time[p] / n;
-    (p == 1 ? summary.gradnorm_ms_phase1 : summary.gradnorm_ms_phase2) = 1000 * st.gradnorm_time[p] / n;
-  }
-  summary.seconds = seconds_since(t_start);
-  return summary;
+std::string read_training_data_record(const std::string& run_dir) {
+  const std::string record = (fs::path(run_dir) / "data.json").string();
+  if (!fs::exists(record)) throw ParseError(record, "", "the run does not record its training data (trained before this version?)");
+  const auto j = json::parse(read_file(record), nullptr, false);
+  if (j.is_discarded() || !j.contains("data") || !j["data"].is_string()) throw ParseError(record, "data", "missing key");
+  return j["data"].get<std::string>();
 }
 
 TrainedModel load_trained_model(const std::string& run_dir, const std::string& which, torch::Device device) {

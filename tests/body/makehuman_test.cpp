@@ -110,7 +110,7 @@ TEST(MakeHuman, ShapeSpaceIsRealisticAndCompact) {
   auto b = torch::zeros({3, d.num_betas()});
   b[0][0] = -3.0;
   b[2][0] = 3.0;
-  auto h = stature(body, b);
+  auto h = stature(*body, b);
   std::cout << "[ MAKEHUMAN] stature at beta1 = -3, 0, +3: " << h[0].item<double>() << ", " << h[1].item<double>() << ", " << h[2].item<double>() << " m\n";
   const double lo = std::min(h[0].item<double>(), h[2].item<double>()), hi = std::max(h[0].item<double>(), h[2].item<double>());
   EXPECT_GT(lo, 1.2);

@@ -85,7 +85,7 @@ TEST(ProceduralBody, ShapeSpaceOrderedAndRealistic) {
   auto b = torch::zeros({3, d.num_betas()});
   b[1][0] = -3;
   b[2][0] = 3;
-  auto st = stature(body, b);
+  auto st = stature(*body, b);
   EXPECT_GT(st[0].item<double>(), 1.6);
   EXPECT_LT(st[0].item<double>(), 1.85);
   EXPECT_LT(st[1].item<double>(), st[0].item<double>() - 0.15);

@@ -52,9 +52,8 @@ TEST(Trainer, RunFolderAndResumeGiveTheSameResult) {
   auto data = small_data(48, 5, 20);
   const auto dir = test::temp_dir("train");
   TrainRunOptions run;
-  run.progress = false;
   run.run_dir = dir + "/full";
-  auto s = train(data, test::procedural_body(), tiny_config(), run);
+  auto s = train(data, *test::procedural_body(), tiny_config(), run);
   EXPECT_FALSE(s.interrupted);
   EXPECT_GT(s.best_val_mm_phase1, 0.0);
   for (const char* f : {"config.json", "split.json", "log.jsonl", "last.pt", "phase1_best.pt", "best.pt"})
@@ -69,14 +68,39 @@ TEST(Trainer, RunFolderAndResumeGiveTheSameResult) {
   }
   EXPECT_EQ(lines, 3);
 
-  // Interrupted after 3 steps (mid-epoch), then resumed: identical parameters at the end.
+  // Stopped by the callback after 2 steps (mid-epoch), then resumed: identical parameters at the end.
   TrainRunOptions part = run;
   part.run_dir = dir + "/resumed";
-  part.stop_after_steps = 3;
-  EXPECT_TRUE(train(data, test::procedural_body(), tiny_config(), part).interrupted);
-  part.stop_after_steps = -1;
+  std::vector<TrainProgress> reports;
+  part.callback = [&reports](const TrainProgress& p) {
+    reports.push_back(p);
+    return reports.size() == 2 ? CallbackReturn::kStop : CallbackReturn::kContinue;
+  };
+  EXPECT_TRUE(train(data, *test::procedural_body(), tiny_config(), part).interrupted);
+  ASSERT_EQ(reports.size(), 2u);
+  EXPECT_EQ(reports[1].phase, 1);
+  EXPECT_EQ(reports[1].step, 2);
+  EXPECT_FALSE(reports[1].end_of_epoch);
+  EXPECT_GT(reports[1].steps_per_epoch, 2);
+  // The stop flag (StopOnSignals' in the CLI) is polled after every step too.
+  std::atomic<bool> stop{true};
+  TrainRunOptions flagged = run;
+  flagged.run_dir = dir + "/flagged";
+  flagged.stop = &stop;
+  EXPECT_TRUE(train(data, *test::procedural_body(), tiny_config(), flagged).interrupted);
+  // Resumed to the end; every epoch reports its validation error once.
+  int epochs_reported = 0;
+  part.callback = [&epochs_reported](const TrainProgress& p) {
+    if (p.end_of_epoch) {
+      EXPECT_GT(p.val_mm, 0.0);
+      EXPECT_FALSE(std::isnan(p.loss));
+      ++epochs_reported;
+    }
+    return CallbackReturn::kContinue;
+  };
   part.resume = true;
-  EXPECT_FALSE(train(data, test::procedural_body(), tiny_config(), part).interrupted);
+  EXPECT_FALSE(train(data, *test::procedural_body(), tiny_config(), part).interrupted);
+  EXPECT_EQ(epochs_reported, 3);
   auto a = load_trained_model(run.run_dir, "last"), b = load_trained_model(part.run_dir, "last");
   auto pa = a.model->parameters(), pb = b.model->parameters();
   ASSERT_EQ(pa.size(), pb.size());
@@ -85,10 +109,10 @@ TEST(Trainer, RunFolderAndResumeGiveTheSameResult) {
   // A mismatched configuration or a corrupt checkpoint is a clear error.
   auto other = tiny_config();
   other.model.latent_dim(9);
-  EXPECT_THROW(train(data, test::procedural_body(), other, part), ParseError);
+  EXPECT_THROW(train(data, *test::procedural_body(), other, part), ParseError);
   std::ofstream(part.run_dir + "/last.pt") << "not a checkpoint";
   try {
-    train(data, test::procedural_body(), tiny_config(), part);
+    train(data, *test::procedural_body(), tiny_config(), part);
     FAIL();
   } catch (const ParseError& e) {
     EXPECT_NE(std::string(e.what()).find("corrupt checkpoint"), std::string::npos) << e.what();
@@ -128,9 +152,8 @@ TEST(Trainer, QualityBars) {
   c.spatial_vertices = 512;
   c.seed = 1;
   TrainRunOptions run;
-  run.progress = false;
   run.run_dir = test::temp_dir("quality");
-  train(train_data, test::procedural_body(), c, run);
+  train(train_data, *test::procedural_body(), c, run);
   auto p2 = load_trained_model(run.run_dir, "best");
   auto& body = *test::procedural_body();
   // The held-out protocol of train / eval recon / demo: PCA and the linear start on the training split.

@@ -128,6 +128,6 @@ class BodyModelImpl : public torch::nn::Module {
 TORCH_MODULE(BodyModel);
 
 /// Body height (max − min vertex Y) of shaped rest-pose meshes. @param[in] betas [B,k] @return [B]
-torch::Tensor stature(BodyModel& model, const torch::Tensor& betas);
+torch::Tensor stature(BodyModelImpl& model, const torch::Tensor& betas);
 
 }  // namespace motionspace

@@ -17,12 +17,14 @@
 /// final data loss wins.
 #include <torch/types.h>
 
+#include <atomic>
 #include <functional>
 #include <string>
 #include <vector>
 
 #include "motionspace/analysis/reconstruction.h"
 #include "motionspace/body/body_model.h"
+#include "motionspace/callback.h"
 #include "motionspace/complete/chamfer.h"
 #include "motionspace/model/cvae.h"
 
@@ -33,6 +35,16 @@ enum class CompletionOptimizer {
   kAdam,   ///< Adam with GradNorm's adaptive term weights (Section 5.1)
   kLbfgs,  ///< L-BFGS with a strong-Wolfe line search; the terms weighted by 1 / L(0) and fixed (a line search needs one objective)
 };
+
+/// What `complete_motion` tells its callback after each start's descent.
+struct CompletionProgress {
+  int start = 0;                ///< the start just finished (0-based)
+  int starts = 0;               ///< starts in all
+  double start_loss = 0;        ///< its data loss (the sum of the present terms)
+  double best_loss = 0;         ///< the lowest so far, which the result will hold
+  double seconds = 0;           ///< since the completion began
+};
+using CompletionCallback = std::function<CallbackReturn(const CompletionProgress&)>;
 
 /// Options of `complete_motion`.
 struct CompletionOptions {
@@ -67,6 +79,10 @@ struct CompletionOptions {
   /// `kConvergenceWindow` steps (0: always run `iterations`).
   double tolerance = 0;
   static constexpr int kConvergenceWindow = 10;
+  /// Called after each start (none: silent); kStop returns the best completion so far.
+  CompletionCallback callback;
+  /// Polled between starts as the callback's kStop (e.g. `StopOnSignals::requested()`). Null: never.
+  const std::atomic<bool>* stop = nullptr;
   /// Throws std::invalid_argument on bad values.
   void validate() const;
 };
@@ -165,6 +181,7 @@ struct CompletionResult {
   std::vector<double> residual_mm;  ///< per observed frame: mean scan→mesh distance and marker error (mm)
   torch::Tensor observed_vertices;  ///< [F,V,3] the completed meshes at the observed frames (anchors, or times with `at_times`)
   int iterations = 0, starts = 0, best_start = 0;
+  bool stopped = false;       ///< a stop request ended it before every start was descended
   double seconds = 0, search_seconds = 0;  ///< total, and the part spent in nearest-neighbour search
   double step_seconds = 0;                 ///< mean time of one optimisation step
   std::string brief_report() const;

@@ -17,6 +17,7 @@
 #include <string>
 #include <vector>
 
+#include "motionspace/io/npz.h"
 #include "motionspace/motion/motion.h"
 
 namespace motionspace {
@@ -32,6 +33,10 @@ struct RawDataset {
   void save(const std::string& path) const;
   /// Reads and validates a raw dataset; ParseError names the file and the key.
   static RawDataset load(const std::string& path);
+  /// The npz entries `save` writes (the one definition of the format).
+  NpzWriter to_npz() const;
+  /// A raw dataset from npz entries, validated as `load` does.
+  static RawDataset from_npz(const NpzFile& file);
 };
 
 /// χ and β of many motions, stacked.
@@ -53,6 +58,10 @@ struct AnchoredDataset {
   static AnchoredDataset from_motions(const std::vector<AnchoredMotion>& motions);
   void save(const std::string& path) const;
   static AnchoredDataset load(const std::string& path);
+  /// The npz entries `save` writes (the one definition of the format).
+  NpzWriter to_npz() const;
+  /// An anchored dataset from npz entries, validated as `load` does.
+  static AnchoredDataset from_npz(const NpzFile& file);
   /// Checks shapes, τ₁ = 0 and increasing τ, finiteness; throws ParseError naming `where`.
   void validate(const std::string& where = "") const;
 };
@@ -60,6 +69,10 @@ struct AnchoredDataset {
 /// Anchors every motion of a raw dataset as one segment (first to last frame), with the root
 /// offset J₀(β) from `body` for canonicalisation. Attributes (numeric and text) are carried over.
 AnchoredDataset anchor_dataset(const RawDataset& raw, BodyModelImpl& body, const AnchoringOptions& options = {});
+
+/// An anchored dataset file as it is, or a raw one anchored on the fly with `anchors` anchors
+/// per motion (`anchor_dataset`); ParseError for any other file.
+AnchoredDataset load_anchored_or_raw(const std::string& path, BodyModelImpl& body, int anchors = 100);
 
 /// The left–right mirror images of a dataset's motions (`mirror_motions`, root offsets J₀(β) from
 /// `body`). Sources and provenance stay those of the originals, so a split by source keeps a motion

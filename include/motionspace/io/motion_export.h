@@ -9,8 +9,10 @@
 ///    plays in Blender and three.js at the decoded timing;
 ///  * per-anchor meshes (OBJ/PLY, see mesh_io.h).
 #include <string>
+#include <vector>
 
 #include "motionspace/body/body_model.h"
+#include "motionspace/model/cvae.h"
 #include "motionspace/motion/motion.h"
 
 namespace motionspace {
@@ -21,5 +23,20 @@ void write_amass_npz(const std::string& path, const AnchoredMotion& motion, doub
 /// Skinned, animated glb of a motion on `body` (24-joint SMPL-layout models). Vertex influences
 /// are the four largest skinning weights, renormalised, as glTF requires.
 void write_glb(const std::string& path, BodyModelImpl& body, const AnchoredMotion& motion, const std::string& name = "motion");
+
+/// Which files `write_motions` writes per motion.
+struct MotionOutputOptions {
+  double fps = 30.0;    ///< AMASS-style npz playback rate
+  bool glb = true;      ///< animated skinned glb per motion
+  std::string meshes;   ///< "", "obj" or "ply": every anchor mesh
+};
+
+/// Writes `DIR/PREFIX_000.npz` (+ `.glb`, + `PREFIX_000_anchors/anchor_000.obj|ply`) per motion
+/// of `m` on `body` (creating `dir`), as the CLI's sample, decode, interpolate and complete do.
+/// @param[in] m       decoded motions [S,…]  @param[in] betas [S,NB]
+/// @param[in] labels  per motion (missing ones empty)  @return the paths written (folders end in /)
+std::vector<std::string> write_motions(const std::string& dir, const std::string& prefix, const DecodedMotion& m,
+                                       const torch::Tensor& betas, const std::vector<std::string>& labels, BodyModelImpl& body,
+                                       const MotionOutputOptions& options = {});
 
 }  // namespace motionspace

@@ -25,6 +25,10 @@ class NpzFile {
  public:
   /// Reads every entry of the archive at `path`.
   static NpzFile load(const std::string& path);
+  /// An archive held in memory (e.g. `NpzWriter::arrays()`); `path` names it in errors.
+  static NpzFile from_arrays(std::string path, std::map<std::string, NpyArray> arrays);
+  /// Every entry, by key.
+  const std::map<std::string, NpyArray>& arrays() const { return arrays_; }
 
   const std::string& path() const { return path_; }
   bool has(const std::string& key) const { return arrays_.count(key) > 0; }
@@ -62,6 +66,8 @@ class NpzWriter {
   /// Writes all entries to `path` (temporary file + rename). `compress` uses deflate as
   /// `numpy.savez_compressed` does.
   void save(const std::string& path, bool compress = false) const;
+  /// The entries added so far, by key.
+  const std::map<std::string, NpyArray>& arrays() const { return arrays_; }
 
  private:
   std::map<std::string, NpyArray> arrays_;

@@ -45,7 +45,7 @@ class TrainStep {
   /// @param[in] model  the CVAE (its statistics set)  @param[in] body the body model
   /// @param[in] config training configuration  @param[in] stats the training set's statistics
   /// (their standard deviations are phase 1's units)  @param[in] device where the batches live
-  TrainStep(Cvae model, BodyModel body, const TrainConfig& config, const MotionStats& stats, torch::Device device);
+  TrainStep(Cvae model, BodyModelImpl& body, const TrainConfig& config, const MotionStats& stats, torch::Device device);
   ~TrainStep();
 
   /// Fresh Adam at the phase's initial learning rate and fresh GradNorm weights for `phase` (1 or 2).

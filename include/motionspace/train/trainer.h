@@ -12,13 +12,17 @@
 /// form is `kl_squared`.
 ///
 /// A run folder holds `config.json`, `split.json` (validation sources), `log.jsonl` (one line per
-/// epoch), `last.pt` (written atomically after every epoch and on SIGINT/SIGTERM: model, optimiser,
+/// epoch), `last.pt` (written atomically after every epoch and on a stop request: model, optimiser,
 /// GradNorm state, RNG states, position in the epoch), `phase1_best.pt` and `best.pt`.
 #include <nlohmann/json_fwd.hpp>
 
+#include <atomic>
+#include <functional>
+#include <limits>
 #include <string>
 
 #include "motionspace/body/body_model.h"
+#include "motionspace/callback.h"
 #include "motionspace/data/motion_dataset.h"
 #include "motionspace/model/cvae.h"
 #include "motionspace/train/gradnorm.h"
@@ -74,19 +78,42 @@ struct TrainSummary {
   std::string brief_report() const;
 };
 
+/// What `train` tells its callback after every step (as ceres' `IterationSummary`).
+struct TrainProgress {
+  int phase = 1;                 ///< 1 (parameter loss) or 2 (vertex loss)
+  int epoch = 0;                 ///< epochs of this phase completed
+  int epochs = 0;                ///< epochs of this phase
+  int64_t step = 0;              ///< steps of the current epoch completed (steps_per_epoch at its end)
+  int64_t steps_per_epoch = 0;
+  /// Mean training loss of the epoch so far. Reading it waits for the device, so it is set at
+  /// most every `TrainRunOptions::loss_interval_s` and at the end of every epoch; NaN otherwise.
+  double loss = std::numeric_limits<double>::quiet_NaN();
+  double seconds_remaining = 0;  ///< estimate for the rest of this phase
+  /// Once per epoch, after validation: then `val_mm` (mean per-vertex error on the validation
+  /// motions), `best_mm` (best of this phase so far) and `epoch_seconds` are set.
+  bool end_of_epoch = false;
+  double val_mm = 0, best_mm = 0, epoch_seconds = 0;
+};
+
+/// kStop saves last.pt; `train` returns with `interrupted = true` and `resume` continues exactly.
+using TrainCallback = std::function<CallbackReturn(const TrainProgress&)>;
+
 /// Options of one call of `train`.
 struct TrainRunOptions {
   std::string run_dir;          ///< output folder
   bool resume = false;          ///< continue from run_dir/last.pt
-  bool progress = true;         ///< progress bar on a terminal, plain lines otherwise
   torch::Device device = torch::kCPU;
-  int64_t stop_after_steps = -1;  ///< behave as if SIGINT arrived after this many steps (tests)
+  TrainCallback callback;       ///< called after every step (none: silent)
+  double loss_interval_s = 0.5; ///< how often `TrainProgress::loss` is read within an epoch
+  /// Stop request polled after every step, e.g. `StopOnSignals::requested()` (process.h); the
+  /// library installs no signal handler itself. Null: never.
+  const std::atomic<bool>* stop = nullptr;
 };
 
 /// Trains on `data` (anchored), writing the run folder. Throws ParseError for a corrupt or
-/// mismatched checkpoint on resume. SIGINT/SIGTERM during training save last.pt and return with
-/// `interrupted = true`.
-TrainSummary train(const AnchoredDataset& data, BodyModel& body, const TrainConfig& config, const TrainRunOptions& options);
+/// mismatched checkpoint on resume. A stop request (`options.stop` or the callback) saves last.pt
+/// and returns with `interrupted = true`.
+TrainSummary train(const AnchoredDataset& data, BodyModelImpl& body, const TrainConfig& config, const TrainRunOptions& options);
 
 /// A trained model loaded from a run folder.
 struct TrainedModel {
@@ -95,6 +122,12 @@ struct TrainedModel {
 };
 /// Loads `run_dir/<which>.pt` (which: best, phase1_best, last) in eval mode on `device`.
 TrainedModel load_trained_model(const std::string& run_dir, const std::string& which = "best", torch::Device device = torch::kCPU);
+
+/// Records where a run's training data came from (RUN/data.json: the file's absolute path and the
+/// anchor count), so that `eval`, `bench` and the completion's candidate starts find it.
+void write_training_data_record(const std::string& run_dir, const std::string& data_path, int64_t anchors);
+/// The training data file a run recorded; ParseError when the run records none.
+std::string read_training_data_record(const std::string& run_dir);
 
 /// Indices of the motions whose source is held out for validation (by source, never by frames).
 std::vector<int64_t> validation_split(const std::vector<std::string>& sources, double fraction, uint64_t seed);

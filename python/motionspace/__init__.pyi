@@ -1,0 +1,90 @@
+"""Type stubs of motionspace (shapes: B batch, S motions, N anchors, J joints, V vertices, NB betas, Z latent)."""
+from os import PathLike
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
+
+import torch
+
+__version__: str
+
+Device = Union[str, torch.device]
+Dataset = Dict[str, Any]
+"""A dataset dict: the npz entries of motion_dataset.h (tensors, lists of str, 'format')."""
+Motion = Dict[str, torch.Tensor]
+"""theta [S,N,J,6], gamma [S,N,3], tau [S,N], betas [S,NB] (and z [S,Z] where sampled)."""
+PathOrDataset = Union[str, PathLike, Dataset]
+
+class BodyModel:
+    """A parametric body (SMPL-family or procedural), evaluated by linear blend skinning."""
+    @staticmethod
+    def load(spec: str, device: Device = "cpu") -> "BodyModel":
+        """'procedural' or 'smpl:PATH.npz'. OSError for a missing file, ValueError for a malformed one."""
+    def forward(self, betas: torch.Tensor, poses: torch.Tensor, trans: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
+        """betas [B,k<=NB], poses [B,3J] axis-angle (SMPL order; [B,72] for larger models), trans [B,3] → (vertices [B,V,3], joints [B,J,3]). Differentiable."""
+    def __call__(self, betas: torch.Tensor, poses: torch.Tensor, trans: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]: ...
+    def to(self, device: Optional[Device] = None, dtype: Optional[torch.dtype] = None) -> "BodyModel":
+        """In place; floating buffers take `dtype`, faces stay int64."""
+    @property
+    def faces(self) -> torch.Tensor:
+        """[F,3] int64"""
+    @property
+    def num_vertices(self) -> int: ...
+    @property
+    def num_joints(self) -> int: ...
+    @property
+    def num_betas(self) -> int: ...
+    @property
+    def parents(self) -> List[int]:
+        """[J], -1 for the root"""
+    @property
+    def joint_names(self) -> List[str]: ...
+    @property
+    def kind(self) -> str: ...
+    @property
+    def device(self) -> torch.device: ...
+
+class MotionSpace:
+    """A trained run with its body."""
+    @staticmethod
+    def load(run: str, which: str = "best", device: Device = "cpu") -> "MotionSpace": ...
+    @property
+    def latent_dim(self) -> int: ...
+    @property
+    def num_anchors(self) -> int: ...
+    @property
+    def body(self) -> BodyModel: ...
+    @property
+    def config(self) -> Dict[str, Any]: ...
+    def encode(self, data: Union[PathOrDataset, torch.Tensor], gamma: Optional[torch.Tensor] = None,
+               tau: Optional[torch.Tensor] = None) -> Tuple[torch.Tensor, torch.Tensor]:
+        """(mu [S,Z], sigma [S,Z]) of a dataset, or of theta [S,N,J,6], gamma [S,N,3], tau [S,N]."""
+    def decode(self, z: torch.Tensor, betas: Optional[torch.Tensor] = None) -> Motion:
+        """z [S,Z], betas None | [NB] | [S,k] → motion dict. Differentiable."""
+    def sample(self, count: int = 8, betas: Optional[torch.Tensor] = None, seed: int = 0) -> Motion: ...
+    def interpolate(self, data: PathOrDataset, source: int, target: int, steps: int = 7) -> Motion:
+        """Motion dict of `steps` motions and k [steps]."""
+    def meshes(self, motion: Motion, betas: Optional[torch.Tensor] = None) -> torch.Tensor:
+        """[S,N,V,3]"""
+    def write(self, out: str, motion: Motion, betas: Optional[torch.Tensor] = None, prefix: str = "motion",
+              glb: bool = True, meshes: str = "", fps: float = 30.0) -> List[str]: ...
+    def complete(self, scans: Optional[Sequence[torch.Tensor]] = None, markers: Optional[torch.Tensor] = None,
+                 marker_vertices: Optional[torch.Tensor] = None, frames: Optional[Sequence[int]] = None,
+                 times: Optional[Sequence[float]] = None, train_data: Optional[PathOrDataset] = None,
+                 candidates: int = 32, optimizer: str = "lbfgs", iterations: int = 150, restarts: int = 0,
+                 tolerance: float = 0.0, seed: int = 0,
+                 callback: Optional[Callable[[Dict[str, Any]], Optional[bool]]] = None) -> Dict[str, Any]:
+        """scans: [P_f,3] per frame; markers [F,K,3]; times [F] s. Returns a motion dict with z, vertices [N,V,3], residual_mm, loss, seconds, report."""
+
+def load_dataset(path: Union[str, PathLike]) -> Dataset: ...
+def save_dataset(path: Union[str, PathLike], data: Dataset) -> None: ...
+def import_bvh(files: Union[str, PathLike, Sequence[Union[str, PathLike]]], body: Union[str, BodyModel] = "procedural",
+               scale: float = 0.0, up: str = "y", fps: float = 0.0, iterations: int = 150, fit_betas: bool = True,
+               map_json: str = "") -> Dataset: ...
+def import_amass(files: Union[str, PathLike, Sequence[Union[str, PathLike]]], body: Union[str, BodyModel] = "procedural",
+                 fps: float = 0.0, up: str = "auto") -> Dataset: ...
+def extract_cycles(raw: PathOrDataset, body: Union[str, BodyModel] = "procedural", anchors: int = 100, threshold: float = 0.8,
+                   min_duration: float = 0.3, max_duration: float = 3.0) -> Dataset: ...
+def anchor_dataset(raw: PathOrDataset, body: Union[str, BodyModel] = "procedural", anchors: int = 100) -> Dataset: ...
+def synthesize_locomotion(count: int = 200, seed: int = 0, cycles: int = 1, body: Union[str, BodyModel] = "procedural") -> Dataset: ...
+def train(config: Optional[Dict[str, Any]], data: PathOrDataset, out: str,
+          callback: Optional[Callable[[Dict[str, Any]], Optional[bool]]] = None, resume: bool = False,
+          device: Device = "cpu") -> Dict[str, Any]: ...

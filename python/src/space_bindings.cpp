@@ -1,0 +1,313 @@
+// motionspace.MotionSpace (a trained run: encode, decode, sample, interpolate, complete) and train.
+#include <nlohmann/json.hpp>
+
+#include <cmath>
+#include <filesystem>
+
+#include "bindings.h"
+#include "motionspace/analysis/structure.h"
+#include "motionspace/body/body_spec.h"
+#include "motionspace/complete/completion.h"
+#include "motionspace/data/motion_dataset.h"
+#include "motionspace/io/motion_export.h"
+#include "motionspace/io/parse_error.h"
+#include "motionspace/motion/motion.h"
+#include "motionspace/train/trainer.h"
+
+namespace motionspace::python {
+namespace {
+
+/// A trained run with its body, on one device.
+struct MotionSpace {
+  std::string run_dir;
+  TrainedModel trained;
+  BodyModel body{nullptr};
+  torch::Device device = torch::kCPU;
+
+  int64_t latent_dim() const { return trained.config.model.latent_dim(); }
+  int64_t num_anchors() const { return trained.config.model.num_anchors(); }
+};
+
+MotionSpace load_space(const std::string& run_dir, const std::string& which, const py::object& device) {
+  MotionSpace s;
+  s.run_dir = run_dir;
+  s.device = to_device(device);
+  s.trained = load_trained_model(run_dir, which, s.device);
+  s.body = load_body(s.trained.config.body, s.device);
+  return s;
+}
+
+py::dict motion_dict(const DecodedMotion& m, const torch::Tensor& betas) {
+  py::dict d;
+  d["theta"] = m.theta;
+  d["gamma"] = m.gamma;
+  d["tau"] = m.tau;
+  if (betas.defined()) d["betas"] = betas;
+  return d;
+}
+
+DecodedMotion motion_from(const py::dict& d) {
+  for (const char* key : {"theta", "gamma", "tau"})
+    if (!d.contains(key)) throw py::value_error(std::string("motion: missing key '") + key + "' (expected theta [S,N,J,6], gamma [S,N,3], tau [S,N])");
+  return {d["theta"].cast<torch::Tensor>(), d["gamma"].cast<torch::Tensor>(), d["tau"].cast<torch::Tensor>()};
+}
+
+/// β [S,NB of the body] from None (zeros), a tensor [NB] (repeated) or [S,k] (zero-padded).
+torch::Tensor betas_for(const MotionSpace& s, const py::object& betas, int64_t count) {
+  const int64_t nb = s.body->num_betas();
+  if (betas.is_none()) return torch::zeros({count, nb}, torch::TensorOptions().device(s.device));
+  torch::Tensor b = betas.cast<torch::Tensor>().to(s.device, torch::kFloat);
+  if (b.dim() == 1) b = b.unsqueeze(0).expand({count, b.size(0)});
+  if (b.dim() != 2 || b.size(0) != count || b.size(1) > nb)
+    throw py::value_error("betas: expected [" + std::to_string(nb) + "] or [" + std::to_string(count) + ",k<=" + std::to_string(nb) + "], got " +
+                          shape_to_string(b.sizes()));
+  return b.size(1) == nb ? b.contiguous() : torch::cat({b, torch::zeros({count, nb - b.size(1)}, b.options())}, 1);
+}
+
+/// An anchored dataset argument: a dict (as load_dataset gives) or a path (raw files are anchored).
+AnchoredDataset to_anchored(MotionSpace& s, const py::object& data) {
+  if (py::isinstance<py::dict>(data)) {
+    const NpzFile file = dict_to_npz(data.cast<py::dict>(), "dataset");
+    if (file.has("format") && file.string("format") == "motionspace.raw.v1")
+      return anchor_dataset(RawDataset::from_npz(file), *s.body, AnchoringOptions{static_cast<int>(s.num_anchors())});
+    return AnchoredDataset::from_npz(file);
+  }
+  return load_anchored_or_raw(py::str(data).cast<std::string>(), *s.body, static_cast<int>(s.num_anchors()));
+}
+
+py::tuple encode(MotionSpace& s, const py::object& data_or_theta, const py::object& gamma, const py::object& tau) {
+  if (gamma.is_none()) {
+    const auto [mu, sigma] = encode_dataset(*s.trained.model, to_anchored(s, data_or_theta), s.device);
+    return py::make_tuple(mu, sigma);
+  }
+  const auto [mu, logvar] = s.trained.model->encode(data_or_theta.cast<torch::Tensor>().to(s.device), gamma.cast<torch::Tensor>().to(s.device),
+                                                    tau.cast<torch::Tensor>().to(s.device));
+  return py::make_tuple(mu, (0.5 * logvar).exp());
+}
+
+py::dict decode(MotionSpace& s, const torch::Tensor& z, const py::object& betas) {
+  if (z.dim() != 2 || z.size(1) != s.latent_dim())
+    throw py::value_error("decode: z: expected [S," + std::to_string(s.latent_dim()) + "], got " + shape_to_string(z.sizes()));
+  const torch::Tensor b = betas_for(s, betas, z.size(0));
+  return motion_dict(s.trained.model->decode(z.to(s.device), b), b);
+}
+
+py::dict sample(MotionSpace& s, int64_t count, const py::object& betas, uint64_t seed) {
+  auto generator = at::detail::createCPUGenerator(seed);
+  const auto z = torch::randn({count, s.latent_dim()}, generator, torch::kFloat).to(s.device);
+  torch::NoGradGuard no_grad;
+  py::dict d = decode(s, z, betas);
+  d["z"] = z;
+  return d;
+}
+
+py::dict interpolate(MotionSpace& s, const py::object& data, int64_t source, int64_t target, int64_t steps) {
+  const AnchoredDataset d = to_anchored(s, data);
+  if (source < 0 || source >= d.size() || target < 0 || target >= d.size())
+    throw py::value_error("interpolate: source and target must be motion indices in [0," + std::to_string(d.size()) + ")");
+  if (steps < 2) throw py::value_error("interpolate: steps must be >= 2, got " + std::to_string(steps));
+  const auto idx = torch::tensor({source, target}, torch::kLong);
+  const auto [m, betas] = interpolate_motions(*s.trained.model, d.theta.index_select(0, idx).to(s.device), d.gamma.index_select(0, idx).to(s.device),
+                                              d.tau.index_select(0, idx).to(s.device), d.betas.index_select(0, idx).to(s.device), steps);
+  py::dict out = motion_dict(m, betas);
+  out["k"] = torch::linspace(0, 1, steps);
+  return out;
+}
+
+torch::Tensor meshes(MotionSpace& s, const py::dict& motion, const py::object& betas) {
+  const DecodedMotion m = motion_from(motion);
+  const py::object b = betas.is_none() && motion.contains("betas") ? py::object(motion["betas"]) : betas;
+  return anchor_meshes(*s.body, m.theta.to(s.device), m.gamma.to(s.device), betas_for(s, b, m.theta.size(0)));
+}
+
+std::vector<std::string> write(MotionSpace& s, const std::string& out, const py::dict& motion, const py::object& betas, const std::string& prefix,
+                               bool glb, const std::string& mesh_format, double fps) {
+  const DecodedMotion m = motion_from(motion);
+  const py::object b = betas.is_none() && motion.contains("betas") ? py::object(motion["betas"]) : betas;
+  MotionOutputOptions o;
+  o.glb = glb;
+  o.meshes = mesh_format;
+  o.fps = fps;
+  if (!mesh_format.empty() && mesh_format != "obj" && mesh_format != "ply") throw py::value_error("write: meshes must be '', 'obj' or 'ply', got '" + mesh_format + "'");
+  torch::NoGradGuard no_grad;
+  return write_motions(out, prefix, {m.theta.detach(), m.gamma.detach(), m.tau.detach()}, betas_for(s, b, m.theta.size(0)).cpu(), {}, *s.body, o);
+}
+
+/// The completion's candidate starts from the run's training motions (as `motionspace complete`).
+void add_candidate_starts(MotionSpace& s, const py::object& train_data, int64_t count, CompletionInput& in) {
+  if (count <= 0) return;
+  std::string path;
+  if (train_data.is_none()) {
+    try {
+      path = read_training_data_record(s.run_dir);
+    } catch (const ParseError&) {
+      return;  // no record: z = 0 and random draws, as the CLI without --train
+    }
+  }
+  const AnchoredDataset all = train_data.is_none() ? load_anchored_or_raw(path, *s.body, static_cast<int>(s.num_anchors())) : to_anchored(s, train_data);
+  const AnchoredDataset train = split_by_source(all, s.trained.config, *s.body).first;
+  in.candidates = latent_prototypes(encode_dataset(*s.trained.model, train, s.device).first, count);
+  in.initial_betas = train.betas.mean(0);
+}
+
+py::dict complete(MotionSpace& s, const py::object& scans, const py::object& markers, const py::object& marker_vertices,
+                  const py::object& frames, const py::object& times, const py::object& train_data, int64_t candidates,
+                  const std::string& optimizer, int iterations, int restarts, double tolerance, uint64_t seed, const py::object& callback) {
+  CompletionInput in;
+  if (!scans.is_none())
+    for (const auto& scan : scans) in.scans.push_back(scan.cast<torch::Tensor>().to(torch::kCPU, torch::kFloat).contiguous());
+  if (!markers.is_none()) {
+    if (marker_vertices.is_none()) throw py::value_error("complete: markers need marker_vertices [K] (the body vertex of each marker)");
+    in.markers = markers.cast<torch::Tensor>().to(torch::kCPU, torch::kFloat).contiguous();
+    in.marker_vertices = marker_vertices.cast<torch::Tensor>().to(torch::kLong);
+  }
+  if (!times.is_none()) in.times = times.cast<std::vector<double>>();
+  const int64_t F = !in.scans.empty() ? static_cast<int64_t>(in.scans.size()) : in.markers.defined() ? in.markers.size(0) : static_cast<int64_t>(in.times.size());
+  if (F == 0) throw py::value_error("complete: nothing to complete from: give scans, markers or times");
+  in.at_times = frames.is_none() && !in.times.empty() && (!in.scans.empty() || in.markers.defined());
+  const int64_t N = s.num_anchors();
+  if (!frames.is_none()) in.frames = frames.cast<std::vector<int64_t>>();
+  else if (!in.at_times)
+    for (int64_t f = 0; f < F; ++f) in.frames.push_back(F == 1 ? 0 : static_cast<int64_t>(std::llround(static_cast<double>(f) * (N - 1) / (F - 1))));
+  add_candidate_starts(s, train_data, candidates, in);
+
+  CompletionOptions o;
+  if (optimizer != "lbfgs" && optimizer != "adam") throw py::value_error("complete: optimizer must be 'lbfgs' or 'adam', got '" + optimizer + "'");
+  o.optimizer = optimizer == "adam" ? CompletionOptimizer::kAdam : CompletionOptimizer::kLbfgs;
+  o.iterations = iterations;
+  o.restarts = restarts;
+  o.tolerance = tolerance;
+  o.seed = seed;
+  o.callback = [&callback](const CompletionProgress& p) {
+    py::gil_scoped_acquire gil;
+    if (PyErr_CheckSignals() != 0) throw py::error_already_set();  // Ctrl-C
+    if (callback.is_none()) return CallbackReturn::kContinue;
+    const py::object answer = callback(py::dict(py::arg("start") = p.start, py::arg("starts") = p.starts, py::arg("start_loss") = p.start_loss,
+                                                py::arg("best_loss") = p.best_loss, py::arg("seconds") = p.seconds));
+    return !answer.is_none() && !answer.cast<bool>() ? CallbackReturn::kStop : CallbackReturn::kContinue;
+  };
+  CompletionResult r;
+  {
+    py::gil_scoped_release release;
+    r = complete_motion(*s.trained.model, *s.body, in, o);
+  }
+  py::dict out = motion_dict(r.motion, r.betas.unsqueeze(0));
+  out["z"] = r.z;
+  out["yaw"] = r.yaw;
+  out["translation"] = r.translation;
+  out["vertices"] = r.vertices;
+  out["residual_mm"] = r.residual_mm;
+  out["loss"] = r.loss_total;
+  out["seconds"] = r.seconds;
+  out["stopped"] = r.stopped;
+  out["report"] = r.brief_report();
+  return out;
+}
+
+nlohmann::json to_json(const py::object& value) {
+  const std::string text = py::module_::import("json").attr("dumps")(value).cast<std::string>();
+  return nlohmann::json::parse(text);
+}
+
+/// The training callback's work with the GIL held: Ctrl-C check, then the user's callback.
+CallbackReturn report_step(const TrainProgress& p, const py::object& callback) {
+  if (PyErr_CheckSignals() != 0) throw py::error_already_set();
+  if (callback.is_none()) return CallbackReturn::kContinue;
+  py::dict report(py::arg("phase") = p.phase, py::arg("epoch") = p.epoch, py::arg("epochs") = p.epochs, py::arg("step") = p.step,
+                  py::arg("steps_per_epoch") = p.steps_per_epoch, py::arg("loss") = p.loss, py::arg("seconds_remaining") = p.seconds_remaining,
+                  py::arg("end_of_epoch") = p.end_of_epoch);
+  if (p.end_of_epoch) report["val_mm"] = p.val_mm, report["best_mm"] = p.best_mm, report["epoch_seconds"] = p.epoch_seconds;
+  const py::object answer = callback(report);
+  return !answer.is_none() && !answer.cast<bool>() ? CallbackReturn::kStop : CallbackReturn::kContinue;
+}
+
+py::dict summary_dict(const TrainSummary& summary) {
+  return py::dict(py::arg("interrupted") = summary.interrupted, py::arg("seconds") = summary.seconds,
+                  py::arg("best_val_mm_phase1") = summary.best_val_mm_phase1, py::arg("best_val_mm_phase2") = summary.best_val_mm_phase2,
+                  py::arg("step_ms_phase1") = summary.step_ms_phase1, py::arg("step_ms_phase2") = summary.step_ms_phase2,
+                  py::arg("train_motions") = summary.train_motions, py::arg("val_motions") = summary.val_motions,
+                  py::arg("report") = summary.brief_report());
+}
+
+py::dict train_space(const py::object& config, const py::object& data, const std::string& out, const py::object& callback, bool resume,
+                     const py::object& device) {
+  TrainConfig c = config.is_none() ? TrainConfig{} : TrainConfig::from_json(to_json(config));
+  TrainRunOptions run;
+  run.run_dir = out;
+  run.resume = resume;
+  run.device = to_device(device);
+  BodyModel body = load_body(c.body, run.device);
+  const bool from_file = !py::isinstance<py::dict>(data);
+  const AnchoredDataset d = from_file ? load_anchored_or_raw(py::str(data).cast<std::string>(), *body, static_cast<int>(c.model.num_anchors()))
+                                      : AnchoredDataset::from_npz(dict_to_npz(data.cast<py::dict>(), "training data"));
+  bool interrupted_by_signal = false;
+  std::unique_ptr<py::error_already_set> callback_error;  // raised after last.pt is saved
+  run.callback = [&](const TrainProgress& p) {
+    py::gil_scoped_acquire gil;
+    try {
+      return report_step(p, callback);
+    } catch (py::error_already_set& e) {  // Ctrl-C (here or inside the callback), or the callback raised
+      if (e.matches(PyExc_KeyboardInterrupt)) interrupted_by_signal = true;
+      else callback_error = std::make_unique<py::error_already_set>(std::move(e));
+      return CallbackReturn::kStop;
+    }
+  };
+  TrainSummary summary;
+  {
+    py::gil_scoped_release release;
+    summary = train(d, *body, c, run);
+  }
+  if (from_file) write_training_data_record(out, py::str(data).cast<std::string>(), c.model.num_anchors());
+  if (callback_error) throw std::move(*callback_error);
+  if (interrupted_by_signal) {
+    PyErr_SetString(PyExc_KeyboardInterrupt, ("training interrupted; " + out + "/last.pt saved, train(..., resume=True) continues").c_str());
+    throw py::error_already_set();
+  }
+  return summary_dict(summary);
+}
+}  // namespace
+
+void bind_space(py::module_& m) {
+  py::class_<MotionSpace>(m, "MotionSpace", "A trained motion space (a run folder of `motionspace train` or `train`) with its body.")
+      .def_static("load", &load_space, py::arg("run"), py::arg("which") = "best", py::arg("device") = "cpu",
+                  "Loads RUN/WHICH.pt (best, phase1_best or last) in eval mode and the body it was trained with.")
+      .def_property_readonly("latent_dim", &MotionSpace::latent_dim)
+      .def_property_readonly("num_anchors", &MotionSpace::num_anchors)
+      .def_property_readonly("body", [](const MotionSpace& s) { return s.body.ptr(); })
+      .def_property_readonly("config", [](const MotionSpace& s) { return py::module_::import("json").attr("loads")(s.trained.config.to_json().dump()); })
+      .def("encode", &encode, py::arg("data"), py::arg("gamma") = py::none(), py::arg("tau") = py::none(), R"doc(
+E(χ): (mu [S,Z], sigma [S,Z]) of a dataset (dict or path) or of tensors theta [S,N,J,6], gamma [S,N,3], tau [S,N].)doc")
+      .def("decode", &decode, py::arg("z"), py::arg("betas") = py::none(), R"doc(
+D(z, β): a motion dict theta [S,N,J,6], gamma [S,N,3], tau [S,N], betas [S,NB]; z [S,Z], betas None
+(the mean body), [NB] or [S,k]. Differentiable (wrap in torch.no_grad() when not needed).)doc")
+      .def("sample", &sample, py::arg("count") = 8, py::arg("betas") = py::none(), py::arg("seed") = 0,
+           "z ~ N(0, I) decoded: a motion dict with z [S,Z].")
+      .def("interpolate", &interpolate, py::arg("data"), py::arg("source"), py::arg("target"), py::arg("steps") = 7, R"doc(
+Decodes ((1-k) z_s + k z_t, (1-k) β_s + k β_t) for `steps` k in [0, 1] between motions `source` and
+`target` of a dataset (dict or path): a motion dict with k [steps] (Section 4.3).)doc")
+      .def("meshes", &meshes, py::arg("motion"), py::arg("betas") = py::none(), "The anchor meshes [S,N,V,3] of a motion dict.")
+      .def("write", &write, py::arg("out"), py::arg("motion"), py::arg("betas") = py::none(), py::arg("prefix") = "motion", py::arg("glb") = true,
+           py::arg("meshes") = "", py::arg("fps") = 30.0, R"doc(
+Writes OUT/PREFIX_000.npz (AMASS-style), .glb (animated, skinned) and optionally every anchor mesh
+(meshes='obj' or 'ply') per motion, as the CLI does. Returns the paths.)doc")
+      .def("complete", &complete, py::arg("scans") = py::none(), py::arg("markers") = py::none(), py::arg("marker_vertices") = py::none(),
+           py::arg("frames") = py::none(), py::arg("times") = py::none(), py::arg("train_data") = py::none(), py::arg("candidates") = 32,
+           py::arg("optimizer") = "lbfgs", py::arg("iterations") = 150, py::arg("restarts") = 0, py::arg("tolerance") = 0.0,
+           py::arg("seed") = 0, py::arg("callback") = py::none(), R"doc(
+Completes sparse 4D input by optimising (z, β) and a rigid transform (Section 5), as `motionspace
+complete`: scans (list of [P_f,3]), markers [F,K,3] with marker_vertices [K], times [F] (s). Frames
+are the observed anchors (default: spread evenly), or, with times and no frames, each observation
+is compared with the motion at its time. Starts include `candidates` prototypes of the run's
+training motions (train_data, else the run's record). callback(dict) after each start; returning
+False stops. Returns a motion dict with z, vertices [N,V,3], residual_mm, loss, seconds, report.)doc");
+  m.def("train", &train_space, py::arg("config"), py::arg("data"), py::arg("out"), py::arg("callback") = py::none(), py::arg("resume") = false,
+        py::arg("device") = "cpu", R"doc(
+Trains a motion space (Section 3.3) on `data` (an anchored or raw dataset path, or an anchored
+dict) with `config` (a dict of `train --config` keys, or None for the defaults), writing the run
+folder `out`. callback(dict) after every step (phase, epoch, epochs, step, steps_per_epoch, loss
+(NaN between reads), seconds_remaining, end_of_epoch; val_mm, best_mm, epoch_seconds at the end
+of an epoch); returning False stops. Ctrl-C saves out/last.pt and raises KeyboardInterrupt;
+resume=True continues exactly. Returns the summary as a dict.)doc");
+}
+
+}  // namespace motionspace::python

@@ -1,0 +1,141 @@
+"""MotionSpace from Python: the trained run's encode/decode/sample/interpolate/complete, the CLI's
+output reproduced, training with a callback, Ctrl-C that stops cleanly."""
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+import torch
+
+import motionspace as ms
+from conftest import TINY_CONFIG, run_cli
+from test_data import assert_same_npz
+
+
+def test_run_folder_and_summary(run_dir):
+    for name in ("config.json", "split.json", "log.jsonl", "last.pt", "best.pt", "data.json"):
+        assert (run_dir / name).exists(), name
+    space = ms.MotionSpace.load(str(run_dir))
+    assert space.latent_dim == 8 and space.num_anchors == 20
+    assert space.config["epochs_phase1"] == 2
+
+
+def test_encode_decode_shapes_and_reconstruction(run_dir, anchored_path):
+    space = ms.MotionSpace.load(str(run_dir))
+    data = ms.load_dataset(anchored_path)
+    mu, sigma = space.encode(data)
+    assert mu.shape == (48, 8) and sigma.shape == (48, 8) and bool((sigma > 0).all())
+    mu2, _ = space.encode(data["theta"], data["gamma"], data["tau"])
+    assert torch.allclose(mu, mu2, atol=1e-5)
+    with torch.no_grad():
+        motion = space.decode(mu, data["betas"])
+    assert motion["theta"].shape == (48, 20, 24, 6) and motion["tau"].shape == (48, 20)
+    assert bool((motion["tau"][:, 1:] > motion["tau"][:, :-1]).all())
+    with torch.no_grad():
+        recon = space.meshes(motion, data["betas"])
+        truth = space.meshes({k: data[k] for k in ("theta", "gamma", "tau")}, data["betas"])
+        mean_motion = space.meshes(space.decode(torch.zeros_like(mu), data["betas"]), data["betas"])
+    error_mm = 1000 * (recon - truth).norm(dim=-1).mean().item()
+    mean_error_mm = 1000 * (mean_motion - truth).norm(dim=-1).mean().item()
+    assert recon.shape == (48, 20, 6140, 3)
+    # Three epochs of a tiny model: far from good, but the codes carry the motions.
+    assert error_mm < 0.6 * mean_error_mm, (error_mm, mean_error_mm)
+
+
+def test_decode_is_differentiable(run_dir):
+    space = ms.MotionSpace.load(str(run_dir))
+    z = torch.zeros(2, space.latent_dim, requires_grad=True)
+    space.decode(z)["gamma"].pow(2).sum().backward()
+    assert z.grad is not None and z.grad.abs().sum().item() > 0
+
+
+def test_sample_written_as_the_cli_writes_it(tmp_path, run_dir):
+    run_cli("sample", "--model", run_dir, "--count", 2, "--seed", 5, "--out", tmp_path / "cli")
+    space = ms.MotionSpace.load(str(run_dir))
+    motion = space.sample(2, seed=5)
+    assert motion["z"].shape == (2, 8)
+    written = space.write(str(tmp_path / "py"), motion, prefix="sample")
+    assert any(p.endswith(".glb") for p in written)
+    for name in ("sample_000.npz", "sample_001.npz"):
+        assert_same_npz(tmp_path / "cli" / name, tmp_path / "py" / name)
+
+
+def test_interpolation_endpoints_decode_the_endpoints(run_dir, anchored_path):
+    space = ms.MotionSpace.load(str(run_dir))
+    data = ms.load_dataset(anchored_path)
+    steps = space.interpolate(data, 0, 5, steps=5)
+    assert steps["theta"].shape[0] == 5 and steps["k"].tolist() == [0.0, 0.25, 0.5, 0.75, 1.0]
+    mu, _ = space.encode(data)
+    with torch.no_grad():
+        ends = space.decode(mu[[0, 5]], data["betas"][[0, 5]])
+    assert torch.allclose(steps["theta"][[0, -1]], ends["theta"], atol=1e-5)
+
+
+def test_complete_from_sparse_scans(run_dir, anchored_path):
+    """Scans of a training motion's anchor meshes at 5 frames: the completion lands near the truth."""
+    space = ms.MotionSpace.load(str(run_dir))
+    data = ms.load_dataset(anchored_path)
+    motion = {k: data[k][:1] for k in ("theta", "gamma", "tau")}
+    with torch.no_grad():
+        truth = space.meshes(motion, data["betas"][:1])[0]
+    frames = [0, 5, 10, 15, 19]
+    generator = torch.Generator().manual_seed(0)
+    scans = [truth[f][torch.randperm(truth.shape[1], generator=generator)[:300]] for f in frames]
+    reports = []
+    result = space.complete(scans=scans, frames=frames, iterations=40, callback=reports.append)
+    assert result["vertices"].shape == (20, 6140, 3)
+    assert len(reports) >= 1 and reports[-1]["best_loss"] == pytest.approx(result["loss"])
+    error_mm = 1000 * (result["vertices"] - truth).norm(dim=-1).mean().item()
+    assert error_mm < 100, error_mm
+    assert np.nanmean(result["residual_mm"]) < 60
+
+
+def test_errors_arrive_as_python_exceptions(tmp_path, run_dir):
+    with pytest.raises(OSError, match="checkpoint not found"):
+        ms.MotionSpace.load(str(tmp_path / "no-run"))
+    space = ms.MotionSpace.load(str(run_dir))
+    with pytest.raises(ValueError, match=r"z: expected \[S,8\]"):
+        space.decode(torch.zeros(1, 7))
+    with pytest.raises(ValueError, match="unknown key"):
+        ms.train({"epochs_phase3": 1}, "x.npz", str(tmp_path / "r"))
+    with pytest.raises(ValueError, match="nothing to complete"):
+        space.complete()
+
+
+def test_callback_stops_and_resume_continues(tmp_path, anchored_path):
+    out = tmp_path / "stopped"
+    reports = []
+
+    def stop_after_four(report):
+        reports.append(report)
+        return len(reports) < 4
+
+    summary = ms.train(TINY_CONFIG, str(anchored_path), str(out), callback=stop_after_four)
+    assert summary["interrupted"] and len(reports) == 4 and (out / "last.pt").exists()
+    summary = ms.train(TINY_CONFIG, str(anchored_path), str(out), resume=True)
+    assert not summary["interrupted"] and (out / "best.pt").exists()
+
+
+def test_ctrl_c_saves_and_raises_keyboard_interrupt(tmp_path, anchored_path):
+    script = textwrap.dedent(f"""
+        import os, signal
+        import motionspace as ms
+        steps = []
+        def on_step(report):
+            steps.append(report)
+            if len(steps) == 3:
+                os.kill(os.getpid(), signal.SIGINT)
+        try:
+            ms.train({TINY_CONFIG!r}, {str(anchored_path)!r}, {str(tmp_path / 'run')!r}, callback=on_step)
+        except KeyboardInterrupt as e:
+            print("interrupted:", e)
+            raise SystemExit(3)
+    """)
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=os.environ)
+    assert done.returncode == 3, done.stderr
+    assert "last.pt saved" in done.stdout
+    assert (tmp_path / "run" / "last.pt").exists()
+    summary = ms.train(TINY_CONFIG, str(anchored_path), str(tmp_path / "run"), resume=True)
+    assert not summary["interrupted"]
