@@ -7,6 +7,7 @@
 
 #include "motionspace/body/body_model.h"
 #include "motionspace/complete/completion.h"
+#include "motionspace/data/pose_spec.h"
 #include "motionspace/data/motion_dataset.h"
 #include "motionspace/model/cvae.h"
 #include "motionspace/io/motion_export.h"
@@ -24,11 +25,6 @@ torch::Device apply_common_options(const CommonOptions& common);
 
 /// "0.5,-1,2" → {0.5,-1,2}; rejects non-numbers and NaN/Inf naming the option.
 std::vector<double> parse_numbers(const std::string& text, const std::string& option);
-
-/// Local joint rotations [1,J,3,3] and translation [1,3] of a pose SPEC: `tpose`, `apose`, `walk`,
-/// `run` (a frame of the synthetic generator), a motionspace raw dataset `FILE.npz` (motion
-/// `motion`, frame `frame`) or an AMASS-style npz with `poses [T,72|156|165]` (frame `frame`).
-std::pair<torch::Tensor, torch::Tensor> load_pose(const std::string& spec, BodyModelImpl& body, int64_t motion, int64_t frame);
 
 /// --fps, --no-glb, --meshes.
 void add_output_options(CLI::App* c, MotionOutputOptions& o);

@@ -61,53 +61,18 @@ void run_complete(const CompleteArgs& a) {
   auto tm = load_trained_model(a.model, a.which, dev);
   BodyModel body = load_body(tm.config.body, dev);
   const int64_t N = tm.config.model.num_anchors();
-  CompletionInput in;
-  int64_t T = -1;
-  std::string counted_by;
-  auto count = [&](int64_t n, const std::string& what) {
-    if (T >= 0 && n != T)
-      throw ParseError("", what, fmt::format("{} frames, but {} gives {}: every input must cover the same observed frames", n, counted_by, T));
-    if (T < 0) T = n, counted_by = what;
-  };
-  std::vector<double> recorded_times;  // from a scan file with a frame rate
+  Observations obs;
+  obs.scans_name = "--scans", obs.markers_name = "--markers", obs.times_name = "--times", obs.frames_name = "--frames";
   if (!a.scans.empty()) {
     auto seq = load_scans(a.scans);
-    in.scans = std::move(seq.scans);
-    recorded_times = std::move(seq.times);
-    count(static_cast<int64_t>(in.scans.size()), "--scans");
+    obs.scans = std::move(seq.scans);
+    obs.scan_times = std::move(seq.times);  // from a scan file with a frame rate
   }
-  if (!a.markers.empty()) {
-    auto m = load_markers(a.markers, body->num_vertices());
-    count(m.num_frames(), "--markers");
-    in.markers = m.positions;
-    in.marker_observed = m.observed;
-    in.marker_vertices = m.vertex_ids;
-  }
-  if (!a.times.empty()) {
-    in.times = load_times(a.times);
-    count(static_cast<int64_t>(in.times.size()), "--times");
-  } else {
-    in.times = recorded_times;
-  }
-  if (T < 0) throw ParseError("", "--scans", "nothing to complete from: give --scans, --markers or --times");
-  // 2. A recording (times, no anchor indices): each frame is compared with the motion at its
-  //    time. Else the observed anchors I: given, or spread evenly over the motion.
-  in.at_times = a.frames.empty() && !in.times.empty() && (!in.scans.empty() || in.markers.defined());
-  if (!in.at_times && T > N) throw ParseError("", counted_by, fmt::format("{} frames given, but the model has {} anchors", T, N));
-  if (!a.frames.empty()) {
-    in.frames = parse_frames(a.frames);
-    if (static_cast<int64_t>(in.frames.size()) != T)
-      throw ParseError("", "--frames", fmt::format("{} anchor indices for {} observed frames ({})", in.frames.size(), T, counted_by));
-  } else if (!in.at_times) {
-    for (int64_t f = 0; f < T; ++f) in.frames.push_back(T == 1 ? 0 : static_cast<int64_t>(std::llround(static_cast<double>(f) * (N - 1) / (T - 1))));
-  }
-  for (size_t f = 0; f < in.frames.size(); ++f)
-    if (in.frames[f] < 0 || in.frames[f] >= N || (f > 0 && in.frames[f] <= in.frames[f - 1]))
-      throw ParseError("", "--frames", fmt::format("anchor indices must increase strictly within [0, {}), got {} at position {}", N, in.frames[f], f));
-  bool any_point = false;
-  for (const auto& s : in.scans) any_point = any_point || s.size(0) > 0;
-  if (!in.scans.empty() && !any_point && !in.markers.defined() && in.times.empty())
-    throw ParseError("", "--scans", "every scan is empty and nothing else is observed");
+  if (!a.markers.empty()) obs.markers = load_markers(a.markers, body->num_vertices());
+  if (!a.times.empty()) obs.times = load_times(a.times);
+  if (!a.frames.empty()) obs.frames = parse_frames(a.frames);
+  // 2. The observed anchors, or a recording compared at its times.
+  CompletionInput in = observed_input(std::move(obs), N);
   // 3. Candidate starts: prototypes of the training motions' latent codes, when the run records its data.
   if (a.candidates > 0) {
     EvalArgs ea;
@@ -120,11 +85,8 @@ void run_complete(const CompleteArgs& a) {
       std::cout << "note: the run does not record its training data (pass --train DATA.npz): starting from z = 0 and random draws\n";
     }
     if (!path.empty()) {
-      auto train = split_by_source(load_anchored_or_raw(path, *body, static_cast<int>(N)), tm.config, *body).first;
-      in.candidates = latent_prototypes(encode_dataset(*tm.model, train, dev).first, a.candidates);
-      // β starts at the training mean: a decoder trained on one body (e.g. retargeted mocap) has
-      // never seen β = 0.
-      in.initial_betas = train.betas.mean(0);
+      add_training_starts(*tm.model, split_by_source(load_anchored_or_raw(path, *body, static_cast<int>(N)), tm.config, *body).first, a.candidates,
+                          dev, in);
     }
   }
   // 4. Optimise, write the motion and the residuals.

@@ -32,11 +32,6 @@ std::vector<double> to_vector(const torch::Tensor& t);
 /// `--split validation`; checks the anchor count against the model's.
 AnchoredDataset load_eval_data(const EvalArgs& a, BodyModelImpl& body, const TrainedModel& tm);
 
-/// One motion of `data`: an index ("12"), a label ("run"), or a label and a text-attribute value
-/// ("walk:exhausted"). Among the matches the medoid in raw χ (the most typical) is taken.
-/// @throws ParseError naming `option` when nothing matches
-int64_t select_motion(const AnchoredDataset& data, const std::string& selector, const std::string& option);
-
 /// Finishes an analysis: records the seconds since `t0`, writes OUT/metrics.json atomically and
 /// says so with the count of `j["figures"]`.
 void write_metrics(nlohmann::json& j, const std::string& out, std::chrono::steady_clock::time_point t0);

@@ -43,16 +43,6 @@ nlohmann::json quality_json(const MotionQuality& q) {
           {"penetration_max_mm", to_vector(q.penetration_max_mm)}, {"jerk_m_s3", to_vector(q.jerk_m_s3)}};
 }
 
-/// Mean over the interior values of k (0 < k < 1) — the endpoints are reconstructions, not interpolations.
-double interior_mean(const torch::Tensor& t) { return t.numel() > 2 ? t.narrow(0, 1, t.numel() - 2).mean().item<double>() : t.mean().item<double>(); }
-
-/// Whether durations change monotonically from k = 0 to k = 1 (tolerance 1 ms).
-bool monotone(const torch::Tensor& d) {
-  auto diff = d.narrow(0, 1, d.numel() - 1) - d.narrow(0, 0, d.numel() - 1);
-  const double sign = (d[-1] - d[0]).item<double>() >= 0 ? 1.0 : -1.0;
-  return ((diff * sign) > -1e-3).all().item<bool>();
-}
-
 /// The 8 corners of the bounding box of point sets [...,3]: frame points shared by several panels.
 torch::Tensor box_corners(const std::vector<torch::Tensor>& sets) {
   std::vector<torch::Tensor> flat;
@@ -87,6 +77,94 @@ std::vector<int64_t> parse_components(const std::string& text, int64_t available
   return out;
 }
 
+/// A pair of motions to interpolate between: selectors and their indices in the data.
+struct MotionPair {
+  std::string from, to;
+  int64_t is = 0, it = 0;
+};
+
+/// The given pair, or every standard pair the data has.
+std::vector<MotionPair> choose_pairs(const EvalArgs& a, const AnchoredDataset& data) {
+  std::vector<MotionPair> pairs;
+  if (!a.from.empty()) return {{a.from, a.to, select_motion(data, a.from, "--from"), select_motion(data, a.to, "--to")}};
+  for (const auto& [s, t] : standard_pairs()) {
+    try {
+      pairs.push_back({s, t, select_motion(data, s, "--from"), select_motion(data, t, "--to")});
+    } catch (const ParseError&) {
+    }
+  }
+  if (pairs.empty()) throw ParseError(a.data, "labels", "none of the standard pairs (run/walk, turns, …) is in the data: pass --from and --to");
+  return pairs;
+}
+
+/// metrics.json's record of one pair, and its lines of the console table.
+nlohmann::json pair_record(const std::string& name, const MotionPair& p, const AnchoredDataset& pair, const InterpolationComparison& c, int64_t K) {
+  nlohmann::json e;
+  e["name"] = name;
+  e["from"] = {{"selector", p.from}, {"index", p.is}, {"label", pair.labels[0]}, {"source", pair.sources[0]}};
+  e["to"] = {{"selector", p.to}, {"index", p.it}, {"label", pair.labels[1]}, {"source", pair.sources[1]}};
+  e["k"] = to_vector(torch::linspace(0, 1, K));
+  e["ground_y"] = c.ground_y;
+  e["reference"] = quality_json(c.reference);
+  for (const auto& m : c.methods) {
+    const auto& mq = m.quality;
+    auto mj = quality_json(mq);
+    mj["duration_monotone"] = changes_monotonically(mq.duration_s);
+    mj["interior_mean"] = {{"skating_cm_s", interior_mean(mq.skating_cm_s)}, {"penetration_mm", interior_mean(mq.penetration_mm)},
+                           {"jerk_m_s3", interior_mean(mq.jerk_m_s3)}};
+    e["methods"][m.method] = mj;
+    std::cout << fmt::format("  {:<34} {:<6} {:>9.3f} → {:<6.3f}{:>6} {:>9.2f} {:>11.1f} {:>9.1f}\n", name, m.method, mq.duration_s[0].item<double>(),
+                             mq.duration_s[-1].item<double>(), changes_monotonically(mq.duration_s) ? "" : " (!)", interior_mean(mq.skating_cm_s),
+                             interior_mean(mq.penetration_mm), interior_mean(mq.jerk_m_s3));
+  }
+  return e;
+}
+
+/// The curves of each measure over k (PNG + SVG). @return the files written
+std::vector<std::string> write_pair_curves(const std::string& out, const std::string& name, const InterpolationComparison& c, int64_t K) {
+  const std::vector<std::tuple<std::string, std::string, std::function<torch::Tensor(const MotionQuality&)>>> curves = {
+      {"duration", "duration (s)", [](const MotionQuality& x) { return x.duration_s; }},
+      {"skating", "foot skating (cm/s)", [](const MotionQuality& x) { return x.skating_cm_s; }},
+      {"penetration", "ground penetration (mm)", [](const MotionQuality& x) { return x.penetration_mm; }},
+      {"jerk", "joint jerk (m/s^3)", [](const MotionQuality& x) { return x.jerk_m_s3; }}};
+  const std::map<std::string, std::string> legend = {{"ours", "ours"}, {"pca", "PCA"}, {"slerp", "SLERP"}};
+  std::vector<std::string> files;
+  for (const auto& [metric, ylabel, get] : curves) {
+    std::vector<Series> lines;
+    for (const auto& m : c.methods) lines.push_back({legend.at(m.method), to_vector(get(m.quality))});
+    const std::string stem = (fs::path(out) / ("interp_" + name + "_" + metric)).string();
+    write_line_plot(stem, lines, fmt::format("{}: {} over k", name, metric), "k", ylabel, 0.0, 1.0 / static_cast<double>(K - 1));
+    files.push_back(stem + ".png");
+    files.push_back(stem + ".svg");
+  }
+  return files;
+}
+
+/// The Fig. 4 row: start | PCA | SLERP | ours | target at step `mid`, one camera for the row so
+/// step lengths and turns compare across panels.
+Image pair_figure_row(BodyModelImpl& body, const AnchoredDataset& pair, const InterpolationComparison& c, int64_t mid, const RenderOptions& ro) {
+  const DecodedMotion real{pair.theta, pair.gamma, pair.tau};
+  auto at_mid = [&](const std::string& method) {
+    const auto& m = c.get(method);
+    return std::pair{select(m.motion, mid), m.betas.narrow(0, mid, 1)};
+  };
+  const std::vector<std::pair<DecodedMotion, torch::Tensor>> shown = {
+      {select(real, 0), pair.betas.narrow(0, 0, 1)}, at_mid("pca"), at_mid("slerp"), at_mid("ours"), {select(real, 1), pair.betas.narrow(0, 1, 1)}};
+  std::vector<torch::Tensor> roots;
+  for (const auto& [m, b] : shown) roots.push_back(m.gamma);
+  // Frame: the root paths, widened by the body's extent about its root (β of the start).
+  const auto dev = body.device();
+  auto rest = body.shaped_vertices(pair.betas.narrow(0, 0, 1).to(dev))[0].to(torch::kCPU);
+  auto root0 = body.rest_joints(pair.betas.narrow(0, 0, 1).to(dev))[0][0].to(torch::kCPU);
+  auto ext = std::get<0>((rest - root0).abs().max(0));           // [3]
+  auto paths = torch::cat(roots, 1)[0].to(torch::kCPU) + root0;  // [5N,3]
+  RenderOptions row = ro;
+  row.frame_points = box_corners({paths - ext, paths + ext});
+  std::vector<Image> panels;
+  for (const auto& [m, b] : shown) panels.push_back(motion_panel(body, m, b, row));
+  return tile_images(panels, 5, 6);
+}
+
 }  // namespace
 
 nlohmann::json run_interpolation(const EvalArgs& a) {
@@ -101,23 +179,8 @@ nlohmann::json run_interpolation(const EvalArgs& a) {
   auto data = load_eval_data(a, *body, tm);
   const int64_t kdim = tm.config.model.latent_dim() + tm.config.model.beta_dim();
   const PcaBaseline pca(split_by_source(load_anchored_or_raw(training_data_path(a), *body, anchors), tm.config, *body).first, kdim);
-  // 2. The pairs: the given one, or every standard pair the data has.
-  struct Pair {
-    std::string from, to;
-    int64_t is, it;
-  };
-  std::vector<Pair> pairs;
-  if (!a.from.empty()) {
-    pairs.push_back({a.from, a.to, select_motion(data, a.from, "--from"), select_motion(data, a.to, "--to")});
-  } else {
-    for (const auto& [s, t] : standard_pairs()) {
-      try {
-        pairs.push_back({s, t, select_motion(data, s, "--from"), select_motion(data, t, "--to")});
-      } catch (const ParseError&) {
-      }
-    }
-    if (pairs.empty()) throw ParseError(a.data, "labels", "none of the standard pairs (run/walk, turns, …) is in the data: pass --from and --to");
-  }
+  // 2. The pairs.
+  const std::vector<MotionPair> pairs = choose_pairs(a, data);
   fs::create_directories(a.out);
   RenderOptions ro;
   ro.width = 380;
@@ -126,81 +189,20 @@ nlohmann::json run_interpolation(const EvalArgs& a) {
   ro.elevation_deg = 22;
   const bool figures_on = render_available();
   const int64_t K = a.steps, mid = (K - 1) / 2;
-  const double k_mid = static_cast<double>(mid) / static_cast<double>(K - 1);
   nlohmann::json j, figures = nlohmann::json::array(), pj = nlohmann::json::array();
   std::vector<Image> rows;
   std::cout << fmt::format("interpolation, {} values of k; means over 0 < k < 1 (skating cm/s, penetration mm, jerk m/s^3):\n", K);
   std::cout << fmt::format("  {:<34} {:<6} {:>22} {:>9} {:>11} {:>9}\n", "pair", "method", "duration k=0 → 1 (s)", "skating", "penetration", "jerk");
-  for (const auto& [from, to, is, it] : pairs) {
-    // 3. The motions and the three interpolations.
-    const auto pair = data.subset({is, it});
-    auto [ours, ours_b] = interpolate_motions(*tm.model, pair.theta.to(dev), pair.gamma.to(dev), pair.tau.to(dev), pair.betas.to(dev), K);
-    auto [lin, lin_b] = pca_interpolation(pca, pair, K);
-    auto [slerp, slerp_b] = slerp_interpolation(pair.theta, pair.gamma, pair.tau, pair.betas, K);
-    // 4. Measures, on the ground of the real start and target motions.
-    MotionQualityOptions qo;
-    {
-      torch::NoGradGuard no_grad;
-      qo.ground_y = estimate_ground(anchor_meshes(*body, pair.theta.to(dev), pair.gamma.to(dev), pair.betas.to(dev)));
-    }
-    const DecodedMotion real{pair.theta, pair.gamma, pair.tau};
-    const std::vector<std::tuple<std::string, DecodedMotion, torch::Tensor>> methods = {
-        {"ours", ours, ours_b}, {"pca", lin, lin_b}, {"slerp", slerp, slerp_b}};
-    std::string name = from + "_to_" + to;
+  for (const auto& p : pairs) {
+    // 3. The three interpolations and their measures; 4. curves and the figure row.
+    const auto pair = data.subset({p.is, p.it});
+    const InterpolationComparison comparison = compare_interpolations(*tm.model, pca, *body, pair, K);
+    std::string name = p.from + "_to_" + p.to;
     std::replace(name.begin(), name.end(), ':', '-');
-    nlohmann::json e;
-    e["name"] = name;
-    e["from"] = {{"selector", from}, {"index", is}, {"label", pair.labels[0]}, {"source", pair.sources[0]}};
-    e["to"] = {{"selector", to}, {"index", it}, {"label", pair.labels[1]}, {"source", pair.sources[1]}};
-    e["k"] = to_vector(torch::linspace(0, 1, K));
-    e["ground_y"] = qo.ground_y;
-    e["reference"] = quality_json(motion_quality(*body, real, pair.betas, qo));
-    std::map<std::string, MotionQuality> q;
-    for (const auto& [method, m, b] : methods) {
-      q[method] = motion_quality(*body, m, b, qo);
-      const auto& mq = q[method];
-      auto mj = quality_json(mq);
-      mj["duration_monotone"] = monotone(mq.duration_s);
-      mj["interior_mean"] = {{"skating_cm_s", interior_mean(mq.skating_cm_s)}, {"penetration_mm", interior_mean(mq.penetration_mm)},
-                             {"jerk_m_s3", interior_mean(mq.jerk_m_s3)}};
-      e["methods"][method] = mj;
-      std::cout << fmt::format("  {:<34} {:<6} {:>9.3f} → {:<6.3f}{:>6} {:>9.2f} {:>11.1f} {:>9.1f}\n", name, method, mq.duration_s[0].item<double>(),
-                               mq.duration_s[-1].item<double>(), monotone(mq.duration_s) ? "" : " (!)", interior_mean(mq.skating_cm_s),
-                               interior_mean(mq.penetration_mm), interior_mean(mq.jerk_m_s3));
-    }
-    // 5. Curves over k, and the Fig. 4 row: start | PCA | SLERP | ours | target at k = 1/2.
-    const std::vector<std::tuple<std::string, std::string, std::function<torch::Tensor(const MotionQuality&)>>> curves = {
-        {"duration", "duration (s)", [](const MotionQuality& x) { return x.duration_s; }},
-        {"skating", "foot skating (cm/s)", [](const MotionQuality& x) { return x.skating_cm_s; }},
-        {"penetration", "ground penetration (mm)", [](const MotionQuality& x) { return x.penetration_mm; }},
-        {"jerk", "joint jerk (m/s^3)", [](const MotionQuality& x) { return x.jerk_m_s3; }}};
-    for (const auto& [metric, ylabel, get] : curves) {
-      std::vector<Series> lines;
-      for (const auto& method : {"ours", "pca", "slerp"}) lines.push_back({method == std::string("pca") ? "PCA" : method == std::string("slerp") ? "SLERP" : "ours", to_vector(get(q[method]))});
-      const std::string stem = (fs::path(a.out) / ("interp_" + name + "_" + metric)).string();
-      write_line_plot(stem, lines, fmt::format("{}: {} over k", name, metric), "k", ylabel, 0.0, 1.0 / static_cast<double>(K - 1));
-      figures.push_back(stem + ".png");
-      figures.push_back(stem + ".svg");
-    }
+    nlohmann::json e = pair_record(name, p, pair, comparison, K);
+    for (const auto& f : write_pair_curves(a.out, name, comparison, K)) figures.push_back(f);
     if (figures_on) {
-      // One camera for the row: step lengths and turns compare across panels.
-      const std::vector<std::pair<DecodedMotion, torch::Tensor>> shown = {{select(real, 0), pair.betas.narrow(0, 0, 1)},
-                                                                          {select(lin, mid), lin_b.narrow(0, mid, 1)},
-                                                                          {select(slerp, mid), slerp_b.narrow(0, mid, 1)},
-                                                                          {select(ours, mid), ours_b.narrow(0, mid, 1)},
-                                                                          {select(real, 1), pair.betas.narrow(0, 1, 1)}};
-      std::vector<torch::Tensor> roots;
-      for (const auto& [m, b] : shown) roots.push_back(m.gamma);
-      // Frame: the root paths, widened by the body's extent about its root (β of the start).
-      auto rest = body->shaped_vertices(pair.betas.narrow(0, 0, 1).to(dev))[0].to(torch::kCPU);
-      auto root0 = body->rest_joints(pair.betas.narrow(0, 0, 1).to(dev))[0][0].to(torch::kCPU);
-      auto ext = std::get<0>((rest - root0).abs().max(0));  // [3]
-      auto paths = torch::cat(roots, 1)[0].to(torch::kCPU) + root0;  // [5N,3]
-      RenderOptions row = ro;
-      row.frame_points = box_corners({paths - ext, paths + ext});
-      std::vector<Image> panels;
-      for (const auto& [m, b] : shown) panels.push_back(motion_panel(*body, m, b, row));
-      rows.push_back(tile_images(panels, 5, 6));
+      rows.push_back(pair_figure_row(*body, pair, comparison, mid, ro));
       const std::string png = (fs::path(a.out) / ("interp_" + name + ".png")).string();
       write_png(png, rows.back());
       e["figure"] = png;
@@ -217,7 +219,7 @@ nlohmann::json run_interpolation(const EvalArgs& a) {
   j["model"] = a.model;
   j["data"] = a.data;
   j["steps"] = K;
-  j["figure_k"] = k_mid;
+  j["figure_k"] = static_cast<double>(mid) / static_cast<double>(K - 1);
   j["figure_layout"] = "start | PCA | SLERP | ours | target, anchor meshes coloured by frame time (viridis: dark = start, yellow = end)";
   j["pca_components"] = kdim;
   j["pairs"] = pj;

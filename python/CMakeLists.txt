@@ -1,7 +1,8 @@
 # The Python package `motionspace`: a torch/extension.h + pybind11 module over the library, for
 # Debian's /usr/bin/python3 with python3-torch (the same LibTorch as libtorch-dev, so tensors cross
 # without copies). Built when python3-torch and pybind11-dev are present; `import motionspace` with
-# PYTHONPATH=build/release/python; `cmake --install` puts it into the interpreter's site-packages.
+# PYTHONPATH=build/release/python; `cmake --install` puts it into PREFIX/lib/python3.X/dist-packages
+# (where Debian's interpreter looks, for the default PREFIX=/usr/local).
 set(MOTIONSPACE_PYTHON "/usr/bin/python3" CACHE FILEPATH "the interpreter whose torch the module is built for")
 execute_process(COMMAND ${MOTIONSPACE_PYTHON} -c "import torch, sys; print(sys.version_info[0], sys.version_info[1], torch.__version__)"
   OUTPUT_VARIABLE MOTIONSPACE_PYTHON_TORCH RESULT_VARIABLE MOTIONSPACE_PYTHON_TORCH_RC ERROR_QUIET OUTPUT_STRIP_TRAILING_WHITESPACE)
@@ -30,10 +31,10 @@ foreach(f ${MOTIONSPACE_PYTHON_FILES})
   configure_file(motionspace/${f} ${CMAKE_CURRENT_BINARY_DIR}/motionspace/${f} COPYONLY)
 endforeach()
 
-execute_process(COMMAND ${MOTIONSPACE_PYTHON} -c "import sysconfig; print(sysconfig.get_path('purelib', vars={'base': ''}).lstrip('/'))"
-  OUTPUT_VARIABLE MOTIONSPACE_PYTHON_SITE OUTPUT_STRIP_TRAILING_WHITESPACE)
-# Debian's interpreter reads /usr/lib/python3/dist-packages and, under /usr/local, local/lib/python3.X/dist-packages.
-set(MOTIONSPACE_PYTHON_INSTALL_DIR ${MOTIONSPACE_PYTHON_SITE} CACHE PATH "site-packages, relative to the install prefix")
+execute_process(COMMAND ${MOTIONSPACE_PYTHON} -c "import sys; print(f'{sys.version_info[0]}.{sys.version_info[1]}')"
+  OUTPUT_VARIABLE MOTIONSPACE_PYTHON_VERSION OUTPUT_STRIP_TRAILING_WHITESPACE)
+# Debian's interpreter reads PREFIX/lib/python3.X/dist-packages for the default prefix /usr/local.
+set(MOTIONSPACE_PYTHON_INSTALL_DIR lib/python${MOTIONSPACE_PYTHON_VERSION}/dist-packages CACHE PATH "site-packages, relative to the install prefix")
 install(TARGETS motionspace_python LIBRARY DESTINATION ${MOTIONSPACE_PYTHON_INSTALL_DIR}/motionspace)
 foreach(f ${MOTIONSPACE_PYTHON_FILES})
   install(FILES ${CMAKE_CURRENT_BINARY_DIR}/motionspace/${f} DESTINATION ${MOTIONSPACE_PYTHON_INSTALL_DIR}/motionspace)

@@ -60,19 +60,22 @@ class MotionSpace:
     def decode(self, z: torch.Tensor, betas: Optional[torch.Tensor] = None) -> Motion:
         """z [S,Z], betas None | [NB] | [S,k] → motion dict. Differentiable."""
     def sample(self, count: int = 8, betas: Optional[torch.Tensor] = None, seed: int = 0) -> Motion: ...
-    def interpolate(self, data: PathOrDataset, source: int, target: int, steps: int = 7) -> Motion:
+    def interpolate(self, data: PathOrDataset, source: Union[int, str], target: Union[int, str], steps: int = 7) -> Motion:
         """Motion dict of `steps` motions and k [steps]."""
     def meshes(self, motion: Motion, betas: Optional[torch.Tensor] = None) -> torch.Tensor:
         """[S,N,V,3]"""
     def write(self, out: str, motion: Motion, betas: Optional[torch.Tensor] = None, prefix: str = "motion",
               glb: bool = True, meshes: str = "", fps: float = 30.0) -> List[str]: ...
-    def complete(self, scans: Optional[Sequence[torch.Tensor]] = None, markers: Optional[torch.Tensor] = None,
+    def complete(self, scans: Optional[Union[str, PathLike, Sequence[Union[torch.Tensor, str, PathLike]]]] = None,
+                 markers: Optional[Union[torch.Tensor, str, PathLike]] = None,
                  marker_vertices: Optional[torch.Tensor] = None, frames: Optional[Sequence[int]] = None,
-                 times: Optional[Sequence[float]] = None, train_data: Optional[PathOrDataset] = None,
-                 candidates: int = 32, optimizer: str = "lbfgs", iterations: int = 150, restarts: int = 0,
-                 tolerance: float = 0.0, seed: int = 0,
+                 times: Optional[Union[Sequence[float], str, PathLike]] = None, train_data: Optional[PathOrDataset] = None,
+                 candidates: int = 32, optimizer: str = "lbfgs", iterations: int = 150, lr: float = 0.1,
+                 lr_final: float = 1.0, restarts: int = 0, tolerance: float = 0.0, seed: int = 0, rigid: bool = True,
+                 fit_betas: bool = True, adaptive_weights: bool = True, coverage_weighted: bool = True,
+                 observed_start: bool = False, coarse_points: int = 1000, coarse_fraction: float = 0.8,
                  callback: Optional[Callable[[Dict[str, Any]], Optional[bool]]] = None) -> Dict[str, Any]:
-        """scans: [P_f,3] per frame; markers [F,K,3]; times [F] s. Returns a motion dict with z, vertices [N,V,3], residual_mm, loss, seconds, report."""
+        """The CLI's `complete` options. scans: [P_f,3] per frame or files; markers [F,K,3] or a file; times [F] s or a file. Returns a motion dict with z, vertices [N,V,3], residual_mm, loss, seconds, report."""
 
 def load_dataset(path: Union[str, PathLike]) -> Dataset: ...
 def save_dataset(path: Union[str, PathLike], data: Dataset) -> None: ...

@@ -11,6 +11,7 @@
 #include "motionspace/data/motion_dataset.h"
 #include "motionspace/io/motion_export.h"
 #include "motionspace/io/parse_error.h"
+#include "motionspace/io/point_cloud.h"
 #include "motionspace/motion/motion.h"
 #include "motionspace/train/trainer.h"
 
@@ -101,8 +102,15 @@ py::dict sample(MotionSpace& s, int64_t count, const py::object& betas, uint64_t
   return d;
 }
 
-py::dict interpolate(MotionSpace& s, const py::object& data, int64_t source, int64_t target, int64_t steps) {
+/// A motion of `d` given by index or by selector ("run", "walk:exhausted": `select_motion`).
+int64_t motion_index(const AnchoredDataset& d, const py::object& which, const std::string& name) {
+  if (py::isinstance<py::str>(which)) return select_motion(d, which.cast<std::string>(), name);
+  return which.cast<int64_t>();
+}
+
+py::dict interpolate(MotionSpace& s, const py::object& data, const py::object& source_motion, const py::object& target_motion, int64_t steps) {
   const AnchoredDataset d = to_anchored(s, data);
+  const int64_t source = motion_index(d, source_motion, "source"), target = motion_index(d, target_motion, "target");
   if (source < 0 || source >= d.size() || target < 0 || target >= d.size())
     throw py::value_error("interpolate: source and target must be motion indices in [0," + std::to_string(d.size()) + ")");
   if (steps < 2) throw py::value_error("interpolate: steps must be >= 2, got " + std::to_string(steps));
@@ -145,39 +153,53 @@ void add_candidate_starts(MotionSpace& s, const py::object& train_data, int64_t 
     }
   }
   const AnchoredDataset all = train_data.is_none() ? load_anchored_or_raw(path, *s.body, static_cast<int>(s.num_anchors())) : to_anchored(s, train_data);
-  const AnchoredDataset train = split_by_source(all, s.trained.config, *s.body).first;
-  in.candidates = latent_prototypes(encode_dataset(*s.trained.model, train, s.device).first, count);
-  in.initial_betas = train.betas.mean(0);
+  add_training_starts(*s.trained.model, split_by_source(all, s.trained.config, *s.body).first, count, s.device, in);
+}
+
+bool is_path(const py::object& x) { return py::isinstance<py::str>(x) || py::isinstance(x, py::module_::import("pathlib").attr("Path")); }
+
+/// The observations as `motionspace complete` reads them, from tensors or from its files: scans
+/// (a list of [P_f,3], or paths: point clouds, an npz with points + offsets, AMASS-style markers),
+/// markers ([F,K,3] with marker_vertices, or an AMASS-style npz / CSV path), times ([F] or a path).
+Observations observations(const MotionSpace& s, const py::object& scans, const py::object& markers, const py::object& marker_vertices,
+                          const py::object& times, const py::object& frames) {
+  Observations obs;
+  if (!scans.is_none()) {
+    const bool paths = is_path(scans) || (py::len(scans) > 0 && is_path(scans.cast<py::list>()[0]));
+    if (paths) {
+      std::vector<std::string> files;
+      if (is_path(scans)) files.push_back(py::str(scans));
+      else
+        for (const auto& f : scans) files.push_back(py::str(f));
+      auto sequence = load_scans(files);
+      obs.scans = std::move(sequence.scans);
+      obs.scan_times = std::move(sequence.times);
+    } else {
+      for (const auto& scan : scans) obs.scans.push_back(scan.cast<torch::Tensor>().to(torch::kCPU, torch::kFloat).contiguous());
+    }
+  }
+  if (!markers.is_none()) {
+    if (is_path(markers)) {
+      obs.markers = load_markers(py::str(markers), s.body->num_vertices());
+    } else {
+      if (marker_vertices.is_none()) throw py::value_error("complete: markers need marker_vertices [K] (the body vertex of each marker)");
+      obs.markers.positions = markers.cast<torch::Tensor>().to(torch::kCPU, torch::kFloat).contiguous();
+      obs.markers.vertex_ids = marker_vertices.cast<torch::Tensor>().to(torch::kLong);
+    }
+  }
+  if (!times.is_none()) obs.times = is_path(times) ? load_times(py::str(times)) : times.cast<std::vector<double>>();
+  if (!frames.is_none()) obs.frames = frames.cast<std::vector<int64_t>>();
+  return obs;
 }
 
 py::dict complete(MotionSpace& s, const py::object& scans, const py::object& markers, const py::object& marker_vertices,
-                  const py::object& frames, const py::object& times, const py::object& train_data, int64_t candidates,
-                  const std::string& optimizer, int iterations, int restarts, double tolerance, uint64_t seed, const py::object& callback) {
-  CompletionInput in;
-  if (!scans.is_none())
-    for (const auto& scan : scans) in.scans.push_back(scan.cast<torch::Tensor>().to(torch::kCPU, torch::kFloat).contiguous());
-  if (!markers.is_none()) {
-    if (marker_vertices.is_none()) throw py::value_error("complete: markers need marker_vertices [K] (the body vertex of each marker)");
-    in.markers = markers.cast<torch::Tensor>().to(torch::kCPU, torch::kFloat).contiguous();
-    in.marker_vertices = marker_vertices.cast<torch::Tensor>().to(torch::kLong);
-  }
-  if (!times.is_none()) in.times = times.cast<std::vector<double>>();
-  const int64_t F = !in.scans.empty() ? static_cast<int64_t>(in.scans.size()) : in.markers.defined() ? in.markers.size(0) : static_cast<int64_t>(in.times.size());
-  if (F == 0) throw py::value_error("complete: nothing to complete from: give scans, markers or times");
-  in.at_times = frames.is_none() && !in.times.empty() && (!in.scans.empty() || in.markers.defined());
-  const int64_t N = s.num_anchors();
-  if (!frames.is_none()) in.frames = frames.cast<std::vector<int64_t>>();
-  else if (!in.at_times)
-    for (int64_t f = 0; f < F; ++f) in.frames.push_back(F == 1 ? 0 : static_cast<int64_t>(std::llround(static_cast<double>(f) * (N - 1) / (F - 1))));
+                  const py::object& frames, const py::object& times, const py::object& train_data, int64_t candidates, CompletionOptions o,
+                  const std::string& optimizer, const py::object& callback) {
+  CompletionInput in = observed_input(observations(s, scans, markers, marker_vertices, times, frames), s.num_anchors());
   add_candidate_starts(s, train_data, candidates, in);
-
-  CompletionOptions o;
   if (optimizer != "lbfgs" && optimizer != "adam") throw py::value_error("complete: optimizer must be 'lbfgs' or 'adam', got '" + optimizer + "'");
   o.optimizer = optimizer == "adam" ? CompletionOptimizer::kAdam : CompletionOptimizer::kLbfgs;
-  o.iterations = iterations;
-  o.restarts = restarts;
-  o.tolerance = tolerance;
-  o.seed = seed;
+  o.validate();
   o.callback = [&callback](const CompletionProgress& p) {
     py::gil_scoped_acquire gil;
     if (PyErr_CheckSignals() != 0) throw py::error_already_set();  // Ctrl-C
@@ -284,18 +306,35 @@ D(z, β): a motion dict theta [S,N,J,6], gamma [S,N,3], tau [S,N], betas [S,NB];
            "z ~ N(0, I) decoded: a motion dict with z [S,Z].")
       .def("interpolate", &interpolate, py::arg("data"), py::arg("source"), py::arg("target"), py::arg("steps") = 7, R"doc(
 Decodes ((1-k) z_s + k z_t, (1-k) β_s + k β_t) for `steps` k in [0, 1] between motions `source` and
-`target` of a dataset (dict or path): a motion dict with k [steps] (Section 4.3).)doc")
+`target` of a dataset (dict or path), each an index or a selector as the CLI's --from/--to ("run",
+"walk:exhausted": the most typical match): a motion dict with k [steps] (Section 4.3).)doc")
       .def("meshes", &meshes, py::arg("motion"), py::arg("betas") = py::none(), "The anchor meshes [S,N,V,3] of a motion dict.")
       .def("write", &write, py::arg("out"), py::arg("motion"), py::arg("betas") = py::none(), py::arg("prefix") = "motion", py::arg("glb") = true,
            py::arg("meshes") = "", py::arg("fps") = 30.0, R"doc(
 Writes OUT/PREFIX_000.npz (AMASS-style), .glb (animated, skinned) and optionally every anchor mesh
 (meshes='obj' or 'ply') per motion, as the CLI does. Returns the paths.)doc")
-      .def("complete", &complete, py::arg("scans") = py::none(), py::arg("markers") = py::none(), py::arg("marker_vertices") = py::none(),
-           py::arg("frames") = py::none(), py::arg("times") = py::none(), py::arg("train_data") = py::none(), py::arg("candidates") = 32,
-           py::arg("optimizer") = "lbfgs", py::arg("iterations") = 150, py::arg("restarts") = 0, py::arg("tolerance") = 0.0,
-           py::arg("seed") = 0, py::arg("callback") = py::none(), R"doc(
+      .def(
+          "complete",
+          [](MotionSpace& s, const py::object& scans, const py::object& markers, const py::object& marker_vertices, const py::object& frames,
+             const py::object& times, const py::object& train_data, int64_t candidates, const std::string& optimizer, int iterations, double lr,
+             double lr_final, int restarts, double tolerance, uint64_t seed, bool rigid, bool fit_betas, bool adaptive_weights,
+             bool coverage_weighted, bool observed_start, int64_t coarse_points, double coarse_fraction, const py::object& callback) {
+            CompletionOptions o;  // the CLI's options, same names and defaults
+            o.iterations = iterations, o.lr = lr, o.lr_final_fraction = lr_final, o.restarts = restarts, o.tolerance = tolerance, o.seed = seed;
+            o.rigid = rigid, o.fit_betas = fit_betas, o.adaptive_weights = adaptive_weights, o.coverage_weighted = coverage_weighted;
+            o.observed_start = observed_start, o.coarse_points = coarse_points, o.coarse_fraction = coarse_fraction;
+            return complete(s, scans, markers, marker_vertices, frames, times, train_data, candidates, o, optimizer, callback);
+          },
+          py::arg("scans") = py::none(), py::arg("markers") = py::none(), py::arg("marker_vertices") = py::none(), py::arg("frames") = py::none(),
+          py::arg("times") = py::none(), py::arg("train_data") = py::none(), py::arg("candidates") = 32, py::arg("optimizer") = "lbfgs",
+          py::arg("iterations") = CompletionOptions{}.iterations, py::arg("lr") = CompletionOptions{}.lr,
+          py::arg("lr_final") = CompletionOptions{}.lr_final_fraction, py::arg("restarts") = 0, py::arg("tolerance") = CompletionOptions{}.tolerance,
+          py::arg("seed") = 0, py::arg("rigid") = true, py::arg("fit_betas") = true, py::arg("adaptive_weights") = true,
+          py::arg("coverage_weighted") = true, py::arg("observed_start") = false, py::arg("coarse_points") = CompletionOptions{}.coarse_points,
+          py::arg("coarse_fraction") = CompletionOptions{}.coarse_fraction, py::arg("callback") = py::none(), R"doc(
 Completes sparse 4D input by optimising (z, β) and a rigid transform (Section 5), as `motionspace
-complete`: scans (list of [P_f,3]), markers [F,K,3] with marker_vertices [K], times [F] (s). Frames
+complete`, with its options (same names, defaults and files): scans (list of [P_f,3], or paths as
+--scans), markers ([F,K,3] with marker_vertices [K], or a path as --markers), times ([F] s, or a path). Frames
 are the observed anchors (default: spread evenly), or, with times and no frames, each observation
 is compared with the motion at its time. Starts include `candidates` prototypes of the run's
 training motions (train_data, else the run's record). callback(dict) after each start; returning

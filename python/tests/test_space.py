@@ -71,9 +71,13 @@ def test_interpolation_endpoints_decode_the_endpoints(run_dir, anchored_path):
     with torch.no_grad():
         ends = space.decode(mu[[0, 5]], data["betas"][[0, 5]])
     assert torch.allclose(steps["theta"][[0, -1]], ends["theta"], atol=1e-5)
+    by_label = space.interpolate(data, data["labels"][0], data["labels"][5], steps=3)  # selectors, as --from/--to
+    assert by_label["theta"].shape[0] == 3
+    with pytest.raises(ValueError, match="no motion matches"):
+        space.interpolate(data, "no-such-label", 0)
 
 
-def test_complete_from_sparse_scans(run_dir, anchored_path):
+def test_complete_from_sparse_scans(tmp_path, run_dir, anchored_path):
     """Scans of a training motion's anchor meshes at 5 frames: the completion lands near the truth."""
     space = ms.MotionSpace.load(str(run_dir))
     data = ms.load_dataset(anchored_path)
@@ -90,6 +94,14 @@ def test_complete_from_sparse_scans(run_dir, anchored_path):
     error_mm = 1000 * (result["vertices"] - truth).norm(dim=-1).mean().item()
     assert error_mm < 100, error_mm
     assert np.nanmean(result["residual_mm"]) < 60
+    # The same scans as files (the CLI's --scans formats): the same completion within the text's rounding.
+    paths = []
+    for f, scan in zip(frames, scans):
+        paths.append(tmp_path / f"scan_{f:03d}.xyz")
+        np.savetxt(paths[-1], scan.numpy(), fmt="%.6f")
+    from_files = space.complete(scans=[str(p) for p in paths], frames=frames, iterations=40)
+    files_error_mm = 1000 * (from_files["vertices"] - truth).norm(dim=-1).mean().item()
+    assert abs(files_error_mm - error_mm) < 5, (files_error_mm, error_mm)
 
 
 def test_errors_arrive_as_python_exceptions(tmp_path, run_dir):

@@ -1,6 +1,9 @@
 #include "motionspace/analysis/interpolation.h"
 
+#include "motionspace/motion/motion.h"
 #include "motionspace/motion/rotation.h"
+
+#include <stdexcept>
 
 namespace motionspace {
 
@@ -32,6 +35,42 @@ std::pair<DecodedMotion, torch::Tensor> pca_interpolation(const PcaBaseline& pca
   auto k = torch::linspace(0, 1, steps, c.options()).unsqueeze(1);
   auto b = pair.betas.to(torch::kDouble);
   return {pca.decode((1 - k) * c[0] + k * c[1]), ((1 - k) * b[0] + k * b[1]).to(torch::kFloat)};
+}
+
+const InterpolatedPair& InterpolationComparison::get(const std::string& method) const {
+  for (const auto& m : methods)
+    if (m.method == method) return m;
+  throw std::out_of_range("no interpolation method '" + method + "'");
+}
+
+InterpolationComparison compare_interpolations(CvaeImpl& model, const PcaBaseline& pca, BodyModelImpl& body, const AnchoredDataset& pair,
+                                               int64_t steps) {
+  const auto dev = body.device();
+  InterpolationComparison c;
+  auto [ours, ours_b] = interpolate_motions(model, pair.theta.to(dev), pair.gamma.to(dev), pair.tau.to(dev), pair.betas.to(dev), steps);
+  auto [lin, lin_b] = pca_interpolation(pca, pair, steps);
+  auto [slerp, slerp_b] = slerp_interpolation(pair.theta, pair.gamma, pair.tau, pair.betas, steps);
+  MotionQualityOptions qo;
+  {
+    torch::NoGradGuard no_grad;
+    qo.ground_y = estimate_ground(anchor_meshes(body, pair.theta.to(dev), pair.gamma.to(dev), pair.betas.to(dev)));
+  }
+  c.ground_y = qo.ground_y;
+  c.reference = motion_quality(body, DecodedMotion{pair.theta, pair.gamma, pair.tau}, pair.betas, qo);
+  c.methods = {{"ours", ours, ours_b, motion_quality(body, ours, ours_b, qo)},
+               {"pca", lin, lin_b, motion_quality(body, lin, lin_b, qo)},
+               {"slerp", slerp, slerp_b, motion_quality(body, slerp, slerp_b, qo)}};
+  return c;
+}
+
+double interior_mean(const torch::Tensor& t) {
+  return t.numel() > 2 ? t.narrow(0, 1, t.numel() - 2).mean().item<double>() : t.mean().item<double>();
+}
+
+bool changes_monotonically(const torch::Tensor& d) {
+  auto diff = d.narrow(0, 1, d.numel() - 1) - d.narrow(0, 0, d.numel() - 1);
+  const double sign = (d[-1] - d[0]).item<double>() >= 0 ? 1.0 : -1.0;
+  return ((diff * sign) > -1e-3).all().item<bool>();
 }
 
 }  // namespace motionspace

@@ -1,11 +1,14 @@
 #include "motionspace/analysis/structure.h"
 
+#include <fmt/format.h>
 #include <torch/linalg.h>
 
 #include <algorithm>
 #include <map>
 #include <numeric>
 #include <random>
+
+#include "motionspace/io/parse_error.h"
 
 namespace motionspace {
 
@@ -132,6 +135,29 @@ torch::Tensor pca_2d(const torch::Tensor& X) {
   Xc = Xc - Xc.mean(0);
   auto [U, Sv, Vh] = torch::linalg::svd(Xc, /*full_matrices=*/false, c10::nullopt);
   return torch::matmul(Xc, Vh.narrow(0, 0, std::min<int64_t>(2, Vh.size(0))).t()).to(torch::kFloat);
+}
+
+int64_t select_motion(const AnchoredDataset& data, const std::string& selector, const std::string& option) {
+  if (selector.empty()) throw ParseError("", option, "empty motion selector");
+  if (std::all_of(selector.begin(), selector.end(), [](unsigned char c) { return std::isdigit(c); })) {
+    const long long i = std::stoll(selector);
+    if (i >= data.size()) throw ParseError("", option, fmt::format("motion index {} out of range: the data has {} motions", i, data.size()));
+    return i;
+  }
+  const auto colon = selector.find(':');
+  const std::string label = selector.substr(0, colon), value = colon == std::string::npos ? "" : selector.substr(colon + 1);
+  std::vector<int64_t> match;
+  for (int64_t i = 0; i < data.size(); ++i) {
+    if (data.labels[static_cast<size_t>(i)] != label) continue;
+    bool ok = value.empty();
+    for (const auto& [name, values] : data.text_attributes) ok = ok || values[static_cast<size_t>(i)] == value;
+    if (ok) match.push_back(i);
+  }
+  if (match.empty()) throw ParseError("", option, "no motion matches '" + selector + "' (expected an index, LABEL or LABEL:ATTRIBUTE_VALUE)");
+  // Medoid in raw χ: the motion with the least summed distance to the others that match.
+  auto X = raw_chi_features(data).index_select(0, torch::tensor(match, torch::kLong));
+  const int64_t best = torch::cdist(X, X).sum(1).argmin().item<int64_t>();
+  return match[static_cast<size_t>(best)];
 }
 
 }  // namespace motionspace

@@ -249,72 +249,83 @@ std::string MakeHumanReport::brief_report() const {
                      heldout_pca_max_mm, regressor_mm, seconds);
 }
 
-BodyModelData build_makehuman_body(const std::string& assets, const MakeHumanOptions& options, MakeHumanReport* report) {
-  options.validate();
-  const auto t0 = std::chrono::steady_clock::now();
-  torch::NoGradGuard no_grad;
-  MakeHumanReport rep;
-  const std::string obj = (fs::path(assets) / "3dobjs" / "base.obj").string();
-  const std::string rig_path = (fs::path(assets) / "rigs" / "standard" / "rig.game_engine.json").string();
-  const std::string weights_path = (fs::path(assets) / "rigs" / "standard" / "weights.game_engine.json").string();
-  const std::string macro_dir = (fs::path(assets) / "targets" / "macrodetails").string();
+namespace {
 
-  // 1. Base mesh; the body group's vertices and triangles.
-  BaseMesh base = read_base_obj(obj);
-  const int64_t V_all = base.vertices.size(0);
+/// The base mesh's "body" group: its vertices (in file order) and triangles.
+struct BodyGroup {
+  std::vector<int64_t> body_of;        ///< [V_all] index among the body vertices, −1 outside
+  std::vector<int64_t> body_vertices;  ///< [V] base-mesh index of each body vertex
+  torch::Tensor faces;                 ///< [F,3] over the body vertices
+  int64_t size() const { return static_cast<int64_t>(body_vertices.size()); }
+};
+
+/// Step 1: the body group's vertices and triangles.
+BodyGroup body_group(const BaseMesh& base, const std::string& obj) {
   if (!base.groups.count("body")) throw ParseError(obj, "g body", "no 'body' group");
-  std::vector<int64_t> body_of(static_cast<size_t>(V_all), -1), body_vertices;
-  std::vector<int64_t> tri;
-  for (const auto& f : base.groups.at("body")) {
-    for (int64_t i : f)
-      if (body_of[static_cast<size_t>(i)] < 0) {
-        body_of[static_cast<size_t>(i)] = static_cast<int64_t>(body_vertices.size());
-        body_vertices.push_back(i);
-      }
-  }
-  // Keep the file's vertex order (the body vertices come first in HM08).
-  std::sort(body_vertices.begin(), body_vertices.end());
-  for (size_t k = 0; k < body_vertices.size(); ++k) body_of[static_cast<size_t>(body_vertices[k])] = static_cast<int64_t>(k);
+  BodyGroup g;
+  g.body_of.assign(static_cast<size_t>(base.vertices.size(0)), -1);
   for (const auto& f : base.groups.at("body"))
-    for (size_t k = 1; k + 1 < f.size(); ++k) tri.insert(tri.end(), {body_of[static_cast<size_t>(f[0])], body_of[static_cast<size_t>(f[k])], body_of[static_cast<size_t>(f[k + 1])]});
-  const int64_t V = static_cast<int64_t>(body_vertices.size());
-  auto body_idx = torch::tensor(body_vertices, torch::kLong);
-  auto faces = torch::tensor(tri, torch::kLong).view({-1, 3});
+    for (int64_t i : f)
+      if (g.body_of[static_cast<size_t>(i)] < 0) {
+        g.body_of[static_cast<size_t>(i)] = g.size();
+        g.body_vertices.push_back(i);
+      }
+  // Keep the file's vertex order (the body vertices come first in HM08).
+  std::sort(g.body_vertices.begin(), g.body_vertices.end());
+  for (size_t k = 0; k < g.body_vertices.size(); ++k) g.body_of[static_cast<size_t>(g.body_vertices[k])] = static_cast<int64_t>(k);
+  std::vector<int64_t> tri;
+  for (const auto& f : base.groups.at("body"))
+    for (size_t k = 1; k + 1 < f.size(); ++k)
+      tri.insert(tri.end(), {g.body_of[static_cast<size_t>(f[0])], g.body_of[static_cast<size_t>(f[k])], g.body_of[static_cast<size_t>(f[k + 1])]});
+  g.faces = torch::tensor(tri, torch::kLong).view({-1, 3});
+  return g;
+}
 
-  // 2. Sample bodies over the macro modifiers (training and held-out samples).
+/// One random setting of the macro modifiers.
+Macro draw_macro(std::mt19937_64& rng, const MakeHumanOptions& options) {
+  std::uniform_real_distribution<double> U(0.0, 1.0);
+  std::normal_distribution<double> N(0.0, 1.0);
+  Macro m;
+  m.gender = U(rng);
+  m.age = options.age_min + (options.age_max - options.age_min) * U(rng);
+  m.muscle = 0.1 + 0.8 * U(rng);
+  m.weight = 0.1 + 0.8 * U(rng);
+  // Height: MakeHuman's extreme height targets give 1.3 m and 2.4 m (young male); σ = 0.06 of
+  // the modifier is about ±9 cm of stature, near the spread of adult statures within a sex.
+  m.height = std::clamp(0.5 + 0.06 * N(rng), 0.0, 1.0);
+  m.proportions = 0.25 + 0.75 * U(rng);
+  std::gamma_distribution<double> G(1.0, 1.0);  // race fractions ~ Dirichlet(1,1,1)
+  double sum = 0;
+  for (double& r : m.race) sum += (r = G(rng));
+  for (double& r : m.race) r /= sum;
+  return m;
+}
+
+/// Step 2: bodies sampled over the macro modifiers (training, then held-out samples).
+/// @return every base-mesh vertex of every sample [S,V_all,3], metres
+torch::Tensor sample_macro_bodies(const BaseMesh& base, const std::string& macro_dir, const MakeHumanOptions& options) {
+  const int64_t V_all = base.vertices.size(0);
   const auto targets = macro_targets(macro_dir);
   auto D = torch::empty({static_cast<int64_t>(targets.size()), V_all * 3});
   for (size_t t = 0; t < targets.size(); ++t) D[static_cast<int64_t>(t)].copy_(read_target(targets[t].file, V_all).view({-1}));
   const int64_t S = options.samples + options.heldout;
   std::mt19937_64 rng(options.seed);
-  std::uniform_real_distribution<double> U(0.0, 1.0);
-  std::normal_distribution<double> N(0.0, 1.0);
   auto Wt = torch::zeros({S, static_cast<int64_t>(targets.size())}, torch::kDouble);
   auto wa = Wt.accessor<double, 2>();
   for (int64_t s = 0; s < S; ++s) {
-    Macro m;
-    m.gender = U(rng);
-    m.age = options.age_min + (options.age_max - options.age_min) * U(rng);
-    m.muscle = 0.1 + 0.8 * U(rng);
-    m.weight = 0.1 + 0.8 * U(rng);
-    // Height: MakeHuman's extreme height targets give 1.3 m and 2.4 m (young male); σ = 0.06 of
-    // the modifier is about ±9 cm of stature, near the spread of adult statures within a sex.
-    m.height = std::clamp(0.5 + 0.06 * N(rng), 0.0, 1.0);
-    m.proportions = 0.25 + 0.75 * U(rng);
-    std::gamma_distribution<double> G(1.0, 1.0);  // race fractions ~ Dirichlet(1,1,1)
-    double sum = 0;
-    for (double& r : m.race) sum += (r = G(rng));
-    for (double& r : m.race) r /= sum;
+    const Macro m = draw_macro(rng, options);
     for (size_t t = 0; t < targets.size(); ++t) wa[s][static_cast<int64_t>(t)] = target_weight(targets[t], m);
   }
-  // [S,T] × [T,V_all·3] -> all vertices of every sample [S,V_all,3], metres.
-  auto X_all = ((base.vertices.view({1, -1}) + torch::matmul(Wt.to(torch::kFloat), D)) * kDecimetre).view({S, V_all, 3});
-  D = torch::Tensor();
+  // [S,T] × [T,V_all·3] -> [S,V_all,3]
+  return ((base.vertices.view({1, -1}) + torch::matmul(Wt.to(torch::kFloat), D)) * kDecimetre).view({S, V_all, 3});
+}
 
-  // 3. Joints as the rig places the bone heads.
+/// Step 3: the averaging matrix [24,V_all] that places each joint where the rig puts its bone head.
+torch::Tensor rig_joint_selector(const std::string& rig_path, const BaseMesh& base, const std::string& obj) {
+  const int64_t V_all = base.vertices.size(0);
   const auto rig = nlohmann::json::parse(read_file(rig_path), nullptr, false);
   if (rig.is_discarded() || !rig.is_object()) throw ParseError(rig_path, "", "invalid JSON");
-  auto Jsel = torch::zeros({kSmplJoints, V_all});  // averaging matrix
+  auto Jsel = torch::zeros({kSmplJoints, V_all});
   for (int j = 0; j < kSmplJoints; ++j) {
     const std::string bone = kJointBones[static_cast<size_t>(j)];
     if (!rig.contains(bone) || !rig[bone].contains("head")) throw ParseError(rig_path, bone, "missing bone (expected the game_engine rig)");
@@ -337,33 +348,34 @@ BodyModelData build_makehuman_body(const std::string& assets, const MakeHumanOpt
       Jsel[j][i] = 1.0f / static_cast<float>(idx.size());
     }
   }
-  // [24,V_all] × [S,V_all,3] -> [S,24,3]
-  auto J_A = torch::einsum("jv,svc->sjc", {Jsel, X_all});
-  auto X_A = X_all.index_select(1, body_idx).contiguous();  // [S,V,3] A-pose bodies
-  X_all = torch::Tensor();
+  return Jsel;
+}
 
-  // 4. Skinning weights merged onto the 24 joints.
+/// Step 4: the rig's skinning weights merged onto the 24 joints, normalised. @return W [V,24]
+torch::Tensor skinning_weights(const std::string& weights_path, const BodyGroup& body, int64_t V_all) {
   const auto wj = nlohmann::json::parse(read_file(weights_path), nullptr, false);
   if (wj.is_discarded() || !wj.contains("weights")) throw ParseError(weights_path, "weights", "missing key");
-  auto W = torch::zeros({V, kSmplJoints});
-  {
-    auto a = W.accessor<float, 2>();
-    for (const auto& [bone, list] : wj["weights"].items()) {
-      const int j = bone_to_joint(bone);
-      if (j < 0) throw ParseError(weights_path, "weights." + bone, "bone not mapped to an SMPL joint");
-      for (const auto& e : list) {
-        const int64_t i = e.at(0).get<int64_t>();
-        if (i < 0 || i >= V_all) throw ParseError(weights_path, "weights." + bone, "vertex index outside the base mesh");
-        if (body_of[static_cast<size_t>(i)] >= 0) a[body_of[static_cast<size_t>(i)]][j] += e.at(1).get<float>();
-      }
+  auto W = torch::zeros({body.size(), kSmplJoints});
+  auto a = W.accessor<float, 2>();
+  for (const auto& [bone, list] : wj["weights"].items()) {
+    const int j = bone_to_joint(bone);
+    if (j < 0) throw ParseError(weights_path, "weights." + bone, "bone not mapped to an SMPL joint");
+    for (const auto& e : list) {
+      const int64_t i = e.at(0).get<int64_t>();
+      if (i < 0 || i >= V_all) throw ParseError(weights_path, "weights." + bone, "vertex index outside the base mesh");
+      if (body.body_of[static_cast<size_t>(i)] >= 0) a[body.body_of[static_cast<size_t>(i)]][j] += e.at(1).get<float>();
     }
   }
   auto wsum = W.sum(1, true);
   if ((wsum <= 0).any().item<bool>()) throw ParseError(weights_path, "weights", "some body vertices have no weight");
-  W = W / wsum;
+  return W / wsum;
+}
 
-  // 5. A-pose → T-pose: shoulders, elbows and wrists turned so each arm bone points along ±X.
-  std::vector<int64_t> parents(kSmplParents.begin(), kSmplParents.end());
+/// Step 5: A-pose → T-pose, shoulders, elbows and wrists turned so each arm bone points along ±X.
+/// @param[in] X_A [S,V,3] @param[in] J_A [S,24,3] @return {X_T [S,V,3], J_T [S,24,3]}
+std::pair<torch::Tensor, torch::Tensor> to_t_pose(const torch::Tensor& X_A, const torch::Tensor& J_A, const torch::Tensor& W,
+                                                  const std::vector<int64_t>& parents) {
+  const int64_t S = X_A.size(0);
   auto R = torch::eye(3).expand({S, kSmplJoints, 3, 3}).clone();
   for (int side = 0; side < 2; ++side) {
     auto target = torch::tensor({side == 0 ? 1.0f : -1.0f, 0.0f, 0.0f}).expand({S, 3});
@@ -377,88 +389,121 @@ BodyModelData build_makehuman_body(const std::string& assets, const MakeHumanOpt
     }
   }
   auto rt = rigid_transform(R, J_A, parents);
-  auto X_T = skin(X_A, W, rt.A);    // [S,V,3]
-  auto J_T = rt.posed_joints;       // [S,24,3]
-  X_A = torch::Tensor();
+  return {skin(X_A, W, rt.A), rt.posed_joints};
+}
 
-  // 6. PCA of the T-posed training samples; held-out samples measure it.
-  const int64_t St = options.samples, K = options.shape_dims;
-  auto Xtr = X_T.narrow(0, 0, St).reshape({St, -1}).to(torch::kDouble), Xho = X_T.narrow(0, St, options.heldout).reshape({options.heldout, -1}).to(torch::kDouble);
+/// Step 6: PCA of the T-posed training samples (template and scaled shape directions in `d`);
+/// the held-out samples measure it.
+void fit_shape_space(const torch::Tensor& X_T, const MakeHumanOptions& options, BodyModelData& d, MakeHumanReport& rep) {
+  const int64_t St = options.samples, K = options.shape_dims, V = X_T.size(1);
+  auto Xtr = X_T.narrow(0, 0, St).reshape({St, -1}).to(torch::kDouble);
+  auto Xho = X_T.narrow(0, St, options.heldout).reshape({options.heldout, -1}).to(torch::kDouble);
   auto mean = Xtr.mean(0);
   auto [Uu, Sv, Vh] = torch::linalg::svd(Xtr - mean, /*full_matrices=*/false, c10::nullopt);
   auto var = Sv.pow(2);
   auto frac = (var / var.sum()).narrow(0, 0, K).to(torch::kCPU);
-  auto comps = Vh.narrow(0, 0, K);                                  // [K,V·3]
+  auto comps = Vh.narrow(0, 0, K);  // [K,V·3]
   auto std_k = Sv.narrow(0, 0, K) / std::sqrt(static_cast<double>(St - 1));
-  {
-    auto c = torch::matmul(Xho - mean, comps.t());
-    auto err = ((mean + torch::matmul(c, comps)) - Xho).view({options.heldout, V, 3}).norm(2, -1) * 1000.0;
-    rep.heldout_pca_mm = err.mean().item<double>();
-    rep.heldout_pca_max_mm = err.max().item<double>();
-  }
-  BodyModelData d;
-  d.kind = "makehuman";
+  auto c = torch::matmul(Xho - mean, comps.t());
+  auto err = ((mean + torch::matmul(c, comps)) - Xho).view({options.heldout, V, 3}).norm(2, -1) * 1000.0;
+  rep.heldout_pca_mm = err.mean().item<double>();
+  rep.heldout_pca_max_mm = err.max().item<double>();
   d.v_template = mean.view({V, 3}).to(torch::kFloat).contiguous();
   d.shapedirs = (comps * std_k.unsqueeze(1)).t().reshape({V, 3, K}).to(torch::kFloat).contiguous();
   for (int64_t k = 0; k < K; ++k) {
     rep.explained_variance.push_back(frac[k].item<double>());
     d.shape_names.push_back(fmt::format("pc{} ({:.1f} % of the sampled variance)", k + 1, 100 * frac[k].item<double>()));
   }
+}
 
-  // 7. Joint regressor: affine weights over the nearest body vertices, least squares over samples.
+/// Step 7: the joint regressor, affine weights over the nearest body vertices of each joint, least
+/// squares over the training samples; the held-out samples measure it. @return [24,V]
+torch::Tensor fit_joint_regressor(const torch::Tensor& X_T, const torch::Tensor& J_T, const MakeHumanOptions& options, MakeHumanReport& rep) {
+  const int64_t St = options.samples, V = X_T.size(1);
   auto Jreg = torch::zeros({kSmplJoints, V});
-  {
-    auto Xs = X_T.narrow(0, 0, St).to(torch::kDouble), Js = J_T.narrow(0, 0, St).to(torch::kDouble);
-    auto Jmean = Js.mean(0);  // [24,3]
-    auto Vmean = Xs.mean(0);  // [V,3]
-    const int64_t n = options.regressor_vertices;
-    const double lambda = 1e4 * static_cast<double>(St), ridge = 1e-6 * static_cast<double>(St);
-    for (int j = 0; j < kSmplJoints; ++j) {
-      auto nn = std::get<1>((Vmean - Jmean[j]).norm(2, -1).topk(n, 0, /*largest=*/false));  // [n]
-      auto A = Xs.index_select(1, nn).permute({0, 2, 1}).reshape({St * 3, n});          // rows (s,c), cols k
-      auto b = Js.select(1, j).reshape({St * 3});
-      auto ones = torch::ones({n}, torch::kDouble);
-      auto M = torch::matmul(A.t(), A) + ridge * torch::eye(n, torch::kDouble) + lambda * torch::outer(ones, ones);
-      auto rhs = torch::matmul(A.t(), b) + lambda * ones;
-      auto w = torch::linalg::solve(M, rhs, /*left=*/true);
-      Jreg[j].index_put_({nn}, w.to(torch::kFloat));
-    }
-    auto pred = torch::einsum("jv,svc->sjc", {Jreg, X_T.narrow(0, St, options.heldout)});
-    rep.regressor_mm = (pred - J_T.narrow(0, St, options.heldout)).norm(2, -1).mean().item<double>() * 1000.0;
+  auto Xs = X_T.narrow(0, 0, St).to(torch::kDouble), Js = J_T.narrow(0, 0, St).to(torch::kDouble);
+  auto Jmean = Js.mean(0);  // [24,3]
+  auto Vmean = Xs.mean(0);  // [V,3]
+  const int64_t n = options.regressor_vertices;
+  const double lambda = 1e4 * static_cast<double>(St), ridge = 1e-6 * static_cast<double>(St);
+  for (int j = 0; j < kSmplJoints; ++j) {
+    auto nn = std::get<1>((Vmean - Jmean[j]).norm(2, -1).topk(n, 0, /*largest=*/false));  // [n]
+    auto A = Xs.index_select(1, nn).permute({0, 2, 1}).reshape({St * 3, n});          // rows (s,c), cols k
+    auto b = Js.select(1, j).reshape({St * 3});
+    auto ones = torch::ones({n}, torch::kDouble);
+    auto M = torch::matmul(A.t(), A) + ridge * torch::eye(n, torch::kDouble) + lambda * torch::outer(ones, ones);
+    auto rhs = torch::matmul(A.t(), b) + lambda * ones;
+    auto w = torch::linalg::solve(M, rhs, /*left=*/true);
+    Jreg[j].index_put_({nn}, w.to(torch::kFloat));
   }
-  d.J_regressor = Jreg;
-  d.weights = W;
-  d.faces = faces;
-  d.parents = parents;
+  auto pred = torch::einsum("jv,svc->sjc", {Jreg, X_T.narrow(0, St, options.heldout)});
+  rep.regressor_mm = (pred - J_T.narrow(0, St, options.heldout)).norm(2, -1).mean().item<double>() * 1000.0;
+  return Jreg;
+}
+
+/// Step 8: the mesh boundary (holes) into the report: edges used by one triangle, and their loops.
+void measure_boundary(const torch::Tensor& faces, int64_t V, MakeHumanReport& rep) {
+  std::map<std::pair<int64_t, int64_t>, int> edges;
+  auto fa = faces.accessor<int64_t, 2>();
+  for (int64_t f = 0; f < faces.size(0); ++f)
+    for (int k = 0; k < 3; ++k) {
+      int64_t a = fa[f][k], b = fa[f][(k + 1) % 3];
+      ++edges[{std::min(a, b), std::max(a, b)}];
+    }
+  std::vector<int64_t> parent(static_cast<size_t>(V));
+  for (int64_t i = 0; i < V; ++i) parent[static_cast<size_t>(i)] = i;
+  std::function<int64_t(int64_t)> find = [&](int64_t x) {
+    return parent[static_cast<size_t>(x)] == x ? x : parent[static_cast<size_t>(x)] = find(parent[static_cast<size_t>(x)]);
+  };
+  std::set<int64_t> loop_vertices;
+  for (const auto& [e, count] : edges)
+    if (count == 1) {
+      ++rep.boundary_edges;
+      parent[static_cast<size_t>(find(e.first))] = find(e.second);
+      loop_vertices.insert(e.first);
+      loop_vertices.insert(e.second);
+    }
+  std::set<int64_t> roots;
+  for (int64_t v : loop_vertices) roots.insert(find(v));
+  rep.boundary_loops = static_cast<int64_t>(roots.size());
+}
+
+}  // namespace
+
+BodyModelData build_makehuman_body(const std::string& assets, const MakeHumanOptions& options, MakeHumanReport* report) {
+  options.validate();
+  const auto t0 = std::chrono::steady_clock::now();
+  torch::NoGradGuard no_grad;
+  MakeHumanReport rep;
+  const std::string obj = (fs::path(assets) / "3dobjs" / "base.obj").string();
+  const std::string rig_path = (fs::path(assets) / "rigs" / "standard" / "rig.game_engine.json").string();
+  const std::string weights_path = (fs::path(assets) / "rigs" / "standard" / "weights.game_engine.json").string();
+  const std::string macro_dir = (fs::path(assets) / "targets" / "macrodetails").string();
+
+  // 1.–5. The body group, sampled bodies, their joints and weights, in the T-pose.
+  const BaseMesh base = read_base_obj(obj);
+  const BodyGroup body = body_group(base, obj);
+  BodyModelData d;
+  d.kind = "makehuman";
+  d.weights = skinning_weights(weights_path, body, base.vertices.size(0));
+  d.parents.assign(kSmplParents.begin(), kSmplParents.end());
+  torch::Tensor X_T, J_T;  // [S,V,3], [S,24,3]
+  {  // the A-pose samples (hundreds of MB) only until the T-pose
+    const auto X_all = sample_macro_bodies(base, macro_dir, options);                              // [S,V_all,3]
+    const auto J_A = torch::einsum("jv,svc->sjc", {rig_joint_selector(rig_path, base, obj), X_all});  // [S,24,3]
+    const auto X_A = X_all.index_select(1, torch::tensor(body.body_vertices, torch::kLong)).contiguous();  // [S,V,3]
+    std::tie(X_T, J_T) = to_t_pose(X_A, J_A, d.weights, d.parents);
+  }
+  // 6.–7. Shape space and joint regressor.
+  fit_shape_space(X_T, options, d, rep);
+  d.J_regressor = fit_joint_regressor(X_T, J_T, options, rep);
+  d.faces = body.faces;
   for (const char* name : kSmplJointNames) d.joint_names.emplace_back(name);
   d.validate();
-
-  // 8. Report: mesh boundary (holes), sizes, time.
-  {
-    std::map<std::pair<int64_t, int64_t>, int> edges;
-    auto fa = faces.accessor<int64_t, 2>();
-    for (int64_t f = 0; f < faces.size(0); ++f)
-      for (int k = 0; k < 3; ++k) {
-        int64_t a = fa[f][k], b = fa[f][(k + 1) % 3];
-        ++edges[{std::min(a, b), std::max(a, b)}];
-      }
-    std::vector<int64_t> parent(static_cast<size_t>(V));
-    for (int64_t i = 0; i < V; ++i) parent[static_cast<size_t>(i)] = i;
-    std::function<int64_t(int64_t)> find = [&](int64_t x) { return parent[static_cast<size_t>(x)] == x ? x : parent[static_cast<size_t>(x)] = find(parent[static_cast<size_t>(x)]); };
-    std::set<int64_t> loop_vertices;
-    for (const auto& [e, count] : edges)
-      if (count == 1) {
-        ++rep.boundary_edges;
-        parent[static_cast<size_t>(find(e.first))] = find(e.second);
-        loop_vertices.insert(e.first);
-        loop_vertices.insert(e.second);
-      }
-    std::set<int64_t> roots;
-    for (int64_t v : loop_vertices) roots.insert(find(v));
-    rep.boundary_loops = static_cast<int64_t>(roots.size());
-  }
-  rep.vertices = V;
-  rep.faces = faces.size(0);
+  // 8. Report.
+  measure_boundary(body.faces, body.size(), rep);
+  rep.vertices = body.size();
+  rep.faces = body.faces.size(0);
   rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   if (report) *report = rep;
   return d;

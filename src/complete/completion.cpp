@@ -1,4 +1,6 @@
 #include "motionspace/complete/completion.h"
+#include "motionspace/analysis/structure.h"
+#include "motionspace/io/parse_error.h"
 
 #include <torch/csrc/autograd/autograd.h>
 #include <torch/optim/adam.h>
@@ -623,6 +625,50 @@ CompletionResult complete_motion(const MotionDecoder& decoder, BodyModelImpl& bo
   best.search_seconds = obs.search_seconds + (coarse ? coarse_obs.search_seconds : 0.0);
   best.step_seconds = total_steps > 0 ? step_time / total_steps : 0.0;
   return best;
+}
+
+CompletionInput observed_input(Observations obs, int64_t N) {
+  CompletionInput in;
+  int64_t T = -1;
+  std::string counted_by;
+  auto count = [&](int64_t n, const std::string& what) {
+    if (T >= 0 && n != T)
+      throw ParseError("", what, fmt::format("{} frames, but {} gives {}: every input must cover the same observed frames", n, counted_by, T));
+    if (T < 0) T = n, counted_by = what;
+  };
+  if (!obs.scans.empty()) count(static_cast<int64_t>(obs.scans.size()), obs.scans_name);
+  if (obs.markers.positions.defined()) count(obs.markers.num_frames(), obs.markers_name);
+  if (!obs.times.empty()) count(static_cast<int64_t>(obs.times.size()), obs.times_name);
+  if (T < 0) throw ParseError("", obs.scans_name, fmt::format("nothing to complete from: give {}, {} or {}", obs.scans_name, obs.markers_name, obs.times_name));
+  in.scans = std::move(obs.scans);
+  in.markers = obs.markers.positions;
+  in.marker_observed = obs.markers.observed;
+  in.marker_vertices = obs.markers.vertex_ids;
+  in.times = obs.times.empty() ? std::move(obs.scan_times) : std::move(obs.times);
+  // A recording (times, no anchor indices): each frame is compared with the motion at its time.
+  // Else the observed anchors I: given, or spread evenly over the motion.
+  in.at_times = obs.frames.empty() && !in.times.empty() && (!in.scans.empty() || in.markers.defined());
+  if (!in.at_times && T > N) throw ParseError("", counted_by, fmt::format("{} frames given, but the model has {} anchors", T, N));
+  if (!obs.frames.empty()) {
+    in.frames = std::move(obs.frames);
+    if (static_cast<int64_t>(in.frames.size()) != T)
+      throw ParseError("", obs.frames_name, fmt::format("{} anchor indices for {} observed frames ({})", in.frames.size(), T, counted_by));
+  } else if (!in.at_times) {
+    for (int64_t f = 0; f < T; ++f) in.frames.push_back(T == 1 ? 0 : static_cast<int64_t>(std::llround(static_cast<double>(f) * (N - 1) / (T - 1))));
+  }
+  for (size_t f = 0; f < in.frames.size(); ++f)
+    if (in.frames[f] < 0 || in.frames[f] >= N || (f > 0 && in.frames[f] <= in.frames[f - 1]))
+      throw ParseError("", obs.frames_name, fmt::format("anchor indices must increase strictly within [0, {}), got {} at position {}", N, in.frames[f], f));
+  bool any_point = false;
+  for (const auto& s : in.scans) any_point = any_point || s.size(0) > 0;
+  if (!in.scans.empty() && !any_point && !in.markers.defined() && in.times.empty())
+    throw ParseError("", obs.scans_name, "every scan is empty and nothing else is observed");
+  return in;
+}
+
+void add_training_starts(CvaeImpl& model, const AnchoredDataset& train, int64_t count, torch::Device device, CompletionInput& input) {
+  input.candidates = latent_prototypes(encode_dataset(model, train, device).first, count);
+  input.initial_betas = train.betas.mean(0);
 }
 
 double mean_finite(const std::vector<double>& values) {

@@ -248,36 +248,44 @@ std::string RetargetResult::brief_report() const {
                      motion.source, map_name, scale, motion.num_frames(), motion.fps, mean_mm, init_mean_mm, max_mm, seconds);
 }
 
-std::vector<RetargetResult> retarget_bvh(const std::vector<const BvhFile*>& files, BodyModelImpl& body, const SkeletonMap& map,
-                                         const RetargetOptions& options) {
-  options.validate();
-  const auto t0 = std::chrono::steady_clock::now();
-  const auto dev = body.device();
-  auto fopt = torch::TensorOptions().device(dev).dtype(torch::kFloat);
-  TORCH_CHECK(body.num_joints() >= 22, "retarget_bvh: the body model needs the SMPL joints 0–21, it has ", body.num_joints());
-  TORCH_CHECK(!files.empty(), "retarget_bvh: no files");
-  const int64_t F = static_cast<int64_t>(files.size());
-  // 1. Mapped joints, then target joint positions P [ΣT,M,3] of all files, frames concatenated.
-  std::vector<int64_t> smpl_ids;
+namespace {
+
+/// The observed joint positions of all files, frames concatenated (step 1 of `retarget_bvh`).
+struct RetargetTargets {
+  std::vector<int64_t> smpl_ids;            ///< [M] SMPL joints the map observes
+  std::array<int64_t, kSmplJoints> slot{};  ///< SMPL joint → its column in P (−1: unobserved)
+  torch::Tensor P;                          ///< [ΣT,M,3] target joint positions (m)
+  torch::Tensor seg;                        ///< [ΣT] file of each frame
+  torch::Tensor w;                          ///< [ΣT] 1/T_f: every file weighs as if fitted alone
+  torch::Tensor ids;                        ///< smpl_ids as a tensor on the device
+  std::vector<int64_t> offsets{0};          ///< [F+1] first frame of each file
+  int64_t frames() const { return P.size(0); }
+  int64_t num_files() const { return static_cast<int64_t>(offsets.size()) - 1; }
+  /// [ΣT] → [F]: the per-file mean of a per-frame quantity.
+  torch::Tensor per_file_mean(const torch::Tensor& x) const {
+    return torch::zeros({num_files()}, x.options()).index_add_(0, seg, x * w);
+  }
+};
+
+RetargetTargets gather_targets(const std::vector<const BvhFile*>& files, BodyModelImpl& body, const SkeletonMap& map,
+                               const RetargetOptions& options, std::vector<RetargetResult>& res) {
+  RetargetTargets t;
   for (int j = 0; j < kSmplJoints; ++j) {
     if (map.bvh_joint[static_cast<size_t>(j)].empty()) continue;
     if (j >= 22 && body.num_joints() != kSmplJoints) continue;  // SMPL hands exist only in 24-joint models
-    smpl_ids.push_back(j);
+    t.smpl_ids.push_back(j);
   }
   for (int r : {0, 1, 2})
     if (map.bvh_joint[static_cast<size_t>(r)].empty())
       throw ParseError(files[0]->path, "HIERARCHY", std::string("the skeleton map must give ") + kSmplJointNames[static_cast<size_t>(r)]);
-  const int64_t M = static_cast<int64_t>(smpl_ids.size());
-  std::vector<RetargetResult> res(files.size());
   std::vector<torch::Tensor> targets, segments, frame_weight;
-  std::vector<int64_t> offsets{0};
-  for (int64_t f = 0; f < F; ++f) {
-    const BvhFile& bvh = *files[static_cast<size_t>(f)];
-    res[static_cast<size_t>(f)].map_name = map.name;
-    res[static_cast<size_t>(f)].scale = options.scale > 0 ? options.scale : detect_bvh_scale(bvh, options.up);
-    auto kin = bvh_forward_kinematics(bvh, res[static_cast<size_t>(f)].scale, options.up);
+  for (size_t f = 0; f < files.size(); ++f) {
+    const BvhFile& bvh = *files[f];
+    res[f].map_name = map.name;
+    res[f].scale = options.scale > 0 ? options.scale : detect_bvh_scale(bvh, options.up);
+    auto kin = bvh_forward_kinematics(bvh, res[f].scale, options.up);
     std::vector<int64_t> bvh_ids;
-    for (int64_t j : smpl_ids) {
+    for (int64_t j : t.smpl_ids) {
       const auto& name = map.bvh_joint[static_cast<size_t>(j)];
       const int k = bvh.find(name);
       if (k < 0)
@@ -285,127 +293,135 @@ std::vector<RetargetResult> retarget_bvh(const std::vector<const BvhFile*>& file
       bvh_ids.push_back(k);
     }
     targets.push_back(kin.positions.index_select(1, torch::tensor(bvh_ids, torch::kLong)));
-    segments.push_back(torch::full({bvh.num_frames}, f, torch::kLong));
+    segments.push_back(torch::full({bvh.num_frames}, static_cast<int64_t>(f), torch::kLong));
     frame_weight.push_back(torch::full({bvh.num_frames}, 1.0 / static_cast<double>(bvh.num_frames)));
-    offsets.push_back(offsets.back() + bvh.num_frames);
+    t.offsets.push_back(t.offsets.back() + bvh.num_frames);
   }
-  auto P = torch::cat(targets).to(dev);            // [ΣT,M,3]
-  auto seg = torch::cat(segments).to(dev);         // [ΣT] file of each frame
-  auto w = torch::cat(frame_weight).to(dev);       // [ΣT] 1/T_f: every file weighs as if fitted alone
-  const int64_t T = P.size(0);
-  std::array<int64_t, kSmplJoints> slot{};
-  slot.fill(-1);
-  for (int64_t m = 0; m < M; ++m) slot[static_cast<size_t>(smpl_ids[static_cast<size_t>(m)])] = m;
+  const auto dev = body.device();
+  t.P = torch::cat(targets).to(dev);
+  t.seg = torch::cat(segments).to(dev);
+  t.w = torch::cat(frame_weight).to(dev);
+  t.ids = torch::tensor(t.smpl_ids, torch::kLong).to(dev);
+  t.slot.fill(-1);
+  for (size_t m = 0; m < t.smpl_ids.size(); ++m) t.slot[static_cast<size_t>(t.smpl_ids[m])] = static_cast<int64_t>(m);
+  return t;
+}
 
-  // 2. β and rest joints. Joints are linear in β: J(β) = J(0) + Σ_k β_k·Jdirs_k, so one small
-  //    regression per coefficient replaces shaping the mesh every iteration.
-  const int64_t NB = options.num_betas > 0 ? std::min<int64_t>(options.num_betas, body.num_betas()) : body.num_betas();
-  torch::Tensor J_zero, J_dirs;  // [J,3], [NB,J,3]
-  {
-    torch::NoGradGuard no_grad;
-    auto basis = torch::cat({torch::zeros({1, NB}), torch::eye(NB)}).to(dev);
-    auto Jb = body.rest_joints(basis);  // [NB+1,J,3]
-    J_zero = Jb[0];
-    J_dirs = Jb.narrow(0, 1, NB) - J_zero;
+/// Rest joints as a linear function of β (step 2): J(β) = J(0) + Σ_k β_k·Jdirs_k, so one small
+/// regression per coefficient replaces shaping the mesh every iteration.
+struct RestJointBasis {
+  torch::Tensor J_zero;  ///< [J,3]
+  torch::Tensor J_dirs;  ///< [NB,J,3]
+  /// @param[in] b [F,NB] @return [F,J,3]
+  torch::Tensor operator()(const torch::Tensor& b) const { return J_zero + torch::einsum("fk,kjc->fjc", {b, J_dirs}); }
+};
+
+RestJointBasis rest_joint_basis(BodyModelImpl& body, int64_t NB) {
+  torch::NoGradGuard no_grad;
+  auto basis = torch::cat({torch::zeros({1, NB}), torch::eye(NB)}).to(body.device());
+  auto Jb = body.rest_joints(basis);  // [NB+1,J,3]
+  return {Jb[0], Jb.narrow(0, 1, NB) - Jb[0]};
+}
+
+/// [...,J,3] → [...,24,3] (SMPL-H/X: the hand joints at the wrists).
+torch::Tensor as24(const torch::Tensor& Jr) {
+  return Jr.size(-2) == kSmplJoints ? Jr : torch::cat({Jr.narrow(-2, 0, 22), Jr.narrow(-2, 20, 2)}, -2);
+}
+
+/// The initialisation of the fit: local and global rotations [ΣT,24,3,3] and translation [ΣT,3].
+struct RetargetPose {
+  torch::Tensor R, G, trans;
+};
+
+/// Step 3, rotation transfer: the global orientation of each joint turns its rest bone onto the
+/// observed one, joint by joint down the tree, every frame at once. @param[in] Jr [24,3] rest joints
+RetargetPose transfer_rotations(const RetargetTargets& t, const torch::Tensor& Jr) {
+  torch::NoGradGuard no_grad;
+  const auto& P = t.P;
+  const auto& slot = t.slot;
+  std::vector<torch::Tensor> a_list, b_list;
+  for (int j : {1, 2, 9, 12, 3}) {
+    if (slot[static_cast<size_t>(j)] < 0) continue;
+    a_list.push_back(Jr[j] - Jr[0]);
+    b_list.push_back(P.select(1, slot[static_cast<size_t>(j)]) - P.select(1, slot[0]));
+    if (a_list.size() == 3) break;
   }
-  auto rest_joints = [&](const torch::Tensor& b) {  // b [F,NB] -> [F,J,3]
-    // [F,NB] × [NB,J,3] -> [F,J,3]
-    return J_zero + torch::einsum("fk,kjc->fjc", {b, J_dirs});
-  };
-  auto as24 = [&](const torch::Tensor& Jr) {  // [...,J,3] -> [...,24,3] (SMPL-H/X: hands at the wrists)
-    return Jr.size(-2) == kSmplJoints ? Jr : torch::cat({Jr.narrow(-2, 0, 22), Jr.narrow(-2, 20, 2)}, -2);
-  };
-  auto betas0 = torch::zeros({F, NB});
-  for (int64_t i = 0; i < std::min<int64_t>(NB, static_cast<int64_t>(options.betas.size())); ++i) betas0.select(1, i).fill_(options.betas[static_cast<size_t>(i)]);
-  betas0 = betas0.to(dev);
-
-  // 3. Rotation transfer: global orientations G_j [ΣT,3,3] joint by joint, every frame at once.
-  torch::Tensor R_init, G_init, trans_init;
-  {
-    torch::NoGradGuard no_grad;
-    auto Jr = as24(rest_joints(betas0.narrow(0, 0, 1))[0]);  // [24,3] (β₀ is the same for every file)
-    std::vector<torch::Tensor> a_list, b_list;
-    for (int j : {1, 2, 9, 12, 3}) {
-      if (slot[static_cast<size_t>(j)] < 0) continue;
-      a_list.push_back(Jr[j] - Jr[0]);
-      b_list.push_back(P.select(1, slot[static_cast<size_t>(j)]) - P.select(1, slot[0]));
-      if (a_list.size() == 3) break;
+  std::vector<torch::Tensor> G(kSmplJoints), pos(kSmplJoints), local(kSmplJoints);
+  G[0] = kabsch(torch::stack(a_list), torch::stack(b_list, 1));
+  pos[0] = P.select(1, slot[0]);
+  local[0] = G[0];
+  auto eye = torch::eye(3, P.options()).expand({t.frames(), 3, 3});
+  for (int j = 1; j < kSmplJoints; ++j) {
+    const int p = kSmplParents[static_cast<size_t>(j)];
+    pos[static_cast<size_t>(j)] = pos[static_cast<size_t>(p)] + torch::matmul(G[static_cast<size_t>(p)], (Jr[j] - Jr[p]).view({3, 1})).squeeze(-1);
+    int c = kPrimaryChild[static_cast<size_t>(j)];
+    while (c >= 0 && slot[static_cast<size_t>(c)] < 0) c = kPrimaryChild[static_cast<size_t>(c)];
+    if (c < 0) {  // nothing observed below this joint: keep the rest pose
+      G[static_cast<size_t>(j)] = G[static_cast<size_t>(p)];
+      local[static_cast<size_t>(j)] = eye;
+      continue;
     }
-    std::vector<torch::Tensor> G(kSmplJoints), pos(kSmplJoints), local(kSmplJoints);
-    G[0] = kabsch(torch::stack(a_list), torch::stack(b_list, 1));
-    pos[0] = P.select(1, slot[0]);
-    local[0] = G[0];
-    auto eye = torch::eye(3, fopt).expand({T, 3, 3});
-    for (int j = 1; j < kSmplJoints; ++j) {
-      const int p = kSmplParents[static_cast<size_t>(j)];
-      pos[static_cast<size_t>(j)] = pos[static_cast<size_t>(p)] + torch::matmul(G[static_cast<size_t>(p)], (Jr[j] - Jr[p]).view({3, 1})).squeeze(-1);
-      int c = kPrimaryChild[static_cast<size_t>(j)];
-      while (c >= 0 && slot[static_cast<size_t>(c)] < 0) c = kPrimaryChild[static_cast<size_t>(c)];
-      if (c < 0) {  // nothing observed below this joint: keep the rest pose
-        G[static_cast<size_t>(j)] = G[static_cast<size_t>(p)];
-        local[static_cast<size_t>(j)] = eye;
-        continue;
-      }
-      // Rest bone direction, turned by the parent, against the observed direction.
-      auto a = torch::matmul(G[static_cast<size_t>(p)], (Jr[c] - Jr[j]).view({3, 1})).squeeze(-1);
-      auto b = P.select(1, slot[static_cast<size_t>(c)]) - pos[static_cast<size_t>(j)];
-      auto S = rotation_between(a, b);
-      G[static_cast<size_t>(j)] = torch::matmul(S, G[static_cast<size_t>(p)]);
-      local[static_cast<size_t>(j)] = torch::matmul(G[static_cast<size_t>(p)].transpose(-1, -2), G[static_cast<size_t>(j)]);
-    }
-    R_init = torch::stack(local, 1);            // [ΣT,24,3,3]
-    G_init = torch::stack(G, 1);                // [ΣT,24,3,3]
-    trans_init = P.select(1, slot[0]) - Jr[0];  // posed pelvis = J₀ + γ
+    // Rest bone direction, turned by the parent, against the observed direction.
+    auto a = torch::matmul(G[static_cast<size_t>(p)], (Jr[c] - Jr[j]).view({3, 1})).squeeze(-1);
+    auto b = P.select(1, slot[static_cast<size_t>(c)]) - pos[static_cast<size_t>(j)];
+    auto S = rotation_between(a, b);
+    G[static_cast<size_t>(j)] = torch::matmul(S, G[static_cast<size_t>(p)]);
+    local[static_cast<size_t>(j)] = torch::matmul(G[static_cast<size_t>(p)].transpose(-1, -2), G[static_cast<size_t>(j)]);
   }
-  // Posed joints of all frames, β per file. [ΣT,J,3]
-  auto posed_joints = [&](const torch::Tensor& b, const torch::Tensor& R, const torch::Tensor& tr) {
-    auto Rf = R.size(1) == body.num_joints() ? R : body.expand_smpl_rotations(R);
-    auto Jr = rest_joints(b).index_select(0, seg);
-    return rigid_transform(Rf, Jr, body.parents()).posed_joints + tr.unsqueeze(1);
-  };
-  auto ids = torch::tensor(smpl_ids, torch::kLong).to(dev);
-  auto per_file_mean = [&](const torch::Tensor& x) {  // [ΣT] -> [F]
-    return torch::zeros({F}, x.options()).index_add_(0, seg, x * w);
-  };
-  {
-    torch::NoGradGuard no_grad;
-    auto e = (posed_joints(betas0, R_init, trans_init).index_select(1, ids) - P).norm(2, -1).mean(1) * 1000.0;
-    auto m = per_file_mean(e).to(torch::kCPU);
-    for (int64_t f = 0; f < F; ++f) res[static_cast<size_t>(f)].init_mean_mm = m[f].item<double>();
-  }
+  return {torch::stack(local, 1), torch::stack(G, 1), P.select(1, slot[0]) - Jr[0]};  // posed pelvis = J₀ + γ
+}
 
-  // 4. Optimise γ, β and the joints' global orientations G (6D) together; the loss is a sum of
-  //    independent per-file losses. With global orientations the joints are a fixed linear map of
-  //    the rotated bones, p_j = J₀ + γ + Σ_{k ∈ path(j)} G_{par(k)}·(J_k − J_par(k)), so one
-  //    iteration is a handful of batched ops instead of a chain of 23 products; the local
-  //    rotations R_j = G_par(j)ᵀ·G_j follow at the end (the problem is the same, reparameterised).
+/// Posed joints of all frames through the body's own kinematics, β per file. [ΣT,J,3]
+torch::Tensor posed_joints(BodyModelImpl& body, const RestJointBasis& rest, const torch::Tensor& seg, const torch::Tensor& b,
+                           const torch::Tensor& R, const torch::Tensor& tr) {
+  auto Rf = R.size(1) == body.num_joints() ? R : body.expand_smpl_rotations(R);
+  return rigid_transform(Rf, rest(b).index_select(0, seg), body.parents()).posed_joints + tr.unsqueeze(1);
+}
+
+/// The fitted variables: global orientations (6D) [ΣT,24,6], translation [ΣT,3], β [F,NB].
+struct RetargetVariables {
+  torch::Tensor sixd, trans, betas;
+};
+
+std::vector<int64_t> parents_with_root_at_itself() {
   std::vector<int64_t> par24(kSmplParents.begin(), kSmplParents.end());
   par24[0] = 0;
-  auto par_idx = torch::tensor(par24, torch::kLong).to(dev);
+  return par24;
+}
+
+/// Step 4: optimise γ, β and the joints' global orientations G (6D) together; the loss is a sum of
+/// independent per-file losses. With global orientations the joints are a fixed linear map of the
+/// rotated bones, p_j = J₀ + γ + Σ_{k ∈ path(j)} G_{par(k)}·(J_k − J_par(k)), so one iteration is a
+/// handful of batched ops instead of a chain of 23 products; the local rotations
+/// R_j = G_par(j)ᵀ·G_j follow at the end (the problem is the same, reparameterised).
+RetargetVariables fit_global_orientations(const RetargetTargets& t, const RestJointBasis& rest, const RetargetPose& init,
+                                          const torch::Tensor& betas0, const RetargetOptions& options) {
+  const auto dev = t.P.device();
+  const int64_t T = t.frames();
+  auto par_idx = torch::tensor(parents_with_root_at_itself(), torch::kLong).to(dev);
   auto path = torch::zeros({kSmplJoints, kSmplJoints});  // path[j][k] = 1 when k is j or above it
   for (int j = 0; j < kSmplJoints; ++j)
     for (int k = j; k >= 0; k = kSmplParents[static_cast<size_t>(k)]) path[j][k] = 1.0f;
-  path = path.index_select(0, ids.to(torch::kCPU)).to(dev);  // [M,24]: only the mapped joints
-  auto is_root = (torch::arange(kSmplJoints, fopt) == 0).view({1, kSmplJoints, 1});
+  path = path.index_select(0, t.ids.to(torch::kCPU)).to(dev);  // [M,24]: only the mapped joints
+  auto is_root = (torch::arange(kSmplJoints, t.P.options()) == 0).view({1, kSmplJoints, 1});
   auto fast_joints = [&](const torch::Tensor& b, const torch::Tensor& G, const torch::Tensor& tr) {  // [ΣT,M,3]
-    auto Jr = as24(rest_joints(b)).index_select(0, seg);                  // [ΣT,24,3]
+    auto Jr = as24(rest(b)).index_select(0, t.seg);                               // [ΣT,24,3]
     auto bones = Jr - Jr.index_select(1, par_idx) * (1 - is_root.to(Jr.dtype()));  // bone 0 = J₀
-    auto Gp = G.index_select(1, par_idx);                                  // [ΣT,24,3,3]
+    auto Gp = G.index_select(1, par_idx);                                          // [ΣT,24,3,3]
     auto rotated = torch::where(is_root, bones, (Gp * bones.unsqueeze(-2)).sum(-1));
     // [M,24] × [ΣT,24,3] -> [ΣT,M,3]
     return torch::einsum("mk,tkc->tmc", {path, rotated}) + tr.unsqueeze(1);
   };
   torch::AutoGradMode enable_grad(true);  // also when called under a NoGradGuard
-  auto sixd = matrix_to_rotation_6d(G_init).detach().clone().set_requires_grad(true);
-  auto trans = trans_init.detach().clone().set_requires_grad(true);
-  auto betas = betas0.clone().set_requires_grad(options.fit_betas);
+  RetargetVariables v{matrix_to_rotation_6d(init.G).detach().clone().set_requires_grad(true),
+                      init.trans.detach().clone().set_requires_grad(true), betas0.clone().set_requires_grad(options.fit_betas)};
   std::vector<torch::optim::OptimizerParamGroup> groups;
-  groups.emplace_back(std::vector<torch::Tensor>{sixd, trans}, std::make_unique<torch::optim::AdamOptions>(options.lr));
-  if (options.fit_betas) groups.emplace_back(std::vector<torch::Tensor>{betas}, std::make_unique<torch::optim::AdamOptions>(options.lr_betas));
+  groups.emplace_back(std::vector<torch::Tensor>{v.sixd, v.trans}, std::make_unique<torch::optim::AdamOptions>(options.lr));
+  if (options.fit_betas) groups.emplace_back(std::vector<torch::Tensor>{v.betas}, std::make_unique<torch::optim::AdamOptions>(options.lr_betas));
   torch::optim::Adam opt(std::move(groups), torch::optim::AdamOptions(options.lr));
   // Second differences only inside a file.
   torch::Tensor acc_weight;
-  if (T >= 3) acc_weight = (seg.narrow(0, 0, T - 2) == seg.narrow(0, 2, T - 2)).to(torch::kFloat) * w.narrow(0, 1, T - 2);
+  if (T >= 3) acc_weight = (t.seg.narrow(0, 0, T - 2) == t.seg.narrow(0, 2, T - 2)).to(torch::kFloat) * t.w.narrow(0, 1, T - 2);
   for (int it = 0; it < options.iterations; ++it) {
     if (it == static_cast<int>(0.7 * options.iterations)) {  // the last 30 % at a tenth of the rate
       for (auto& g : opt.param_groups()) {
@@ -414,43 +430,47 @@ std::vector<RetargetResult> retarget_bvh(const std::vector<const BvhFile*>& file
       }
     }
     opt.zero_grad();
-    auto G = rotation_6d_to_matrix(sixd);
-    auto loss = ((fast_joints(betas, G, trans) - P).pow(2).sum(-1).mean(1) * w).sum();
+    auto G = rotation_6d_to_matrix(v.sixd);
+    auto loss = ((fast_joints(v.betas, G, v.trans) - t.P).pow(2).sum(-1).mean(1) * t.w).sum();
     if (T >= 3 && options.smooth_weight > 0) {
-      auto acc = sixd.narrow(0, 2, T - 2) - 2 * sixd.narrow(0, 1, T - 2) + sixd.narrow(0, 0, T - 2);
+      auto acc = v.sixd.narrow(0, 2, T - 2) - 2 * v.sixd.narrow(0, 1, T - 2) + v.sixd.narrow(0, 0, T - 2);
       loss = loss + options.smooth_weight * 1e-4 * (acc.pow(2).sum({1, 2}) * acc_weight).sum();
     }
     // ‖R_j − I‖² = ‖G_j − G_par(j)‖² for orthogonal G.
     auto dev_rest = (G - G.index_select(1, par_idx)).narrow(1, 1, kSmplJoints - 1);
-    loss = loss + options.pose_prior * (dev_rest.pow(2).sum({1, 2, 3}) * w).sum();
-    if (options.fit_betas) loss = loss + options.beta_prior * betas.pow(2).sum();
+    loss = loss + options.pose_prior * (dev_rest.pow(2).sum({1, 2, 3}) * t.w).sum();
+    if (options.fit_betas) loss = loss + options.beta_prior * v.betas.pow(2).sum();
     loss.backward();
     opt.step();
   }
+  return v;
+}
 
-  // 5. Errors and the raw motions.
+/// Step 5: local rotations from the fit, joint errors and the raw motion of each file.
+void fill_results(const std::vector<const BvhFile*>& files, BodyModelImpl& body, const RetargetTargets& t, const RestJointBasis& rest,
+                  const RetargetVariables& v, const RetargetOptions& options, double seconds, std::vector<RetargetResult>& res) {
   torch::NoGradGuard no_grad;
-  auto G = rotation_6d_to_matrix(sixd);
+  auto par_idx = torch::tensor(parents_with_root_at_itself(), torch::kLong).to(t.P.device());
+  auto G = rotation_6d_to_matrix(v.sixd);
   auto R = torch::matmul(G.index_select(1, par_idx).transpose(-1, -2), G);  // local R_j = G_parᵀ·G_j
   R.select(1, 0).copy_(G.select(1, 0));
-  auto err = ((posed_joints(betas, R, trans).index_select(1, ids) - P).norm(2, -1) * 1000.0).to(torch::kCPU);  // [ΣT,M]
+  auto err = ((posed_joints(body, rest, t.seg, v.betas, R, v.trans).index_select(1, t.ids) - t.P).norm(2, -1) * 1000.0).to(torch::kCPU);  // [ΣT,M]
   auto aa = matrix_to_axis_angle(R).to(torch::kCPU);
-  auto tr_cpu = trans.detach().to(torch::kCPU), b_cpu = betas.detach().to(torch::kCPU);
-  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  for (int64_t f = 0; f < F; ++f) {
-    auto& r = res[static_cast<size_t>(f)];
-    const BvhFile& bvh = *files[static_cast<size_t>(f)];
-    const int64_t b = offsets[static_cast<size_t>(f)], n = offsets[static_cast<size_t>(f) + 1] - b;
+  auto tr_cpu = v.trans.detach().to(torch::kCPU), b_cpu = v.betas.detach().to(torch::kCPU);
+  for (size_t f = 0; f < files.size(); ++f) {
+    auto& r = res[f];
+    const BvhFile& bvh = *files[f];
+    const int64_t b = t.offsets[f], n = t.offsets[f + 1] - b;
     auto e = err.narrow(0, b, n);
     r.mean_mm = e.mean().item<double>();
     r.max_mm = e.max().item<double>();
     auto per_joint = e.mean(0);
-    for (int64_t m = 0; m < M; ++m) r.joint_mean_mm[static_cast<size_t>(smpl_ids[static_cast<size_t>(m)])] = per_joint[m].item<double>();
+    for (size_t m = 0; m < t.smpl_ids.size(); ++m) r.joint_mean_mm[static_cast<size_t>(t.smpl_ids[m])] = per_joint[static_cast<int64_t>(m)].item<double>();
     RawMotion& out = r.motion;
     out.fps = bvh.fps();
     out.poses = aa.narrow(0, b, n).contiguous();
     out.trans = tr_cpu.narrow(0, b, n).contiguous();
-    out.betas = b_cpu[f].contiguous();
+    out.betas = b_cpu[static_cast<int64_t>(f)].contiguous();
     out.source = std::filesystem::path(bvh.path).filename().string();
     out.label = labels_from_file_name(bvh.path).label;
     out.source_start = 0;
@@ -458,6 +478,35 @@ std::vector<RetargetResult> retarget_bvh(const std::vector<const BvhFile*>& file
     if (options.fps > 0) out = resample(out, options.fps);
     r.seconds = seconds;
   }
+}
+
+}  // namespace
+
+std::vector<RetargetResult> retarget_bvh(const std::vector<const BvhFile*>& files, BodyModelImpl& body, const SkeletonMap& map,
+                                         const RetargetOptions& options) {
+  options.validate();
+  const auto t0 = std::chrono::steady_clock::now();
+  TORCH_CHECK(body.num_joints() >= 22, "retarget_bvh: the body model needs the SMPL joints 0–21, it has ", body.num_joints());
+  TORCH_CHECK(!files.empty(), "retarget_bvh: no files");
+  std::vector<RetargetResult> res(files.size());
+  // 1. Target joint positions of all files; 2. rest joints linear in β, the given β to start from.
+  const RetargetTargets targets = gather_targets(files, body, map, options, res);
+  const int64_t NB = options.num_betas > 0 ? std::min<int64_t>(options.num_betas, body.num_betas()) : body.num_betas();
+  const RestJointBasis rest = rest_joint_basis(body, NB);
+  auto betas0 = torch::zeros({targets.num_files(), NB});
+  for (int64_t i = 0; i < std::min<int64_t>(NB, static_cast<int64_t>(options.betas.size())); ++i) betas0.select(1, i).fill_(options.betas[static_cast<size_t>(i)]);
+  betas0 = betas0.to(body.device());
+  // 3. Rotation transfer (β₀ is the same for every file), and its error.
+  const RetargetPose init = transfer_rotations(targets, as24(rest(betas0.narrow(0, 0, 1))[0]));
+  {
+    torch::NoGradGuard no_grad;
+    auto e = (posed_joints(body, rest, targets.seg, betas0, init.R, init.trans).index_select(1, targets.ids) - targets.P).norm(2, -1).mean(1) * 1000.0;
+    auto m = targets.per_file_mean(e).to(torch::kCPU);
+    for (int64_t f = 0; f < targets.num_files(); ++f) res[static_cast<size_t>(f)].init_mean_mm = m[f].item<double>();
+  }
+  // 4. The fit; 5. errors and motions.
+  const RetargetVariables fitted = fit_global_orientations(targets, rest, init, betas0, options);
+  fill_results(files, body, targets, rest, fitted, options, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), res);
   return res;
 }
 

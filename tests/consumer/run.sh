@@ -14,3 +14,7 @@ out=$("$work/build/embed_motionspace")
 echo "$out"
 grep -q "^body: 6140 vertices, 24 joints$" <<< "$out"
 grep -q "^decoded: 100 anchors" <<< "$out"
+# The Python package from the installed tree alone (no build tree on the path).
+site=$(find "$work/prefix/lib" -maxdepth 3 -type d -name dist-packages | head -1)
+test -n "$site"
+(cd "$work" && PYTHONPATH="$site" /usr/bin/python3 -c "import motionspace, sys; assert motionspace.__file__.startswith('$site'), motionspace.__file__; print('python:', motionspace.BodyModel.load('procedural'))")

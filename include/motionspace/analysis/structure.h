@@ -53,4 +53,9 @@ double knn_accuracy_against(const torch::Tensor& query, const std::vector<int64_
 /// First two principal components. @param[in] X [S,D] @return [S,2]
 torch::Tensor pca_2d(const torch::Tensor& X);
 
+/// One motion of `data`: an index ("12"), a label ("run"), or a label and a text-attribute value
+/// ("walk:exhausted"). Among the matches the medoid in raw χ (the most typical) is taken.
+/// @throws ParseError naming `option` when nothing matches
+int64_t select_motion(const AnchoredDataset& data, const std::string& selector, const std::string& option);
+
 }  // namespace motionspace

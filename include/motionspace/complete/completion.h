@@ -26,6 +26,8 @@
 #include "motionspace/body/body_model.h"
 #include "motionspace/callback.h"
 #include "motionspace/complete/chamfer.h"
+#include "motionspace/data/motion_dataset.h"
+#include "motionspace/io/point_cloud.h"
 #include "motionspace/model/cvae.h"
 
 namespace motionspace {
@@ -186,6 +188,29 @@ struct CompletionResult {
   double step_seconds = 0;                 ///< mean time of one optimisation step
   std::string brief_report() const;
 };
+
+/// What a user observed, as files or tensors give it; `observed_input` turns it into a
+/// `CompletionInput`. Names label each input in errors ("--scans" in the CLI, "scans" in Python).
+struct Observations {
+  std::vector<torch::Tensor> scans;      ///< [P_f,3] per observed frame, or none
+  std::vector<double> scan_times;        ///< times of the scans when their file gives a frame rate, else empty
+  Markers markers;                       ///< positions [F,K,3], vertex ids [K], observed [F,K] (undefined: none)
+  std::vector<double> times;             ///< τ per observed frame (s), or empty (then `scan_times`)
+  std::vector<int64_t> frames;           ///< anchor index per observed frame; empty: spread evenly, or a recording (below)
+  std::string scans_name = "scans", markers_name = "markers", times_name = "times", frames_name = "frames";
+};
+
+/// The completion input of `observations` for a model with `num_anchors` anchors: every input
+/// must cover the same observed frames; with times and no anchor indices the observations are a
+/// recording, each frame compared with the motion at its time (`CompletionInput::at_times`);
+/// else the anchors are the given ones or spread evenly over the motion.
+/// @throws ParseError naming the input that is inconsistent, out of range or empty
+CompletionInput observed_input(Observations observations, int64_t num_anchors);
+
+/// Starts from a run's training motions: the `count` prototypes of their latent codes as
+/// candidates, and β starting at their mean (a decoder trained on one body, e.g. retargeted
+/// mocap, has never seen β = 0). @param[in] train the run's training motions (`split_by_source`)
+void add_training_starts(CvaeImpl& model, const AnchoredDataset& train, int64_t count, torch::Device device, CompletionInput& input);
 
 /// Mean of the finite entries (0 when none): the summary of per-frame residuals, NaN where unobserved.
 double mean_finite(const std::vector<double>& values);
