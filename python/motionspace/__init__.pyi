@@ -57,10 +57,12 @@ class MotionSpace:
     def encode(self, data: Union[PathOrDataset, torch.Tensor], gamma: Optional[torch.Tensor] = None,
                tau: Optional[torch.Tensor] = None) -> Tuple[torch.Tensor, torch.Tensor]:
         """(mu [S,Z], sigma [S,Z]) of a dataset, or of theta [S,N,J,6], gamma [S,N,3], tau [S,N]."""
-    def decode(self, z: torch.Tensor, betas: Optional[torch.Tensor] = None) -> Motion:
+    def decode(self, z: torch.Tensor, betas: Optional[torch.Tensor] = None, out: Optional[str] = None) -> Motion:
         """z [S,Z], betas None | [NB] | [S,k] → motion dict. Differentiable."""
-    def sample(self, count: int = 8, betas: Optional[torch.Tensor] = None, seed: int = 0) -> Motion: ...
-    def interpolate(self, data: PathOrDataset, source: Union[int, str], target: Union[int, str], steps: int = 7) -> Motion:
+    def sample(self, count: int = 8, betas: Optional[torch.Tensor] = None, seed: int = 0, out: Optional[str] = None) -> Motion:
+        """With `out`, also written (npz + glb per motion; paths in "files")."""
+    def interpolate(self, data: PathOrDataset, source: Union[int, str], target: Union[int, str], steps: int = 7,
+                    out: Optional[str] = None) -> Motion:
         """Motion dict of `steps` motions and k [steps]."""
     def meshes(self, motion: Motion, betas: Optional[torch.Tensor] = None) -> torch.Tensor:
         """[S,N,V,3]"""
@@ -74,7 +76,8 @@ class MotionSpace:
                  lr_final: float = 1.0, restarts: int = 0, tolerance: float = 0.0, seed: int = 0, rigid: bool = True,
                  fit_betas: bool = True, adaptive_weights: bool = True, coverage_weighted: bool = True,
                  observed_start: bool = False, coarse_points: int = 1000, coarse_fraction: float = 0.8,
-                 callback: Optional[Callable[[Dict[str, Any]], Optional[bool]]] = None) -> Dict[str, Any]:
+                 callback: Optional[Callable[[Dict[str, Any]], Optional[bool]]] = None,
+                 out: Optional[str] = None) -> Dict[str, Any]:
         """The CLI's `complete` options. scans: [P_f,3] per frame or files; markers [F,K,3] or a file; times [F] s or a file. Returns a motion dict with z, vertices [N,V,3], residual_mm, loss, seconds, report."""
 
 def load_dataset(path: Union[str, PathLike]) -> Dataset: ...

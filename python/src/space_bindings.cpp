@@ -141,6 +141,12 @@ std::vector<std::string> write(MotionSpace& s, const std::string& out, const py:
   return write_motions(out, prefix, {m.theta.detach(), m.gamma.detach(), m.tau.detach()}, betas_for(s, b, m.theta.size(0)).cpu(), {}, *s.body, o);
 }
 
+/// `out` given: writes the motions of `d` as `write` does (npz + glb per motion) and lists the files in d["files"].
+py::dict written_if_asked(MotionSpace& s, py::dict d, const py::object& out, const std::string& prefix) {
+  if (!out.is_none()) d["files"] = write(s, py::str(out), d, py::none(), prefix, true, "", 30.0);
+  return d;
+}
+
 /// The completion's candidate starts from the run's training motions (as `motionspace complete`).
 void add_candidate_starts(MotionSpace& s, const py::object& train_data, int64_t count, CompletionInput& in) {
   if (count <= 0) return;
@@ -299,15 +305,32 @@ void bind_space(py::module_& m) {
       .def_property_readonly("config", [](const MotionSpace& s) { return py::module_::import("json").attr("loads")(s.trained.config.to_json().dump()); })
       .def("encode", &encode, py::arg("data"), py::arg("gamma") = py::none(), py::arg("tau") = py::none(), R"doc(
 E(χ): (mu [S,Z], sigma [S,Z]) of a dataset (dict or path) or of tensors theta [S,N,J,6], gamma [S,N,3], tau [S,N].)doc")
-      .def("decode", &decode, py::arg("z"), py::arg("betas") = py::none(), R"doc(
+      .def(
+          "decode",
+          [](MotionSpace& s, const torch::Tensor& z, const py::object& betas, const py::object& out) {
+            return written_if_asked(s, decode(s, z, betas), out, "decoded");
+          },
+          py::arg("z"), py::arg("betas") = py::none(), py::arg("out") = py::none(), R"doc(
 D(z, β): a motion dict theta [S,N,J,6], gamma [S,N,3], tau [S,N], betas [S,NB]; z [S,Z], betas None
-(the mean body), [NB] or [S,k]. Differentiable (wrap in torch.no_grad() when not needed).)doc")
-      .def("sample", &sample, py::arg("count") = 8, py::arg("betas") = py::none(), py::arg("seed") = 0,
-           "z ~ N(0, I) decoded: a motion dict with z [S,Z].")
-      .def("interpolate", &interpolate, py::arg("data"), py::arg("source"), py::arg("target"), py::arg("steps") = 7, R"doc(
+(the mean body), [NB] or [S,k]. Differentiable (wrap in torch.no_grad() when not needed). With
+`out`, also writes OUT/decoded_000.npz + .glb … (as the CLI) and lists them in "files".)doc")
+      .def(
+          "sample",
+          [](MotionSpace& s, int64_t count, const py::object& betas, uint64_t seed, const py::object& out) {
+            return written_if_asked(s, sample(s, count, betas, seed), out, "sample");
+          },
+          py::arg("count") = 8, py::arg("betas") = py::none(), py::arg("seed") = 0, py::arg("out") = py::none(),
+          "z ~ N(0, I) decoded: a motion dict with z [S,Z]; with `out`, written as `motionspace sample` writes it.")
+      .def(
+          "interpolate",
+          [](MotionSpace& s, const py::object& data, const py::object& source, const py::object& target, int64_t steps, const py::object& out) {
+            return written_if_asked(s, interpolate(s, data, source, target, steps), out, "interp");
+          },
+          py::arg("data"), py::arg("source"), py::arg("target"), py::arg("steps") = 7, py::arg("out") = py::none(), R"doc(
 Decodes ((1-k) z_s + k z_t, (1-k) β_s + k β_t) for `steps` k in [0, 1] between motions `source` and
 `target` of a dataset (dict or path), each an index or a selector as the CLI's --from/--to ("run",
-"walk:exhausted": the most typical match): a motion dict with k [steps] (Section 4.3).)doc")
+"walk:exhausted": the most typical match): a motion dict with k [steps] (Section 4.3); with `out`,
+also written (npz + glb per step).)doc")
       .def("meshes", &meshes, py::arg("motion"), py::arg("betas") = py::none(), "The anchor meshes [S,N,V,3] of a motion dict.")
       .def("write", &write, py::arg("out"), py::arg("motion"), py::arg("betas") = py::none(), py::arg("prefix") = "motion", py::arg("glb") = true,
            py::arg("meshes") = "", py::arg("fps") = 30.0, R"doc(
@@ -318,12 +341,14 @@ Writes OUT/PREFIX_000.npz (AMASS-style), .glb (animated, skinned) and optionally
           [](MotionSpace& s, const py::object& scans, const py::object& markers, const py::object& marker_vertices, const py::object& frames,
              const py::object& times, const py::object& train_data, int64_t candidates, const std::string& optimizer, int iterations, double lr,
              double lr_final, int restarts, double tolerance, uint64_t seed, bool rigid, bool fit_betas, bool adaptive_weights,
-             bool coverage_weighted, bool observed_start, int64_t coarse_points, double coarse_fraction, const py::object& callback) {
+             bool coverage_weighted, bool observed_start, int64_t coarse_points, double coarse_fraction, const py::object& callback,
+             const py::object& out) {
             CompletionOptions o;  // the CLI's options, same names and defaults
             o.iterations = iterations, o.lr = lr, o.lr_final_fraction = lr_final, o.restarts = restarts, o.tolerance = tolerance, o.seed = seed;
             o.rigid = rigid, o.fit_betas = fit_betas, o.adaptive_weights = adaptive_weights, o.coverage_weighted = coverage_weighted;
             o.observed_start = observed_start, o.coarse_points = coarse_points, o.coarse_fraction = coarse_fraction;
-            return complete(s, scans, markers, marker_vertices, frames, times, train_data, candidates, o, optimizer, callback);
+            return written_if_asked(s, complete(s, scans, markers, marker_vertices, frames, times, train_data, candidates, o, optimizer, callback),
+                                    out, "completed");
           },
           py::arg("scans") = py::none(), py::arg("markers") = py::none(), py::arg("marker_vertices") = py::none(), py::arg("frames") = py::none(),
           py::arg("times") = py::none(), py::arg("train_data") = py::none(), py::arg("candidates") = 32, py::arg("optimizer") = "lbfgs",
@@ -331,14 +356,15 @@ Writes OUT/PREFIX_000.npz (AMASS-style), .glb (animated, skinned) and optionally
           py::arg("lr_final") = CompletionOptions{}.lr_final_fraction, py::arg("restarts") = 0, py::arg("tolerance") = CompletionOptions{}.tolerance,
           py::arg("seed") = 0, py::arg("rigid") = true, py::arg("fit_betas") = true, py::arg("adaptive_weights") = true,
           py::arg("coverage_weighted") = true, py::arg("observed_start") = false, py::arg("coarse_points") = CompletionOptions{}.coarse_points,
-          py::arg("coarse_fraction") = CompletionOptions{}.coarse_fraction, py::arg("callback") = py::none(), R"doc(
+          py::arg("coarse_fraction") = CompletionOptions{}.coarse_fraction, py::arg("callback") = py::none(), py::arg("out") = py::none(), R"doc(
 Completes sparse 4D input by optimising (z, β) and a rigid transform (Section 5), as `motionspace
 complete`, with its options (same names, defaults and files): scans (list of [P_f,3], or paths as
 --scans), markers ([F,K,3] with marker_vertices [K], or a path as --markers), times ([F] s, or a path). Frames
 are the observed anchors (default: spread evenly), or, with times and no frames, each observation
 is compared with the motion at its time. Starts include `candidates` prototypes of the run's
 training motions (train_data, else the run's record). callback(dict) after each start; returning
-False stops. Returns a motion dict with z, vertices [N,V,3], residual_mm, loss, seconds, report.)doc");
+False stops. Returns a motion dict with z, vertices [N,V,3], residual_mm, loss, seconds, report;
+with `out`, the completed motion is also written (OUT/completed_000.npz + .glb).)doc");
   m.def("train", &train_space, py::arg("config"), py::arg("data"), py::arg("out"), py::arg("callback") = py::none(), py::arg("resume") = false,
         py::arg("device") = "cpu", R"doc(
 Trains a motion space (Section 3.3) on `data` (an anchored or raw dataset path, or an anchored

@@ -58,8 +58,11 @@ def test_sample_written_as_the_cli_writes_it(tmp_path, run_dir):
     assert motion["z"].shape == (2, 8)
     written = space.write(str(tmp_path / "py"), motion, prefix="sample")
     assert any(p.endswith(".glb") for p in written)
+    on_request = space.sample(2, seed=5, out=str(tmp_path / "asked"))
+    assert sorted(os.path.basename(p) for p in on_request["files"]) == sorted(os.listdir(tmp_path / "cli"))
     for name in ("sample_000.npz", "sample_001.npz"):
         assert_same_npz(tmp_path / "cli" / name, tmp_path / "py" / name)
+        assert_same_npz(tmp_path / "cli" / name, tmp_path / "asked" / name)
 
 
 def test_interpolation_endpoints_decode_the_endpoints(run_dir, anchored_path):
