@@ -71,7 +71,7 @@ optional attr_NAME [S] and tattr_NAME (lists of str). Validated as the CLI valid
   m.def(
       "import_bvh",
       [](const py::object& files, const py::object& body, double scale, const std::string& up, double fps, int iterations, bool fit_betas,
-         const std::string& map_json) {
+         const std::string& map_path) {
         RetargetOptions o;
         o.scale = scale;
         o.up = up;
@@ -84,14 +84,15 @@ optional attr_NAME [S] and tattr_NAME (lists of str). Validated as the CLI valid
         RawDataset d;
         {
           py::gil_scoped_release release;  // the fits run on worker threads
-          d = import_bvh(paths, *b, o, map_json);
+          d = import_bvh(paths, *b, o, map_path);
         }
         return raw_dict(d);
       },
       py::arg("files"), py::arg("body") = "procedural", py::arg("scale") = 0.0, py::arg("up") = "y", py::arg("fps") = 0.0,
-      py::arg("iterations") = 150, py::arg("fit_betas") = true, py::arg("map_json") = "", R"doc(
+      py::arg("iterations") = 150, py::arg("fit_betas") = true, py::arg("map") = "", R"doc(
 Retargets BVH files onto `body` (as `motionspace import bvh`): a raw dataset dict. scale: metres
-per file unit (0 = detect), up: the file's up axis, fps: resample (0 = keep).)doc");
+per file unit (0 = detect), up: the file's up axis, fps: resample (0 = keep), map: a JSON joint
+map file as --map (default: detect bandai, cmu, mixamo).)doc");
   m.def(
       "import_amass",
       [](const py::object& files, const py::object& body, double fps, const std::string& up) {

@@ -1,10 +1,14 @@
 """Datasets as dicts: the same npz content as the CLI's files, validation at the door."""
+import os
+import subprocess
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
 
 import motionspace as ms
-from conftest import run_cli
+from conftest import CLI, run_cli
 
 
 def assert_same_npz(a, b):
@@ -60,3 +64,57 @@ def test_bad_datasets_are_rejected_with_the_key(tmp_path, anchored_path):
         ms.save_dataset(tmp_path / "bad.npz", {"theta": torch.zeros(1)})
     with pytest.raises(OSError):
         ms.load_dataset(tmp_path / "missing.npz")
+
+
+def test_errors_carry_the_cli_message(tmp_path, anchored_path):
+    """The same bad input gives the CLI's one-line message, without its 'motionspace: error: ' prefix."""
+    bad = tmp_path / "bad.npz"
+    data = ms.load_dataset(anchored_path)
+    data["betas"] = data["betas"][:3]
+    np.savez(bad, **{k: (np.array(v) if isinstance(v, (list, str)) else v.numpy()) for k, v in data.items()})
+    for path, error in ((tmp_path / "missing.npz", OSError), (bad, ValueError)):
+        cli = subprocess.run([CLI, "dataset", "info", str(path)], capture_output=True, text=True)
+        assert cli.returncode != 0
+        message = cli.stderr.strip().removeprefix("motionspace: error: ")
+        with pytest.raises(error) as raised:
+            ms.load_dataset(path)
+        assert str(raised.value) == message
+
+
+def shared_data(name):
+    """../shared/data/NAME beside the checkout (or $MOTIONSPACE_SHARED_DATA/NAME), else None."""
+    roots = [os.environ["MOTIONSPACE_SHARED_DATA"]] if "MOTIONSPACE_SHARED_DATA" in os.environ else []
+    roots += [str(p.parent / "shared" / "data") for p in Path(__file__).resolve().parents]
+    for root in roots:
+        if (Path(root) / name).is_dir():
+            return Path(root) / name
+    return None
+
+
+def test_import_amass_matches_the_cli(tmp_path, run_dir):
+    """An AMASS-style npz (as `sample` writes them) imported by the CLI and by Python: the same file."""
+    run_cli("sample", "--model", run_dir, "--count", 1, "--seed", 2, "--out", tmp_path / "s", "--no-glb")
+    amass = tmp_path / "s" / "sample_000.npz"
+    run_cli("import", "amass", amass, "--out", tmp_path / "cli.npz")
+    raw = ms.import_amass(str(amass))
+    assert raw["poses"].shape[1:] == (24, 3)
+    ms.save_dataset(tmp_path / "py.npz", raw)
+    assert_same_npz(tmp_path / "cli.npz", tmp_path / "py.npz")
+
+
+def test_import_bvh_matches_the_cli(tmp_path):
+    folder = shared_data("bandai-locomotion")
+    if folder is None:
+        pytest.skip("../shared/data/bandai-locomotion not found (set MOTIONSPACE_SHARED_DATA): skipping")
+    bvh = sorted(folder.glob("*walk*.bvh"))[0]
+    run_cli("import", "bvh", bvh, "--out", tmp_path / "cli.npz", "--iterations", 30, "--fps", 15)
+    raw = ms.import_bvh(str(bvh), iterations=30, fps=15)
+    assert raw["labels"][0].startswith("walk")
+    ms.save_dataset(tmp_path / "py.npz", raw)
+    cli, py = np.load(tmp_path / "cli.npz"), np.load(tmp_path / "py.npz")
+    assert sorted(cli.files) == sorted(py.files)
+    for key in cli.files:
+        if cli[key].dtype.kind == "f":
+            np.testing.assert_allclose(cli[key], py[key], atol=1e-4, err_msg=key)
+        else:
+            np.testing.assert_array_equal(cli[key], py[key], err_msg=key)
