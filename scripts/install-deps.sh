@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Installs the Debian packages motionspace builds with; does nothing when all are present.
+# Installs the Debian packages motionspace builds with and the pinned npm packages of web/; does
+# nothing when all are present.
 set -euo pipefail
 packages=(
   build-essential cmake ninja-build pkg-config
@@ -20,11 +21,17 @@ missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
-if [ ${#missing[@]} -eq 0 ]; then
-  exit 0
-fi
-echo "installing: ${missing[*]}"
+# Node for the browser side (web/): Debian's nodejs and npm, unless a Node with npm is installed.
+command -v npm > /dev/null || missing+=(nodejs npm)
 SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
-$SUDO apt-get update -q
-DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -q --no-install-recommends "${missing[@]}"
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "installing: ${missing[*]}"
+  $SUDO apt-get update -q
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -q --no-install-recommends "${missing[@]}"
+fi
+# The pinned npm packages of web/ (three.js, the Khronos glTF validator, puppeteer-core), once per
+# change of the lock file.
+if [ ! -f web/node_modules/.package-lock.json ] || [ web/package-lock.json -nt web/node_modules/.package-lock.json ]; then
+  (cd web && npm ci --no-audit --no-fund --loglevel=error)
+fi

@@ -25,6 +25,7 @@ from ._motionspace import (  # noqa: F401
     save_dataset,
     synthesize_locomotion,
     train,
+    write_motions,
 )
 
 __all__ = [
@@ -38,4 +39,5 @@ __all__ = [
     "save_dataset",
     "synthesize_locomotion",
     "train",
+    "write_motions",
 ]

@@ -54,16 +54,19 @@ DecodedMotion motion_from(const py::dict& d) {
 }
 
 /// β [S,NB of the body] from None (zeros), a tensor [NB] (repeated) or [S,k] (zero-padded).
-torch::Tensor betas_for(const MotionSpace& s, const py::object& betas, int64_t count) {
-  const int64_t nb = s.body->num_betas();
-  if (betas.is_none()) return torch::zeros({count, nb}, torch::TensorOptions().device(s.device));
-  torch::Tensor b = betas.cast<torch::Tensor>().to(s.device, torch::kFloat);
+/// β [S,NB of `body`] from None (zeros), a tensor [NB] (repeated) or [S,k] (zero-padded).
+torch::Tensor betas_for(const BodyModelImpl& body, const py::object& betas, int64_t count) {
+  const int64_t nb = body.num_betas();
+  const auto device = body.device();
+  if (betas.is_none()) return torch::zeros({count, nb}, torch::TensorOptions().device(device));
+  torch::Tensor b = betas.cast<torch::Tensor>().to(device, torch::kFloat);
   if (b.dim() == 1) b = b.unsqueeze(0).expand({count, b.size(0)});
   if (b.dim() != 2 || b.size(0) != count || b.size(1) > nb)
     throw py::value_error("betas: expected [" + std::to_string(nb) + "] or [" + std::to_string(count) + ",k<=" + std::to_string(nb) + "], got " +
                           shape_to_string(b.sizes()));
   return b.size(1) == nb ? b.contiguous() : torch::cat({b, torch::zeros({count, nb - b.size(1)}, b.options())}, 1);
 }
+torch::Tensor betas_for(const MotionSpace& s, const py::object& betas, int64_t count) { return betas_for(*s.body, betas, count); }
 
 /// An anchored dataset argument: a dict (as load_dataset gives) or a path (raw files are anchored).
 AnchoredDataset to_anchored(MotionSpace& s, const py::object& data) {
@@ -128,8 +131,9 @@ torch::Tensor meshes(MotionSpace& s, const py::dict& motion, const py::object& b
   return anchor_meshes(*s.body, m.theta.to(s.device), m.gamma.to(s.device), betas_for(s, b, m.theta.size(0)));
 }
 
-std::vector<std::string> write(MotionSpace& s, const std::string& out, const py::dict& motion, const py::object& betas, const std::string& prefix,
-                               bool glb, const std::string& mesh_format, double fps) {
+/// Writes a motion dict on `body` as the CLI writes motions (`write_motions`). @return the paths
+std::vector<std::string> write_on(BodyModelImpl& body, const std::string& out, const py::dict& motion, const py::object& betas,
+                                  const std::string& prefix, bool glb, const std::string& mesh_format, double fps) {
   const DecodedMotion m = motion_from(motion);
   const py::object b = betas.is_none() && motion.contains("betas") ? py::object(motion["betas"]) : betas;
   MotionOutputOptions o;
@@ -138,7 +142,12 @@ std::vector<std::string> write(MotionSpace& s, const std::string& out, const py:
   o.fps = fps;
   if (!mesh_format.empty() && mesh_format != "obj" && mesh_format != "ply") throw py::value_error("write: meshes must be '', 'obj' or 'ply', got '" + mesh_format + "'");
   torch::NoGradGuard no_grad;
-  return write_motions(out, prefix, {m.theta.detach(), m.gamma.detach(), m.tau.detach()}, betas_for(s, b, m.theta.size(0)).cpu(), {}, *s.body, o);
+  return write_motions(out, prefix, {m.theta.detach(), m.gamma.detach(), m.tau.detach()}, betas_for(body, b, m.theta.size(0)).cpu(), {}, body, o);
+}
+
+std::vector<std::string> write(MotionSpace& s, const std::string& out, const py::dict& motion, const py::object& betas, const std::string& prefix,
+                               bool glb, const std::string& mesh_format, double fps) {
+  return write_on(*s.body, out, motion, betas, prefix, glb, mesh_format, fps);
 }
 
 /// `out` given: writes the motions of `d` as `write` does (npz + glb per motion) and lists the files in d["files"].
@@ -365,6 +374,19 @@ is compared with the motion at its time. Starts include `candidates` prototypes 
 training motions (train_data, else the run's record). callback(dict) after each start; returning
 False stops. Returns a motion dict with z, vertices [N,V,3], residual_mm, loss, seconds, report;
 with `out`, the completed motion is also written (OUT/completed_000.npz + .glb).)doc");
+  m.def(
+      "write_motions",
+      [](const std::string& out, const py::dict& motion, const py::object& body, const py::object& betas, const std::string& prefix, bool glb,
+         const std::string& meshes, double fps) {
+        BodyModel b = to_body(body);
+        return write_on(*b, out, motion, betas, prefix, glb, meshes, fps);
+      },
+      py::arg("out"), py::arg("motion"), py::arg("body") = "procedural", py::arg("betas") = py::none(), py::arg("prefix") = "motion",
+      py::arg("glb") = true, py::arg("meshes") = "", py::arg("fps") = 30.0, R"doc(
+Writes a motion dict (theta [S,N,24,6], gamma [S,N,3], tau [S,N], betas) on any 24-joint body as the
+CLI writes motions: OUT/PREFIX_000.npz (AMASS-style), .glb (animated, skinned: the four largest
+skinning weights per vertex, renormalised, keys at the anchors' τ), optionally anchor meshes.
+Returns the paths.)doc");
   m.def("train", &train_space, py::arg("config"), py::arg("data"), py::arg("out"), py::arg("callback") = py::none(), py::arg("resume") = false,
         py::arg("device") = "cpu", R"doc(
 Trains a motion space (Section 3.3) on `data` (an anchored or raw dataset path, or an anchored

@@ -81,7 +81,9 @@ void write_glb(const std::string& path, BodyModelImpl& body, const AnchoredMotio
   auto top = W.topk(4, 1);
   auto wts = std::get<0>(top);
   wts = (wts / wts.sum(1, true).clamp_min(1e-12)).to(torch::kFloat).contiguous();
-  auto ids = std::get<1>(top).to(torch::kShort).contiguous();  // UNSIGNED_SHORT in glTF (values < 24)
+  // UNSIGNED_SHORT in glTF (values < 24); an unused influence (weight 0) names joint 0, as the
+  // validator expects.
+  auto ids = torch::where(wts > 0, std::get<1>(top), torch::zeros_like(std::get<1>(top))).to(torch::kShort).contiguous();
   tinygltf::Model m;
   m.asset.version = "2.0";
   m.asset.generator = "motionspace";
@@ -100,7 +102,8 @@ void write_glb(const std::string& path, BodyModelImpl& body, const AnchoredMotio
   mesh.name = "body";
   mesh.primitives.push_back(prim);
   m.meshes.push_back(mesh);
-  // 2. Nodes: 0 = scene root, 1 = skinned mesh, 2.. = joints (local rest translations).
+  // 2. Nodes: 0 = the skeleton's root, 1 = the skinned mesh (a scene root too: parent transforms
+  //    do not apply to a skinned mesh), 2.. = joints (local rest translations).
   const auto& parents = body.parents();
   const auto& names = body.joint_names();
   tinygltf::Node root, mesh_node;
@@ -110,7 +113,7 @@ void write_glb(const std::string& path, BodyModelImpl& body, const AnchoredMotio
   mesh_node.skin = 0;
   m.nodes.push_back(root);
   m.nodes.push_back(mesh_node);
-  m.nodes[0].children = {1, 2};
+  m.nodes[0].children = {2};
   for (int64_t j = 0; j < J; ++j) {
     tinygltf::Node n;
     n.name = names[static_cast<size_t>(j)];
@@ -158,7 +161,7 @@ void write_glb(const std::string& path, BodyModelImpl& body, const AnchoredMotio
   anim.channels.push_back(tc);
   m.animations.push_back(anim);
   tinygltf::Scene scene;
-  scene.nodes = {0};
+  scene.nodes = {0, 1};
   m.scenes.push_back(scene);
   m.defaultScene = 0;
   write_atomically(path, [&](const std::string& tmp) {
