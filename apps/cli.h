@@ -40,6 +40,7 @@ void add_body_commands(CLI::App& app);
 void add_model_commands(CLI::App& app);
 void add_data_commands(CLI::App& app);
 void add_demo_command(CLI::App& app);
+void add_view_command(CLI::App& app);
 void add_import_commands(CLI::App& app);
 void add_eval_commands(CLI::App& app);
 void add_complete_commands(CLI::App& app);

@@ -25,6 +25,7 @@ int main(int argc, char** argv) {
   motionspace::cli::add_complete_commands(app);
   motionspace::cli::add_bench_commands(app);
   motionspace::cli::add_demo_command(app);
+  motionspace::cli::add_view_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -16,6 +16,7 @@ packages=(
   clang libclang-rt-14-dev                   # libFuzzer for the BVH parser fuzz test (tests/fuzz)
   gnuplot-nox                                # headless plots (PNG + SVG) of the analysis commands
   libnanoflann-dev                           # exact k-d tree nearest neighbours (Chamfer in completion)
+  chromium                                   # the viewer's test in a real browser (headless; python/tests/test_viewer.py)
 )
 missing=()
 for p in "${packages[@]}"; do

@@ -1,0 +1,117 @@
+// `motionspace view FILES|DIRS --out SITE [--serve [PORT]]`: a static, offline site that plays the
+// .glb motions side by side (web/viewer on three.js from web/node_modules).
+#include <nlohmann/json.hpp>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cstdlib>
+#include <filesystem>
+#include <iostream>
+#include <regex>
+
+#include "cli.h"
+#include "motionspace/io/atomic_file.h"
+#include "motionspace/io/parse_error.h"
+
+namespace motionspace::cli {
+namespace {
+namespace fs = std::filesystem;
+
+struct ViewArgs {
+  std::vector<std::string> inputs;
+  std::string out;
+  int port = 8000;
+};
+
+/// web/ of this build: $MOTIONSPACE_WEB_DIR, else the source tree's.
+fs::path web_dir() {
+  const char* env = std::getenv("MOTIONSPACE_WEB_DIR");
+  const fs::path dir = env ? fs::path(env) : fs::path(MOTIONSPACE_WEB_SOURCE_DIR);
+  if (!fs::exists(dir / "viewer" / "viewer.js")) throw ParseError(dir.string(), "viewer", "the viewer's files are missing (set MOTIONSPACE_WEB_DIR to motionspace's web/)");
+  if (!fs::exists(dir / "node_modules" / "three" / "build" / "three.module.js"))
+    throw ParseError(dir.string(), "node_modules/three", "three.js is not installed: run `npm ci` in web/ (scripts/install-deps.sh does)");
+  return dir;
+}
+
+/// The .glb files of a directory, sorted.
+std::vector<fs::path> glbs_in(const fs::path& dir) {
+  std::vector<fs::path> out;
+  for (const auto& e : fs::directory_iterator(dir))
+    if (e.is_regular_file() && e.path().extension() == ".glb") out.push_back(e.path());
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+/// Whether a directory is a latent interpolation (`interpolate` writes interp_000.glb …, one per k).
+bool is_interpolation(const std::vector<fs::path>& files) {
+  static const std::regex step("interp_[0-9]+\\.glb");
+  return files.size() >= 2 && std::all_of(files.begin(), files.end(), [](const fs::path& f) { return std::regex_match(f.filename().string(), step); });
+}
+
+/// Copies the viewer and the parts of three.js it imports into `site`.
+void copy_viewer(const fs::path& web, const fs::path& site) {
+  for (const char* f : {"index.html", "viewer.js", "viewer.css"})
+    fs::copy_file(web / "viewer" / f, site / f, fs::copy_options::overwrite_existing);
+  const fs::path three = web / "node_modules" / "three", vendor = site / "vendor" / "three";
+  for (const char* f : {"build/three.module.js", "build/three.core.js", "examples/jsm/loaders/GLTFLoader.js", "examples/jsm/controls/OrbitControls.js",
+                        "examples/jsm/utils/SkeletonUtils.js", "examples/jsm/utils/BufferGeometryUtils.js", "LICENSE"}) {
+    fs::create_directories((vendor / f).parent_path());
+    fs::copy_file(three / f, vendor / f, fs::copy_options::overwrite_existing);
+  }
+}
+
+void run_view(const ViewArgs& a, bool serve) {
+  const fs::path web = web_dir(), site = a.out;
+  fs::create_directories(site / "motions");
+  nlohmann::json manifest = {{"panels", nlohmann::json::array()}, {"steps", nlohmann::json::array()}};
+  int copied = 0;
+  auto add = [&](const fs::path& file) {
+    const std::string name = std::to_string(copied++) + "_" + file.filename().string();
+    fs::copy_file(file, site / "motions" / name, fs::copy_options::overwrite_existing);
+    return "motions/" + name;
+  };
+  for (const auto& input : a.inputs) {
+    const fs::path p(input);
+    if (fs::is_directory(p)) {
+      const auto files = glbs_in(p);
+      if (files.empty()) throw ParseError(input, "", "no .glb files in this folder");
+      if (is_interpolation(files) && manifest["steps"].empty()) {
+        manifest["interpolation_name"] = p.filename().string().empty() ? p.parent_path().filename().string() : p.filename().string();
+        for (size_t i = 0; i < files.size(); ++i)
+          manifest["steps"].push_back({{"k", static_cast<double>(i) / static_cast<double>(files.size() - 1)}, {"file", add(files[i])}});
+      } else {
+        for (const auto& f : files) manifest["panels"].push_back({{"name", f.stem().string()}, {"file", add(f)}});
+      }
+    } else if (p.extension() == ".glb" && fs::is_regular_file(p)) {
+      manifest["panels"].push_back({{"name", p.stem().string()}, {"file", add(p)}});
+    } else {
+      throw ParseError(input, "", "expected a .glb file or a folder of them");
+    }
+  }
+  copy_viewer(web, site);
+  write_file_atomically((site / "manifest.json").string(), manifest.dump(2) + "\n");
+  std::cout << "wrote " << (site / "index.html").string() << " (" << manifest["panels"].size() << " panels"
+            << (manifest["steps"].empty() ? "" : ", an interpolation of " + std::to_string(manifest["steps"].size()) + " steps") << ")\n";
+  if (!serve) {
+    std::cout << "serve it with: motionspace view … --serve, or any static HTTP server (browsers load modules over http only)\n";
+    return;
+  }
+  const std::string port = std::to_string(a.port), url = "http://127.0.0.1:" + port + "/";
+  std::cout << "serving " << site.string() << " at " << url << " (Ctrl-C stops)" << std::endl;
+  const std::string dir = fs::absolute(site).string();
+  execlp("python3", "python3", "-m", "http.server", port.c_str(), "--bind", "127.0.0.1", "--directory", dir.c_str(), static_cast<char*>(nullptr));
+  throw std::runtime_error("--serve: cannot start python3 -m http.server (python3 missing?)");
+}
+
+}  // namespace
+
+void add_view_command(CLI::App& app) {
+  auto args = std::make_shared<ViewArgs>();
+  auto* view = app.add_subcommand("view", "write a static site that plays .glb motions side by side (three.js), optionally serve it");
+  view->add_option("inputs", args->inputs, ".glb files or folders (a folder of interp_*.glb gets a slider over k)")->required();
+  view->add_option("--out", args->out, "output folder SITE")->required();
+  auto* serve = view->add_option("--serve", args->port, "serve SITE on 127.0.0.1:PORT and print the URL")->expected(0, 1)->default_str("8000");
+  view->callback([args, serve] { run_view(*args, serve->count() > 0); });
+}
+
+}  // namespace motionspace::cli

@@ -1,0 +1,63 @@
+// Drives Debian's chromium headless over a served viewer site and checks what a user would see.
+//   node web/tools/browser_check.mjs URL SCREENSHOT.png
+// Prints one JSON line: console errors, whether the body is drawn, whether the pose changes between
+// two times, whether the panels share the camera; exits 1 when a check fails.
+import puppeteer from "puppeteer-core";
+
+const [url, screenshot] = process.argv.slice(2);
+const browser = await puppeteer.launch({
+  executablePath: process.env.CHROMIUM || "/usr/bin/chromium",
+  headless: true,
+  args: ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist", "--window-size=1280,720"],
+});
+const errors = [];
+try {
+  const page = await browser.newPage();
+  await page.setViewport({ width: 1280, height: 720 });
+  page.on("console", (m) => { if (m.type() === "error") errors.push(m.text()); });
+  page.on("pageerror", (e) => errors.push(String(e)));
+  page.on("requestfailed", (r) => errors.push(`request failed: ${r.url()}`));
+  await page.goto(`${url}?t=0.2&paused=1`, { waitUntil: "networkidle0" });
+  await page.waitForFunction("window.motionspaceViewer !== undefined");
+  await page.evaluate("window.motionspaceViewer.ready");
+  const frame = async (t) => {
+    await page.evaluate((t) => window.motionspaceViewer.setTime(t), t);
+    await page.waitForFunction((n) => window.motionspaceViewer.frames() > n, {}, await page.evaluate("window.motionspaceViewer.frames()") + 2);
+    // Pixels of the canvas: [width, height, RGBA…] (preserveDrawingBuffer keeps the last frame).
+    return page.evaluate(() => {
+      const c = document.querySelector("canvas");
+      const g = document.createElement("canvas");
+      g.width = c.width; g.height = c.height;
+      const ctx = g.getContext("2d");
+      ctx.drawImage(c, 0, 0);
+      return { w: c.width, h: c.height, data: Array.from(ctx.getImageData(0, 0, c.width, c.height).data) };
+    });
+  };
+  const a = await frame(0.05);
+  const b = await frame(0.45);
+  const background = [0xf4, 0xf4, 0xf2];
+  let drawn = 0, changed = 0;
+  const { w, h } = a;
+  // The central region (the panels stand in the middle of the view).
+  for (let y = Math.floor(h * 0.15); y < h * 0.85; y += 2)
+    for (let x = Math.floor(w * 0.1); x < w * 0.9; x += 2) {
+      const i = 4 * (y * w + x);
+      const ra = a.data.slice(i, i + 3), rb = b.data.slice(i, i + 3);
+      if (Math.max(...ra.map((v, j) => Math.abs(v - background[j]))) > 40) ++drawn;
+      if (Math.max(...ra.map((v, j) => Math.abs(v - rb[j]))) > 40) ++changed;
+    }
+  const cameras = await page.evaluate(() => {
+    const v = window.motionspaceViewer;
+    return { panels: v.panelNames(), cameras: document.querySelectorAll("canvas").length };
+  });
+  if (screenshot) await page.screenshot({ path: screenshot });
+  const result = { errors, drawn_pixels: drawn, changed_pixels: changed, panels: cameras.panels, canvases: cameras.cameras };
+  console.log(JSON.stringify(result));
+  const ok = errors.length === 0 && drawn > 500 && changed > 100 && cameras.cameras === 1 && cameras.panels.length >= 2;
+  await browser.close();
+  process.exit(ok ? 0 : 1);
+} catch (e) {
+  console.log(JSON.stringify({ errors: [...errors, String(e)] }));
+  await browser.close();
+  process.exit(1);
+}

@@ -1,0 +1,190 @@
+// motionspace viewer: plays the .glb motions of manifest.json side by side in one scene (so one
+// orbit camera serves every panel), on a ground grid, with a time slider over the decoded
+// timestamps and a "ghost" of the anchor meshes coloured by frame time (viridis, the paper's Fig. 4).
+// URL: ?t=SECONDS&paused=1 opens paused at that time; &k=STEP at an interpolation step.
+import * as THREE from "three";
+import { GLTFLoader } from "three/addons/loaders/GLTFLoader.js";
+import { OrbitControls } from "three/addons/controls/OrbitControls.js";
+import * as SkeletonUtils from "three/addons/utils/SkeletonUtils.js";
+
+const kPanelSpacing = 1.4;  // metres between panels along X
+const kGhostCount = 6;      // anchor meshes in the ghost
+const params = new URLSearchParams(location.search);
+
+// Viridis at u in [0, 1] (matplotlib's map, 5 stops, linear in between).
+function viridis(u) {
+  const stops = [[0.267, 0.005, 0.329], [0.231, 0.322, 0.546], [0.128, 0.567, 0.551], [0.369, 0.789, 0.383], [0.993, 0.906, 0.144]];
+  const x = Math.min(Math.max(u, 0), 1) * (stops.length - 1), i = Math.min(Math.floor(x), stops.length - 2), f = x - i;
+  return new THREE.Color(...stops[i].map((c, j) => c + f * (stops[i + 1][j] - c)));
+}
+
+const container = document.getElementById("view");
+const renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
+renderer.setPixelRatio(window.devicePixelRatio);
+container.appendChild(renderer.domElement);
+const scene = new THREE.Scene();
+scene.background = new THREE.Color(0xf4f4f2);
+scene.add(new THREE.HemisphereLight(0xffffff, 0x777788, 2.2));
+const sun = new THREE.DirectionalLight(0xffffff, 1.8);
+sun.position.set(3, 6, 4);
+scene.add(sun);
+const camera = new THREE.PerspectiveCamera(35, 1, 0.05, 200);
+const controls = new OrbitControls(camera, renderer.domElement);
+
+/// One motion: its scene (animated by a mixer), its ghost, its duration (the last anchor's τ).
+class Panel {
+  constructor(gltf, name, x) {
+    this.name = name;
+    this.root = gltf.scene;
+    this.root.position.x = x;
+    this.clip = gltf.animations[0];
+    this.times = this.clip.tracks[0].times;  // the anchors' τ: the keys sit at the decoded timestamps
+    this.duration = this.times[this.times.length - 1];
+    const body = new THREE.MeshStandardMaterial({ color: 0xb8bcc4, metalness: 0, roughness: 0.75 });
+    this.root.traverse((o) => {
+      if (!o.isMesh) return;
+      if (!o.geometry.attributes.normal) o.geometry.computeVertexNormals();  // our .glb carries positions only
+      o.material = body;
+    });
+    this.mixer = new THREE.AnimationMixer(this.root);
+    this.mixer.clipAction(this.clip).play();
+    this.ghost = this.makeGhost(gltf, x);
+  }
+  /// Copies of the body posed at kGhostCount anchors, coloured by their time, translucent.
+  makeGhost(gltf, x) {
+    const group = new THREE.Group();
+    for (let g = 0; g < kGhostCount; ++g) {
+      const anchor = Math.round((g * (this.times.length - 1)) / (kGhostCount - 1));
+      const copy = SkeletonUtils.clone(gltf.scene);
+      copy.position.x = x;
+      const mixer = new THREE.AnimationMixer(copy);
+      mixer.clipAction(this.clip).play();
+      mixer.setTime(this.times[anchor]);
+      const colour = viridis(this.times[anchor] / this.duration);
+      const material = new THREE.MeshLambertMaterial({ color: colour, emissive: colour, emissiveIntensity: 0.35, transparent: true, opacity: 0.45, depthWrite: false });
+      copy.traverse((o) => { if (o.isMesh) o.material = material; });
+      group.add(copy);
+    }
+    return group;
+  }
+  setTime(t) { this.mixer.setTime(Math.min(t, this.duration - 1e-6)); }
+}
+
+const state = { panels: [], steps: [], step: 0, playing: params.get("paused") !== "1", speed: 1, time: Number(params.get("t") || 0), loop: true };
+const ui = Object.fromEntries(["play", "speed", "time", "time-label", "loop", "ghost", "k-control", "k", "k-label", "labels"].map((id) => [id, document.getElementById(id)]));
+
+function visiblePanels() {
+  return state.steps.length ? [...state.panels, state.steps[state.step]] : state.panels;
+}
+function duration() { return Math.max(...visiblePanels().map((p) => p.duration)); }
+
+function setTime(t) {
+  const d = duration();
+  state.time = state.loop ? ((t % d) + d) % d : Math.min(Math.max(t, 0), d);
+  for (const p of visiblePanels()) p.setTime(state.time);
+  ui.time.max = d;
+  ui.time.value = state.time;
+  ui["time-label"].textContent = `${state.time.toFixed(3)} s / ${d.toFixed(3)} s`;
+}
+function showStep(i) {
+  state.step = Math.min(Math.max(i, 0), state.steps.length - 1);
+  state.steps.forEach((p, j) => { p.root.visible = j === state.step; p.ghost.visible = j === state.step && ui.ghost.checked; });
+  ui.k.value = state.step;
+  ui["k-label"].textContent = `${state.steps[state.step].k.toFixed(3)} (step ${state.step + 1}/${state.steps.length})`;
+  setTime(state.time);
+}
+function labelPanels() {
+  ui.labels.replaceChildren(...visiblePanels().map((p) => Object.assign(document.createElement("span"), { textContent: p.name })));
+}
+/// Each label above its panel: the panel's start position projected to the screen.
+function placeLabels() {
+  const panels = visiblePanels(), spans = ui.labels.children;
+  panels.forEach((p, i) => {
+    if (!spans[i]) return;
+    const at = new THREE.Vector3(p.root.position.x, 0, 0).project(camera);
+    spans[i].style.left = `${((at.x + 1) / 2) * container.clientWidth}px`;
+  });
+}
+/// The time slider's ticks at the anchors' decoded timestamps (of the first panel).
+function markAnchors() {
+  const first = visiblePanels()[0];
+  if (!first) return;
+  document.getElementById("anchor-times").replaceChildren(...Array.from(first.times, (t) => Object.assign(document.createElement("option"), { value: t })));
+}
+
+function frameCamera() {
+  const box = new THREE.Box3();
+  for (const p of [...state.panels, ...state.steps]) box.expandByObject(p.root);
+  const centre = box.getCenter(new THREE.Vector3()), size = box.getSize(new THREE.Vector3());
+  const grid = new THREE.GridHelper(Math.ceil(Math.max(size.x, size.z) + 4), Math.ceil(Math.max(size.x, size.z) + 4), 0x999999, 0xcccccc);
+  grid.position.set(centre.x, box.min.y, centre.z);
+  scene.add(grid);
+  controls.target.copy(centre);
+  const distance = Math.max(size.x * 1.05, size.y * 2.4) + 0.8;
+  camera.position.set(centre.x + distance * 0.25, centre.y + distance * 0.25, centre.z + distance);
+  controls.update();
+}
+
+function resize() {
+  const w = container.clientWidth, h = container.clientHeight;
+  renderer.setSize(w, h);
+  camera.aspect = w / h;
+  camera.updateProjectionMatrix();
+}
+
+async function load() {
+  const manifest = await (await fetch("manifest.json")).json();
+  const loader = new GLTFLoader();
+  const panels = manifest.panels || [], steps = manifest.steps || [];
+  const count = panels.length + (steps.length ? 1 : 0);
+  const xOf = (i) => (i - (count - 1) / 2) * kPanelSpacing;
+  for (const [i, p] of panels.entries()) state.panels.push(new Panel(await loader.loadAsync(p.file), p.name, xOf(i)));
+  for (const s of steps) {
+    const panel = new Panel(await loader.loadAsync(s.file), `${manifest.interpolation_name || "interpolation"} k = ${s.k.toFixed(2)}`, xOf(panels.length));
+    panel.k = s.k;
+    state.steps.push(panel);
+  }
+  for (const p of [...state.panels, ...state.steps]) scene.add(p.root, p.ghost);
+  frameCamera();
+  if (state.steps.length) {
+    ui["k-control"].hidden = false;
+    ui.k.max = state.steps.length - 1;
+    showStep(params.has("k") ? Number(params.get("k")) : 0);
+  }
+  labelPanels();
+  markAnchors();
+  setTime(state.time);
+}
+
+ui.play.textContent = state.playing ? "pause" : "play";
+ui.play.onclick = () => { state.playing = !state.playing; ui.play.textContent = state.playing ? "pause" : "play"; };
+ui.speed.onchange = () => { state.speed = Number(ui.speed.value); };
+ui.time.oninput = () => { state.playing = false; ui.play.textContent = "play"; setTime(Number(ui.time.value)); };
+ui.loop.onchange = () => { state.loop = ui.loop.checked; };
+ui.ghost.onchange = () => { for (const p of visiblePanels()) p.ghost.visible = ui.ghost.checked; };
+ui.k.oninput = () => { showStep(Number(ui.k.value)); labelPanels(); };
+window.addEventListener("keydown", (e) => { if (e.code === "Space") ui.play.onclick(); });
+window.addEventListener("resize", resize);
+resize();
+
+const clock = new THREE.Clock();
+let frames = 0;
+renderer.setAnimationLoop(() => {
+  const dt = clock.getDelta();
+  if (state.playing && state.panels.length + state.steps.length) setTime(state.time + dt * state.speed);
+  controls.update();
+  placeLabels();
+  renderer.render(scene, camera);
+  ++frames;
+});
+
+// For tests and scripted screenshots: the state, a way to set the time, and when loading ended.
+window.motionspaceViewer = {
+  ready: load().then(() => true),
+  setTime: (t) => { state.playing = false; ui.play.textContent = "play"; setTime(t); },
+  showStep,
+  state,
+  camera,
+  frames: () => frames,
+  panelNames: () => visiblePanels().map((p) => p.name),
+};
