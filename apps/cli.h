@@ -41,6 +41,18 @@ void add_model_commands(CLI::App& app);
 void add_data_commands(CLI::App& app);
 void add_demo_command(CLI::App& app);
 void add_view_command(CLI::App& app);
+
+/// One column of the viewer: a motion (`file`), or the steps of an interpolation at k = 0 … 1.
+struct ViewerColumn {
+  std::string name;
+  std::string file;                ///< a .glb, or empty for `steps`
+  std::vector<std::string> steps;  ///< .glb per k, in order
+};
+/// Writes the viewer site (web/viewer, three.js, the motions, manifest.json) into `site_dir`.
+/// @throws ParseError when web/ or its npm packages are missing (`viewer_available`)
+void write_viewer_site(const std::vector<ViewerColumn>& columns, const std::string& site_dir);
+/// Whether this build finds the viewer's files and three.js.
+bool viewer_available();
 void add_import_commands(CLI::App& app);
 void add_eval_commands(CLI::App& app);
 void add_complete_commands(CLI::App& app);

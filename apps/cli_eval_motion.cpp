@@ -19,6 +19,7 @@
 #include "motionspace/analysis/structure.h"
 #include "motionspace/body/body_spec.h"
 #include "motionspace/body/smpl_skeleton.h"
+#include "motionspace/io/motion_export.h"
 #include "motionspace/io/parse_error.h"
 #include "motionspace/io/render.h"
 #include "motionspace/motion/motion.h"
@@ -165,6 +166,33 @@ Image pair_figure_row(BodyModelImpl& body, const AnchoredDataset& pair, const In
   return tile_images(panels, 5, 6);
 }
 
+/// The pair's motions as .glb (start, target, and every step of each method) and a viewer site
+/// playing start | PCA | SLERP | ours | target with a slider over k. @return the site's index.html
+std::string write_pair_viewer(const std::string& out, const std::string& name, BodyModelImpl& body, const AnchoredDataset& pair,
+                              const InterpolationComparison& c) {
+  const fs::path motions = fs::path(out) / ("interp_" + name + "_motions");
+  const DecodedMotion real{pair.theta, pair.gamma, pair.tau};
+  MotionOutputOptions o;
+  const auto start = write_motions(motions.string(), "start", select(real, 0), pair.betas.narrow(0, 0, 1), {pair.labels[0]}, body, o);
+  const auto target = write_motions(motions.string(), "target", select(real, 1), pair.betas.narrow(0, 1, 1), {pair.labels[1]}, body, o);
+  auto glbs = [](const std::vector<std::string>& files) {
+    std::vector<std::string> out;
+    for (const auto& f : files)
+      if (fs::path(f).extension() == ".glb") out.push_back(f);
+    return out;
+  };
+  std::vector<ViewerColumn> columns = {{"start", glbs(start)[0], {}}};
+  const std::map<std::string, std::string> title = {{"pca", "PCA"}, {"slerp", "SLERP"}, {"ours", "ours"}};
+  for (const char* method : {"pca", "slerp", "ours"}) {
+    const auto& m = c.get(method);
+    columns.push_back({title.at(method), "", glbs(write_motions((motions / method).string(), "interp", m.motion, m.betas.cpu(), {}, body, o))});
+  }
+  columns.push_back({"target", glbs(target)[0], {}});
+  const fs::path site = fs::path(out) / ("interp_" + name + "_viewer");
+  write_viewer_site(columns, site.string());
+  return (site / "index.html").string();
+}
+
 }  // namespace
 
 nlohmann::json run_interpolation(const EvalArgs& a) {
@@ -188,6 +216,7 @@ nlohmann::json run_interpolation(const EvalArgs& a) {
   ro.azimuth_deg = 65;
   ro.elevation_deg = 22;
   const bool figures_on = render_available();
+  const bool viewer_on = viewer_available();  // the browser viewer per pair (web/ and its npm packages)
   const int64_t K = a.steps, mid = (K - 1) / 2;
   nlohmann::json j, figures = nlohmann::json::array(), pj = nlohmann::json::array();
   std::vector<Image> rows;
@@ -201,6 +230,7 @@ nlohmann::json run_interpolation(const EvalArgs& a) {
     std::replace(name.begin(), name.end(), ':', '-');
     nlohmann::json e = pair_record(name, p, pair, comparison, K);
     for (const auto& f : write_pair_curves(a.out, name, comparison, K)) figures.push_back(f);
+    if (viewer_on) e["viewer"] = write_pair_viewer(a.out, name, *body, pair, comparison);
     if (figures_on) {
       rows.push_back(pair_figure_row(*body, pair, comparison, mid, ro));
       const std::string png = (fs::path(a.out) / ("interp_" + name + ".png")).string();
@@ -225,6 +255,7 @@ nlohmann::json run_interpolation(const EvalArgs& a) {
   j["pairs"] = pj;
   j["figures"] = figures;
   if (!figures_on) j["note"] = "this build has no OSMesa: the mesh figures were skipped";
+  if (!viewer_on) j["viewer_note"] = "web/ or its npm packages (npm ci in web/) not found: no browser viewer per pair";
   write_metrics(j, a.out, t0);
   return j;
 }

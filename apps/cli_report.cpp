@@ -94,6 +94,10 @@ std::string interpolation_html(const json& j, const std::string& root) {
     }
     h += "</table>\n";
     if (p.contains("figure")) h += img(p["figure"].get<std::string>(), root, p["name"].get<std::string>() + ": start | PCA | SLERP | ours | target");
+    if (p.contains("viewer"))
+      h += fmt::format("<p><a href=\"{}\">Play it in the browser</a>: start | PCA | SLERP | ours | target, a slider over k "
+                       "(the viewer loads over http: <code>motionspace view … --serve</code> or any static server in the report's folder).</p>\n",
+                       escape(rel(p["viewer"].get<std::string>(), root)));
   }
   return h;
 }

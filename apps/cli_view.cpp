@@ -60,38 +60,38 @@ void copy_viewer(const fs::path& web, const fs::path& site) {
   }
 }
 
-void run_view(const ViewArgs& a, bool serve) {
-  const fs::path web = web_dir(), site = a.out;
-  fs::create_directories(site / "motions");
-  nlohmann::json manifest = {{"panels", nlohmann::json::array()}, {"steps", nlohmann::json::array()}};
-  int copied = 0;
-  auto add = [&](const fs::path& file) {
-    const std::string name = std::to_string(copied++) + "_" + file.filename().string();
-    fs::copy_file(file, site / "motions" / name, fs::copy_options::overwrite_existing);
-    return "motions/" + name;
-  };
-  for (const auto& input : a.inputs) {
+/// The columns of the inputs: a folder of interp_*.glb is one column of steps, any other .glb one column.
+std::vector<ViewerColumn> columns_of(const std::vector<std::string>& inputs) {
+  std::vector<ViewerColumn> columns;
+  for (const auto& input : inputs) {
     const fs::path p(input);
     if (fs::is_directory(p)) {
       const auto files = glbs_in(p);
       if (files.empty()) throw ParseError(input, "", "no .glb files in this folder");
-      if (is_interpolation(files) && manifest["steps"].empty()) {
-        manifest["interpolation_name"] = p.filename().string().empty() ? p.parent_path().filename().string() : p.filename().string();
-        for (size_t i = 0; i < files.size(); ++i)
-          manifest["steps"].push_back({{"k", static_cast<double>(i) / static_cast<double>(files.size() - 1)}, {"file", add(files[i])}});
+      if (is_interpolation(files)) {
+        const fs::path folder = p.filename().empty() ? p.parent_path() : p;
+        columns.push_back({folder.filename().string(), {}, std::vector<std::string>(files.begin(), files.end())});
       } else {
-        for (const auto& f : files) manifest["panels"].push_back({{"name", f.stem().string()}, {"file", add(f)}});
+        for (const auto& f : files) columns.push_back({f.stem().string(), f.string(), {}});
       }
     } else if (p.extension() == ".glb" && fs::is_regular_file(p)) {
-      manifest["panels"].push_back({{"name", p.stem().string()}, {"file", add(p)}});
+      columns.push_back({p.stem().string(), p.string(), {}});
     } else {
       throw ParseError(input, "", "expected a .glb file or a folder of them");
     }
   }
-  copy_viewer(web, site);
-  write_file_atomically((site / "manifest.json").string(), manifest.dump(2) + "\n");
-  std::cout << "wrote " << (site / "index.html").string() << " (" << manifest["panels"].size() << " panels"
-            << (manifest["steps"].empty() ? "" : ", an interpolation of " + std::to_string(manifest["steps"].size()) + " steps") << ")\n";
+  return columns;
+}
+
+void run_view(const ViewArgs& a, bool serve) {
+  const fs::path site = a.out;
+  const auto columns = columns_of(a.inputs);
+  write_viewer_site(columns, site);
+  size_t interpolations = 0;
+  for (const auto& c : columns) interpolations += c.file.empty() ? 1 : 0;
+  std::cout << "wrote " << (site / "index.html").string() << " (" << columns.size() - interpolations << " panels"
+            << (interpolations ? ", " + std::to_string(interpolations) + " interpolation(s) of " + std::to_string(columns.back().steps.size()) + " steps" : "")
+            << ")\n";
   if (!serve) {
     std::cout << "serve it with: motionspace view … --serve, or any static HTTP server (browsers load modules over http only)\n";
     return;
@@ -104,6 +104,39 @@ void run_view(const ViewArgs& a, bool serve) {
 }
 
 }  // namespace
+
+bool viewer_available() {
+  try {
+    web_dir();
+    return true;
+  } catch (const ParseError&) {
+    return false;
+  }
+}
+
+void write_viewer_site(const std::vector<ViewerColumn>& columns, const std::string& site_dir) {
+  const fs::path web = web_dir(), site = site_dir;
+  fs::create_directories(site / "motions");
+  nlohmann::json manifest = {{"columns", nlohmann::json::array()}};
+  int copied = 0;
+  auto add = [&](const fs::path& file) {
+    const std::string name = std::to_string(copied++) + "_" + file.filename().string();
+    fs::copy_file(file, site / "motions" / name, fs::copy_options::overwrite_existing);
+    return "motions/" + name;
+  };
+  for (const auto& c : columns) {
+    if (!c.file.empty()) {
+      manifest["columns"].push_back({{"name", c.name}, {"file", add(c.file)}});
+      continue;
+    }
+    nlohmann::json steps = nlohmann::json::array();
+    for (size_t i = 0; i < c.steps.size(); ++i)
+      steps.push_back({{"k", c.steps.size() > 1 ? static_cast<double>(i) / static_cast<double>(c.steps.size() - 1) : 0.0}, {"file", add(c.steps[i])}});
+    manifest["columns"].push_back({{"name", c.name}, {"steps", steps}});
+  }
+  copy_viewer(web, site);
+  write_file_atomically((site / "manifest.json").string(), manifest.dump(2) + "\n");
+}
 
 void add_view_command(CLI::App& app) {
   auto args = std::make_shared<ViewArgs>();

@@ -17,7 +17,7 @@ try {
   page.on("console", (m) => { if (m.type() === "error") errors.push(m.text()); });
   page.on("pageerror", (e) => errors.push(String(e)));
   page.on("requestfailed", (r) => errors.push(`request failed: ${r.url()}`));
-  await page.goto(`${url}?t=0.2&paused=1`, { waitUntil: "networkidle0" });
+  await page.goto(`${url}?t=0.2&paused=1&k=${process.env.K || 0}`, { waitUntil: "networkidle0" });
   await page.waitForFunction("window.motionspaceViewer !== undefined");
   await page.evaluate("window.motionspaceViewer.ready");
   const frame = async (t) => {

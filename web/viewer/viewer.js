@@ -70,12 +70,13 @@ class Panel {
   setTime(t) { this.mixer.setTime(Math.min(t, this.duration - 1e-6)); }
 }
 
-const state = { panels: [], steps: [], step: 0, playing: params.get("paused") !== "1", speed: 1, time: Number(params.get("t") || 0), loop: true };
+// columns: side by side, each one motion ({fixed: Panel}) or the steps of an interpolation ({steps: [Panel]}),
+// all step columns switched together by the k slider.
+const state = { columns: [], step: 0, steps: 0, playing: params.get("paused") !== "1", speed: 1, time: Number(params.get("t") || 0), loop: true };
 const ui = Object.fromEntries(["play", "speed", "time", "time-label", "loop", "ghost", "k-control", "k", "k-label", "labels"].map((id) => [id, document.getElementById(id)]));
 
-function visiblePanels() {
-  return state.steps.length ? [...state.panels, state.steps[state.step]] : state.panels;
-}
+function visiblePanels() { return state.columns.map((c) => c.fixed || c.steps[state.step]); }
+function allPanels() { return state.columns.flatMap((c) => (c.fixed ? [c.fixed] : c.steps)); }
 function duration() { return Math.max(...visiblePanels().map((p) => p.duration)); }
 
 function setTime(t) {
@@ -87,10 +88,13 @@ function setTime(t) {
   ui["time-label"].textContent = `${state.time.toFixed(3)} s / ${d.toFixed(3)} s`;
 }
 function showStep(i) {
-  state.step = Math.min(Math.max(i, 0), state.steps.length - 1);
-  state.steps.forEach((p, j) => { p.root.visible = j === state.step; p.ghost.visible = j === state.step && ui.ghost.checked; });
+  state.step = Math.min(Math.max(i, 0), state.steps - 1);
+  for (const c of state.columns)
+    if (c.steps) c.steps.forEach((p, j) => { p.root.visible = j === state.step; p.ghost.visible = j === state.step && ui.ghost.checked; });
   ui.k.value = state.step;
-  ui["k-label"].textContent = `${state.steps[state.step].k.toFixed(3)} (step ${state.step + 1}/${state.steps.length})`;
+  const k = state.columns.find((c) => c.steps).steps[state.step].k;
+  ui["k-label"].textContent = `${k.toFixed(3)} (step ${state.step + 1}/${state.steps})`;
+  labelPanels();
   setTime(state.time);
 }
 function labelPanels() {
@@ -114,7 +118,7 @@ function markAnchors() {
 
 function frameCamera() {
   const box = new THREE.Box3();
-  for (const p of [...state.panels, ...state.steps]) box.expandByObject(p.root);
+  for (const p of allPanels()) box.expandByObject(p.root);
   const centre = box.getCenter(new THREE.Vector3()), size = box.getSize(new THREE.Vector3());
   const grid = new THREE.GridHelper(Math.ceil(Math.max(size.x, size.z) + 4), Math.ceil(Math.max(size.x, size.z) + 4), 0x999999, 0xcccccc);
   grid.position.set(centre.x, box.min.y, centre.z);
@@ -135,23 +139,30 @@ function resize() {
 async function load() {
   const manifest = await (await fetch("manifest.json")).json();
   const loader = new GLTFLoader();
-  const panels = manifest.panels || [], steps = manifest.steps || [];
-  const count = panels.length + (steps.length ? 1 : 0);
-  const xOf = (i) => (i - (count - 1) / 2) * kPanelSpacing;
-  for (const [i, p] of panels.entries()) state.panels.push(new Panel(await loader.loadAsync(p.file), p.name, xOf(i)));
-  for (const s of steps) {
-    const panel = new Panel(await loader.loadAsync(s.file), `${manifest.interpolation_name || "interpolation"} k = ${s.k.toFixed(2)}`, xOf(panels.length));
-    panel.k = s.k;
-    state.steps.push(panel);
+  const columns = manifest.columns;
+  const xOf = (i) => (i - (columns.length - 1) / 2) * kPanelSpacing;
+  for (const [i, c] of columns.entries()) {
+    if (c.file) {
+      state.columns.push({ fixed: new Panel(await loader.loadAsync(c.file), c.name, xOf(i)) });
+      continue;
+    }
+    const steps = [];
+    for (const s of c.steps) {
+      const panel = new Panel(await loader.loadAsync(s.file), c.name, xOf(i));  // k: on the slider
+      panel.k = s.k;
+      steps.push(panel);
+    }
+    state.columns.push({ steps });
+    state.steps = state.steps ? Math.min(state.steps, steps.length) : steps.length;
   }
-  for (const p of [...state.panels, ...state.steps]) scene.add(p.root, p.ghost);
+  for (const p of allPanels()) scene.add(p.root, p.ghost);
   frameCamera();
-  if (state.steps.length) {
+  labelPanels();
+  if (state.steps) {
     ui["k-control"].hidden = false;
-    ui.k.max = state.steps.length - 1;
+    ui.k.max = state.steps - 1;
     showStep(params.has("k") ? Number(params.get("k")) : 0);
   }
-  labelPanels();
   markAnchors();
   setTime(state.time);
 }
@@ -162,7 +173,7 @@ ui.speed.onchange = () => { state.speed = Number(ui.speed.value); };
 ui.time.oninput = () => { state.playing = false; ui.play.textContent = "play"; setTime(Number(ui.time.value)); };
 ui.loop.onchange = () => { state.loop = ui.loop.checked; };
 ui.ghost.onchange = () => { for (const p of visiblePanels()) p.ghost.visible = ui.ghost.checked; };
-ui.k.oninput = () => { showStep(Number(ui.k.value)); labelPanels(); };
+ui.k.oninput = () => showStep(Number(ui.k.value));
 window.addEventListener("keydown", (e) => { if (e.code === "Space") ui.play.onclick(); });
 window.addEventListener("resize", resize);
 resize();
@@ -171,7 +182,7 @@ const clock = new THREE.Clock();
 let frames = 0;
 renderer.setAnimationLoop(() => {
   const dt = clock.getDelta();
-  if (state.playing && state.panels.length + state.steps.length) setTime(state.time + dt * state.speed);
+  if (state.playing && state.columns.length) setTime(state.time + dt * state.speed);
   controls.update();
   placeLabels();
   renderer.render(scene, camera);
