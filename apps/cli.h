@@ -47,6 +47,7 @@ struct ViewerColumn {
   std::string name;
   std::string file;                ///< a .glb, or empty for `steps`
   std::vector<std::string> steps;  ///< .glb per k, in order
+  std::string points;              ///< optional JSON of observed points over the motion, {"frames": [{"t": s, "p": [x,y,z,…]}]}
 };
 /// Writes the viewer site (web/viewer, three.js, the motions, manifest.json) into `site_dir`.
 /// @throws ParseError when web/ or its npm packages are missing (`viewer_available`)

@@ -54,6 +54,35 @@ std::vector<int64_t> parse_frames(const std::string& text) {
   return out;
 }
 
+/// OUT/viewer/: the completed motion with the observed points over it, each observed frame shown
+/// at its time in the completed motion (its anchor's τ̂, or its recording time). @return index.html
+std::string write_completion_viewer(const std::string& out, const std::vector<std::string>& files, const CompletionInput& in, const CompletionResult& r) {
+  constexpr int64_t kMaxPoints = 4000;  // per frame, enough to see a scan
+  nlohmann::json frames = nlohmann::json::array();
+  for (int64_t f = 0; f < in.num_observed(); ++f) {
+    std::vector<torch::Tensor> parts;
+    if (!in.scans.empty() && in.scans[static_cast<size_t>(f)].size(0) > 0) {
+      const auto& scan = in.scans[static_cast<size_t>(f)];
+      parts.push_back(scan.size(0) > kMaxPoints ? scan.index_select(0, torch::linspace(0, scan.size(0) - 1, kMaxPoints).to(torch::kLong)) : scan);
+    }
+    if (in.markers.defined()) {
+      auto m = in.markers[f];
+      parts.push_back(in.marker_observed.defined() ? m.index({in.marker_observed[f]}) : m);
+    }
+    const auto points = parts.empty() ? torch::zeros({0, 3}) : torch::cat(parts).to(torch::kCPU, torch::kFloat).contiguous();
+    const double t = in.at_times ? in.times[static_cast<size_t>(f)] - in.times[0] : r.motion.tau[0][in.frames[static_cast<size_t>(f)]].item<double>();
+    frames.push_back({{"t", t}, {"p", std::vector<float>(points.data_ptr<float>(), points.data_ptr<float>() + points.numel())}});
+  }
+  const std::string points_file = (fs::path(out) / "observed_points.json").string();
+  write_file_atomically(points_file, nlohmann::json{{"frames", frames}}.dump() + "\n");
+  std::string glb;
+  for (const auto& f : files)
+    if (fs::path(f).extension() == ".glb") glb = f;
+  const fs::path site = fs::path(out) / "viewer";
+  write_viewer_site({{"completed", glb, {}, points_file}}, site.string());
+  return (site / "index.html").string();
+}
+
 void run_complete(const CompleteArgs& a) {
   const auto dev = apply_common_options(a.common);
   a.options.validate();
@@ -135,6 +164,7 @@ void run_complete(const CompleteArgs& a) {
   j["step_ms"] = 1000.0 * r.step_seconds;
   j["search_share"] = r.seconds > 0 ? r.search_seconds / r.seconds : 0.0;
   j["files"] = files;
+  if (viewer_available()) j["viewer"] = write_completion_viewer(a.out, files, in, r);
   const std::string report = (fs::path(a.out) / "completion.json").string();
   write_file_atomically(report, j.dump(2) + "\n");
   for (const auto& f : files) std::cout << "  " << f << "\n";

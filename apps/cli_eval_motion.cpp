@@ -181,13 +181,13 @@ std::string write_pair_viewer(const std::string& out, const std::string& name, B
       if (fs::path(f).extension() == ".glb") out.push_back(f);
     return out;
   };
-  std::vector<ViewerColumn> columns = {{"start", glbs(start)[0], {}}};
+  std::vector<ViewerColumn> columns = {{"start", glbs(start)[0], {}, {}}};
   const std::map<std::string, std::string> title = {{"pca", "PCA"}, {"slerp", "SLERP"}, {"ours", "ours"}};
   for (const char* method : {"pca", "slerp", "ours"}) {
     const auto& m = c.get(method);
-    columns.push_back({title.at(method), "", glbs(write_motions((motions / method).string(), "interp", m.motion, m.betas.cpu(), {}, body, o))});
+    columns.push_back({title.at(method), "", glbs(write_motions((motions / method).string(), "interp", m.motion, m.betas.cpu(), {}, body, o)), {}});
   }
-  columns.push_back({"target", glbs(target)[0], {}});
+  columns.push_back({"target", glbs(target)[0], {}, {}});
   const fs::path site = fs::path(out) / ("interp_" + name + "_viewer");
   write_viewer_site(columns, site.string());
   return (site / "index.html").string();

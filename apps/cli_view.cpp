@@ -70,12 +70,12 @@ std::vector<ViewerColumn> columns_of(const std::vector<std::string>& inputs) {
       if (files.empty()) throw ParseError(input, "", "no .glb files in this folder");
       if (is_interpolation(files)) {
         const fs::path folder = p.filename().empty() ? p.parent_path() : p;
-        columns.push_back({folder.filename().string(), {}, std::vector<std::string>(files.begin(), files.end())});
+        columns.push_back({folder.filename().string(), {}, std::vector<std::string>(files.begin(), files.end()), {}});
       } else {
-        for (const auto& f : files) columns.push_back({f.stem().string(), f.string(), {}});
+        for (const auto& f : files) columns.push_back({f.stem().string(), f.string(), {}, {}});
       }
     } else if (p.extension() == ".glb" && fs::is_regular_file(p)) {
-      columns.push_back({p.stem().string(), p.string(), {}});
+      columns.push_back({p.stem().string(), p.string(), {}, {}});
     } else {
       throw ParseError(input, "", "expected a .glb file or a folder of them");
     }
@@ -126,7 +126,9 @@ void write_viewer_site(const std::vector<ViewerColumn>& columns, const std::stri
   };
   for (const auto& c : columns) {
     if (!c.file.empty()) {
-      manifest["columns"].push_back({{"name", c.name}, {"file", add(c.file)}});
+      nlohmann::json column = {{"name", c.name}, {"file", add(c.file)}};
+      if (!c.points.empty()) column["points"] = add(c.points);
+      manifest["columns"].push_back(column);
       continue;
     }
     nlohmann::json steps = nlohmann::json::array();

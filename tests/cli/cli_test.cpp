@@ -243,6 +243,18 @@ TEST(Cli, TrainThenUseTheSpace) {
     EXPECT_GT(m["residuals"][3]["residual_mm"].get<double>(), 0.0);
     EXPECT_EQ(m["anchor_times_s"].size(), 20u);
     EXPECT_GT(m["weights"]["time"].get<double>(), 0.0);
+    // With the browser side installed (npm ci in web/), the completed body plays under its observed points.
+    if (std::filesystem::exists(std::string(MOTIONSPACE_SOURCE_DIR) + "/web/node_modules/three")) {
+      EXPECT_TRUE(std::filesystem::exists(m["viewer"].get<std::string>()));
+      std::ifstream pin(dir + "/completed/observed_points.json");
+      std::stringstream ps;
+      ps << pin.rdbuf();
+      const auto points = nlohmann::json::parse(ps.str());
+      ASSERT_EQ(points["frames"].size(), 10u);
+      EXPECT_DOUBLE_EQ(points["frames"][3]["t"].get<double>(), m["anchor_times_s"][7].get<double>());  // anchor 7's decoded τ
+      EXPECT_EQ(points["frames"][3]["p"].size() % 3, 0u);
+      EXPECT_GT(points["frames"][3]["p"].size(), 0u);
+    }
   }
   EXPECT_TRUE(std::ifstream(dir + "/completed/completed_000.npz").good());
   EXPECT_TRUE(std::ifstream(dir + "/completed/completed_000.glb").good());

@@ -53,7 +53,7 @@ try {
   if (screenshot) await page.screenshot({ path: screenshot });
   const result = { errors, drawn_pixels: drawn, changed_pixels: changed, panels: cameras.panels, canvases: cameras.cameras };
   console.log(JSON.stringify(result));
-  const ok = errors.length === 0 && drawn > 500 && changed > 100 && cameras.cameras === 1 && cameras.panels.length >= 2;
+  const ok = errors.length === 0 && drawn > 500 && changed > 100 && cameras.cameras === 1 && cameras.panels.length >= 1;
   await browser.close();
   process.exit(ok ? 0 : 1);
 } catch (e) {

@@ -67,7 +67,27 @@ class Panel {
     }
     return group;
   }
-  setTime(t) { this.mixer.setTime(Math.min(t, this.duration - 1e-6)); }
+  /// Observed points over the motion ({"frames": [{"t", "p": [x,y,z,…]}]}): each frame shown from its time on.
+  addPoints(json) {
+    this.pointFrames = json.frames.map((f) => {
+      const geometry = new THREE.BufferGeometry();
+      geometry.setAttribute("position", new THREE.Float32BufferAttribute(f.p, 3));
+      const cloud = new THREE.Points(geometry, new THREE.PointsMaterial({ color: 0xd62728, size: 0.012 }));
+      cloud.position.x = this.root.position.x;
+      cloud.visible = false;
+      return { t: f.t, cloud };
+    });
+    this.points = new THREE.Group();
+    for (const f of this.pointFrames) this.points.add(f.cloud);
+    return this.points;
+  }
+  setTime(t) {
+    this.mixer.setTime(Math.min(t, this.duration - 1e-6));
+    if (!this.pointFrames) return;
+    let shown = 0;  // the last observed frame at or before t
+    this.pointFrames.forEach((f, i) => { if (f.t <= t + 1e-6) shown = i; });
+    this.pointFrames.forEach((f, i) => { f.cloud.visible = i === shown; });
+  }
 }
 
 // columns: side by side, each one motion ({fixed: Panel}) or the steps of an interpolation ({steps: [Panel]}),
@@ -143,7 +163,9 @@ async function load() {
   const xOf = (i) => (i - (columns.length - 1) / 2) * kPanelSpacing;
   for (const [i, c] of columns.entries()) {
     if (c.file) {
-      state.columns.push({ fixed: new Panel(await loader.loadAsync(c.file), c.name, xOf(i)) });
+      const panel = new Panel(await loader.loadAsync(c.file), c.name, xOf(i));
+      if (c.points) scene.add(panel.addPoints(await (await fetch(c.points)).json()));
+      state.columns.push({ fixed: panel });
       continue;
     }
     const steps = [];
