@@ -138,14 +138,25 @@ function markAnchors() {
 
 function frameCamera() {
   const box = new THREE.Box3();
-  for (const p of allPanels()) box.expandByObject(p.root);
+  // From the joints over the whole motion (the skinned meshes' own boxes follow the rest pose).
+  for (const p of allPanels())
+    for (const f of [0, 0.25, 0.5, 0.75, 1]) {
+      p.setTime(f * p.duration);
+      p.root.updateMatrixWorld(true);
+      p.root.traverse((o) => { if (o.isBone) box.expandByPoint(o.getWorldPosition(new THREE.Vector3())); });
+    }
+  box.expandByVector(new THREE.Vector3(0.3, 0.15, 0.3));  // the body around its joints
   const centre = box.getCenter(new THREE.Vector3()), size = box.getSize(new THREE.Vector3());
   const grid = new THREE.GridHelper(Math.ceil(Math.max(size.x, size.z) + 4), Math.ceil(Math.max(size.x, size.z) + 4), 0x999999, 0xcccccc);
   grid.position.set(centre.x, box.min.y, centre.z);
   scene.add(grid);
   controls.target.copy(centre);
-  const distance = Math.max(size.x * 1.05, size.y * 2.4) + 0.8;
-  camera.position.set(centre.x + distance * 0.25, centre.y + distance * 0.25, centre.z + distance);
+  // Far enough for the box's bounding sphere to fit the narrower field of view.
+  const radius = size.length() / 2, aspect = container.clientWidth / Math.max(container.clientHeight, 1);
+  const half = THREE.MathUtils.degToRad(camera.fov / 2), narrow = Math.min(half, Math.atan(Math.tan(half) * aspect));
+  const distance = (radius / Math.sin(narrow)) * 0.7;
+  const direction = new THREE.Vector3(0.25, 0.25, 1).normalize();
+  camera.position.copy(centre).addScaledVector(direction, distance);
   controls.update();
 }
 
