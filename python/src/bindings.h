@@ -18,6 +18,8 @@ void bind_space(py::module_& m);
 
 /// "cpu", "cuda:0" or a torch.device → a device (ValueError for anything else).
 torch::Device to_device(const py::object& device);
+/// Whether an argument names a file: a str or a pathlib.Path.
+bool is_path(const py::object& x);
 /// A body argument: a BodyModel, or a SPEC string loaded on `device`.
 BodyModel to_body(const py::object& body, torch::Device device = torch::kCPU);
 /// The entries of an npz archive as a dict: numeric arrays → tensors, string arrays → lists of

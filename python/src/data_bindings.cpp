@@ -28,13 +28,13 @@ std::string validate_dataset(const NpzFile& file) {
 
 /// A raw dataset argument: a dict or a path.
 RawDataset to_raw(const py::object& data) {
-  if (py::isinstance<py::str>(data) || py::isinstance(data, py::module_::import("pathlib").attr("Path")))
+  if (is_path(data))
     return RawDataset::load(py::str(data).cast<std::string>());
   return RawDataset::from_npz(dict_to_npz(data.cast<py::dict>(), "raw dataset"));
 }
 
 std::vector<std::string> to_paths(const py::object& files) {
-  if (py::isinstance<py::str>(files) || py::isinstance(files, py::module_::import("pathlib").attr("Path")))
+  if (is_path(files))
     return {py::str(files).cast<std::string>()};
   std::vector<std::string> out;
   for (const auto& f : files) out.push_back(py::str(f).cast<std::string>());

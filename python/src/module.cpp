@@ -49,6 +49,8 @@ torch::Device to_device(const py::object& device) {
   return torch::python::detail::py_object_to_device(device);
 }
 
+bool is_path(const py::object& x) { return py::isinstance<py::str>(x) || py::isinstance(x, py::module_::import("pathlib").attr("Path")); }
+
 BodyModel to_body(const py::object& body, torch::Device device) {
   if (py::isinstance<py::str>(body)) return load_body(body.cast<std::string>(), device);
   return BodyModel(body.cast<std::shared_ptr<BodyModelImpl>>());

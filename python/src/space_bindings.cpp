@@ -171,8 +171,6 @@ void add_candidate_starts(MotionSpace& s, const py::object& train_data, int64_t 
   add_training_starts(*s.trained.model, split_by_source(all, s.trained.config, *s.body).first, count, s.device, in);
 }
 
-bool is_path(const py::object& x) { return py::isinstance<py::str>(x) || py::isinstance(x, py::module_::import("pathlib").attr("Path")); }
-
 /// The observations as `motionspace complete` reads them, from tensors or from its files: scans
 /// (a list of [P_f,3], or paths: point clouds, an npz with points + offsets, AMASS-style markers),
 /// markers ([F,K,3] with marker_vertices, or an AMASS-style npz / CSV path), times ([F] or a path).
