@@ -45,6 +45,13 @@ target_compile_options(motionspace_core PRIVATE -Wall -Wextra -Wno-unused-parame
 set_source_files_properties(src/complete/chamfer.cpp src/body/sparse_skin.cpp PROPERTIES COMPILE_OPTIONS "${OpenMP_CXX_FLAGS}" SKIP_PRECOMPILE_HEADERS ON)
 set_source_files_properties(src/train/fused_adam.cpp PROPERTIES COMPILE_OPTIONS "${OpenMP_CXX_FLAGS};-fno-math-errno" SKIP_PRECOMPILE_HEADERS ON)
 target_link_libraries(motionspace_core PRIVATE ${OpenMP_CXX_LIBRARIES})
+# c10d's process groups are compiled in behind these definitions (cmake/MotionspaceDependencies.cmake).
+set(MOTIONSPACE_C10D_DEFINITIONS USE_C10D_GLOO)
+if(MOTIONSPACE_HAVE_NCCL)
+  list(APPEND MOTIONSPACE_C10D_DEFINITIONS USE_C10D_NCCL)
+  target_link_libraries(motionspace_core PRIVATE ${MOTIONSPACE_NCCL_LIBRARY})
+endif()
+set_source_files_properties(src/train/distributed.cpp PROPERTIES COMPILE_DEFINITIONS "${MOTIONSPACE_C10D_DEFINITIONS}" SKIP_PRECOMPILE_HEADERS ON)
 # Torch headers are heavy: one precompiled header that this project's targets reuse (PRIVATE: an
 # embedder's build is its own business).
 target_precompile_headers(motionspace_core PRIVATE cmake/torch_pch.h)

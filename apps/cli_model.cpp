@@ -21,6 +21,7 @@
 #include "motionspace/io/npz.h"
 #include "motionspace/io/parse_error.h"
 #include "motionspace/motion/rotation.h"
+#include "motionspace/train/distributed.h"
 #include "motionspace/train/trainer.h"
 
 namespace motionspace::cli {
@@ -43,14 +44,37 @@ struct ModelArgs {
   int64_t from = 0, to = 1;
   std::string from_label, to_label;
   MotionOutputOptions output;
+  // Data-parallel training: flags over the torchrun environment (unset: -1 / empty).
+  int world_size = -1, rank = -1, local_rank = -1, master_port = -1;
+  std::string master_addr, dist_backend;
+  double dist_timeout = 300;
 };
+
+/// This process's place in a data-parallel job: MASTER_ADDR, MASTER_PORT, WORLD_SIZE, RANK and
+/// LOCAL_RANK as torchrun sets them, each overridden by its flag.
+DistributedOptions distributed_options(const ModelArgs& a) {
+  DistributedOptions d = DistributedOptions::from_environment();
+  if (a.world_size >= 0) d.world_size = a.world_size;
+  if (a.rank >= 0) d.rank = a.rank;
+  if (a.local_rank >= 0) d.local_rank = a.local_rank;
+  if (a.master_port >= 0) d.master_port = a.master_port;
+  if (!a.master_addr.empty()) d.master_addr = a.master_addr;
+  if (!a.dist_backend.empty()) d.backend = a.dist_backend;
+  d.timeout_s = a.dist_timeout;
+  d.validate();
+  return d;
+}
 
 void run_train(const ModelArgs& a) {
   TrainRunOptions run;
   run.device = apply_common_options(a.common);
   run.run_dir = a.out;
   run.resume = a.resume;
-  run.callback = training_progress_printer();
+  const DistributedOptions dist = distributed_options(a);
+  // One GPU per rank of a machine: a plain `--device cuda` becomes cuda:LOCAL_RANK.
+  if (dist.enabled() && run.device.is_cuda() && !run.device.has_index()) run.device = torch::Device(torch::kCUDA, dist.local_rank);
+  const bool writer = dist.rank == 0;  // rank 0 prints progress and writes the run folder
+  if (writer) run.callback = training_progress_printer();
   TrainConfig config;
   if (!a.config.empty()) {
     std::ifstream in(a.config);
@@ -72,11 +96,14 @@ void run_train(const ModelArgs& a) {
   auto data = load_anchored_or_raw(a.data, *body, a.anchors);
   StopOnSignals stop;  // Ctrl-C or SIGTERM: last.pt is saved, --resume continues
   run.stop = &stop.requested();
+  if (dist.enabled()) run.communicator = std::make_shared<Communicator>(dist, run.device);
   auto summary = train(data, *body, config, run);
-  // Where the training data came from, for `eval` (its PCA baseline is fitted on the same split).
-  write_training_data_record(a.out, a.data, a.anchors);
+  run.communicator.reset();
   std::cout << summary.brief_report() << "\n";
   if (summary.interrupted) throw std::runtime_error("training interrupted; checkpoint saved in " + a.out + "/last.pt, continue with --resume");
+  if (!writer) return;
+  // Where the training data came from, for `eval` (its PCA baseline is fitted on the same split).
+  write_training_data_record(a.out, a.data, a.anchors);
   // Held-out reconstruction (the validation split, whole sources held out) against the PCA
   // baseline of Section 4.2 fitted on the training split.
   auto [train_part, test] = split_by_source(data, config, *body);
@@ -214,7 +241,16 @@ void add_model_commands(CLI::App& app) {
   tr->add_option("--out", args->out, "run folder")->required();
   tr->add_option("--config", args->config, "training configuration JSON (see docs/training.md)");
   tr->add_option("--anchors", args->anchors, "anchors when --data is a raw dataset")->capture_default_str();
-  tr->add_flag("--resume", args->resume, "continue from RUN_DIR/last.pt");
+  tr->add_flag("--resume", args->resume, "continue from RUN_DIR/last.pt (from any world size)");
+  // Data-parallel ranks, launched the torchrun way (scripts/launch-local.sh, docs/distributed.md).
+  tr->add_option("--world-size", args->world_size, "processes in a data-parallel job (default: WORLD_SIZE, else 1)")->check(CLI::PositiveNumber);
+  tr->add_option("--rank", args->rank, "this process's rank (default: RANK, else 0)")->check(CLI::NonNegativeNumber);
+  tr->add_option("--local-rank", args->local_rank, "its rank on this machine, picks cuda:N (default: LOCAL_RANK, else 0)")->check(CLI::NonNegativeNumber);
+  tr->add_option("--master-addr", args->master_addr, "host of rank 0 (default: MASTER_ADDR, else 127.0.0.1)");
+  tr->add_option("--master-port", args->master_port, "port of rank 0's TCPStore (default: MASTER_PORT, else 29500)")->check(CLI::Range(1, 65535));
+  tr->add_option("--dist-backend", args->dist_backend, "gloo | nccl (default: nccl for CUDA when built with it, else gloo)")
+      ->check(CLI::IsMember({"gloo", "nccl"}));
+  tr->add_option("--dist-timeout", args->dist_timeout, "seconds a rank waits for a peer before failing")->check(CLI::PositiveNumber)->capture_default_str();
   add_common_options(*tr, args->common);
   tr->callback([args] { run_train(*args); });
 

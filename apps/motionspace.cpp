@@ -1,11 +1,13 @@
 // motionspace: a structured latent space of 4D human body motion — command-line tool.
 #include <c10/util/Exception.h>
 
+#include <cstdlib>
 #include <iostream>
 
 #include "cli.h"
 #include "motionspace/io/parse_error.h"
 #include "motionspace/process.h"
+#include "motionspace/train/distributed.h"
 #include "motionspace/config.h"
 
 namespace {
@@ -35,6 +37,11 @@ int main(int argc, char** argv) {
   } catch (const motionspace::ParseError& e) {
     std::cerr << "motionspace: error: " << first_line(e.what()) << "\n";
     return 2;
+  } catch (const motionspace::DistributedError& e) {
+    // A peer rank failed: its process group's threads may still wait on it, so the process ends
+    // here without unwinding them (checkpoints are written atomically; the last one stays whole).
+    std::cerr << "motionspace: error: " << first_line(e.what()) << std::endl;
+    std::_Exit(3);
   } catch (const c10::Error& e) {
     std::cerr << "motionspace: error: " << first_line(e.what_without_backtrace()) << "\n";
     return 1;

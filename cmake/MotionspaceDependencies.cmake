@@ -9,6 +9,20 @@ find_package(TinyGLTF REQUIRED)
 find_package(ZLIB REQUIRED)          # MakeHuman targets are gzip files
 find_package(nanoflann REQUIRED)     # k-d trees: exact nearest neighbours for the Chamfer distance
 find_package(PkgConfig REQUIRED)
+# Data-parallel training on c10d (docs/distributed.md): LibTorch's Gloo process group, whose header
+# includes Gloo's own (Debian's libgloo-dev). NCCL's process group exists only in a CUDA LibTorch
+# (the official build); Debian's is CPU-only, so that path is compiled only where both are found.
+find_path(MOTIONSPACE_GLOO_INCLUDE_DIR gloo/config.h)
+if(NOT MOTIONSPACE_GLOO_INCLUDE_DIR)
+  message(FATAL_ERROR "Gloo's headers not found: install libgloo-dev (scripts/install-deps.sh)")
+endif()
+set(MOTIONSPACE_HAVE_NCCL OFF)
+if(TORCH_CUDA_LIBRARIES OR TARGET torch_cuda)
+  find_library(MOTIONSPACE_NCCL_LIBRARY nccl)
+  if(MOTIONSPACE_NCCL_LIBRARY)
+    set(MOTIONSPACE_HAVE_NCCL ON)
+  endif()
+endif()
 pkg_check_modules(MOTIONSPACE_LIBZIP REQUIRED IMPORTED_TARGET libzip)
 
 # stb_image_write (PNG output) and OSMesa (headless OpenGL) for rendering.

@@ -150,7 +150,6 @@ ReconstructionComparison compare_reconstruction(BodyModelImpl& body, const std::
                                                 const AnchoredDataset& heldout, torch::Device device) {
   TORCH_CHECK(heldout.size() > 0 && train_part.size() > 0, "compare_reconstruction: empty training split or held-out set");
   auto phase2 = load_trained_model(run_dir, "best", device);
-  auto phase1 = load_trained_model(run_dir, "phase1_best", device);
   const auto& config = phase2.config;
   torch::NoGradGuard no_grad;
   auto error_of = [&](const DecodedMotion& m) {
@@ -166,7 +165,10 @@ ReconstructionComparison compare_reconstruction(BodyModelImpl& body, const std::
     start->to(device);
     c.rows.push_back({"linear_start", "linear start (untrained)", error_of(reconstruct(*start, heldout, device))});
   }
-  c.rows.push_back({"ours_phase1", "ours, phase 1", error_of(reconstruct(*phase1.model, heldout, device))});
+  if (config.epochs_phase1 > 0) {  // a run may skip phase 1 (fine-tuning on vertices only)
+    auto phase1 = load_trained_model(run_dir, "phase1_best", device);
+    c.rows.push_back({"ours_phase1", "ours, phase 1", error_of(reconstruct(*phase1.model, heldout, device))});
+  }
   c.rows.push_back({"ours", "ours", error_of(reconstruct(*phase2.model, heldout, device))});
   return c;
 }

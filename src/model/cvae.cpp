@@ -299,30 +299,45 @@ torch::Tensor CvaeImpl::shared_preactivation(const torch::Tensor& x) {
   return options_.architecture() == "conv" ? conv_shared_->forward(x) : decoder_shared_->forward(x);
 }
 
-torch::Tensor CvaeImpl::shared_gradient_norms(const std::vector<torch::Tensor>& output_gradients) {
+std::vector<torch::Tensor> CvaeImpl::shared_gradients(const std::vector<torch::Tensor>& output_gradients) {
   const auto& tap = *tap_;
-  TORCH_CHECK(tap.input.defined(), "Cvae::shared_gradient_norms: no recorded pass (set_tap_shared_layer and a training forward first)");
+  TORCH_CHECK(tap.input.defined(), "Cvae::shared_gradients: no recorded pass (set_tap_shared_layer and a training forward first)");
   // ELU′ at the pre-activation, from the output: 1 where h > 0, exp(pre) = h + 1 elsewhere.
   auto slope = torch::where(tap.output > 0, torch::ones_like(tap.output), tap.output + 1);
   torch::AutoGradMode grad_mode(true);
   auto W = last_shared_weight();
   auto pre = shared_preactivation(tap.input);
-  std::vector<torch::Tensor> norms;
+  std::vector<torch::Tensor> gradients;
   for (size_t i = 0; i < output_gradients.size(); ++i) {
     if (!output_gradients[i].defined()) {
-      norms.push_back(torch::zeros({}, W.options()));
+      gradients.push_back(torch::zeros_like(W).detach());
       continue;
     }
-    auto dW = torch::autograd::grad({pre}, {W}, {output_gradients[i] * slope}, /*retain_graph=*/i + 1 < output_gradients.size())[0];
-    norms.push_back(dW.norm());
+    gradients.push_back(torch::autograd::grad({pre}, {W}, {output_gradients[i] * slope}, /*retain_graph=*/i + 1 < output_gradients.size())[0]);
   }
+  return gradients;
+}
+
+torch::Tensor CvaeImpl::shared_gradient_norms(const std::vector<torch::Tensor>& output_gradients) {
+  std::vector<torch::Tensor> norms;
+  for (const auto& dW : shared_gradients(output_gradients)) norms.push_back(dW.norm());
   return torch::stack(norms).detach();
 }
 
 CvaeOutput CvaeImpl::forward(const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& tau, const torch::Tensor& betas) {
+  return forward(theta, gamma, tau, betas, torch::Tensor());
+}
+
+CvaeOutput CvaeImpl::forward(const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& tau, const torch::Tensor& betas,
+                             const torch::Tensor& eps) {
   CvaeOutput out;
   std::tie(out.mu, out.logvar) = encode(theta, gamma, tau);
-  out.z = is_training() ? out.mu + torch::randn_like(out.mu) * torch::exp(0.5 * out.logvar) : out.mu;
+  if (is_training()) {
+    TORCH_CHECK(!eps.defined() || eps.sizes() == out.mu.sizes(), "Cvae::forward: eps must be ", out.mu.sizes(), ", got ", eps.sizes());
+    out.z = out.mu + (eps.defined() ? eps : torch::randn_like(out.mu)) * torch::exp(0.5 * out.logvar);
+  } else {
+    out.z = out.mu;
+  }
   out.motion = decode(out.z, betas);
   return out;
 }

@@ -13,8 +13,13 @@ torch::Tensor sq_error(const torch::Tensor& a, const torch::Tensor& b) { return 
 
 }  // namespace
 
-TrainStep::TrainStep(Cvae model, BodyModelImpl& body, const TrainConfig& config, const MotionStats& stats, torch::Device device)
-    : model_(std::move(model)), body_(std::static_pointer_cast<BodyModelImpl>(body.shared_from_this())), config_(std::make_unique<TrainConfig>(config)), device_(device) {
+TrainStep::TrainStep(Cvae model, BodyModelImpl& body, const TrainConfig& config, const MotionStats& stats, torch::Device device,
+                     std::shared_ptr<Communicator> communicator)
+    : model_(std::move(model)),
+      body_(std::static_pointer_cast<BodyModelImpl>(body.shared_from_this())),
+      config_(std::make_unique<TrainConfig>(config)),
+      device_(device),
+      communicator_(std::move(communicator)) {
   theta_std_ = stats.theta_std.to(device);
   gamma_std_ = stats.gamma_std.to(device);
   tau_std_ = stats.tau_std.to(device);
@@ -65,22 +70,39 @@ StepLosses TrainStep::phase2_losses(const CvaeOutput& out, const MotionBatch& ba
 }
 
 StepLosses TrainStep::run(const MotionBatch& batch) {
-  auto out = model_->forward(batch.theta, batch.gamma, batch.tau, batch.betas);
+  const int64_t global_rows = batch.theta.size(0);
+  // ε for the whole global batch: a rank's rows get what one process would draw for them, and
+  // every rank's generator stays in step.
+  const auto eps = torch::randn({global_rows, model_->options().latent_dim()}, batch.theta.options());
+  const int world = communicator_ ? communicator_->world_size() : 1;
+  const BatchShard shard = BatchShard::of(global_rows, communicator_ ? communicator_->rank() : 0, world);
+  // A rank left without rows (a last batch smaller than the world) computes row 0 at weight 0,
+  // so that every rank runs the same collectives.
+  const int64_t begin = shard.count > 0 ? shard.begin : 0, rows = std::max<int64_t>(shard.count, 1);
+  const double share = static_cast<double>(shard.count) / static_cast<double>(global_rows);
+  auto rows_of = [&](const torch::Tensor& t) { return world == 1 ? t : t.narrow(0, begin, rows); };
+  const MotionBatch local{rows_of(batch.theta), rows_of(batch.gamma), rows_of(batch.tau), rows_of(batch.betas)};
+
+  auto out = model_->forward(local.theta, local.gamma, local.tau, local.betas, rows_of(eps));
   auto kl = kl_divergence(out.mu, out.logvar);
   if (config_->kl_squared) kl = kl.pow(2);
-  StepLosses s = phase_ == 1 ? phase1_losses(out, batch) : phase2_losses(out, batch);
+  StepLosses s = phase_ == 1 ? phase1_losses(out, local) : phase2_losses(out, local);
   s.parts["kl"] = kl;
   s.total = s.total + config_->kl_weight * kl;
   optimizer_->clear_gradients();
-  s.total.backward();
-  update_gradnorm(s);
+  (world == 1 ? s.total : s.total * share).backward();
+  const auto t0 = std::chrono::steady_clock::now();
+  std::vector<torch::Tensor> term_gradients = gradnorm_->enabled() ? term_shared_gradients() : std::vector<torch::Tensor>{};
+  double gradnorm_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  if (communicator_) reduce_across_ranks(s, share, term_gradients);
+  const auto t1 = std::chrono::steady_clock::now();
+  update_gradnorm(s, term_gradients);
+  last_gradnorm_seconds_ = gradnorm_seconds + std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
   optimizer_->step_scaled(gradient_clip_scale(model_->parameters(), config_->grad_clip));
   return s;
 }
 
-void TrainStep::update_gradnorm(const StepLosses& losses) {
-  if (!gradnorm_->enabled()) return;
-  const auto t0 = std::chrono::steady_clock::now();
+std::vector<torch::Tensor> TrainStep::term_shared_gradients() {
   // The heads (Θ 0, Γ 1, timing 2) each term's outputs leave the network by: its gradient at the
   // shared layer is theirs, since no other term reads those outputs.
   const auto& grads = model_->shared_layer_tap().head_gradients;
@@ -90,12 +112,36 @@ void TrainStep::update_gradnorm(const StepLosses& losses) {
       if (grads[h].defined()) g = g.defined() ? g + grads[h] : grads[h];
     return g;
   };
-  const std::vector<torch::Tensor> term_gradients = phase_ == 1 ? std::vector<torch::Tensor>{sum({0}), sum({1}), sum({2})}
-                                                                : std::vector<torch::Tensor>{sum({0, 1}), sum({2})};
+  const std::vector<torch::Tensor> head_sums = phase_ == 1 ? std::vector<torch::Tensor>{sum({0}), sum({1}), sum({2})}
+                                                           : std::vector<torch::Tensor>{sum({0, 1}), sum({2})};
+  return model_->shared_gradients(head_sums);
+}
+
+void TrainStep::reduce_across_ranks(StepLosses& losses, double share, std::vector<torch::Tensor>& term_gradients) {
+  const auto t0 = std::chrono::steady_clock::now();
+  torch::NoGradGuard no_grad;
+  std::vector<torch::Tensor> values{losses.total.detach()};
+  for (const auto& [name, value] : losses.parts) values.push_back(value.detach());
+  auto packed = torch::stack(values).to(torch::kFloat) * share;  // [1 + terms]: this rank's share of each loss
+  std::vector<torch::Tensor> tensors;
+  for (auto& p : model_->parameters())
+    if (p.grad().defined()) tensors.push_back(p.mutable_grad());
+  for (auto& g : term_gradients) tensors.push_back(g);
+  tensors.push_back(packed);
+  communicator_->all_reduce_sum(tensors);
+  losses.total = packed[0];
+  int64_t i = 1;
+  for (auto& [name, value] : losses.parts) value = packed[i++];
+  last_communication_seconds_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+void TrainStep::update_gradnorm(const StepLosses& losses, const std::vector<torch::Tensor>& term_gradients) {
+  if (!gradnorm_->enabled()) return;
+  std::vector<torch::Tensor> norms;
+  for (const auto& dW : term_gradients) norms.push_back(dW.norm());
   std::vector<torch::Tensor> values;
   for (const auto& n : weighted_terms()) values.push_back(losses.parts.at(n));
-  gradnorm_->update(values, model_->shared_gradient_norms(term_gradients));
-  last_gradnorm_seconds_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  gradnorm_->update(values, torch::stack(norms).detach());
 }
 
 }  // namespace motionspace

@@ -2,6 +2,7 @@
 
 #include <ATen/core/Generator.h>
 #include <ATen/CPUGeneratorImpl.h>
+#include <fmt/format.h>
 #include <nlohmann/json.hpp>
 #include <torch/optim/adam.h>
 #include <torch/serialize.h>
@@ -16,6 +17,7 @@
 #include "motionspace/io/atomic_file.h"
 #include "motionspace/io/parse_error.h"
 #include "motionspace/motion/motion.h"
+#include "motionspace/train/distributed.h"
 #include "motionspace/train/train_step.h"
 
 namespace motionspace {
@@ -42,7 +44,7 @@ struct RunState {
   torch::Tensor permutation;  // of the current epoch
   double best_phase1 = 1e30, best_phase2 = 1e30;
   json log = json::array();
-  double step_time[3] = {0, 0, 0}, gradnorm_time[3] = {0, 0, 0};
+  double step_time[3] = {0, 0, 0}, gradnorm_time[3] = {0, 0, 0}, communication_time[3] = {0, 0, 0};
   int64_t steps[3] = {0, 0, 0};
 };
 
@@ -58,7 +60,8 @@ void save_checkpoint(const std::string& path, CvaeImpl& model, torch::optim::Ada
   gradnorm.save(a);
   json meta = {{"format", "motionspace.checkpoint.v1"}, {"phase", st.phase}, {"epoch", st.epoch}, {"step", st.step},
                {"best_phase1", st.best_phase1}, {"best_phase2", st.best_phase2}, {"log", st.log}, {"config", config.to_json()},
-               {"step_time", st.step_time}, {"gradnorm_time", st.gradnorm_time}, {"steps", st.steps}};
+               {"step_time", st.step_time}, {"gradnorm_time", st.gradnorm_time},
+               {"communication_time", st.communication_time}, {"steps", st.steps}};
   a.write("meta", string_to_tensor(meta.dump()));
   a.write("rng_global", at::detail::getDefaultCPUGenerator().get_state());
   a.write("rng_shuffle", shuffle_gen.get_state());
@@ -86,6 +89,34 @@ void load_archive(torch::serialize::InputArchive& a, const std::string& path) {
   } catch (const c10::Error& e) {
     throw ParseError(path, "", "corrupt checkpoint (cannot be read as a LibTorch archive)");
   }
+}
+
+/// Reads checkpoint `path` into `a`. In a data-parallel job rank 0 reads the file and sends its
+/// bytes to the other ranks, which may run on machines without the run folder.
+/// @return false when the file does not exist (on rank 0)
+bool load_shared_archive(torch::serialize::InputArchive& a, const std::string& path, Communicator* comm) {
+  if (!comm) {
+    if (!fs::exists(path)) return false;
+    load_archive(a, path);
+    return true;
+  }
+  std::string message;  // 'm' missing, 'e' + error, 'o' + the file's bytes
+  if (comm->rank() == 0) {
+    try {
+      message = fs::exists(path) ? "o" + read_file(path) : "m";
+    } catch (const std::exception& e) {
+      message = std::string("e") + e.what();
+    }
+  }
+  message = comm->broadcast_bytes(message);
+  if (message[0] == 'm') return false;
+  if (message[0] == 'e') throw ParseError(path, "", "rank 0 cannot read the checkpoint: " + message.substr(1));
+  try {
+    a.load_from(message.data() + 1, message.size() - 1);
+  } catch (const c10::Error& e) {
+    throw ParseError(path, "", "corrupt checkpoint (cannot be read as a LibTorch archive)");
+  }
+  return true;
 }
 
 void load_model_from(torch::serialize::InputArchive& a, CvaeImpl& model, const std::string& path) {
@@ -188,6 +219,9 @@ std::string TrainSummary::brief_report() const {
     << "phase 2: " << epochs_phase2 << " epochs, best validation error " << best_val_mm_phase2 << " mm, step " << step_ms_phase2
     << " ms (GradNorm " << gradnorm_ms_phase2 << " ms)\n"
     << "time: " << seconds << " s" << (interrupted ? " (interrupted; resume with --resume)" : "");
+  if (world_size > 1)
+    s << "\ndata-parallel: rank " << rank << " of " << world_size << ", all-reduce " << communication_ms_phase1 << " ms per phase-1 step, "
+      << communication_ms_phase2 << " ms per phase-2 step, parameters fingerprint " << fmt::format("{:#018x}", parameters_fingerprint);
   return s.str();
 }
 
@@ -245,6 +279,7 @@ struct RunData {
 
 /// Step 1 of a run: split by source (never by frames) and record the split in split.json.
 RunData split_run_data(const AnchoredDataset& data, const TrainConfig& config, BodyModelImpl& body, const TrainRunOptions& run) {
+  const bool writes = !run.communicator || run.communicator->rank() == 0;
   RunData d;
   std::tie(d.train_part, d.val_part) = split_by_source(data, config, body);
   const auto dev = run.device;
@@ -255,7 +290,7 @@ RunData split_run_data(const AnchoredDataset& data, const TrainConfig& config, B
   json split = {{"validation_sources", json::array()}, {"train_motions", d.num_train()}, {"validation_motions", d.val_part.size()}};
   const std::set<std::string> sources(d.val_part.sources.begin(), d.val_part.sources.end());
   for (const auto& s : sources) split["validation_sources"].push_back(s);
-  write_file_atomically((fs::path(run.run_dir) / "split.json").string(), split.dump(2) + "\n");
+  if (writes) write_file_atomically((fs::path(run.run_dir) / "split.json").string(), split.dump(2) + "\n");
   return d;
 }
 
@@ -268,13 +303,15 @@ class TrainingRun {
         body_(body),
         data_(split_run_data(data, config, body, run)),
         last_path_((fs::path(run.run_dir) / "last.pt").string()),
-        shuffle_gen_(at::detail::createCPUGenerator(config.seed + 1)) {
+        shuffle_gen_(at::detail::createCPUGenerator(config.seed + 1)),
+        comm_(run.communicator.get()) {
     torch::manual_seed(config.seed);
     auto [model, stats] = initial_model(data_.train_part, config);
     model_ = model;
     model_->to(run.device);
-    trainer_ = std::make_unique<TrainStep>(model_, body, config, stats, run.device);
+    trainer_ = std::make_unique<TrainStep>(model_, body, config, stats, run.device, run.communicator);
     steps_per_epoch_ = (data_.num_train() + config.batch_size - 1) / config.batch_size;
+    if (comm_) join_ranks();
   }
 
   /// Step 2 (with --resume): model, optimiser, GradNorm, RNG states and the position in the epoch from last.pt.
@@ -287,6 +324,13 @@ class TrainingRun {
  private:
   /// Moves on to the next phase (fresh optimiser and GradNorm; phase 2 starts from the best phase-1 model).
   void next_phase();
+  /// Data-parallel start: every rank has the same training data and rank 0's initial parameters.
+  void join_ranks();
+  /// Ranks compare their parameters bit for bit (a fingerprint); throws DistributedError when they diverged.
+  /// @return the fingerprint
+  uint64_t check_ranks_agree(const std::string& when);
+  /// Whether this process writes the run folder: rank 0 (or the only process).
+  bool writes() const { return !comm_ || comm_->rank() == 0; }
   /// One epoch's steps from st_.step on. @return false when stopped
   bool run_epoch(int epochs, double& seen, std::map<std::string, torch::Tensor>& sums);
   /// After an epoch: validation, best checkpoints, last.pt, log.jsonl, the callback's end-of-epoch report.
@@ -294,7 +338,9 @@ class TrainingRun {
   bool end_epoch(int epochs, double lr, double seconds, double seen, const std::map<std::string, torch::Tensor>& sums);
   double validation_error_mm();
   bool stop_requested(const TrainProgress& progress) const;
-  void save(const std::string& path) { save_checkpoint(path, *model_, trainer_->optimizer(), trainer_->gradnorm(), st_, config_, shuffle_gen_); }
+  void save(const std::string& path) {
+    if (writes()) save_checkpoint(path, *model_, trainer_->optimizer(), trainer_->gradnorm(), st_, config_, shuffle_gen_);
+  }
 
   const TrainConfig& config_;
   const TrainRunOptions& run_;
@@ -307,11 +353,29 @@ class TrainingRun {
   RunState st_;
   int64_t steps_per_epoch_ = 0;
   Clock::time_point last_loss_read_ = Clock::now();
+  Communicator* comm_ = nullptr;  ///< the data-parallel job (null: one process)
 };
+
+void TrainingRun::join_ranks() {
+  const auto& d = data_;
+  comm_->check_same_on_all_ranks(static_cast<int64_t>(tensor_fingerprint({d.tr_theta, d.tr_gamma, d.tr_tau, d.tr_betas, d.va_theta})),
+                                 "the training data (same --data, --anchors and configuration on every rank?)");
+  std::vector<torch::Tensor> state = model_->parameters();
+  for (const auto& b : model_->buffers()) state.push_back(b);
+  comm_->broadcast(state);
+}
+
+uint64_t TrainingRun::check_ranks_agree(const std::string& when) {
+  std::vector<torch::Tensor> state = model_->parameters();
+  state.push_back(trainer_->gradnorm().weights());  // GradNorm's ω too: the next step's loss depends on them
+  const uint64_t fingerprint = tensor_fingerprint(state);
+  if (comm_) comm_->check_same_on_all_ranks(static_cast<int64_t>(fingerprint), "the parameters " + when);
+  return fingerprint;
+}
 
 void TrainingRun::resume() {
   torch::serialize::InputArchive a;
-  load_archive(a, last_path_);
+  if (!load_shared_archive(a, last_path_, comm_)) throw ParseError(last_path_, "", "checkpoint not found");
   const json meta = read_meta(a, last_path_);
   // Compared through from_json, so keys added since the checkpoint was written take their defaults.
   if (TrainConfig::from_json(meta["config"]).to_json() != config_.to_json())
@@ -327,6 +391,7 @@ void TrainingRun::resume() {
   for (int p = 0; p < 3; ++p) {
     st_.step_time[p] = meta["step_time"][p];
     st_.gradnorm_time[p] = meta["gradnorm_time"][p];
+    st_.communication_time[p] = meta.contains("communication_time") ? meta["communication_time"][p].get<double>() : 0.0;
     st_.steps[p] = meta["steps"][p];
   }
   if (st_.phase == 2) trainer_->start_phase(2);
@@ -357,26 +422,37 @@ void TrainingRun::next_phase() {
   if (st_.phase != 2) return;
   trainer_->start_phase(2);
   const std::string phase1_best = (fs::path(run_.run_dir) / "phase1_best.pt").string();
-  if (config_.epochs_phase2 > 0 && fs::exists(phase1_best)) {
-    torch::serialize::InputArchive a;
-    load_archive(a, phase1_best);
-    load_model_from(a, *model_, phase1_best);
-  }
+  torch::serialize::InputArchive a;
+  if (config_.epochs_phase2 > 0 && load_shared_archive(a, phase1_best, comm_)) load_model_from(a, *model_, phase1_best);
 }
 
 double TrainingRun::validation_error_mm() {
-  model_->eval();
-  torch::NoGradGuard no_grad;
-  auto out = model_->forward(data_.va_theta, data_.va_gamma, data_.va_tau, data_.va_betas);
-  auto err = vertex_error(body_, data_.va_theta, data_.va_gamma, out.motion.theta, out.motion.gamma, data_.va_betas, 16,
-                          trainer_->spatial_vertex_ids());
-  model_->train();
-  return err.mean_mm;
+  // Sharded over the ranks: each measures its rows, and the motion-weighted means are summed.
+  const int64_t motions = data_.va_theta.size(0);
+  const BatchShard shard = comm_ ? BatchShard::of(motions, comm_->rank(), comm_->world_size()) : BatchShard{0, motions};
+  double mean_mm = 0;
+  if (shard.count > 0) {
+    model_->eval();
+    torch::NoGradGuard no_grad;
+    auto rows = [&](const torch::Tensor& t) { return comm_ ? t.narrow(0, shard.begin, shard.count) : t; };
+    auto out = model_->forward(rows(data_.va_theta), rows(data_.va_gamma), rows(data_.va_tau), rows(data_.va_betas));
+    mean_mm = vertex_error(body_, rows(data_.va_theta), rows(data_.va_gamma), out.motion.theta, out.motion.gamma, rows(data_.va_betas), 16,
+                           trainer_->spatial_vertex_ids())
+                  .mean_mm;
+    model_->train();
+  }
+  if (!comm_) return mean_mm;
+  auto weighted = torch::full({1}, mean_mm * static_cast<double>(shard.count) / static_cast<double>(motions),
+                              torch::TensorOptions().dtype(torch::kDouble).device(run_.device));
+  comm_->all_reduce_sum({weighted});
+  return weighted.item<double>();
 }
 
 bool TrainingRun::stop_requested(const TrainProgress& progress) const {
   const bool callback_stop = run_.callback && run_.callback(progress) == CallbackReturn::kStop;
-  return callback_stop || (run_.stop && run_.stop->load());
+  const bool stop = callback_stop || (run_.stop && run_.stop->load());
+  // A stop seen by one rank stops every rank after the same step.
+  return comm_ ? comm_->any(stop) : stop;
 }
 
 bool TrainingRun::run_epoch(int epochs, double& seen, std::map<std::string, torch::Tensor>& sums) {
@@ -394,6 +470,7 @@ bool TrainingRun::run_epoch(int epochs, double& seen, std::map<std::string, torc
     seen += n;
     st_.step_time[phase] += seconds_since(step_start);
     st_.gradnorm_time[phase] += trainer_->last_gradnorm_seconds();
+    st_.communication_time[phase] += trainer_->last_communication_seconds();
     st_.steps[phase] += 1;
 
     TrainProgress progress{phase, st_.epoch, epochs, st_.step + 1, steps_per_epoch_};
@@ -418,6 +495,10 @@ bool TrainingRun::end_epoch(int epochs, double lr, double seconds, double seen, 
   st_.epoch += 1;
   st_.step = 0;
   json record = {{"phase", phase}, {"epoch", st_.epoch}, {"lr", lr}, {"val_vertex_mm", val_mm}, {"seconds", seconds}};
+  if (comm_) {
+    record["world_size"] = comm_->world_size();
+    record["parameters_fingerprint"] = fmt::format("{:#018x}", check_ranks_agree(fmt::format("after phase {} epoch {}", phase, st_.epoch)));
+  }
   // An epoch resumed after its last step has no steps of its own left to average.
   if (seen > 0)
     for (auto& [k, v] : sums) record["train"][k] = v.item<double>() / seen;
@@ -433,7 +514,7 @@ bool TrainingRun::end_epoch(int epochs, double lr, double seconds, double seen, 
   save(last_path_);
   std::string lines;
   for (const auto& r : st_.log) lines += r.dump() + "\n";
-  write_file_atomically((fs::path(run_.run_dir) / "log.jsonl").string(), lines);
+  if (writes()) write_file_atomically((fs::path(run_.run_dir) / "log.jsonl").string(), lines);
 
   TrainProgress progress{phase, st_.epoch, epochs, steps_per_epoch_, steps_per_epoch_};
   progress.loss = seen > 0 ? record["train"]["loss"].get<double>() : std::numeric_limits<double>::quiet_NaN();
@@ -476,11 +557,14 @@ TrainSummary TrainingRun::finish(bool completed, Clock::time_point start) {
   summary.train_motions = data_.num_train();
   summary.val_motions = data_.val_part.size();
   summary.interrupted = !completed;
+  summary.world_size = comm_ ? comm_->world_size() : 1;
+  summary.rank = comm_ ? comm_->rank() : 0;
+  summary.parameters_fingerprint = check_ranks_agree("at the end");
   if (completed) {
     // Without phase 2 the phase-1 best is the best model.
-    if (config_.epochs_phase2 == 0)
+    if (config_.epochs_phase2 == 0 && writes())
       fs::copy_file(fs::path(run_.run_dir) / "phase1_best.pt", fs::path(run_.run_dir) / "best.pt", fs::copy_options::overwrite_existing);
-    write_file_atomically((fs::path(run_.run_dir) / "config.json").string(), config_.to_json().dump(2) + "\n");
+    if (writes()) write_file_atomically((fs::path(run_.run_dir) / "config.json").string(), config_.to_json().dump(2) + "\n");
     summary.epochs_phase1 = config_.epochs_phase1;
     summary.epochs_phase2 = config_.epochs_phase2;
     summary.best_val_mm_phase1 = st_.best_phase1;
@@ -489,6 +573,7 @@ TrainSummary TrainingRun::finish(bool completed, Clock::time_point start) {
       const double n = std::max<double>(1, static_cast<double>(st_.steps[p]));
       (p == 1 ? summary.step_ms_phase1 : summary.step_ms_phase2) = 1000 * st_.step_time[p] / n;
       (p == 1 ? summary.gradnorm_ms_phase1 : summary.gradnorm_ms_phase2) = 1000 * st_.gradnorm_time[p] / n;
+      (p == 1 ? summary.communication_ms_phase1 : summary.communication_ms_phase2) = 1000 * st_.communication_time[p] / n;
     }
   }
   summary.seconds = seconds_since(start);
@@ -503,7 +588,7 @@ TrainSummary train(const AnchoredDataset& data, BodyModelImpl& body, const Train
   data.validate("training data");
   config.model.num_anchors(data.theta.size(1)).num_joints(data.theta.size(2));
   config.validate();
-  fs::create_directories(run.run_dir);
+  if (!run.communicator || run.communicator->rank() == 0) fs::create_directories(run.run_dir);  // only rank 0 writes
   TrainingRun training(data, body, config, run);
   if (run.resume) training.resume();
   const bool completed = training.run_phases();

@@ -99,6 +99,10 @@ class CvaeImpl : public torch::nn::Module {
   DecodedMotion decode(const torch::Tensor& z, const torch::Tensor& betas);
   /// Encode, reparameterise (ε ~ N(0, I) in training mode, z = μ in eval mode), decode.
   CvaeOutput forward(const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& tau, const torch::Tensor& betas);
+  /// The same with the reparameterisation's ε [B,Z] given (training mode; ignored in eval mode),
+  /// e.g. one rank's rows of the ε drawn for a whole data-parallel batch.
+  CvaeOutput forward(const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& tau, const torch::Tensor& betas,
+                     const torch::Tensor& eps);
 
   /// The last layer shared by all outputs (GradNorm measures gradient norms on it).
   torch::Tensor last_shared_weight();
@@ -111,6 +115,9 @@ class CvaeImpl : public torch::nn::Module {
   /// `output_gradients` [B,…] (e.g. sums of the tap's head gradients), from the tap's input and
   /// output: ∂ℓᵢ/∂W = ∂/∂W ⟨W·x + b, ∂ℓᵢ/∂h ⊙ ELU′⟩. @return [T]
   torch::Tensor shared_gradient_norms(const std::vector<torch::Tensor>& output_gradients);
+  /// The gradients ∂ℓᵢ/∂W themselves (zeros for an undefined output gradient), whose norms
+  /// `shared_gradient_norms` takes: data-parallel training sums them over ranks first. @return T × W's shape
+  std::vector<torch::Tensor> shared_gradients(const std::vector<torch::Tensor>& output_gradients);
   const CvaeOptions& options() const { return options_; }
 
   /// Reads a checkpoint's parameters; also reads the earlier layout with one output layer `head`.

@@ -10,6 +10,7 @@
 
 #include "motionspace/body/body_model.h"
 #include "motionspace/model/cvae.h"
+#include "motionspace/train/distributed.h"
 #include "motionspace/train/fused_adam.h"
 #include "motionspace/train/gradnorm.h"
 
@@ -40,22 +41,32 @@ struct StepLosses {
 /// of the weighted sum serves both the update and GradNorm: the model records the gradient each
 /// output head sends to the shared layer (`SharedLayerTap`), and each term's gradient norm on
 /// the layer follows from its heads' share, so nothing is differentiated twice.
+///
+/// With a `Communicator` (data-parallel training) each rank computes its `BatchShard` of the
+/// global batch, weighting its loss by its share of the rows, and the gradients, GradNorm's
+/// per-term gradients at the shared layer and the loss values are summed over the ranks before
+/// the update: every rank then holds the global batch's gradient and takes the same step.
 class TrainStep {
  public:
   /// @param[in] model  the CVAE (its statistics set)  @param[in] body the body model
   /// @param[in] config training configuration  @param[in] stats the training set's statistics
   /// (their standard deviations are phase 1's units)  @param[in] device where the batches live
-  TrainStep(Cvae model, BodyModelImpl& body, const TrainConfig& config, const MotionStats& stats, torch::Device device);
+  /// @param[in] communicator the data-parallel job this process is a rank of (null: one process)
+  TrainStep(Cvae model, BodyModelImpl& body, const TrainConfig& config, const MotionStats& stats, torch::Device device,
+            std::shared_ptr<Communicator> communicator = nullptr);
   ~TrainStep();
 
   /// Fresh Adam at the phase's initial learning rate and fresh GradNorm weights for `phase` (1 or 2).
   void start_phase(int phase);
   /// Sets the learning rate of the current optimiser (the cosine schedule).
   void set_learning_rate(double lr);
-  /// One step on `batch`: forward, losses, backward, GradNorm update, clipping and Adam.
+  /// One step on the global `batch`: forward (of this rank's shard), losses, backward, the sum
+  /// over ranks, GradNorm update, clipping and Adam. @return the global batch's losses
   StepLosses run(const MotionBatch& batch);
   /// Seconds the last step spent on GradNorm's own work: the terms' gradient norms and the update.
   double last_gradnorm_seconds() const { return last_gradnorm_seconds_; }
+  /// Seconds the last step waited for the sum over ranks (0 in one process).
+  double last_communication_seconds() const { return last_communication_seconds_; }
 
   int phase() const { return phase_; }
   torch::optim::Adam& optimizer() { return *optimizer_; }
@@ -68,8 +79,13 @@ class TrainStep {
  private:
   StepLosses phase1_losses(const CvaeOutput& out, const MotionBatch& batch);
   StepLosses phase2_losses(const CvaeOutput& out, const MotionBatch& batch);
-  /// GradNorm's update from the backward just run: Gᵢ from the heads each term's outputs leave by.
-  void update_gradnorm(const StepLosses& losses);
+  /// The gradients at the shared layer of each weighted term, from the heads its outputs leave by.
+  std::vector<torch::Tensor> term_shared_gradients();
+  /// Sums over ranks of the parameters' gradients, `term_gradients` and the losses (each rank's
+  /// share-weighted), in place.
+  void reduce_across_ranks(StepLosses& losses, double share, std::vector<torch::Tensor>& term_gradients);
+  /// GradNorm's update from the step's losses and the terms' gradients at the shared layer.
+  void update_gradnorm(const StepLosses& losses, const std::vector<torch::Tensor>& term_gradients);
 
   Cvae model_;
   BodyModel body_;
@@ -81,7 +97,8 @@ class TrainStep {
   std::unique_ptr<FusedAdam> optimizer_;
   std::unique_ptr<GradNorm> gradnorm_;
   torch::Device device_;
-  double last_gradnorm_seconds_ = 0;
+  std::shared_ptr<Communicator> communicator_;
+  double last_gradnorm_seconds_ = 0, last_communication_seconds_ = 0;
 };
 
 }  // namespace motionspace

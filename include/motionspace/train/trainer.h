@@ -19,12 +19,14 @@
 #include <atomic>
 #include <functional>
 #include <limits>
+#include <memory>
 #include <string>
 
 #include "motionspace/body/body_model.h"
 #include "motionspace/callback.h"
 #include "motionspace/data/motion_dataset.h"
 #include "motionspace/model/cvae.h"
+#include "motionspace/train/distributed.h"
 #include "motionspace/train/gradnorm.h"
 
 namespace motionspace {
@@ -75,6 +77,10 @@ struct TrainSummary {
   double gradnorm_ms_phase1 = 0, gradnorm_ms_phase2 = 0;  ///< GradNorm's share of a step
   int64_t train_motions = 0, val_motions = 0;
   bool interrupted = false;
+  int world_size = 1, rank = 0;                           ///< the data-parallel job (1: one process)
+  double communication_ms_phase1 = 0, communication_ms_phase2 = 0;  ///< a step's wait for the all-reduce
+  /// `tensor_fingerprint` of the final parameters, which every rank of a job checked to be equal.
+  uint64_t parameters_fingerprint = 0;
   std::string brief_report() const;
 };
 
@@ -108,6 +114,10 @@ struct TrainRunOptions {
   /// Stop request polled after every step, e.g. `StopOnSignals::requested()` (process.h); the
   /// library installs no signal handler itself. Null: never.
   const std::atomic<bool>* stop = nullptr;
+  /// Data-parallel training (distributed.h): this process is one rank of the job and computes its
+  /// share of every global batch of `batch_size`; only rank 0 writes the run folder, and a run
+  /// resumes from any world size. Null: one process.
+  std::shared_ptr<Communicator> communicator;
 };
 
 /// Trains on `data` (anchored), writing the run folder. Throws ParseError for a corrupt or
