@@ -11,6 +11,12 @@ endif()
 option(MOTIONSPACE_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(MOTIONSPACE_BUILD_BENCH "Build the Google Benchmark suite" ON)
 option(MOTIONSPACE_WITH_RENDER "Headless mesh rendering through OSMesa" ON)
+# CI builds with this on (.ci/run): a new compiler warning in the project's code fails the build.
+option(MOTIONSPACE_WERROR "Treat compiler warnings in motionspace's own code as errors" OFF)
+set(MOTIONSPACE_WARNING_FLAGS -Wall -Wextra -Wno-unused-parameter -Wno-missing-field-initializers)
+if(MOTIONSPACE_WERROR)
+  list(APPEND MOTIONSPACE_WARNING_FLAGS -Werror)
+endif()
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(GNUInstallDirs)
@@ -37,7 +43,7 @@ target_include_directories(motionspace_core PUBLIC
 target_link_libraries(motionspace_core
   PUBLIC ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json fmt::fmt
   PRIVATE PkgConfig::MOTIONSPACE_LIBZIP TinyGLTF::TinyGLTF ZLIB::ZLIB nanoflann::nanoflann ${MOTIONSPACE_RENDER_LIBS} ${CMAKE_DL_LIBS})
-target_compile_options(motionspace_core PRIVATE -Wall -Wextra -Wno-unused-parameter)
+target_compile_options(motionspace_core PRIVATE ${MOTIONSPACE_WARNING_FLAGS})
 # at::parallel_for is a header template that runs in parallel only where OpenMP is enabled (ATen
 # is built on OpenMP): the files that call it compile with it (outside the shared precompiled
 # header, whose flags must match every target's), and the fused optimiser loop vectorises
@@ -63,6 +69,7 @@ add_library(motionspace_process STATIC src/process/process.cpp)
 add_library(motionspace::process ALIAS motionspace_process)
 set_target_properties(motionspace_process PROPERTIES OUTPUT_NAME motionspace_process EXPORT_NAME process)
 target_link_libraries(motionspace_process PUBLIC motionspace_core)
+target_compile_options(motionspace_process PRIVATE ${MOTIONSPACE_WARNING_FLAGS})
 if(MOTIONSPACE_HAVE_JEMALLOC)
   target_link_libraries(motionspace_process PUBLIC ${JEMALLOC_LIBRARY})
 endif()
@@ -70,6 +77,7 @@ endif()
 # ---- command-line tool -----------------------------------------------------
 add_executable(motionspace apps/motionspace.cpp apps/cli_common.cpp apps/cli_body.cpp apps/cli_data.cpp apps/cli_model.cpp apps/cli_demo.cpp apps/cli_import.cpp apps/cli_eval.cpp apps/cli_eval_motion.cpp apps/cli_report.cpp apps/cli_complete.cpp apps/cli_bench.cpp apps/cli_view.cpp)
 target_link_libraries(motionspace PRIVATE motionspace::core motionspace::process CLI11::CLI11)
+target_compile_options(motionspace PRIVATE ${MOTIONSPACE_WARNING_FLAGS})
 target_link_options(motionspace PRIVATE ${MOTIONSPACE_EXECUTABLE_LINK_OPTIONS})
 target_compile_definitions(motionspace PRIVATE MOTIONSPACE_WEB_SOURCE_DIR="${PROJECT_SOURCE_DIR}/web")
 target_precompile_headers(motionspace REUSE_FROM motionspace_core)

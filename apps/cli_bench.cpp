@@ -119,6 +119,7 @@ void run_bench_completion(BenchArgs& a) {
   if (methods.count("static")) rows.push_back({"static per-frame fit (scans only)", {}});
   // 3. Resume the trials of an interrupted run of the same protocol; save after each new one.
   fs::create_directories(a.eval.out);
+  remove_stale_temporaries(a.eval.out);  // a killed run's half-written trials.json
   const std::string trials_path = (fs::path(a.eval.out) / "trials.json").string();
   const auto protocol = options_json(a, a.eval.data);
   nlohmann::json saved{{"protocol", protocol}, {"trials", nlohmann::json::object()}};

@@ -33,6 +33,9 @@ std::string format_duration(double s) {
 TrainCallback training_progress_printer() {
   const bool tty = ::isatty(STDERR_FILENO);
   return [tty](const TrainProgress& p) {
+    if (p.step_skipped)
+      std::fprintf(stderr, "%s[phase %d] epoch %d step %lld skipped: NaN/Inf loss or gradient (nothing updated; %lld this epoch)\n",
+                   tty ? "\r" : "", p.phase, p.epoch + 1, static_cast<long long>(p.step), static_cast<long long>(p.skipped_steps));
     if (p.end_of_epoch) {
       std::fprintf(stderr, "%s[phase %d] epoch %d/%d loss %.4g val %.1f mm (best %.1f) %.1fs%s\n", tty ? "\r" : "", p.phase, p.epoch,
                    p.epochs, p.loss, p.val_mm, p.best_mm, p.epoch_seconds, tty ? "                    " : "");

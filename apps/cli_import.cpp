@@ -82,7 +82,7 @@ void run_import_bvh(ImportArgs& a) {
     nlohmann::json per_joint;
     for (int k = 0; k < kSmplJoints; ++k)
       if (r.joint_mean_mm[static_cast<size_t>(k)] > 0) per_joint[kSmplJointNames[static_cast<size_t>(k)]] = r.joint_mean_mm[static_cast<size_t>(k)];
-    j["files"].push_back({{"source", r.motion.source}, {"label", r.motion.label}, {"map", r.map_name}, {"scale", r.scale},
+    j["files"].push_back({{"source", r.motion.source}, {"label", r.motion.label}, {"map", r.map_name}, {"scale", r.scale}, {"unit", bvh_unit_name(r.scale)},
                           {"frames", r.motion.num_frames()}, {"mean_mm", r.mean_mm}, {"max_mm", r.max_mm},
                           {"init_mean_mm", r.init_mean_mm}, {"joint_mean_mm", per_joint}, {"seconds", r.seconds}});
   }
@@ -162,7 +162,7 @@ void add_import_commands(CLI::App& app) {
   bvh->add_option("--body", args->body, "body SPEC to fit")->capture_default_str();
   bvh->add_option("--map", args->map, "JSON joint map {\"pelvis\": \"Hips\", …} (default: detect bandai, cmu, mixamo)");
   bvh->add_option("--fps", args->retarget.fps, "resample to this frame rate (0 = keep)")->capture_default_str();
-  bvh->add_option("--scale", args->retarget.scale, "metres per file unit (0 = detect cm/inch/m/mm from the skeleton height)")->capture_default_str();
+  bvh->add_option("--scale", args->retarget.scale, "metres per file unit (0 = detect m, CMU's 1/0.45 in, inch, cm or mm from the skeleton height)")->capture_default_str();
   bvh->add_option("--up", args->retarget.up, "up axis of the files: y or z")->capture_default_str();
   bvh->add_option("--iterations", args->retarget.iterations, "fit iterations")->capture_default_str();
   bvh->add_option("--lr", args->retarget.lr, "Adam step for rotations and translation")->capture_default_str();

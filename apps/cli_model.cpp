@@ -1,6 +1,7 @@
 // `motionspace train | encode | decode | sample | interpolate`: learning and using the motion space.
 #include <nlohmann/json.hpp>
 
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -38,7 +39,7 @@ namespace {
 struct ModelArgs {
   CommonOptions common;
   std::string data, body = "procedural", out, config, model, z, betas, betas_from, which = "best";
-  bool resume = false;
+  bool resume = false, body_given = false;
   int anchors = 100, count = 8, steps = 7;
   uint64_t seed = 0;
   int64_t from = 0, to = 1;
@@ -50,9 +51,26 @@ struct ModelArgs {
   double dist_timeout = 300;
 };
 
+TrainConfig read_config_file(const std::string& path) {
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(read_file(path));
+  } catch (const nlohmann::json::exception& e) {
+    throw ParseError(path, "", std::string("invalid JSON: ") + e.what());
+  }
+  try {
+    return TrainConfig::from_json(j);
+  } catch (const std::invalid_argument& e) {
+    throw ParseError(path, "", e.what());
+  }
+}
+
 /// This process's place in a data-parallel job: MASTER_ADDR, MASTER_PORT, WORLD_SIZE, RANK and
 /// LOCAL_RANK as torchrun sets them, each overridden by its flag.
 DistributedOptions distributed_options(const ModelArgs& a) {
+  const char* env_world = std::getenv("WORLD_SIZE");
+  const bool requested = a.world_size > 1 || (env_world && *env_world && std::string(env_world) != "1");
+  if (!requested) return DistributedOptions{};  // a plain run ignores stray launcher variables
   DistributedOptions d = DistributedOptions::from_environment();
   if (a.world_size >= 0) d.world_size = a.world_size;
   if (a.rank >= 0) d.rank = a.rank;
@@ -65,6 +83,22 @@ DistributedOptions distributed_options(const ModelArgs& a) {
   return d;
 }
 
+/// --config, or with --resume and no --config the run's own configuration (and body), which in a
+/// data-parallel job rank 0 reads and sends to the ranks that may not see the run folder.
+TrainConfig train_configuration(const ModelArgs& a, Communicator* comm) {
+  TrainConfig config;
+  if (!a.config.empty()) {
+    config = read_config_file(a.config);
+  } else if (a.resume) {
+    const bool reads = !comm || comm->rank() == 0;
+    std::string text = reads ? read_run_config(a.out).to_json().dump() : "";
+    if (comm) text = comm->broadcast_bytes(text);
+    config = TrainConfig::from_json(nlohmann::json::parse(text));
+  }
+  if (a.body_given || !a.resume) config.body = a.body;
+  return config;
+}
+
 void run_train(const ModelArgs& a) {
   TrainRunOptions run;
   run.device = apply_common_options(a.common);
@@ -75,35 +109,19 @@ void run_train(const ModelArgs& a) {
   if (dist.enabled() && run.device.is_cuda() && !run.device.has_index()) run.device = torch::Device(torch::kCUDA, dist.local_rank);
   const bool writer = dist.rank == 0;  // rank 0 prints progress and writes the run folder
   if (writer) run.callback = training_progress_printer();
-  TrainConfig config;
-  if (!a.config.empty()) {
-    std::ifstream in(a.config);
-    if (!in) throw ParseError(a.config, "", "cannot open config");
-    nlohmann::json j;
-    try {
-      in >> j;
-    } catch (const nlohmann::json::exception& e) {
-      throw ParseError(a.config, "", std::string("invalid JSON: ") + e.what());
-    }
-    try {
-      config = TrainConfig::from_json(j);
-    } catch (const std::invalid_argument& e) {
-      throw ParseError(a.config, "", e.what());
-    }
-  }
-  config.body = a.body;
-  BodyModel body = load_body(a.body, run.device);
-  auto data = load_anchored_or_raw(a.data, *body, a.anchors);
   StopOnSignals stop;  // Ctrl-C or SIGTERM: last.pt is saved, --resume continues
   run.stop = &stop.requested();
   if (dist.enabled()) run.communicator = std::make_shared<Communicator>(dist, run.device);
+  TrainConfig config = train_configuration(a, run.communicator.get());
+  BodyModel body = load_body(config.body, run.device);
+  auto data = load_anchored_or_raw(a.data, *body, a.anchors);
   auto summary = train(data, *body, config, run);
   run.communicator.reset();
   std::cout << summary.brief_report() << "\n";
+  // Where the training data came from, for `eval` (its PCA baseline is fitted on the same split).
+  if (writer) write_training_data_record(a.out, a.data, a.anchors);
   if (summary.interrupted) throw std::runtime_error("training interrupted; checkpoint saved in " + a.out + "/last.pt, continue with --resume");
   if (!writer) return;
-  // Where the training data came from, for `eval` (its PCA baseline is fitted on the same split).
-  write_training_data_record(a.out, a.data, a.anchors);
   // Held-out reconstruction (the validation split, whole sources held out) against the PCA
   // baseline of Section 4.2 fitted on the training split.
   auto [train_part, test] = split_by_source(data, config, *body);
@@ -237,9 +255,9 @@ void add_model_commands(CLI::App& app) {
   auto args = std::make_shared<ModelArgs>();
   auto* tr = app.add_subcommand("train", "train the motion space (phase 1 on chi, phase 2 on vertices)");
   tr->add_option("--data", args->data, "anchored (or raw) dataset FILE.npz")->required();
-  tr->add_option("--body", args->body, "body SPEC")->capture_default_str();
+  auto* train_body = tr->add_option("--body", args->body, "body SPEC (with --resume: the run's unless given)")->capture_default_str();
   tr->add_option("--out", args->out, "run folder")->required();
-  tr->add_option("--config", args->config, "training configuration JSON (see docs/training.md)");
+  tr->add_option("--config", args->config, "training configuration JSON (see docs/training.md; with --resume: the run's unless given)");
   tr->add_option("--anchors", args->anchors, "anchors when --data is a raw dataset")->capture_default_str();
   tr->add_flag("--resume", args->resume, "continue from RUN_DIR/last.pt (from any world size)");
   // Data-parallel ranks, launched the torchrun way (scripts/launch-local.sh, docs/distributed.md).
@@ -252,7 +270,10 @@ void add_model_commands(CLI::App& app) {
       ->check(CLI::IsMember({"gloo", "nccl"}));
   tr->add_option("--dist-timeout", args->dist_timeout, "seconds a rank waits for a peer before failing")->check(CLI::PositiveNumber)->capture_default_str();
   add_common_options(*tr, args->common);
-  tr->callback([args] { run_train(*args); });
+  tr->callback([args, train_body] {
+    args->body_given = train_body->count() > 0;
+    run_train(*args);
+  });
 
   auto add_model = [&](CLI::App* c) {
     c->add_option("--model", args->model, "run folder of a trained model")->required();

@@ -16,6 +16,7 @@ std::string first_line(const std::string& s) { return s.substr(0, s.find('\n'));
 
 int main(int argc, char** argv) {
   motionspace::configure_memory_allocator();
+  motionspace::report_file_size_limit_as_error();
   CLI::App app{"motionspace: a structured latent space of 4D human body motion (Marsot et al., 3DV 2022)"};
   app.set_version_flag("--version", std::string("motionspace ") + motionspace::kVersion);
   app.require_subcommand(1);

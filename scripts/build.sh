@@ -4,7 +4,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/install-deps.sh
-cmake --preset release > /dev/null
+# MOTIONSPACE_WERROR=ON (CI sets it): a compiler warning in the project's code fails the build.
+cmake --preset release -DMOTIONSPACE_WERROR="${MOTIONSPACE_WERROR:-OFF}" > /dev/null
 if [ "$#" -gt 0 ]; then
   cmake --build --preset release --target "$@"
 else

@@ -16,6 +16,10 @@ namespace motionspace {
 /// back to glibc `mallopt` (M_MMAP_THRESHOLD at its 32 MiB maximum, no trimming). Idempotent.
 void configure_memory_allocator();
 
+/// Makes a write past the file-size limit (`ulimit -f`) fail with EFBIG, so that the writer
+/// reports it and keeps the previous file, instead of SIGXFSZ killing the process mid-write.
+void report_file_size_limit_as_error();
+
 /// Turns SIGINT and SIGTERM into a stop request for the lifetime of the object (the previous
 /// handlers come back on destruction): long operations take `requested()` as their stop flag
 /// (`TrainRunOptions::stop`), finish the step they are in, save and return. One at a time.

@@ -9,6 +9,7 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <exception>
 #include <filesystem>
 #include <fmt/format.h>
@@ -105,11 +106,25 @@ double detect_bvh_scale(const BvhFile& bvh, const std::string& up) {
   auto pos = bvh_forward_kinematics(bvh, 1.0, up).positions;  // [T,J,3]
   auto y = pos.select(2, 1);
   const double h = (std::get<0>(y.max(1)) - std::get<0>(y.min(1))).median().item<double>();
-  if (!(h > 0)) throw ParseError(bvh.path, "", "cannot detect units: the skeleton has no vertical extent (pass a scale)");
-  if (h <= 4) return 1.0;
-  if (h <= 95) return 0.0254;
-  if (h <= 400) return 0.01;
-  return 0.001;
+  if (!(h > 0) || !std::isfinite(h)) throw ParseError(bvh.path, "", "cannot detect units: the skeleton has no vertical extent (pass a scale)");
+  double best = 1.0, best_distance = std::numeric_limits<double>::infinity();
+  for (const auto& unit : bvh_units()) {
+    const double distance = std::abs(std::log(unit.metres * h / kHumanJointHeightM));
+    if (distance < best_distance) best = unit.metres, best_distance = distance;
+  }
+  return best;
+}
+
+const std::vector<BvhUnit>& bvh_units() {
+  static const std::vector<BvhUnit> kUnits = {
+      {"m", 1.0}, {"CMU unit (1/0.45 in)", 0.0254 / 0.45}, {"inch", 0.0254}, {"cm", 0.01}, {"mm", 0.001}};
+  return kUnits;
+}
+
+std::string bvh_unit_name(double metres_per_unit) {
+  for (const auto& unit : bvh_units())
+    if (std::abs(unit.metres / metres_per_unit - 1) < 1e-9) return unit.name;
+  return "custom";
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -244,8 +259,8 @@ void RetargetOptions::validate() const {
 }
 
 std::string RetargetResult::brief_report() const {
-  return fmt::format("{}: map {}, {:.4g} m/unit, {} frames at {:.4g} fps, joint error mean {:.1f} mm (initialisation {:.1f}), max {:.1f} mm, {:.2f} s",
-                     motion.source, map_name, scale, motion.num_frames(), motion.fps, mean_mm, init_mean_mm, max_mm, seconds);
+  return fmt::format("{}: map {}, {:.4g} m/unit ({}), {} frames at {:.4g} fps, joint error mean {:.1f} mm (initialisation {:.1f}), max {:.1f} mm, {:.2f} s",
+                     motion.source, map_name, scale, bvh_unit_name(scale), motion.num_frames(), motion.fps, mean_mm, init_mean_mm, max_mm, seconds);
 }
 
 namespace {

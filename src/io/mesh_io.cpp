@@ -1,5 +1,9 @@
 #include "motionspace/io/mesh_io.h"
 
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
 #include <cstring>
 #include <fstream>
 #include <sstream>
@@ -92,6 +96,10 @@ MeshData read_ply(const std::string& path, const std::string& text) {
       if (e.props[k].name == "vertex_indices" || e.props[k].name == "vertex_index") iface = static_cast<int>(k);
     }
     if (e.name == "vertex" && (ix < 0 || iy < 0 || iz < 0)) throw ParseError(path, "element vertex", "needs x, y and z properties");
+    // Every row of an element with properties takes at least a byte: a larger count is corrupt
+    // (and a row without properties reads nothing, so a huge count would only spin).
+    if (e.props.empty() ? e.count > 0 : e.count > static_cast<int64_t>(text.size() - std::min(pos, text.size())))
+      throw ParseError(path, "element " + e.name, fmt::format("{} rows cannot fit in the file's {} bytes", e.count, text.size()));
     for (int64_t r = 0; r < e.count; ++r) {
       std::vector<double> vals(e.props.size(), 0.0);
       std::vector<int64_t> list;
@@ -121,10 +129,12 @@ MeshData read_ply(const std::string& path, const std::string& text) {
           vals[k] = read_one(p.type);
         } else {
           const double n = read_one(p.count_type);
-          if (n < 0 || n > 1e6) throw ParseError(path, "element " + e.name, "bad list length");
+          if (!(n >= 0 && n <= 1e6) || n != std::floor(n)) throw ParseError(path, "element " + e.name, "bad list length");
           for (int q = 0; q < static_cast<int>(n); ++q) {
             const double v = read_one(p.type);
-            if (static_cast<int>(k) == iface) list.push_back(static_cast<int64_t>(v));
+            if (static_cast<int>(k) != iface) continue;
+            if (!(std::abs(v) < 9e18)) throw ParseError(path, "element " + e.name, "bad vertex index");  // NaN too, before the cast
+            list.push_back(static_cast<int64_t>(v));
           }
         }
       }

@@ -2,8 +2,11 @@
 
 #include <zip.h>
 
+#include <algorithm>
 #include <cstring>
+#include <filesystem>
 #include <sstream>
+#include <vector>
 
 #include "motionspace/io/atomic_file.h"
 #include "motionspace/io/parse_error.h"
@@ -30,6 +33,7 @@ DtypeInfo parse_descr(const std::string& descr, const std::string& file, const s
   } catch (...) {
     throw ParseError(file, key, "unsupported dtype '" + descr + "'");
   }
+  if (info.size <= 0 || info.size > (1 << 20)) throw ParseError(file, key, "unsupported dtype '" + descr + "'");  // before the ×4
   if (info.kind == 'U') info.size *= 4;
   const std::string k(1, info.kind);
   if (std::string("fiubUS").find(info.kind) == std::string::npos)
@@ -96,7 +100,8 @@ std::string descr_of(torch::ScalarType t) {
 
 int64_t NpyArray::numel() const {
   int64_t n = 1;
-  for (auto s : shape) n *= s;
+  for (auto s : shape)
+    if (s < 0 || __builtin_mul_overflow(n, s, &n)) return -1;  // a corrupt header's shape
   return n;
 }
 
@@ -179,12 +184,15 @@ NpyArray decode_npy(const std::string& blob, const std::string& file, const std:
     if (p0 == std::string::npos || p1 == std::string::npos || p1 < p0) throw ParseError(file, key, "malformed shape in npy header");
     std::stringstream ss(v.substr(p0 + 1, p1 - p0 - 1));
     std::string item;
+    int64_t nonzero_product = 1;
     while (std::getline(ss, item, ',')) {
       if (item.find_first_not_of(" ") == std::string::npos) continue;
       try {
         const long long d = std::stoll(item);
         if (d < 0) throw std::out_of_range("negative");
         a.shape.push_back(d);
+        // The strides multiply the non-zero dimensions even when another is 0: they must fit.
+        if (d > 0 && __builtin_mul_overflow(nonzero_product, static_cast<int64_t>(d), &nonzero_product)) throw std::out_of_range("too large");
       } catch (...) {
         throw ParseError(file, key, "malformed shape in npy header");
       }
@@ -192,9 +200,11 @@ NpyArray decode_npy(const std::string& blob, const std::string& file, const std:
   }
   // 4. data
   const int64_t n = a.numel();
-  const size_t bytes = static_cast<size_t>(n) * static_cast<size_t>(info.size);
   const size_t start = offset + header_len;
-  if (n < 0 || blob.size() - start < bytes)
+  if (n < 0 || static_cast<uint64_t>(n) > (blob.size() - start) / static_cast<size_t>(std::max<int64_t>(info.size, 1)))
+    throw ParseError(file, key, "shape " + shape_to_string(a.shape) + " needs more data than the entry's " + std::to_string(blob.size() - start) + " bytes");
+  const size_t bytes = static_cast<size_t>(n) * static_cast<size_t>(info.size);
+  if (blob.size() - start < bytes)
     throw ParseError(file, key, "truncated data: expected " + std::to_string(bytes) + " bytes, got " + std::to_string(blob.size() - start));
   a.data = blob.substr(start, bytes);
   if (fortran && a.shape.size() > 1) {
@@ -219,6 +229,8 @@ NpzFile NpzFile::from_arrays(std::string path, std::map<std::string, NpyArray> a
 }
 
 NpzFile NpzFile::load(const std::string& path) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec)) throw ParseError(path, "", "is a directory, expected an npz file");
   int err = 0;
   zip_t* z = zip_open(path.c_str(), ZIP_RDONLY, &err);
   if (!z) {
@@ -240,10 +252,13 @@ NpzFile NpzFile::load(const std::string& path) {
       std::string key = name.substr(0, name.size() - 4);
       zip_file_t* zf = zip_fopen_index(z, static_cast<zip_uint64_t>(i), 0);
       if (!zf) throw ParseError(path, key, "cannot read entry");
-      std::string blob(static_cast<size_t>(st.size), '\0');
-      const zip_int64_t got = zip_fread(zf, blob.data(), st.size);
+      // Read in chunks: memory follows the data there is, not the size the directory claims.
+      std::string blob;
+      std::vector<char> chunk(1 << 20);
+      zip_int64_t got = 0;
+      while ((got = zip_fread(zf, chunk.data(), chunk.size())) > 0) blob.append(chunk.data(), static_cast<size_t>(got));
       zip_fclose(zf);
-      if (got != static_cast<zip_int64_t>(st.size)) throw ParseError(path, key, "corrupt or truncated entry");
+      if (got < 0 || blob.size() != static_cast<size_t>(st.size)) throw ParseError(path, key, "corrupt or truncated entry");
       f.arrays_.emplace(key, decode_npy(blob, path, key));
     }
   } catch (...) {

@@ -1,12 +1,15 @@
 #include "motionspace/io/point_cloud.h"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <array>
-#include <map>
 #include <cctype>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <limits>
+#include <map>
 #include <sstream>
 
 #include "motionspace/io/atomic_file.h"
@@ -155,6 +158,10 @@ void save_point_cloud(const std::string& path, const torch::Tensor& points) {
   write_mesh(path, points, torch::zeros({0, 3}, torch::kLong));
 }
 
+/// Frames a marker CSV may index (about 2.3 hours at 120 fps): a larger index is corrupt input,
+/// not a reason to allocate.
+constexpr double kMaxMarkerFrames = 1e6;
+
 Markers load_markers(const std::string& path, int64_t num_vertices) {
   if (!fs::exists(path)) throw ParseError(path, "", "no such file");
   Markers m;
@@ -176,6 +183,12 @@ Markers load_markers(const std::string& path, int64_t num_vertices) {
       if (v.size() != 5) throw ParseError(path, "line " + std::to_string(lineno), "expected frame,vertex,x,y,z, got " + std::to_string(v.size()) + " numbers");
       if (v[0] < 0 || v[0] != std::floor(v[0]) || v[1] < 0 || v[1] != std::floor(v[1]))
         throw ParseError(path, "line " + std::to_string(lineno), "frame and vertex must be non-negative integers");
+      // Bounds before the casts: a frame index sizes the [T,K,3] array.
+      if (v[0] >= kMaxMarkerFrames)
+        throw ParseError(path, "line " + std::to_string(lineno), fmt::format("frame {} is beyond the {} frames a marker file may hold", v[0], kMaxMarkerFrames));
+      if (v[1] >= static_cast<double>(num_vertices > 0 ? num_vertices : std::numeric_limits<int32_t>::max()))
+        throw ParseError(path, "line " + std::to_string(lineno),
+                         fmt::format("vertex {} is outside [0, {}) (the body's vertices)", v[1], num_vertices > 0 ? num_vertices : std::numeric_limits<int32_t>::max()));
       for (int k = 2; k < 5; ++k)
         if (!std::isfinite(v[static_cast<size_t>(k)])) throw ParseError(path, "line " + std::to_string(lineno), "positions must be finite");
       const int64_t t = static_cast<int64_t>(v[0]), vid = static_cast<int64_t>(v[1]);
@@ -194,9 +207,13 @@ Markers load_markers(const std::string& path, int64_t num_vertices) {
       m.observed[key.first][k] = true;
     }
   }
-  if (num_vertices > 0 && m.vertex_ids.numel() > 0 &&
-      (m.vertex_ids.min().item<int64_t>() < 0 || m.vertex_ids.max().item<int64_t>() >= num_vertices))
-    throw ParseError(path, "vids", "marker vertex indices must be in [0, " + std::to_string(num_vertices) + ") (the body's vertices)");
+  if (num_vertices > 0 && m.vertex_ids.numel() > 0) {
+    const auto outside = torch::nonzero((m.vertex_ids < 0).logical_or(m.vertex_ids >= num_vertices)).flatten();
+    if (outside.numel() > 0) {
+      const int64_t k = outside[0].item<int64_t>();
+      throw ParseError(path, "vids", fmt::format("element {} is {}, outside [0, {}) (the body's vertices)", k, m.vertex_ids[k].item<int64_t>(), num_vertices));
+    }
+  }
   return m;
 }
 
@@ -211,7 +228,7 @@ std::vector<double> load_times(const std::string& path) {
   }
   if (t.empty()) throw ParseError(path, "times", "no timestamps");
   for (size_t i = 0; i < t.size(); ++i) {
-    if (!std::isfinite(t[i])) throw ParseError(path, "times", "timestamps must be finite");
+    if (!std::isfinite(t[i])) throw ParseError(path, "times", fmt::format("timestamps must be finite (entry {}: {})", i, t[i]));
     if (i > 0 && !(t[i] > t[i - 1]))
       throw ParseError(path, "times", "timestamps must increase strictly (entry " + std::to_string(i) + ": " + std::to_string(t[i]) + ")");
   }

@@ -18,6 +18,9 @@ using torch::indexing::Slice;
 void CvaeOptions::validate() const {
   if (latent_dim() < 1 || beta_dim() < 0 || num_anchors() < 4 || num_joints() < 1 || hidden() < 8)
     throw std::invalid_argument("cvae: latent_dim >= 1, beta_dim >= 0, num_anchors >= 4, num_joints >= 1, hidden >= 8 required");
+  // Sizes no motion space needs: a corrupt or mistyped configuration, refused before allocating.
+  if (latent_dim() > 16384 || beta_dim() > 1024 || num_anchors() > 16384 || num_joints() > 1024 || hidden() > 65536)
+    throw std::invalid_argument("cvae: latent_dim <= 16384, beta_dim <= 1024, num_anchors <= 16384, num_joints <= 1024, hidden <= 65536 required");
   if (architecture() != "mlp" && architecture() != "conv" && architecture() != "residual")
     throw std::invalid_argument("cvae: architecture must be 'residual', 'mlp' or 'conv', got '" + architecture() + "'");
 }

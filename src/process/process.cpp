@@ -46,6 +46,8 @@ void configure_memory_allocator() {
   (void)done;
 }
 
+void report_file_size_limit_as_error() { std::signal(SIGXFSZ, SIG_IGN); }
+
 StopOnSignals::StopOnSignals() {
   if (g_scope_active.exchange(true)) throw std::logic_error("StopOnSignals: only one may be active at a time");
   g_stop_requested = false;

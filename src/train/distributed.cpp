@@ -17,6 +17,7 @@
 #include <chrono>
 #include <cstdlib>
 #include <cstring>
+#include <limits>
 #include <stdexcept>
 
 namespace motionspace {
@@ -26,8 +27,10 @@ int env_int(const char* name, int fallback) {
   const char* text = std::getenv(name);
   if (!text || !*text) return fallback;
   char* end = nullptr;
+  errno = 0;
   const long v = std::strtol(text, &end, 10);
-  if (*end != '\0') throw std::invalid_argument(fmt::format("environment {}: expected an integer, got '{}'", name, text));
+  if (*end != '\0' || errno == ERANGE || v < std::numeric_limits<int>::min() || v > std::numeric_limits<int>::max())
+    throw std::invalid_argument(fmt::format("environment {}: expected an integer, got '{}'", name, text));
   return static_cast<int>(v);
 }
 
@@ -203,6 +206,7 @@ void Communicator::all_reduce_sum(const std::vector<torch::Tensor>& tensors) {
     filled += bytes;
   }
   std::vector<c10::intrusive_ptr<c10d::Work>> works;
+  flats.reserve(buckets.size());
   for (const auto& members : buckets) {
     std::vector<torch::Tensor> views;
     for (const auto& m : members) views.push_back(m.reshape({-1}));
@@ -224,6 +228,7 @@ void Communicator::all_reduce_sum(const std::vector<torch::Tensor>& tensors) {
 void Communicator::broadcast(const std::vector<torch::Tensor>& tensors) {
   torch::NoGradGuard no_grad;
   std::vector<std::vector<at::Tensor>> sent;
+  sent.reserve(tensors.size());
   std::vector<c10::intrusive_ptr<c10d::Work>> works;
   for (const auto& t : tensors) {
     sent.push_back({t.is_contiguous() ? t : t.contiguous()});

@@ -73,7 +73,7 @@ StepLosses TrainStep::run(const MotionBatch& batch) {
   const int64_t global_rows = batch.theta.size(0);
   // ε for the whole global batch: a rank's rows get what one process would draw for them, and
   // every rank's generator stays in step.
-  const auto eps = torch::randn({global_rows, model_->options().latent_dim()}, batch.theta.options());
+  const auto eps = torch::randn({global_rows, model_->options().latent_dim()}, theta_std_.options());
   const int world = communicator_ ? communicator_->world_size() : 1;
   const BatchShard shard = BatchShard::of(global_rows, communicator_ ? communicator_->rank() : 0, world);
   // A rank left without rows (a last batch smaller than the world) computes row 0 at weight 0,
@@ -95,10 +95,28 @@ StepLosses TrainStep::run(const MotionBatch& batch) {
   std::vector<torch::Tensor> term_gradients = gradnorm_->enabled() ? term_shared_gradients() : std::vector<torch::Tensor>{};
   double gradnorm_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   if (communicator_) reduce_across_ranks(s, share, term_gradients);
+  auto clip_scale = gradient_clip_scale(model_->parameters(), config_->grad_clip);
+  std::vector<torch::Tensor> term_norms;
+  for (const auto& dW : term_gradients) term_norms.push_back(dW.norm());
+  // These norms are reductions whose rounding depends on the thread count and the CPU: rank 0's
+  // values hold for all, so ranks with other --threads or machines still take the same step.
+  if (communicator_) {
+    term_norms.push_back(clip_scale);
+    auto scalars = torch::stack(term_norms);
+    communicator_->broadcast({scalars});
+    clip_scale = scalars[-1];
+    term_norms = scalars.narrow(0, 0, scalars.size(0) - 1).unbind();
+  }
+  // A NaN/Inf loss or gradient skips the update: parameters, Adam's moments and GradNorm's weights
+  // stay as they were (one scalar read per step, as PyTorch's GradScaler; the CPU optimiser reads
+  // the scale anyway). Every rank reads the same summed values, so all skip together.
+  s.skipped = !torch::stack({s.total.detach().to(clip_scale.dtype()), clip_scale}).isfinite().all().item<bool>();
+  last_gradnorm_seconds_ = gradnorm_seconds;
+  if (s.skipped) return s;
   const auto t1 = std::chrono::steady_clock::now();
-  update_gradnorm(s, term_gradients);
-  last_gradnorm_seconds_ = gradnorm_seconds + std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
-  optimizer_->step_scaled(gradient_clip_scale(model_->parameters(), config_->grad_clip));
+  update_gradnorm(s, term_norms);
+  last_gradnorm_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+  optimizer_->step_scaled(clip_scale);
   return s;
 }
 
@@ -135,10 +153,8 @@ void TrainStep::reduce_across_ranks(StepLosses& losses, double share, std::vecto
   last_communication_seconds_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
-void TrainStep::update_gradnorm(const StepLosses& losses, const std::vector<torch::Tensor>& term_gradients) {
+void TrainStep::update_gradnorm(const StepLosses& losses, const std::vector<torch::Tensor>& norms) {
   if (!gradnorm_->enabled()) return;
-  std::vector<torch::Tensor> norms;
-  for (const auto& dW : term_gradients) norms.push_back(dW.norm());
   std::vector<torch::Tensor> values;
   for (const auto& n : weighted_terms()) values.push_back(losses.parts.at(n));
   gradnorm_->update(values, torch::stack(norms).detach());

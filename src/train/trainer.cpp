@@ -66,7 +66,14 @@ void save_checkpoint(const std::string& path, CvaeImpl& model, torch::optim::Ada
   a.write("rng_global", at::detail::getDefaultCPUGenerator().get_state());
   a.write("rng_shuffle", shuffle_gen.get_state());
   a.write("permutation", st.permutation.defined() ? st.permutation.to(torch::kCPU) : torch::empty({0}, torch::kLong));
-  write_atomically(path, [&](const std::string& tmp) { a.save_to(tmp); });
+  // Serialised in memory and written by us: LibTorch's file writer aborts the process (an error
+  // thrown from its destructor) when a write fails half-way, e.g. at a file-size limit.
+  std::string bytes;
+  a.save_to([&bytes](const void* data, size_t size) {
+    bytes.append(static_cast<const char*>(data), size);
+    return size;
+  });
+  write_file_atomically(path, bytes);
 }
 
 json read_meta(torch::serialize::InputArchive& a, const std::string& path) {
@@ -157,55 +164,89 @@ json TrainConfig::to_json() const {
           {"morphology_init", morphology_init}, {"init_components", init_components}, {"augment_mirror", augment_mirror}, {"body", body}};
 }
 
+namespace {
+
+/// Reads `object[key]` into `out` when present, checking its JSON type and range; errors name the
+/// key as `path` ("model.hidden: expected an integer, got \"big\"").
+template <typename T>
+void read_key(const json& object, const std::string& key, const std::string& path, T& out) {
+  if (!object.contains(key)) return;
+  const json& v = object[key];
+  auto fail = [&](const std::string& expected) {
+    throw std::invalid_argument("train config: " + path + ": expected " + expected + ", got " + v.dump().substr(0, 40));
+  };
+  if constexpr (std::is_same_v<T, bool>) {
+    if (!v.is_boolean()) fail("true or false");
+    out = v.get<bool>();
+  } else if constexpr (std::is_integral_v<T>) {
+    if (!v.is_number_integer()) fail("an integer");
+    if (v.is_number_unsigned() ? v.get<uint64_t>() > static_cast<uint64_t>(std::numeric_limits<T>::max())
+                               : (v.get<int64_t>() < static_cast<int64_t>(std::numeric_limits<T>::min()) ||
+                                  (std::is_signed_v<T> && v.get<int64_t>() > static_cast<int64_t>(std::numeric_limits<T>::max()))))
+      fail(fmt::format("an integer in [{}, {}]", std::numeric_limits<T>::min(), std::numeric_limits<T>::max()));
+    out = v.is_number_unsigned() ? static_cast<T>(v.get<uint64_t>()) : static_cast<T>(v.get<int64_t>());
+  } else if constexpr (std::is_floating_point_v<T>) {
+    if (!v.is_number()) fail("a number");
+    out = v.get<T>();
+  } else {
+    if (!v.is_string()) fail("a string");
+    out = v.get<std::string>();
+  }
+}
+
+/// The keys of `object` must be among `known` (errors name `prefix.key`).
+void require_known_keys(const json& object, const std::set<std::string>& known, const std::string& prefix) {
+  if (!object.is_object()) throw std::invalid_argument("train config: " + (prefix.empty() ? std::string("the file") : prefix) + ": expected a JSON object");
+  for (const auto& [k, v] : object.items())
+    if (!known.count(k)) throw std::invalid_argument("train config: unknown key '" + (prefix.empty() ? k : prefix + "." + k) + "'");
+}
+
+}  // namespace
+
 TrainConfig TrainConfig::from_json(const json& j) {
   TrainConfig c;
-  static const std::set<std::string> top = {"model", "epochs_phase1", "epochs_phase2", "batch_size", "lr", "lr_phase2", "lr_final_fraction",
-                                            "kl_weight", "kl_squared", "gradnorm", "val_fraction", "seed", "spatial_vertices",
-                                            "grad_clip", "morphology_init", "init_components", "augment_mirror", "body"};
-  if (!j.is_object()) throw std::invalid_argument("train config: expected a JSON object");
-  for (const auto& [k, v] : j.items())
-    if (!top.count(k)) throw std::invalid_argument("train config: unknown key '" + k + "'");
-  try {
-    if (j.contains("model")) {
-      const auto& m = j["model"];
-      for (const auto& [k, v] : m.items())
-        if (k != "latent_dim" && k != "beta_dim" && k != "hidden" && k != "architecture" && k != "num_anchors" && k != "num_joints")
-          throw std::invalid_argument("train config: unknown key 'model." + k + "'");
-      if (m.contains("latent_dim")) c.model.latent_dim(m["latent_dim"].get<int64_t>());
-      if (m.contains("beta_dim")) c.model.beta_dim(m["beta_dim"].get<int64_t>());
-      if (m.contains("hidden")) c.model.hidden(m["hidden"].get<int64_t>());
-      if (m.contains("architecture")) c.model.architecture(m["architecture"].get<std::string>());
-      if (m.contains("num_anchors")) c.model.num_anchors(m["num_anchors"].get<int64_t>());
-      if (m.contains("num_joints")) c.model.num_joints(m["num_joints"].get<int64_t>());
-    }
-    c.epochs_phase1 = j.value("epochs_phase1", c.epochs_phase1);
-    c.epochs_phase2 = j.value("epochs_phase2", c.epochs_phase2);
-    c.batch_size = j.value("batch_size", c.batch_size);
-    c.lr = j.value("lr", c.lr);
-    c.lr_phase2 = j.value("lr_phase2", c.lr_phase2);
-    c.lr_final_fraction = j.value("lr_final_fraction", c.lr_final_fraction);
-    c.kl_weight = j.value("kl_weight", c.kl_weight);
-    c.kl_squared = j.value("kl_squared", c.kl_squared);
-    if (j.contains("gradnorm")) {
-      const auto& g = j["gradnorm"];
-      for (const auto& [k, v] : g.items())
-        if (k != "alpha" && k != "lr" && k != "enabled" && k != "min_weight") throw std::invalid_argument("train config: unknown key 'gradnorm." + k + "'");
-      c.gradnorm.alpha = g.value("alpha", c.gradnorm.alpha);
-      c.gradnorm.lr = g.value("lr", c.gradnorm.lr);
-      c.gradnorm.enabled = g.value("enabled", c.gradnorm.enabled);
-      c.gradnorm.min_weight = g.value("min_weight", c.gradnorm.min_weight);
-    }
-    c.val_fraction = j.value("val_fraction", c.val_fraction);
-    c.seed = j.value("seed", c.seed);
-    c.spatial_vertices = j.value("spatial_vertices", c.spatial_vertices);
-    c.morphology_init = j.value("morphology_init", c.morphology_init);
-    c.init_components = j.value("init_components", c.init_components);
-    c.grad_clip = j.value("grad_clip", c.grad_clip);
-    c.augment_mirror = j.value("augment_mirror", c.augment_mirror);
-    c.body = j.value("body", c.body);
-  } catch (const json::exception& e) {
-    throw std::invalid_argument(std::string("train config: ") + e.what());
+  require_known_keys(j, {"model", "epochs_phase1", "epochs_phase2", "batch_size", "lr", "lr_phase2", "lr_final_fraction", "kl_weight",
+                         "kl_squared", "gradnorm", "val_fraction", "seed", "spatial_vertices", "grad_clip", "morphology_init",
+                         "init_components", "augment_mirror", "body"},
+                     "");
+  if (j.contains("model")) {
+    const auto& m = j["model"];
+    require_known_keys(m, {"latent_dim", "beta_dim", "hidden", "architecture", "num_anchors", "num_joints"}, "model");
+    int64_t latent = c.model.latent_dim(), beta = c.model.beta_dim(), hidden = c.model.hidden(), anchors = c.model.num_anchors(),
+            joints = c.model.num_joints();
+    std::string architecture = c.model.architecture();
+    read_key(m, "latent_dim", "model.latent_dim", latent);
+    read_key(m, "beta_dim", "model.beta_dim", beta);
+    read_key(m, "hidden", "model.hidden", hidden);
+    read_key(m, "architecture", "model.architecture", architecture);
+    read_key(m, "num_anchors", "model.num_anchors", anchors);
+    read_key(m, "num_joints", "model.num_joints", joints);
+    c.model.latent_dim(latent).beta_dim(beta).hidden(hidden).architecture(architecture).num_anchors(anchors).num_joints(joints);
   }
+  read_key(j, "epochs_phase1", "epochs_phase1", c.epochs_phase1);
+  read_key(j, "epochs_phase2", "epochs_phase2", c.epochs_phase2);
+  read_key(j, "batch_size", "batch_size", c.batch_size);
+  read_key(j, "lr", "lr", c.lr);
+  read_key(j, "lr_phase2", "lr_phase2", c.lr_phase2);
+  read_key(j, "lr_final_fraction", "lr_final_fraction", c.lr_final_fraction);
+  read_key(j, "kl_weight", "kl_weight", c.kl_weight);
+  read_key(j, "kl_squared", "kl_squared", c.kl_squared);
+  if (j.contains("gradnorm")) {
+    const auto& g = j["gradnorm"];
+    require_known_keys(g, {"alpha", "lr", "enabled", "min_weight"}, "gradnorm");
+    read_key(g, "alpha", "gradnorm.alpha", c.gradnorm.alpha);
+    read_key(g, "lr", "gradnorm.lr", c.gradnorm.lr);
+    read_key(g, "enabled", "gradnorm.enabled", c.gradnorm.enabled);
+    read_key(g, "min_weight", "gradnorm.min_weight", c.gradnorm.min_weight);
+  }
+  read_key(j, "val_fraction", "val_fraction", c.val_fraction);
+  read_key(j, "seed", "seed", c.seed);
+  read_key(j, "spatial_vertices", "spatial_vertices", c.spatial_vertices);
+  read_key(j, "morphology_init", "morphology_init", c.morphology_init);
+  read_key(j, "init_components", "init_components", c.init_components);
+  read_key(j, "grad_clip", "grad_clip", c.grad_clip);
+  read_key(j, "augment_mirror", "augment_mirror", c.augment_mirror);
+  read_key(j, "body", "body", c.body);
   c.validate();
   return c;
 }
@@ -354,12 +395,21 @@ class TrainingRun {
   int64_t steps_per_epoch_ = 0;
   Clock::time_point last_loss_read_ = Clock::now();
   Communicator* comm_ = nullptr;  ///< the data-parallel job (null: one process)
+  int64_t skipped_in_epoch_ = 0;  ///< steps skipped for a NaN/Inf loss or gradient this epoch
+  int consecutive_skips_ = 0;
+  /// Steps skipped in a row after which training stops: the run has diverged (or its data is bad).
+  static constexpr int kMaxConsecutiveSkippedSteps = 20;
 };
 
 void TrainingRun::join_ranks() {
+  // Ranks that differ in configuration or --resume would call different collectives and hang.
+  const std::string settings = config_.to_json().dump() + (run_.resume ? " resume" : " fresh");
+  comm_->check_same_on_all_ranks(static_cast<int64_t>(tensor_fingerprint({torch::from_blob(const_cast<char*>(settings.data()),
+                                                                                           {static_cast<int64_t>(settings.size())}, torch::kByte)})),
+                                 "the training configuration or --resume");
   const auto& d = data_;
   comm_->check_same_on_all_ranks(static_cast<int64_t>(tensor_fingerprint({d.tr_theta, d.tr_gamma, d.tr_tau, d.tr_betas, d.va_theta})),
-                                 "the training data (same --data, --anchors and configuration on every rank?)");
+                                 "the training data (same --data and --anchors on every rank?)");
   std::vector<torch::Tensor> state = model_->parameters();
   for (const auto& b : model_->buffers()) state.push_back(b);
   comm_->broadcast(state);
@@ -378,9 +428,8 @@ void TrainingRun::resume() {
   if (!load_shared_archive(a, last_path_, comm_)) throw ParseError(last_path_, "", "checkpoint not found");
   const json meta = read_meta(a, last_path_);
   // Compared through from_json, so keys added since the checkpoint was written take their defaults.
-  if (TrainConfig::from_json(meta["config"]).to_json() != config_.to_json())
-    throw ParseError(last_path_, "config", "the checkpoint was trained with another configuration: " + meta["config"].dump() +
-                                              " (now " + config_.to_json().dump() + ")");
+  const auto differences = config_differences(TrainConfig::from_json(meta["config"]), config_);
+  if (!differences.empty()) throw ParseError(last_path_, "config", "the run was trained with another configuration: " + differences);
   load_model_from(a, *model_, last_path_);
   st_.phase = meta["phase"];
   st_.epoch = meta["epoch"];
@@ -436,9 +485,12 @@ double TrainingRun::validation_error_mm() {
     torch::NoGradGuard no_grad;
     auto rows = [&](const torch::Tensor& t) { return comm_ ? t.narrow(0, shard.begin, shard.count) : t; };
     auto out = model_->forward(rows(data_.va_theta), rows(data_.va_gamma), rows(data_.va_tau), rows(data_.va_betas));
-    mean_mm = vertex_error(body_, rows(data_.va_theta), rows(data_.va_gamma), out.motion.theta, out.motion.gamma, rows(data_.va_betas), 16,
-                           trainer_->spatial_vertex_ids())
-                  .mean_mm;
+    // A model blown up by a bad step decodes to NaN/Inf: infinitely wrong, never the best.
+    const bool finite = torch::stack({out.motion.theta.isfinite().all(), out.motion.gamma.isfinite().all()}).all().item<bool>();
+    mean_mm = finite ? vertex_error(body_, rows(data_.va_theta), rows(data_.va_gamma), out.motion.theta, out.motion.gamma, rows(data_.va_betas),
+                                    16, trainer_->spatial_vertex_ids())
+                           .mean_mm
+                     : std::numeric_limits<double>::infinity();
     model_->train();
   }
   if (!comm_) return mean_mm;
@@ -465,18 +517,29 @@ bool TrainingRun::run_epoch(int epochs, double& seen, std::map<std::string, torc
                             data_.tr_betas.index_select(0, idx)};
     StepLosses losses = trainer_->run(batch);
     const double n = static_cast<double>(idx.size(0));
-    losses.parts["loss"] = losses.total;
-    for (auto& [k, v] : losses.parts) sums[k] = sums.count(k) ? sums[k] + v.detach() * n : v.detach() * n;
-    seen += n;
+    if (losses.skipped) {
+      skipped_in_epoch_ += 1;
+      if (++consecutive_skips_ >= kMaxConsecutiveSkippedSteps)
+        throw std::runtime_error(fmt::format("training diverged: {} steps in a row had a NaN/Inf loss or gradient (phase {}, epoch {}, step {}) "
+                                             "and were skipped; {} holds the last epoch's state (lower lr, or check the data)",
+                                             consecutive_skips_, phase, st_.epoch + 1, st_.step + 1, last_path_));
+    } else {
+      consecutive_skips_ = 0;
+      losses.parts["loss"] = losses.total;
+      for (auto& [k, v] : losses.parts) sums[k] = sums.count(k) ? sums[k] + v.detach() * n : v.detach() * n;
+      seen += n;
+    }
     st_.step_time[phase] += seconds_since(step_start);
     st_.gradnorm_time[phase] += trainer_->last_gradnorm_seconds();
     st_.communication_time[phase] += trainer_->last_communication_seconds();
     st_.steps[phase] += 1;
 
     TrainProgress progress{phase, st_.epoch, epochs, st_.step + 1, steps_per_epoch_};
+    progress.step_skipped = losses.skipped;
+    progress.skipped_steps = skipped_in_epoch_;
     const double per_step = st_.step_time[phase] / static_cast<double>(st_.steps[phase]);
     progress.seconds_remaining = per_step * static_cast<double>((epochs - st_.epoch - 1) * steps_per_epoch_ + (steps_per_epoch_ - st_.step - 1));
-    if (run_.callback && seconds_since(last_loss_read_) >= run_.loss_interval_s) {  // the loss's host sync, rarely
+    if (run_.callback && seen > 0 && seconds_since(last_loss_read_) >= run_.loss_interval_s) {  // the loss's host sync, rarely
       last_loss_read_ = Clock::now();
       progress.loss = sums["loss"].item<double>() / seen;
     }
@@ -495,6 +558,8 @@ bool TrainingRun::end_epoch(int epochs, double lr, double seconds, double seen, 
   st_.epoch += 1;
   st_.step = 0;
   json record = {{"phase", phase}, {"epoch", st_.epoch}, {"lr", lr}, {"val_vertex_mm", val_mm}, {"seconds", seconds}};
+  if (skipped_in_epoch_ > 0) record["skipped_steps"] = skipped_in_epoch_;
+  skipped_in_epoch_ = 0;
   if (comm_) {
     record["world_size"] = comm_->world_size();
     record["parameters_fingerprint"] = fmt::format("{:#018x}", check_ranks_agree(fmt::format("after phase {} epoch {}", phase, st_.epoch)));
@@ -588,7 +653,13 @@ TrainSummary train(const AnchoredDataset& data, BodyModelImpl& body, const Train
   data.validate("training data");
   config.model.num_anchors(data.theta.size(1)).num_joints(data.theta.size(2));
   config.validate();
-  if (!run.communicator || run.communicator->rank() == 0) fs::create_directories(run.run_dir);  // only rank 0 writes
+  // The square of each shard's mean KL does not sum to the square of the batch's.
+  if (run.communicator && run.communicator->world_size() > 1 && config.kl_squared)
+    throw std::invalid_argument("train config: kl_squared is not supported in data-parallel training");
+  if (!run.communicator || run.communicator->rank() == 0) {  // only rank 0 writes
+    fs::create_directories(run.run_dir);
+    remove_stale_temporaries(run.run_dir);  // a killed run's half-written checkpoint
+  }
   TrainingRun training(data, body, config, run);
   if (run.resume) training.resume();
   const bool completed = training.run_phases();
@@ -606,6 +677,41 @@ std::string read_training_data_record(const std::string& run_dir) {
   const auto j = json::parse(read_file(record), nullptr, false);
   if (j.is_discarded() || !j.contains("data") || !j["data"].is_string()) throw ParseError(record, "data", "missing key");
   return j["data"].get<std::string>();
+}
+
+namespace {
+/// "a.b: x vs y" for every leaf where `a` and `b` differ.
+void collect_differences(const json& a, const json& b, const std::string& prefix, std::vector<std::string>& out) {
+  if (a.is_object() && b.is_object()) {
+    std::set<std::string> keys;
+    for (const auto& [k, v] : a.items()) keys.insert(k);
+    for (const auto& [k, v] : b.items()) keys.insert(k);
+    for (const auto& k : keys)
+      collect_differences(a.contains(k) ? a[k] : json(), b.contains(k) ? b[k] : json(), prefix.empty() ? k : prefix + "." + k, out);
+  } else if (a != b) {
+    out.push_back(fmt::format("{} {} vs {}", prefix, a.dump(), b.dump()));
+  }
+}
+}  // namespace
+
+std::string config_differences(const TrainConfig& run, const TrainConfig& given) {
+  std::vector<std::string> parts;
+  collect_differences(run.to_json(), given.to_json(), "", parts);
+  std::string text;
+  for (const auto& p : parts) text += (text.empty() ? "" : ", ") + p;
+  return text.empty() ? "" : text + " (the run's vs now)";
+}
+
+TrainConfig read_run_config(const std::string& run_dir) {
+  const std::string path = (fs::path(run_dir) / "last.pt").string();
+  torch::serialize::InputArchive a;
+  load_archive(a, path);
+  const json meta = read_meta(a, path);
+  try {
+    return TrainConfig::from_json(meta["config"]);
+  } catch (const std::invalid_argument& e) {
+    throw ParseError(path, "config", e.what());
+  }
 }
 
 TrainedModel load_trained_model(const std::string& run_dir, const std::string& which, torch::Device device) {

@@ -130,6 +130,26 @@ TEST(Cli, SynthAnchorRoundTrip) {
 namespace motionspace {
 namespace {
 
+TEST(Cli, ResumeReadsTheRunsOwnConfigurationAndNamesWhatDiffers) {
+  const auto dir = test::temp_dir("cliresume");
+  std::ofstream(dir + "/cfg.json") << R"({"model": {"latent_dim": 8, "hidden": 32}, "epochs_phase1": 1, "epochs_phase2": 1,
+                                          "batch_size": 16, "spatial_vertices": 128})";
+  std::ofstream(dir + "/other.json") << R"({"model": {"latent_dim": 8, "hidden": 48}, "epochs_phase1": 1, "epochs_phase2": 2,
+                                            "batch_size": 16, "spatial_vertices": 128})";
+  ASSERT_EQ(run("synth --count 12 --seed 4 --out " + dir + "/raw.npz --anchored-out " + dir + "/a.npz --anchors 12").code, 0);
+  auto r = run("train --data " + dir + "/a.npz --out " + dir + "/run --config " + dir + "/cfg.json");
+  ASSERT_EQ(r.code, 0) << r.output;
+  // No --config: the run's own, from last.pt.
+  r = run("train --data " + dir + "/a.npz --out " + dir + "/run --resume");
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("phase 2: 1 epochs"), std::string::npos) << r.output;
+  // A conflicting --config: one line naming each key that differs, with both values.
+  expect_error("train --data " + dir + "/a.npz --out " + dir + "/run --resume --config " + dir + "/other.json",
+               {"last.pt", "another configuration", "epochs_phase2 1 vs 2", "model.hidden 32 vs 48"});
+  // A run folder without a checkpoint.
+  expect_error("train --data " + dir + "/a.npz --out " + dir + "/none --resume", {"none/last.pt", "checkpoint not found"});
+}
+
 TEST(Cli, TrainThenUseTheSpace) {
   const auto dir = test::temp_dir("clitrain");
   std::ofstream(dir + "/cfg.json") << R"({"model": {"latent_dim": 8, "hidden": 32}, "epochs_phase1": 1, "epochs_phase2": 1,
@@ -320,7 +340,9 @@ TEST(Cli, TrainThenUseTheSpace) {
   expect_error("bench completion --model " + dir + "/run --data " + dir + "/a.npz --frames 3 --out " + dir + "/x", {"frame count 3", "20 anchors"});
   expect_error("bench completion --model " + dir + "/run --quick --points 5 --out " + dir + "/x", {"--quick", "--points"});
   // Resume of a finished run is a no-op; another configuration is refused with one line.
-  expect_error("train --data " + dir + "/a.npz --out " + dir + "/run --resume", {"last.pt", "another configuration"});
+  std::ofstream(dir + "/conflict.json") << R"({"epochs_phase2": 7})";
+  expect_error("train --data " + dir + "/a.npz --out " + dir + "/run --resume --config " + dir + "/conflict.json",
+               {"last.pt", "another configuration", "epochs_phase2"});
   expect_error("sample --model " + dir + "/nowhere --out " + dir + "/x", {"checkpoint not found"});
 }
 

@@ -87,7 +87,7 @@ TEST(CompletionBenchmark, RunsEveryMethodAndResumes) {
     EXPECT_TRUE(std::isfinite(c.chamfer_mm) && c.chamfer_mm > 0) << c.method;
     // Each vertex's distance to the other mesh is at most that to its counterpart.
     for (const auto& t : c.trials) EXPECT_GE(t.v2v_mm, t.chamfer_mm - 1e-9) << c.method;
-    if (c.method == "static") EXPECT_TRUE(c.frames == 20 && c.points > 0);
+    if (c.method == "static") { EXPECT_TRUE(c.frames == 20 && c.points > 0); }
   }
   auto cell = [&](const std::string& m, int64_t p, int64_t f) {
     for (const auto& c : r.cells)

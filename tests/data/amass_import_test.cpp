@@ -63,7 +63,7 @@ TEST(AmassImport, SmplSmplhSmplxLayoutsAndZUp) {
     auto R0 = axis_angle_to_matrix(got.poses.narrow(1, 0, 22)), R1 = axis_angle_to_matrix(m.poses.narrow(1, 0, 22));
     EXPECT_LT(test::max_abs_diff(R0, R1), 1e-4) << joints;
     EXPECT_LT(test::max_abs_diff(got.trans, m.trans), 1e-4) << joints;
-    if (joints != 24) EXPECT_LT(got.poses.narrow(1, 22, 2).abs().max().item<double>(), 1e-12);  // no SMPL hands there
+    if (joints != 24) { EXPECT_LT(got.poses.narrow(1, 22, 2).abs().max().item<double>(), 1e-12); }  // no SMPL hands there
   }
   // Resampling 120 → 30 fps keeps the duration.
   const std::string fast = dir + "/run_120.npz";

@@ -58,7 +58,7 @@ TEST(BandaiPipeline, EveryFileImportsAndYieldsRealisticCycles) {
   }
   EXPECT_EQ(durations.size(), 4u);  // walk, walk-turn-left, walk-turn-right, run
   for (size_t m = 0; m < raw.size(); ++m) {
-    if (raw.motions[m].duration() >= 6.0) EXPECT_GE(c.per_motion[m], 2) << raw.motions[m].source;
+    if (raw.motions[m].duration() >= 6.0) { EXPECT_GE(c.per_motion[m], 2) << raw.motions[m].source; }
   }
   // 3. No cycle spans a gap: inside every cycle the root moves less than 10 m/s between frames.
   for (size_t i = 0; i < c.cycles.size(); ++i) {

@@ -2,7 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <fstream>
+#include <functional>
 #include <sstream>
 
 #include "motionspace/body/body_model.h"
@@ -15,45 +17,92 @@
 namespace motionspace {
 namespace {
 
-/// Writes a synthetic motion of the body as a BVH file with the Bandai joint names, in
-/// centimetres, Euler "Xrotation Yrotation Zrotation" channels (R = Rx·Ry·Rz), spine2 folded
-/// into the chest (the motion's spine2 must be the identity).
-std::string motion_to_bvh(BodyModelImpl& body, const RawMotion& m) {
-  const int smpl[] = {0, 3, 9, 12, 15, 13, 16, 18, 20, 14, 17, 19, 21, 1, 4, 7, 10, 2, 5, 8, 11};
-  const char* names[] = {"Hips", "Spine", "Chest", "Neck", "Head", "Shoulder_L", "UpperArm_L", "LowerArm_L", "Hand_L", "Shoulder_R", "UpperArm_R",
-                         "LowerArm_R", "Hand_R", "UpperLeg_L", "LowerLeg_L", "Foot_L", "Toes_L", "UpperLeg_R", "LowerLeg_R", "Foot_R", "Toes_R"};
-  auto parent_of = [](int j) { return j == 9 ? 3 : kSmplParents[static_cast<size_t>(j)]; };
+/// One joint of a BVH skeleton written from the body: the SMPL joint it is (−1: a joint the SMPL
+/// layout lacks, e.g. CMU's LHipJoint, kept at the identity rotation and placed halfway between
+/// its parent and its child) and its parent in the layout's list.
+struct BvhJointSpec {
+  std::string name;
+  int smpl;
+  int parent;
+};
+struct BvhLayout {
+  std::vector<BvhJointSpec> joints;  ///< parents before children
+  double metres_per_unit;
+};
+
+/// The Bandai Namco skeleton in centimetres; spine2 folded into the chest (the motion's spine2
+/// must be the identity).
+BvhLayout bandai_layout() {
+  return {{{"Hips", 0, -1}, {"Spine", 3, 0}, {"Chest", 9, 1}, {"Neck", 12, 2}, {"Head", 15, 3}, {"Shoulder_L", 13, 2}, {"UpperArm_L", 16, 5},
+           {"LowerArm_L", 18, 6}, {"Hand_L", 20, 7}, {"Shoulder_R", 14, 2}, {"UpperArm_R", 17, 9}, {"LowerArm_R", 19, 10}, {"Hand_R", 21, 11},
+           {"UpperLeg_L", 1, 0}, {"LowerLeg_L", 4, 13}, {"Foot_L", 7, 14}, {"Toes_L", 10, 15}, {"UpperLeg_R", 2, 0}, {"LowerLeg_R", 5, 17},
+           {"Foot_R", 8, 18}, {"Toes_R", 11, 19}},
+          0.01};
+}
+
+/// The original CMU mocap conversion (cgspeed's "3dsMax-friendly" BVH: LHipJoint, LowerBack,
+/// Neck1, …) in CMU's unit of 1/0.45 inch.
+BvhLayout cmu_layout() {
+  return {{{"Hips", 0, -1}, {"LHipJoint", -1, 0}, {"LeftUpLeg", 1, 1}, {"LeftLeg", 4, 2}, {"LeftFoot", 7, 3}, {"LeftToeBase", 10, 4},
+           {"RHipJoint", -1, 0}, {"RightUpLeg", 2, 6}, {"RightLeg", 5, 7}, {"RightFoot", 8, 8}, {"RightToeBase", 11, 9},
+           {"LowerBack", 3, 0}, {"Spine", 6, 11}, {"Spine1", 9, 12}, {"Neck", 12, 13}, {"Neck1", -1, 14}, {"Head", 15, 15},
+           {"LeftShoulder", 13, 13}, {"LeftArm", 16, 17}, {"LeftForeArm", 18, 18}, {"LeftHand", 20, 19},
+           {"RightShoulder", 14, 13}, {"RightArm", 17, 21}, {"RightForeArm", 19, 22}, {"RightHand", 21, 23}},
+          0.0254 / 0.45};
+}
+
+/// Writes a synthetic motion of the body as a BVH file of `layout`, Euler "Xrotation Yrotation
+/// Zrotation" channels (R = Rx·Ry·Rz).
+std::string motion_to_bvh(BodyModelImpl& body, const RawMotion& m, const BvhLayout& layout = bandai_layout()) {
+  const auto& joints = layout.joints;
+  const int K = static_cast<int>(joints.size());
   torch::NoGradGuard no_grad;
-  auto Jr = body.rest_joints(m.betas.unsqueeze(0))[0] * 100.0;  // cm
+  auto Jr = body.rest_joints(m.betas.unsqueeze(0))[0].to(torch::kDouble) / layout.metres_per_unit;  // file units
+  std::vector<torch::Tensor> rest(static_cast<size_t>(K));
+  for (int k = 0; k < K; ++k) {
+    const auto& spec = joints[static_cast<size_t>(k)];
+    if (spec.smpl >= 0) {
+      rest[static_cast<size_t>(k)] = Jr[spec.smpl];
+      continue;
+    }
+    const auto child = std::find_if(joints.begin(), joints.end(), [k](const BvhJointSpec& c) { return c.parent == k; });
+    rest[static_cast<size_t>(k)] = 0.5 * (rest[static_cast<size_t>(spec.parent)] + Jr[child->smpl]);
+  }
   std::ostringstream o;
+  o.precision(10);
   o << "HIERARCHY\n";
-  // Children lists in the order above; emit recursively with an explicit depth.
+  std::vector<int> order;  // the hierarchy's order, which the MOTION channels follow
   std::function<void(int, int)> emit = [&](int k, int depth) {
-    const int j = smpl[k];
+    order.push_back(k);
+    const auto& spec = joints[static_cast<size_t>(k)];
     std::string ind(static_cast<size_t>(depth), ' ');
-    o << ind << (k == 0 ? "ROOT " : "JOINT ") << names[k] << "\n" << ind << "{\n";
-    auto off = k == 0 ? torch::zeros({3}) : Jr[j] - Jr[parent_of(j)];
+    o << ind << (k == 0 ? "ROOT " : "JOINT ") << spec.name << "\n" << ind << "{\n";
+    auto off = k == 0 ? torch::zeros({3}, torch::kDouble) : rest[static_cast<size_t>(k)] - rest[static_cast<size_t>(spec.parent)];
     o << ind << " OFFSET " << off[0].item<double>() << " " << off[1].item<double>() << " " << off[2].item<double>() << "\n";
     o << ind << (k == 0 ? " CHANNELS 6 Xposition Yposition Zposition Xrotation Yrotation Zrotation\n" : " CHANNELS 3 Xrotation Yrotation Zrotation\n");
     bool child = false;
-    for (int c = 1; c < 21; ++c)
-      if (parent_of(smpl[c]) == j) {
+    for (int c = 1; c < K; ++c)
+      if (joints[static_cast<size_t>(c)].parent == k) {
         emit(c, depth + 1);
         child = true;
       }
-    if (!child) o << ind << " End Site\n" << ind << " {\n" << ind << "  OFFSET 0 5 0\n" << ind << " }\n";
+    if (!child) o << ind << " End Site\n" << ind << " {\n" << ind << "  OFFSET 0 " << 0.05 / layout.metres_per_unit << " 0\n" << ind << " }\n";
     o << ind << "}\n";
   };
   emit(0, 0);
   const int64_t T = m.num_frames();
   auto R = axis_angle_to_matrix(m.poses).to(torch::kDouble);  // [T,24,3,3]
-  auto pelvis = (m.trans + Jr[0] / 100.0) * 100.0;
+  auto pelvis = (m.trans.to(torch::kDouble) / layout.metres_per_unit + Jr[0]);
   o << "MOTION\nFrames: " << T << "\nFrame Time: " << 1.0 / m.fps << "\n";
-  o.precision(10);
   for (int64_t t = 0; t < T; ++t) {
     o << pelvis[t][0].item<double>() << " " << pelvis[t][1].item<double>() << " " << pelvis[t][2].item<double>();
-    for (int k = 0; k < 21; ++k) {
-      auto r = R[t][smpl[k]];
+    for (int k : order) {
+      const auto& spec = joints[static_cast<size_t>(k)];
+      if (spec.smpl < 0) {
+        o << " 0 0 0";
+        continue;
+      }
+      auto r = R[t][spec.smpl];
       const double b = std::asin(std::clamp(r[0][2].item<double>(), -1.0, 1.0));
       const double a = std::atan2(-r[1][2].item<double>(), r[2][2].item<double>());
       const double c = std::atan2(-r[0][1].item<double>(), r[0][0].item<double>());
@@ -108,6 +157,34 @@ TEST(BvhRetarget, RecoversAKnownMotionOfTheBody) {
   auto r60 = retarget_bvh(bvh, body, map, o);
   EXPECT_DOUBLE_EQ(r60.motion.fps, 60.0);
   EXPECT_NEAR(r60.motion.duration(), m.duration(), 1.5 / 60);  // the BVH text rounds the frame time
+}
+
+TEST(BvhRetarget, CmuMocapInItsOwnUnitImportsAtHumanSize) {
+  auto& body = *test::procedural_body();
+  auto m = synthetic_walk(5);
+  auto bvh = parse_bvh(motion_to_bvh(body, m, cmu_layout()), "01_01.bvh");
+  auto map = detect_skeleton_map(bvh);
+  EXPECT_EQ(map.name, "cmu");
+  EXPECT_EQ(map.num_mapped(), 22);
+  const double cmu_unit = 0.0254 / 0.45;
+  EXPECT_DOUBLE_EQ(detect_bvh_scale(bvh), cmu_unit);  // inches would make the skeleton 0.45× a human
+  EXPECT_EQ(bvh_unit_name(cmu_unit), "CMU unit (1/0.45 in)");
+  auto r = retarget_bvh(bvh, body, map);
+  EXPECT_DOUBLE_EQ(r.scale, cmu_unit);
+  EXPECT_NE(r.brief_report().find("CMU unit"), std::string::npos) << r.brief_report();
+  for (int j = 0; j < 22; ++j) EXPECT_LT(r.joint_mean_mm[static_cast<size_t>(j)], 20.0) << kSmplJointNames[static_cast<size_t>(j)] << ": " << r.brief_report();
+  // An explicit scale still overrides the detection (here the old, wrong guess: inches).
+  RetargetOptions inches;
+  inches.scale = 0.0254;
+  auto wrong = retarget_bvh(bvh, body, map, inches);
+  EXPECT_DOUBLE_EQ(wrong.scale, 0.0254);
+  EXPECT_GT(wrong.mean_mm, 2 * r.mean_mm) << wrong.brief_report();
+  // The same skeleton written in every unit is read back in that unit.
+  for (const auto& unit : bvh_units()) {
+    BvhLayout layout = cmu_layout();
+    layout.metres_per_unit = unit.metres;
+    EXPECT_DOUBLE_EQ(detect_bvh_scale(parse_bvh(motion_to_bvh(body, m, layout), "u.bvh")), unit.metres) << unit.name;
+  }
 }
 
 TEST(BvhRetarget, SkeletonMapsAreDetectedFromJointNames) {

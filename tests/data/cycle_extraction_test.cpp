@@ -86,9 +86,9 @@ TEST(CycleExtraction, FindsKnownBoundariesWithinTwoFrames) {
     const double heading = r.dataset.attributes.at("heading_change_deg")[static_cast<size_t>(i)];
     EXPECT_EQ(r.dataset.text_attributes.at("file_label")[static_cast<size_t>(i)], file_label);
     EXPECT_EQ(r.dataset.labels[static_cast<size_t>(i)], label_by_heading(file_label, heading, 30.0));
-    if (file_label == "walk") EXPECT_LT(std::abs(heading), 5.0);
-    if (file_label == "walk_turn_left") EXPECT_GT(heading, 20.0);    // 0.5–1.4 rad per cycle
-    if (file_label == "walk_turn_right") EXPECT_LT(heading, -20.0);
+    if (file_label == "walk") { EXPECT_LT(std::abs(heading), 5.0); }
+    if (file_label == "walk_turn_left") { EXPECT_GT(heading, 20.0); }    // 0.5–1.4 rad per cycle
+    if (file_label == "walk_turn_right") { EXPECT_LT(heading, -20.0); }
     EXPECT_EQ(r.dataset.source_start[i].item<int64_t>(), c.start);
     EXPECT_EQ(r.dataset.source_end[i].item<int64_t>(), c.end);
     EXPECT_NEAR(r.dataset.tau[i][-1].item<double>(), c.duration, 1e-4);
@@ -127,7 +127,7 @@ TEST(CycleExtraction, NoCycleSpansAGapAndDurationsArePruned) {
   m.trans.narrow(0, g, T - g).select(1, 0).add_(3.0);
   auto r = extract_cycles(raw, *test::procedural_body());
   for (const auto& c : r.cycles)
-    if (c.motion == 0) EXPECT_FALSE(c.start < g && c.end >= g) << "cycle [" << c.start << "," << c.end << "] spans the gap at " << g;
+    if (c.motion == 0) { EXPECT_FALSE(c.start < g && c.end >= g) << "cycle [" << c.start << "," << c.end << "] spans the gap at " << g; }
   // Pruning: with a maximum duration below every cycle nothing is kept.
   CycleExtractionOptions o;
   o.max_duration = 0.35;

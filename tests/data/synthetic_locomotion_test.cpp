@@ -47,7 +47,7 @@ TEST(SyntheticLocomotion, LabelsAndRealisticDurations) {
     const double v = d.attributes.at("speed")[i];
     if (d.motions[i].label == "walk") { EXPECT_GT(v, 0.7); EXPECT_LT(v, 2.2); }
     if (d.motions[i].label == "run") { EXPECT_GT(v, 1.8); EXPECT_LT(v, 6.0); }
-    if (d.motions[i].label == "jumping_jacks") EXPECT_LT(v, 1e-6);
+    if (d.motions[i].label == "jumping_jacks") { EXPECT_LT(v, 1e-6); }
   }
 }
 
@@ -56,10 +56,10 @@ TEST(SyntheticLocomotion, DirectionsOfTravel) {
   for (const auto& m : dataset().motions) {
     auto disp = m.trans[-1] - m.trans[0];
     const double dx = disp[0].item<double>(), dz = disp[2].item<double>();
-    if (m.label == "walk" || m.label == "run" || m.label == "skip") EXPECT_GT(dz, 0.3) << m.label;
-    if (m.label == "walk_backward") EXPECT_LT(dz, -0.3);
-    if (m.label == "side_step_left") EXPECT_GT(dx, 0.1);   // subject's left is +X
-    if (m.label == "side_step_right") EXPECT_LT(dx, -0.1);
+    if (m.label == "walk" || m.label == "run" || m.label == "skip") { EXPECT_GT(dz, 0.3) << m.label; }
+    if (m.label == "walk_backward") { EXPECT_LT(dz, -0.3); }
+    if (m.label == "side_step_left") { EXPECT_GT(dx, 0.1); }   // subject's left is +X
+    if (m.label == "side_step_right") { EXPECT_LT(dx, -0.1); }
     if (m.label == "walk_turn_left" || m.label == "walk_turn_right") {
       auto R = axis_angle_to_matrix(m.poses.select(1, 0));
       auto f = R.index({-1, torch::indexing::Slice(), 2});

@@ -4,6 +4,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <limits>
 
 #include "motionspace/io/parse_error.h"
 #include "motionspace/io/render.h"
@@ -45,6 +46,17 @@ TEST(MeshIo, AsciiPlyAndErrors) {
     EXPECT_EQ(e.position(), "line 2");
   }
   EXPECT_THROW(write_mesh(dir + "/x.stl", m.vertices, m.faces), std::invalid_argument);
+}
+
+// A fuzzer finding (tests/fuzz/regressions/ply/): a list length or index that is NaN was cast to
+// an integer (undefined behaviour) instead of being refused.
+TEST(MeshIo, NanListLengthsAndIndicesAreParseErrors) {
+  const auto dir = test::temp_dir("plynan");
+  const std::string header = "ply\nformat binary_little_endian 1.0\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\n"
+                             "element face 1\nproperty list float int vertex_indices\nend_header\n";
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  std::ofstream(dir + "/nan.ply", std::ios::binary) << header << std::string(reinterpret_cast<const char*>(&nan), 4);
+  EXPECT_THROW(read_mesh(dir + "/nan.ply"), ParseError);
 }
 
 TEST(Render, WritesAPictureOfTheBody) {

@@ -119,6 +119,19 @@ TEST(Npz, BadInputGivesParseErrors) {
   EXPECT_THROW(f.tensor("y"), ParseError);
 }
 
+// Fuzzer findings (tests/fuzz/regressions/), kept as tests.
+TEST(Npz, AShapeWhoseElementCountOverflowsIsAParseError) {
+  std::string header = "{'descr': '|u1', 'fortran_order': False, 'shape': (3,99999999999999,1,99999999999999), }";
+  header += std::string(118 - header.size(), ' ') + "\n";
+  const std::string blob = std::string("\x93NUMPY\x01\x00", 8) + std::string(1, static_cast<char>(header.size())) + '\0' + header + "abc";
+  try {
+    decode_npy(blob, "f.npy", "x");
+    FAIL() << "an impossible shape must not decode";
+  } catch (const ParseError& e) {
+    EXPECT_NE(std::string(e.what()).find("f.npy"), std::string::npos) << e.what();
+  }
+}
+
 TEST(Npz, ReadableByNumpy) {
   // Debian's python3-numpy, when present, opens what we write.
   if (std::system("/usr/bin/python3 -c 'import numpy' > /dev/null 2>&1") != 0) GTEST_SKIP() << "numpy not installed for /usr/bin/python3";

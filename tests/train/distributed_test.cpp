@@ -3,10 +3,6 @@
 #include <gtest/gtest.h>
 #include <fmt/format.h>
 
-#include <signal.h>
-#include <spawn.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <chrono>
 #include <filesystem>
@@ -17,14 +13,17 @@
 
 #include "motionspace/train/distributed.h"
 #include "motionspace/train/trainer.h"
+#include "cli_process.h"
 #include "test_util.h"
-
-extern char** environ;
 
 namespace motionspace {
 namespace {
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
+using test::Process;
+using test::read_text;
+using test::start_cli;
+using test::wait_exit;
 
 DistributedOptions loopback(int port, int rank, double timeout_s = 20) {
   DistributedOptions o;
@@ -160,47 +159,6 @@ TEST(Distributed, TensorFingerprintSeesEveryBit) {
 }
 
 // ---- `motionspace train` as the ranks of a job ---------------------------------------------
-
-struct Process {
-  pid_t pid = -1;
-  std::string log;
-};
-
-/// Starts the CLI with `args` and the extra environment `env`, its output to `log`.
-Process start_cli(const std::string& args, const std::vector<std::string>& env, const std::string& log) {
-  std::vector<std::string> envs;
-  for (char** e = environ; *e; ++e) envs.emplace_back(*e);
-  envs.insert(envs.end(), env.begin(), env.end());
-  std::vector<char*> envp;
-  for (auto& e : envs) envp.push_back(e.data());
-  envp.push_back(nullptr);
-  std::string command = fmt::format("exec {} {} > {} 2>&1", MOTIONSPACE_CLI_PATH, args, log);
-  std::vector<char*> argv{const_cast<char*>("/bin/sh"), const_cast<char*>("-c"), command.data(), nullptr};
-  Process p;
-  p.log = log;
-  EXPECT_EQ(::posix_spawn(&p.pid, "/bin/sh", nullptr, nullptr, argv.data(), envp.data()), 0);
-  return p;
-}
-
-/// Exit code of `p` (−signal when killed by one); −1000 when it is still running after `timeout_s`.
-int wait_exit(const Process& p, double timeout_s) {
-  const auto t0 = Clock::now();
-  int status = 0;
-  while (std::chrono::duration<double>(Clock::now() - t0).count() < timeout_s) {
-    if (::waitpid(p.pid, &status, WNOHANG) == p.pid) return WIFEXITED(status) ? WEXITSTATUS(status) : -WTERMSIG(status);
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  }
-  ::kill(p.pid, SIGKILL);
-  ::waitpid(p.pid, &status, 0);
-  return -1000;
-}
-
-std::string read_text(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 std::vector<std::string> rank_env(int port, int rank) {
   return {fmt::format("MASTER_ADDR=127.0.0.1"), fmt::format("MASTER_PORT={}", port), "WORLD_SIZE=2", fmt::format("RANK={}", rank),

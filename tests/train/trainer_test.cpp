@@ -5,10 +5,12 @@
 
 #include <filesystem>
 #include <fstream>
+#include <limits>
 
 #include "motionspace/analysis/reconstruction.h"
 #include "motionspace/data/synthetic_locomotion.h"
 #include "motionspace/io/parse_error.h"
+#include "motionspace/train/train_step.h"
 #include "test_util.h"
 
 namespace motionspace {
@@ -118,6 +120,55 @@ TEST(Trainer, RunFolderAndResumeGiveTheSameResult) {
     EXPECT_NE(std::string(e.what()).find("corrupt checkpoint"), std::string::npos) << e.what();
   }
   EXPECT_THROW(load_trained_model(dir + "/nowhere"), ParseError);
+}
+
+TEST(Trainer, ANonFiniteStepChangesNothingAndDivergenceStopsWithAnError) {
+  auto data = small_data(16, 2, 12);
+  TrainConfig config = tiny_config();
+  config.model.num_anchors(12).num_joints(data.theta.size(2));
+  const auto stats = MotionStats::from_data(data.theta, data.gamma, data.tau, config.init_components, data.betas.narrow(1, 0, config.model.beta_dim()));
+  torch::manual_seed(0);
+  Cvae model(config.model);
+  model->set_stats(stats);
+  TrainStep step(model, *test::procedural_body(), config, stats, torch::kCPU);
+  const MotionBatch good{data.theta, data.gamma, data.tau, data.betas};
+  EXPECT_FALSE(step.run(good).skipped);
+  std::vector<torch::Tensor> before;
+  for (const auto& p : model->parameters()) before.push_back(p.detach().clone());
+  const auto weights = step.gradnorm().weights();
+  MotionBatch poisoned = good;
+  poisoned.gamma = good.gamma.clone();
+  poisoned.gamma[3][5][1] = std::numeric_limits<float>::quiet_NaN();
+  EXPECT_TRUE(step.run(poisoned).skipped);
+  const auto after = model->parameters();
+  for (size_t i = 0; i < before.size(); ++i) EXPECT_TRUE(torch::equal(before[i], after[i])) << i;
+  EXPECT_TRUE(torch::equal(weights, step.gradnorm().weights()));
+  EXPECT_FALSE(step.run(good).skipped);  // and training goes on
+
+  // A learning rate that blows the model up: every later step is non-finite, so `train` stops
+  // with a message after 20 of them, and no checkpoint holds a NaN.
+  const auto dir = test::temp_dir("diverge");
+  TrainRunOptions run;
+  run.run_dir = dir;
+  TrainConfig wild = tiny_config();
+  wild.lr = 1e30;
+  wild.epochs_phase1 = 30;
+  int skipped_reports = 0;
+  run.callback = [&](const TrainProgress& p) {
+    skipped_reports += p.step_skipped;
+    return CallbackReturn::kContinue;
+  };
+  try {
+    train(small_data(48, 5, 20), *test::procedural_body(), wild, run);
+    ADD_FAILURE() << "a diverged run must not end normally";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("training diverged: 20 steps in a row"), std::string::npos) << e.what();
+  }
+  EXPECT_GE(skipped_reports, 19);
+  for (const char* which : {"last", "phase1_best"}) {
+    if (!fs::exists(dir + "/" + std::string(which) + ".pt")) continue;
+    for (const auto& p : load_trained_model(dir, which).model->parameters()) EXPECT_TRUE(p.isfinite().all().item<bool>()) << which;
+  }
 }
 
 TEST(Trainer, MirrorAugmentationDoublesTheTrainingSplitOnly) {

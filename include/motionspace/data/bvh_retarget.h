@@ -39,9 +39,24 @@ struct BvhKinematics {
 /// @param[in] up    "y" (BVH default) or "z": the file's up axis, converted to Y up
 BvhKinematics bvh_forward_kinematics(const BvhFile& bvh, double scale, const std::string& up = "y");
 
-/// Metres per file unit guessed from the skeleton height (median over frames of the vertical
-/// extent of all joints): ≤ 4 → metres, ≤ 95 → inches, ≤ 400 → centimetres, else millimetres.
+/// The units BVH files come in, as metres per unit: metres, CMU's mocap unit (1/0.45 inch, the
+/// original CMU BVH conversion's), inches, centimetres, millimetres.
+struct BvhUnit {
+  const char* name;
+  double metres;
+};
+const std::vector<BvhUnit>& bvh_units();
+/// The name of `metres_per_unit` among `bvh_units()`, or "custom".
+std::string bvh_unit_name(double metres_per_unit);
+
+/// Metres per file unit: the unit of `bvh_units()` that makes the skeleton a human's size, i.e.
+/// puts the skeleton height (median over frames of the vertical extent of all joints) nearest,
+/// by ratio, to `kHumanJointHeightM`. CMU's own unit and inches differ by 2.2×, so a CMU file is
+/// no longer read as a 0.45×-size skeleton in inches.
 double detect_bvh_scale(const BvhFile& bvh, const std::string& up = "y");
+/// The vertical extent of an adult's joints in a standing or walking pose (ankle to head joint,
+/// about 1.45 m for a 1.70 m person; the fit's β absorbs the rest).
+constexpr double kHumanJointHeightM = 1.45;
 
 /// Which BVH joint drives each SMPL joint ("" = none).
 struct SkeletonMap {

@@ -30,6 +30,8 @@ struct MotionBatch {
 struct StepLosses {
   torch::Tensor total;                          ///< Σ ωᵢ Lᵢ + ω_KL L_KL
   std::map<std::string, torch::Tensor> parts;   ///< kl, time and pose, trans (phase 1) or spatial (phase 2)
+  /// The loss or a gradient was NaN/Inf: nothing was updated (the step is skipped).
+  bool skipped = false;
 };
 
 /// The step of both phases with its optimiser and GradNorm state:
@@ -61,7 +63,8 @@ class TrainStep {
   /// Sets the learning rate of the current optimiser (the cosine schedule).
   void set_learning_rate(double lr);
   /// One step on the global `batch`: forward (of this rank's shard), losses, backward, the sum
-  /// over ranks, GradNorm update, clipping and Adam. @return the global batch's losses
+  /// over ranks, GradNorm update, clipping and Adam; skipped (`StepLosses::skipped`) when the
+  /// loss or a gradient is not finite. @return the global batch's losses
   StepLosses run(const MotionBatch& batch);
   /// Seconds the last step spent on GradNorm's own work: the terms' gradient norms and the update.
   double last_gradnorm_seconds() const { return last_gradnorm_seconds_; }
@@ -84,8 +87,8 @@ class TrainStep {
   /// Sums over ranks of the parameters' gradients, `term_gradients` and the losses (each rank's
   /// share-weighted), in place.
   void reduce_across_ranks(StepLosses& losses, double share, std::vector<torch::Tensor>& term_gradients);
-  /// GradNorm's update from the step's losses and the terms' gradients at the shared layer.
-  void update_gradnorm(const StepLosses& losses, const std::vector<torch::Tensor>& term_gradients);
+  /// GradNorm's update from the step's losses and the norms of the terms' gradients at the shared layer.
+  void update_gradnorm(const StepLosses& losses, const std::vector<torch::Tensor>& norms);
 
   Cvae model_;
   BodyModel body_;

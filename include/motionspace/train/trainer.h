@@ -99,6 +99,10 @@ struct TrainProgress {
   /// motions), `best_mm` (best of this phase so far) and `epoch_seconds` are set.
   bool end_of_epoch = false;
   double val_mm = 0, best_mm = 0, epoch_seconds = 0;
+  /// This step had a NaN/Inf loss or gradient and changed nothing (`StepLosses::skipped`); 20 in
+  /// a row end `train` with an error. `skipped_steps` counts this epoch's.
+  bool step_skipped = false;
+  int64_t skipped_steps = 0;
 };
 
 /// kStop saves last.pt; `train` returns with `interrupted = true` and `resume` continues exactly.
@@ -124,6 +128,11 @@ struct TrainRunOptions {
 /// mismatched checkpoint on resume. A stop request (`options.stop` or the callback) saves last.pt
 /// and returns with `interrupted = true`.
 TrainSummary train(const AnchoredDataset& data, BodyModelImpl& body, const TrainConfig& config, const TrainRunOptions& options);
+
+/// The configuration a run folder trains with, from its `last.pt` (what `--resume` continues).
+TrainConfig read_run_config(const std::string& run_dir);
+/// The keys where two configurations differ, "model.hidden 256 vs 128, lr …" ("" when equal).
+std::string config_differences(const TrainConfig& run, const TrainConfig& given);
 
 /// A trained model loaded from a run folder.
 struct TrainedModel {
