@@ -48,7 +48,7 @@ struct ModelArgs {
   // Data-parallel training: flags over the torchrun environment (unset: -1 / empty).
   int world_size = -1, rank = -1, local_rank = -1, master_port = -1;
   std::string master_addr, dist_backend;
-  double dist_timeout = 300;
+  double dist_timeout = 300, dist_rendezvous_timeout = 300;
 };
 
 TrainConfig read_config_file(const std::string& path) {
@@ -79,6 +79,7 @@ DistributedOptions distributed_options(const ModelArgs& a) {
   if (!a.master_addr.empty()) d.master_addr = a.master_addr;
   if (!a.dist_backend.empty()) d.backend = a.dist_backend;
   d.timeout_s = a.dist_timeout;
+  d.rendezvous_timeout_s = a.dist_rendezvous_timeout;
   d.validate();
   return d;
 }
@@ -268,7 +269,9 @@ void add_model_commands(CLI::App& app) {
   tr->add_option("--master-port", args->master_port, "port of rank 0's TCPStore (default: MASTER_PORT, else 29500)")->check(CLI::Range(1, 65535));
   tr->add_option("--dist-backend", args->dist_backend, "gloo | nccl (default: nccl for CUDA when built with it, else gloo)")
       ->check(CLI::IsMember({"gloo", "nccl"}));
-  tr->add_option("--dist-timeout", args->dist_timeout, "seconds a rank waits for a peer before failing")->check(CLI::PositiveNumber)->capture_default_str();
+  tr->add_option("--dist-timeout", args->dist_timeout, "seconds a collective waits for a peer before failing")->check(CLI::PositiveNumber)->capture_default_str();
+  tr->add_option("--dist-rendezvous-timeout", args->dist_rendezvous_timeout, "seconds the ranks wait for each other to join")
+      ->check(CLI::PositiveNumber)->capture_default_str();
   add_common_options(*tr, args->common);
   tr->callback([args, train_body] {
     args->body_given = train_body->count() > 0;

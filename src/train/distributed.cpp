@@ -69,7 +69,7 @@ void DistributedOptions::validate() const {
   if (master_port < 1 || master_port > 65535) fail(fmt::format("master port must be in [1, 65535], got {}", master_port));
   if (master_addr.empty()) fail("master address is empty");
   if (backend != "auto" && backend != "gloo" && backend != "nccl") fail("backend must be auto, gloo or nccl, got '" + backend + "'");
-  if (!(timeout_s > 0)) fail(fmt::format("timeout must be > 0 s, got {}", timeout_s));
+  if (!(timeout_s > 0) || !(rendezvous_timeout_s > 0)) fail(fmt::format("timeouts must be > 0 s, got {} and {}", timeout_s, rendezvous_timeout_s));
   if (!(bucket_mb > 0)) fail(fmt::format("bucket size must be > 0 MB, got {}", bucket_mb));
 }
 
@@ -145,7 +145,7 @@ Communicator::Communicator(const DistributedOptions& options, torch::Device devi
     store_options.isServer = options_.rank == 0;
     store_options.numWorkers = static_cast<size_t>(options_.world_size);
     store_options.waitWorkers = true;
-    store_options.timeout = to_milliseconds(options_.timeout_s);
+    store_options.timeout = to_milliseconds(options_.rendezvous_timeout_s);
     impl_->store = c10::make_intrusive<c10d::TCPStore>(options_.master_addr, store_options);
 #ifdef USE_C10D_NCCL
     if (backend_ == "nccl") {
@@ -155,12 +155,14 @@ Communicator::Communicator(const DistributedOptions& options, torch::Device devi
     }
 #endif
     if (backend_ == "gloo") {
+      // The store above waits the rendezvous timeout for the ranks to join; the group's timeout
+      // is every collective's (Gloo 1.13 reads it rather than the per-call options).
       auto gloo_options = c10d::ProcessGroupGloo::Options::create(to_milliseconds(options_.timeout_s));
       gloo_options->devices.push_back(gloo_device(options_));
       impl_->group = c10::make_intrusive<c10d::ProcessGroupGloo>(impl_->store, options_.rank, options_.world_size, gloo_options);
     }
   } catch (const std::exception& e) {
-    throw DistributedError(fmt::format("distributed rendezvous failed ({}, timeout {} s): {}", where, options_.timeout_s, first_line(e.what())));
+    throw DistributedError(fmt::format("distributed rendezvous failed ({}, timeout {} s): {}", where, options_.rendezvous_timeout_s, first_line(e.what())));
   }
 }
 
@@ -212,7 +214,9 @@ void Communicator::all_reduce_sum(const std::vector<torch::Tensor>& tensors) {
     for (const auto& m : members) views.push_back(m.reshape({-1}));
     // A lone contiguous tensor is reduced where it lies; a group travels as one flat copy.
     flats.push_back({members.size() == 1 && members[0].is_contiguous() ? members[0] : torch::cat(views)});
-    works.push_back(impl_->group->allreduce(flats.back()));
+    c10d::AllreduceOptions reduce_options;
+    reduce_options.timeout = to_milliseconds(options_.timeout_s);
+    works.push_back(impl_->group->allreduce(flats.back(), reduce_options));
   }
   wait_all(works, *this, failed_, "all-reduce");
   for (size_t b = 0; b < buckets.size(); ++b) {
@@ -232,7 +236,9 @@ void Communicator::broadcast(const std::vector<torch::Tensor>& tensors) {
   std::vector<c10::intrusive_ptr<c10d::Work>> works;
   for (const auto& t : tensors) {
     sent.push_back({t.is_contiguous() ? t : t.contiguous()});
-    works.push_back(impl_->group->broadcast(sent.back()));
+    c10d::BroadcastOptions broadcast_options;
+    broadcast_options.timeout = to_milliseconds(options_.timeout_s);
+    works.push_back(impl_->group->broadcast(sent.back(), broadcast_options));
   }
   wait_all(works, *this, failed_, "broadcast");
   for (size_t i = 0; i < tensors.size(); ++i)
@@ -262,7 +268,9 @@ std::vector<int64_t> Communicator::all_gather(int64_t value) {
   std::vector<at::Tensor> input{torch::full({1}, value, opts)};
   std::vector<std::vector<at::Tensor>> output(1);
   for (int r = 0; r < options_.world_size; ++r) output[0].push_back(torch::empty({1}, opts));
-  wait_all({impl_->group->allgather(output, input)}, *this, failed_, "all-gather");
+  c10d::AllgatherOptions gather_options;
+  gather_options.timeout = to_milliseconds(options_.timeout_s);
+  wait_all({impl_->group->allgather(output, input, gather_options)}, *this, failed_, "all-gather");
   std::vector<int64_t> values;
   for (const auto& t : output[0]) values.push_back(t.item<int64_t>());
   return values;

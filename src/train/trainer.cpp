@@ -167,10 +167,11 @@ json TrainConfig::to_json() const {
 namespace {
 
 /// Reads `object[key]` into `out` when present, checking its JSON type and range; errors name the
-/// key as `path` ("model.hidden: expected an integer, got \"big\"").
+/// key under `prefix` ("model.hidden: expected an integer, got \"big\"").
 template <typename T>
-void read_key(const json& object, const std::string& key, const std::string& path, T& out) {
+void read_key(const json& object, const std::string& prefix, const std::string& key, T& out) {
   if (!object.contains(key)) return;
+  const std::string path = prefix.empty() ? key : prefix + "." + key;
   const json& v = object[key];
   auto fail = [&](const std::string& expected) {
     throw std::invalid_argument("train config: " + path + ": expected " + expected + ", got " + v.dump().substr(0, 40));
@@ -215,38 +216,38 @@ TrainConfig TrainConfig::from_json(const json& j) {
     int64_t latent = c.model.latent_dim(), beta = c.model.beta_dim(), hidden = c.model.hidden(), anchors = c.model.num_anchors(),
             joints = c.model.num_joints();
     std::string architecture = c.model.architecture();
-    read_key(m, "latent_dim", "model.latent_dim", latent);
-    read_key(m, "beta_dim", "model.beta_dim", beta);
-    read_key(m, "hidden", "model.hidden", hidden);
-    read_key(m, "architecture", "model.architecture", architecture);
-    read_key(m, "num_anchors", "model.num_anchors", anchors);
-    read_key(m, "num_joints", "model.num_joints", joints);
+    read_key(m, "model", "latent_dim", latent);
+    read_key(m, "model", "beta_dim", beta);
+    read_key(m, "model", "hidden", hidden);
+    read_key(m, "model", "architecture", architecture);
+    read_key(m, "model", "num_anchors", anchors);
+    read_key(m, "model", "num_joints", joints);
     c.model.latent_dim(latent).beta_dim(beta).hidden(hidden).architecture(architecture).num_anchors(anchors).num_joints(joints);
   }
-  read_key(j, "epochs_phase1", "epochs_phase1", c.epochs_phase1);
-  read_key(j, "epochs_phase2", "epochs_phase2", c.epochs_phase2);
-  read_key(j, "batch_size", "batch_size", c.batch_size);
-  read_key(j, "lr", "lr", c.lr);
-  read_key(j, "lr_phase2", "lr_phase2", c.lr_phase2);
-  read_key(j, "lr_final_fraction", "lr_final_fraction", c.lr_final_fraction);
-  read_key(j, "kl_weight", "kl_weight", c.kl_weight);
-  read_key(j, "kl_squared", "kl_squared", c.kl_squared);
+  read_key(j, "", "epochs_phase1", c.epochs_phase1);
+  read_key(j, "", "epochs_phase2", c.epochs_phase2);
+  read_key(j, "", "batch_size", c.batch_size);
+  read_key(j, "", "lr", c.lr);
+  read_key(j, "", "lr_phase2", c.lr_phase2);
+  read_key(j, "", "lr_final_fraction", c.lr_final_fraction);
+  read_key(j, "", "kl_weight", c.kl_weight);
+  read_key(j, "", "kl_squared", c.kl_squared);
   if (j.contains("gradnorm")) {
     const auto& g = j["gradnorm"];
     require_known_keys(g, {"alpha", "lr", "enabled", "min_weight"}, "gradnorm");
-    read_key(g, "alpha", "gradnorm.alpha", c.gradnorm.alpha);
-    read_key(g, "lr", "gradnorm.lr", c.gradnorm.lr);
-    read_key(g, "enabled", "gradnorm.enabled", c.gradnorm.enabled);
-    read_key(g, "min_weight", "gradnorm.min_weight", c.gradnorm.min_weight);
+    read_key(g, "gradnorm", "alpha", c.gradnorm.alpha);
+    read_key(g, "gradnorm", "lr", c.gradnorm.lr);
+    read_key(g, "gradnorm", "enabled", c.gradnorm.enabled);
+    read_key(g, "gradnorm", "min_weight", c.gradnorm.min_weight);
   }
-  read_key(j, "val_fraction", "val_fraction", c.val_fraction);
-  read_key(j, "seed", "seed", c.seed);
-  read_key(j, "spatial_vertices", "spatial_vertices", c.spatial_vertices);
-  read_key(j, "morphology_init", "morphology_init", c.morphology_init);
-  read_key(j, "init_components", "init_components", c.init_components);
-  read_key(j, "grad_clip", "grad_clip", c.grad_clip);
-  read_key(j, "augment_mirror", "augment_mirror", c.augment_mirror);
-  read_key(j, "body", "body", c.body);
+  read_key(j, "", "val_fraction", c.val_fraction);
+  read_key(j, "", "seed", c.seed);
+  read_key(j, "", "spatial_vertices", c.spatial_vertices);
+  read_key(j, "", "morphology_init", c.morphology_init);
+  read_key(j, "", "init_components", c.init_components);
+  read_key(j, "", "grad_clip", c.grad_clip);
+  read_key(j, "", "augment_mirror", c.augment_mirror);
+  read_key(j, "", "body", c.body);
   c.validate();
   return c;
 }

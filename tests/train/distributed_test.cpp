@@ -27,6 +27,7 @@ using test::wait_exit;
 
 DistributedOptions loopback(int port, int rank, double timeout_s = 20) {
   DistributedOptions o;
+  o.rendezvous_timeout_s = 120;  // joining may take long on a loaded machine; the collectives time out at timeout_s
   o.master_port = port;
   o.world_size = 2;
   o.rank = rank;

@@ -47,12 +47,21 @@ void kill_then_finish(const std::string& args, const std::string& resume_flag, c
   ASSERT_EQ(wait_exit(rerun, 300), 0) << read_text(log + ".rerun");
 }
 
+/// DIR/a.npz (30 synthetic motions, 20 anchors) and DIR/cfg.json with `epochs` of each phase;
+/// with `train`, also the run DIR/run trained on them.
+void tiny_run(const std::string& dir, int epochs_phase1 = 1, int epochs_phase2 = 1, bool train = true) {
+  std::ofstream(dir + "/cfg.json") << fmt::format(R"({{"model": {{"latent_dim": 8, "hidden": 32}}, "epochs_phase1": {}, "epochs_phase2": {},
+                                                      "batch_size": 15, "spatial_vertices": 128}})", epochs_phase1, epochs_phase2);
+  const auto synth = start_cli(fmt::format("synth --count 30 --seed 4 --out {0}/raw.npz --anchored-out {0}/a.npz --anchors 20", dir), {}, dir + "/synth.log");
+  ASSERT_EQ(wait_exit(synth, 120), 0) << read_text(dir + "/synth.log");
+  if (!train) return;
+  const auto run = start_cli(fmt::format("train --data {0}/a.npz --config {0}/cfg.json --out {0}/run", dir), {}, dir + "/train.log");
+  ASSERT_EQ(wait_exit(run, 300), 0) << read_text(dir + "/train.log");
+}
+
 TEST(KillSafety, TrainingKilledAtTenRandomMomentsResumesToTheUninterruptedResult) {
   const auto dir = test::temp_dir("kill");
-  std::ofstream(dir + "/cfg.json") << R"({"model": {"latent_dim": 8, "hidden": 32}, "epochs_phase1": 8, "epochs_phase2": 4,
-                                          "batch_size": 15, "spatial_vertices": 128})";
-  const auto synth = start_cli(fmt::format("synth --count 30 --seed 4 --out {0}/raw.npz --anchored-out {0}/a.npz --anchors 20", dir), {}, dir + "/synth.log");
-  ASSERT_EQ(wait_exit(synth, 120), 0);
+  ASSERT_NO_FATAL_FAILURE(tiny_run(dir, 8, 4, /*train=*/false));
   auto train_args = [&](const std::string& run) { return fmt::format("train --data {0}/a.npz --config {0}/cfg.json --threads 1 --out {0}/{1}", dir, run); };
   const auto t0 = Clock::now();
   const auto whole = start_cli(train_args("whole"), {}, dir + "/whole.log");
@@ -74,12 +83,7 @@ TEST(KillSafety, TrainingKilledAtTenRandomMomentsResumesToTheUninterruptedResult
 
 TEST(KillSafety, CompletionBenchmarkKilledAtThreeMomentsResumesToTheSameTable) {
   const auto dir = test::temp_dir("killbench");
-  std::ofstream(dir + "/cfg.json") << R"({"model": {"latent_dim": 8, "hidden": 32}, "epochs_phase1": 1, "epochs_phase2": 1,
-                                          "batch_size": 16, "spatial_vertices": 128})";
-  const auto synth = start_cli(fmt::format("synth --count 30 --seed 4 --out {0}/raw.npz --anchored-out {0}/a.npz --anchors 20", dir), {}, dir + "/synth.log");
-  ASSERT_EQ(wait_exit(synth, 120), 0);
-  const auto train = start_cli(fmt::format("train --data {0}/a.npz --config {0}/cfg.json --out {0}/run", dir), {}, dir + "/train.log");
-  ASSERT_EQ(wait_exit(train, 300), 0) << read_text(dir + "/train.log");
+  ASSERT_NO_FATAL_FAILURE(tiny_run(dir));
   auto bench_args = [&](const std::string& out) {
     return fmt::format("bench completion --model {0}/run --data {0}/a.npz --motions 2 --points 0,30 --frames 5,20 --iterations 3 "
                        "--candidates 4 --threads 1 --out {0}/{1}", dir, out);
@@ -107,12 +111,7 @@ TEST(KillSafety, CompletionBenchmarkKilledAtThreeMomentsResumesToTheSameTable) {
 
 TEST(KillSafety, AFailedWriteNamesTheFileAndKeepsThePreviousOutput) {
   const auto dir = test::temp_dir("faults");
-  std::ofstream(dir + "/cfg.json") << R"({"model": {"latent_dim": 8, "hidden": 32}, "epochs_phase1": 1, "epochs_phase2": 1,
-                                          "batch_size": 16, "spatial_vertices": 128})";
-  const auto synth = start_cli(fmt::format("synth --count 30 --seed 4 --out {0}/raw.npz --anchored-out {0}/a.npz --anchors 20", dir), {}, dir + "/synth.log");
-  ASSERT_EQ(wait_exit(synth, 120), 0);
-  const auto train = start_cli(fmt::format("train --data {0}/a.npz --config {0}/cfg.json --out {0}/run", dir), {}, dir + "/train.log");
-  ASSERT_EQ(wait_exit(train, 300), 0) << read_text(dir + "/train.log");
+  ASSERT_NO_FATAL_FAILURE(tiny_run(dir));
   const std::string before = read_text(dir + "/run/last.pt");
   // A file-size limit (ulimit -f 64: 32 or 64 kB) too small for a checkpoint: the write fails
   // with a message instead of SIGXFSZ killing the process, and leaves no temporary file.

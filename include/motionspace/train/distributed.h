@@ -26,9 +26,11 @@ struct DistributedOptions {
   int local_rank = 0;                     ///< this process on its machine: picks cuda:LOCAL_RANK (LOCAL_RANK)
   /// "gloo", "nccl" or "auto": NCCL for a CUDA device when this build has it, Gloo otherwise.
   std::string backend = "auto";
-  /// Seconds a collective (or the rendezvous) waits for a peer before it fails: a rank that dies
-  /// or hangs ends the others with an error instead of a hang.
+  /// Seconds a collective waits for a peer before it fails: a rank that dies or hangs ends the
+  /// others with an error instead of a hang.
   double timeout_s = 300;
+  /// Seconds the ranks wait for each other to join (ranks of a job start at different times).
+  double rendezvous_timeout_s = 300;
   /// Largest gradient bucket all-reduced at once (MB), as DistributedDataParallel's bucket_cap_mb.
   double bucket_mb = 25;
 
