@@ -122,6 +122,14 @@ TEST(KillSafety, AFailedWriteNamesTheFileAndKeepsThePreviousOutput) {
   EXPECT_NE(message.find("cannot write"), std::string::npos) << message;
   EXPECT_NE(message.find("run2/"), std::string::npos) << message;
   EXPECT_EQ(temporaries_in(dir + "/run2"), std::vector<std::string>{});
+  // The same limit on a rewrite of an existing file: the old file stays, byte for byte.
+  const std::string data_before = read_text(dir + "/a.npz");
+  const auto rewrite = test::start_shell(fmt::format("ulimit -f 64; exec {1} anchor --in {0}/raw.npz --out {0}/a.npz --anchors 20", dir,
+                                                     MOTIONSPACE_CLI_PATH), {}, dir + "/rewrite.log");
+  EXPECT_NE(wait_exit(rewrite, 300), 0);
+  EXPECT_NE(read_text(dir + "/rewrite.log").find("a.npz: cannot write"), std::string::npos) << read_text(dir + "/rewrite.log");
+  EXPECT_EQ(read_text(dir + "/a.npz"), data_before);
+  EXPECT_EQ(temporaries_in(dir), std::vector<std::string>{});
   // A folder that cannot be written: read-only (for a non-root user), or one that cannot be
   // created (for anyone). One line naming the file; the run folder is unchanged.
   auto expect_write_error = [&](const std::string& out, const std::string& name) {
