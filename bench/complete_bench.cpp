@@ -1,6 +1,8 @@
-// Completion (Section 5): the Chamfer kernel with k-d tree nearest neighbours against the
+// Completion (Section 5): the Chamfer kernel with grid / k-d tree nearest neighbours against the
 // brute-force O(P·V) reference in the same run, and one whole optimisation step.
 #include <benchmark/benchmark.h>
+
+#include <chrono>
 
 #include "motionspace/body/body_spec.h"
 #include "motionspace/complete/chamfer.h"
@@ -24,23 +26,59 @@ std::pair<torch::Tensor, torch::Tensor> mesh_and_scan(int64_t P) {
   return {V, scan};
 }
 
-/// Arg 0: scan points P; arg 1: 0 = brute force (every pair), 1 = k-d trees. Value and gradient.
+/// Arg 0: scan points P; arg 1: 0 = brute force (every pair), 1 = PointIndex (grid + tree). Value and gradient.
 void BM_Chamfer(benchmark::State& state) {
   auto [V, scan] = mesh_and_scan(state.range(0));
   const bool tree = state.range(1) == 1;
   const PointIndex index(scan);  // built once per scan, as in completion
   auto mesh = V.clone().requires_grad_(true);
+  double search_seconds = 0;
   auto run = [&] {
     auto t = tree ? chamfer(mesh, index) : chamfer_brute_force(mesh, scan);
+    search_seconds += t.search_seconds;
     t.total().backward();
     mesh.mutable_grad().zero_();
   };
   run();
+  search_seconds = 0;
   for (auto _ : state) run();
   state.counters["points"] = static_cast<double>(scan.size(0) + V.size(0));
+  if (tree) state.counters["search_ms"] = benchmark::Counter(1e3 * search_seconds / static_cast<double>(state.iterations()));
 }
-BENCHMARK(BM_Chamfer)->ArgNames({"P", "kdtree"})->Args({1000, 0})->Args({1000, 1})->Args({10000, 0})->Args({10000, 1})
+BENCHMARK(BM_Chamfer)->ArgNames({"P", "index"})->Args({1000, 0})->Args({1000, 1})->Args({10000, 0})->Args({10000, 1})
     ->Unit(benchmark::kMillisecond)->UseRealTime();
+
+/// The completion's dense term as it runs: `chamfer_frames` of F meshes against F scans of P
+/// points (frames in parallel over threads), value and gradient. Time is per frame.
+/// Arg 2: the scans' offset from the meshes in mm (20: early in an optimisation; 0: converged,
+/// the points 1 cm around the surface).
+void BM_ChamferFrames(benchmark::State& state) {
+  const int64_t F = state.range(0), P = state.range(1);
+  const double offset_m = 1e-3 * static_cast<double>(state.range(2));
+  std::vector<torch::Tensor> meshes;
+  std::vector<PointIndex> scans;
+  for (int64_t f = 0; f < F; ++f) {
+    auto [V, scan] = mesh_and_scan(P);
+    const auto shift = 0.003 * static_cast<double>(f);  // each frame its own mesh
+    meshes.push_back(V + shift);
+    scans.emplace_back(scan + shift + offset_m);
+  }
+  auto mesh = torch::stack(meshes).requires_grad_(true);  // [F,V,3]
+  double search_seconds = 0;
+  auto run = [&] {
+    chamfer_frames(mesh, scans, &search_seconds).sum().backward();
+    mesh.mutable_grad().zero_();
+  };
+  run();
+  search_seconds = 0;
+  for (auto _ : state) {
+    const auto t0 = std::chrono::steady_clock::now();
+    run();
+    state.SetIterationTime(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / static_cast<double>(F));
+  }
+  state.counters["search_ms"] = 1e3 * search_seconds / static_cast<double>(state.iterations() * F);
+}
+BENCHMARK(BM_ChamferFrames)->ArgNames({"F", "P", "offset_mm"})->Args({10, 1000, 0})->Args({10, 10000, 0})->Args({10, 10000, 20})->Unit(benchmark::kMillisecond)->UseManualTime();
 
 /// One completion step at F observed frames of P points each (a linear conditional motion space
 /// fitted to 200 synthetic walks): decode, skin the F anchors, nearest neighbours, backward, and

@@ -27,6 +27,64 @@ TEST(Chamfer, KdTreeMatchesBruteForceInValueAndGradient) {
   EXPECT_GT(mesh.grad().abs().sum().item<double>(), 0.0);
 }
 
+/// Nearest neighbours equal comparing every pair, by distance (ties may pick either point).
+void expect_exact_nearest(const torch::Tensor& reference, const torch::Tensor& queries, const char* what) {
+  SCOPED_TRACE(what);
+  ASSERT_GT(reference.size(0) * queries.size(0), int64_t{1} << 19) << "small sets are compared pair by pair, not searched";
+  const auto found = nearest_neighbors(reference, queries);
+  const auto d2 = torch::cdist(queries.to(torch::kDouble), reference.to(torch::kDouble)).pow(2);  // [Q,R]
+  const auto best = std::get<0>(d2.min(1));
+  const auto got = d2.gather(1, found.unsqueeze(1)).squeeze(1);
+  EXPECT_LE((got - best).abs().max().item<double>(), 1e-6 * (1.0 + best.max().item<double>()));
+  // The index structure built once answers the same.
+  EXPECT_TRUE(torch::equal(PointIndex(reference).nearest(queries), found));
+}
+
+TEST(Chamfer, GridAndTreeSearchIsExactNearAndFarFromTheData) {
+  torch::manual_seed(11);
+  // A surface (a sphere of 2 000 points) with queries on it, 1 cm and 20 cm off it, and far away.
+  auto on_sphere = [](int64_t n) {
+    auto d = torch::randn({n, 3});
+    return d / d.norm(2, 1, true);
+  };
+  auto sphere = on_sphere(2000) * 0.3;
+  auto near_points = on_sphere(3000) * 0.3 + 0.01 * torch::randn({3000, 3});
+  expect_exact_nearest(sphere, near_points, "near a surface");
+  expect_exact_nearest(sphere, on_sphere(3000) * 0.5, "20 cm off it");
+  expect_exact_nearest(sphere, torch::randn({1000, 3}) * 10.0 + 30.0, "far outside the grid");
+  expect_exact_nearest(sphere, torch::rand({3000, 3}) * 0.6 - 0.3, "inside, in the empty interior");
+  // A flat set (no extent along z), duplicated points, and a cluster with a far outlier.
+  auto flat = torch::cat({torch::rand({3000, 2}), torch::zeros({3000, 1})}, 1);
+  expect_exact_nearest(flat, torch::rand({1000, 3}) - 0.5, "a plane");
+  expect_exact_nearest(torch::cat({sphere, sphere}), near_points, "every point twice");
+  auto clustered = torch::cat({torch::randn({3000, 3}) * 0.001, torch::full({1, 3}, 1000.0f)});
+  expect_exact_nearest(clustered, torch::randn({1000, 3}) * 0.002, "a tight cluster and an outlier");
+  expect_exact_nearest(torch::rand({1, 3}).expand({600, 3}).contiguous() + 1e-4 * torch::randn({600, 3}), torch::rand({1000, 3}), "600 points within 0.1 mm");
+}
+
+TEST(Chamfer, FusedValueAndGradientMatchBruteForceOnABody) {
+  // The CPU kernel's own gradient (2·residual per correspondence) against autograd through
+  // comparing every pair, on mesh-like data with a scan near it.
+  torch::manual_seed(12);
+  auto d = torch::randn({3, 1500, 3});
+  auto meshes = (d / d.norm(2, 2, true) * torch::tensor({0.2f, 0.15f, 0.8f})).requires_grad_(true);
+  std::vector<PointIndex> scans;
+  for (int64_t f = 0; f < 3; ++f) scans.emplace_back(meshes[f].detach().index_select(0, torch::randint(1500, {2500}, torch::kLong)) + 0.005 * torch::randn({2500, 3}));
+  auto per_frame = chamfer_frames(meshes, scans);
+  (per_frame * torch::tensor({1.0f, 2.0f, 3.0f})).sum().backward();
+  auto g = meshes.grad().clone();
+  meshes.mutable_grad().zero_();
+  auto ref = torch::zeros({}, torch::kFloat);
+  for (int64_t f = 0; f < 3; ++f) {
+    auto t = chamfer_brute_force(meshes[f], scans[static_cast<size_t>(f)].points()).total();
+    EXPECT_NEAR(per_frame[f].item<double>(), t.item<double>(), 1e-7);
+    ref = ref + static_cast<double>(f + 1) * t;
+  }
+  ref.backward();
+  EXPECT_LT((g - meshes.grad()).abs().max().item<double>(), 1e-6);
+  EXPECT_GT(g.abs().max().item<double>(), 1e-4);
+}
+
 TEST(Chamfer, EmptyScanGivesZeroAndNoNan) {
   auto mesh = torch::randn({50, 3}).requires_grad_(true);
   auto t = chamfer(mesh, PointIndex(torch::zeros({0, 3})));

@@ -1,13 +1,16 @@
 #pragma once
 /// @file chamfer.h
 /// Bidirectional Chamfer distance between meshes and unordered point clouds (Section 5.1, Eq. 5),
-/// with exact nearest neighbours from a k-d tree (nanoflann, Debian `libnanoflann-dev`): the
-/// search is O((P + V)·log) instead of the O(P·V) of comparing every pair, which matters at
-/// 10 000 points per scan. Correspondences are found without gradients; the distances to them are
-/// differentiable in the mesh vertices (the standard ICP-style Chamfer gradient).
+/// with exact nearest neighbours. On the CPU a uniform grid, rebuilt in O(N) for every step's
+/// mesh, settles each query near the data from the 27 cells around it; the rest (far from the
+/// data, or data whose cells are unbalanced) go to a k-d tree (nanoflann, Debian
+/// `libnanoflann-dev`) built on first need. Both are exact up to float rounding. Correspondences
+/// are found without gradients; the distances to them are differentiable in the mesh vertices
+/// (the standard ICP-style Chamfer gradient), computed on the CPU in one pass with the values.
 ///
 /// On CUDA the search runs on the device by chunked exact distances (no host copies in the
-/// optimisation loop); on the CPU by k-d trees, queries parallel over threads.
+/// optimisation loop); on the CPU queries run in parallel over threads (frames, or one frame's
+/// queries).
 #include <torch/types.h>
 
 #include <memory>
@@ -15,10 +18,10 @@
 
 namespace motionspace {
 
-/// A k-d tree over a fixed point set (e.g. one scan), reusable for many queries.
+/// A search index over a fixed point set (e.g. one scan), reusable for many queries.
 class PointIndex {
  public:
-  /// @param[in] points [P,3] (any device; the tree is built on a CPU copy). P = 0 is allowed.
+  /// @param[in] points [P,3] (any device; the index is built on a CPU copy). P = 0 is allowed.
   explicit PointIndex(const torch::Tensor& points);
   ~PointIndex();
   PointIndex(PointIndex&&) noexcept;
@@ -29,6 +32,8 @@ class PointIndex {
   int64_t size() const { return size_; }
   /// The points, on the device they were given on. [P,3]
   const torch::Tensor& points() const { return points_; }
+  /// The points as contiguous float on the CPU. [P,3]
+  const torch::Tensor& cpu_points() const { return cpu_; }
 
  private:
   struct Tree;
@@ -37,8 +42,8 @@ class PointIndex {
   int64_t size_ = 0;
 };
 
-/// Exact nearest neighbours of `queries` among `reference`: a k-d tree on the CPU, chunked exact
-/// distances on CUDA. @param[in] reference [R,3], R ≥ 1 @param[in] queries [Q,3] @return [Q] int64
+/// Exact nearest neighbours of `queries` among `reference`: every pair for few pairs or on CUDA
+/// (chunked), a PointIndex on the CPU otherwise. @param[in] reference [R,3], R ≥ 1 @param[in] queries [Q,3] @return [Q] int64
 torch::Tensor nearest_neighbors(const torch::Tensor& reference, const torch::Tensor& queries);
 
 /// The two directions of a Chamfer distance (mean squared distances, m²), differentiable in the mesh.

@@ -134,7 +134,7 @@ struct MotionDecoder {
 };
 
 /// The data terms of Eq. 6 for meshes at the observed frames, shared by the completion and the
-/// per-frame static fit: the observations on the device, one k-d tree per scan built once.
+/// per-frame static fit: the observations on the device, one search index per scan built once.
 class ObservationTerms {
  public:
   /// @param[in] coverage_weighted see `chamfer_frames`
