@@ -184,7 +184,8 @@ NpyArray decode_npy(const std::string& blob, const std::string& file, const std:
     if (p0 == std::string::npos || p1 == std::string::npos || p1 < p0) throw ParseError(file, key, "malformed shape in npy header");
     std::stringstream ss(v.substr(p0 + 1, p1 - p0 - 1));
     std::string item;
-    int64_t nonzero_product = 1;
+    // Byte strides (the Fortran reorder views the data as bytes) multiply in the element size.
+    int64_t nonzero_product = std::max<int64_t>(info.size, 1);
     while (std::getline(ss, item, ',')) {
       if (item.find_first_not_of(" ") == std::string::npos) continue;
       try {
@@ -207,7 +208,7 @@ NpyArray decode_npy(const std::string& blob, const std::string& file, const std:
   if (blob.size() - start < bytes)
     throw ParseError(file, key, "truncated data: expected " + std::to_string(bytes) + " bytes, got " + std::to_string(blob.size() - start));
   a.data = blob.substr(start, bytes);
-  if (fortran && a.shape.size() > 1) {
+  if (fortran && a.shape.size() > 1 && n > 0) {
     // Reorder to C order through torch for numeric types (bytes views for strings).
     std::vector<int64_t> rev(a.shape.rbegin(), a.shape.rend());
     auto elem = torch::from_blob(a.data.data(), {n, info.size}, torch::kByte).view(
