@@ -55,7 +55,8 @@ nlohmann::json options_json(const BenchArgs& a, const std::string& data) {
           {"pca_components", a.pca_components}, {"candidates", a.candidates}, {"iterations", o.completion.iterations}, {"restarts", o.completion.restarts},
           {"lr", o.completion.lr}, {"lr_final", o.completion.lr_final_fraction},
           {"optimizer", o.completion.optimizer == CompletionOptimizer::kLbfgs ? "lbfgs" : "adam"}, {"tolerance", o.completion.tolerance}, {"observed_start", o.completion.observed_start},
-          {"coarse_points", o.completion.coarse_points}, {"coarse_fraction", o.completion.coarse_fraction}, {"coverage_weighted", o.completion.coverage_weighted}, {"rigid", o.completion.rigid}, {"static_iterations", o.static_fit.iterations}};
+          {"coarse_points", o.completion.coarse_points}, {"coarse_fraction", o.completion.coarse_fraction}, {"coverage_weighted", o.completion.coverage_weighted}, {"rigid", o.completion.rigid}, {"static_iterations", o.static_fit.iterations},
+          {"prior_z", o.completion.prior_z}, {"prior_beta", o.completion.prior_beta}};
 }
 
 void run_bench_completion(BenchArgs& a) {

@@ -188,6 +188,8 @@ void add_descent_options(CLI::App* c, CompletionOptions& o, const std::string& i
   c->add_option("--coarse-points", o.coarse_points, "coarse to fine: denser scans are first matched through this many points per frame (0: off)")
       ->capture_default_str();
   c->add_option("--coarse-fraction", o.coarse_fraction, "share of the iterations matched through the coarse subset")->capture_default_str();
+  c->add_option("--prior-z", o.prior_z, "weight of the prior mean(z^2)")->check(CLI::Range(0.0, 1.0e3))->capture_default_str();
+  c->add_option("--prior-beta", o.prior_beta, "weight of the prior mean(beta^2)")->check(CLI::Range(0.0, 1.0e3))->capture_default_str();
 }
 
 void add_complete_commands(CLI::App& app) {

@@ -140,6 +140,7 @@ std::vector<BadInput> cases() {
        {"times_order.txt", "increase strictly", "entry 2"}},
       {"NaN time", "complete --model {d}/run --scans {d}/scan.xyz {d}/scan.xyz --times {d}/times_nan.txt --out {d}/x", {"times_nan.txt", "finite", "entry 1"}},
       {"frame index out of range", "complete --model {d}/run --scans {d}/scan.xyz --frames 10 --out {d}/x", {"--frames", "10"}},
+      {"negative prior weight", "complete --model {d}/run --scans {d}/scan.xyz --prior-z -1 --out {d}/x", {"--prior-z", "-1"}},
       {"unknown config key", "train --data {d}/a.npz --config {d}/unknown_key.json --out {d}/x", {"unknown_key.json", "epochs"}},
       {"unknown nested config key", "train --data {d}/a.npz --config {d}/nested_unknown.json --out {d}/x", {"nested_unknown.json", "layers"}},
       {"config value of the wrong type", "train --data {d}/a.npz --config {d}/wrong_type.json --out {d}/x", {"wrong_type.json", "lr"}},

@@ -224,38 +224,36 @@ torch::Tensor walk_at(const Fixture& fx, const torch::Tensor& times) {
 
 TEST(Completion, ARecordingAt120FpsCompletesAtItsOwnTimes) {
   // The held-out walk recorded at 120 fps over its duration as 40 noisy points per frame: frames
-  // between the anchors, not resampled to them. It must complete as well as the same density of
-  // points at the 100 anchors with their timestamps.
+  // between the anchors, not resampled to them. It must complete to within 1.5× of its oracle:
+  // the truth's own reconstruction in this space (encoded, decoded with the true β, moved).
   auto& fx = fixture();
   auto& body = *procedural_body();
   auto d = walks(1, 11);
   const double duration = d.tau[0][-1].item<double>();
   auto frame_times = torch::arange(0.0, duration, 1.0 / 120.0, torch::kFloat);
-  auto recorded = walk_at(fx, frame_times), anchored = walk_at(fx, d.tau[0]);
+  auto recorded = walk_at(fx, frame_times);
   ASSERT_GT(recorded.size(0), 140);
-  auto scans_of = [&](const torch::Tensor& meshes) {
-    std::vector<torch::Tensor> scans;
-    for (int64_t i = 0; i < meshes.size(0); ++i) scans.push_back(sample_surface(meshes[i], body.faces(), 40, 0.002, 100 + static_cast<uint64_t>(i)));
-    return scans;
-  };
-  CompletionInput recording, at_anchors;
+  CompletionInput recording;
   recording.at_times = true;
-  for (int64_t i = 0; i < frame_times.size(0); ++i) recording.times.push_back(3.0 + frame_times[i].item<double>());  // any clock origin
-  recording.scans = scans_of(recorded);
-  for (int64_t i = 0; i < anchored.size(0); ++i) at_anchors.frames.push_back(i), at_anchors.times.push_back(d.tau[0][i].item<double>());
-  at_anchors.scans = scans_of(anchored);
+  for (int64_t i = 0; i < frame_times.size(0); ++i) {
+    recording.times.push_back(3.0 + frame_times[i].item<double>());  // any clock origin
+    recording.scans.push_back(sample_surface(recorded[i], body.faces(), 40, 0.002, 100 + static_cast<uint64_t>(i)));
+  }
+  double oracle_mm = 0;
   {
     torch::NoGradGuard ng;
     auto train = walks(200, 5);
-    recording.candidates = at_anchors.candidates = latent_prototypes(fx.model->encode(train.theta, train.gamma, train.tau).first, 8);
+    recording.candidates = latent_prototypes(fx.model->encode(train.theta, train.gamma, train.tau).first, 8);
+    auto decoded = fx.model->decode(fx.model->encode(d.theta, d.gamma, d.tau).first, d.betas);
+    auto moved = apply_rigid(body, {decoded.theta, decoded.gamma, decoded.tau}, d.betas, torch::full({1}, fx.yaw), torch::tensor({0.5f, 0.0f, -1.0f}));
+    oracle_mm = fx.error_mm(anchor_meshes(body, moved.theta, moved.gamma, d.betas)[0]);
   }
-  CompletionOptions o;
-  o.iterations = 120;
-  o.restarts = 0;
+  CompletionOptions o;  // 150 L-BFGS evaluations, one start
+  // At the default prior weights (1e-4) the prior weighs as much as this data term (≈ 1e-4 m²) and
+  // holds z and β off the truth: 13.5 mm, 3.2× the oracle (docs/completion.md).
+  o.prior_z = o.prior_beta = 1e-6;
   auto r = complete_motion(*fx.model, body, recording, o);
-  auto reference = complete_motion(*fx.model, body, at_anchors, o);
-  EXPECT_LT(fx.error_mm(r.vertices), 1.1 * fx.error_mm(reference.vertices) + 1.0) << r.brief_report() << reference.brief_report();
-  EXPECT_LT(fx.error_mm(r.vertices), 25.0);
+  EXPECT_LT(fx.error_mm(r.vertices), 1.5 * oracle_mm) << "oracle " << oracle_mm << " mm; " << r.brief_report();
   EXPECT_NEAR(r.motion.tau[0][-1].item<double>(), duration, 0.02);  // the recording's span fixes the duration
   EXPECT_NEAR(r.yaw, fx.yaw, 0.05);
   ASSERT_EQ(r.residual_mm.size(), recording.times.size());
