@@ -162,8 +162,9 @@ bool PointGrid::nearest(const float* q, uint32_t& index) const {
   return true;
 }
 
-/// Up to this many query–reference pairs `nearest_neighbors` compares them all (measured faster than a tree).
-constexpr int64_t kDensePairs = int64_t{1} << 19;
+/// Up to this many query–reference pairs `nearest_neighbors` compares them all: below it a grid
+/// costs more to build than the comparisons (docs/completion.md).
+constexpr int64_t kDensePairs = int64_t{1} << 14;
 
 /// Exact nearest neighbours on the device, in chunks of queries (memory Q_chunk·R).
 torch::Tensor nearest_on_device(const torch::Tensor& reference, const torch::Tensor& queries) {
