@@ -76,6 +76,7 @@ class MotionSpace:
                  lr_final: float = 1.0, restarts: int = 0, tolerance: float = 0.0, seed: int = 0, rigid: bool = True,
                  fit_betas: bool = True, adaptive_weights: bool = True, coverage_weighted: bool = True,
                  observed_start: bool = False, coarse_points: int = 1000, coarse_fraction: float = 0.8,
+                 prior_z: float = 1e-4, prior_beta: float = 1e-4,
                  callback: Optional[Callable[[Dict[str, Any]], Optional[bool]]] = None,
                  out: Optional[str] = None) -> Dict[str, Any]:
         """The CLI's `complete` options. scans: [P_f,3] per frame or files; markers [F,K,3] or a file; times [F] s or a file. Returns a motion dict with z, vertices [N,V,3], residual_mm, loss, seconds, report."""

@@ -105,6 +105,8 @@ def test_complete_from_sparse_scans(tmp_path, run_dir, anchored_path):
     from_files = space.complete(scans=[str(p) for p in paths], frames=frames, iterations=40)
     files_error_mm = 1000 * (from_files["vertices"] - truth).norm(dim=-1).mean().item()
     assert abs(files_error_mm - error_mm) < 5, (files_error_mm, error_mm)
+    with pytest.raises(ValueError, match="priors must be >= 0"):
+        space.complete(scans=scans, frames=frames, iterations=1, prior_z=-1.0)
 
 
 def test_errors_arrive_as_python_exceptions(tmp_path, run_dir):
