@@ -182,20 +182,20 @@ torch::Tensor nearest_on_device(const torch::Tensor& reference, const torch::Ten
 /// The search structures: a uniform grid for the queries near the points, and a k-d tree, built at
 /// the first query the grid cannot settle (far from the points, or all of them where the grid's
 /// cells are unbalanced).
-struct PointIndex::Tree {
+struct PointIndex::Search {
   Cloud cloud;
   std::unique_ptr<PointGrid> grid;
   mutable std::once_flag tree_built;
-  mutable std::unique_ptr<Tree3> index;
+  mutable std::unique_ptr<Tree3> tree;
   uint32_t nearest(const float* q) const {
     uint32_t idx = 0;
     if (grid && grid->nearest(q, idx)) return idx;
     std::call_once(tree_built, [this] {
-      index = std::make_unique<Tree3>(3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(16));
-      index->buildIndex();
+      tree = std::make_unique<Tree3>(3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(16));
+      tree->buildIndex();
     });
     float d2 = 0;
-    index->knnSearch(q, 1, &idx, &d2);
+    tree->knnSearch(q, 1, &idx, &d2);
     return idx;
   }
 };
@@ -206,10 +206,10 @@ PointIndex::PointIndex(const torch::Tensor& points) {
   cpu_ = points_.to(torch::kCPU, torch::kFloat).contiguous();
   TORCH_CHECK(torch::isfinite(cpu_).all().item<bool>(), "PointIndex: points must be finite");
   if (size_ > 0 && points_.device().is_cpu()) {
-    tree_ = std::make_unique<Tree>();
-    tree_->cloud = {cpu_.data_ptr<float>(), static_cast<size_t>(size_)};
-    tree_->grid = std::make_unique<PointGrid>(cpu_.data_ptr<float>(), size_);
-    if (!tree_->grid->balanced()) tree_->grid.reset();
+    search_ = std::make_unique<Search>();
+    search_->cloud = {cpu_.data_ptr<float>(), static_cast<size_t>(size_)};
+    search_->grid = std::make_unique<PointGrid>(cpu_.data_ptr<float>(), size_);
+    if (!search_->grid->balanced()) search_->grid.reset();
   }
 }
 PointIndex::~PointIndex() = default;
@@ -219,14 +219,14 @@ PointIndex& PointIndex::operator=(PointIndex&&) noexcept = default;
 torch::Tensor PointIndex::nearest(const torch::Tensor& queries) const {
   check_points(queries, "PointIndex::nearest");
   if (size_ == 0) throw std::invalid_argument("PointIndex::nearest: the index is empty");
-  if (!tree_) return nearest_on_device(points_, queries.to(points_.device()));
+  if (!search_) return nearest_on_device(points_, queries.to(points_.device()));
   auto q = queries.detach().to(torch::kCPU, torch::kFloat).contiguous();
   const int64_t Q = q.size(0);
   auto out = torch::empty({Q}, torch::kLong);
   const float* qp = q.data_ptr<float>();
   int64_t* op = out.data_ptr<int64_t>();
   at::parallel_for(0, Q, 256, [&](int64_t b, int64_t e) {
-    for (int64_t i = b; i < e; ++i) op[i] = tree_->nearest(qp + 3 * i);
+    for (int64_t i = b; i < e; ++i) op[i] = search_->nearest(qp + 3 * i);
   });
   return out.to(queries.device());
 }

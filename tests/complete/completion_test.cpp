@@ -28,8 +28,12 @@ struct Fixture {
     model = test::linear_motion_space(walks(200, 5), 32);
     auto d = walks(1, 11);
     torch::NoGradGuard ng;
-    auto m = apply_rigid(*procedural_body(), {d.theta, d.gamma, d.tau}, d.betas, torch::full({1}, yaw), torch::tensor({0.5f, 0.0f, -1.0f}));
+    auto m = moved({d.theta, d.gamma, d.tau}, d.betas);
     truth = anchor_meshes(*procedural_body(), m.theta, m.gamma, d.betas)[0];
+  }
+  /// A motion turned and shifted by the fixture's rigid transform, as `truth`.
+  DecodedMotion moved(const DecodedMotion& m, const torch::Tensor& betas) const {
+    return apply_rigid(*procedural_body(), m, betas, torch::full({1}, yaw), torch::tensor({0.5f, 0.0f, -1.0f}));
   }
   std::vector<int64_t> every_fifth() const {
     std::vector<int64_t> I;
@@ -217,7 +221,7 @@ torch::Tensor walk_at(const Fixture& fx, const torch::Tensor& times) {
   auto& body = *procedural_body();
   auto d = walks(1, 11);
   torch::NoGradGuard ng;
-  auto m = apply_rigid(body, {d.theta, d.gamma, d.tau}, d.betas, torch::full({1}, fx.yaw), torch::tensor({0.5f, 0.0f, -1.0f}));
+  auto m = fx.moved({d.theta, d.gamma, d.tau}, d.betas);
   auto [R, gamma] = interpolate_anchors(rotation_6d_to_matrix(m.theta[0]), m.gamma[0], m.tau[0], times);
   return anchor_meshes(body, matrix_to_rotation_6d(R).unsqueeze(0), gamma.unsqueeze(0), d.betas)[0];
 }
@@ -245,7 +249,7 @@ TEST(Completion, ARecordingAt120FpsCompletesAtItsOwnTimes) {
     auto train = walks(200, 5);
     recording.candidates = latent_prototypes(fx.model->encode(train.theta, train.gamma, train.tau).first, 8);
     auto decoded = fx.model->decode(fx.model->encode(d.theta, d.gamma, d.tau).first, d.betas);
-    auto moved = apply_rigid(body, {decoded.theta, decoded.gamma, decoded.tau}, d.betas, torch::full({1}, fx.yaw), torch::tensor({0.5f, 0.0f, -1.0f}));
+    auto moved = fx.moved(decoded, d.betas);
     oracle_mm = fx.error_mm(anchor_meshes(body, moved.theta, moved.gamma, d.betas)[0]);
   }
   CompletionOptions o;  // 150 L-BFGS evaluations, one start

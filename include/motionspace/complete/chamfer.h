@@ -36,8 +36,8 @@ class PointIndex {
   const torch::Tensor& cpu_points() const { return cpu_; }
 
  private:
-  struct Tree;
-  std::unique_ptr<Tree> tree_;
+  struct Search;
+  std::unique_ptr<Search> search_;
   torch::Tensor points_, cpu_;
   int64_t size_ = 0;
 };
