@@ -55,7 +55,7 @@ nlohmann::json options_json(const BenchArgs& a, const std::string& data) {
           {"pca_components", a.pca_components}, {"candidates", a.candidates}, {"iterations", o.completion.iterations}, {"restarts", o.completion.restarts},
           {"lr", o.completion.lr}, {"lr_final", o.completion.lr_final_fraction},
           {"optimizer", o.completion.optimizer == CompletionOptimizer::kLbfgs ? "lbfgs" : "adam"}, {"tolerance", o.completion.tolerance}, {"observed_start", o.completion.observed_start},
-          {"coarse_points", o.completion.coarse_points}, {"coarse_fraction", o.completion.coarse_fraction}, {"coverage_weighted", o.completion.coverage_weighted}, {"rigid", o.completion.rigid}, {"static_iterations", o.static_fit.iterations},
+          {"coarse_points", o.completion.coarse_points}, {"coarse_frames", o.completion.coarse_frames}, {"coarse_fraction", o.completion.coarse_fraction}, {"coverage_weighted", o.completion.coverage_weighted}, {"rigid", o.completion.rigid}, {"static_iterations", o.static_fit.iterations},
           {"prior_z", o.completion.prior_z}, {"prior_beta", o.completion.prior_beta}};
 }
 
@@ -66,7 +66,6 @@ void run_bench_completion(BenchArgs& a) {
   o.points = parse_counts(a.points, "--points");
   o.frames = parse_counts(a.frames, "--frames");
   o.noise_std = a.noise_mm / 1000.0;
-  o.static_fit.iterations = o.completion.iterations;
   std::set<std::string> methods;
   for (const auto& m : [&] { std::vector<std::string> v; std::stringstream ss(a.methods); for (std::string t; std::getline(ss, t, ',');) v.push_back(t); return v; }()) {
     if (m != "ours" && m != "pca" && m != "static") throw ParseError("", "--methods", "expected ours, pca or static, got '" + m + "'");

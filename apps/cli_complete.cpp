@@ -187,6 +187,8 @@ void add_descent_options(CLI::App* c, CompletionOptions& o, const std::string& i
   c->add_flag("--observed-start", o.observed_start, "also start from the observations: per-frame fit, interpolated, encoded");
   c->add_option("--coarse-points", o.coarse_points, "coarse to fine: denser scans are first matched through this many points per frame (0: off)")
       ->capture_default_str();
+  c->add_option("--coarse-frames", o.coarse_frames, "coarse to fine in time: with more observed anchors, the coarse stage sees this many, spread evenly (0: all)")
+      ->capture_default_str();
   c->add_option("--coarse-fraction", o.coarse_fraction, "share of the iterations matched through the coarse subset")->capture_default_str();
   c->add_option("--prior-z", o.prior_z, "weight of the prior mean(z^2)")->check(CLI::Range(0.0, 1.0e3))->capture_default_str();
   c->add_option("--prior-beta", o.prior_beta, "weight of the prior mean(beta^2)")->check(CLI::Range(0.0, 1.0e3))->capture_default_str();

@@ -72,10 +72,11 @@ class MotionSpace:
                  markers: Optional[Union[torch.Tensor, str, PathLike]] = None,
                  marker_vertices: Optional[torch.Tensor] = None, frames: Optional[Sequence[int]] = None,
                  times: Optional[Union[Sequence[float], str, PathLike]] = None, train_data: Optional[PathOrDataset] = None,
-                 candidates: int = 32, optimizer: str = "lbfgs", iterations: int = 150, lr: float = 0.1,
+                 candidates: int = 32, optimizer: str = "lbfgs", iterations: int = 400, lr: float = 0.1,
                  lr_final: float = 1.0, restarts: int = 0, tolerance: float = 0.0, seed: int = 0, rigid: bool = True,
                  fit_betas: bool = True, adaptive_weights: bool = True, coverage_weighted: bool = True,
-                 observed_start: bool = False, coarse_points: int = 1000, coarse_fraction: float = 0.8,
+                 observed_start: bool = False, coarse_points: int = 1000, coarse_frames: int = 20,
+                 coarse_fraction: float = 0.8,
                  prior_z: float = 1e-4, prior_beta: float = 1e-4,
                  callback: Optional[Callable[[Dict[str, Any]], Optional[bool]]] = None,
                  out: Optional[str] = None) -> Dict[str, Any]:

@@ -348,13 +348,13 @@ Writes OUT/PREFIX_000.npz (AMASS-style), .glb (animated, skinned) and optionally
           [](MotionSpace& s, const py::object& scans, const py::object& markers, const py::object& marker_vertices, const py::object& frames,
              const py::object& times, const py::object& train_data, int64_t candidates, const std::string& optimizer, int iterations, double lr,
              double lr_final, int restarts, double tolerance, uint64_t seed, bool rigid, bool fit_betas, bool adaptive_weights,
-             bool coverage_weighted, bool observed_start, int64_t coarse_points, double coarse_fraction, double prior_z, double prior_beta,
+             bool coverage_weighted, bool observed_start, int64_t coarse_points, int64_t coarse_frames, double coarse_fraction, double prior_z, double prior_beta,
              const py::object& callback,
              const py::object& out) {
             CompletionOptions o;  // the CLI's options, same names and defaults
             o.iterations = iterations, o.lr = lr, o.lr_final_fraction = lr_final, o.restarts = restarts, o.tolerance = tolerance, o.seed = seed;
             o.rigid = rigid, o.fit_betas = fit_betas, o.adaptive_weights = adaptive_weights, o.coverage_weighted = coverage_weighted;
-            o.observed_start = observed_start, o.coarse_points = coarse_points, o.coarse_fraction = coarse_fraction;
+            o.observed_start = observed_start, o.coarse_points = coarse_points, o.coarse_frames = coarse_frames, o.coarse_fraction = coarse_fraction;
             o.prior_z = prior_z, o.prior_beta = prior_beta;
             return written_if_asked(s, complete(s, scans, markers, marker_vertices, frames, times, train_data, candidates, o, optimizer, callback),
                                     out, "completed");
@@ -365,7 +365,7 @@ Writes OUT/PREFIX_000.npz (AMASS-style), .glb (animated, skinned) and optionally
           py::arg("lr_final") = CompletionOptions{}.lr_final_fraction, py::arg("restarts") = 0, py::arg("tolerance") = CompletionOptions{}.tolerance,
           py::arg("seed") = 0, py::arg("rigid") = true, py::arg("fit_betas") = true, py::arg("adaptive_weights") = true,
           py::arg("coverage_weighted") = true, py::arg("observed_start") = false, py::arg("coarse_points") = CompletionOptions{}.coarse_points,
-          py::arg("coarse_fraction") = CompletionOptions{}.coarse_fraction, py::arg("prior_z") = CompletionOptions{}.prior_z,
+          py::arg("coarse_frames") = CompletionOptions{}.coarse_frames, py::arg("coarse_fraction") = CompletionOptions{}.coarse_fraction, py::arg("prior_z") = CompletionOptions{}.prior_z,
           py::arg("prior_beta") = CompletionOptions{}.prior_beta, py::arg("callback") = py::none(), py::arg("out") = py::none(), R"doc(
 Completes sparse 4D input by optimising (z, β) and a rigid transform (Section 5), as `motionspace
 complete`, with its options (same names, defaults and files): scans (list of [P_f,3], or paths as

@@ -13,6 +13,7 @@
 #include <cmath>
 #include <limits>
 #include <stdexcept>
+#include <type_traits>
 
 #include "motionspace/complete/chamfer.h"
 #include "motionspace/complete/scan_simulation.h"
@@ -36,8 +37,8 @@ void CompletionOptions::validate() const {
   if (restarts < 0) throw std::invalid_argument("completion: restarts must be >= 0");
   if (observed_start_iterations < 1 || observed_start_points < 1)
     throw std::invalid_argument("completion: observed_start_iterations and observed_start_points must be >= 1");
-  if (coarse_points < 0 || !(coarse_fraction >= 0 && coarse_fraction < 1))
-    throw std::invalid_argument("completion: coarse_points must be >= 0 and coarse_fraction in [0, 1)");
+  if (coarse_points < 0 || coarse_frames < 0 || !(coarse_fraction >= 0 && coarse_fraction < 1))
+    throw std::invalid_argument("completion: coarse_points and coarse_frames must be >= 0 and coarse_fraction in [0, 1)");
   if (!(tolerance >= 0 && tolerance < 1)) throw std::invalid_argument("completion: tolerance must be in [0, 1)");
   if (!(restart_std >= 0) || !(prior_z >= 0) || !(prior_beta >= 0)) throw std::invalid_argument("completion: restart_std and priors must be >= 0");
 }
@@ -428,17 +429,36 @@ bool every_frame_observed(const CompletionInput& in) {
   return true;
 }
 
-/// The observations through at most `max_points` random points per scan, with the markers (and the times if asked).
-CompletionInput subsampled_input(const CompletionInput& in, int64_t max_points, uint64_t seed, bool keep_times) {
+/// Which observed frames the coarse stage keeps: all, or `max_frames` (≥ 2) spread evenly
+/// over them, the first and last included.
+std::vector<int64_t> coarse_frame_selection(int64_t observed, int64_t max_frames) {
+  std::vector<int64_t> keep;
+  const int64_t count = max_frames >= 2 && observed > max_frames ? max_frames : observed;
+  for (int64_t q = 0; q < count; ++q) keep.push_back(count == observed ? q : (q * (observed - 1) + (count - 1) / 2) / (count - 1));
+  return keep;
+}
+
+/// The observations at the observed frames `keep` (indices into them), through at most
+/// `max_points` random points per scan, with the markers (and the times if asked).
+CompletionInput subsampled_input(const CompletionInput& in, const std::vector<int64_t>& keep, int64_t max_points, uint64_t seed, bool keep_times) {
+  auto pick = [&](const auto& all) {
+    std::remove_const_t<std::remove_reference_t<decltype(all)>> out;
+    if (!all.empty())
+      for (auto f : keep) out.push_back(all[static_cast<size_t>(f)]);
+    return out;
+  };
+  const auto rows = torch::tensor(keep, torch::kLong);
   CompletionInput sub;
-  sub.frames = in.frames;
+  sub.frames = pick(in.frames);
   sub.at_times = in.at_times;
-  if (keep_times || in.at_times) sub.times = in.times;
-  sub.markers = in.markers;
-  sub.marker_observed = in.marker_observed;
+  if (keep_times || in.at_times) sub.times = pick(in.times);
+  if (in.markers.defined()) sub.markers = in.markers.index_select(0, rows.to(in.markers.device()));
+  if (in.marker_observed.defined()) sub.marker_observed = in.marker_observed.index_select(0, rows.to(in.marker_observed.device()));
   sub.marker_vertices = in.marker_vertices;
+  sub.initial_betas = in.initial_betas;
+  sub.candidates = in.candidates;
   auto gen = at::detail::createCPUGenerator(seed);
-  for (const auto& scan : in.scans) {
+  for (const auto& scan : pick(in.scans)) {
     if (scan.size(0) <= max_points) {
       sub.scans.push_back(scan);
       continue;
@@ -469,7 +489,7 @@ StartGuess observed_start(const CompletionProblem& pb, const CompletionInput& in
   so.iterations = o.observed_start_iterations;
   so.num_betas = beta0.size(1);
   StaticFitStart start{guess.theta[0].index_select(0, pb.I), gamma_hat.index_select(0, pb.I), beta0.expand({pb.I.size(0), beta0.size(1)})};
-  auto fit = fit_static_frames(pb.body, subsampled_input(in, o.observed_start_points, o.seed, /*keep_times=*/false), so, start);
+  auto fit = fit_static_frames(pb.body, subsampled_input(in, coarse_frame_selection(in.num_observed(), 0), o.observed_start_points, o.seed, /*keep_times=*/false), so, start);
   // 3. The refinement at the observed anchors: ΔR = R·R̂ᵀ per joint, Δγ, and Δτ where times are given.
   const auto I = pb.I;
   auto dR = torch::matmul(rotation_6d_to_matrix(fit.theta.to(pb.fopt)), R_hat.index_select(0, I).transpose(-1, -2));  // [F,J,3,3]
@@ -582,11 +602,17 @@ CompletionResult complete_motion(const MotionDecoder& decoder, BodyModelImpl& bo
   if (obs.has_dense()) pb.term_ids.push_back(0);
   if (obs.has_mocap()) pb.term_ids.push_back(1);
   if (obs.has_time()) pb.term_ids.push_back(2);
-  // Coarse to fine: the same problem through a subset of the points of dense scans.
-  const bool coarse = o.coarse_points > 0 && std::any_of(in.scans.begin(), in.scans.end(), [&](const torch::Tensor& scan) { return scan.size(0) > o.coarse_points; });
-  ObservationTerms coarse_obs = coarse ? ObservationTerms(subsampled_input(in, o.coarse_points, o.seed, /*keep_times=*/true), dev, o.coverage_weighted)
-                                       : ObservationTerms(CompletionInput{}, dev);
-  CompletionProblem pb_coarse{decoder, body, coarse ? coarse_obs : obs, o, pb.I, pb.term_ids, fopt, pb.sample_times};
+  // Coarse to fine: the same problem through a subset of the observed frames and of the points of dense scans.
+  const auto coarse_frames = coarse_frame_selection(in.num_observed(), in.at_times ? 0 : o.coarse_frames);
+  const bool fewer_frames = static_cast<int64_t>(coarse_frames.size()) < in.num_observed();
+  const bool coarse = fewer_frames || (o.coarse_points > 0 && std::any_of(in.scans.begin(), in.scans.end(), [&](const torch::Tensor& scan) {
+                        return scan.size(0) > o.coarse_points;
+                      }));
+  const CompletionInput coarse_input = coarse ? subsampled_input(in, coarse_frames, o.coarse_points > 0 ? o.coarse_points : std::numeric_limits<int64_t>::max(), o.seed, /*keep_times=*/true)
+                                              : CompletionInput{};
+  ObservationTerms coarse_obs = coarse ? ObservationTerms(coarse_input, dev, o.coverage_weighted) : ObservationTerms(CompletionInput{}, dev);
+  CompletionProblem pb_coarse{decoder, body, coarse ? coarse_obs : obs, o, coarse ? torch::tensor(coarse_input.frames, torch::kLong).to(dev) : pb.I,
+                              pb.term_ids, fopt, pb.sample_times};
   const int coarse_iterations = coarse ? std::min(o.iterations - 1, static_cast<int>(std::lround(o.coarse_fraction * o.iterations))) : 0;
   // 2. The starts, from the mean shape or the given one.
   auto beta0 = torch::zeros({1, k}, fopt);
@@ -594,7 +620,7 @@ CompletionResult complete_motion(const MotionDecoder& decoder, BodyModelImpl& bo
     const int64_t kb = std::min<int64_t>(k, in.initial_betas.size(0));
     beta0.narrow(1, 0, kb).copy_(in.initial_betas.narrow(0, 0, kb));
   }
-  const auto starts = choose_starts(pb_coarse, in, beta0);
+  const auto starts = choose_starts(pb_coarse, coarse ? coarse_input : in, beta0);
   // 3. Descend from each; keep the start whose data terms end lowest (unweighted: the same units for every start).
   CompletionResult best;
   best.loss_total = std::numeric_limits<double>::infinity();

@@ -216,6 +216,37 @@ TEST(Completion, CoarseToFineMatchesEveryPoint) {
   EXPECT_THROW(complete_motion(*fx.model, *procedural_body(), in, o), std::invalid_argument);
 }
 
+TEST(Completion, CoarseInTimeMatchesEveryFrame) {
+  // Every anchor observed (100 points, 16 markers, times): the coarse stage on 10 of the 100
+  // frames (the first and last among them) ends as accurately as every frame throughout.
+  auto& fx = fixture();
+  const int64_t N = fx.truth.size(0);
+  const auto vids = torch::arange(0, fx.truth.size(1), fx.truth.size(1) / 16).narrow(0, 0, 16);
+  auto d = walks(1, 11);
+  CompletionInput in;
+  torch::manual_seed(7);
+  for (int64_t i = 0; i < N; ++i) {
+    in.frames.push_back(i);
+    in.scans.push_back(fx.truth[i].index_select(0, torch::randint(fx.truth.size(1), {100}, torch::kLong)) + 0.003 * torch::randn({100, 3}));
+    in.times.push_back(d.tau[0][i].item<double>());
+  }
+  in.markers = fx.truth.index_select(1, vids);
+  in.marker_vertices = vids;
+  CompletionOptions o;
+  o.iterations = 60;
+  o.restarts = 0;
+  o.coarse_frames = 0;
+  auto every = complete_motion(*fx.model, *procedural_body(), in, o);
+  o.coarse_frames = 10;
+  auto coarse = complete_motion(*fx.model, *procedural_body(), in, o);
+  EXPECT_LT(fx.error_mm(coarse.vertices), fx.error_mm(every.vertices) + 5.0) << coarse.brief_report() << every.brief_report();
+  EXPECT_LT(fx.error_mm(coarse.vertices), 30.0) << coarse.brief_report();
+  EXPECT_NEAR(coarse.motion.tau[0][-1].item<double>(), d.tau[0][-1].item<double>(), 0.05);
+  EXPECT_EQ(coarse.residual_mm.size(), static_cast<size_t>(N));  // the result is scored on every frame
+  o.coarse_frames = -1;
+  EXPECT_THROW(complete_motion(*fx.model, *procedural_body(), in, o), std::invalid_argument);
+}
+
 /// Meshes of the fixture's walk (turned and shifted as `fx.truth`) sampled at `times` (s from its start). [T,V,3]
 torch::Tensor walk_at(const Fixture& fx, const torch::Tensor& times) {
   auto& body = *procedural_body();
@@ -252,7 +283,8 @@ TEST(Completion, ARecordingAt120FpsCompletesAtItsOwnTimes) {
     auto moved = fx.moved(decoded, d.betas);
     oracle_mm = fx.error_mm(anchor_meshes(body, moved.theta, moved.gamma, d.betas)[0]);
   }
-  CompletionOptions o;  // 150 L-BFGS evaluations, one start
+  CompletionOptions o;
+  o.iterations = 150;  // L-BFGS evaluations, one start (a recording keeps every frame in the coarse stage)
   // At the default prior weights (1e-4) the prior weighs as much as this data term (≈ 1e-4 m²) and
   // holds z and β off the truth: 13.5 mm, 3.2× the oracle (docs/completion.md).
   o.prior_z = o.prior_beta = 1e-6;

@@ -51,7 +51,7 @@ using CompletionCallback = std::function<CallbackReturn(const CompletionProgress
 /// Options of `complete_motion`.
 struct CompletionOptions {
   CompletionOptimizer optimizer = CompletionOptimizer::kLbfgs;  ///< L-BFGS: lower error for both spaces in the same evaluations (docs/completion.md)
-  int iterations = 150;          ///< steps per start (L-BFGS: objective evaluations, line search included)
+  int iterations = 400;          ///< steps per start (L-BFGS: objective evaluations, line search included)
   double lr = 0.1;               ///< Adam: initial learning rate of z, β and the rigid transform
   double lr_final_fraction = 1;  ///< cosine decay of the learning rate to lr·this at the last step (1 = constant)
   int restarts = 0;              ///< further starts: the next-best candidates, else z ~ N(0, restart_std² I)
@@ -76,6 +76,11 @@ struct CompletionOptions {
   /// many points per frame, for `coarse_fraction` of the iterations (and to rank the starts);
   /// the rest see every point. 0: always every point.
   int64_t coarse_points = 1000;
+  /// Coarse to fine in time: with more observed anchors than this, the coarse stage sees this
+  /// many of them, spread evenly (the first and last kept). A smooth motion is pinned down by a
+  /// fifth of its anchors almost as well as by all, at a fifth of the cost of an evaluation.
+  /// 0: every frame. Recordings (`at_times`) always keep every frame.
+  int64_t coarse_frames = 20;
   double coarse_fraction = 0.8;
   /// Stop a start once its data loss fell by less than this fraction over the last
   /// `kConvergenceWindow` steps (0: always run `iterations`).

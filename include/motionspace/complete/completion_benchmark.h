@@ -41,11 +41,10 @@ struct CompletionBenchmarkOptions {
   bool timestamps = true;     ///< τ given at the observed anchors (a static fit cannot use them)
   int64_t motions = 4;        ///< test motions, spread evenly over the data
   uint64_t seed = 0;          ///< shapes, scans and restarts
-  /// Completion in a motion space: fewer steps and no restarts than the command's defaults (the
-  /// grid is large), inputs already aligned with the canonical frame as in the paper.
+  /// Completion in a motion space: the command's defaults, inputs already aligned with the
+  /// canonical frame as in the paper.
   CompletionOptions completion = [] {
     CompletionOptions o;
-    o.iterations = 150;
     o.restarts = 0;
     o.rigid = false;
     return o;
