@@ -250,7 +250,7 @@ void add_bench_commands(CLI::App& app) {
       ->excludes(points)
       ->excludes(frames)
       ->excludes(motions);
-  add_descent_options(c, a->options.completion, "steps per completion (and Adam steps per static fit)");
+  add_descent_options(c, a->options.completion, "steps per completion (the static fit takes 150 Adam steps)");
   c->add_option("--restarts", a->options.completion.restarts, "random starts besides z = 0")->capture_default_str();
   c->add_flag("--rigid", a->options.completion.rigid, "also optimise a global rotation about +Y and translation (inputs here are aligned)");
   c->add_option("--pca-components", a->pca_components, "components of the PCA baseline (0: dim z + dim beta of the first run)")->capture_default_str();

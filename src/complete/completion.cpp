@@ -9,9 +9,11 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <stdexcept>
 #include <type_traits>
 
@@ -37,8 +39,8 @@ void CompletionOptions::validate() const {
   if (restarts < 0) throw std::invalid_argument("completion: restarts must be >= 0");
   if (observed_start_iterations < 1 || observed_start_points < 1)
     throw std::invalid_argument("completion: observed_start_iterations and observed_start_points must be >= 1");
-  if (coarse_points < 0 || coarse_frames < 0 || !(coarse_fraction >= 0 && coarse_fraction < 1))
-    throw std::invalid_argument("completion: coarse_points and coarse_frames must be >= 0 and coarse_fraction in [0, 1)");
+  if (coarse_points < 0 || coarse_frames < 0 || coarse_frames == 1 || !(coarse_fraction >= 0 && coarse_fraction < 1))
+    throw std::invalid_argument("completion: coarse_points must be >= 0, coarse_frames 0 or >= 2, and coarse_fraction in [0, 1)");
   if (!(tolerance >= 0 && tolerance < 1)) throw std::invalid_argument("completion: tolerance must be in [0, 1)");
   if (!(restart_std >= 0) || !(prior_z >= 0) || !(prior_beta >= 0)) throw std::invalid_argument("completion: restart_std and priors must be >= 0");
 }
@@ -469,6 +471,29 @@ CompletionInput subsampled_input(const CompletionInput& in, const std::vector<in
   return sub;
 }
 
+/// Which of the terms (dense, markers, time) the observations hold.
+std::array<bool, 3> present_terms(const CompletionInput& in) {
+  const bool dense = std::any_of(in.scans.begin(), in.scans.end(), [](const torch::Tensor& scan) { return scan.size(0) > 0; });
+  const bool mocap = in.markers.defined() && in.markers.size(1) > 0 && (!in.marker_observed.defined() || in.marker_observed.any().item<bool>());
+  return {dense, mocap, in.num_observed() >= 2 && !in.times.empty()};
+}
+
+/// The coarse stage's observations (`CompletionOptions::coarse_frames`, `coarse_points`), or
+/// none where they would be the input itself. A frame subset that would lose a term (e.g. the
+/// few frames with scan points) gives way to every frame: both stages must have the same terms.
+std::optional<CompletionInput> coarse_input_of(const CompletionInput& in, const CompletionOptions& o) {
+  const int64_t max_points = o.coarse_points > 0 ? o.coarse_points : std::numeric_limits<int64_t>::max();
+  const bool fewer_points = std::any_of(in.scans.begin(), in.scans.end(), [&](const torch::Tensor& scan) { return scan.size(0) > max_points; });
+  const auto every_frame = coarse_frame_selection(in.num_observed(), 0);
+  const auto frames = coarse_frame_selection(in.num_observed(), in.at_times ? 0 : o.coarse_frames);
+  if (frames.size() < every_frame.size()) {
+    auto sub = subsampled_input(in, frames, max_points, o.seed, /*keep_times=*/true);
+    if (present_terms(sub) == present_terms(in)) return sub;
+  }
+  if (!fewer_points) return std::nullopt;
+  return subsampled_input(in, every_frame, max_points, o.seed, /*keep_times=*/true);
+}
+
 /// The start from the observations (`CompletionOptions::observed_start`): the motion decoded at
 /// `z_guess`, placed on the data, refined frame by frame at the observed anchors; the refinement
 /// (a rotation per joint, a translation, a time offset) is interpolated over the anchors in
@@ -603,15 +628,10 @@ CompletionResult complete_motion(const MotionDecoder& decoder, BodyModelImpl& bo
   if (obs.has_mocap()) pb.term_ids.push_back(1);
   if (obs.has_time()) pb.term_ids.push_back(2);
   // Coarse to fine: the same problem through a subset of the observed frames and of the points of dense scans.
-  const auto coarse_frames = coarse_frame_selection(in.num_observed(), in.at_times ? 0 : o.coarse_frames);
-  const bool fewer_frames = static_cast<int64_t>(coarse_frames.size()) < in.num_observed();
-  const bool coarse = fewer_frames || (o.coarse_points > 0 && std::any_of(in.scans.begin(), in.scans.end(), [&](const torch::Tensor& scan) {
-                        return scan.size(0) > o.coarse_points;
-                      }));
-  const CompletionInput coarse_input = coarse ? subsampled_input(in, coarse_frames, o.coarse_points > 0 ? o.coarse_points : std::numeric_limits<int64_t>::max(), o.seed, /*keep_times=*/true)
-                                              : CompletionInput{};
-  ObservationTerms coarse_obs = coarse ? ObservationTerms(coarse_input, dev, o.coverage_weighted) : ObservationTerms(CompletionInput{}, dev);
-  CompletionProblem pb_coarse{decoder, body, coarse ? coarse_obs : obs, o, coarse ? torch::tensor(coarse_input.frames, torch::kLong).to(dev) : pb.I,
+  const auto coarse_input = coarse_input_of(in, o);
+  const bool coarse = coarse_input.has_value();
+  ObservationTerms coarse_obs = coarse ? ObservationTerms(*coarse_input, dev, o.coverage_weighted) : ObservationTerms(CompletionInput{}, dev);
+  CompletionProblem pb_coarse{decoder, body, coarse ? coarse_obs : obs, o, coarse ? torch::tensor(coarse_input->frames, torch::kLong).to(dev) : pb.I,
                               pb.term_ids, fopt, pb.sample_times};
   const int coarse_iterations = coarse ? std::min(o.iterations - 1, static_cast<int>(std::lround(o.coarse_fraction * o.iterations))) : 0;
   // 2. The starts, from the mean shape or the given one.
@@ -620,7 +640,7 @@ CompletionResult complete_motion(const MotionDecoder& decoder, BodyModelImpl& bo
     const int64_t kb = std::min<int64_t>(k, in.initial_betas.size(0));
     beta0.narrow(1, 0, kb).copy_(in.initial_betas.narrow(0, 0, kb));
   }
-  const auto starts = choose_starts(pb_coarse, coarse ? coarse_input : in, beta0);
+  const auto starts = choose_starts(pb_coarse, coarse ? *coarse_input : in, beta0);
   // 3. Descend from each; keep the start whose data terms end lowest (unweighted: the same units for every start).
   CompletionResult best;
   best.loss_total = std::numeric_limits<double>::infinity();

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 #include "motionspace/complete/scan_simulation.h"
 #include "motionspace/data/synthetic_locomotion.h"
 #include "motionspace/motion/motion.h"
@@ -243,8 +245,19 @@ TEST(Completion, CoarseInTimeMatchesEveryFrame) {
   EXPECT_LT(fx.error_mm(coarse.vertices), 30.0) << coarse.brief_report();
   EXPECT_NEAR(coarse.motion.tau[0][-1].item<double>(), d.tau[0][-1].item<double>(), 0.05);
   EXPECT_EQ(coarse.residual_mm.size(), static_cast<size_t>(N));  // the result is scored on every frame
-  o.coarse_frames = -1;
-  EXPECT_THROW(complete_motion(*fx.model, *procedural_body(), in, o), std::invalid_argument);
+  // Scans at frames 1–3 only, none of the 10 the subset keeps: the coarse stage keeps every frame
+  // rather than lose the dense term (both stages must weigh the same terms).
+  for (int64_t i = 0; i < N; ++i)
+    if (i < 1 || i > 3) in.scans[static_cast<size_t>(i)] = torch::zeros({0, 3});
+  o.iterations = 10;
+  auto few_scans = complete_motion(*fx.model, *procedural_body(), in, o);
+  EXPECT_GT(few_scans.loss_dense, 0.0) << few_scans.brief_report();
+  EXPECT_GT(few_scans.weights[0].item<double>(), 0.0);
+  EXPECT_TRUE(std::isfinite(fx.error_mm(few_scans.vertices)));
+  for (int bad : {-1, 1}) {
+    o.coarse_frames = bad;
+    EXPECT_THROW(complete_motion(*fx.model, *procedural_body(), in, o), std::invalid_argument) << bad;
+  }
 }
 
 /// Meshes of the fixture's walk (turned and shifted as `fx.truth`) sampled at `times` (s from its start). [T,V,3]

@@ -79,7 +79,8 @@ struct CompletionOptions {
   /// Coarse to fine in time: with more observed anchors than this, the coarse stage sees this
   /// many of them, spread evenly (the first and last kept). A smooth motion is pinned down by a
   /// fifth of its anchors almost as well as by all, at a fifth of the cost of an evaluation.
-  /// 0: every frame. Recordings (`at_times`) always keep every frame.
+  /// 0: every frame; else ≥ 2. Recordings (`at_times`) always keep every frame, and so does an
+  /// input whose subset would lose a term (e.g. scans at only a few of the frames).
   int64_t coarse_frames = 20;
   double coarse_fraction = 0.8;
   /// Stop a start once its data loss fell by less than this fraction over the last
