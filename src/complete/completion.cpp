@@ -30,6 +30,14 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
+/// A recording's duration (s, `CompletionInput::recording_duration`): given, or its span plus
+/// one mean frame interval, since it covers the motion. Needs two or more times.
+double recording_duration_of(const CompletionInput& in) {
+  if (in.recording_duration > 0) return in.recording_duration;
+  const auto F = static_cast<double>(in.times.size());
+  return (in.times.back() - in.times.front()) * F / (F - 1);
+}
+
 }  // namespace
 
 void CompletionOptions::validate() const {
@@ -72,6 +80,8 @@ void CompletionInput::validate(int64_t num_anchors, int64_t num_vertices) const 
     auto seen = marker_observed.defined() ? marker_observed.unsqueeze(-1).expand_as(markers) : torch::ones_like(markers, torch::kBool);
     if (!torch::isfinite(markers.masked_select(seen)).all().item<bool>()) throw std::invalid_argument("completion: markers have NaN or Inf");
   }
+  if (!(recording_duration >= 0 && std::isfinite(recording_duration)))
+    throw std::invalid_argument(fmt::format("completion: recording_duration must be finite and >= 0, got {}", recording_duration));
   if (!times.empty()) {
     if (static_cast<int64_t>(times.size()) != F)
       throw std::invalid_argument(fmt::format("completion: {} timestamps for {} observed frames", times.size(), F));
@@ -142,7 +152,7 @@ ObservationTerms::ObservationTerms(const CompletionInput& in, torch::Device dev,
     times_ = torch::tensor(in.times, torch::kDouble).to(fopt);
     times_ = times_ - times_[0];  // offsets from the first observed frame (the clock's origin is unknown)
     // A recording spans the motion: its duration is the last offset plus one mean frame interval.
-    if (in.at_times) times_ = (times_[-1] * (static_cast<double>(F) / static_cast<double>(F - 1))).reshape({1}), recording_ = true;
+    if (in.at_times) times_ = torch::full({1}, recording_duration_of(in), fopt), recording_ = true;
   }
   if (!pts.empty()) centroid_ = torch::cat(pts).mean(0);
 }
@@ -454,6 +464,7 @@ CompletionInput subsampled_input(const CompletionInput& in, const std::vector<in
   sub.frames = pick(in.frames);
   sub.at_times = in.at_times;
   if (keep_times || in.at_times) sub.times = pick(in.times);
+  if (in.at_times && in.times.size() >= 2) sub.recording_duration = recording_duration_of(in);
   if (in.markers.defined()) sub.markers = in.markers.index_select(0, rows.to(in.markers.device()));
   if (in.marker_observed.defined()) sub.marker_observed = in.marker_observed.index_select(0, rows.to(in.marker_observed.device()));
   sub.marker_vertices = in.marker_vertices;
@@ -471,6 +482,12 @@ CompletionInput subsampled_input(const CompletionInput& in, const std::vector<in
   return sub;
 }
 
+/// Times from the first [F] (s), computed in double.
+torch::Tensor offsets_from_first(const std::vector<double>& times, const torch::TensorOptions& fopt) {
+  auto t = torch::tensor(times, torch::kDouble);
+  return (t - t[0]).to(fopt);
+}
+
 /// Which of the terms (dense, markers, time) the observations hold.
 std::array<bool, 3> present_terms(const CompletionInput& in) {
   const bool dense = std::any_of(in.scans.begin(), in.scans.end(), [](const torch::Tensor& scan) { return scan.size(0) > 0; });
@@ -485,7 +502,7 @@ std::optional<CompletionInput> coarse_input_of(const CompletionInput& in, const 
   const int64_t max_points = o.coarse_points > 0 ? o.coarse_points : std::numeric_limits<int64_t>::max();
   const bool fewer_points = std::any_of(in.scans.begin(), in.scans.end(), [&](const torch::Tensor& scan) { return scan.size(0) > max_points; });
   const auto every_frame = coarse_frame_selection(in.num_observed(), 0);
-  const auto frames = coarse_frame_selection(in.num_observed(), in.at_times ? 0 : o.coarse_frames);
+  const auto frames = coarse_frame_selection(in.num_observed(), o.coarse_frames);
   if (frames.size() < every_frame.size()) {
     auto sub = subsampled_input(in, frames, max_points, o.seed, /*keep_times=*/true);
     if (present_terms(sub) == present_terms(in)) return sub;
@@ -620,10 +637,7 @@ CompletionResult complete_motion(const MotionDecoder& decoder, BodyModelImpl& bo
   if (!obs.has_dense() && !obs.has_mocap() && !obs.has_time())
     throw std::invalid_argument("completion: nothing observed (all scans empty, no marker observed)");
   CompletionProblem pb{decoder, body, obs, o, torch::tensor(in.frames, torch::kLong).to(dev), {}, fopt, {}};
-  if (in.at_times) {
-    auto t = torch::tensor(in.times, torch::kDouble);
-    pb.sample_times = (t - t[0]).to(fopt);
-  }
+  if (in.at_times) pb.sample_times = offsets_from_first(in.times, fopt);
   if (obs.has_dense()) pb.term_ids.push_back(0);
   if (obs.has_mocap()) pb.term_ids.push_back(1);
   if (obs.has_time()) pb.term_ids.push_back(2);
@@ -632,7 +646,7 @@ CompletionResult complete_motion(const MotionDecoder& decoder, BodyModelImpl& bo
   const bool coarse = coarse_input.has_value();
   ObservationTerms coarse_obs = coarse ? ObservationTerms(*coarse_input, dev, o.coverage_weighted) : ObservationTerms(CompletionInput{}, dev);
   CompletionProblem pb_coarse{decoder, body, coarse ? coarse_obs : obs, o, coarse ? torch::tensor(coarse_input->frames, torch::kLong).to(dev) : pb.I,
-                              pb.term_ids, fopt, pb.sample_times};
+                              pb.term_ids, fopt, coarse && in.at_times ? offsets_from_first(coarse_input->times, fopt) : pb.sample_times};
   const int coarse_iterations = coarse ? std::min(o.iterations - 1, static_cast<int>(std::lround(o.coarse_fraction * o.iterations))) : 0;
   // 2. The starts, from the mean shape or the given one.
   auto beta0 = torch::zeros({1, k}, fopt);

@@ -126,6 +126,11 @@ TEST(Completion, RejectsInconsistentInput) {
   EXPECT_THROW(complete_motion(*fx.model, body, in), std::invalid_argument);  // 1 scan, 2 frames
   in.scans = {torch::zeros({5, 3}), torch::full({2, 3}, NAN)};
   EXPECT_THROW(complete_motion(*fx.model, body, in), std::invalid_argument);  // NaN
+  in.scans = {torch::zeros({5, 3}), torch::zeros({5, 3})};
+  in.recording_duration = NAN;
+  EXPECT_THROW(complete_motion(*fx.model, body, in), std::invalid_argument);  // NaN duration
+  in.recording_duration = -1;
+  EXPECT_THROW(complete_motion(*fx.model, body, in), std::invalid_argument);  // negative duration
 }
 
 TEST(Completion, SearchesThePcaSpaceWithTheSameOptimiser) {
@@ -296,8 +301,7 @@ TEST(Completion, ARecordingAt120FpsCompletesAtItsOwnTimes) {
     auto moved = fx.moved(decoded, d.betas);
     oracle_mm = fx.error_mm(anchor_meshes(body, moved.theta, moved.gamma, d.betas)[0]);
   }
-  CompletionOptions o;
-  o.iterations = 150;  // L-BFGS evaluations, one start (a recording keeps every frame in the coarse stage)
+  CompletionOptions o;  // 400 L-BFGS evaluations, 320 of them on 20 of the 152 frames; one start
   // At the default prior weights (1e-4) the prior weighs as much as this data term (≈ 1e-4 m²) and
   // holds z and β off the truth: 13.5 mm, 3.2× the oracle (docs/completion.md).
   o.prior_z = o.prior_beta = 1e-6;

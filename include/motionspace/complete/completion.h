@@ -79,8 +79,8 @@ struct CompletionOptions {
   /// Coarse to fine in time: with more observed anchors than this, the coarse stage sees this
   /// many of them, spread evenly (the first and last kept). A smooth motion is pinned down by a
   /// fifth of its anchors almost as well as by all, at a fifth of the cost of an evaluation.
-  /// 0: every frame; else ≥ 2. Recordings (`at_times`) always keep every frame, and so does an
-  /// input whose subset would lose a term (e.g. scans at only a few of the frames).
+  /// 0: every frame; else ≥ 2. Recordings (`at_times`) are subsampled alike. An input whose
+  /// subset would lose a term (e.g. scans at only a few of the frames) keeps every frame.
   int64_t coarse_frames = 20;
   double coarse_fraction = 0.8;
   /// Stop a start once its data loss fell by less than this fraction over the last
@@ -109,6 +109,10 @@ struct CompletionInput {
   torch::Tensor marker_observed;         ///< [F,K] bool (undefined = all observed)
   torch::Tensor marker_vertices;         ///< [K] int64 body vertex of each marker
   std::vector<double> times;             ///< τ per frame (s), or empty: no time term
+  /// With `at_times`: the motion's duration the time term compares with (s); 0: the recording's
+  /// span plus one mean frame interval (it covers the motion). A subset of a recording's frames
+  /// keeps the whole recording's.
+  double recording_duration = 0;
   torch::Tensor initial_betas;           ///< optional [k]
   /// Optional candidate starts [C,Z] (e.g. the latent codes of training motions,
   /// `latent_prototypes`): the data terms are evaluated at z = 0 and at each candidate, and the
