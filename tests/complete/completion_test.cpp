@@ -303,7 +303,7 @@ TEST(Completion, ARecordingAt120FpsCompletesAtItsOwnTimes) {
   }
   CompletionOptions o;  // 400 L-BFGS evaluations, 320 of them on 20 of the 152 frames; one start
   // At the default prior weights (1e-4) the prior weighs as much as this data term (≈ 1e-4 m²) and
-  // holds z and β off the truth: 13.5 mm, 3.2× the oracle (docs/completion.md).
+  // holds z and β off the truth: 13.4 mm, 3.2× the oracle (docs/completion.md).
   o.prior_z = o.prior_beta = 1e-6;
   auto r = complete_motion(*fx.model, body, recording, o);
   EXPECT_LT(fx.error_mm(r.vertices), 1.5 * oracle_mm) << "oracle " << oracle_mm << " mm; " << r.brief_report();
