@@ -288,9 +288,7 @@ torch::Tensor NpzFile::tensor(const std::string& key) const {
   torch::ScalarType st;
   bool widen_unsigned = false;
   switch (info.kind) {
-    case 'f': st = info.size == 4 ? torch::kFloat : info.size == 8 ? torch::kDouble : info.size == 2 ? torch::kHalf : torch::kFloat; 
-      if (info.size != 2 && info.size != 4 && info.size != 8) throw ParseError(path_, key, "unsupported float size");
-      break;
+    case 'f': st = info.size == 4 ? torch::kFloat : info.size == 8 ? torch::kDouble : torch::kHalf; break;
     case 'i': st = info.size == 1 ? torch::kChar : info.size == 2 ? torch::kShort : info.size == 4 ? torch::kInt : torch::kLong; break;
     case 'u':
       if (info.size == 1) st = torch::kByte; else { st = info.size == 2 ? torch::kShort : info.size == 4 ? torch::kInt : torch::kLong; widen_unsigned = true; }
@@ -298,6 +296,10 @@ torch::Tensor NpzFile::tensor(const std::string& key) const {
     case 'b': st = torch::kBool; break;
     default: throw ParseError(path_, key, "expected a numeric array, got dtype '" + a.descr + "'");
   }
+  // The tensor views the data at the scalar type's size: any other element size (e.g. '<i6')
+  // would read past the data.
+  if (static_cast<int64_t>(c10::elementSize(st)) != info.size)
+    throw ParseError(path_, key, "unsupported element size " + std::to_string(info.size) + " for dtype '" + a.descr + "'");
   auto t = torch::from_blob(const_cast<char*>(a.data.data()), a.shape, st).clone();
   if (widen_unsigned) {
     // Reinterpret the bits as unsigned and widen: uint16 -> int32, uint32/uint64 -> int64.

@@ -18,7 +18,10 @@ namespace fs = std::filesystem;
 
 TEST(FuzzRegressions, EveryInputThatOnceCrashedIsAParseErrorNow) {
   const std::map<std::string, std::function<void(const std::string&)>> loaders = {
-      {"npy", [](const std::string& p) { (void)decode_npy(read_file(p), p, "x"); }},
+      {"npy",
+       [](const std::string& p) {  // decoded, then read as a numeric array (as the fuzz target does)
+         (void)NpzFile::from_arrays(p, {{"x", decode_npy(read_file(p), p, "x")}}).tensor("x");
+       }},
       {"npz",
        [](const std::string& p) {
          const auto f = NpzFile::load(p);
