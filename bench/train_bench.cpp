@@ -4,6 +4,7 @@
 #include "motionspace/body/body_spec.h"
 #include "motionspace/data/synthetic_locomotion.h"
 #include "motionspace/model/cvae.h"
+#include "motionspace/model/linear.h"
 #include "motionspace/motion/motion.h"
 #include "motionspace/train/train_step.h"
 #include "motionspace/train/trainer.h"
@@ -55,6 +56,31 @@ void BM_TrainStep(benchmark::State& state) {
 }
 BENCHMARK(BM_TrainStep)->ArgNames({"phase", "spatial_vertices"})->Args({1, 0})->Args({2, 0})->Args({2, 1024})
     ->Unit(benchmark::kMillisecond)->UseRealTime();
+
+/// One fully connected layer forward and backward (∂x where asked, ∂W, ∂b) at batch 32, as the
+/// model's `linear` runs it (oneDNN, arg 2 = 1) and as at::linear does (OpenBLAS, arg 2 = 0), in
+/// one run: the encoder's input layer (14 800 → 256, no ∂x), the Θ head (256 → 14 400) and the
+/// linear decoder path (64 → 14 700).
+void BM_Linear(benchmark::State& state) {
+  const int64_t I = state.range(0), O = state.range(1);
+  const bool onednn = state.range(2) != 0;
+  torch::manual_seed(0);
+  auto x = torch::randn({32, I}).requires_grad_(I < 1000);
+  auto W = (0.01 * torch::randn({O, I})).requires_grad_(true);
+  auto b = torch::zeros({O}).requires_grad_(true);
+  auto dy = torch::randn({32, O});
+  auto run = [&] {
+    auto y = onednn ? linear(x, W, b) : at::linear(x, W, b);
+    y.backward(dy);
+    W.mutable_grad().reset();
+    b.mutable_grad().reset();
+    if (x.requires_grad()) x.mutable_grad().reset();
+  };
+  run();  // warm-up
+  for (auto _ : state) run();
+}
+BENCHMARK(BM_Linear)->ArgNames({"in", "out", "onednn"})->ArgsProduct({{14800}, {256}, {0, 1}})->ArgsProduct({{256}, {14400}, {0, 1}})
+    ->ArgsProduct({{64}, {14700}, {0, 1}})->Unit(benchmark::kMillisecond)->UseRealTime();
 
 /// z → 100 anchor meshes: decoder plus body model.
 void BM_DecodeToMeshes(benchmark::State& state) {

@@ -25,6 +25,14 @@ if(TORCH_CUDA_LIBRARIES OR TARGET torch_cuda)
 endif()
 pkg_check_modules(MOTIONSPACE_LIBZIP REQUIRED IMPORTED_TARGET libzip)
 
+# oneDNN (Debian's libdnnl-dev; LibTorch links the same libdnnl.so.2): the model's fully connected
+# products (src/model/linear.cpp). Its CMake package also demands OpenCL, which the CPU build never uses.
+find_path(MOTIONSPACE_DNNL_INCLUDE_DIR oneapi/dnnl/dnnl.h)
+find_library(MOTIONSPACE_DNNL_LIBRARY NAMES dnnl)
+if(NOT MOTIONSPACE_DNNL_INCLUDE_DIR OR NOT MOTIONSPACE_DNNL_LIBRARY)
+  message(FATAL_ERROR "oneDNN not found: install libdnnl-dev (scripts/install-deps.sh)")
+endif()
+
 # stb_image_write (PNG output) and OSMesa (headless OpenGL) for rendering.
 pkg_check_modules(MOTIONSPACE_STB REQUIRED IMPORTED_TARGET stb)
 set(MOTIONSPACE_RENDER_LIBS PkgConfig::MOTIONSPACE_STB)

@@ -1,5 +1,7 @@
 #include "motionspace/model/cvae.h"
 
+#include "motionspace/model/linear.h"
+
 #include <torch/csrc/autograd/autograd.h>
 #include <torch/nn/functional/activation.h>
 #include <torch/nn/functional/upsampling.h>
@@ -14,6 +16,27 @@
 namespace motionspace {
 namespace F = torch::nn::functional;
 using torch::indexing::Slice;
+
+namespace {
+
+/// A layer's x·Wᵀ + b through `linear` (oneDNN's products on the CPU).
+torch::Tensor forward_layer(const torch::nn::Linear& layer, const torch::Tensor& x) { return linear(x, layer->weight, layer->bias); }
+
+/// The Linear/ELU stacks of the MLP encoder and decoder, each Linear through `linear`.
+torch::Tensor forward_stack(const torch::nn::Sequential& stack, torch::Tensor x) {
+  for (const auto& module : stack->children()) {
+    if (const auto* layer = module->as<torch::nn::Linear>()) {
+      x = linear(x, layer->weight, layer->bias);
+    } else if (auto* elu = module->as<torch::nn::ELU>()) {
+      x = elu->forward(x);
+    } else {
+      TORCH_CHECK(false, "Cvae: unexpected layer ", module->name(), " in an MLP stack");
+    }
+  }
+  return x;
+}
+
+}  // namespace
 
 void CvaeOptions::validate() const {
   if (latent_dim() < 1 || beta_dim() < 0 || num_anchors() < 4 || num_joints() < 1 || hidden() < 8)
@@ -217,15 +240,15 @@ std::pair<torch::Tensor, torch::Tensor> CvaeImpl::encode(const torch::Tensor& th
     return {mu_->forward(h), logvar_->forward(h)};
   }
   auto flat = x.flatten(1);
-  auto h = encoder_->forward(flat);
-  auto mu = mu_->forward(h);
+  auto h = forward_stack(encoder_, flat);
+  auto mu = forward_layer(mu_, h);
   if (enc_linear_) {
     // The linear path reads the features in block layout [Θ | Γ | 𝒯], as the principal directions were computed.
     const int64_t JC = options_.num_joints() * 6;
     auto block = torch::cat({x.narrow(2, 0, JC).flatten(1), x.narrow(2, JC, 3).flatten(1), x.select(2, JC + 3)}, 1);
-    mu = mu + enc_linear_->forward(block);
+    mu = mu + forward_layer(enc_linear_, block);
   }
-  return {mu, logvar_->forward(h)};
+  return {mu, forward_layer(logvar_, h)};
 }
 
 torch::Tensor CvaeImpl::condition(const torch::Tensor& betas) const {
@@ -253,15 +276,15 @@ DecodedMotion CvaeImpl::decode(const torch::Tensor& z, const torch::Tensor& beta
               options_.latent_dim(), "] and betas [B,k], got ", z.sizes(), " and ", betas.sizes());
   auto in = torch::cat({z, condition(betas)}, 1);
   if (options_.architecture() != "conv") {
-    auto shared_input = decoder_->forward(in);
-    auto [h_theta, h_gamma, h_time] = tap_heads(shared_input, F::elu(decoder_shared_->forward(shared_input)));
-    auto th = head_theta_->forward(h_theta);  // [B,N·J·6]
-    auto ga = head_gamma_->forward(h_gamma);  // [B,N·3]
-    auto ti = head_time_->forward(h_time);    // [B,N]: duration logit, N−1 increment logits
+    auto shared_input = forward_stack(decoder_, in);
+    auto [h_theta, h_gamma, h_time] = tap_heads(shared_input, F::elu(forward_layer(decoder_shared_, shared_input)));
+    auto th = forward_layer(head_theta_, h_theta);  // [B,N·J·6]
+    auto ga = forward_layer(head_gamma_, h_gamma);  // [B,N·3]
+    auto ti = forward_layer(head_time_, h_time);      // [B,N]: duration logit, N−1 increment logits
     auto du = ti.narrow(1, 0, 1);
     if (dec_linear_) {
       const int64_t R = N * J * 6 + N * 3;
-      auto lin = torch::cat({dec_linear_->forward(z), dec_duration_->forward(z)}, 1) + dec_beta_->forward(condition(betas));  // [B,R+1]
+      auto lin = torch::cat({forward_layer(dec_linear_, z), forward_layer(dec_duration_, z)}, 1) + forward_layer(dec_beta_, condition(betas));  // [B,R+1]
       th = th + lin.narrow(1, 0, N * J * 6);
       ga = ga + lin.narrow(1, N * J * 6, N * 3);
       du = du + lin.narrow(1, R, 1);
@@ -299,7 +322,7 @@ std::array<torch::Tensor, 3> CvaeImpl::tap_heads(const torch::Tensor& shared_inp
 }
 
 torch::Tensor CvaeImpl::shared_preactivation(const torch::Tensor& x) {
-  return options_.architecture() == "conv" ? conv_shared_->forward(x) : decoder_shared_->forward(x);
+  return options_.architecture() == "conv" ? conv_shared_->forward(x) : forward_layer(decoder_shared_, x);
 }
 
 std::vector<torch::Tensor> CvaeImpl::shared_gradients(const std::vector<torch::Tensor>& output_gradients) {

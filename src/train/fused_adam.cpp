@@ -12,19 +12,24 @@ struct AdamScalars {
   float beta1, beta2, step_size, inv_sqrt_bias2, eps, scale;
 };
 
-/// m ← β₁m + (1−β₁)g, v ← β₂v + (1−β₂)g², p ← p − step_size · m / (√v / √(1−β₂ᵗ) + ε), g scaled first.
-void fused_update(float* p, const float* g, float* m, float* v, int64_t n, const AdamScalars& s) {
-  at::parallel_for(0, n, 1 << 15, [&](int64_t begin, int64_t end) {
+/// m ← β₁m + (1−β₁)g, v ← β₂v + (1−β₂)g², p ← p − step_size · m / (√v / √(1−β₂ᵗ) + ε), g scaled
+/// first, on elements [begin, end). Compiled for AVX-512 and AVX2 besides the baseline, the CPU's
+/// best picked at load time: the baseline's SSE2 square roots and divisions bound this loop.
+__attribute__((target_clones("avx512f", "avx2", "default"))) void update_span(float* p, const float* g, float* m, float* v, int64_t begin,
+                                                                               int64_t end, const AdamScalars& s) {
 #pragma omp simd
-    for (int64_t i = begin; i < end; ++i) {
-      const float gi = g[i] * s.scale;
-      const float mi = s.beta1 * m[i] + (1.0f - s.beta1) * gi;
-      const float vi = s.beta2 * v[i] + (1.0f - s.beta2) * gi * gi;
-      m[i] = mi;
-      v[i] = vi;
-      p[i] -= s.step_size * mi / (std::sqrt(vi) * s.inv_sqrt_bias2 + s.eps);
-    }
-  });
+  for (int64_t i = begin; i < end; ++i) {
+    const float gi = g[i] * s.scale;
+    const float mi = s.beta1 * m[i] + (1.0f - s.beta1) * gi;
+    const float vi = s.beta2 * v[i] + (1.0f - s.beta2) * gi * gi;
+    m[i] = mi;
+    v[i] = vi;
+    p[i] -= s.step_size * mi / (std::sqrt(vi) * s.inv_sqrt_bias2 + s.eps);
+  }
+}
+
+void fused_update(float* p, const float* g, float* m, float* v, int64_t n, const AdamScalars& s) {
+  at::parallel_for(0, n, 1 << 15, [&](int64_t begin, int64_t end) { update_span(p, g, m, v, begin, end, s); });
 }
 
 bool fusable(const torch::Tensor& p, const torch::Tensor& g, const torch::optim::AdamParamState& st) {
