@@ -32,7 +32,7 @@ for s in "${sources[@]}" harness; do
   if [ ${#pids[@]} -ge 2 ]; then wait "${pids[0]}"; pids=("${pids[@]:1}"); fi
 done
 for p in "${pids[@]}"; do wait "$p"; done
-link_libs=("$build/libmotionspace.a" -ltorch -ltorch_cpu -lc10 -lzip -lz -lfmt -lOSMesa -l:libgomp.so.1 -lpthread -ldl)
+link_libs=("$build/libmotionspace.a" -ltorch -ltorch_cpu -lc10 -lzip -lz -lfmt -lOSMesa -ldnnl -l:libgomp.so.1 -lpthread -ldl)
 "$clangxx" "${flags[@]}" -fsanitize=fuzzer "$out/obj/harness.o" "$out"/obj/io_*.o "$out/obj/train_trainer.o" "${link_libs[@]}" -o "$out/file_fuzz"
 "$clangxx" -std=c++17 -O1 -g -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined -I"$root/include" \
   "$here/bvh_fuzz.cpp" "$root/src/io/bvh.cpp" "$root/src/io/parse_error.cpp" "$root/src/io/atomic_file.cpp" -o "$out/bvh_fuzz"
