@@ -125,8 +125,15 @@ std::pair<torch::Tensor, torch::Tensor> subsequence_dtw(const torch::Tensor& X, 
       cand.push_back(shifted(D_prev2, block1, 1) + C[m - 1] + C[m]);
       cand_start.push_back(shifted_index(S_prev2, 1));
     }
-    auto [D, arg] = torch::stack(cand).min(0);  // [B,T]
-    auto S = torch::stack(cand_start).gather(0, arg.unsqueeze(0)).squeeze(0);
+    // The cheapest step and its start, ties to the first candidate as min(0) breaks them. Element-
+    // wise: ATen's min over a dimension opens a parallel region even for one motion's few hundred
+    // elements, which made the per-motion calls slower on two threads than on one.
+    auto D = cand[0], S = cand_start[0];  // [B,T]
+    for (size_t k = 1; k < cand.size(); ++k) {
+      const auto cheaper = cand[k] < D;
+      D = torch::where(cheaper, cand[k], D);
+      S = torch::where(cheaper, cand_start[k], S);
+    }
     D_prev2 = D_prev;
     S_prev2 = S_prev;
     D_prev = D;
