@@ -25,8 +25,8 @@ torch::Tensor product(const torch::Tensor& x, const torch::Tensor& W) {
   const int64_t B = x.size(0), I = x.size(1), O = W.size(0);
   if (B <= 64 && I >= 256) {
     // A batch of motions through a layer with long rows (the encoder's 14 800 → 256, the Θ head's
-    // 256 → 14 400): (x·Wᵀ)ᵀ = W·xᵀ takes oneDNN 1.5–2× less time than x·Wᵀ, transpose included;
-    // with short rows or large batches it takes longer (docs/training.md).
+    // 256 → 14 400): oneDNN computes (x·Wᵀ)ᵀ = W·xᵀ faster than x·Wᵀ, transpose included; with
+    // short rows or large batches it is slower (measured per shape in docs/training.md).
     auto yt = torch::empty({O, B}, x.options());
     sgemm('N', 'T', O, B, I, W, x, 0.0f, yt);
     return yt.t().contiguous();
