@@ -11,12 +11,11 @@ namespace {
 using torch::autograd::AutogradContext;
 using torch::autograd::variable_list;
 
-/// Row-major C[M,N] = op(A)·op(B) + beta·C (op: 'N' as is, 'T' transposed), leading dimensions
-/// those of contiguous matrices.
-void sgemm(char trans_a, char trans_b, int64_t M, int64_t N, int64_t K, const torch::Tensor& A, const torch::Tensor& B, float beta,
-           torch::Tensor& C) {
+/// Row-major C[M,N] = op(A)·op(B) (op: 'N' as is, 'T' transposed), leading dimensions those of
+/// contiguous matrices.
+void sgemm(char trans_a, char trans_b, int64_t M, int64_t N, int64_t K, const torch::Tensor& A, const torch::Tensor& B, torch::Tensor& C) {
   const dnnl_status_t status = dnnl_sgemm(trans_a, trans_b, M, N, K, 1.0f, A.data_ptr<float>(), A.size(1), B.data_ptr<float>(), B.size(1),
-                                          beta, C.data_ptr<float>(), C.size(1));
+                                          0.0f, C.data_ptr<float>(), C.size(1));
   TORCH_CHECK(status == dnnl_success, "linear: oneDNN sgemm failed (status ", static_cast<int>(status), ") for M=", M, " N=", N, " K=", K);
 }
 
@@ -28,11 +27,11 @@ torch::Tensor product(const torch::Tensor& x, const torch::Tensor& W) {
     // 256 → 14 400): oneDNN computes (x·Wᵀ)ᵀ = W·xᵀ faster than x·Wᵀ, transpose included; with
     // short rows or large batches it is slower (measured per shape in docs/training.md).
     auto yt = torch::empty({O, B}, x.options());
-    sgemm('N', 'T', O, B, I, W, x, 0.0f, yt);
+    sgemm('N', 'T', O, B, I, W, x, yt);
     return yt.t().contiguous();
   }
   auto y = torch::empty({B, O}, x.options());
-  sgemm('N', 'T', B, O, I, x, W, 0.0f, y);
+  sgemm('N', 'T', B, O, I, x, W, y);
   return y;
 }
 
@@ -52,11 +51,11 @@ class DnnlProduct : public torch::autograd::Function<DnnlProduct> {
     torch::Tensor dx, dW;
     if (ctx->needs_input_grad(0)) {
       dx = torch::empty({B, I}, dy.options());
-      sgemm('N', 'N', B, I, O, dy, W, 0.0f, dx);  // ∂y·W
+      sgemm('N', 'N', B, I, O, dy, W, dx);  // ∂y·W
     }
     if (ctx->needs_input_grad(1)) {
       dW = torch::empty({O, I}, dy.options());
-      sgemm('T', 'N', O, I, B, dy, x, 0.0f, dW);  // ∂yᵀ·x
+      sgemm('T', 'N', O, I, B, dy, x, dW);  // ∂yᵀ·x
     }
     return {dx, dW};
   }
