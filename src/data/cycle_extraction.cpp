@@ -1,11 +1,14 @@
 #include "motionspace/data/cycle_extraction.h"
 
+#include <ATen/Parallel.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <fmt/format.h>
 #include <limits>
 #include <stdexcept>
+#include <vector>
 
 #include "motionspace/body/body_model.h"
 #include "motionspace/data/synthetic_locomotion.h"
@@ -15,6 +18,8 @@ namespace motionspace {
 namespace {
 constexpr int64_t kFeatureJoints[] = {1, 2, 4, 5};  // left_hip, right_hip, left_knee, right_knee
 const double kInf = std::numeric_limits<double>::infinity();
+constexpr int64_t kDirectEuclideanDistance = 2;  // cdist's compute_mode "donot_use_mm_for_euclid_dist"
+constexpr int64_t kCostTermsPerTask = 1 << 19;    // (frame, template frame, feature) terms: ~0.1 ms of work
 
 /// Motion frame t ↦ the frame one or two steps earlier, inf where that would cross a gap or the start.
 /// @param[in] D [B,T] @param[in] blocked [B,T] bool @param[in] k shift
@@ -28,6 +33,43 @@ torch::Tensor shifted_index(const torch::Tensor& S, int64_t k) {
   const int64_t T = S.size(1);
   auto pad = torch::zeros({S.size(0), std::min(k, T)}, S.options());
   return k >= T ? pad : torch::cat({pad, S.narrow(1, 0, T - k)}, 1);
+}
+
+/// Rows [begin, end) of the local costs: c[m·R + i] = ‖x_i − y_m‖ for R = rows of x. Compiled for
+/// AVX-512 and AVX2 besides the baseline; vectorised over template frames m, each sum in feature order.
+/// @param[in] x [R,F] @param[in] y_t [F,M] (the template transposed) @param[out] c [M,R]
+__attribute__((target_clones("avx512f", "avx2", "default"))) void local_cost_rows(const double* x, const double* y_t, double* c, int64_t R,
+                                                                                   int64_t F, int64_t M, int64_t begin, int64_t end) {
+  std::vector<double> sum(static_cast<size_t>(M));
+  for (int64_t i = begin; i < end; ++i) {
+    std::fill(sum.begin(), sum.end(), 0.0);
+    for (int64_t f = 0; f < F; ++f) {
+      const double xf = x[i * F + f];
+      const double* yf = y_t + f * M;
+      for (int64_t m = 0; m < M; ++m) sum[m] += (xf - yf[m]) * (xf - yf[m]);
+    }
+    for (int64_t m = 0; m < M; ++m) c[m * R + i] = std::sqrt(sum[m]);
+  }
+}
+
+/// Local DTW costs: the Euclidean distance of every template frame to every motion frame.
+/// On the CPU the difference form (exact, where ‖x‖² + ‖y‖² − 2x·y loses digits to cancellation) in
+/// one parallel loop whose grain keeps one motion's costs on one thread: ATen's cdist opened a
+/// parallel region per call, which made one call per motion slower on two threads than on one.
+/// @param[in] X [B,T,F] double @param[in] Y [M,F] double, same device @return C [M,B,T]
+torch::Tensor local_costs(const torch::Tensor& X, const torch::Tensor& Y) {
+  const int64_t B = X.size(0), T = X.size(1), F = X.size(2), M = Y.size(0);
+  if (!X.device().is_cpu()) {
+    return torch::cdist(X, Y.unsqueeze(0).expand({B, M, F}).contiguous(), 2.0, kDirectEuclideanDistance).permute({2, 0, 1}).contiguous();
+  }
+  const auto x = X.contiguous(), y_t = Y.t().contiguous();
+  auto C = torch::empty({M, B, T}, X.options());
+  const int64_t R = B * T;
+  const double *x_data = x.data_ptr<double>(), *y_t_data = y_t.data_ptr<double>();
+  double* c_data = C.data_ptr<double>();
+  at::parallel_for(0, R, std::max<int64_t>(1, kCostTermsPerTask / std::max<int64_t>(1, M * F)),
+                   [&](int64_t begin, int64_t end) { local_cost_rows(x_data, y_t_data, c_data, R, F, M, begin, end); });
+  return C;
 }
 }  // namespace
 
@@ -104,7 +146,7 @@ std::pair<torch::Tensor, torch::Tensor> subsequence_dtw(const torch::Tensor& X, 
   TORCH_CHECK(M >= 2, "subsequence_dtw: the template needs at least 2 frames, got ", M);
   auto Xd = X.to(torch::kDouble), Yd = Y.to(torch::kDouble).to(X.device());
   // 1. Local costs C [M,B,T]: distance of template frame m to motion frame t; inf on padding.
-  auto C = torch::cdist(Xd, Yd.unsqueeze(0).expand({B, M, Y.size(1)}).contiguous()).permute({2, 0, 1}).contiguous();
+  auto C = local_costs(Xd, Yd);
   auto valid = torch::arange(T, lengths.options()).unsqueeze(0) < lengths.to(X.device()).unsqueeze(1);  // [B,T]
   C.masked_fill_(~valid.unsqueeze(0), kInf);
   // 2. Which steps are blocked: j−1 → j crosses a gap at j; j−2 → j also one at j−1.

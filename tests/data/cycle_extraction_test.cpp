@@ -36,6 +36,23 @@ TEST(SubsequenceDtw, FindsAnEmbeddedAndAStretchedCopy) {
   EXPECT_GE(s3[0][18].item<int64_t>(), 12);
 }
 
+TEST(SubsequenceDtw, ExactCopyCostsZeroFarFromTheOrigin) {
+  // Features far from the origin: the ‖x‖² + ‖y‖² − 2x·y form of the distance loses about
+  // ‖x‖²·ε to cancellation (here ≈ 1e-4 after the square root); the direct difference is exact.
+  torch::manual_seed(1);
+  auto Y = torch::randn({12, 5}, torch::kDouble) + 1e4;
+  auto X = torch::randn({1, 60, 5}, torch::kDouble) * 3.0 + 1e4;
+  X[0].narrow(0, 30, 12).copy_(Y);
+  auto [cost, start] = subsequence_dtw(X, torch::tensor({60}), Y);
+  EXPECT_EQ(cost[0][41].item<double>(), 0.0);
+  EXPECT_EQ(start[0][41].item<int64_t>(), 30);
+  // One motion at a time gives the batched call's answer.
+  auto X2 = torch::cat({X, torch::randn({1, 60, 5}, torch::kDouble) + 1e4});
+  auto [cost2, start2] = subsequence_dtw(X2, torch::tensor({60, 60}), Y);
+  EXPECT_TRUE(torch::equal(cost2[0], cost[0]));
+  EXPECT_TRUE(torch::equal(start2[0], start[0]));
+}
+
 /// Walks and runs with known cycle boundaries: 4 cycles, start phase drawn in ±0.06 cycles, no
 /// tempo warp, so the left heel strikes (phase 0) fall at frames (k − φ₀)·P.
 RawDataset known_cycles(const std::vector<std::string>& actions = {"walk", "walk_turn_left", "walk_turn_right"}) {
