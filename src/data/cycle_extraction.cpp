@@ -19,7 +19,7 @@ namespace {
 constexpr int64_t kFeatureJoints[] = {1, 2, 4, 5};  // left_hip, right_hip, left_knee, right_knee
 const double kInf = std::numeric_limits<double>::infinity();
 constexpr int64_t kDirectEuclideanDistance = 2;  // cdist's compute_mode "donot_use_mm_for_euclid_dist"
-constexpr int64_t kCostTermsPerTask = 1 << 19;    // (frame, template frame, feature) terms: ~0.1 ms of work
+constexpr int64_t kCostTermsPerTask = 1 << 19;    // (frame, template frame, feature) terms per task: one motion of a few hundred frames against a 31-frame template stays on one thread
 
 /// Motion frame t ↦ the frame one or two steps earlier, inf where that would cross a gap or the start.
 /// @param[in] D [B,T] @param[in] blocked [B,T] bool @param[in] k shift
