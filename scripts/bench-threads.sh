@@ -7,7 +7,7 @@
 #   FILTER=regex (default: all), ROUNDS=R, MIN_TIME=seconds per benchmark run (default 0.3).
 # Why the best of several processes: a process's serial thread lands on either core, and the VMs
 # this runs on have had one core running the same serial code up to 1.6 times slower than the other
-# (docs/training.md, "Two threads"); the best of R processes is the run that was not slowed down.
+# (docs/training.md, "a VM whose cores differ"); the best of R processes is the run that was not slowed down.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bench=build/release/bench/motionspace_bench

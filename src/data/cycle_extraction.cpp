@@ -19,7 +19,7 @@ namespace {
 constexpr int64_t kFeatureJoints[] = {1, 2, 4, 5};  // left_hip, right_hip, left_knee, right_knee
 const double kInf = std::numeric_limits<double>::infinity();
 constexpr int64_t kDirectEuclideanDistance = 2;  // cdist's compute_mode "donot_use_mm_for_euclid_dist"
-constexpr int64_t kCostTermsPerTask = 1 << 19;    // (frame, template frame, feature) terms per task: one motion of a few hundred frames against a 31-frame template stays on one thread
+constexpr int64_t kCostTermsPerTask = 1 << 19;    // (frame, template frame, feature) terms per parallel task
 
 /// Motion frame t ↦ the frame one or two steps earlier, inf where that would cross a gap or the start.
 /// @param[in] D [B,T] @param[in] blocked [B,T] bool @param[in] k shift
@@ -54,8 +54,8 @@ __attribute__((target_clones("avx512f", "avx2", "default"))) void local_cost_row
 
 /// Local DTW costs: the Euclidean distance of every template frame to every motion frame.
 /// On the CPU the difference form (exact, where ‖x‖² + ‖y‖² − 2x·y loses digits to cancellation) in
-/// one parallel loop whose grain keeps one motion's costs on one thread: ATen's cdist opened a
-/// parallel region per call, which made one call per motion slower on two threads than on one.
+/// one parallel loop whose grain keeps one motion of a few hundred frames on one thread: a parallel
+/// region for that little work costs more on two threads than it saves (ATen's cdist opens one).
 /// @param[in] X [B,T,F] double @param[in] Y [M,F] double, same device @return C [M,B,T]
 torch::Tensor local_costs(const torch::Tensor& X, const torch::Tensor& Y) {
   const int64_t B = X.size(0), T = X.size(1), F = X.size(2), M = Y.size(0);
