@@ -47,6 +47,23 @@ void render_motion(const std::string& path, BodyModel& body, const RawMotion& m,
   render_png(path, time_coded_meshes(out.vertices, times, body->faces(), frames), o);
 }
 
+/// Generation and plausibility of the trained demo space on the held-out motions, by the
+/// protocols of `eval generation` and `eval plausibility` (their folders under OUT/).
+void add_sample_analyses(nlohmann::json& j, const DemoArgs& a, const std::string& run_dir, const std::string& test_path) {
+  namespace fs = std::filesystem;
+  EvalArgs e;
+  e.common = a.common;
+  e.model = run_dir;
+  e.data = test_path;
+  e.seed = a.seed;
+  e.out = (fs::path(a.out) / "generation").string();
+  j["generation"] = run_generation(e)["generation"];
+  e.out = (fs::path(a.out) / "plausibility").string();
+  const auto p = run_plausibility(e);
+  j["plausibility"] = p["plausibility"];
+  j["plausibility_floor_y"] = p["floor_y"];
+}
+
 void run_demo(const DemoArgs& a) {
   namespace fs = std::filesystem;
   const auto t0 = std::chrono::steady_clock::now();
@@ -142,7 +159,7 @@ void run_demo(const DemoArgs& a) {
     // Samples and a walk → run interpolation.
     MotionOutputOptions mo;
     auto gen = at::detail::createCPUGenerator(a.seed + 5);
-    auto z = torch::randn({4, cfg.model.latent_dim()}, gen, torch::kFloat).to(dev);
+    auto z = phase2.prior.sample(4, gen).to(dev);
     auto sb = test.betas.narrow(0, 0, 4);
     auto samples = phase2.model->decode(z, sb.to(dev));
     for (const auto& w : write_motions((fs::path(a.out) / "samples").string(), "sample", samples, sb, {}, *body, mo)) wrote.push_back(w);
@@ -162,6 +179,9 @@ void run_demo(const DemoArgs& a) {
       for (int i = 0; i < 7; ++i) interp_durations.push_back(d[i].item<double>());
       j["walk_to_run_durations_s"] = interp_durations;
     }
+    add_sample_analyses(j, a, run.run_dir, (fs::path(a.out) / "synthetic_test_anchored.npz").string());
+    wrote.push_back((fs::path(a.out) / "generation").string() + "/");
+    wrote.push_back((fs::path(a.out) / "plausibility").string() + "/");
   }
   // 5. Summary.
   j["body"] = {{"spec", a.body}, {"kind", body->kind()}, {"vertices", body->num_vertices()}, {"joints", body->num_joints()}, {"shape_dims", body->num_betas()},

@@ -262,6 +262,11 @@ void add_interpolation_options(CLI::App& sub, EvalArgs& a) {
   sub.add_option("--steps", a.steps, "values of k from 0 to 1")->capture_default_str();
 }
 
+void add_sampling_options(CLI::App& sub, EvalArgs& a) {
+  sub.add_option("--samples", a.samples, "motions sampled (0: max(200, the data's motions))")->check(CLI::NonNegativeNumber)->capture_default_str();
+  sub.add_option("--seed", a.seed, "seed of the samples")->capture_default_str();
+}
+
 void add_morphology_options(CLI::App& sub, EvalArgs& a) {
   sub.add_option("--motion", a.motion, "motion of z*: INDEX, LABEL or LABEL:ATTRIBUTE (default: the most typical run)");
   sub.add_option("--components", a.components, "shape components, 1-based, comma-separated")->capture_default_str();
@@ -298,11 +303,24 @@ void add_eval_commands(CLI::App& app) {
   add_morphology_options(*morph, *ma);
   morph->callback([ma] { run_morphology(*ma); });
 
+  auto ga = std::make_shared<EvalArgs>();
+  auto* generation = eval->add_subcommand("generation", "samples against held-out motions: FID, precision/recall, diversity, duration/displacement/pelvis distributions");
+  add_eval_options(*generation, *ga, "held-out dataset FILE.npz (anchored or raw)");
+  add_sampling_options(*generation, *ga);
+  generation->callback([ga] { run_generation(*ga); });
+
+  auto la = std::make_shared<EvalArgs>();
+  auto* plaus = eval->add_subcommand("plausibility", "foot skating (GMD, NeMF), penetration, floating, jerk of data, reconstructions, samples, interpolations");
+  add_eval_options(*plaus, *la, "held-out dataset FILE.npz (anchored or raw)");
+  add_sampling_options(*plaus, *la);
+  plaus->callback([la] { run_plausibility(*la); });
+
   auto pa = std::make_shared<EvalArgs>();
-  auto* report = app.add_subcommand("report", "run every analysis (recon, structure, interpolate, morphology) and write OUT/index.html");
+  auto* report = app.add_subcommand("report", "run every analysis (recon, structure, interpolate, morphology, generation, plausibility) and write OUT/index.html");
   add_eval_options(*report, *pa, "held-out labelled dataset FILE.npz (anchored or raw)");
   add_interpolation_options(*report, *pa);
   add_morphology_options(*report, *pa);
+  add_sampling_options(*report, *pa);
   report->callback([pa] { run_report(*pa); });
 }
 

@@ -22,6 +22,9 @@ struct EvalArgs {
   std::string components = "1,2";   // 1-based shape components
   double sigmas = 3.0;
   std::string beta_scale = "data";  // data: mean and spread of the data's betas; unit: beta = 0 +- sigmas
+  // generation, plausibility
+  int64_t samples = 0;  // motions sampled (0: max(200, the data's count))
+  uint64_t seed = 0;
 };
 
 /// The training data of a run: --train, else the run's record (`read_training_data_record`).
@@ -41,6 +44,8 @@ nlohmann::json run_recon(const EvalArgs& a);
 nlohmann::json run_structure(const EvalArgs& a);
 nlohmann::json run_interpolation(const EvalArgs& a);
 nlohmann::json run_morphology(const EvalArgs& a);
+nlohmann::json run_generation(const EvalArgs& a);
+nlohmann::json run_plausibility(const EvalArgs& a);
 /// All four into OUT/<analysis>/ and OUT/index.html (offline: relative links, inline style).
 void run_report(const EvalArgs& a);
 

@@ -1,4 +1,4 @@
-// `motionspace train | encode | decode | sample | interpolate`: learning and using the motion space.
+// `motionspace train | encode | decode | sample | prior | interpolate`: learning and using the motion space.
 #include <nlohmann/json.hpp>
 
 #include <cstdlib>
@@ -38,7 +38,8 @@ namespace {
 
 struct ModelArgs {
   CommonOptions common;
-  std::string data, body = "procedural", out, config, model, z, betas, betas_from, which = "best";
+  std::string data, body = "procedural", out, config, model, z, betas, betas_from, which = "best", prior = "fitted";
+  int64_t prior_components = 0;
   bool resume = false, body_given = false;
   int anchors = 100, count = 8, steps = 7;
   uint64_t seed = 0;
@@ -160,8 +161,15 @@ void run_encode(const ModelArgs& a) {
   std::cout << "wrote " << a.out << " (" << data.size() << " motions, dim(z) = " << tm.config.model.latent_dim() << ")\n";
 }
 
-/// β for S motions: from a list, from a dataset (drawn with the seed), or the mean (zeros).
-torch::Tensor choose_betas(const ModelArgs& a, int64_t S, int64_t nb) {
+/// β [S,nb] from rows [S,k]: the first nb columns, zero-padded.
+torch::Tensor fit_width(const torch::Tensor& b, int64_t nb) {
+  if (b.size(1) >= nb) return b.narrow(1, 0, nb).contiguous();
+  return torch::cat({b, torch::zeros({b.size(0), nb - b.size(1)})}, 1);
+}
+
+/// β for S motions: from a list, from a dataset (drawn with the seed), else the run's training
+/// bodies (`draw`: drawn with the seed, as samples; otherwise their mean), else zeros.
+torch::Tensor choose_betas(const ModelArgs& a, int64_t S, int64_t nb, const LatentPrior& prior, bool draw) {
   if (!a.betas.empty()) {
     const auto b = parse_numbers(a.betas, "--betas");
     if (static_cast<int64_t>(b.size()) > nb) throw ParseError("", "--betas", "at most " + std::to_string(nb) + " values, got " + std::to_string(b.size()));
@@ -169,15 +177,14 @@ torch::Tensor choose_betas(const ModelArgs& a, int64_t S, int64_t nb) {
     for (size_t i = 0; i < b.size(); ++i) t[static_cast<int64_t>(i)] = b[i];
     return t.unsqueeze(0).expand({S, nb}).clone();
   }
+  auto gen = at::detail::createCPUGenerator(a.seed + 7);
   if (!a.betas_from.empty()) {
     const NpzFile f = NpzFile::load(a.betas_from);
     auto all = f.tensor("betas", torch::kFloat, {-1, -1});
-    auto gen = at::detail::createCPUGenerator(a.seed + 7);
-    auto idx = torch::randint(all.size(0), {S}, gen, torch::kLong);
-    auto b = all.index_select(0, idx);
-    if (b.size(1) >= nb) return b.narrow(1, 0, nb).contiguous();
-    return torch::cat({b, torch::zeros({S, nb - b.size(1)})}, 1);
+    return fit_width(all.index_select(0, torch::randint(all.size(0), {S}, gen, torch::kLong)), nb);
   }
+  if (prior.has_betas()) return fit_width(draw ? prior.sample_betas(S, gen) : prior.mean_betas().unsqueeze(0).expand({S, -1}), nb);
+  std::cerr << "note: " << a.model << " keeps no training bodies (prior.npz): beta = 0 (`motionspace prior --model RUN` keeps them)\n";
   return torch::zeros({S, nb});
 }
 
@@ -203,7 +210,7 @@ void run_decode(const ModelArgs& a) {
     if (static_cast<int64_t>(v.size()) != Z) throw ParseError("", "--z", "expected " + std::to_string(Z) + " values or an npz with 'z', got " + std::to_string(v.size()));
     z = torch::tensor(std::vector<float>(v.begin(), v.end())).unsqueeze(0);
   }
-  auto betas = choose_betas(a, z.size(0), body->num_betas());
+  auto betas = choose_betas(a, z.size(0), body->num_betas(), tm.prior, false);
   torch::NoGradGuard no_grad;
   auto m = tm.model->decode(z.to(dev), betas.to(dev));
   print_wrote(write_motions(a.out, "decoded", m, betas, labels, *body, a.output));
@@ -214,11 +221,27 @@ void run_sample(const ModelArgs& a) {
   auto tm = load_trained_model(a.model, a.which, dev);
   BodyModel body = load_body(tm.config.body, dev);
   auto gen = at::detail::createCPUGenerator(a.seed);
-  auto z = torch::randn({a.count, tm.config.model.latent_dim()}, gen, torch::kFloat);
-  auto betas = choose_betas(a, a.count, body->num_betas());
+  if (a.prior == "fitted" && tm.prior.is_standard_normal())
+    std::cerr << "note: " << a.model << " has no prior.npz for this checkpoint: z ~ N(0, I) (`motionspace prior --model RUN` fits one)\n";
+  const LatentPrior prior = a.prior == "standard" ? LatentPrior::standard_normal(tm.config.model.latent_dim()) : tm.prior;
+  auto z = prior.sample(a.count, gen);
+  auto betas = choose_betas(a, a.count, body->num_betas(), tm.prior, true);
   torch::NoGradGuard no_grad;
   auto m = tm.model->decode(z.to(dev), betas.to(dev));
   print_wrote(write_motions(a.out, "sample", m, betas, {}, *body, a.output));
+}
+
+/// Fits RUN/prior.npz on the run's training split (for runs trained before the prior existed).
+void run_prior(const ModelArgs& a) {
+  const auto dev = apply_common_options(a.common);
+  const TrainConfig config = load_trained_model(a.model, "best", dev).config;
+  BodyModel body = load_body(config.body, dev);
+  const std::string data_path = a.data.empty() ? read_training_data_record(a.model) : a.data;
+  auto data = load_anchored_or_raw(data_path, *body, static_cast<int>(config.model.num_anchors()));
+  LatentPriorOptions options;
+  options.components = a.prior_components;
+  const LatentPrior prior = fit_run_prior(a.model, split_by_source(data, config, *body).first, dev, options);
+  std::cout << "wrote " << (fs::path(a.model) / "prior.npz").string() << ": " << prior.description() << "\n";
 }
 
 int64_t pick(const AnchoredDataset& d, int64_t index, const std::string& label, const std::string& option) {
@@ -292,21 +315,31 @@ void add_model_commands(CLI::App& app) {
   auto* dec = app.add_subcommand("decode", "decode latent vectors with a body shape into motions");
   add_model(dec);
   dec->add_option("--z", args->z, "npz with 'z' or 'mu' [S,Z], or comma-separated values")->required();
-  dec->add_option("--betas", args->betas, "shape coefficients (default: the mean shape)");
+  dec->add_option("--betas", args->betas, "shape coefficients (default: the mean of the run's training bodies)");
   dec->add_option("--betas-from", args->betas_from, "draw betas from this dataset instead");
   dec->add_option("--out", args->out, "output folder")->required();
   add_output_options(dec, args->output);
   dec->callback([args] { run_decode(*args); });
 
-  auto* smp = app.add_subcommand("sample", "sample motions: z ~ N(0, I), beta given, drawn from data, or the mean");
+  auto* smp = app.add_subcommand("sample", "sample motions: z from the run's fitted prior (or N(0, I)); beta given, drawn from a dataset or from the training bodies");
   add_model(smp);
+  smp->add_option("--prior", args->prior, "fitted: RUN/prior.npz, the training posteriors' mixture; standard: N(0, I) as in the paper")
+      ->check(CLI::IsMember({"fitted", "standard"}))
+      ->capture_default_str();
   smp->add_option("--count", args->count, "motions")->capture_default_str();
   smp->add_option("--seed", args->seed, "random seed")->capture_default_str();
-  smp->add_option("--betas", args->betas, "shape coefficients");
+  smp->add_option("--betas", args->betas, "shape coefficients (default: bodies drawn from the run's training motions)");
   smp->add_option("--betas-from", args->betas_from, "draw betas from this dataset");
   smp->add_option("--out", args->out, "output folder")->required();
   add_output_options(smp, args->output);
   smp->callback([args] { run_sample(*args); });
+
+  auto* pri = app.add_subcommand("prior", "fit RUN/prior.npz, the latent distribution sample draws from, on the run's training split");
+  pri->add_option("--model", args->model, "run folder of a trained model")->required();
+  pri->add_option("--data", args->data, "the run's training data (default: RUN/data.json's record)");
+  pri->add_option("--components", args->prior_components, "mixture components (0: chosen by BIC)")->check(CLI::NonNegativeNumber)->capture_default_str();
+  add_common_options(*pri, args->common);
+  pri->callback([args] { run_prior(*args); });
 
   auto* itp = app.add_subcommand("interpolate", "decode ((1-k) z_s + k z_t, (1-k) beta_s + k beta_t) for k in [0, 1]");
   add_model(itp);

@@ -125,6 +125,38 @@ std::string morphology_html(const json& j, const std::string& root) {
   return h;
 }
 
+std::string generation_html(const json& j, const std::string&) {
+  std::string h = "<p>Samples against the held-out motions in a fixed feature space (" + escape(j["features"].get<std::string>()) +
+                  "); FID of the training motions against the same held-out motions for reference. Prior: " +
+                  escape(j["generation"]["prior"].get<std::string>()) + ".</p>\n";
+  h += "<table><tr><th>samples</th><th>FID</th><th>FID / reference</th><th>precision</th><th>recall</th><th>diversity (data)</th>"
+       "<th>duration p50 (s)</th><th>displacement p50 (m)</th><th>pelvis range p50 (m)</th></tr>\n";
+  const auto& data = j["generation"]["data"];
+  for (const auto& [key, name] : std::vector<std::pair<std::string, std::string>>{
+           {"ours", "ours (fitted prior)"}, {"ours_standard_normal", "ours, z ~ N(0, I)"}, {"pca", "PCA"}}) {
+    const auto& r = j["rows"][key];
+    h += fmt::format("<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{} ({})</td><td>{}</td><td>{}</td><td>{}</td></tr>\n", name,
+                     num(r["fid"], 2), num(r["fid_ratio"], 2), num(r["precision"], 3), num(r["recall"], 3), num(r["diversity"], 2),
+                     num(r["data_diversity"], 2), num(r["samples"]["duration_s"]["p50"], 2), num(r["samples"]["displacement_m"]["p50"], 2),
+                     num(r["samples"]["pelvis_range_m"]["p50"], 3));
+  }
+  h += fmt::format("<tr><td>held-out data</td><td>–</td><td>–</td><td>–</td><td>–</td><td>–</td><td>{}</td><td>{}</td><td>{}</td></tr>\n",
+                   num(data["duration_s"]["p50"], 2), num(data["displacement_m"]["p50"], 2), num(data["pelvis_range_m"]["p50"], 3));
+  return h + "</table>\n";
+}
+
+std::string plausibility_html(const json& j, const std::string&) {
+  std::string h = fmt::format("<p>Played back at 30 fps on the floor of the real motions (y = {:.3f} m); definitions in docs/plausibility.md.</p>\n",
+                              j["floor_y"].get<double>());
+  h += "<table><tr><th>motions</th><th>skating ratio (GMD)</th><th>foot skate (NeMF, cm/frame)</th><th>penetration (% frames)</th>"
+       "<th>penetration (mm)</th><th>float (mm)</th><th>jerk (m/s³)</th><th>contact slip (cm/s)</th></tr>\n";
+  for (const auto& [key, row] : j["plausibility"].items())
+    h += fmt::format("<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>\n", escape(key),
+                     num(row["skating_ratio"], 3), num(row["foot_skate_cm_per_frame"], 2), num(json(100 * row["penetration_freq"].get<double>()), 1),
+                     num(row["penetration_mm"], 1), num(row["float_mm"], 1), num(row["jerk"], 0), num(row["slip_cm_s"], 1));
+  return h + "</table>\n";
+}
+
 }  // namespace
 
 void run_report(const EvalArgs& a) {
@@ -138,7 +170,9 @@ void run_report(const EvalArgs& a) {
   const std::vector<Part> parts = {{"recon", "Reconstruction (Section 4.2, Fig. 3)", run_recon, recon_html},
                                    {"structure", "Structure (Section 4.3, Fig. 1)", run_structure, structure_html},
                                    {"interpolate", "Interpolation (Section 4.3, Fig. 4)", run_interpolation, interpolation_html},
-                                   {"morphology", "Morphology and motion (Section 4.4, Fig. 5)", run_morphology, morphology_html}};
+                                   {"morphology", "Morphology and motion (Section 4.4, Fig. 5)", run_morphology, morphology_html},
+                                   {"generation", "Generation: samples against held-out motions", run_generation, generation_html},
+                                   {"plausibility", "Plausibility: feet on the ground", run_plausibility, plausibility_html}};
   std::string body, timing;
   int failed = 0;
   for (const auto& p : parts) {
@@ -173,7 +207,7 @@ void run_report(const EvalArgs& a) {
                       "(Marsot et al., 3DV 2022), Section 4.</p>\n",
                       escape(a.model), escape(a.data), escape(a.split), date);
   html += "<p><a href=\"#recon\">reconstruction</a> · <a href=\"#structure\">structure</a> · <a href=\"#interpolate\">interpolation</a> · "
-          "<a href=\"#morphology\">morphology</a></p>\n";
+          "<a href=\"#morphology\">morphology</a> · <a href=\"#generation\">generation</a> · <a href=\"#plausibility\">plausibility</a></p>\n";
   html += body;
   html += fmt::format("<h2>Time</h2>\n<table><tr><th>analysis</th><th>seconds</th></tr>\n{}<tr><td>report</td><td>{:.1f}</td></tr></table>\n", timing, total);
   html += "</body></html>\n";

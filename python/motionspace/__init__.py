@@ -19,6 +19,7 @@ from ._motionspace import (  # noqa: F401
     __version__,
     anchor_dataset,
     extract_cycles,
+    generation_score,
     import_amass,
     import_bvh,
     load_dataset,

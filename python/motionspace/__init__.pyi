@@ -59,13 +59,20 @@ class MotionSpace:
         """(mu [S,Z], sigma [S,Z]) of a dataset, or of theta [S,N,J,6], gamma [S,N,3], tau [S,N]."""
     def decode(self, z: torch.Tensor, betas: Optional[torch.Tensor] = None, out: Optional[str] = None) -> Motion:
         """z [S,Z], betas None | [NB] | [S,k] → motion dict. Differentiable."""
-    def sample(self, count: int = 8, betas: Optional[torch.Tensor] = None, seed: int = 0, out: Optional[str] = None) -> Motion:
-        """With `out`, also written (npz + glb per motion; paths in "files")."""
+    def sample(self, count: int = 8, betas: Optional[torch.Tensor] = None, seed: int = 0, out: Optional[str] = None,
+               prior: str = "fitted") -> Motion:
+        """z from the run's fitted prior ("fitted") or N(0, I) ("standard"); with `out`, also written (npz + glb per motion; paths in "files")."""
     def interpolate(self, data: PathOrDataset, source: Union[int, str], target: Union[int, str], steps: int = 7,
                     out: Optional[str] = None) -> Motion:
         """Motion dict of `steps` motions and k [steps]."""
     def meshes(self, motion: Motion, betas: Optional[torch.Tensor] = None) -> torch.Tensor:
         """[S,N,V,3]"""
+    def plausibility(self, motion: Motion, betas: Optional[torch.Tensor] = None, floor_y: Optional[float] = None,
+                     fps: float = 30.0) -> Dict[str, Any]:
+        """{"playback": {measure: [S]}, "anchors": {measure: [S]}, "floor_y": float} (docs/plausibility.md)."""
+    @property
+    def prior(self) -> str:
+        """What sample() draws z from."""
     def write(self, out: str, motion: Motion, betas: Optional[torch.Tensor] = None, prefix: str = "motion",
               glb: bool = True, meshes: str = "", fps: float = 30.0) -> List[str]: ...
     def complete(self, scans: Optional[Union[str, PathLike, Sequence[Union[torch.Tensor, str, PathLike]]]] = None,
@@ -82,6 +89,8 @@ class MotionSpace:
                  out: Optional[str] = None) -> Dict[str, Any]:
         """The CLI's `complete` options. scans: [P_f,3] per frame or files; markers [F,K,3] or a file; times [F] s or a file. Returns a motion dict with z, vertices [N,V,3], residual_mm, loss, seconds, report."""
 
+def generation_score(train: Motion, real: Motion, samples: Motion, feature_dims: int = 32, neighbours: int = 3) -> Dict[str, Any]:
+    """fid, reference_fid, precision, recall, diversity, data_diversity, and (p10, p50, p90) distributions (docs/plausibility.md)."""
 def load_dataset(path: Union[str, PathLike]) -> Dataset: ...
 def save_dataset(path: Union[str, PathLike], data: Dataset) -> None: ...
 def import_bvh(files: Union[str, PathLike, Sequence[Union[str, PathLike]]], body: Union[str, BodyModel] = "procedural",

@@ -5,6 +5,8 @@
 #include <filesystem>
 
 #include "bindings.h"
+#include "motionspace/analysis/generation.h"
+#include "motionspace/analysis/motion_quality.h"
 #include "motionspace/analysis/structure.h"
 #include "motionspace/body/body_spec.h"
 #include "motionspace/complete/completion.h"
@@ -66,7 +68,13 @@ torch::Tensor betas_for(const BodyModelImpl& body, const py::object& betas, int6
                           shape_to_string(b.sizes()));
   return b.size(1) == nb ? b.contiguous() : torch::cat({b, torch::zeros({count, nb - b.size(1)}, b.options())}, 1);
 }
-torch::Tensor betas_for(const MotionSpace& s, const py::object& betas, int64_t count) { return betas_for(*s.body, betas, count); }
+/// The same for a trained space, whose default body is the mean of its training bodies (zeros
+/// for a run that keeps none): β = 0 may be far from every body the decoder was trained on.
+torch::Tensor betas_for(const MotionSpace& s, const py::object& betas, int64_t count) {
+  if (!betas.is_none() || !s.trained.prior.has_betas()) return betas_for(*s.body, betas, count);
+  const torch::Tensor mean = s.trained.prior.mean_betas();
+  return betas_for(*s.body, py::cast(mean.narrow(0, 0, std::min(mean.size(0), s.body->num_betas()))), count);
+}
 
 /// An anchored dataset argument: a dict (as load_dataset gives) or a path (raw files are anchored).
 AnchoredDataset to_anchored(MotionSpace& s, const py::object& data) {
@@ -96,11 +104,20 @@ py::dict decode(MotionSpace& s, const torch::Tensor& z, const py::object& betas)
   return motion_dict(s.trained.model->decode(z.to(s.device), b), b);
 }
 
-py::dict sample(MotionSpace& s, int64_t count, const py::object& betas, uint64_t seed) {
+py::dict sample(MotionSpace& s, int64_t count, const py::object& betas, uint64_t seed, const std::string& prior) {
+  if (prior != "fitted" && prior != "standard") throw py::value_error("sample: prior must be 'fitted' or 'standard', got '" + prior + "'");
   auto generator = at::detail::createCPUGenerator(seed);
-  const auto z = torch::randn({count, s.latent_dim()}, generator, torch::kFloat).to(s.device);
+  const LatentPrior& p = prior == "standard" ? LatentPrior::standard_normal(s.latent_dim()) : s.trained.prior;
+  const auto z = p.sample(count, generator).to(s.device);
+  // Without a body, training bodies drawn as `motionspace sample` draws them (the seed + 7).
+  auto body_generator = at::detail::createCPUGenerator(seed + 7);
+  py::object b = betas;
+  if (betas.is_none() && s.trained.prior.has_betas()) {
+    const torch::Tensor drawn = s.trained.prior.sample_betas(count, body_generator);
+    b = py::cast(drawn.narrow(1, 0, std::min(drawn.size(1), s.body->num_betas())).contiguous());
+  }
   torch::NoGradGuard no_grad;
-  py::dict d = decode(s, z, betas);
+  py::dict d = decode(s, z, b);
   d["z"] = z;
   return d;
 }
@@ -123,6 +140,60 @@ py::dict interpolate(MotionSpace& s, const py::object& data, const py::object& s
   py::dict out = motion_dict(m, betas);
   out["k"] = torch::linspace(0, 1, steps);
   return out;
+}
+
+py::dict plausibility_dict(const Plausibility& p) {
+  py::dict d;
+  const std::vector<std::pair<const char*, torch::Tensor>> fields = {
+      {"skating_ratio", p.skating_ratio},       {"foot_skate_cm_per_frame", p.foot_skate_cm_per_frame}, {"penetration_freq", p.penetration_freq},
+      {"penetration_mm", p.penetration_mm},     {"float_mm", p.float_mm},                               {"jerk", p.jerk},
+      {"slip_cm_s", p.slip_cm_s},               {"contact_fraction", p.contact_fraction}};
+  for (const auto& [key, value] : fields) d[key] = value;
+  return d;
+}
+
+/// `eval plausibility`'s measures of one motion dict (per motion, both samplings).
+py::dict plausibility_of(MotionSpace& s, const py::dict& motion, const py::object& betas, const py::object& floor_y, double fps) {
+  const DecodedMotion m = motion_from(motion);
+  const py::object b = betas.is_none() && motion.contains("betas") ? py::object(motion["betas"]) : betas;
+  const torch::Tensor bt = betas_for(s, b, m.theta.size(0));
+  PlausibilityOptions o;
+  o.fps = fps;
+  o.floor_y = floor_y.is_none() ? estimate_floor(*s.body, m, bt) : floor_y.cast<double>();
+  const PlausibilityReport r = plausibility(*s.body, m, bt, o);
+  py::dict d;
+  d["playback"] = plausibility_dict(r.playback);
+  d["anchors"] = plausibility_dict(r.anchors);
+  d["floor_y"] = o.floor_y;
+  return d;
+}
+
+/// `eval generation`'s scores of samples against real motions in the feature space of `train`.
+py::dict generation_of(const py::dict& train, const py::dict& real, const py::dict& samples, int64_t feature_dims, int64_t neighbours) {
+  GenerationOptions o;
+  o.feature_dims = feature_dims;
+  o.neighbours = neighbours;
+  const GenerationScore g = generation_score(motion_from(train), motion_from(real), motion_from(samples), o);
+  auto percentiles = [](const Percentiles& p) { return py::make_tuple(p.p10, p.p50, p.p90); };
+  auto stats = [&](const MotionStatistics& m) {
+    py::dict d;
+    d["duration_s"] = percentiles(m.duration_s);
+    d["displacement_m"] = percentiles(m.displacement_m);
+    d["pelvis_range_m"] = percentiles(m.pelvis_range_m);
+    return d;
+  };
+  py::dict d;
+  d["fid"] = g.fid;
+  d["reference_fid"] = g.reference_fid;
+  d["precision"] = g.precision;
+  d["recall"] = g.recall;
+  d["reference_precision"] = g.reference_precision;
+  d["reference_recall"] = g.reference_recall;
+  d["diversity"] = g.diversity;
+  d["data_diversity"] = g.data_diversity;
+  d["samples"] = stats(g.samples);
+  d["data"] = stats(g.data);
+  return d;
 }
 
 torch::Tensor meshes(MotionSpace& s, const py::dict& motion, const py::object& betas) {
@@ -323,11 +394,12 @@ D(z, β): a motion dict theta [S,N,J,6], gamma [S,N,3], tau [S,N], betas [S,NB];
 `out`, also writes OUT/decoded_000.npz + .glb … (as the CLI) and lists them in "files".)doc")
       .def(
           "sample",
-          [](MotionSpace& s, int64_t count, const py::object& betas, uint64_t seed, const py::object& out) {
-            return written_if_asked(s, sample(s, count, betas, seed), out, "sample");
+          [](MotionSpace& s, int64_t count, const py::object& betas, uint64_t seed, const py::object& out, const std::string& prior) {
+            return written_if_asked(s, sample(s, count, betas, seed, prior), out, "sample");
           },
-          py::arg("count") = 8, py::arg("betas") = py::none(), py::arg("seed") = 0, py::arg("out") = py::none(),
-          "z ~ N(0, I) decoded: a motion dict with z [S,Z]; with `out`, written as `motionspace sample` writes it.")
+          py::arg("count") = 8, py::arg("betas") = py::none(), py::arg("seed") = 0, py::arg("out") = py::none(), py::arg("prior") = "fitted",
+          "z drawn from the run's fitted prior (prior='fitted', RUN/prior.npz; N(0, I) for a run without one) or from N(0, I) "
+          "(prior='standard'), decoded: a motion dict with z [S,Z]; with `out`, written as `motionspace sample` writes it.")
       .def(
           "interpolate",
           [](MotionSpace& s, const py::object& data, const py::object& source, const py::object& target, int64_t steps, const py::object& out) {
@@ -339,6 +411,14 @@ Decodes ((1-k) z_s + k z_t, (1-k) β_s + k β_t) for `steps` k in [0, 1] between
 "walk:exhausted": the most typical match): a motion dict with k [steps] (Section 4.3); with `out`,
 also written (npz + glb per step).)doc")
       .def("meshes", &meshes, py::arg("motion"), py::arg("betas") = py::none(), "The anchor meshes [S,N,V,3] of a motion dict.")
+      .def("plausibility", &plausibility_of, py::arg("motion"), py::arg("betas") = py::none(), py::arg("floor_y") = py::none(), py::arg("fps") = 30.0,
+           R"doc(
+Foot plausibility of a motion dict, as `motionspace eval plausibility` measures it: a dict with
+"playback" (at `fps`) and "anchors" (at τ), each of skating_ratio (GMD), foot_skate_cm_per_frame
+(NeMF), penetration_freq, penetration_mm, float_mm, jerk, slip_cm_s, contact_fraction [S], and
+"floor_y" (given, else the 10th percentile of the lowest foot vertex over the motions' anchors).)doc")
+      .def_property_readonly("prior", [](const MotionSpace& s) { return s.trained.prior.description(); },
+                             "What sample() draws z from: the run's fitted mixture (RUN/prior.npz) or N(0, I).")
       .def("write", &write, py::arg("out"), py::arg("motion"), py::arg("betas") = py::none(), py::arg("prefix") = "motion", py::arg("glb") = true,
            py::arg("meshes") = "", py::arg("fps") = 30.0, R"doc(
 Writes OUT/PREFIX_000.npz (AMASS-style), .glb (animated, skinned) and optionally every anchor mesh
@@ -388,6 +468,12 @@ Writes a motion dict (theta [S,N,24,6], gamma [S,N,3], tau [S,N], betas) on any 
 CLI writes motions: OUT/PREFIX_000.npz (AMASS-style), .glb (animated, skinned: the four largest
 skinning weights per vertex, renormalised, keys at the anchors' τ), optionally anchor meshes.
 Returns the paths.)doc");
+  m.def("generation_score", &generation_of, py::arg("train"), py::arg("real"), py::arg("samples"), py::arg("feature_dims") = 32,
+        py::arg("neighbours") = 3, R"doc(
+Scores motion dicts of samples against real (held-out) motions as `motionspace eval generation`
+does, in the feature space fitted on `train` (standardised χ, blocks at equal variance, principal
+directions): fid, reference_fid (train vs real), precision, recall, diversity, data_diversity, and
+the (p10, p50, p90) of duration_s, displacement_m, pelvis_range_m for "samples" and "data".)doc");
   m.def("train", &train_space, py::arg("config"), py::arg("data"), py::arg("out"), py::arg("callback") = py::none(), py::arg("resume") = false,
         py::arg("device") = "cpu", R"doc(
 Trains a motion space (Section 3.3) on `data` (an anchored or raw dataset path, or an anchored

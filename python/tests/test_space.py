@@ -15,7 +15,7 @@ from test_data import assert_same_npz
 
 
 def test_run_folder_and_summary(run_dir):
-    for name in ("config.json", "split.json", "log.jsonl", "last.pt", "best.pt", "data.json"):
+    for name in ("config.json", "split.json", "log.jsonl", "last.pt", "best.pt", "data.json", "prior.npz"):
         assert (run_dir / name).exists(), name
     space = ms.MotionSpace.load(str(run_dir))
     assert space.latent_dim == 8 and space.num_anchors == 20
@@ -63,6 +63,29 @@ def test_sample_written_as_the_cli_writes_it(tmp_path, run_dir):
     for name in ("sample_000.npz", "sample_001.npz"):
         assert_same_npz(tmp_path / "cli" / name, tmp_path / "py" / name)
         assert_same_npz(tmp_path / "cli" / name, tmp_path / "asked" / name)
+
+
+def test_samples_come_from_the_fitted_prior_and_are_scored(run_dir, anchored_path):
+    space = ms.MotionSpace.load(str(run_dir))
+    assert space.prior.startswith("Gaussian mixture"), space.prior
+    fitted = space.sample(64, seed=1)
+    standard = space.sample(64, seed=1, prior="standard")
+    # N(0, I) draws what torch.randn draws with the same seed; the fitted prior lies where the data's codes are.
+    assert torch.equal(standard["z"], torch.randn(64, 8, generator=torch.Generator().manual_seed(1)))
+    data = ms.load_dataset(anchored_path)
+    mu, _ = space.encode(data)
+    to_data = lambda z: torch.cdist(z, mu).min(dim=1).values.mean().item()  # noqa: E731
+    assert to_data(fitted["z"]) < to_data(standard["z"]), (to_data(fitted["z"]), to_data(standard["z"]))
+    with pytest.raises(ValueError, match="prior must be"):
+        space.sample(2, prior="uniform")
+    real = {k: data[k] for k in ("theta", "gamma", "tau")}
+    score = ms.generation_score(real, real, fitted, feature_dims=8)
+    assert score["reference_fid"] < 1e-6 and 0.0 <= score["precision"] <= 1.0 and score["fid"] > 0.0
+    assert len(score["samples"]["duration_s"]) == 3
+    quality = space.plausibility(real, data["betas"])
+    assert set(quality) == {"playback", "anchors", "floor_y"}
+    assert quality["playback"]["skating_ratio"].shape == (48,)
+    assert bool((quality["anchors"]["penetration_freq"] >= 0).all())
 
 
 def test_interpolation_endpoints_decode_the_endpoints(run_dir, anchored_path):

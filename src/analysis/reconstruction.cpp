@@ -126,6 +126,16 @@ DecodedMotion PcaBaseline::decode(const torch::Tensor& c) const {
 
 DecodedMotion PcaBaseline::reconstruct(const AnchoredDataset& data) const { return decode(project(data)); }
 
+DecodedMotion PcaBaseline::sample(int64_t count, at::Generator& generator) const {
+  auto c = torch::randn({count, components()}, generator, torch::kFloat) * coefficient_std_.to(torch::kCPU);
+  DecodedMotion m = decode(c.to(basis_.device()));
+  // From τ₁ = 0 by the decoded steps, each at least 1 ms: a linear model does not keep them positive.
+  const int64_t N = m.tau.size(1);
+  auto steps = (m.tau.narrow(1, 1, N - 1) - m.tau.narrow(1, 0, N - 1)).clamp_min(1e-3);
+  m.tau = torch::cat({torch::zeros_like(m.tau.narrow(1, 0, 1)), steps.cumsum(1)}, 1).contiguous();
+  return m;
+}
+
 const ReconstructionError& ReconstructionComparison::at(const std::string& key) const {
   for (const auto& r : rows)
     if (r.key == key) return r.error;

@@ -12,19 +12,6 @@
 
 namespace motionspace {
 
-std::pair<torch::Tensor, torch::Tensor> encode_dataset(CvaeImpl& model, const AnchoredDataset& data, torch::Device device, int64_t batch) {
-  torch::NoGradGuard no_grad;
-  model.eval();
-  std::vector<torch::Tensor> mu, sigma;
-  for (int64_t s = 0; s < data.size(); s += batch) {
-    const int64_t n = std::min(batch, data.size() - s);
-    auto [m, lv] = model.encode(data.theta.narrow(0, s, n).to(device), data.gamma.narrow(0, s, n).to(device), data.tau.narrow(0, s, n).to(device));
-    mu.push_back(m.to(torch::kCPU));
-    sigma.push_back(torch::exp(0.5 * lv).to(torch::kCPU));
-  }
-  return {torch::cat(mu), torch::cat(sigma)};
-}
-
 torch::Tensor posterior_scaled(const torch::Tensor& mu, const torch::Tensor& sigma) {
   TORCH_CHECK(mu.dim() == 2 && mu.sizes() == sigma.sizes(), "posterior_scaled: expected mu and sigma [S,Z], got ", mu.sizes(), " and ", sigma.sizes());
   return mu / sigma.mean(0, true).clamp_min(1e-8);

@@ -1,5 +1,7 @@
 #include "motionspace/model/cvae.h"
 
+#include "motionspace/data/motion_dataset.h"
+
 #include "motionspace/model/linear.h"
 
 #include <torch/csrc/autograd/autograd.h>
@@ -420,6 +422,19 @@ std::pair<DecodedMotion, torch::Tensor> interpolate_motions(CvaeImpl& model, con
 
 torch::Tensor kl_divergence(const torch::Tensor& mu, const torch::Tensor& logvar) {
   return (-0.5 * (1 + logvar - mu.pow(2) - logvar.exp()).sum(1)).mean();
+}
+
+std::pair<torch::Tensor, torch::Tensor> encode_dataset(CvaeImpl& model, const AnchoredDataset& data, torch::Device device, int64_t batch) {
+  torch::NoGradGuard no_grad;
+  model.eval();
+  std::vector<torch::Tensor> mu, sigma;
+  for (int64_t s = 0; s < data.size(); s += batch) {
+    const int64_t n = std::min(batch, data.size() - s);
+    auto [m, lv] = model.encode(data.theta.narrow(0, s, n).to(device), data.gamma.narrow(0, s, n).to(device), data.tau.narrow(0, s, n).to(device));
+    mu.push_back(m.to(torch::kCPU));
+    sigma.push_back(torch::exp(0.5 * lv).to(torch::kCPU));
+  }
+  return {torch::cat(mu), torch::cat(sigma)};
 }
 
 }  // namespace motionspace

@@ -127,6 +127,42 @@ std::pair<torch::Tensor, torch::Tensor> interpolate_anchors(const torch::Tensor&
   return {R, (1 - a) * trans.index_select(0, i0) + a * trans.index_select(0, i1)};
 }
 
+std::pair<torch::Tensor, torch::Tensor> interpolate_anchor_batch(const torch::Tensor& rotations, const torch::Tensor& trans,
+                                                                 const torch::Tensor& tau, const torch::Tensor& times) {
+  TORCH_CHECK(rotations.dim() == 5 && trans.dim() == 3 && tau.dim() == 2 && times.dim() == 2 && rotations.size(0) == tau.size(0) &&
+                  trans.size(0) == tau.size(0) && times.size(0) == tau.size(0) && rotations.size(1) == tau.size(1) &&
+                  trans.size(1) == tau.size(1) && tau.size(1) >= 2,
+              "interpolate_anchor_batch: expected rotations [B,N,J,3,3], trans [B,N,3], tau [B,N] (N >= 2), times [B,T], got ",
+              rotations.sizes(), ", ", trans.sizes(), ", ", tau.sizes(), ", ", times.sizes());
+  const int64_t B = tau.size(0), N = tau.size(1), J = rotations.size(2), T = times.size(1);
+  auto t = torch::minimum(torch::maximum(times.to(tau.options()), tau.narrow(1, 0, 1)), tau.narrow(1, N - 1, 1));
+  auto i1 = torch::searchsorted(tau.contiguous(), t.contiguous(), false, true).clamp(1, N - 1);  // [B,T]
+  auto i0 = i1 - 1;
+  auto t0 = tau.gather(1, i0), t1 = tau.gather(1, i1);
+  auto alpha = ((t - t0) / (t1 - t0).clamp_min(1e-9)).clamp(0, 1);
+  auto q = matrix_to_quaternion(rotations);  // [B,N,J,4]
+  auto at_frames = [&](const torch::Tensor& x, const torch::Tensor& idx) {  // x [B,N,…] at idx [B,T] → [B,T,…]
+    std::vector<int64_t> view = {B, T}, shape = {B, T};
+    for (int64_t d = 2; d < x.dim(); ++d) view.push_back(1), shape.push_back(x.size(d));
+    return x.gather(1, idx.view(view).expand(shape));
+  };
+  auto R = quaternion_to_matrix(quaternion_slerp(at_frames(q, i0), at_frames(q, i1), alpha.unsqueeze(-1).expand({B, T, J})));
+  auto a = alpha.unsqueeze(-1).to(trans.options());
+  return {R, (1 - a) * at_frames(trans, i0) + a * at_frames(trans, i1)};
+}
+
+std::pair<torch::Tensor, torch::Tensor> playback_times(const torch::Tensor& tau, double fps) {
+  TORCH_CHECK(fps > 0 && std::isfinite(fps), "playback_times: fps must be positive, got ", fps);
+  TORCH_CHECK(tau.dim() == 2 && tau.size(1) >= 2, "playback_times: expected tau [B,N], got ", tau.sizes());
+  TORCH_CHECK(torch::isfinite(tau).all().item<bool>(), "playback_times: expected finite timestamps");
+  auto duration = tau.select(1, -1).to(torch::kDouble).clamp_min(0.0);
+  // The frames `playback` gives each motion: ⌊τₙ·fps + 10⁻³⌋ + 1.
+  auto frames = (duration * fps + 1e-3).floor() + 1;
+  const int64_t T = std::max<int64_t>(frames.max().item<int64_t>(), 4);  // third differences need 4
+  auto index = torch::arange(T, duration.options()).unsqueeze(0);
+  return {(index / fps).to(tau.options()).expand({tau.size(0), T}).contiguous(), index < frames.unsqueeze(1)};
+}
+
 RawMotion resample(const RawMotion& m, double fps) {
   TORCH_CHECK(fps > 0 && std::isfinite(fps), "resample: fps must be positive, got ", fps);
   if (std::abs(fps - m.fps) < 1e-9 || m.num_frames() < 2) return m;

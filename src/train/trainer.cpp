@@ -151,6 +151,8 @@ void TrainConfig::validate() const {
   if (spatial_vertices < 0) fail("spatial_vertices must be >= 0");
   if (!(grad_clip >= 0)) fail("grad_clip must be >= 0");
   if (init_components < 0) fail("init_components must be >= 0");
+  if (!(contact_weight >= 0 && std::isfinite(contact_weight))) fail("contact_weight must be >= 0");
+  if (contact_weight > 0 && model.num_joints() < 12) fail("contact_weight needs the SMPL joint layout (ankles 7, 8 and feet 10, 11)");
   gradnorm.validate();
 }
 
@@ -161,7 +163,8 @@ json TrainConfig::to_json() const {
           {"lr_final_fraction", lr_final_fraction}, {"kl_weight", kl_weight}, {"kl_squared", kl_squared},
           {"gradnorm", {{"alpha", gradnorm.alpha}, {"lr", gradnorm.lr}, {"enabled", gradnorm.enabled}, {"min_weight", gradnorm.min_weight}}},
           {"val_fraction", val_fraction}, {"seed", seed}, {"spatial_vertices", spatial_vertices}, {"grad_clip", grad_clip},
-          {"morphology_init", morphology_init}, {"init_components", init_components}, {"augment_mirror", augment_mirror}, {"body", body}};
+          {"morphology_init", morphology_init}, {"init_components", init_components}, {"augment_mirror", augment_mirror},
+          {"contact_weight", contact_weight}, {"body", body}};
 }
 
 namespace {
@@ -208,7 +211,7 @@ TrainConfig TrainConfig::from_json(const json& j) {
   TrainConfig c;
   require_known_keys(j, {"model", "epochs_phase1", "epochs_phase2", "batch_size", "lr", "lr_phase2", "lr_final_fraction", "kl_weight",
                          "kl_squared", "gradnorm", "val_fraction", "seed", "spatial_vertices", "grad_clip", "morphology_init",
-                         "init_components", "augment_mirror", "body"},
+                         "init_components", "augment_mirror", "contact_weight", "body"},
                      "");
   if (j.contains("model")) {
     const auto& m = j["model"];
@@ -247,6 +250,7 @@ TrainConfig TrainConfig::from_json(const json& j) {
   read_key(j, "", "init_components", c.init_components);
   read_key(j, "", "grad_clip", c.grad_clip);
   read_key(j, "", "augment_mirror", c.augment_mirror);
+  read_key(j, "", "contact_weight", c.contact_weight);
   read_key(j, "", "body", c.body);
   c.validate();
   return c;
@@ -261,6 +265,7 @@ std::string TrainSummary::brief_report() const {
     << "phase 2: " << epochs_phase2 << " epochs, best validation error " << best_val_mm_phase2 << " mm, step " << step_ms_phase2
     << " ms (GradNorm " << gradnorm_ms_phase2 << " ms)\n"
     << "time: " << seconds << " s" << (interrupted ? " (interrupted; resume with --resume)" : "");
+  if (!prior.empty()) s << "\nsample prior: " << prior;
   if (world_size > 1)
     s << "\ndata-parallel: rank " << rank << " of " << world_size << ", all-reduce " << communication_ms_phase1 << " ms per phase-1 step, "
       << communication_ms_phase2 << " ms per phase-2 step, parameters fingerprint " << fmt::format("{:#018x}", parameters_fingerprint);
@@ -631,6 +636,13 @@ TrainSummary TrainingRun::finish(bool completed, Clock::time_point start) {
     if (config_.epochs_phase2 == 0 && writes())
       fs::copy_file(fs::path(run_.run_dir) / "phase1_best.pt", fs::path(run_.run_dir) / "best.pt", fs::copy_options::overwrite_existing);
     if (writes()) write_file_atomically((fs::path(run_.run_dir) / "config.json").string(), config_.to_json().dump(2) + "\n");
+    if (writes()) {
+      try {
+        summary.prior = fit_run_prior(run_.run_dir, data_.train_part, run_.device).description();
+      } catch (const std::exception& e) {  // the training is done: sample falls back to N(0, I)
+        summary.prior = std::string("not fitted (") + e.what() + "): z ~ N(0, I)";
+      }
+    }
     summary.epochs_phase1 = config_.epochs_phase1;
     summary.epochs_phase2 = config_.epochs_phase2;
     summary.best_val_mm_phase1 = st_.best_phase1;
@@ -660,6 +672,7 @@ TrainSummary train(const AnchoredDataset& data, BodyModelImpl& body, const Train
   if (!run.communicator || run.communicator->rank() == 0) {  // only rank 0 writes
     fs::create_directories(run.run_dir);
     remove_stale_temporaries(run.run_dir);  // a killed run's half-written checkpoint
+    if (!run.resume) fs::remove(fs::path(run.run_dir) / "prior.npz");  // an earlier run's
   }
   TrainingRun training(data, body, config, run);
   if (run.resume) training.resume();
@@ -730,7 +743,24 @@ TrainedModel load_trained_model(const std::string& run_dir, const std::string& w
   load_model_from(a, *t.model, path);
   t.model->to(device);
   t.model->eval();
+  const fs::path prior = fs::path(run_dir) / "prior.npz";
+  if (which == "best" && fs::exists(prior)) {
+    t.prior = LatentPrior::load(prior.string());
+    if (t.prior.latent_dim() != t.config.model.latent_dim())
+      throw ParseError(prior.string(), "means", fmt::format("expected dim(z) = {} (the model's), got {}", t.config.model.latent_dim(), t.prior.latent_dim()));
+  } else {
+    t.prior = LatentPrior::standard_normal(t.config.model.latent_dim());
+  }
   return t;
+}
+
+LatentPrior fit_run_prior(const std::string& run_dir, const AnchoredDataset& train_part, torch::Device device, const LatentPriorOptions& options) {
+  fs::remove(fs::path(run_dir) / "prior.npz");  // a stale or corrupt one is replaced, never read
+  TrainedModel t = load_trained_model(run_dir, "best", device);
+  const auto [mu, sigma] = encode_dataset(*t.model, train_part, device);
+  LatentPrior prior = LatentPrior::fit(mu, sigma, options, train_part.betas);
+  prior.save((fs::path(run_dir) / "prior.npz").string());
+  return prior;
 }
 
 }  // namespace motionspace

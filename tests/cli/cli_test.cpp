@@ -159,6 +159,12 @@ TEST(Cli, TrainThenUseTheSpace) {
   r = run("train --data " + dir + "/a.npz --out " + dir + "/run --config " + dir + "/cfg.json");
   ASSERT_EQ(r.code, 0) << r.output;
   EXPECT_NE(r.output.find("phase 2: 1 epochs"), std::string::npos) << r.output;
+  EXPECT_TRUE(std::filesystem::exists(dir + "/run/prior.npz")) << "training fits the prior sample draws from";
+  r = run("prior --model " + dir + "/run --components 1");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("Gaussian mixture, 1 component, full covariances"), std::string::npos) << r.output;
+  r = run("sample --model " + dir + "/run --count 2 --prior standard --no-glb --out " + dir + "/standard");
+  ASSERT_EQ(r.code, 0) << r.output;
   r = run("encode --model " + dir + "/run --data " + dir + "/a.npz --out " + dir + "/codes.npz");
   ASSERT_EQ(r.code, 0) << r.output;
   auto codes = NpzFile::load(dir + "/codes.npz");
@@ -217,7 +223,8 @@ TEST(Cli, TrainThenUseTheSpace) {
     std::stringstream ss;
     ss << in.rdbuf();
     const std::string html = ss.str();
-    for (const char* id : {"id=\"recon\"", "id=\"structure\"", "id=\"interpolate\"", "id=\"morphology\"", "interpolate/metrics.json"})
+    for (const char* id : {"id=\"recon\"", "id=\"structure\"", "id=\"interpolate\"", "id=\"morphology\"", "interpolate/metrics.json",
+                           "id=\"generation\"", "id=\"plausibility\"", "ours, z ~ N(0, I)"})
       EXPECT_NE(html.find(id), std::string::npos) << id;
     EXPECT_EQ(html.find("failed"), std::string::npos) << html;
     std::ifstream mi(dir + "/report/interpolate/metrics.json");
@@ -235,6 +242,24 @@ TEST(Cli, TrainThenUseTheSpace) {
     const auto g = nlohmann::json::parse(sm.str());
     ASSERT_EQ(g["components"].size(), 2u);
     EXPECT_GT(g["components"][0]["plus"]["distance_to_swap_mm"]["max"].get<double>(), 0.0);
+    // Generation and plausibility: the metrics.json keys the docs promise.
+    std::ifstream mg(dir + "/report/generation/metrics.json");
+    std::stringstream sg;
+    sg << mg.rdbuf();
+    const auto gen = nlohmann::json::parse(sg.str());
+    for (const char* k : {"fid", "precision", "recall", "diversity", "data_diversity"}) EXPECT_TRUE(gen["generation"][k].is_number()) << k;
+    EXPECT_GE(gen["generation"]["precision"].get<double>(), 0.0);
+    EXPECT_LE(gen["generation"]["recall"].get<double>(), 1.0);
+    EXPECT_EQ(gen["generation"]["sample_count"].get<int>(), 200);
+    std::ifstream mp(dir + "/report/plausibility/metrics.json");
+    std::stringstream sp;
+    sp << mp.rdbuf();
+    const auto pl = nlohmann::json::parse(sp.str());
+    for (const char* row : {"ground_truth", "reconstruction", "samples", "pca_samples", "interp_ours", "interp_pca", "interp_slerp"})
+      for (const char* k : {"skating_ratio", "foot_skate_cm_per_frame", "penetration_freq", "penetration_mm", "float_mm", "jerk"}) {
+        EXPECT_TRUE(pl["plausibility"][row][k].is_number()) << row << "." << k;
+        EXPECT_TRUE(pl["plausibility"][row]["anchors"][k].is_number()) << row << ".anchors." << k;
+      }
   }
   expect_error("eval interpolate --model " + dir + "/run --data " + dir + "/a.npz --from nosuchaction --to 1 --out " + dir + "/x",
                {"--from", "no motion matches 'nosuchaction'"});

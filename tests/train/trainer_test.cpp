@@ -171,6 +171,33 @@ TEST(Trainer, ANonFiniteStepChangesNothingAndDivergenceStopsWithAnError) {
   }
 }
 
+TEST(Trainer, TheContactTermIsAddedInPhaseTwoOnlyWhenWeighted) {
+  auto data = small_data(16, 2, 12);
+  TrainConfig config = tiny_config();
+  config.model.num_anchors(12).num_joints(data.theta.size(2));
+  const auto stats = MotionStats::from_data(data.theta, data.gamma, data.tau, config.init_components, data.betas.narrow(1, 0, config.model.beta_dim()));
+  const MotionBatch batch{data.theta, data.gamma, data.tau, data.betas};
+  for (const double weight : {0.0, 50.0}) {
+    config.contact_weight = weight;
+    torch::manual_seed(0);
+    Cvae model(config.model);
+    model->set_stats(stats);
+    TrainStep step(model, *test::procedural_body(), config, stats, torch::kCPU);
+    EXPECT_EQ(step.run(batch).parts.count("contact"), 0u) << "phase 1 has no contact term";
+    step.start_phase(2);
+    const StepLosses s = step.run(batch);
+    ASSERT_FALSE(s.skipped);
+    ASSERT_EQ(s.parts.count("contact"), weight > 0 ? 1u : 0u);
+    if (weight > 0) {
+      const double contact = s.parts.at("contact").item<double>();
+      EXPECT_GT(contact, 0.0);
+      EXPECT_GT(s.total.item<double>(), weight * contact);  // the weighted terms and the KL come on top
+    }
+  }
+  config.contact_weight = -1;
+  EXPECT_THROW(config.validate(), std::invalid_argument);
+}
+
 TEST(Trainer, MirrorAugmentationDoublesTheTrainingSplitOnly) {
   auto data = small_data(40, 5, 20);
   TrainConfig c = tiny_config();

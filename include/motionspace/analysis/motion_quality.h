@@ -17,6 +17,10 @@
 ///    joints and anchors (m/s³).
 #include <torch/types.h>
 
+#include <string>
+#include <utility>
+#include <vector>
+
 #include "motionspace/body/body_model.h"
 #include "motionspace/model/cvae.h"
 
@@ -48,7 +52,64 @@ double estimate_ground(const torch::Tensor& vertices);
 MotionQuality motion_quality(BodyModelImpl& body, const DecodedMotion& m, const torch::Tensor& betas, const MotionQualityOptions& options = {});
 
 /// Jerk of point trajectories sampled at non-uniform times: third divided differences.
-/// @param[in] x [B,N,P,3] @param[in] tau [B,N] increasing, N ≥ 4 @return [B] mean ‖jerk‖ (units/s³)
-torch::Tensor mean_jerk(const torch::Tensor& x, const torch::Tensor& tau);
+/// @param[in] x [B,N,P,3] @param[in] tau [B,N] increasing, N ≥ 4
+/// @param[in] valid optional [B,N] bool: frames past a motion's end (padding) are left out
+/// @return [B] mean ‖jerk‖ (units/s³) over the differences whose four frames are valid
+torch::Tensor mean_jerk(const torch::Tensor& x, const torch::Tensor& tau, const torch::Tensor& valid = {});
+
+/// Vertices skinned mostly by the ankles and feet (SMPL joints 7, 8, 10, 11): the feet's surface.
+/// @return [K] int64 on the body's device
+torch::Tensor foot_vertex_ids(BodyModelImpl& body);
+
+/// Contact slip of the lowest foot vertex (see the file comment) on frames at any times.
+/// @param[in] feet [B,T,K,3] foot vertices @param[in] times [B,T] @param[in] valid [B,T] bool
+/// @param[in] top contact when below this height (m)
+/// @return {mean slip in contact (cm/s) [B], share of valid steps in contact [B]} (float64, CPU)
+std::pair<torch::Tensor, torch::Tensor> contact_slip(const torch::Tensor& feet, const torch::Tensor& times, const torch::Tensor& valid, double top);
+
+/// Options of `plausibility`: the thresholds of the measures' sources (docs/plausibility.md).
+struct PlausibilityOptions {
+  double fps = 30.0;                ///< playback rate of the per-frame measures
+  double floor_y = 0.0;             ///< ground height (m); `estimate_floor` from real motions
+  double gmd_contact_height = 0.05; ///< GMD: a foot joint within this of the motion's lowest joint is in contact (m)
+  double gmd_speed = 0.5;           ///< GMD: a contact foot faster than this skates (m/s)
+  int gmd_window = 5;               ///< GMD: frames of the centred moving average of the speed
+  double nemf_ankle_height = 0.08;  ///< NeMF: contact height H of the ankle joints (m)
+  double nemf_toe_height = 0.04;    ///< NeMF: contact height H of the foot (toe) joints (m)
+  double penetration_tolerance = 0.01;  ///< a foot below the floor by more than this penetrates (m)
+  double stance_speed = 0.15;       ///< stance: a foot joint slower than this in 3D (m/s)
+  double contact_height = 0.03;     ///< contact slip: the lowest foot vertex within this of the floor (m)
+  int64_t batch = 64;               ///< motions evaluated at once
+  /// Throws std::invalid_argument on bad values.
+  void validate() const;
+};
+
+/// Per-motion plausibility, all [B] float64 on the CPU.
+struct Plausibility {
+  torch::Tensor skating_ratio;            ///< GMD: share of frame steps where a contact foot skates
+  torch::Tensor foot_skate_cm_per_frame;  ///< NeMF: height-weighted horizontal foot speed (cm per 1/fps frame)
+  torch::Tensor penetration_freq;         ///< share of frames with the lowest foot vertex below the floor by > tolerance
+  torch::Tensor penetration_mm;           ///< mean depth of the lowest foot vertex below the floor (0 above it)
+  torch::Tensor float_mm;                 ///< mean height of the lowest foot vertex above the floor in stance frames
+  torch::Tensor jerk;                     ///< mean ‖d³x/dt³‖ of the joints (m/s³)
+  torch::Tensor slip_cm_s;                ///< contact slip of the lowest foot vertex (`contact_slip`)
+  torch::Tensor contact_fraction;         ///< share of steps whose lowest foot vertex is in contact
+  /// Means over motions, by the metrics.json keys above.
+  std::vector<std::pair<std::string, double>> means() const;
+};
+
+/// Both samplings of the same motions.
+struct PlausibilityReport {
+  Plausibility playback;  ///< on the motions played back at `fps` (what a viewer shows)
+  Plausibility anchors;   ///< on the anchors at their timestamps τ (what the model outputs)
+};
+
+/// The plausibility measures of motions (docs/plausibility.md has each definition and its source).
+/// @param[in] m theta [B,N,J,6], gamma [B,N,3], tau [B,N] @param[in] betas [B,NB]
+PlausibilityReport plausibility(BodyModelImpl& body, const DecodedMotion& m, const torch::Tensor& betas, const PlausibilityOptions& options = {});
+
+/// Floor of real motions for `plausibility`: the 10th percentile over anchors of the lowest foot vertex.
+/// @param[in] m theta [B,N,J,6], gamma [B,N,3] @param[in] betas [B,NB] @return metres
+double estimate_floor(BodyModelImpl& body, const DecodedMotion& m, const torch::Tensor& betas);
 
 }  // namespace motionspace

@@ -50,6 +50,11 @@ class PcaBaseline {
   torch::Tensor project(const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& tau, const torch::Tensor& betas) const;
   /// χ of coefficients [S,K] (any device the baseline is on; differentiable in them).
   DecodedMotion decode(const torch::Tensor& coefficients) const;
+  /// Samples of the linear model: coefficients ~ N(0, diag(coefficient_std²)) decoded, with the
+  /// timestamps rebuilt from τ₁ = 0 by the decoded steps floored at 1 ms (a linear model does not
+  /// keep them increasing).
+  /// @param[in] count S @param[in] generator CPU generator @return χ [S,…]
+  DecodedMotion sample(int64_t count, at::Generator& generator) const;
   int64_t components() const { return basis_.size(1); }
   /// Standard deviation of each coefficient over the training set [K]: whitens the space for optimisation.
   const torch::Tensor& coefficient_std() const { return coefficient_std_; }

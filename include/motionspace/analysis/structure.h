@@ -14,9 +14,6 @@
 
 namespace motionspace {
 
-/// E(χ) of every motion (eval mode, no gradients), in batches. @return {μ [S,Z], σ [S,Z]} on the CPU
-std::pair<torch::Tensor, torch::Tensor> encode_dataset(CvaeImpl& model, const AnchoredDataset& data, torch::Device device, int64_t batch = 64);
-
 /// Latent means in units of the encoder's own uncertainty: μ_d / σ̄_d with σ̄_d the mean posterior
 /// standard deviation of dimension d over the motions. Euclidean distances then approximate the
 /// divergence between posteriors (for equal σ, 2·KL(q₁‖q₂) = Σ_d (μ₁ − μ₂)²/σ_d²): a dimension the

@@ -23,6 +23,8 @@
 
 namespace motionspace {
 
+struct AnchoredDataset;
+
 /// Options of the CVAE (defaults: Section 4.2 of the paper).
 struct CvaeOptions {
   TORCH_ARG(int64_t, latent_dim) = 64;     ///< dim(z); 256 for completion
@@ -162,6 +164,9 @@ TORCH_MODULE(Cvae);
 /// @return the decoded motions [steps,…] and the interpolated betas [steps,NB]
 std::pair<DecodedMotion, torch::Tensor> interpolate_motions(CvaeImpl& model, const torch::Tensor& theta, const torch::Tensor& gamma,
                                                             const torch::Tensor& tau, const torch::Tensor& betas, int64_t steps);
+
+/// E(χ) of every motion (eval mode, no gradients), in batches. @return {μ [S,Z], σ [S,Z]} on the CPU
+std::pair<torch::Tensor, torch::Tensor> encode_dataset(CvaeImpl& model, const AnchoredDataset& data, torch::Device device, int64_t batch = 64);
 
 /// KL(N(μ, σ²) ‖ N(0, I)) summed over latent dimensions, averaged over the batch. [B,Z] → scalar.
 torch::Tensor kl_divergence(const torch::Tensor& mu, const torch::Tensor& logvar);

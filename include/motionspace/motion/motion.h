@@ -91,6 +91,18 @@ AnchoredMotion anchor_motion(const RawMotion& motion, int64_t start, int64_t end
 std::pair<torch::Tensor, torch::Tensor> interpolate_anchors(const torch::Tensor& rotations, const torch::Tensor& trans,
                                                             const torch::Tensor& tau, const torch::Tensor& times);
 
+/// The same for B motions at once, each at its own times.
+/// @param[in] rotations [B,N,J,3,3] @param[in] trans [B,N,3] @param[in] tau [B,N] increasing per motion
+/// @param[in] times [B,T] seconds (clamped to each motion's [τ₁, τₙ]) @return {rotations [B,T,J,3,3], trans [B,T,3]}
+std::pair<torch::Tensor, torch::Tensor> interpolate_anchor_batch(const torch::Tensor& rotations, const torch::Tensor& trans,
+                                                                 const torch::Tensor& tau, const torch::Tensor& times);
+
+/// Frame times of B anchored motions played back at one rate, padded to the longest:
+/// times [B,T] = 0, 1/fps, … (continuing past a motion's end) and valid [B,T] (t ≤ τₙ), with
+/// T = max(⌊max τₙ·fps⌋ + 1, 4) (the valid ones are the frames `playback` gives each motion).
+/// @param[in] tau [B,N] finite
+std::pair<torch::Tensor, torch::Tensor> playback_times(const torch::Tensor& tau, double fps);
+
 /// Resamples a raw motion to another frame rate (SLERP on joint rotations, linear on translation,
 /// via `interpolate_anchors`): frames at 0, 1/fps, … ≤ duration. Provenance frames are renumbered at the
 /// new rate (source_start scaled, source_end = source_start + T − 1). @param[in] fps target rate > 0

@@ -13,7 +13,9 @@
 ///
 /// A run folder holds `config.json`, `split.json` (validation sources), `log.jsonl` (one line per
 /// epoch), `last.pt` (written atomically after every epoch and on a stop request: model, optimiser,
-/// GradNorm state, RNG states, position in the epoch), `phase1_best.pt` and `best.pt`.
+/// GradNorm state, RNG states, position in the epoch), `phase1_best.pt`, `best.pt` and
+/// `prior.npz`, the latent distribution `sample` draws from (`LatentPrior`, fitted on the
+/// training split's posteriors under best.pt when the run finishes).
 #include <nlohmann/json_fwd.hpp>
 
 #include <atomic>
@@ -26,6 +28,7 @@
 #include "motionspace/callback.h"
 #include "motionspace/data/motion_dataset.h"
 #include "motionspace/model/cvae.h"
+#include "motionspace/model/latent_prior.h"
 #include "motionspace/train/distributed.h"
 #include "motionspace/train/gradnorm.h"
 
@@ -60,6 +63,10 @@ struct TrainConfig {
   /// Train on every training motion and its left–right mirror image (`mirror_dataset`): twice
   /// the motions, left and right turns balanced. Validation motions are never mirrored.
   bool augment_mirror = false;
+  /// Phase 2: weight of the foot-contact term (train_step.cpp, docs/plausibility.md): the
+  /// horizontal speed² of ankle and foot joints near their lowest height, on decodes of latents
+  /// mixed between two training motions of a batch. 0 = off (the paper's loss).
+  double contact_weight = 0.0;
   std::string body = "procedural"; ///< body SPEC the run was trained with
 
   void validate() const;  ///< throws std::invalid_argument
@@ -81,6 +88,7 @@ struct TrainSummary {
   double communication_ms_phase1 = 0, communication_ms_phase2 = 0;  ///< a step's wait for the all-reduce
   /// `tensor_fingerprint` of the final parameters, which every rank of a job checked to be equal.
   uint64_t parameters_fingerprint = 0;
+  std::string prior;  ///< the latent prior written to prior.npz (`LatentPrior::description`), or why none was
   std::string brief_report() const;
 };
 
@@ -138,9 +146,17 @@ std::string config_differences(const TrainConfig& run, const TrainConfig& given)
 struct TrainedModel {
   Cvae model{nullptr};
   TrainConfig config;
+  /// What `sample` draws z from: `run_dir/prior.npz` for best.pt when the run has one (runs
+  /// before it existed, and the other checkpoints, get N(0, I); `fit_run_prior` adds one).
+  LatentPrior prior;
 };
 /// Loads `run_dir/<which>.pt` (which: best, phase1_best, last) in eval mode on `device`.
 TrainedModel load_trained_model(const std::string& run_dir, const std::string& which = "best", torch::Device device = torch::kCPU);
+
+/// Fits the latent prior of a run's best model on its training split (the training part of
+/// `data`, as `split_by_source` makes it) and writes `run_dir/prior.npz`. @return the prior
+LatentPrior fit_run_prior(const std::string& run_dir, const AnchoredDataset& train_part, torch::Device device,
+                          const LatentPriorOptions& options = {});
 
 /// Records where a run's training data came from (RUN/data.json: the file's absolute path and the
 /// anchor count), so that `eval`, `bench` and the completion's candidate starts find it.
