@@ -144,11 +144,7 @@ py::dict interpolate(MotionSpace& s, const py::object& data, const py::object& s
 
 py::dict plausibility_dict(const Plausibility& p) {
   py::dict d;
-  const std::vector<std::pair<const char*, torch::Tensor>> fields = {
-      {"skating_ratio", p.skating_ratio},       {"foot_skate_cm_per_frame", p.foot_skate_cm_per_frame}, {"penetration_freq", p.penetration_freq},
-      {"penetration_mm", p.penetration_mm},     {"float_mm", p.float_mm},                               {"jerk", p.jerk},
-      {"slip_cm_s", p.slip_cm_s},               {"contact_fraction", p.contact_fraction}};
-  for (const auto& [key, value] : fields) d[key] = value;
+  for (const auto& [key, field] : Plausibility::fields()) d[key.c_str()] = p.*field;
   return d;
 }
 

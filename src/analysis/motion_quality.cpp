@@ -111,11 +111,19 @@ void PlausibilityOptions::validate() const {
   if (batch < 1) throw std::invalid_argument("plausibility: batch must be >= 1");
 }
 
+const std::vector<std::pair<std::string, torch::Tensor Plausibility::*>>& Plausibility::fields() {
+  static const std::vector<std::pair<std::string, torch::Tensor Plausibility::*>> f = {
+      {"skating_ratio", &Plausibility::skating_ratio}, {"foot_skate_cm_per_frame", &Plausibility::foot_skate_cm_per_frame},
+      {"penetration_freq", &Plausibility::penetration_freq}, {"penetration_mm", &Plausibility::penetration_mm},
+      {"float_mm", &Plausibility::float_mm}, {"jerk", &Plausibility::jerk},
+      {"slip_cm_s", &Plausibility::slip_cm_s}, {"contact_fraction", &Plausibility::contact_fraction}};
+  return f;
+}
+
 std::vector<std::pair<std::string, double>> Plausibility::means() const {
-  return {{"skating_ratio", skating_ratio.mean().item<double>()},   {"foot_skate_cm_per_frame", foot_skate_cm_per_frame.mean().item<double>()},
-          {"penetration_freq", penetration_freq.mean().item<double>()}, {"penetration_mm", penetration_mm.mean().item<double>()},
-          {"float_mm", float_mm.mean().item<double>()},             {"jerk", jerk.mean().item<double>()},
-          {"slip_cm_s", slip_cm_s.mean().item<double>()},           {"contact_fraction", contact_fraction.mean().item<double>()}};
+  std::vector<std::pair<std::string, double>> m;
+  for (const auto& [key, field] : fields()) m.emplace_back(key, (this->*field).mean().item<double>());
+  return m;
 }
 
 namespace {
@@ -209,10 +217,7 @@ Plausibility concatenate(const std::vector<Plausibility>& parts) {
     return torch::cat(v);
   };
   Plausibility p;
-  for (auto field : {&Plausibility::skating_ratio, &Plausibility::foot_skate_cm_per_frame, &Plausibility::penetration_freq,
-                     &Plausibility::penetration_mm, &Plausibility::float_mm, &Plausibility::jerk, &Plausibility::slip_cm_s,
-                     &Plausibility::contact_fraction})
-    p.*field = cat(field);
+  for (const auto& [key, field] : Plausibility::fields()) p.*field = cat(field);
   return p;
 }
 

@@ -73,14 +73,12 @@ TEST(Plausibility, MotionsOfDifferentLengthsAreMeasuredAsIfAlone) {
   for (int64_t i = 0; i < 3; ++i) {
     const DecodedMotion one{d.theta.narrow(0, i, 1), d.gamma.narrow(0, i, 1), d.tau.narrow(0, i, 1)};
     const auto alone = plausibility(*body, one, d.betas.narrow(0, i, 1), o);
-    for (auto field : {&Plausibility::skating_ratio, &Plausibility::foot_skate_cm_per_frame, &Plausibility::penetration_freq,
-                       &Plausibility::penetration_mm, &Plausibility::float_mm, &Plausibility::jerk, &Plausibility::slip_cm_s,
-                       &Plausibility::contact_fraction})
+    for (const auto& [key, field] : Plausibility::fields())
       for (const auto& [t, one_alone] : {std::pair{&together.playback, &alone.playback}, std::pair{&together.anchors, &alone.anchors}}) {
         const double a = (one_alone->*field)[0].item<double>();
         // Counts of threshold crossings (the ratios) may flip one step on rounding; the rest is continuous.
         const bool counted = field == &Plausibility::skating_ratio || field == &Plausibility::contact_fraction || field == &Plausibility::penetration_freq;
-        EXPECT_NEAR((t->*field)[i].item<double>(), a, counted ? 0.02 : 1e-4 * std::max(1.0, std::abs(a))) << "motion " << i;
+        EXPECT_NEAR((t->*field)[i].item<double>(), a, counted ? 0.02 : 1e-4 * std::max(1.0, std::abs(a))) << key << " of motion " << i;
       }
   }
 }

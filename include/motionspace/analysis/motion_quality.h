@@ -94,6 +94,8 @@ struct Plausibility {
   torch::Tensor jerk;                     ///< mean ‖d³x/dt³‖ of the joints (m/s³)
   torch::Tensor slip_cm_s;                ///< contact slip of the lowest foot vertex (`contact_slip`)
   torch::Tensor contact_fraction;         ///< share of steps whose lowest foot vertex is in contact
+  /// Every measure with its metrics.json key, in the order above.
+  static const std::vector<std::pair<std::string, torch::Tensor Plausibility::*>>& fields();
   /// Means over motions, by the metrics.json keys above.
   std::vector<std::pair<std::string, double>> means() const;
 };
