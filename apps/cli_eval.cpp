@@ -74,6 +74,30 @@ nlohmann::json error_json(const ReconstructionError& e, const torch::Tensor& wei
           {"per_joint_mm", joints}};
 }
 
+/// Rows of an integer matrix, for JSON. @param[in] M [R,C] int64
+std::vector<std::vector<int64_t>> tensor_to_rows(const torch::Tensor& M) {
+  std::vector<std::vector<int64_t>> rows(static_cast<size_t>(M.size(0)));
+  auto a = M.to(torch::kCPU, torch::kLong).contiguous();
+  for (int64_t r = 0; r < M.size(0); ++r)
+    for (int64_t c = 0; c < M.size(1); ++c) rows[static_cast<size_t>(r)].push_back(a[r][c].item<int64_t>());
+  return rows;
+}
+
+/// The held-out confusion matrix of one labelling as text: rows the true classes held out, columns
+/// every class by its row number ([k]; a class only the training split has gets a column alone).
+std::string format_confusion(const std::string& labelling, const std::vector<std::string>& names, const torch::Tensor& counts) {
+  std::string out = fmt::format("held-out 5-NN confusion in mu by {} (rows: true class, columns: predicted [k]):\n  {:<30}", labelling, "");
+  for (size_t c = 0; c < names.size(); ++c) out += fmt::format(" {:>4}", fmt::format("[{}]", c));
+  out += "\n";
+  for (size_t r = 0; r < names.size(); ++r) {
+    const bool held_out = counts[static_cast<int64_t>(r)].sum().item<int64_t>() > 0;
+    out += fmt::format("  {:<30}", fmt::format("[{}] {}", r, names[r]));
+    for (size_t c = 0; c < names.size() && held_out; ++c) out += fmt::format(" {:>4}", counts[static_cast<int64_t>(r)][static_cast<int64_t>(c)].item<int64_t>());
+    out += held_out ? "\n" : " (training split only)\n";
+  }
+  return out;
+}
+
 /// Query and reference features in each space of `eval structure` for the held-out protocol:
 /// `data` (encoded as mu, sigma) against the run's training split. The posterior units and the
 /// standardisation of raw χ are taken over both sets together, so both share one geometry.
@@ -169,7 +193,7 @@ nlohmann::json run_structure(const EvalArgs& a) {
   const std::vector<std::tuple<std::string, std::string, torch::Tensor>> pictures = {
       {"", "Latent means (mu)", pca_2d(mu)}, {"_scaled", "Latent means in posterior units (mu/sigma)", pca_2d(scaled)}};
   nlohmann::json j, figures = nlohmann::json::array();
-  std::string heldout_lines;
+  std::string heldout_lines, confusion_lines;
   std::map<std::string, std::vector<std::string>> reference_labellings = {{"label", train_part.labels}};
   for (const auto& [name, values] : train_part.text_attributes) reference_labellings[name] = values;
   std::cout << fmt::format("structure of {} motions (silhouette / {}-NN accuracy, {}-fold cross-validated by source):\n", data.size(), 5, 5);
@@ -196,11 +220,20 @@ nlohmann::json run_structure(const EvalArgs& a) {
       const std::vector<int64_t> query_classes(all_classes.begin(), all_classes.begin() + static_cast<int64_t>(labels.size()));
       const std::vector<int64_t> ref_classes(all_classes.begin() + static_cast<int64_t>(labels.size()), all_classes.end());
       std::string held = fmt::format("  {:<12} {:>8}", name, "held out");
+      std::vector<std::string> all_names;
+      label_classes(both, &all_names);
+      const auto num_classes = static_cast<int64_t>(all_names.size());
       for (const auto& [space, X] : spaces) {
         const auto& [query_X, reference_X] = reference.at(space);
-        const double acc = knn_accuracy_against(query_X, query_classes, reference_X, ref_classes, 5);
+        const auto predicted = knn_predict_against(query_X, reference_X, ref_classes, num_classes, 5);
+        const double acc = (predicted == torch::tensor(query_classes, torch::kLong)).to(torch::kDouble).mean().item<double>();
         m[space]["knn5_heldout_accuracy"] = acc;
         held += fmt::format(" {:>10} / {:>8.1f} %", "", 100 * acc);
+        if (space == "latent") {
+          const auto counts = confusion_matrix(query_classes, predicted, num_classes);
+          m[space]["knn5_heldout_confusion"] = {{"classes", all_names}, {"counts", tensor_to_rows(counts)}};
+          confusion_lines += format_confusion(name, all_names, counts);
+        }
       }
       heldout_lines += held + "\n";
     }
@@ -226,7 +259,7 @@ nlohmann::json run_structure(const EvalArgs& a) {
   if (!heldout_lines.empty())
     std::cout << fmt::format("held-out {}-NN accuracy: each motion classified by its nearest motions of the run's training split ({}):\n", 5,
                              train_part.size())
-              << heldout_lines;
+              << heldout_lines << confusion_lines;
   else
     std::cout << "(no held-out 5-NN accuracy: the data shares sources with the run's training split; use --split validation)\n";
   j["heldout_reference_motions"] = reference.empty() ? 0 : train_part.size();

@@ -16,6 +16,7 @@
 #include "motionspace/analysis/reconstruction.h"
 #include "motionspace/body/body_spec.h"
 #include "motionspace/io/parse_error.h"
+#include "motionspace/motion/foot_planting.h"
 
 namespace motionspace::cli {
 namespace {
@@ -167,18 +168,27 @@ nlohmann::json run_plausibility(const EvalArgs& a) {
   options.floor_y = estimate_floor(*s.body, as_motion(s.data), s.data.betas);
   const auto betas = betas_for(s.data, s.sample_count);
   const Midpoints mid = interpolation_midpoints(s, 64, a.seed);
+  const DecodedMotion samples = model_samples(s, s.tm.prior, betas, a.seed);
+  FootPlantingOptions planting;
+  planting.floor_y = options.floor_y;
+  auto planted = [&](DecodedMotion m, const torch::Tensor& b) {
+    m.gamma = plant_feet(*s.body, m.theta, m.gamma, m.tau, b, planting);
+    return m;
+  };
   const std::vector<std::tuple<std::string, DecodedMotion, torch::Tensor>> rows = {
       {"ground_truth", as_motion(s.data), s.data.betas},
       {"reconstruction", to_cpu(reconstruct(*s.tm.model, s.data, s.device)), s.data.betas},
-      {"samples", model_samples(s, s.tm.prior, betas, a.seed), betas},
+      {"samples", samples, betas},
       {"pca_samples", pca_samples(s, s.sample_count, a.seed), betas},
       {"interp_ours", mid.ours, mid.betas},
       {"interp_pca", mid.pca, mid.betas},
-      {"interp_slerp", mid.slerp, mid.betas}};
+      {"interp_slerp", mid.slerp, mid.betas},
+      {"samples_planted", planted(samples, betas), betas},
+      {"interp_ours_planted", planted(mid.ours, mid.betas), mid.betas}};
   nlohmann::json j;
   j["floor_y"] = options.floor_y;
   std::cout << fmt::format("plausibility at {} fps (floor y = {:.3f} m; anchors in brackets):\n", options.fps, options.floor_y);
-  std::cout << fmt::format("  {:<15} {:>14} {:>15} {:>11} {:>9} {:>9} {:>10} {:>10}\n", "row", "skating ratio", "skate cm/frame", "penetr. %",
+  std::cout << fmt::format("  {:<19} {:>14} {:>15} {:>11} {:>9} {:>9} {:>10} {:>10}\n", "row", "skating ratio", "skate cm/frame", "penetr. %",
                            "penetr mm", "float mm", "jerk m/s3", "slip cm/s");
   for (const auto& [key, motion, row_betas] : rows) {
     const PlausibilityReport r = plausibility(*s.body, motion, row_betas, options);
@@ -186,7 +196,7 @@ nlohmann::json run_plausibility(const EvalArgs& a) {
     j["plausibility"][key]["anchors"] = plausibility_json(r.anchors);
     j["plausibility"][key]["motions"] = motion.theta.size(0);
     auto p = r.playback.means(), q = r.anchors.means();
-    std::cout << fmt::format("  {:<15} {:>6.3f} ({:.3f}) {:>15.2f} {:>11.1f} {:>9.1f} {:>9.1f} {:>10.0f} {:>4.1f} ({:.1f})\n", key, p[0].second,
+    std::cout << fmt::format("  {:<19} {:>6.3f} ({:.3f}) {:>15.2f} {:>11.1f} {:>9.1f} {:>9.1f} {:>10.0f} {:>4.1f} ({:.1f})\n", key, p[0].second,
                              q[0].second, p[1].second, 100 * p[2].second, p[3].second, p[4].second, p[5].second, p[6].second, q[6].second);
   }
   j["interpolation_pairs"] = mid.betas.size(0);

@@ -166,6 +166,7 @@ void add_import_commands(CLI::App& app) {
   bvh->add_option("--up", args->retarget.up, "up axis of the files: y or z")->capture_default_str();
   bvh->add_option("--iterations", args->retarget.iterations, "fit iterations")->capture_default_str();
   bvh->add_option("--lr", args->retarget.lr, "Adam step for rotations and translation")->capture_default_str();
+  bvh->add_option("--frames-per-batch", args->retarget.frames_per_batch, "files are fitted in batches of about this many frames")->capture_default_str();
   bvh->add_option("--smooth", args->retarget.smooth_weight, "temporal smoothness weight")->capture_default_str();
   bvh->add_flag("!--no-fit-betas", args->retarget.fit_betas, "keep beta fixed (zeros or --betas)");
   bvh->add_option("--betas", args->betas, "initial (with --no-fit-betas: fixed) shape coefficients, comma-separated");
@@ -179,11 +180,15 @@ void add_import_commands(CLI::App& app) {
   auto* cycles = app.add_subcommand("cycles", "extract gait cycles by subsequence DTW against 4D templates (Section 4.1) → anchored dataset");
   cycles->add_option("--in", cargs->in, "raw dataset FILE.npz (e.g. from import)")->required();
   cycles->add_option("--out", cargs->out, "output anchored dataset FILE.npz")->required();
-  cycles->add_option("--templates", cargs->templates, "raw dataset whose motions are the templates (default: built-in left/right-foot walking cycles)");
+  cycles->add_option("--templates", cargs->templates, "raw dataset whose motions are the templates (default: built-in left/right-foot cycles of walking, walking backward and running)");
   cycles->add_option("--threshold", cargs->options.threshold, "keep subsequences with DTW distance below this")->capture_default_str();
   cycles->add_option("--turn-threshold", cargs->options.turn_threshold_deg,
                      "degrees of heading change from which a cycle is labelled a turn (the file's label is kept as attribute file_label)")
       ->capture_default_str();
+  cycles->add_option("--in-place-speed", cargs->options.in_place_speed, "m/s below which a cycle is labelled in place")->capture_default_str();
+  cycles->add_option("--flight-clearance", cargs->options.flight_clearance, "m above the floor at which a foot is off the ground")->capture_default_str();
+  cycles->add_option("--run-flight", cargs->options.run_flight_fraction, "share of frames in flight from which a cycle is a run")->capture_default_str();
+  cycles->add_option("--dash-speed", cargs->options.dash_speed, "m/s from which a run is a dash")->capture_default_str();
   cycles->add_option("--min-duration", cargs->options.min_duration, "shortest cycle, seconds")->capture_default_str();
   cycles->add_option("--max-duration", cargs->options.max_duration, "longest cycle, seconds")->capture_default_str();
   cycles->add_option("--anchors", cargs->options.anchoring.num_anchors, "anchor frames n per cycle")->capture_default_str();

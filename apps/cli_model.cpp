@@ -21,6 +21,7 @@
 #include "motionspace/io/motion_export.h"
 #include "motionspace/io/npz.h"
 #include "motionspace/io/parse_error.h"
+#include "motionspace/motion/foot_planting.h"
 #include "motionspace/motion/rotation.h"
 #include "motionspace/train/distributed.h"
 #include "motionspace/train/trainer.h"
@@ -41,6 +42,7 @@ struct ModelArgs {
   std::string data, body = "procedural", out, config, model, z, betas, betas_from, which = "best", prior = "fitted";
   int64_t prior_components = 0;
   bool resume = false, body_given = false;
+  bool plant_feet = false;  // sample, decode: re-derive the root translation so stance feet do not slide
   int anchors = 100, count = 8, steps = 7;
   uint64_t seed = 0;
   int64_t from = 0, to = 1;
@@ -213,6 +215,7 @@ void run_decode(const ModelArgs& a) {
   auto betas = choose_betas(a, z.size(0), body->num_betas(), tm.prior, false);
   torch::NoGradGuard no_grad;
   auto m = tm.model->decode(z.to(dev), betas.to(dev));
+  if (a.plant_feet) m.gamma = plant_feet(*body, m.theta, m.gamma, m.tau, betas);
   print_wrote(write_motions(a.out, "decoded", m, betas, labels, *body, a.output));
 }
 
@@ -228,6 +231,7 @@ void run_sample(const ModelArgs& a) {
   auto betas = choose_betas(a, a.count, body->num_betas(), tm.prior, true);
   torch::NoGradGuard no_grad;
   auto m = tm.model->decode(z.to(dev), betas.to(dev));
+  if (a.plant_feet) m.gamma = plant_feet(*body, m.theta, m.gamma, m.tau, betas);
   print_wrote(write_motions(a.out, "sample", m, betas, {}, *body, a.output));
 }
 
@@ -318,6 +322,7 @@ void add_model_commands(CLI::App& app) {
   dec->add_option("--betas", args->betas, "shape coefficients (default: the mean of the run's training bodies)");
   dec->add_option("--betas-from", args->betas_from, "draw betas from this dataset instead");
   dec->add_option("--out", args->out, "output folder")->required();
+  dec->add_flag("--plant-feet", args->plant_feet, "re-derive the root translation so that stance feet do not slide (docs/plausibility.md)");
   add_output_options(dec, args->output);
   dec->callback([args] { run_decode(*args); });
 
@@ -327,6 +332,7 @@ void add_model_commands(CLI::App& app) {
       ->check(CLI::IsMember({"fitted", "standard"}))
       ->capture_default_str();
   smp->add_option("--count", args->count, "motions")->capture_default_str();
+  smp->add_flag("--plant-feet", args->plant_feet, "re-derive the root translation so that stance feet do not slide (docs/plausibility.md)");
   smp->add_option("--seed", args->seed, "random seed")->capture_default_str();
   smp->add_option("--betas", args->betas, "shape coefficients (default: bodies drawn from the run's training motions)");
   smp->add_option("--betas-from", args->betas_from, "draw betas from this dataset");

@@ -7,6 +7,7 @@
 
 #include "motionspace/body/body_spec.h"
 #include "motionspace/motion/rotation.h"
+#include "shared_data.h"
 
 namespace motionspace {
 namespace {
@@ -70,16 +71,9 @@ namespace {
 /// to the working directory or a folder above it); null when absent.
 BodyModel* makehuman_body() {
   static std::unique_ptr<BodyModel> b = []() -> std::unique_ptr<BodyModel> {
-    namespace fs = std::filesystem;
-    std::vector<fs::path> roots;
-    if (const char* env = std::getenv("MOTIONSPACE_SHARED_DATA")) roots.emplace_back(env);
-    for (fs::path p = fs::current_path(); !p.empty(); p = p.parent_path()) {
-      roots.push_back(p / "shared" / "data");
-      if (p == p.parent_path()) break;
-    }
-    for (const auto& r : roots)
-      if (fs::is_directory(r / "mpfb2")) return std::make_unique<BodyModel>(load_body("makehuman:" + (r / "mpfb2").string()));
-    return nullptr;
+    const auto folder = bench::shared_data_folder("mpfb2");
+    if (folder.empty()) return nullptr;
+    return std::make_unique<BodyModel>(load_body("makehuman:" + folder.string()));
   }();
   return b.get();
 }

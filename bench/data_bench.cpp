@@ -1,8 +1,16 @@
 // Data preparation throughput: subsequence DTW of cycle extraction (Section 4.1), batched over all
-// motions against a per-motion loop measured in the same run.
+// motions against a per-motion loop measured in the same run; BVH import with cache-sized fit
+// batches against one batch per worker.
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
+#include <filesystem>
+#include <limits>
+
+#include "motionspace/body/body_spec.h"
+#include "motionspace/data/bvh_retarget.h"
 #include "motionspace/data/cycle_extraction.h"
+#include "shared_data.h"
 
 namespace motionspace {
 namespace {
@@ -29,6 +37,39 @@ void BM_SubsequenceDtw(benchmark::State& state) {
   state.counters["frames/s"] = benchmark::Counter(static_cast<double>(L.sum().item<int64_t>() * state.iterations()), benchmark::Counter::kIsRate);
 }
 BENCHMARK(BM_SubsequenceDtw)->ArgName("batched")->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+/// The first `count` BVH files of the shared Bandai set; empty when absent.
+std::vector<std::string> bandai_files(size_t count) {
+  const auto folder = bench::shared_data_folder("bandai-locomotion");
+  if (folder.empty()) return {};
+  std::vector<std::string> files;
+  for (const auto& e : std::filesystem::directory_iterator(folder))
+    if (e.path().extension() == ".bvh") files.push_back(e.path().string());
+  std::sort(files.begin(), files.end());
+  files.resize(std::min(files.size(), count));
+  return files;
+}
+
+/// `import_bvh` of the 168 Bandai files (29 389 frames, 2 workers). Arg: frames per fit batch
+/// (4096, the default, against one batch per worker, the former behaviour).
+void BM_ImportBvh(benchmark::State& state) {
+  const auto files = bandai_files(168);
+  if (files.empty()) {
+    state.SkipWithError("../shared/data/bandai-locomotion not found (set MOTIONSPACE_SHARED_DATA)");
+    return;
+  }
+  BodyModel body = load_body("procedural");
+  RetargetOptions options;
+  options.frames_per_batch = state.range(0);
+  int64_t frames = 0;
+  for (auto _ : state) {
+    auto raw = import_bvh(files, *body, options, "", 2);
+    frames = 0;
+    for (const auto& m : raw.motions) frames += m.num_frames();
+  }
+  state.counters["frames/s"] = benchmark::Counter(static_cast<double>(frames * state.iterations()), benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_ImportBvh)->ArgName("frames_per_batch")->Arg(4096)->Arg(std::numeric_limits<int>::max())->Unit(benchmark::kSecond)->UseRealTime()->Iterations(1);
 
 }  // namespace
 }  // namespace motionspace

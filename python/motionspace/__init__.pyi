@@ -60,8 +60,10 @@ class MotionSpace:
     def decode(self, z: torch.Tensor, betas: Optional[torch.Tensor] = None, out: Optional[str] = None) -> Motion:
         """z [S,Z], betas None | [NB] | [S,k] → motion dict. Differentiable."""
     def sample(self, count: int = 8, betas: Optional[torch.Tensor] = None, seed: int = 0, out: Optional[str] = None,
-               prior: str = "fitted") -> Motion:
+               prior: str = "fitted", plant_feet: bool = False) -> Motion:
         """z from the run's fitted prior ("fitted") or N(0, I) ("standard"); with `out`, also written (npz + glb per motion; paths in "files")."""
+    def plant_feet(self, motion: Motion, floor_y: Optional[float] = None) -> Motion:
+        """The motion with gamma re-derived so the supporting foot does not slide and touches the floor (docs/plausibility.md)."""
     def interpolate(self, data: PathOrDataset, source: Union[int, str], target: Union[int, str], steps: int = 7,
                     out: Optional[str] = None) -> Motion:
         """Motion dict of `steps` motions and k [steps]."""

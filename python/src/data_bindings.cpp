@@ -122,7 +122,8 @@ map file as --map (default: detect bandai, cmu, mixamo).)doc");
       py::arg("raw"), py::arg("body") = "procedural", py::arg("anchors") = 100, py::arg("threshold") = 0.8, py::arg("min_duration") = 0.3,
       py::arg("max_duration") = 3.0, R"doc(
 The gait cycles of a raw dataset (dict or path), each resampled to `anchors` anchors (Section 4.1):
-an anchored dataset dict with provenance, labels by measured heading change and attributes.)doc");
+an anchored dataset dict with provenance, labels by what each cycle does (gait, travel direction,
+turn; `label_by_motion`), the file's label as text attribute `file_label`, and attributes.)doc");
   m.def(
       "anchor_dataset",
       [](const py::object& raw, const py::object& body, int anchors) {

@@ -6,6 +6,7 @@
 
 #include "bindings.h"
 #include "motionspace/analysis/generation.h"
+#include "motionspace/motion/foot_planting.h"
 #include "motionspace/analysis/motion_quality.h"
 #include "motionspace/analysis/structure.h"
 #include "motionspace/body/body_spec.h"
@@ -104,7 +105,19 @@ py::dict decode(MotionSpace& s, const torch::Tensor& z, const py::object& betas)
   return motion_dict(s.trained.model->decode(z.to(s.device), b), b);
 }
 
-py::dict sample(MotionSpace& s, int64_t count, const py::object& betas, uint64_t seed, const std::string& prior) {
+/// `plant_feet` on a motion dict: the same dict with the planted gamma.
+py::dict planted(MotionSpace& s, const py::dict& motion, const py::object& floor_y) {
+  for (const char* key : {"theta", "gamma", "tau", "betas"})
+    if (!motion.contains(key)) throw py::value_error(std::string("plant_feet: motion: missing key '") + key + "'");
+  FootPlantingOptions o;
+  if (!floor_y.is_none()) o.floor_y = floor_y.cast<double>();
+  py::dict out(motion);
+  out["gamma"] = plant_feet(*s.body, motion["theta"].cast<torch::Tensor>(), motion["gamma"].cast<torch::Tensor>(),
+                            motion["tau"].cast<torch::Tensor>(), motion["betas"].cast<torch::Tensor>(), o);
+  return out;
+}
+
+py::dict sample(MotionSpace& s, int64_t count, const py::object& betas, uint64_t seed, const std::string& prior, bool plant) {
   if (prior != "fitted" && prior != "standard") throw py::value_error("sample: prior must be 'fitted' or 'standard', got '" + prior + "'");
   auto generator = at::detail::createCPUGenerator(seed);
   const LatentPrior& p = prior == "standard" ? LatentPrior::standard_normal(s.latent_dim()) : s.trained.prior;
@@ -119,7 +132,7 @@ py::dict sample(MotionSpace& s, int64_t count, const py::object& betas, uint64_t
   torch::NoGradGuard no_grad;
   py::dict d = decode(s, z, b);
   d["z"] = z;
-  return d;
+  return plant ? planted(s, d, py::none()) : d;
 }
 
 /// A motion of `d` given by index or by selector ("run", "walk:exhausted": `select_motion`).
@@ -390,12 +403,17 @@ D(z, β): a motion dict theta [S,N,J,6], gamma [S,N,3], tau [S,N], betas [S,NB];
 `out`, also writes OUT/decoded_000.npz + .glb … (as the CLI) and lists them in "files".)doc")
       .def(
           "sample",
-          [](MotionSpace& s, int64_t count, const py::object& betas, uint64_t seed, const py::object& out, const std::string& prior) {
-            return written_if_asked(s, sample(s, count, betas, seed, prior), out, "sample");
+          [](MotionSpace& s, int64_t count, const py::object& betas, uint64_t seed, const py::object& out, const std::string& prior, bool plant) {
+            return written_if_asked(s, sample(s, count, betas, seed, prior, plant), out, "sample");
           },
           py::arg("count") = 8, py::arg("betas") = py::none(), py::arg("seed") = 0, py::arg("out") = py::none(), py::arg("prior") = "fitted",
+          py::arg("plant_feet") = false,
           "z drawn from the run's fitted prior (prior='fitted', RUN/prior.npz; N(0, I) for a run without one) or from N(0, I) "
-          "(prior='standard'), decoded: a motion dict with z [S,Z]; with `out`, written as `motionspace sample` writes it.")
+          "(prior='standard'), decoded: a motion dict with z [S,Z]; with `out`, written as `motionspace sample` writes it; "
+          "plant_feet=True as `sample --plant-feet` (see plant_feet).")
+      .def("plant_feet", &planted, py::arg("motion"), py::arg("floor_y") = py::none(),
+           "The motion dict with gamma re-derived so that the foot carrying the body does not slide and touches the floor "
+           "(each motion's own, or floor_y); poses and timestamps kept. A post-process (docs/plausibility.md).")
       .def(
           "interpolate",
           [](MotionSpace& s, const py::object& data, const py::object& source, const py::object& target, int64_t steps, const py::object& out) {

@@ -86,6 +86,14 @@ def test_samples_come_from_the_fitted_prior_and_are_scored(run_dir, anchored_pat
     assert set(quality) == {"playback", "anchors", "floor_y"}
     assert quality["playback"]["skating_ratio"].shape == (48,)
     assert bool((quality["anchors"]["penetration_freq"] >= 0).all())
+    # Planting keeps the poses and timestamps, moves only gamma, and does not make feet slide more.
+    planted = space.sample(64, seed=1, plant_feet=True)
+    assert torch.equal(planted["theta"], fitted["theta"]) and torch.equal(planted["tau"], fitted["tau"])
+    assert not torch.equal(planted["gamma"], fitted["gamma"])
+    slip = lambda m: space.plausibility(m)["playback"]["slip_cm_s"].mean().item()  # noqa: E731
+    assert slip(planted) < slip(fitted), (slip(planted), slip(fitted))
+    with pytest.raises(ValueError, match="missing key 'gamma'"):
+        space.plant_feet({"theta": fitted["theta"]})
 
 
 def test_interpolation_endpoints_decode_the_endpoints(run_dir, anchored_path):
@@ -120,14 +128,15 @@ def test_complete_from_sparse_scans(tmp_path, run_dir, anchored_path):
     error_mm = 1000 * (result["vertices"] - truth).norm(dim=-1).mean().item()
     assert error_mm < 100, error_mm
     assert np.nanmean(result["residual_mm"]) < 60
-    # The same scans as files (the CLI's --scans formats): the same completion within the text's rounding.
+    # The same scans as files (the CLI's --scans formats), written with the 9 digits that round-trip
+    # a float32: the same completion (40 optimiser steps amplify even micrometre rounding).
     paths = []
     for f, scan in zip(frames, scans):
         paths.append(tmp_path / f"scan_{f:03d}.xyz")
-        np.savetxt(paths[-1], scan.numpy(), fmt="%.6f")
+        np.savetxt(paths[-1], scan.numpy(), fmt="%.9g")
     from_files = space.complete(scans=[str(p) for p in paths], frames=frames, iterations=40)
     files_error_mm = 1000 * (from_files["vertices"] - truth).norm(dim=-1).mean().item()
-    assert abs(files_error_mm - error_mm) < 5, (files_error_mm, error_mm)
+    assert abs(files_error_mm - error_mm) < 0.5, (files_error_mm, error_mm)
     with pytest.raises(ValueError, match="priors must be >= 0"):
         space.complete(scans=scans, frames=frames, iterations=1, prior_z=-1.0)
 

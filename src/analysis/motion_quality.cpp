@@ -40,13 +40,6 @@ torch::Tensor mean_jerk(const torch::Tensor& x, const torch::Tensor& tau, const 
   return ((per_step * ok).sum(1) / ok.sum(1).clamp_min(1.0)).to(torch::kCPU);
 }
 
-torch::Tensor foot_vertex_ids(BodyModelImpl& body) {
-  auto owner = std::get<1>(body.data().weights.max(1));
-  auto ids = torch::nonzero((owner == 7) | (owner == 8) | (owner == 10) | (owner == 11)).squeeze(1).to(body.device());
-  TORCH_CHECK(ids.numel() > 0, "foot_vertex_ids: the body has no vertices skinned mostly by the ankles or feet (SMPL joints 7, 8, 10, 11)");
-  return ids;
-}
-
 std::pair<torch::Tensor, torch::Tensor> contact_slip(const torch::Tensor& feet, const torch::Tensor& times, const torch::Tensor& valid, double top) {
   const int64_t B = feet.size(0), N = feet.size(1);
   // At each frame the lowest vertex of the feet is the contact point (the supporting foot, as in

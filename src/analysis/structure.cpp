@@ -111,10 +111,29 @@ double knn_accuracy_against(const torch::Tensor& query, const std::vector<int64_
                   static_cast<int64_t>(query_classes.size()) == query.size(0) &&
                   static_cast<int64_t>(reference_classes.size()) == reference.size(0) && k >= 1,
               "knn_accuracy_against: expected query [Q,D], reference [R,D] with one class each, got ", query.sizes(), ", ", reference.sizes());
-  auto qc = torch::tensor(query_classes, torch::kLong), rc = torch::tensor(reference_classes, torch::kLong);
-  const int64_t C = std::max(qc.max().item<int64_t>(), rc.max().item<int64_t>()) + 1;
-  auto pred = knn_predict(query.to(torch::kCPU, torch::kDouble), reference.to(torch::kCPU, torch::kDouble), rc, C, k);
-  return (pred == qc).to(torch::kDouble).mean().item<double>();
+  auto qc = torch::tensor(query_classes, torch::kLong);
+  const int64_t C = std::max(qc.max().item<int64_t>(), *std::max_element(reference_classes.begin(), reference_classes.end())) + 1;
+  return (knn_predict_against(query, reference, reference_classes, C, k) == qc).to(torch::kDouble).mean().item<double>();
+}
+
+torch::Tensor knn_predict_against(const torch::Tensor& query, const torch::Tensor& reference, const std::vector<int64_t>& reference_classes,
+                                  int64_t num_classes, int k) {
+  TORCH_CHECK(query.dim() == 2 && reference.dim() == 2 && query.size(1) == reference.size(1) &&
+                  static_cast<int64_t>(reference_classes.size()) == reference.size(0) && reference.size(0) > 0 && k >= 1,
+              "knn_predict_against: expected query [Q,D], reference [R,D] with R classes, got ", query.sizes(), ", ", reference.sizes(), ", ",
+              reference_classes.size());
+  auto rc = torch::tensor(reference_classes, torch::kLong);
+  return knn_predict(query.to(torch::kCPU, torch::kDouble), reference.to(torch::kCPU, torch::kDouble), rc, num_classes, k);
+}
+
+torch::Tensor confusion_matrix(const std::vector<int64_t>& truth, const torch::Tensor& predicted, int64_t num_classes) {
+  TORCH_CHECK(predicted.dim() == 1 && predicted.size(0) == static_cast<int64_t>(truth.size()) && num_classes > 0,
+              "confusion_matrix: expected predicted [S] for S truths, got ", predicted.sizes(), " for ", truth.size());
+  auto t = torch::tensor(truth, torch::kLong), p = predicted.to(torch::kCPU, torch::kLong);
+  TORCH_CHECK(t.min().item<int64_t>() >= 0 && t.max().item<int64_t>() < num_classes && p.min().item<int64_t>() >= 0 &&
+                  p.max().item<int64_t>() < num_classes,
+              "confusion_matrix: classes must be in [0, ", num_classes, ")");
+  return torch::bincount(t * num_classes + p, {}, num_classes * num_classes).view({num_classes, num_classes});
 }
 
 torch::Tensor pca_2d(const torch::Tensor& X) {

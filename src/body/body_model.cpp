@@ -163,6 +163,15 @@ torch::Tensor BodyModelImpl::posed_joints(const torch::Tensor& betas, const torc
   return rigid_transform(R, J, parents_).posed_joints + trans.unsqueeze(1);
 }
 
+torch::Tensor foot_vertex_ids(BodyModelImpl& body, FootSide side) {
+  auto owner = std::get<1>(body.data().weights.max(1));
+  auto left = (owner == 7) | (owner == 10), right = (owner == 8) | (owner == 11);
+  auto chosen = side == FootSide::kLeft ? left : side == FootSide::kRight ? right : left | right;
+  auto ids = torch::nonzero(chosen).squeeze(1).to(body.device());
+  TORCH_CHECK(ids.numel() > 0, "foot_vertex_ids: the body has no vertices skinned mostly by the ankles or feet (SMPL joints 7, 8, 10, 11)");
+  return ids;
+}
+
 torch::Tensor stature(BodyModelImpl& model, const torch::Tensor& betas) {
   auto v = model.shaped_vertices(betas);
   auto y = v.select(2, 1);

@@ -254,6 +254,7 @@ void RetargetOptions::validate() const {
   if (!(smooth_weight >= 0) || !(pose_prior >= 0) || !(beta_prior >= 0)) fail("weights must be >= 0");
   if (!(fps >= 0) || !std::isfinite(fps)) fail("fps must be >= 0");
   if (num_betas < 0) fail("num_betas must be >= 0");
+  if (frames_per_batch < 1) fail("frames_per_batch must be >= 1");
   for (double b : betas)
     if (!std::isfinite(b)) fail("betas must be finite");
 }
@@ -564,20 +565,30 @@ RawDataset import_bvh(const std::vector<std::string>& files, BodyModelImpl& body
     maps[i] = user_candidates ? resolve_skeleton_map(SkeletonMap::json_name(map_json), *user_candidates, parsed[i].joint_names())
                               : detect_skeleton_map(parsed[i]);
   });
-  // 2. Fit files with the same joint map together, in `n` batches of about equal frame counts.
+  // 2. Fit files with the same joint map together, in batches of about equal frame counts: at
+  //    least one per worker, and none much above options.frames_per_batch, so that one iteration's
+  //    tensors stay in cache (a batch of 50 000 frames fitted 35 % slower per frame than one of 7 000).
   std::vector<std::vector<size_t>> batches;
   {
     std::map<std::array<std::string, kSmplJoints>, std::vector<size_t>> by_map;
     for (size_t i = 0; i < files.size(); ++i) by_map[maps[i].bvh_joint].push_back(i);
     for (auto& [key, idx] : by_map) {
-      std::vector<std::vector<size_t>> part(static_cast<size_t>(std::min<int>(n, static_cast<int>(idx.size()))));
+      int64_t total = 0;
+      for (size_t i : idx) total += parsed[i].num_frames;
+      const int64_t wanted = std::max<int64_t>(n, (total + options.frames_per_batch - 1) / options.frames_per_batch);
+      std::vector<std::vector<size_t>> part(static_cast<size_t>(std::min<int64_t>(wanted, static_cast<int64_t>(idx.size()))));
       std::vector<int64_t> frames(part.size(), 0);
+      // Longest files first, each to the batch with the fewest frames so far (LPT scheduling).
+      std::stable_sort(idx.begin(), idx.end(), [&](size_t a, size_t b) { return parsed[a].num_frames > parsed[b].num_frames; });
       for (size_t i : idx) {
         const size_t k = static_cast<size_t>(std::min_element(frames.begin(), frames.end()) - frames.begin());
         part[k].push_back(i);
         frames[k] += parsed[i].num_frames;
       }
-      for (auto& p : part) batches.push_back(std::move(p));
+      for (auto& p : part) {
+        std::sort(p.begin(), p.end());
+        batches.push_back(std::move(p));
+      }
     }
   }
   std::vector<RetargetResult> results(files.size());

@@ -18,8 +18,12 @@ namespace motionspace {
 namespace {
 constexpr int64_t kFeatureJoints[] = {1, 2, 4, 5};  // left_hip, right_hip, left_knee, right_knee
 const double kInf = std::numeric_limits<double>::infinity();
+// Forward walking alone misses backward walks (the hip cycle runs the other way) and short runs and
+// dashes (knee flexion twice a walk's); sideways walks match the walk templates already.
+constexpr const char* kDefaultTemplateActions[] = {"walk", "walk_backward", "run"};
 constexpr int64_t kDirectEuclideanDistance = 2;  // cdist's compute_mode "donot_use_mm_for_euclid_dist"
 constexpr int64_t kCostTermsPerTask = 1 << 19;    // (frame, template frame, feature) terms per parallel task
+constexpr int64_t kFootFramesPerChunk = 2048;     // frames skinned at once by foot_heights (a few MB of foot vertices)
 
 /// Motion frame t ↦ the frame one or two steps earlier, inf where that would cross a gap or the start.
 /// @param[in] D [B,T] @param[in] blocked [B,T] bool @param[in] k shift
@@ -85,21 +89,70 @@ double heading_change_deg(const torch::Tensor& poses, int64_t start, int64_t end
   return step.sum().item<double>() * 180.0 / M_PI;
 }
 
-std::string label_by_heading(const std::string& file_label, double heading_deg, double threshold_deg) {
-  std::string base = file_label;
-  for (const char* suffix : {"-turn-left", "-turn-right", "_turn_left", "_turn_right"}) {
-    const std::string s = suffix;
-    if (base.size() > s.size() && base.compare(base.size() - s.size(), s.size(), s) == 0) {
-      base.resize(base.size() - s.size());
-      break;
-    }
+torch::Tensor foot_heights(const RawMotion& motion, BodyModelImpl& body) {
+  torch::NoGradGuard no_grad;
+  const auto dev = body.device();
+  const int64_t T = motion.num_frames();
+  const auto left = foot_vertex_ids(body, FootSide::kLeft), right = foot_vertex_ids(body, FootSide::kRight);
+  const auto ids = torch::cat({left, right});
+  auto betas = motion.betas.to(dev, torch::kFloat).reshape({1, -1});
+  betas = betas.narrow(1, 0, std::min<int64_t>(betas.size(1), body.num_betas()));
+  auto poses = motion.poses.reshape({T, -1, 3}), trans = motion.trans;
+  std::vector<torch::Tensor> lowest;  // [t,2] per chunk: each foot's lowest vertex
+  for (int64_t t0 = 0; t0 < T; t0 += kFootFramesPerChunk) {
+    const int64_t n = std::min(kFootFramesPerChunk, T - t0);
+    auto rotations = axis_angle_to_matrix(poses.narrow(0, t0, n).to(dev, torch::kFloat)).unsqueeze(0);  // [1,n,J,3,3]
+    auto v = body.forward_sequences(betas, rotations, trans.narrow(0, t0, n).to(dev, torch::kFloat).unsqueeze(0), ids).vertices[0];
+    auto y = v.select(2, 1);                                                                              // [n,K]
+    lowest.push_back(torch::stack({std::get<0>(y.narrow(1, 0, left.size(0)).min(1)), std::get<0>(y.narrow(1, left.size(0), right.size(0)).min(1))}, 1));
   }
-  if (std::abs(heading_deg) < threshold_deg) return base;
-  const char sep = file_label.find('_') != std::string::npos ? '_' : '-';
-  return base + sep + "turn" + sep + (heading_deg > 0 ? "left" : "right");
+  auto heights = torch::cat(lowest).to(torch::kCPU, torch::kDouble);  // [T,2]
+  return heights - torch::quantile(std::get<0>(heights.min(1)), 0.05);
 }
 
-std::vector<CycleTemplate> default_cycle_templates(BodyModelImpl& body, double fps) { return synthetic_cycle_templates(body, "walk", fps); }
+CycleMotion describe_cycle(const RawMotion& motion, const torch::Tensor& feet, int64_t start, int64_t end, double flight_clearance) {
+  TORCH_CHECK(start >= 0 && end > start && end < motion.num_frames() && feet.size(0) == motion.num_frames(),
+              "describe_cycle: expected 0 <= start < end < T and feet [T,2], got ", start, ", ", end, ", ", feet.sizes());
+  CycleMotion c;
+  const int64_t T = end - start + 1;
+  auto root = motion.poses.narrow(0, start, T).reshape({T, -1}).narrow(1, 0, 3).to(torch::kCPU, torch::kDouble);
+  auto R = axis_angle_to_matrix(root);                                                        // [T,3,3]
+  auto forward = R.select(2, 2).mean(0);                                                      // mean facing
+  const double fx = forward[0].item<double>(), fz = forward[2].item<double>(), norm = std::hypot(fx, fz);
+  auto trans = motion.trans.to(torch::kCPU, torch::kDouble);
+  const double dx = (trans[end][0] - trans[start][0]).item<double>(), dz = (trans[end][2] - trans[start][2]).item<double>();
+  const double duration = static_cast<double>(end - start) / motion.fps;
+  c.speed = std::hypot(dx, dz) / duration;
+  if (norm > 0) {
+    const double ahead = (dx * fx + dz * fz) / norm, left = (dx * fz - dz * fx) / norm;  // left = up × forward
+    c.direction_deg = std::atan2(left, ahead) * 180.0 / M_PI;
+  }
+  c.heading_change_deg = heading_change_deg(motion.poses, start, end);
+  auto cycle_feet = feet.narrow(0, start, T);
+  c.flight_fraction = (std::get<0>(cycle_feet.min(1)) > flight_clearance).to(torch::kDouble).mean().item<double>();
+  c.double_support = (std::get<0>(cycle_feet.max(1)) <= flight_clearance).to(torch::kDouble).mean().item<double>();
+  return c;
+}
+
+std::string label_by_motion(const CycleMotion& c, const CycleExtractionOptions& o) {
+  std::string label = c.flight_fraction < o.run_flight_fraction ? "walk" : c.speed >= o.dash_speed ? "dash" : "run";
+  const double a = std::abs(c.direction_deg);
+  if (c.speed < o.in_place_speed) label += "-in-place";
+  else if (a > 135.0) label += "-backward";
+  else if (a >= 45.0) label += c.direction_deg > 0 ? "-sideways-left" : "-sideways-right";
+  if (std::abs(c.heading_change_deg) >= o.turn_threshold_deg) label += c.heading_change_deg > 0 ? "-turn-left" : "-turn-right";
+  return label;
+}
+
+std::vector<CycleTemplate> default_cycle_templates(BodyModelImpl& body, double fps) {
+  std::vector<CycleTemplate> all;
+  for (const char* action : kDefaultTemplateActions)
+    for (auto& t : synthetic_cycle_templates(body, action, fps)) {
+      t.name = std::string(action) + "/" + t.name;
+      all.push_back(std::move(t));
+    }
+  return all;
+}
 
 std::vector<CycleTemplate> synthetic_cycle_templates(BodyModelImpl& body, const std::string& action, double fps) {
   SyntheticOptions o;
@@ -310,15 +363,23 @@ CycleExtractionResult extract_cycles(const RawDataset& raw, BodyModelImpl& body,
       for (const auto& c : accepted) res.dataset.attributes[name].push_back(values[static_cast<size_t>(c.motion)]);
     for (const auto& [name, values] : raw.text_attributes)
       for (const auto& c : accepted) res.dataset.text_attributes[name].push_back(values[static_cast<size_t>(c.motion)]);
+    std::vector<torch::Tensor> feet(raw.motions.size());
     for (size_t i = 0; i < accepted.size(); ++i) {
       const auto& c = accepted[i];
       const RawMotion& m = raw.motions[static_cast<size_t>(c.motion)];
-      const double heading = heading_change_deg(m.poses, c.start, c.end);
-      res.dataset.attributes["cycle_template"].push_back(c.template_index);
-      res.dataset.attributes["dtw_distance"].push_back(c.distance);
-      res.dataset.attributes["heading_change_deg"].push_back(heading);
+      auto& motion_feet = feet[static_cast<size_t>(c.motion)];
+      if (!motion_feet.defined()) motion_feet = foot_heights(m, body);
+      const CycleMotion measured = describe_cycle(m, motion_feet, c.start, c.end, options.flight_clearance);
+      auto& attributes = res.dataset.attributes;
+      attributes["cycle_template"].push_back(c.template_index);
+      attributes["dtw_distance"].push_back(c.distance);
+      attributes["speed_m_s"].push_back(measured.speed);
+      attributes["direction_deg"].push_back(measured.direction_deg);
+      attributes["heading_change_deg"].push_back(measured.heading_change_deg);
+      attributes["flight_fraction"].push_back(measured.flight_fraction);
+      attributes["double_support"].push_back(measured.double_support);
       res.dataset.text_attributes["file_label"].push_back(m.label);
-      res.dataset.labels[i] = label_by_heading(m.label, heading, options.turn_threshold_deg);
+      res.dataset.labels[i] = label_by_motion(measured, options);
     }
   }
   res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -14,6 +14,7 @@
 namespace motionspace {
 namespace {
 constexpr double kPi = 3.14159265358979323846;
+constexpr double kFlightClearance = 0.03;  ///< m: height from which a foot pushing off counts as in the air
 
 /// Deterministic random numbers (same sequence on every platform).
 class Rng {
@@ -37,6 +38,14 @@ torch::Tensor bump(const torch::Tensor& phi, double c, double w) {
 }
 torch::Tensor cos2pi(const torch::Tensor& phi) { return torch::cos(2 * kPi * phi); }
 
+/// Smooth step on [c − h, c + h] (0 before, 1 after, zero slope at both ends). φ, result [T].
+torch::Tensor smooth_step(const torch::Tensor& phi, double c, double h) {
+  auto x = torch::clamp((phi - (c - h)) / (2 * h), 0.0, 1.0);
+  return x * x * (3 - 2 * x);
+}
+/// Legs apart: opens over [0.25 ± h] and closes over [0.75 ± h], flat (feet planted) in between.
+torch::Tensor open_close(const torch::Tensor& phi, double h) { return smooth_step(phi, 0.25, h) - smooth_step(phi, 0.75, h); }
+
 torch::Tensor rot(const torch::Tensor& angle, int axis) {
   auto z = torch::zeros_like(angle);
   std::vector<torch::Tensor> c = {z, z, z};
@@ -52,7 +61,6 @@ struct Curves {
   torch::Tensor flex_l, flex_r, knee_l, knee_r, dorsi_l, dorsi_r, abd_l, abd_r;
   torch::Tensor swing_l, swing_r, arm_down_l, arm_down_r, elbow_l, elbow_r;
   torch::Tensor heading, lean, pelvis_yaw, pelvis_roll, spine_yaw, hop;
-  torch::Tensor stance_left;  ///< optional [T] bool: which foot carries the body (default: the lower one)
   bool lock_feet = true;
 };
 
@@ -65,7 +73,7 @@ Curves walk_curves(const torch::Tensor& phi, double A, double S) {
   auto z = torch::zeros_like(phi);
   auto flex = [&](const torch::Tensor& p) { return A * cos2pi(p) + 0.05; };
   auto knee = [&](const torch::Tensor& p) { return 0.2 * bump(p, 0.12, 0.06) + (0.75 + 0.8 * A) * bump(p, 0.7, 0.1); };
-  auto dorsi = [&](const torch::Tensor& p) { return 0.05 * bump(p, 0.0, 0.05) - 0.3 * bump(p, 0.6, 0.06) + 0.12 * bump(p, 0.8, 0.08); };
+  auto dorsi = [&](const torch::Tensor& p) { return 0.05 * bump(p, 0.0, 0.05) - 0.3 * bump(p, 0.6, 0.06) + 0.3 * bump(p, 0.8, 0.08); };
   c.flex_l = flex(phi); c.flex_r = flex(phi + 0.5);
   c.knee_l = knee(phi); c.knee_r = knee(phi + 0.5);
   c.dorsi_l = dorsi(phi); c.dorsi_r = dorsi(phi + 0.5);
@@ -124,9 +132,11 @@ Curves action_curves(const std::string& action, const torch::Tensor& phi, const 
   if (action == "side_step_left" || action == "side_step_right") {
     Curves c;
     const bool left = action == "side_step_left";
-    auto s = torch::sin(kPi * phi).pow(2);
+    // The spread changes only while the swinging foot is lifted, so the feet stay put in double
+    // support (a spread that grows all cycle long slides the stance-to-be foot sideways).
+    auto s = open_close(phi, 0.08);
     c.abd_l = A * s; c.abd_r = A * s;
-    auto lead = 0.6 * bump(phi, 0.25, 0.09), trail = 0.6 * bump(phi, 0.75, 0.09);
+    auto lead = 1.0 * bump(phi, 0.25, 0.11), trail = 1.0 * bump(phi, 0.75, 0.11);
     c.knee_l = (left ? lead : trail) + 0.05; c.knee_r = (left ? trail : lead) + 0.05;
     c.flex_l = 0.5 * c.knee_l; c.flex_r = 0.5 * c.knee_r;
     c.dorsi_l = z; c.dorsi_r = z;
@@ -134,8 +144,9 @@ Curves action_curves(const std::string& action, const torch::Tensor& phi, const 
     c.elbow_l = z + 0.3; c.elbow_r = z + 0.3;
     c.heading = z; c.lean = z + 0.02; c.hop = z;
     c.pelvis_yaw = z; c.spine_yaw = z;
-    c.pelvis_roll = (left ? 0.05 : -0.05) * (s - 0.5);
-    c.stance_left = left ? phi >= 0.5 : phi < 0.5;  // the leading leg swings in the first half
+    // No pelvis roll: a roll that follows the spread holds the landed foot above the floor, and the
+    // lower foot, which carries the body, would then be the one that slides.
+    c.pelvis_roll = z;
     c.arm_down_l = -S * s;  // arms lift a little with the step (added to the abduction below)
     c.arm_down_r = -S * s;
     return c;
@@ -147,12 +158,15 @@ Curves action_curves(const std::string& action, const torch::Tensor& phi, const 
     c.swing_l = c.swing_l + 0.6 * bump(phi, 0.25, 0.1); c.swing_r = c.swing_r + 0.6 * bump(phi, 0.75, 0.1);
     c.elbow_l = c.elbow_l + 0.6; c.elbow_r = c.elbow_r + 0.6;
     c.hop = d.hop_height * (bump(phi, 0.25, 0.07) + bump(phi, 0.75, 0.07));
+    // Toes up while the stepping foot comes down after the hop, so it does not skim the floor.
+    c.dorsi_r = c.dorsi_r + 0.5 * bump(phi, 0.4, 0.07); c.dorsi_l = c.dorsi_l + 0.5 * bump(phi, 0.9, 0.07);
     c.lean = z + 0.06;
     return c;
   }
   if (action == "jumping_jacks") {
     Curves c;
-    auto s = torch::sin(kPi * phi).pow(2);
+    // Feet move apart and together only in the air (the hops at 0.25 and 0.75), as in a real jack.
+    auto s = open_close(phi, 0.07);
     c.abd_l = A * s; c.abd_r = A * s;
     c.knee_l = 0.25 * (bump(phi, 0.0, 0.06) + bump(phi, 0.5, 0.06)); c.knee_r = c.knee_l;
     c.flex_l = 0.5 * c.knee_l; c.flex_r = c.flex_l;
@@ -177,8 +191,8 @@ ActionRanges ranges(const std::string& a) {
   if (a == "run") return {0.6, 0.8, 0.5, 0.68, 0.4, 0.7, 0.04, 0.08};
   if (a == "walk_backward") return {1.0, 1.4, 0.26, 0.36, 0.1, 0.3, 0, 0};
   if (a == "side_step_left" || a == "side_step_right") return {0.9, 1.3, 0.25, 0.4, 0.05, 0.25, 0, 0};
-  if (a == "skip") return {0.7, 0.95, 0.35, 0.5, 0.3, 0.55, 0.05, 0.1};
-  if (a == "jumping_jacks") return {0.9, 1.4, 0.18, 0.3, 0, 0, 0.04, 0.08};
+  if (a == "skip") return {0.7, 0.95, 0.35, 0.5, 0.3, 0.55, 0.08, 0.12};
+  if (a == "jumping_jacks") return {0.9, 1.4, 0.18, 0.3, 0, 0, 0.08, 0.12};
   return {1.0, 1.4, 0.32, 0.42, 0.15, 0.4, 0, 0};  // turns
 }
 
@@ -294,14 +308,16 @@ RawDataset synthesize_locomotion(BodyModelImpl& body, const SyntheticOptions& o)
       auto yl = verts.index_select(1, feet_l).select(2, 1), yr = verts.index_select(1, feet_r).select(2, 1);  // [T,K]
       auto [ml, il] = yl.min(1);
       auto [mr, ir] = yr.min(1);
-      auto stance_l = (c.stance_left.defined() ? c.stance_left.to(dev) : ml <= mr).narrow(0, 0, T - 1);
+      auto stance_l = (ml <= mr).narrow(0, 0, T - 1);  // the lower foot carries the body
       auto k = torch::where(stance_l, feet_l.index_select(0, il.narrow(0, 0, T - 1)), feet_r.index_select(0, ir.narrow(0, 0, T - 1)));
       auto frames = torch::arange(T - 1, k.options());
       auto now = verts.index({frames, k}), next = verts.index({frames + 1, k});  // [T-1,3]
       auto step = now - next;
       step.select(1, 1).zero_();
-      // In flight (running, skipping) the body keeps the mean velocity of the contact frames.
-      auto flight = (c.hop.narrow(0, 0, T - 1) > 0.15 * d.hop_height).to(torch::kFloat).unsqueeze(1).to(dev);
+      // In flight (running, skipping) the body keeps the mean velocity of the contact frames. The
+      // foot stays planted until it has left the ground by kFlightClearance: a foot that travels
+      // with the body while still skimming the floor slides.
+      auto flight = (c.hop.narrow(0, 0, T - 1) > std::max(0.15 * d.hop_height, kFlightClearance)).to(torch::kFloat).unsqueeze(1).to(dev);
       if (d.hop_height > 0 && flight.sum().item<double>() > 0 && flight.sum().item<double>() < T - 1) {
         auto mean_step = (step * (1 - flight)).sum(0, true) / (1 - flight).sum();
         step = step * (1 - flight) + mean_step * flight;

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include "test_util.h"
 
 namespace motionspace {
@@ -53,6 +55,16 @@ TEST(Structure, HeldOutPointsAreClassifiedByTheReferenceSet) {
   std::vector<int64_t> rotated(rc.size());
   for (size_t i = 0; i < rc.size(); ++i) rotated[i] = (rc[i] + 1) % 3;
   EXPECT_DOUBLE_EQ(knn_accuracy_against(Q, qc, R, rotated), 0.0);
+  // The confusion matrix of those predictions: every class t predicted as t + 1.
+  const auto counts = confusion_matrix(qc, knn_predict_against(Q, R, rotated, 3), 3);
+  ASSERT_EQ(counts.sizes(), torch::IntArrayRef({3, 3}));
+  EXPECT_EQ(counts.sum().item<int64_t>(), static_cast<int64_t>(qc.size()));
+  for (int64_t t = 0; t < 3; ++t) {
+    const auto truths = std::count(qc.begin(), qc.end(), t);
+    EXPECT_EQ(counts[t][(t + 1) % 3].item<int64_t>(), truths);
+    EXPECT_EQ(counts[t].sum().item<int64_t>(), truths);
+  }
+  EXPECT_THROW(confusion_matrix({0, 3}, torch::tensor({0, 1}), 3), c10::Error);
   // The nearest neighbour decides a 1-NN vote.
   auto one = torch::tensor({{0.0, 0.0}}, torch::kDouble), ref = torch::tensor({{1.0, 0.0}, {3.0, 0.0}}, torch::kDouble);
   EXPECT_DOUBLE_EQ(knn_accuracy_against(one, {1}, ref, {1, 0}, 1), 1.0);

@@ -165,6 +165,14 @@ TEST(Cli, TrainThenUseTheSpace) {
   EXPECT_NE(r.output.find("Gaussian mixture, 1 component, full covariances"), std::string::npos) << r.output;
   r = run("sample --model " + dir + "/run --count 2 --prior standard --no-glb --out " + dir + "/standard");
   ASSERT_EQ(r.code, 0) << r.output;
+  // --plant-feet changes only the root translation of the same samples.
+  r = run("sample --model " + dir + "/run --count 2 --prior standard --no-glb --plant-feet --out " + dir + "/planted");
+  ASSERT_EQ(r.code, 0) << r.output;
+  {
+    auto plain = NpzFile::load(dir + "/standard/sample_000.npz"), planted = NpzFile::load(dir + "/planted/sample_000.npz");
+    EXPECT_TRUE(torch::equal(plain.tensor("poses"), planted.tensor("poses")));
+    EXPECT_FALSE(torch::equal(plain.tensor("trans"), planted.tensor("trans")));
+  }
   r = run("encode --model " + dir + "/run --data " + dir + "/a.npz --out " + dir + "/codes.npz");
   ASSERT_EQ(r.code, 0) << r.output;
   auto codes = NpzFile::load(dir + "/codes.npz");
@@ -255,7 +263,8 @@ TEST(Cli, TrainThenUseTheSpace) {
     std::stringstream sp;
     sp << mp.rdbuf();
     const auto pl = nlohmann::json::parse(sp.str());
-    for (const char* row : {"ground_truth", "reconstruction", "samples", "pca_samples", "interp_ours", "interp_pca", "interp_slerp"})
+    for (const char* row : {"ground_truth", "reconstruction", "samples", "pca_samples", "interp_ours", "interp_pca", "interp_slerp", "samples_planted",
+                            "interp_ours_planted"})
       for (const char* k : {"skating_ratio", "foot_skate_cm_per_frame", "penetration_freq", "penetration_mm", "float_mm", "jerk"}) {
         EXPECT_TRUE(pl["plausibility"][row][k].is_number()) << row << "." << k;
         EXPECT_TRUE(pl["plausibility"][row]["anchors"][k].is_number()) << row << ".anchors." << k;

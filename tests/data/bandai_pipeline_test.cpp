@@ -48,15 +48,33 @@ TEST(BandaiPipeline, EveryFileImportsAndYieldsRealisticCycles) {
   for (const auto& [label, d] : durations) {
     std::cout << "[ BANDAI   ] " << label << ": " << d.size() << " cycles, duration p5 " << quantile(d, 0.05) << ", median " << quantile(d, 0.5)
               << ", p95 " << quantile(d, 0.95) << " s\n";
-    if (label == "run") {
+    if (d.size() < 10) continue;  // a handful of odd cycles (e.g. a turn on the spot) says nothing
+    if (label.rfind("run", 0) == 0 || label.rfind("dash", 0) == 0) {
       EXPECT_GE(quantile(d, 0.05), 0.5) << label;
       EXPECT_LE(quantile(d, 0.95), 1.0) << label;
     } else {
-      EXPECT_GE(quantile(d, 0.05), 0.8) << label;
+      EXPECT_GE(quantile(d, 0.05), 0.7) << label;
       EXPECT_LE(quantile(d, 0.95), 1.6) << label;
     }
   }
-  EXPECT_EQ(durations.size(), 4u);  // walk, walk-turn-left, walk-turn-right, run
+  // Labels by what the cycle does: walking takes walk (no flight phase, forward), most cycles of
+  // the running takes have a flight phase (their first and last cycles speed up and slow down).
+  const auto& file_labels = c.dataset.text_attributes.at("file_label");
+  int64_t walk_files = 0, walk_labels = 0, run_files = 0, run_labels = 0;
+  for (size_t i = 0; i < c.cycles.size(); ++i) {
+    const auto& label = c.dataset.labels[i];
+    const bool runs = label.rfind("run", 0) == 0 || label.rfind("dash", 0) == 0;
+    if (file_labels[i] == "run") {
+      ++run_files;
+      run_labels += runs;
+    } else {
+      ++walk_files;
+      walk_labels += label.rfind("walk", 0) == 0 && label.find("backward") == std::string::npos && label.find("sideways") == std::string::npos;
+    }
+  }
+  EXPECT_GE(static_cast<double>(walk_labels), 0.98 * static_cast<double>(walk_files));
+  EXPECT_GE(static_cast<double>(run_labels), 0.5 * static_cast<double>(run_files));
+  for (const char* label : {"walk", "walk-turn-left", "walk-turn-right", "run", "dash"}) EXPECT_GE(durations[label].size(), 10u) << label;
   for (size_t m = 0; m < raw.size(); ++m) {
     if (raw.motions[m].duration() >= 6.0) { EXPECT_GE(c.per_motion[m], 2) << raw.motions[m].source; }
   }

@@ -102,7 +102,16 @@ TEST(CycleExtraction, FindsKnownBoundariesWithinTwoFrames) {
     const auto& file_label = raw.motions[static_cast<size_t>(c.motion)].label;
     const double heading = r.dataset.attributes.at("heading_change_deg")[static_cast<size_t>(i)];
     EXPECT_EQ(r.dataset.text_attributes.at("file_label")[static_cast<size_t>(i)], file_label);
-    EXPECT_EQ(r.dataset.labels[static_cast<size_t>(i)], label_by_heading(file_label, heading, 30.0));
+    CycleMotion measured;
+    measured.speed = r.dataset.attributes.at("speed_m_s")[static_cast<size_t>(i)];
+    measured.direction_deg = r.dataset.attributes.at("direction_deg")[static_cast<size_t>(i)];
+    measured.heading_change_deg = heading;
+    measured.flight_fraction = r.dataset.attributes.at("flight_fraction")[static_cast<size_t>(i)];
+    const auto& label = r.dataset.labels[static_cast<size_t>(i)];
+    EXPECT_EQ(label, label_by_motion(measured, CycleExtractionOptions{}));
+    EXPECT_EQ(label.rfind("walk", 0), 0u) << label;  // forward walks, with or without a measured turn
+    EXPECT_EQ(label.find("backward"), std::string::npos) << label;
+    EXPECT_EQ(label.find("sideways"), std::string::npos) << label;
     if (file_label == "walk") { EXPECT_LT(std::abs(heading), 5.0); }
     if (file_label == "walk_turn_left") { EXPECT_GT(heading, 20.0); }    // 0.5–1.4 rad per cycle
     if (file_label == "walk_turn_right") { EXPECT_LT(heading, -20.0); }
@@ -126,11 +135,63 @@ TEST(CycleExtraction, HeadingChangeAndTurnLabels) {
   auto spin = torch::zeros({5, 24, 3});
   for (int t = 0; t < 5; ++t) spin[t][0][1] = 2.8 + 0.2 * t;  // 160° … 206°
   EXPECT_NEAR(heading_change_deg(spin, 0, 4), 0.8 * 180.0 / M_PI, 1e-3);
-  EXPECT_EQ(label_by_heading("walk-turn-left", 6.0, 30.0), "walk");
-  EXPECT_EQ(label_by_heading("walk-turn-left", -50.0, 30.0), "walk-turn-right");
-  EXPECT_EQ(label_by_heading("walk", 31.0, 30.0), "walk-turn-left");
-  EXPECT_EQ(label_by_heading("walk_turn_right", -40.0, 30.0), "walk_turn_right");
-  EXPECT_EQ(label_by_heading("run", -10.0, 30.0), "run");
+}
+
+TEST(CycleExtraction, LabelsByGaitDirectionAndTurn) {
+  const CycleExtractionOptions o;
+  auto label = [&](double speed, double direction, double heading, double flight) {
+    CycleMotion c;
+    c.speed = speed;
+    c.direction_deg = direction;
+    c.heading_change_deg = heading;
+    c.flight_fraction = flight;
+    return label_by_motion(c, o);
+  };
+  EXPECT_EQ(label(1.2, 3.0, 6.0, 0.0), "walk");
+  EXPECT_EQ(label(1.2, 3.0, 31.0, 0.0), "walk-turn-left");
+  EXPECT_EQ(label(1.2, -10.0, -40.0, 0.0), "walk-turn-right");
+  EXPECT_EQ(label(0.6, 170.0, 0.0, 0.0), "walk-backward");
+  EXPECT_EQ(label(0.6, -175.0, 45.0, 0.0), "walk-backward-turn-left");
+  EXPECT_EQ(label(0.5, 80.0, 0.0, 0.0), "walk-sideways-left");
+  EXPECT_EQ(label(0.5, -100.0, 0.0, 0.0), "walk-sideways-right");
+  EXPECT_EQ(label(0.1, 120.0, 0.0, 0.3), "run-in-place");
+  EXPECT_EQ(label(2.2, 0.0, 0.0, 0.3), "run");
+  EXPECT_EQ(label(3.5, 0.0, -35.0, 0.3), "dash-turn-right");
+  EXPECT_EQ(label(3.5, 0.0, 0.0, 0.05), "walk");  // no flight phase: a walk, however fast
+}
+
+/// The first cycle of one synthetic motion of `action`, measured.
+CycleMotion first_cycle_of(const std::string& action) {
+  SyntheticOptions o;
+  o.count = 1;
+  o.seed = 5;
+  o.cycles = 2;
+  o.actions = {action};
+  o.time_warp = 0.0;
+  auto body = test::procedural_body();
+  const RawMotion m = synthesize_locomotion(*body, o).motions[0];
+  return describe_cycle(m, foot_heights(m, *body), 0, (m.num_frames() - 1) / 2, CycleExtractionOptions{}.flight_clearance);
+}
+
+TEST(CycleExtraction, DescribesWhatTheCycleDoes) {
+  const auto walk = first_cycle_of("walk"), back = first_cycle_of("walk_backward"), run = first_cycle_of("run");
+  const auto left = first_cycle_of("side_step_left"), right = first_cycle_of("side_step_right");
+  EXPECT_LT(std::abs(walk.direction_deg), 10.0);
+  EXPECT_GT(walk.speed, 0.5);
+  EXPECT_EQ(walk.flight_fraction, 0.0);
+  EXPECT_GT(std::abs(back.direction_deg), 170.0);
+  EXPECT_EQ(back.flight_fraction, 0.0);
+  EXPECT_NEAR(left.direction_deg, 90.0, 20.0);
+  EXPECT_NEAR(right.direction_deg, -90.0, 20.0);
+  EXPECT_GT(run.flight_fraction, 0.1);
+  EXPECT_GT(run.speed, walk.speed);
+}
+
+TEST(CycleExtraction, BuiltInTemplatesFindBackwardWalks) {
+  // Walking backward runs the hip cycle the other way; the forward templates alone miss it.
+  auto r = extract_cycles(known_cycles({"walk_backward"}), *test::procedural_body());
+  for (size_t s = 0; s < r.per_motion.size(); ++s) EXPECT_GE(r.per_motion[s], 3) << "motion " << s << ": " << r.brief_report();
+  for (const auto& label : r.dataset.labels) EXPECT_EQ(label, "walk-backward");
 }
 
 TEST(CycleExtraction, NoCycleSpansAGapAndDurationsArePruned) {
@@ -153,9 +214,11 @@ TEST(CycleExtraction, NoCycleSpansAGapAndDurationsArePruned) {
 
 TEST(CycleExtraction, BuiltInTemplatesStartWithEachFoot) {
   auto t = default_cycle_templates(*test::procedural_body());
-  ASSERT_EQ(t.size(), 2u);
-  EXPECT_EQ(t[0].name, "left");
-  EXPECT_EQ(t[1].name, "right");
+  ASSERT_EQ(t.size(), 6u);
+  EXPECT_EQ(t[0].name, "walk/left");
+  EXPECT_EQ(t[1].name, "walk/right");
+  EXPECT_EQ(t[2].name, "walk_backward/left");
+  EXPECT_EQ(t[5].name, "run/right");
   EXPECT_EQ(t[0].motion.num_frames(), t[1].motion.num_frames());
   // Half a cycle apart: the left hip's flexion at the start of one is the right hip's in the other.
   auto f0 = cycle_features(t[0].motion.poses), f1 = cycle_features(t[1].motion.poses);

@@ -57,10 +57,6 @@ MotionQuality motion_quality(BodyModelImpl& body, const DecodedMotion& m, const 
 /// @return [B] mean ‖jerk‖ (units/s³) over the differences whose four frames are valid
 torch::Tensor mean_jerk(const torch::Tensor& x, const torch::Tensor& tau, const torch::Tensor& valid = {});
 
-/// Vertices skinned mostly by the ankles and feet (SMPL joints 7, 8, 10, 11): the feet's surface.
-/// @return [K] int64 on the body's device
-torch::Tensor foot_vertex_ids(BodyModelImpl& body);
-
 /// Contact slip of the lowest foot vertex (see the file comment) on frames at any times.
 /// @param[in] feet [B,T,K,3] foot vertices @param[in] times [B,T] @param[in] valid [B,T] bool
 /// @param[in] top contact when below this height (m)

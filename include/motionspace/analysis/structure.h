@@ -47,6 +47,14 @@ double knn_accuracy(const torch::Tensor& X, const std::vector<int64_t>& classes,
 double knn_accuracy_against(const torch::Tensor& query, const std::vector<int64_t>& query_classes, const torch::Tensor& reference,
                             const std::vector<int64_t>& reference_classes, int k = 5);
 
+/// The classes `knn_accuracy_against` predicts. @return [Q] int64 (CPU)
+torch::Tensor knn_predict_against(const torch::Tensor& query, const torch::Tensor& reference, const std::vector<int64_t>& reference_classes,
+                                  int64_t num_classes, int k = 5);
+
+/// Confusion counts: entry [t][p] = how many samples of class t were predicted as p.
+/// @param[in] truth [S] @param[in] predicted [S] int64, classes below num_classes @return [C,C] int64
+torch::Tensor confusion_matrix(const std::vector<int64_t>& truth, const torch::Tensor& predicted, int64_t num_classes);
+
 /// First two principal components. @param[in] X [S,D] @return [S,2]
 torch::Tensor pca_2d(const torch::Tensor& X);
 

@@ -130,4 +130,12 @@ TORCH_MODULE(BodyModel);
 /// Body height (max − min vertex Y) of shaped rest-pose meshes. @param[in] betas [B,k] @return [B]
 torch::Tensor stature(BodyModelImpl& model, const torch::Tensor& betas);
 
+/// Which feet `foot_vertex_ids` returns.
+enum class FootSide { kBoth, kLeft, kRight };
+
+/// Vertices skinned mostly by the ankles and feet (SMPL joints 7, 10 left; 8, 11 right): the
+/// feet's surface, where a body touches the ground.
+/// @return [K] int64 on the body's device
+torch::Tensor foot_vertex_ids(BodyModelImpl& body, FootSide side = FootSide::kBoth);
+
 }  // namespace motionspace

@@ -99,6 +99,7 @@ struct RetargetOptions {
   double pose_prior = 1e-5;     ///< λ_pose towards the rest pose (twists, unmapped joints)
   double beta_prior = 1e-5;     ///< λ_β
   double fps = 0.0;             ///< resample the result to this rate; 0 = keep the file's rate
+  int64_t frames_per_batch = 4096;  ///< `import_bvh` fits files in batches of about this many frames (one iteration's tensors stay in cache)
   /// Throws std::invalid_argument on bad values.
   void validate() const;
 };

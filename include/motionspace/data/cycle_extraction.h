@@ -44,7 +44,8 @@ struct CycleTemplate {
 /// starting half a cycle later at the right heel strike, at `fps`.
 std::vector<CycleTemplate> synthetic_cycle_templates(BodyModelImpl& body, const std::string& action, double fps = 30.0);
 
-/// The built-in templates: synthetic_cycle_templates(body, "walk", fps).
+/// The built-in templates: synthetic_cycle_templates(body, action, fps) for walk, walk_backward and
+/// run, named "<action>/left" and "<action>/right".
 std::vector<CycleTemplate> default_cycle_templates(BodyModelImpl& body, double fps = 30.0);
 
 /// Per-frame DTW features. @param[in] poses [T,J,3] axis-angle, SMPL layout @return [T,36]
@@ -69,7 +70,11 @@ struct CycleExtractionOptions {
   int overlap_frames = 2;       ///< a candidate may be trimmed by this many frames (analysis rate) where it runs into a kept cycle
   double gap_speed = 10.0;      ///< m/s: a root jump faster than this between frames is a gap
   double gap_rotation = 1.5;    ///< rad: a hip/knee rotation jump larger than this between frames is a gap
-  double turn_threshold_deg = 30.0;  ///< a cycle whose heading changes by at least this much is labelled a turn (`label_by_heading`)
+  double turn_threshold_deg = 30.0;  ///< a cycle whose heading changes by at least this much is labelled a turn (`label_by_motion`)
+  double in_place_speed = 0.25;      ///< m/s: a cycle travelling slower than this is labelled in place
+  double flight_clearance = 0.03;    ///< m: a foot is off the ground this far above the motion's floor
+  double run_flight_fraction = 0.1;  ///< a cycle with both feet off the ground in at least this share of its frames is a run
+  double dash_speed = 3.0;           ///< m/s: a run at least this fast is a dash
   AnchoringOptions anchoring;   ///< n anchors, canonicalisation
   /// Throws std::invalid_argument on bad values.
   void validate() const;
@@ -100,15 +105,40 @@ struct CycleExtractionResult {
 /// @param[in] poses [T,J,3] or [T,J·3] axis-angle, SMPL layout (joint 0 = global orientation)
 double heading_change_deg(const torch::Tensor& poses, int64_t start, int64_t end);
 
-/// What a cycle does, from the label of its file and its measured heading change: the file's
-/// locomotion without a turn suffix ("walk-turn-left" → "walk"), plus "-turn-left" or
-/// "-turn-right" ("_turn_left" … for labels written with underscores) when |Δ| ≥ threshold.
-/// File names say what a take was meant to be; most cycles of Bandai's turn takes are straight.
-std::string label_by_heading(const std::string& file_label, double heading_change_deg, double threshold_deg);
+/// What a cycle does, measured on its frames; `label_by_motion` names it.
+struct CycleMotion {
+  double speed = 0.0;               ///< m/s: horizontal root displacement over the cycle / its duration
+  double direction_deg = 0.0;       ///< travel direction relative to the mean facing, (−180, 180]: 0 forward, +90 to the body's left, ±180 backward
+  double heading_change_deg = 0.0;  ///< `heading_change_deg` over the cycle
+  double flight_fraction = 0.0;     ///< share of frames with both feet off the ground (a run's flight phase)
+  double double_support = 0.0;      ///< share of frames with both feet on the ground (a walk's double support)
+};
+
+/// Height of each foot above the ground: its lowest vertex (`foot_vertex_ids`: the sole, heel to
+/// toe tips), above the motion's floor, the 5th percentile over all frames of the lower foot's
+/// height (robust to a few frames of noise). Why the surface and not a joint: a foot rolling onto
+/// its toes lifts the ankle and the ball joint while it still carries the body, so a joint-height
+/// test finds flight in walking (the synthetic walks) or misses it in slow runs.
+/// @param[in] motion SMPL-layout poses @param[in] body its body (β from the motion) @return [T,2] (left, right) m, CPU
+torch::Tensor foot_heights(const RawMotion& motion, BodyModelImpl& body);
+
+/// Measures frames [start, end] of a motion: speed and travel direction of the root relative to
+/// the mean facing (+Z of the root, Y up; the body's left is +X), heading change, flight phase.
+/// @param[in] feet [T,2] `foot_heights` of the motion @param[in] flight_clearance m
+CycleMotion describe_cycle(const RawMotion& motion, const torch::Tensor& feet, int64_t start, int64_t end, double flight_clearance);
+
+/// The label of what a cycle does: gait, then travel direction, then turn, joined by '-':
+/// gait "walk", "run" (flight in ≥ run_flight_fraction of the frames) or "dash" (a run ≥ dash_speed);
+/// direction "" (forward, within 45° of facing), "backward" (within 45° of behind), "sideways-left" /
+/// "sideways-right", or "in-place" (slower than in_place_speed); turn "-turn-left" / "-turn-right"
+/// when |heading change| ≥ turn_threshold_deg. E.g. "walk", "walk-backward-turn-left", "dash".
+std::string label_by_motion(const CycleMotion& cycle, const CycleExtractionOptions& options);
+
 
 /// Extracts the cycles of every motion of `raw` (Section 4.1). Attributes (numeric and text) are
-/// carried over from each motion; `cycle_template` (index), `dtw_distance`, `heading_change_deg`
-/// and the text attribute `file_label` are added, and each cycle is labelled by `label_by_heading`.
+/// carried over from each motion; `cycle_template` (index), `dtw_distance`, the `CycleMotion`
+/// measures (`speed_m_s`, `direction_deg`, `heading_change_deg`, `flight_fraction`, `double_support`) and the text
+/// attribute `file_label` are added, and each cycle is labelled by `label_by_motion`.
 /// @param[in] templates empty = default_cycle_templates(body)
 CycleExtractionResult extract_cycles(const RawDataset& raw, BodyModelImpl& body, const std::vector<CycleTemplate>& templates = {},
                                      const CycleExtractionOptions& options = {});
