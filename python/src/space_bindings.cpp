@@ -6,7 +6,6 @@
 
 #include "bindings.h"
 #include "motionspace/analysis/generation.h"
-#include "motionspace/motion/foot_planting.h"
 #include "motionspace/analysis/motion_quality.h"
 #include "motionspace/analysis/structure.h"
 #include "motionspace/body/body_spec.h"
@@ -15,6 +14,7 @@
 #include "motionspace/io/motion_export.h"
 #include "motionspace/io/parse_error.h"
 #include "motionspace/io/point_cloud.h"
+#include "motionspace/motion/foot_planting.h"
 #include "motionspace/motion/motion.h"
 #include "motionspace/train/trainer.h"
 
@@ -107,13 +107,12 @@ py::dict decode(MotionSpace& s, const torch::Tensor& z, const py::object& betas)
 
 /// `plant_feet` on a motion dict: the same dict with the planted gamma.
 py::dict planted(MotionSpace& s, const py::dict& motion, const py::object& floor_y) {
-  for (const char* key : {"theta", "gamma", "tau", "betas"})
-    if (!motion.contains(key)) throw py::value_error(std::string("plant_feet: motion: missing key '") + key + "'");
+  const DecodedMotion m = motion_from(motion);
+  if (!motion.contains("betas")) throw py::value_error("plant_feet: motion: missing key 'betas'");
   FootPlantingOptions o;
   if (!floor_y.is_none()) o.floor_y = floor_y.cast<double>();
   py::dict out(motion);
-  out["gamma"] = plant_feet(*s.body, motion["theta"].cast<torch::Tensor>(), motion["gamma"].cast<torch::Tensor>(),
-                            motion["tau"].cast<torch::Tensor>(), motion["betas"].cast<torch::Tensor>(), o);
+  out["gamma"] = plant_feet(*s.body, m.theta, m.gamma, m.tau, motion["betas"].cast<torch::Tensor>(), o);
   return out;
 }
 
