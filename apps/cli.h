@@ -58,5 +58,7 @@ void add_import_commands(CLI::App& app);
 void add_eval_commands(CLI::App& app);
 void add_complete_commands(CLI::App& app);
 void add_bench_commands(CLI::App& app);
+/// encode-sequence, decode-sequence, generate, and `eval sequence` (after add_eval_commands).
+void add_sequence_commands(CLI::App& app);
 
 }  // namespace motionspace::cli

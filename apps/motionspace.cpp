@@ -25,6 +25,7 @@ int main(int argc, char** argv) {
   motionspace::cli::add_import_commands(app);
   motionspace::cli::add_eval_commands(app);
   motionspace::cli::add_model_commands(app);
+  motionspace::cli::add_sequence_commands(app);
   motionspace::cli::add_complete_commands(app);
   motionspace::cli::add_bench_commands(app);
   motionspace::cli::add_demo_command(app);

@@ -21,7 +21,7 @@ find_library(MOTIONSPACE_TORCH_PYTHON_LIBRARY torch_python HINTS ${TORCH_INSTALL
 # No link-time optimisation: the module is a thin layer over the library (which is not built
 # with it), and pybind11's default -flto made a 30 s serial link that warns.
 set(CMAKE_INTERPROCEDURAL_OPTIMIZATION OFF)
-pybind11_add_module(motionspace_python MODULE src/module.cpp src/body_bindings.cpp src/data_bindings.cpp src/space_bindings.cpp)
+pybind11_add_module(motionspace_python MODULE src/module.cpp src/body_bindings.cpp src/data_bindings.cpp src/space_bindings.cpp src/sequence_bindings.cpp)
 set_target_properties(motionspace_python PROPERTIES OUTPUT_NAME _motionspace
   LIBRARY_OUTPUT_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/motionspace)
 target_link_libraries(motionspace_python PRIVATE motionspace::core ${MOTIONSPACE_TORCH_PYTHON_LIBRARY})

@@ -7,6 +7,7 @@
 #include <string>
 
 #include "motionspace/body/body_model.h"
+#include "motionspace/data/motion_dataset.h"
 #include "motionspace/io/npz.h"
 
 namespace motionspace::python {
@@ -28,5 +29,7 @@ py::dict npz_to_dict(const NpzFile& file);
 /// The inverse: tensors (or anything torch.as_tensor takes), str, lists of str. `name` names the
 /// archive in errors.
 NpzFile dict_to_npz(const py::dict& entries, const std::string& name);
+/// A raw dataset argument: a dict (as load_dataset gives it) or a path.
+RawDataset to_raw(const py::object& data);
 
 }  // namespace motionspace::python

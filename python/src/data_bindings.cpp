@@ -26,12 +26,6 @@ std::string validate_dataset(const NpzFile& file) {
   return format;
 }
 
-/// A raw dataset argument: a dict or a path.
-RawDataset to_raw(const py::object& data) {
-  if (is_path(data))
-    return RawDataset::load(py::str(data).cast<std::string>());
-  return RawDataset::from_npz(dict_to_npz(data.cast<py::dict>(), "raw dataset"));
-}
 
 std::vector<std::string> to_paths(const py::object& files) {
   if (is_path(files))
@@ -45,6 +39,12 @@ py::dict raw_dict(const RawDataset& d) { return npz_to_dict(NpzFile::from_arrays
 py::dict anchored_dict(const AnchoredDataset& d) { return npz_to_dict(NpzFile::from_arrays("", d.to_npz().arrays())); }
 
 }  // namespace
+
+RawDataset to_raw(const py::object& data) {
+  if (is_path(data))
+    return RawDataset::load(py::str(data).cast<std::string>());
+  return RawDataset::from_npz(dict_to_npz(data.cast<py::dict>(), "raw dataset"));
+}
 
 void bind_data(py::module_& m) {
   m.def(

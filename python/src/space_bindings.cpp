@@ -5,6 +5,7 @@
 #include <filesystem>
 
 #include "bindings.h"
+#include "space.h"
 #include "motionspace/analysis/generation.h"
 #include "motionspace/analysis/motion_quality.h"
 #include "motionspace/analysis/structure.h"
@@ -20,17 +21,6 @@
 
 namespace motionspace::python {
 namespace {
-
-/// A trained run with its body, on one device.
-struct MotionSpace {
-  std::string run_dir;
-  TrainedModel trained;
-  BodyModel body{nullptr};
-  torch::Device device = torch::kCPU;
-
-  int64_t latent_dim() const { return trained.config.model.latent_dim(); }
-  int64_t num_anchors() const { return trained.config.model.num_anchors(); }
-};
 
 MotionSpace load_space(const std::string& run_dir, const std::string& which, const py::object& device) {
   MotionSpace s;
@@ -69,6 +59,8 @@ torch::Tensor betas_for(const BodyModelImpl& body, const py::object& betas, int6
                           shape_to_string(b.sizes()));
   return b.size(1) == nb ? b.contiguous() : torch::cat({b, torch::zeros({count, nb - b.size(1)}, b.options())}, 1);
 }
+}  // namespace
+
 /// The same for a trained space, whose default body is the mean of its training bodies (zeros
 /// for a run that keeps none): β = 0 may be far from every body the decoder was trained on.
 torch::Tensor betas_for(const MotionSpace& s, const py::object& betas, int64_t count) {
@@ -87,6 +79,8 @@ AnchoredDataset to_anchored(MotionSpace& s, const py::object& data) {
   }
   return load_anchored_or_raw(py::str(data).cast<std::string>(), *s.body, static_cast<int>(s.num_anchors()));
 }
+
+namespace {
 
 py::tuple encode(MotionSpace& s, const py::object& data_or_theta, const py::object& gamma, const py::object& tau) {
   if (gamma.is_none()) {
@@ -382,8 +376,8 @@ py::dict train_space(const py::object& config, const py::object& data, const std
 }  // namespace
 
 void bind_space(py::module_& m) {
-  py::class_<MotionSpace>(m, "MotionSpace", "A trained motion space (a run folder of `motionspace train` or `train`) with its body.")
-      .def_static("load", &load_space, py::arg("run"), py::arg("which") = "best", py::arg("device") = "cpu",
+  py::class_<MotionSpace> space_class(m, "MotionSpace", "A trained motion space (a run folder of `motionspace train` or `train`) with its body.");
+  space_class.def_static("load", &load_space, py::arg("run"), py::arg("which") = "best", py::arg("device") = "cpu",
                   "Loads RUN/WHICH.pt (best, phase1_best or last) in eval mode and the body it was trained with.")
       .def_property_readonly("latent_dim", &MotionSpace::latent_dim)
       .def_property_readonly("num_anchors", &MotionSpace::num_anchors)
@@ -481,6 +475,7 @@ Writes a motion dict (theta [S,N,24,6], gamma [S,N,3], tau [S,N], betas) on any 
 CLI writes motions: OUT/PREFIX_000.npz (AMASS-style), .glb (animated, skinned: the four largest
 skinning weights per vertex, renormalised, keys at the anchors' τ), optionally anchor meshes.
 Returns the paths.)doc");
+  bind_sequence(space_class);
   m.def("generation_score", &generation_of, py::arg("train"), py::arg("real"), py::arg("samples"), py::arg("feature_dims") = 32,
         py::arg("neighbours") = 3, R"doc(
 Scores motion dicts of samples against real (held-out) motions as `motionspace eval generation`

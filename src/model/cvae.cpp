@@ -50,6 +50,10 @@ void CvaeOptions::validate() const {
     throw std::invalid_argument("cvae: architecture must be 'residual', 'mlp' or 'conv', got '" + architecture() + "'");
 }
 
+namespace {
+constexpr double kBetaPriorVariance = 10.0;  // per β coefficient, in the body model's units: bodies span about ±3
+}  // namespace
+
 MotionStats MotionStats::from_data(const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& tau, int64_t pca_components,
                                    const torch::Tensor& betas) {
   MotionStats s;
@@ -70,10 +74,14 @@ MotionStats MotionStats::from_data(const torch::Tensor& theta, const torch::Tens
     const int64_t S = theta.size(0);
     auto x = torch::cat({((theta - s.theta_mean) / s.theta_std).flatten(1), ((gamma - s.gamma_mean) / s.gamma_std).flatten(1),
                          (tau - s.tau_mean) / s.tau_std}, 1).to(torch::kDouble);  // [S,D], zero mean
-    auto eye = [](int64_t n) { return torch::eye(n, torch::kDouble); };
-    auto ridge = [&](const torch::Tensor& A, const torch::Tensor& Y, double lambda) {  // argmin ‖A·W − Y‖² + λ‖W‖²
-      return at::linalg_solve(torch::matmul(A.t(), A) + lambda * eye(A.size(1)), torch::matmul(A.t(), Y));
+    auto ridge = [&](const torch::Tensor& A, const torch::Tensor& Y, const torch::Tensor& lambda) {  // argmin ‖A·W − Y‖² + Σ λ_i‖W_i‖²
+      return at::linalg_solve(torch::matmul(A.t(), A) + torch::diag(lambda.expand({A.size(1)}).to(torch::kDouble)), torch::matmul(A.t(), Y));
     };
+    auto penalty = [](double lambda) { return torch::tensor(lambda, torch::kDouble); };
+    // β's effects are fitted with a Gaussian prior on each coefficient's spread (ridge S/variance): a
+    // corpus of one performer has β that differ only by fitting noise (Bandai: 0.02–0.09), and an
+    // unpenalised fit turned that noise into a file identifier the decoder read the motion from.
+    const double beta_penalty = static_cast<double>(S) / kBetaPriorVariance;
     auto pca = [&](const torch::Tensor& X, int64_t K) {  // {U [D,K], s [K]}
       auto svd = at::linalg_svd(X, false);
       K = std::min<int64_t>(K, std::get<1>(svd).size(0));
@@ -89,9 +97,9 @@ MotionStats MotionStats::from_data(const torch::Tensor& theta, const torch::Tens
       auto b = betas.to(torch::kDouble);
       s.beta_mean = b.mean(0).to(torch::kFloat);
       bc = b - b.mean(0);
-      auto A = ridge(bc, x, 1e-3 * S);                 // [k,D]
+      auto A = ridge(bc, x, penalty(beta_penalty));     // [k,D]
       auto c0 = torch::matmul(x, U0) / s0;             // [S,K0] whitened principal coordinates
-      auto G = ridge(c0, bc, 1e-2 * S);                // [K0,k]
+      auto G = ridge(c0, bc, penalty(1e-2 * S));        // [K0,k]
       style = x - torch::matmul(torch::matmul(c0, G), A);
       s.beta_effect = A.to(torch::kFloat).contiguous();
       // 3. Style directions; 4. the encoder as one matrix on x: z = (Uᵀ − (A·U)ᵀ·Gᵀ·diag(1/s0)·U0ᵀ)·x / s.
@@ -114,7 +122,9 @@ MotionStats MotionStats::from_data(const torch::Tensor& theta, const torch::Tens
     if (bc.defined()) cols.push_back(bc);
     cols.push_back(torch::ones({S, 1}, torch::kDouble));
     auto F = torch::cat(cols, 1);
-    s.duration_weights = ridge(F, logit, 1e-6).squeeze(1).to(torch::kFloat);
+    auto lambda = torch::full({F.size(1)}, 1e-6, torch::kDouble);
+    if (bc.defined()) lambda.narrow(0, zc.size(1), bc.size(1)).fill_(beta_penalty);
+    s.duration_weights = ridge(F, logit, lambda).squeeze(1).to(torch::kFloat);
   }
   return s;
 }

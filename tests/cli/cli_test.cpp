@@ -12,6 +12,8 @@
 #include <sstream>
 
 #include "motionspace/io/npz.h"
+#include "motionspace/model/latent_sequence.h"
+#include "cli_process.h"
 #include "test_util.h"
 
 namespace motionspace {
@@ -411,6 +413,68 @@ TEST(Cli, ImportAndCycles) {
   EXPECT_TRUE(std::ifstream(dir + "/cycles.json").good());
   // A threshold nothing passes is an error, not an empty file.
   expect_error("cycles --in " + dir + "/raw.npz --out " + dir + "/none.npz --threshold 0.0001", {"no cycle found"});
+}
+
+
+TEST(Cli, LongMotionsAsSequencesOfLatentCycles) {
+  const auto dir = test::temp_dir("clisequence");
+  std::ofstream(dir + "/cfg.json") << R"({"model": {"latent_dim": 8, "hidden": 32}, "epochs_phase1": 1, "epochs_phase2": 1,
+                                          "batch_size": 16, "spatial_vertices": 128})";
+  auto r = run("synth --count 40 --seed 6 --actions walk,run --out " + dir + "/raw.npz --anchored-out " + dir + "/a.npz --anchors 20");
+  ASSERT_EQ(r.code, 0) << r.output;
+  r = run("train --data " + dir + "/a.npz --out " + dir + "/run --config " + dir + "/cfg.json");
+  ASSERT_EQ(r.code, 0) << r.output;
+  r = run("synth --count 1 --seed 9 --cycles 5 --actions walk --out " + dir + "/long.npz");
+  ASSERT_EQ(r.code, 0) << r.output;
+  // Encode the whole recording, decode it back at its frame rate, with its error and continuity.
+  r = run("encode-sequence --model " + dir + "/run --data " + dir + "/long.npz --out " + dir + "/seq.npz");
+  ASSERT_EQ(r.code, 0) << r.output;
+  const auto seq = LatentSequence::load(dir + "/seq.npz");
+  const auto raw = RawDataset::load(dir + "/long.npz");
+  EXPECT_EQ(seq.num_frames(), raw.motions[0].num_frames());
+  EXPECT_GE(seq.num_cycles(), 4);
+  r = run("decode-sequence --model " + dir + "/run --seq " + dir + "/seq.npz --data " + dir + "/long.npz --out " + dir + "/decoded");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("whole recording"), std::string::npos) << r.output;
+  EXPECT_EQ(NpzFile::load(dir + "/decoded/sequence.npz").tensor("poses").size(0), raw.motions[0].num_frames());
+  EXPECT_TRUE(std::ifstream(dir + "/decoded/sequence.glb").good());
+  {
+    const auto j = nlohmann::json::parse(test::read_text(dir + "/decoded/metrics.json"));
+    EXPECT_GT(j["error"]["whole_mm"].get<double>(), 0.0);
+    EXPECT_GT(j["continuity"]["boundaries"].get<int>(), 2);
+  }
+  r = run("eval sequence --model " + dir + "/run --data " + dir + "/long.npz --out " + dir + "/evalseq");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("1 recordings"), std::string::npos) << r.output;
+  // Generate from a plan of the training data's contents.
+  r = run("generate --model " + dir + "/run --plan walk:2,run:2 --no-viewer --out " + dir + "/gen");
+  ASSERT_EQ(r.code, 0) << r.output;
+  const auto generated = LatentSequence::load(dir + "/gen/sequence.npz");
+  EXPECT_EQ(generated.num_cycles(), 5);  // 2 + 1 transition + 2
+  EXPECT_TRUE(generated.chained);
+  EXPECT_EQ(NpzFile::load(dir + "/gen/motion.npz").tensor("poses").size(0), generated.num_frames());
+  // Bad plans and files: one line, nothing written.
+  expect_error("generate --model " + dir + "/run --plan fly:2 --out " + dir + "/bad1", {"--plan", "fly", "known:", "run", "walk"});
+  expect_error("generate --model " + dir + "/run --plan walk:0 --out " + dir + "/bad2", {"--plan", "positive"});
+  expect_error("generate --model " + dir + "/run --plan walk-3 --out " + dir + "/bad3", {"--plan", "walk-3"});
+  for (const char* bad : {"/bad1", "/bad2", "/bad3"}) EXPECT_FALSE(std::filesystem::exists(dir + bad)) << bad;
+  {
+    auto w = seq.to_npz();
+    w.add("boundaries", torch::tensor(std::vector<int64_t>{0, 5}));
+    w.save(dir + "/disagree.npz");
+  }
+  expect_error("decode-sequence --model " + dir + "/run --seq " + dir + "/disagree.npz --out " + dir + "/bad4", {"disagree.npz", "boundaries"});
+  EXPECT_FALSE(std::filesystem::exists(dir + "/bad4"));
+  r = run("synth --count 1 --seed 2 --out " + dir + "/one.npz");
+  ASSERT_EQ(r.code, 0) << r.output;
+  {
+    auto one = RawDataset::load(dir + "/one.npz");
+    one.motions[0].poses = one.motions[0].poses.narrow(0, 0, 5).clone();
+    one.motions[0].trans = one.motions[0].trans.narrow(0, 0, 5).clone();
+    one.save(dir + "/short.npz");
+  }
+  expect_error("encode-sequence --model " + dir + "/run --data " + dir + "/short.npz --out " + dir + "/short_seq.npz", {"frames", "cycle"});
+  EXPECT_FALSE(std::filesystem::exists(dir + "/short_seq.npz"));
 }
 
 }  // namespace

@@ -1,0 +1,140 @@
+#pragma once
+/// @file latent_sequence.h
+/// A long motion as a sequence of latent cycles, the step the paper's authors took next (Marsot,
+/// Wuhrer, Franco, Olivier, "Representing motion as a sequence of latent primitives", 2022): a
+/// recording is cut into consecutive cycles that cover every frame (the DTW search of Section 4.1),
+/// each cycle is one latent z of the cycle space, and decoding places the per-cycle decodes end to
+/// end and blends the poses across each boundary.
+///
+/// Placement. Every decoded cycle lives in its canonical frame (pelvis above the origin, facing +Z
+/// at its first anchor, `canonicalise`). Cycle c is placed by a rotation about the vertical and a
+/// horizontal shift that bring its decoded frame at the start of its window to the heading ψ_c and
+/// pelvis position (x_c, z_c) of `offsets[c]`: those of the recording at frame b_c ("recorded"), or
+/// those the previous decoded cycle ends with ("chained", for generated sequences).
+///
+/// Partial cycles. The frames before the first and after the last cycle found are kept: a
+/// leading partial is the end of a cycle (its window is the last d seconds of the decoded cycle),
+/// a trailing partial the start of one (the first d seconds); their z start from the neighbouring
+/// cycle's (gait is periodic) and are fitted to the partial frames.
+///
+/// Blend. First the drift: with recorded placement, each cycle's end is pinned to the next cycle's
+/// start (the pelvis offset and heading difference added progressively over the cycle). Then at
+/// each interior boundary the two cycles' poses at the shared frame differ by an offset Δ (per
+/// joint a rotation, and the root translation) and their velocities by Δv; each side takes half of
+/// both, spread over the `blend_seconds` before (after) the boundary by quintic Hermite weights, so
+/// both meet there with the same pose and velocity and nothing outside the window changes.
+#include <torch/types.h>
+
+#include <map>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "motionspace/data/cycle_extraction.h"
+#include "motionspace/io/npz.h"
+#include "motionspace/model/cvae.h"
+
+namespace motionspace {
+
+class BodyModelImpl;
+
+/// What one entry of a latent sequence covers.
+enum class CycleKind : int64_t {
+  kFull = 0,      ///< a whole cycle (or a stretch between cycles), time-scaled onto its frames
+  kLeading = 1,   ///< the end of a cycle: frames before the first full cycle
+  kTrailing = 2,  ///< the start of a cycle: frames after the last full cycle
+};
+
+/// A motion of many cycles in the cycle space (`SEQ.npz`, format "motionspace.sequence.v1").
+struct LatentSequence {
+  torch::Tensor z;           ///< [C,Z] one latent per cycle (μ of its encoding)
+  torch::Tensor betas;       ///< [NB] one body for the whole motion
+  torch::Tensor boundaries;  ///< [C+1] int64 frames: cycle c covers frames b_c … b_{c+1} (neighbours share b_{c+1})
+  torch::Tensor offsets;     ///< [C,3] f8 placement of each cycle: heading ψ (rad about +Y), pelvis x, z (m) at frame b_c
+  torch::Tensor kind;        ///< [C] int64 `CycleKind`
+  std::vector<std::string> labels;  ///< [C] what each cycle does (`label_by_motion`, or the plan's content)
+  double fps = 30.0;         ///< frame rate of the boundaries (the recording's)
+  bool chained = false;      ///< place cycle c > 0 where cycle c − 1 ends (`offsets` rows c > 0 unused)
+  std::string source;        ///< the recording it was encoded from, or "plan: …"
+
+  int64_t num_cycles() const { return z.defined() ? z.size(0) : 0; }
+  int64_t num_frames() const;
+  /// Checks that the arrays agree (C, Z, increasing boundaries from 0, kinds, finiteness, fps);
+  /// throws ParseError naming `where` and the field.
+  void validate(const std::string& where = "") const;
+  NpzWriter to_npz() const;
+  static LatentSequence from_npz(const NpzFile& file);
+  void save(const std::string& path) const;  ///< atomically
+  static LatentSequence load(const std::string& path);
+};
+
+/// Options of `encode_sequence`.
+struct SequenceEncodingOptions {
+  CycleExtractionOptions cycles;  ///< the DTW cycle search (threshold, durations, anchors n)
+  int partial_iterations = 150;   ///< Adam steps fitting a partial cycle's z to its frames
+  double partial_lr = 0.05;       ///< their step size
+  double path_weight = 10.0;      ///< weight of the pelvis path (m²) against the rotations (chordal²) in that fit
+  /// Throws std::invalid_argument on bad values.
+  void validate() const;
+};
+
+/// Encodes a whole recording as consecutive latent cycles: the DTW search finds the cycles; the
+/// frames between two cycles go to the neighbours (gaps shorter than `cycles.min_duration`) or
+/// become cycles of their own; the frames before the first and after the last become partial
+/// cycles (or whole ones and a partial, when longer than a cycle). Each full cycle is anchored and
+/// encoded to μ; β is the recording's.
+/// @param[in] model  eval mode  @param[in] recording any length ≥ one cycle, any frame rate
+/// @throws ParseError (field "frames") when the recording holds no cycle
+LatentSequence encode_sequence(CvaeImpl& model, BodyModelImpl& body, const RawMotion& recording,
+                               const SequenceEncodingOptions& options = {});
+
+/// Options of `decode_sequence`.
+struct SequenceDecodingOptions {
+  double blend_seconds = 0.3;   ///< half-width of the blend at each boundary (at most half of each cycle is used)
+  int64_t batch = 256;          ///< cycles decoded at once
+  /// Throws std::invalid_argument on bad values.
+  void validate() const;
+};
+
+/// Decodes a latent sequence into one continuous motion at the sequence's frame rate, with
+/// `num_frames()` frames: each cycle decoded with the sequence's β, played over its frames
+/// (a full cycle time-scaled onto b_c … b_{c+1}, a partial one at its own rate), placed, blended.
+/// @return poses [T,24,3] axis-angle, trans [T,3], betas, fps (CPU)
+RawMotion decode_sequence(CvaeImpl& model, BodyModelImpl& body, const LatentSequence& sequence,
+                          const SequenceDecodingOptions& options = {});
+
+/// A plan "walk:3,walk-turn-left:1,run:4": contents and cycle counts, in order.
+struct SequencePlan {
+  std::vector<std::pair<std::string, int64_t>> steps;
+  /// Parses "name:count,…" (count > 0; spaces around items ignored); ParseError naming "--plan".
+  static SequencePlan parse(const std::string& text);
+  std::string to_string() const;
+};
+
+/// The latents of each content, e.g. the training μ grouped by their per-cycle label.
+using ContentLatents = std::map<std::string, torch::Tensor>;  ///< label → [K,Z]
+/// Groups μ [S,Z] by `labels` [S]. @return label → [K,Z]
+ContentLatents group_latents(const torch::Tensor& mu, const std::vector<std::string>& labels);
+
+/// Options of `plan_sequence`.
+struct SequenceGenerationOptions {
+  int64_t transition_cycles = 1;  ///< cycles inserted between two contents, z interpolated linearly (Section 4.3)
+  double fps = 30.0;              ///< frame rate of the boundaries
+  uint64_t seed = 0;              ///< which latent of each content
+  /// Throws std::invalid_argument on bad values.
+  void validate() const;
+};
+
+/// A latent sequence for a plan: each step's cycles repeat one latent of its content, drawn at
+/// random among the tenth of the content's latents nearest their mean (a real, typical cycle's μ,
+/// so the gait is one the data holds); between two steps
+/// `transition_cycles` cycles move z linearly from one to the next so that speed and stride
+/// change gradually. Boundaries follow the decoded durations; placement is chained.
+/// @throws ParseError (field "--plan") naming the known contents when a step names another
+LatentSequence plan_sequence(CvaeImpl& model, const SequencePlan& plan, const ContentLatents& contents, const torch::Tensor& betas,
+                             const SequenceGenerationOptions& options = {});
+
+/// A raw motion as an anchored one with one anchor per frame (τ = t / fps), for the exporters.
+AnchoredMotion frames_as_anchors(const RawMotion& motion);
+
+}  // namespace motionspace

@@ -1,0 +1,179 @@
+// Long motions as sequences of latent cycles on motionspace.MotionSpace (latent_sequence.h).
+#include <filesystem>
+
+#include "motionspace/analysis/sequence_quality.h"
+#include "motionspace/io/motion_export.h"
+#include "motionspace/model/latent_sequence.h"
+#include "space.h"
+
+namespace motionspace::python {
+namespace {
+namespace fs = std::filesystem;
+
+py::dict sequence_dict(const LatentSequence& s) { return npz_to_dict(NpzFile::from_arrays("", s.to_npz().arrays())); }
+
+LatentSequence sequence_from(const py::object& seq) {
+  if (is_path(seq)) return LatentSequence::load(py::str(seq).cast<std::string>());
+  return LatentSequence::from_npz(dict_to_npz(seq.cast<py::dict>(), "sequence"));
+}
+
+/// A continuous motion as a dict: poses [T,24,3] axis-angle, trans [T,3], betas [NB], fps.
+py::dict frames_dict(const RawMotion& m) {
+  py::dict d;
+  d["poses"] = m.poses;
+  d["trans"] = m.trans;
+  d["betas"] = m.betas;
+  d["fps"] = m.fps;
+  return d;
+}
+
+RawMotion frames_from(const py::dict& d) {
+  for (const char* key : {"poses", "trans", "fps"})
+    if (!d.contains(key)) throw py::value_error(std::string("motion: missing key '") + key + "' (expected poses [T,24,3], trans [T,3], fps, betas)");
+  RawMotion m;
+  m.poses = d["poses"].cast<torch::Tensor>().to(torch::kCPU, torch::kFloat);
+  m.trans = d["trans"].cast<torch::Tensor>().to(torch::kCPU, torch::kFloat);
+  m.fps = d["fps"].cast<double>();
+  m.betas = d.contains("betas") ? d["betas"].cast<torch::Tensor>().to(torch::kCPU, torch::kFloat).reshape({-1}) : torch::zeros({0});
+  m.validate("motion");
+  return m;
+}
+
+/// The recording argument: a raw dataset (dict or path) and which motion of it.
+RawMotion recording_from(const py::object& data, int64_t index) {
+  if (py::isinstance<py::dict>(data) && data.cast<py::dict>().contains("poses") && !data.cast<py::dict>().contains("offsets"))
+    return frames_from(data.cast<py::dict>());
+  const RawDataset raw = to_raw(data);
+  if (index < 0 || index >= static_cast<int64_t>(raw.size()))
+    throw py::index_error("motion: expected an index in [0, " + std::to_string(raw.size()) + "), got " + std::to_string(index));
+  return raw.motions[static_cast<size_t>(index)];
+}
+
+void write_frames(MotionSpace& s, const std::string& dir, const std::string& stem, const RawMotion& m) {
+  fs::create_directories(dir);
+  const auto frames = frames_as_anchors(m);
+  write_amass_npz((fs::path(dir) / (stem + ".npz")).string(), frames, m.fps);
+  write_glb((fs::path(dir) / (stem + ".glb")).string(), *s.body, frames, stem);
+}
+
+py::dict continuity_dict(const SequenceContinuity& c) {
+  py::dict d;
+  d["boundaries"] = c.boundaries;
+  d["velocity_jump_boundary"] = c.velocity_jump_boundary;
+  d["velocity_jump_within"] = c.velocity_jump_within;
+  d["velocity_ratio"] = c.velocity_ratio();
+  d["acceleration_jump_boundary"] = c.acceleration_jump_boundary;
+  d["acceleration_jump_within"] = c.acceleration_jump_within;
+  d["acceleration_ratio"] = c.acceleration_ratio();
+  d["root_velocity_jump_boundary"] = c.root_velocity_jump_boundary;
+  d["root_velocity_jump_within"] = c.root_velocity_jump_within;
+  d["root_velocity_ratio"] = c.root_velocity_ratio();
+  d["skating_boundary"] = c.skating_boundary;
+  d["skating_within"] = c.skating_within;
+  d["skating_ratio"] = c.skating_ratio();
+  return d;
+}
+
+py::dict encode_sequence_of(MotionSpace& s, const py::object& recording, int64_t motion, double threshold, int partial_iterations) {
+  SequenceEncodingOptions o;
+  o.cycles.threshold = threshold;
+  o.cycles.anchoring.num_anchors = static_cast<int>(s.num_anchors());
+  o.partial_iterations = partial_iterations;
+  const RawMotion r = recording_from(recording, motion);
+  LatentSequence sequence;
+  {
+    py::gil_scoped_release no_gil;  // the partial cycles' fit runs LibTorch's autograd engine
+    sequence = encode_sequence(*s.trained.model, *s.body, r, o);
+  }
+  return sequence_dict(sequence);
+}
+
+py::dict decode_sequence_of(MotionSpace& s, const py::object& seq, double blend, const py::object& out) {
+  SequenceDecodingOptions o;
+  o.blend_seconds = blend;
+  const LatentSequence sequence = sequence_from(seq);
+  if (sequence.z.size(1) != s.latent_dim())
+    throw py::value_error("decode_sequence: z: expected dim " + std::to_string(s.latent_dim()) + ", got " + std::to_string(sequence.z.size(1)));
+  const RawMotion m = decode_sequence(*s.trained.model, *s.body, sequence, o);
+  if (!out.is_none()) write_frames(s, py::str(out).cast<std::string>(), "sequence", m);
+  return frames_dict(m);
+}
+
+py::dict generate_of(MotionSpace& s, const std::string& plan_text, const py::object& data, int64_t transition_cycles, double fps, uint64_t seed,
+                     const py::object& betas, double blend, const py::object& out) {
+  const auto plan = SequencePlan::parse(plan_text);
+  AnchoredDataset labelled = data.is_none() ? split_by_source(load_anchored_or_raw(read_training_data_record(s.run_dir), *s.body, static_cast<int>(s.num_anchors())),
+                                                              s.trained.config, *s.body).first
+                                            : to_anchored(s, data);
+  auto [mu, sigma] = encode_dataset(*s.trained.model, labelled, s.device);
+  SequenceGenerationOptions g;
+  g.transition_cycles = transition_cycles;
+  g.fps = fps;
+  g.seed = seed;
+  const auto sequence = plan_sequence(*s.trained.model, plan, group_latents(mu, labelled.labels), betas_for(s, betas, 1)[0], g);
+  SequenceDecodingOptions o;
+  o.blend_seconds = blend;
+  const RawMotion m = decode_sequence(*s.trained.model, *s.body, sequence, o);
+  if (!out.is_none()) {
+    const std::string dir = py::str(out).cast<std::string>();
+    write_frames(s, dir, "motion", m);
+    sequence.save((fs::path(dir) / "sequence.npz").string());
+  }
+  py::dict d;
+  d["sequence"] = sequence_dict(sequence);
+  d["motion"] = frames_dict(m);
+  return d;
+}
+
+}  // namespace
+
+void bind_sequence(py::class_<MotionSpace>& space) {
+  space.def("encode_sequence", &encode_sequence_of, py::arg("recording"), py::arg("motion") = 0, py::arg("threshold") = SequenceEncodingOptions{}.cycles.threshold,
+            py::arg("partial_iterations") = SequenceEncodingOptions{}.partial_iterations, R"doc(
+Encodes a whole recording (a raw dataset dict or path and the index `motion` of it, or a dict with
+poses [T,24,3], trans [T,3], fps, betas) as consecutive latent cycles, as `motionspace
+encode-sequence`: the DTW cycle search cuts every frame into cycles (partial ones at both ends
+kept), each encoded to μ. Returns the SEQ dict: z [C,Z], betas, boundaries [C+1] (frames),
+offsets [C,3] (heading, x, z), kind [C] (0 full, 1 leading, 2 trailing partial), labels, fps.)doc")
+      .def("decode_sequence", &decode_sequence_of, py::arg("sequence"), py::arg("blend") = SequenceDecodingOptions{}.blend_seconds, py::arg("out") = py::none(), R"doc(
+Decodes a SEQ dict or path into one continuous motion at its frame rate, as `motionspace
+decode-sequence`: poses [T,24,3], trans [T,3], betas, fps. The poses are blended over `blend`
+seconds either side of each boundary. With `out`, writes OUT/sequence.npz (AMASS-style) and .glb.)doc")
+      .def("generate", &generate_of, py::arg("plan"), py::arg("data") = py::none(), py::arg("transition_cycles") = SequenceGenerationOptions{}.transition_cycles,
+           py::arg("fps") = SequenceGenerationOptions{}.fps, py::arg("seed") = SequenceGenerationOptions{}.seed, py::arg("betas") = py::none(),
+           py::arg("blend") = SequenceDecodingOptions{}.blend_seconds,
+           py::arg("out") = py::none(), R"doc(
+One continuous motion from a plan "walk:3,walk-turn-left:1,run:4", as `motionspace generate`:
+contents are the per-cycle labels of `data` (default: the run's training split), counts are
+cycles, `transition_cycles` cycles between two contents interpolate z. Returns {"sequence": SEQ
+dict, "motion": poses/trans/betas/fps}; with `out`, writes OUT/motion.npz, .glb and sequence.npz.)doc")
+      .def(
+          "sequence_continuity",
+          [](MotionSpace& s, const py::dict& motion, const torch::Tensor& boundaries, double window) {
+            ContinuityOptions o;
+            o.window_seconds = window;
+            return continuity_dict(sequence_continuity(*s.body, frames_from(motion), boundaries, o));
+          },
+          py::arg("motion"), py::arg("boundaries"), py::arg("window") = ContinuityOptions{}.window_seconds, R"doc(
+Continuity of a motion (poses/trans/betas/fps dict) across cycle boundaries [C+1] (frames): the
+largest joint-velocity, -acceleration and root-velocity jump near a boundary against the 99th
+percentile within cycles, and GMD's skating ratio around boundaries and mid-cycle.)doc")
+      .def(
+          "sequence_error",
+          [](MotionSpace& s, const py::object& recording, const py::object& seq, const py::dict& decoded, int64_t motion) {
+            AnchoringOptions a;
+            a.num_anchors = static_cast<int>(s.num_anchors());
+            const auto e = sequence_error(*s.trained.model, *s.body, recording_from(recording, motion), sequence_from(seq), frames_from(decoded), a);
+            py::dict d;
+            d["whole_mm"] = e.whole_mm;
+            d["per_cycle_mm"] = e.per_cycle_mm;
+            d["ratio"] = e.ratio();
+            d["frames"] = e.frames;
+            return d;
+          },
+          py::arg("recording"), py::arg("sequence"), py::arg("decoded"), py::arg("motion") = 0, R"doc(
+Mean per-vertex error (mm) of a decoded sequence against its recording over every frame, and the
+per-cycle error of the same full cycles through the cycle space alone (Section 4.2).)doc");
+}
+
+}  // namespace motionspace::python

@@ -1,0 +1,60 @@
+"""Long motions as sequences of latent cycles from Python: encode_sequence, decode_sequence and
+generate give what encode-sequence, decode-sequence and generate write."""
+import numpy as np
+import pytest
+import torch
+
+import motionspace as ms
+from conftest import run_cli
+
+
+@pytest.fixture(scope="module")
+def long_walk(tmp_path_factory):
+    """One synthetic recording of five walking cycles, written by the CLI."""
+    path = tmp_path_factory.mktemp("long") / "long.npz"
+    run_cli("synth", "--count", 1, "--seed", 9, "--cycles", 5, "--actions", "walk", "--out", path)
+    return path
+
+
+def test_encode_decode_sequence_matches_the_cli(tmp_path, run_dir, long_walk):
+    space = ms.MotionSpace.load(str(run_dir))
+    seq = space.encode_sequence(str(long_walk))
+    raw = ms.load_dataset(long_walk)
+    frames = int(raw["offsets"][1])
+    assert int(seq["boundaries"][0]) == 0 and int(seq["boundaries"][-1]) == frames - 1
+    assert seq["z"].shape[1] == space.latent_dim and len(seq["labels"]) == seq["z"].shape[0]
+    run_cli("encode-sequence", "--model", run_dir, "--data", long_walk, "--out", tmp_path / "seq.npz")
+    cli = np.load(tmp_path / "seq.npz")
+    np.testing.assert_array_equal(cli["boundaries"], seq["boundaries"].numpy())
+    np.testing.assert_allclose(cli["z"], seq["z"].numpy(), atol=1e-4)
+    motion = space.decode_sequence(seq, out=str(tmp_path / "py"))
+    assert motion["poses"].shape == (frames, 24, 3) and motion["trans"].shape == (frames, 3)
+    run_cli("decode-sequence", "--model", run_dir, "--seq", tmp_path / "seq.npz", "--out", tmp_path / "cli")
+    np.testing.assert_allclose(np.load(tmp_path / "cli/sequence.npz")["trans"], np.load(tmp_path / "py/sequence.npz")["trans"], atol=1e-4)
+    error = space.sequence_error(str(long_walk), seq, motion)
+    assert 0 < error["whole_mm"] < 1.2 * error["per_cycle_mm"] + 5.0
+    continuity = space.sequence_continuity(motion, seq["boundaries"])
+    hard = space.sequence_continuity(space.decode_sequence(seq, blend=0.0), seq["boundaries"])
+    assert continuity["boundaries"] == len(seq["boundaries"]) - 2
+    assert continuity["velocity_jump_boundary"] < hard["velocity_jump_boundary"]
+
+
+def test_generate_from_a_plan(tmp_path, run_dir):
+    space = ms.MotionSpace.load(str(run_dir))
+    out = space.generate("walk:2,run:1", transition_cycles=1, out=str(tmp_path / "gen"))
+    seq, motion = out["sequence"], out["motion"]
+    assert list(seq["labels"]) == ["walk", "walk", "walk>run", "run"]
+    assert str(seq["placement"]) == "chained"
+    assert motion["poses"].shape[0] == int(seq["boundaries"][-1]) + 1
+    assert (tmp_path / "gen/motion.glb").exists() and (tmp_path / "gen/sequence.npz").exists()
+    # The same sequence decodes to the same motion.
+    again = space.decode_sequence(str(tmp_path / "gen/sequence.npz"))
+    torch.testing.assert_close(again["trans"], motion["trans"])
+
+
+def test_bad_plans_raise_with_the_field(run_dir):
+    space = ms.MotionSpace.load(str(run_dir))
+    with pytest.raises(Exception, match="known: .*walk"):
+        space.generate("fly:2")
+    with pytest.raises(Exception, match="positive"):
+        space.generate("walk:0")

@@ -1,0 +1,574 @@
+#include "motionspace/model/latent_sequence.h"
+
+#include <algorithm>
+#include <fmt/format.h>
+#include <torch/csrc/autograd/autograd.h>
+#include <torch/optim/adam.h>
+#include <cmath>
+#include <random>
+#include <sstream>
+#include <stdexcept>
+
+#include "motionspace/body/body_model.h"
+#include "motionspace/io/parse_error.h"
+#include "motionspace/motion/rotation.h"
+
+namespace motionspace {
+namespace {
+
+constexpr const char* kFormat = "motionspace.sequence.v1";
+
+/// J₀(β): the rest location of the pelvis [3] (float, CPU).
+torch::Tensor root_offset(BodyModelImpl& body, const torch::Tensor& betas) {
+  auto b = betas.to(body.device(), torch::kFloat).reshape({1, -1});
+  b = b.narrow(1, 0, std::min<int64_t>(b.size(1), body.num_betas()));
+  return body.rest_joints(b)[0][0].to(torch::kCPU);
+}
+
+/// β of width `nb`: the first nb values, zero-padded. @param[in] betas [k] @return [nb]
+torch::Tensor fit_betas(const torch::Tensor& betas, int64_t nb) {
+  auto b = betas.to(torch::kCPU, torch::kFloat).reshape({-1});
+  if (b.size(0) >= nb) return b.narrow(0, 0, nb).contiguous();
+  return torch::cat({b, torch::zeros({nb - b.size(0)})});
+}
+
+/// One stretch of frames [start, end] of a recording and how it is represented.
+struct Piece {
+  int64_t start = 0, end = 0;
+  CycleKind kind = CycleKind::kFull;
+};
+
+/// Pieces covering frames [from, to] that lie before (`leading`) or after a cycle of `cycle_frames`
+/// frames: whole cycle lengths next to the cycle, the rest a partial cycle at the recording's end
+/// (or added to the last whole piece when at most `tolerance` frames).
+std::vector<Piece> cover_end(int64_t from, int64_t to, int64_t cycle_frames, int64_t tolerance, bool leading) {
+  std::vector<Piece> pieces;
+  int64_t left = to - from;
+  int64_t cursor = leading ? to : from;
+  while (left >= cycle_frames) {
+    pieces.push_back(leading ? Piece{cursor - cycle_frames, cursor, CycleKind::kFull} : Piece{cursor, cursor + cycle_frames, CycleKind::kFull});
+    cursor += leading ? -cycle_frames : cycle_frames;
+    left -= cycle_frames;
+  }
+  if (left > tolerance) {
+    pieces.push_back(leading ? Piece{from, cursor, CycleKind::kLeading} : Piece{cursor, to, CycleKind::kTrailing});
+  } else if (left > 0 && !pieces.empty()) {
+    (leading ? pieces.back().start : pieces.back().end) = leading ? from : to;
+  }
+  if (leading) std::reverse(pieces.begin(), pieces.end());
+  return pieces;
+}
+
+/// Consecutive pieces that cover frames 0 … T−1, from the cycles found (sorted, disjoint but for
+/// shared boundary frames). A gap between two cycles shorter than `min_frames` goes half to each
+/// neighbour; a longer one becomes pieces of about the previous cycle's length. Frames before the
+/// first cycle and after the last become `cover_end` pieces; at most `tolerance` of them join the cycle.
+std::vector<Piece> cover_frames(std::vector<Cycle> cycles, int64_t T, int64_t min_frames, int64_t tolerance) {
+  std::vector<Piece> middle;
+  for (size_t i = 0; i < cycles.size(); ++i) {
+    if (i + 1 < cycles.size()) {
+      auto& next = cycles[i + 1];
+      const int64_t gap = next.start - cycles[i].end;
+      if (gap > 0 && gap < min_frames) {
+        const int64_t mid = cycles[i].end + gap / 2;
+        cycles[i].end = mid;
+        next.start = mid;
+      }
+    }
+    middle.push_back({cycles[i].start, cycles[i].end, CycleKind::kFull});
+    if (i + 1 < cycles.size() && cycles[i + 1].start > cycles[i].end) {
+      const int64_t gap = cycles[i + 1].start - cycles[i].end, length = std::max<int64_t>(1, cycles[i].end - cycles[i].start);
+      const int64_t count = std::max<int64_t>(1, std::llround(static_cast<double>(gap) / static_cast<double>(length)));
+      for (int64_t k = 0; k < count; ++k)
+        middle.push_back({cycles[i].end + gap * k / count, cycles[i].end + gap * (k + 1) / count, CycleKind::kFull});
+    }
+  }
+  auto head = cover_end(0, middle.front().start, middle.front().end - middle.front().start, tolerance, true);
+  auto tail = cover_end(middle.back().end, T - 1, middle.back().end - middle.back().start, tolerance, false);
+  if (head.empty()) middle.front().start = 0;
+  if (tail.empty()) middle.back().end = T - 1;
+  std::vector<Piece> all = head;
+  all.insert(all.end(), middle.begin(), middle.end());
+  all.insert(all.end(), tail.begin(), tail.end());
+  return all;
+}
+
+/// Decoded times [C,E] of each cycle's frames i = −W … L_c + W (E = max L + 2W + 1; L_c = b_{c+1} − b_c):
+/// a full cycle spans [0, τ_N] over i = 0 … L_c, a leading partial the last L_c/fps seconds, a
+/// trailing one the first; beyond those, times run on (outside [0, τ_N] they are wrapped by `extend_periodically`).
+torch::Tensor cycle_frame_times(const torch::Tensor& tau_end, const torch::Tensor& lengths, const torch::Tensor& kind, double fps, int64_t W) {
+  const int64_t C = lengths.size(0), E = lengths.max().item<int64_t>() + 2 * W + 1;
+  auto i = (torch::arange(E, torch::kDouble) - static_cast<double>(W)).unsqueeze(0).expand({C, E});
+  auto L = lengths.to(torch::kDouble).unsqueeze(1), T_end = tau_end.to(torch::kDouble).unsqueeze(1);
+  auto k = torch::minimum(i, L + W);
+  auto full = k / L * T_end, leading = T_end - (L - k) / fps, trailing = k / fps;
+  auto kd = kind.unsqueeze(1);
+  return torch::where(kd == static_cast<int64_t>(CycleKind::kLeading), leading, torch::where(kd == static_cast<int64_t>(CycleKind::kTrailing), trailing, full));
+}
+
+/// Placement of each cycle (`latent_sequence.h`): heading ψ [C] and pelvis (x, z) [C,2] of its first frame.
+/// Chained: cycle c + 1 starts at the heading and pelvis that cycle c ends with.
+/// @param[in] R_root [C,E,3,3] decoded root rotations @param[in] pelvis [C,E,3] decoded pelvis positions
+/// @param[in] first [C] index of each cycle's first frame in E, @param[in] last [C] of its last
+std::pair<torch::Tensor, torch::Tensor> placements(const LatentSequence& s, const torch::Tensor& R_root, const torch::Tensor& pelvis,
+                                                   const torch::Tensor& first, const torch::Tensor& last) {
+  auto psi = s.offsets.select(1, 0).to(torch::kDouble).clone();
+  auto origin = s.offsets.narrow(1, 1, 2).to(torch::kDouble).clone();
+  if (!s.chained) return {psi, origin};
+  const int64_t C = s.num_cycles();
+  auto at = [&](const torch::Tensor& x, const torch::Tensor& index) {
+    std::vector<int64_t> shape = {C, 1};
+    for (int64_t d = 2; d < x.dim(); ++d) shape.push_back(1);
+    std::vector<int64_t> expanded = {C, 1};
+    for (int64_t d = 2; d < x.dim(); ++d) expanded.push_back(x.size(d));
+    return x.gather(1, index.view(shape).expand(expanded)).squeeze(1).to(torch::kDouble);
+  };
+  auto h0 = heading_angle(at(R_root, first)), h1 = heading_angle(at(R_root, last));
+  auto p0 = at(pelvis, first), p1 = at(pelvis, last);
+  auto h0a = h0.accessor<double, 1>(), h1a = h1.accessor<double, 1>();
+  auto p0a = p0.accessor<double, 2>(), p1a = p1.accessor<double, 2>();
+  auto psia = psi.accessor<double, 1>();
+  auto oa = origin.accessor<double, 2>();
+  for (int64_t c = 0; c + 1 < C; ++c) {
+    const double a = psia[c] - h0a[c], ca = std::cos(a), sa = std::sin(a);  // world = Ry(a)·(p − p0) + o
+    const double dx = p1a[c][0] - p0a[c][0], dz = p1a[c][2] - p0a[c][2];
+    psia[c + 1] = a + h1a[c];
+    oa[c + 1][0] = oa[c][0] + ca * dx + sa * dz;
+    oa[c + 1][1] = oa[c][1] - sa * dx + ca * dz;
+  }
+  return {psi, origin};
+}
+
+/// Brings decoded cycles into the world: root rotation Ry(ψ − h₀)·R, pelvis Ry(ψ − h₀)·(p − p₀ₕ) + o,
+/// with h₀, p₀ those of frame `first` of each cycle.
+/// @param[in,out] R [C,E,J,3,3] @param[in,out] trans [C,E,3] @param[in] J0 [3]
+void place_cycles(torch::Tensor& R, torch::Tensor& trans, const torch::Tensor& psi, const torch::Tensor& origin, const torch::Tensor& J0, int64_t first) {
+  const int64_t C = R.size(0);
+  auto pelvis = trans + J0.view({1, 1, 3});
+  auto h0 = heading_angle(R.select(2, 0).select(1, first));                             // [C]
+  auto Ry = rotation_about_y(psi.to(R.options().dtype()) - h0);                         // [C,3,3]
+  R.select(2, 0).copy_(torch::matmul(Ry.unsqueeze(1), R.select(2, 0)));
+  auto p0 = pelvis.select(1, first).clone();
+  p0.select(1, 1).zero_();
+  auto o = torch::zeros({C, 3}, trans.options());
+  o.select(1, 0).copy_(origin.select(1, 0));
+  o.select(1, 2).copy_(origin.select(1, 1));
+  auto world = torch::matmul(pelvis - p0.unsqueeze(1), Ry.transpose(1, 2)) + o.unsqueeze(1);
+  trans = world - J0.view({1, 1, 3});
+}
+
+/// Pins each cycle's end to the next cycle's start (recorded placement): the pelvis offset and the
+/// heading difference between the start of cycle c + 1 and the end of cycle c are added to cycle c
+/// progressively, i/L_c of them at its frame i, so the drift a decoded root path gathers over a cycle
+/// goes into a constant small velocity rather than a step at the boundary.
+/// @param[in,out] R [C,E,J,3,3] world-placed @param[in,out] trans [C,E,3] @param[in] lengths [C] L_c ≥ 1
+void remove_drift(torch::Tensor& R, torch::Tensor& trans, const torch::Tensor& lengths) {
+  const int64_t C = R.size(0), E = R.size(1);
+  if (C < 2) return;
+  const auto dtype = R.options().dtype();
+  auto end_trans = trans.gather(1, lengths.view({C, 1, 1}).expand({C, 1, 3})).squeeze(1);                 // [C,3]
+  auto end_root = R.select(2, 0).gather(1, lengths.view({C, 1, 1, 1}).expand({C, 1, 3, 3})).squeeze(1);   // [C,3,3]
+  auto zero = torch::zeros({1}, R.options());
+  auto offset = torch::cat({trans.select(1, 0).narrow(0, 1, C - 1) - end_trans.narrow(0, 0, C - 1), torch::zeros({1, 3}, trans.options())});  // [C,3]
+  auto turn = heading_angle(R.select(2, 0).select(1, 0).narrow(0, 1, C - 1)) - heading_angle(end_root.narrow(0, 0, C - 1));
+  turn = torch::cat({torch::remainder(turn + M_PI, 2 * M_PI) - M_PI, zero});                                 // [C]
+  auto ramp = (torch::arange(E, R.options()).unsqueeze(0) / lengths.to(dtype).unsqueeze(1)).clamp_max(1.0);  // [C,E]
+  trans = trans + ramp.unsqueeze(-1) * offset.unsqueeze(1);
+  R.select(2, 0).copy_(torch::matmul(rotation_about_y(ramp * turn.unsqueeze(1)), R.select(2, 0)));
+}
+
+/// Quintic Hermite weights of the boundary correction on one side of a boundary, u ∈ [0, 1] from
+/// the far end of the window (0, where both vanish to second order) to the boundary (1): the offset
+/// h (h = 1, h' = h'' = 0 at 1) and the velocity g (g' = 1, g = g'' = 0 at 1). @return {h, g}
+std::pair<torch::Tensor, torch::Tensor> hermite_weights(const torch::Tensor& u) {
+  auto x = u.clamp(0.0, 1.0);
+  auto x3 = x * x * x;
+  return {x3 * (10.0 - 15.0 * x + 6.0 * x * x), x3 * (-4.0 + 7.0 * x - 3.0 * x * x)};
+}
+
+/// Blends across the interior boundaries (`latent_sequence.h`): the differences of pose Δ and
+/// velocity Δv between the later cycle's first frames and the earlier one's last frames are shared,
+/// half each, over the w frames on either side by `hermite_weights`: the earlier side moves by
+/// +½(Δ·h + Δv·w·g)(u), the later by −½Δ·h(u') + ½Δv·w·g(u'), so both meet at the boundary with the
+/// same pose and velocity (and their own accelerations: matching those too, from second
+/// differences of decoded frames, made the jumps no smaller; docs/long-motions.md). Rotations take
+/// the same combination of rotation vectors (relative rotations between frames), pre-multiplied.
+/// @param[in,out] R [C,E,J,3,3] world-placed @param[in,out] trans [C,E,3] @param[in] lengths [C] L_c ≥ 1
+void blend_boundaries(torch::Tensor& R, torch::Tensor& trans, const torch::Tensor& lengths, int64_t blend_frames, double fps) {
+  const int64_t C = R.size(0), E = R.size(1);
+  if (C < 2 || blend_frames <= 0) return;
+  auto at = [&](const torch::Tensor& x, const torch::Tensor& index) {  // x [C,E,…] at one frame per cycle
+    std::vector<int64_t> shape(static_cast<size_t>(x.dim()), 1), expanded = x.sizes().vec();
+    shape[0] = C;
+    expanded[1] = 1;
+    return x.gather(1, index.view(shape).expand(expanded)).squeeze(1);
+  };
+  auto end_frame = [&](int64_t k) { return (lengths - k).clamp_min(0); };        // k frames before a cycle's end
+  auto start_frame = [&](int64_t k) { return torch::full_like(lengths, k).clamp_max(lengths); };
+  auto early = [&](const torch::Tensor& x) { return x.narrow(0, 0, C - 1); };
+  auto late = [&](const torch::Tensor& x) { return x.narrow(0, 1, C - 1); };
+  auto log_between = [](const torch::Tensor& to, const torch::Tensor& from) { return matrix_to_axis_angle(torch::matmul(to, from.transpose(-1, -2))); };
+  // Differences at each boundary c | c + 1 (all [C−1,…]); rates per second.
+  auto R_A = at(R, end_frame(0)), R_A1 = at(R, end_frame(1)), R_B = R.select(1, 0), R_B1 = at(R, start_frame(1));
+  auto delta_R = log_between(late(R_B), early(R_A));                                                   // [C−1,J,3]
+  auto delta_omega = (late(log_between(R_B1, R_B)) - early(log_between(R_A, R_A1))) * fps;
+  auto t_A = at(trans, end_frame(0)), t_A1 = at(trans, end_frame(1)), t_B = trans.select(1, 0), t_B1 = at(trans, start_frame(1));
+  auto delta_t = late(t_B) - early(t_A);
+  auto delta_v = (late(t_B1 - t_B) - early(t_A - t_A1)) * fps;                                          // m/s
+  // Window per cycle side: blend_frames, at most half the cycle.
+  const auto dtype = R.options().dtype();
+  auto w = torch::clamp_max(torch::div(lengths, 2, "floor"), blend_frames).clamp_min(1).to(dtype).unsqueeze(1);  // [C,1] frames
+  auto i = torch::arange(E, R.options().dtype()).unsqueeze(0);
+  auto L = lengths.to(dtype).unsqueeze(1);
+  auto inside = (i <= L).to(dtype);
+  auto [h_end, g_end] = hermite_weights((i - (L - w)) / w);   // towards the end of cycle c (u = 1 at i = L)
+  auto [h_start, g_start] = hermite_weights((w - i) / w);     // towards its start (u = 1 at i = 0)
+  auto ws = w / fps;                                                  // [C,1] seconds
+  auto to_next = [&](const torch::Tensor& x) { return torch::cat({x, torch::zeros_like(x.narrow(0, 0, 1))}); };  // boundary after cycle c
+  auto from_prev = [&](const torch::Tensor& x) { return torch::cat({torch::zeros_like(x.narrow(0, 0, 1)), x}); };
+  // correction(weights [C,E], differences [C−1,…]) → [C,E,…]
+  auto spread = [&](const torch::Tensor& weight, const torch::Tensor& diff, bool next) {
+    auto d = (next ? to_next(diff) : from_prev(diff)).unsqueeze(1);
+    auto wgt = weight;
+    for (int64_t k = 2; k < d.dim(); ++k) wgt = wgt.unsqueeze(-1);
+    return wgt * d;
+  };
+  auto correction = [&](const torch::Tensor& offset, const torch::Tensor& velocity) {
+    return 0.5 * (spread(h_end * inside, offset, true) + spread(g_end * inside * ws, velocity, true) - spread(h_start, offset, false) +
+                  spread(g_start * ws, velocity, false));
+  };
+  R = torch::matmul(axis_angle_to_matrix(correction(delta_R, delta_omega)), R);
+  trans = trans + correction(delta_t, delta_v);
+}
+
+/// Fits the z of a partial cycle to its frames: the decoded window, canonicalised at its first
+/// frame as the recorded frames are, against them (rotations chordal², pelvis path m²).
+/// @param[in] z0 [Z] start @return [Z]
+torch::Tensor fit_partial(CvaeImpl& model, const RawMotion& recording, const Piece& piece, const torch::Tensor& z0, const torch::Tensor& betas,
+                          const torch::Tensor& J0, const SequenceEncodingOptions& options, torch::Device device) {
+  const int64_t F = piece.end - piece.start + 1;
+  auto R_rec = axis_angle_to_matrix(recording.poses.narrow(0, piece.start, F).reshape({F, -1, 3}).to(torch::kFloat));
+  auto [R_target, t_target] = canonicalise(R_rec, recording.trans.narrow(0, piece.start, F).to(torch::kFloat), J0);
+  R_target = R_target.to(device);
+  t_target = t_target.to(device);
+  auto J0d = J0.to(device);
+  auto z = z0.to(device).reshape({1, -1}).clone().set_requires_grad(true);
+  auto b = betas.to(device).reshape({1, -1});
+  torch::optim::Adam adam({z}, torch::optim::AdamOptions(options.partial_lr));
+  auto k = torch::arange(F, torch::TensorOptions().dtype(torch::kFloat).device(device)) / static_cast<float>(recording.fps);
+  for (int it = 0; it < options.partial_iterations; ++it) {
+    auto m = model.decode(z, b);
+    auto tau_end = m.tau.select(1, -1);
+    auto times = piece.kind == CycleKind::kLeading ? tau_end - (k.select(0, F - 1) - k) : k;
+    auto [R, t] = interpolate_anchor_batch(rotation_6d_to_matrix(m.theta), m.gamma, m.tau, times.unsqueeze(0).clamp_min(0.0));
+    auto [R_c, t_c] = canonicalise(R[0], t[0], J0d);
+    auto loss = (R_c - R_target).pow(2).sum({-1, -2}).mean() + options.path_weight * (t_c - t_target).pow(2).sum(-1).mean();
+    adam.zero_grad();
+    z.mutable_grad() = torch::autograd::grad({loss}, {z})[0];
+    adam.step();
+  }
+  return z.detach().reshape({-1}).to(torch::kCPU);
+}
+
+}  // namespace
+
+int64_t LatentSequence::num_frames() const { return boundaries.defined() && boundaries.numel() > 0 ? boundaries[-1].item<int64_t>() + 1 : 0; }
+
+void LatentSequence::validate(const std::string& where) const {
+  auto fail = [&](const std::string& field, const std::string& message) { throw ParseError(where, field, message); };
+  if (!z.defined() || z.dim() != 2 || z.size(0) < 1) fail("z", "expected [C,Z] with C >= 1");
+  const int64_t C = z.size(0);
+  if (!torch::isfinite(z).all().item<bool>()) fail("z", "expected finite values, got NaN or Inf");
+  if (!betas.defined() || betas.dim() != 1 || !torch::isfinite(betas).all().item<bool>()) fail("betas", "expected finite [NB]");
+  if (!boundaries.defined() || boundaries.dim() != 1 || boundaries.size(0) != C + 1)
+    fail("boundaries", "expected [C+1] = [" + std::to_string(C + 1) + "] frames, got " + (boundaries.defined() ? std::to_string(boundaries.numel()) : "none"));
+  if (boundaries[0].item<int64_t>() != 0 || !(boundaries.diff() > 0).all().item<bool>()) fail("boundaries", "expected increasing frames from 0");
+  if (!offsets.defined() || offsets.sizes() != torch::IntArrayRef({C, 3}) || !torch::isfinite(offsets).all().item<bool>())
+    fail("offsets", "expected finite [C,3] = [" + std::to_string(C) + ",3] (heading, x, z)");
+  if (!kind.defined() || kind.dim() != 1 || kind.size(0) != C) fail("kind", "expected [C] = [" + std::to_string(C) + "]");
+  for (int64_t c = 0; c < C; ++c) {
+    const int64_t k = kind[c].item<int64_t>();
+    const bool ok = k == 0 || (k == 1 && c == 0) || (k == 2 && c == C - 1);
+    if (!ok) fail("kind", "expected 0 (full), 1 (leading, first only) or 2 (trailing, last only) at cycle " + std::to_string(c) + ", got " + std::to_string(k));
+  }
+  if (!labels.empty() && static_cast<int64_t>(labels.size()) != C) fail("labels", "expected " + std::to_string(C) + " labels, got " + std::to_string(labels.size()));
+  if (!(fps > 0) || !std::isfinite(fps)) fail("fps", "expected a positive frame rate");
+}
+
+NpzWriter LatentSequence::to_npz() const {
+  NpzWriter w;
+  w.add_string("format", kFormat);
+  w.add("z", z.to(torch::kFloat));
+  w.add("betas", betas.to(torch::kFloat));
+  w.add("boundaries", boundaries.to(torch::kLong));
+  w.add("offsets", offsets.to(torch::kDouble));
+  w.add("kind", kind.to(torch::kLong));
+  w.add_strings("labels", labels.empty() ? std::vector<std::string>(static_cast<size_t>(num_cycles())) : labels);
+  w.add("fps", torch::tensor(fps, torch::kDouble));
+  w.add_string("placement", chained ? "chained" : "recorded");
+  w.add_string("source", source);
+  return w;
+}
+
+LatentSequence LatentSequence::from_npz(const NpzFile& f) {
+  const std::string& where = f.path();
+  if (!f.has("format") || f.string("format") != kFormat) throw ParseError(where, "format", std::string("expected '") + kFormat + "'");
+  for (const char* key : {"z", "betas", "boundaries", "offsets", "kind", "fps"})
+    if (!f.has(key)) throw ParseError(where, key, "missing");
+  LatentSequence s;
+  s.z = f.tensor("z", torch::kFloat, {-1, -1});
+  s.betas = f.tensor("betas", torch::kFloat, {-1});
+  s.boundaries = f.tensor("boundaries", torch::kLong, {-1});
+  s.offsets = f.tensor("offsets", torch::kDouble, {-1, -1});
+  s.kind = f.tensor("kind", torch::kLong, {-1});
+  if (f.has("labels")) s.labels = f.strings("labels");
+  s.fps = f.scalar("fps");
+  if (f.has("placement")) {
+    const auto placement = f.string("placement");
+    if (placement != "chained" && placement != "recorded") throw ParseError(where, "placement", "expected 'recorded' or 'chained', got '" + placement + "'");
+    s.chained = placement == "chained";
+  }
+  if (f.has("source")) s.source = f.string("source");
+  s.validate(where);
+  return s;
+}
+
+void LatentSequence::save(const std::string& path) const {
+  validate(path);
+  to_npz().save(path);
+}
+
+LatentSequence LatentSequence::load(const std::string& path) { return from_npz(NpzFile::load(path)); }
+
+void SequenceEncodingOptions::validate() const {
+  cycles.validate();
+  if (partial_iterations < 0) throw std::invalid_argument("encode-sequence: partial_iterations must be >= 0");
+  if (!(partial_lr > 0) || !(path_weight >= 0)) throw std::invalid_argument("encode-sequence: partial_lr must be positive and path_weight >= 0");
+}
+
+void SequenceDecodingOptions::validate() const {
+  if (!(blend_seconds >= 0) || !std::isfinite(blend_seconds)) throw std::invalid_argument("decode-sequence: blend_seconds must be >= 0");
+  if (batch < 1) throw std::invalid_argument("decode-sequence: batch must be >= 1");
+}
+
+void SequenceGenerationOptions::validate() const {
+  if (transition_cycles < 0) throw std::invalid_argument("generate: transition_cycles must be >= 0");
+  if (!(fps > 0) || !std::isfinite(fps)) throw std::invalid_argument("generate: fps must be positive");
+}
+
+LatentSequence encode_sequence(CvaeImpl& model, BodyModelImpl& body, const RawMotion& recording, const SequenceEncodingOptions& options) {
+  options.validate();
+  recording.validate(recording.source);
+  torch::NoGradGuard no_grad;
+  model.eval();
+  const auto device = body.device();
+  RawDataset raw;
+  raw.motions = {recording};
+  const auto found = extract_cycles(raw, body, {}, options.cycles);
+  const int64_t T = recording.num_frames();
+  if (found.cycles.empty())
+    throw ParseError(recording.source, "frames",
+                     fmt::format("expected at least one gait cycle ({:.1f}–{:.1f} s matching a template), got {} frames ({:.2f} s) without one",
+                                 options.cycles.min_duration, options.cycles.max_duration, T, recording.duration()));
+  // 1. Pieces covering every frame.
+  const double ratio = recording.fps / options.cycles.analysis_fps;
+  const int64_t tolerance = std::max<int64_t>(1, std::llround(options.cycles.overlap_frames * ratio));
+  const int64_t min_frames = std::max<int64_t>(2, std::llround(options.cycles.min_duration * recording.fps));
+  const auto pieces = cover_frames(found.cycles, T, min_frames, tolerance);
+  // 2. Each full piece anchored and encoded; labels and placement from the recording.
+  const auto J0 = root_offset(body, recording.betas);
+  const auto feet = foot_heights(recording, body);
+  std::vector<AnchoredMotion> anchored;
+  LatentSequence s;
+  const int64_t C = static_cast<int64_t>(pieces.size());
+  s.boundaries = torch::empty({C + 1}, torch::kLong);
+  s.offsets = torch::empty({C, 3}, torch::kDouble);
+  s.kind = torch::empty({C}, torch::kLong);
+  auto R_root = axis_angle_to_matrix(recording.poses.reshape({T, -1, 3}).select(1, 0).to(torch::kCPU, torch::kDouble));  // [T,3,3]
+  auto heading = heading_angle(R_root);
+  auto pelvis = recording.trans.to(torch::kCPU, torch::kDouble) + J0.to(torch::kDouble).view({1, 3});
+  for (int64_t c = 0; c < C; ++c) {
+    const auto& p = pieces[static_cast<size_t>(c)];
+    s.boundaries[c] = p.start;
+    s.offsets[c][0] = heading[p.start];
+    s.offsets[c][1] = pelvis[p.start][0];
+    s.offsets[c][2] = pelvis[p.start][2];
+    s.kind[c] = static_cast<int64_t>(p.kind);
+    s.labels.push_back(label_by_motion(describe_cycle(recording, feet, p.start, p.end, options.cycles.flight_clearance), options.cycles));
+    if (p.kind == CycleKind::kFull) anchored.push_back(anchor_motion(recording, p.start, p.end, J0, options.cycles.anchoring));
+  }
+  s.boundaries[C] = pieces.back().end;
+  auto [mu, sigma] = encode_dataset(model, AnchoredDataset::from_motions(anchored), device);
+  // 3. Latents: μ of the full pieces; partials start from their neighbour's and are fitted.
+  s.betas = fit_betas(recording.betas, body.num_betas());
+  std::vector<torch::Tensor> z(static_cast<size_t>(C));
+  for (int64_t c = 0, next = 0; c < C; ++c)
+    if (pieces[static_cast<size_t>(c)].kind == CycleKind::kFull) z[static_cast<size_t>(c)] = mu[next++];
+  for (int64_t c = 0; c < C; ++c) {
+    const auto& p = pieces[static_cast<size_t>(c)];
+    if (p.kind == CycleKind::kFull) continue;
+    const auto& neighbour = z[static_cast<size_t>(p.kind == CycleKind::kLeading ? c + 1 : c - 1)];
+    torch::AutoGradMode grad(true);
+    z[static_cast<size_t>(c)] = fit_partial(model, recording, p, neighbour, s.betas, J0, options, device);
+  }
+  s.z = torch::stack(z);
+  s.fps = recording.fps;
+  s.source = recording.source;
+  s.validate(recording.source);
+  return s;
+}
+
+RawMotion decode_sequence(CvaeImpl& model, BodyModelImpl& body, const LatentSequence& s, const SequenceDecodingOptions& options) {
+  options.validate();
+  s.validate(s.source);
+  torch::NoGradGuard no_grad;
+  model.eval();
+  const auto device = body.device();
+  const int64_t C = s.num_cycles();
+  // 1. Every cycle decoded, then played over its frames.
+  std::vector<DecodedMotion> parts;
+  for (int64_t c0 = 0; c0 < C; c0 += options.batch) {
+    const int64_t n = std::min(options.batch, C - c0);
+    parts.push_back(model.decode(s.z.narrow(0, c0, n).to(device), s.betas.to(device).unsqueeze(0).expand({n, -1})));
+  }
+  auto cat = [&](torch::Tensor DecodedMotion::*field) {
+    std::vector<torch::Tensor> v;
+    for (const auto& p : parts) v.push_back(p.*field);
+    return torch::cat(v);
+  };
+  auto theta = cat(&DecodedMotion::theta), gamma = cat(&DecodedMotion::gamma), tau = cat(&DecodedMotion::tau);
+  auto lengths = s.boundaries.diff();                                                               // [C] L_c
+  const auto J0 = root_offset(body, s.betas).to(device);
+  auto times = cycle_frame_times(tau.select(1, -1).to(torch::kCPU), lengths, s.kind, s.fps, 0).clamp_min(0.0).to(device, torch::kFloat);
+  auto [R, trans] = interpolate_anchor_batch(rotation_6d_to_matrix(theta), gamma, tau, times);     // [C,E,J,3,3], [C,E,3]
+  // 2. Placed in the world, 3. blended across the boundaries.
+  auto first = torch::zeros({C}, torch::kLong);
+  auto [psi, origin] = placements(s, R.select(2, 0).to(torch::kCPU), (trans + J0.view({1, 1, 3})).to(torch::kCPU), first, lengths);
+  place_cycles(R, trans, psi.to(device), origin.to(device, torch::kFloat), J0, 0);
+  auto lengths_d = lengths.to(device);
+  if (!s.chained) remove_drift(R, trans, lengths_d);
+  blend_boundaries(R, trans, lengths_d, std::llround(options.blend_seconds * s.fps), s.fps);
+  // 4. Frames b_c … b_{c+1} − 1 of each cycle, and the last frame.
+  auto i = torch::arange(R.size(1), lengths_d.options()).unsqueeze(0);
+  auto keep = (i < lengths_d.unsqueeze(1)) | ((i == lengths_d.unsqueeze(1)) & (torch::arange(C, lengths_d.options()) == C - 1).unsqueeze(1));
+  auto R_out = R.index({keep}), t_out = trans.index({keep});
+  RawMotion out;
+  out.fps = s.fps;
+  out.poses = matrix_to_axis_angle(R_out).to(torch::kCPU).contiguous();  // [T,J,3]
+  out.trans = t_out.to(torch::kCPU).contiguous();
+  out.betas = s.betas.to(torch::kCPU);
+  out.source = s.source;
+  out.label = "sequence";
+  return out;
+}
+
+SequencePlan SequencePlan::parse(const std::string& text) {
+  SequencePlan plan;
+  std::stringstream items(text);
+  std::string item;
+  auto trim = [](std::string x) {
+    const auto a = x.find_first_not_of(" \t"), b = x.find_last_not_of(" \t");
+    return a == std::string::npos ? std::string() : x.substr(a, b - a + 1);
+  };
+  while (std::getline(items, item, ',')) {
+    item = trim(item);
+    const auto colon = item.rfind(':');
+    if (colon == std::string::npos || colon == 0) throw ParseError("", "--plan", "expected 'content:count,…' (e.g. walk:3,run:2), got '" + item + "'");
+    const std::string name = trim(item.substr(0, colon)), count_text = trim(item.substr(colon + 1));
+    size_t used = 0;
+    long long count = 0;
+    try {
+      count = std::stoll(count_text, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used == 0 || used != count_text.size()) throw ParseError("", "--plan", "expected a whole number of cycles after '" + name + ":', got '" + count_text + "'");
+    if (count <= 0) throw ParseError("", "--plan", "expected a positive cycle count for '" + name + "', got " + std::to_string(count));
+    plan.steps.emplace_back(name, count);
+  }
+  if (plan.steps.empty()) throw ParseError("", "--plan", "expected 'content:count,…' (e.g. walk:3,run:2), got an empty plan");
+  return plan;
+}
+
+std::string SequencePlan::to_string() const {
+  std::string text;
+  for (const auto& [name, count] : steps) text += (text.empty() ? "" : ",") + name + ":" + std::to_string(count);
+  return text;
+}
+
+ContentLatents group_latents(const torch::Tensor& mu, const std::vector<std::string>& labels) {
+  TORCH_CHECK(mu.dim() == 2 && mu.size(0) == static_cast<int64_t>(labels.size()), "group_latents: expected mu [S,Z] and S labels, got ", mu.sizes(), ", ", labels.size());
+  std::map<std::string, std::vector<int64_t>> rows;
+  for (size_t i = 0; i < labels.size(); ++i) rows[labels[i]].push_back(static_cast<int64_t>(i));
+  ContentLatents out;
+  for (const auto& [label, r] : rows) out[label] = mu.index_select(0, torch::tensor(r, torch::kLong).to(mu.device()));
+  return out;
+}
+
+LatentSequence plan_sequence(CvaeImpl& model, const SequencePlan& plan, const ContentLatents& contents, const torch::Tensor& betas,
+                             const SequenceGenerationOptions& options) {
+  options.validate();
+  std::string known;
+  for (const auto& [label, z] : contents) known += (known.empty() ? "" : ", ") + label;
+  std::mt19937_64 rng(options.seed);
+  // 1. One latent per step, drawn among its content's.
+  std::vector<torch::Tensor> step_z;
+  for (const auto& [name, count] : plan.steps) {
+    const auto it = contents.find(name);
+    if (it == contents.end() || it->second.size(0) == 0) throw ParseError("", "--plan", "unknown content '" + name + "'; known: " + known);
+    // A typical cycle of the content: one of the tenth of its latents nearest their mean.
+    const auto& latents = it->second;
+    auto nearest = torch::argsort((latents - latents.mean(0, true)).norm(2, 1));
+    const int64_t typical = std::max<int64_t>(1, latents.size(0) / 10);
+    std::uniform_int_distribution<int64_t> pick(0, typical - 1);
+    step_z.push_back(latents[nearest[pick(rng)].item<int64_t>()].to(torch::kCPU, torch::kFloat));
+  }
+  // 2. Cycles: each step's, with transitions interpolated in z between steps.
+  LatentSequence s;
+  std::vector<torch::Tensor> z;
+  for (size_t k = 0; k < plan.steps.size(); ++k) {
+    if (k > 0)
+      for (int64_t t = 1; t <= options.transition_cycles; ++t) {
+        const double a = static_cast<double>(t) / static_cast<double>(options.transition_cycles + 1);
+        z.push_back((1.0 - a) * step_z[k - 1] + a * step_z[k]);
+        s.labels.push_back(plan.steps[k - 1].first + ">" + plan.steps[k].first);
+      }
+    for (int64_t c = 0; c < plan.steps[k].second; ++c) {
+      z.push_back(step_z[k]);
+      s.labels.push_back(plan.steps[k].first);
+    }
+  }
+  s.z = torch::stack(z);
+  const int64_t C = s.z.size(0);
+  s.betas = betas.to(torch::kCPU, torch::kFloat).reshape({-1});
+  // 3. Boundaries from the decoded durations.
+  torch::NoGradGuard no_grad;
+  model.eval();
+  const auto device = model.parameters().empty() ? torch::Device(torch::kCPU) : model.parameters().front().device();
+  auto tau_end = model.decode(s.z.to(device), s.betas.to(device).unsqueeze(0).expand({C, -1})).tau.select(1, -1).to(torch::kCPU, torch::kDouble);
+  auto frames = torch::round(tau_end * options.fps).clamp_min(1).to(torch::kLong);
+  s.boundaries = torch::cat({torch::zeros({1}, torch::kLong), frames.cumsum(0)});
+  s.offsets = torch::zeros({C, 3}, torch::kDouble);
+  s.kind = torch::zeros({C}, torch::kLong);
+  s.fps = options.fps;
+  s.chained = true;
+  s.source = "plan: " + plan.to_string();
+  s.validate(s.source);
+  return s;
+}
+
+AnchoredMotion frames_as_anchors(const RawMotion& motion) {
+  const int64_t T = motion.num_frames();
+  AnchoredMotion a;
+  a.theta = matrix_to_rotation_6d(axis_angle_to_matrix(motion.poses.reshape({T, -1, 3}).to(torch::kFloat))).contiguous();
+  a.gamma = motion.trans.to(torch::kFloat).contiguous();
+  a.tau = torch::arange(T, torch::kFloat) / static_cast<float>(motion.fps);
+  a.betas = motion.betas.to(torch::kFloat);
+  a.label = motion.label;
+  a.source = motion.source;
+  a.source_start = motion.source_start;
+  a.source_end = motion.source_start + T - 1;
+  return a;
+}
+
+}  // namespace motionspace

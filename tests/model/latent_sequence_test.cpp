@@ -1,0 +1,212 @@
+#include "motionspace/model/latent_sequence.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+
+#include "motionspace/analysis/sequence_quality.h"
+#include "motionspace/body/body_model.h"
+#include "motionspace/data/synthetic_locomotion.h"
+#include "motionspace/io/parse_error.h"
+#include "test_util.h"
+
+namespace motionspace {
+namespace {
+
+/// A cycle space fitted in seconds: the linear conditional autoencoder on 120 synthetic cycles of
+/// walking and running (anchors n = 40).
+struct Fixture {
+  Cvae model{nullptr};
+  AnchoredDataset cycles;
+};
+Fixture& fixture() {
+  static Fixture f = [] {
+    SyntheticOptions o;
+    o.count = 120;
+    o.seed = 5;
+    o.actions = {"walk", "run", "walk_turn_left"};
+    AnchoringOptions a;
+    a.num_anchors = 40;
+    Fixture x;
+    x.cycles = anchor_dataset(synthesize_locomotion(*test::procedural_body(), o), *test::procedural_body(), a);
+    x.model = test::linear_motion_space(x.cycles, 24, 8);
+    return x;
+  }();
+  return f;
+}
+
+/// One recording of `cycles` gait cycles of `action`, starting at a random phase (a partial cycle first).
+RawMotion recording(const std::string& action, int cycles, uint64_t seed, double fps = 30.0) {
+  SyntheticOptions o;
+  o.count = 1;
+  o.seed = seed;
+  o.cycles = cycles;
+  o.fps = fps;
+  o.actions = {action};
+  o.phase_jitter = 0.3;
+  auto m = synthesize_locomotion(*test::procedural_body(), o).motions[0];
+  m.poses = m.poses.cpu();
+  m.trans = m.trans.cpu();
+  m.betas = m.betas.cpu();
+  return m;
+}
+
+SequenceEncodingOptions encoding() {
+  SequenceEncodingOptions o;
+  o.cycles.anchoring.num_anchors = 40;
+  return o;
+}
+
+TEST(LatentSequence, EncodesEveryFrameAndDecodesTheWholeRecording) {
+  auto& body = *test::procedural_body();
+  auto& model = *fixture().model;
+  const RawMotion walk = recording("walk", 6, 3);
+  const auto s = encode_sequence(model, body, walk, encoding());
+  // Consecutive cycles covering every frame, one z per cycle, the recording's β and rate.
+  ASSERT_GE(s.num_cycles(), 5);
+  EXPECT_EQ(s.boundaries[0].item<int64_t>(), 0);
+  EXPECT_EQ(s.num_frames(), walk.num_frames());
+  EXPECT_TRUE((s.boundaries.diff() > 0).all().item<bool>());
+  EXPECT_EQ(s.z.size(1), 24);
+  EXPECT_DOUBLE_EQ(s.fps, walk.fps);
+  EXPECT_EQ(static_cast<int64_t>(s.labels.size()), s.num_cycles());
+  EXPECT_FALSE(s.chained);
+  const auto decoded = decode_sequence(model, body, s);
+  ASSERT_EQ(decoded.num_frames(), walk.num_frames());
+  EXPECT_TRUE(torch::isfinite(decoded.poses).all().item<bool>());
+  // The whole recording is rebuilt about as well as each cycle alone (issue 32: ≤ 1.2×).
+  AnchoringOptions anchoring;
+  anchoring.num_anchors = 40;
+  const auto e = sequence_error(model, body, walk, s, decoded, anchoring);
+  EXPECT_GT(e.per_cycle_mm, 0.0);
+  EXPECT_LT(e.whole_mm, 1.2 * e.per_cycle_mm) << e.brief_report();
+  EXPECT_LT(e.whole_mm, 40.0) << e.brief_report();
+}
+
+TEST(LatentSequence, KeepsThePartialCyclesAtBothEnds) {
+  auto& body = *test::procedural_body();
+  auto& model = *fixture().model;
+  const RawMotion walk = recording("walk", 5, 11);
+  auto cut = walk;  // start and end mid-cycle
+  const int64_t from = 9, to = walk.num_frames() - 12;
+  cut.poses = walk.poses.narrow(0, from, to - from).clone();
+  cut.trans = walk.trans.narrow(0, from, to - from).clone();
+  const auto s = encode_sequence(model, body, cut, encoding());
+  EXPECT_EQ(s.kind[0].item<int64_t>(), static_cast<int64_t>(CycleKind::kLeading));
+  EXPECT_EQ(s.kind[-1].item<int64_t>(), static_cast<int64_t>(CycleKind::kTrailing));
+  const auto decoded = decode_sequence(model, body, s);
+  ASSERT_EQ(decoded.num_frames(), cut.num_frames());
+  // The partial frames are rebuilt, not dropped: their error is of the order of the full cycles'.
+  auto frames = [](const RawMotion& m, int64_t a, int64_t b) {
+    RawMotion p = m;
+    p.poses = m.poses.narrow(0, a, b - a + 1);
+    p.trans = m.trans.narrow(0, a, b - a + 1);
+    return p;
+  };
+  const int64_t b1 = s.boundaries[1].item<int64_t>(), b_last = s.boundaries[-2].item<int64_t>();
+  const double head = frame_vertex_error_mm(body, frames(cut, 0, b1), frames(decoded, 0, b1));
+  const double middle = frame_vertex_error_mm(body, frames(cut, b1, b_last), frames(decoded, b1, b_last));
+  EXPECT_LT(head, 2.5 * middle + 10.0) << "head " << head << " mm, full cycles " << middle << " mm";
+}
+
+TEST(LatentSequence, BlendingMakesTheBoundariesContinuous) {
+  auto& body = *test::procedural_body();
+  auto& model = *fixture().model;
+  const RawMotion walk = recording("walk", 6, 7);
+  const auto s = encode_sequence(model, body, walk, encoding());
+  SequenceDecodingOptions none;
+  none.blend_seconds = 0.0;
+  const auto hard_motion = decode_sequence(model, body, s, none);
+  const auto hard = sequence_continuity(body, hard_motion, s.boundaries);
+  const auto blended = sequence_continuity(body, decode_sequence(model, body, s), s.boundaries);
+  const auto truth = sequence_continuity(body, walk, s.boundaries);
+  EXPECT_GE(blended.boundaries, 4);
+  EXPECT_LT(blended.velocity_jump_boundary, hard.velocity_jump_boundary) << hard.brief_report() << "\n" << blended.brief_report();
+  EXPECT_LT(blended.root_velocity_ratio(), hard.root_velocity_ratio());
+  // Within 1.5× of the recording's own jumps at the same frames (heel strikes jump in real gait too).
+  EXPECT_LT(blended.velocity_jump_boundary, 1.5 * truth.velocity_jump_boundary + 0.2) << blended.brief_report() << "\n" << truth.brief_report();
+}
+
+TEST(LatentSequence, PlanChainsCyclesWithTransitions) {
+  auto& body = *test::procedural_body();
+  auto& model = *fixture().model;
+  const auto& data = fixture().cycles;
+  auto [mu, sigma] = encode_dataset(model, data, torch::kCPU);
+  const auto contents = group_latents(mu, data.labels);
+  ASSERT_TRUE(contents.count("walk") && contents.count("run"));
+  const auto plan = SequencePlan::parse(" walk:3, run:2 ");
+  ASSERT_EQ(plan.steps.size(), 2u);
+  EXPECT_EQ(plan.to_string(), "walk:3,run:2");
+  SequenceGenerationOptions o;
+  o.transition_cycles = 2;
+  const auto s = plan_sequence(model, plan, contents, data.betas[0], o);
+  ASSERT_EQ(s.num_cycles(), 7);
+  EXPECT_TRUE(s.chained);
+  EXPECT_EQ(s.labels[0], "walk");
+  EXPECT_EQ(s.labels[3], "walk>run");
+  EXPECT_EQ(s.labels[6], "run");
+  // Transitions lie on the segment between the two contents' latents, in order.
+  auto a = s.z[2], b = s.z[5];
+  EXPECT_LT((s.z[3] - (a * 2.0 / 3.0 + b / 3.0)).abs().max().item<double>(), 1e-5);
+  EXPECT_LT((s.z[4] - (a / 3.0 + b * 2.0 / 3.0)).abs().max().item<double>(), 1e-5);
+  const auto motion = decode_sequence(model, body, s);
+  EXPECT_EQ(motion.num_frames(), s.num_frames());
+  // Chained: the root travels on without jumps; running cycles are faster than walking ones.
+  auto step = (motion.trans.narrow(0, 1, motion.num_frames() - 1) - motion.trans.narrow(0, 0, motion.num_frames() - 1)).norm(2, 1) * motion.fps;
+  EXPECT_LT(step.max().item<double>(), 8.0);
+  auto speed = [&](int64_t c) {
+    const int64_t f0 = s.boundaries[c].item<int64_t>(), f1 = s.boundaries[c + 1].item<int64_t>();
+    auto d = motion.trans[f1] - motion.trans[f0];
+    return std::hypot(d[0].item<double>(), d[2].item<double>()) * motion.fps / static_cast<double>(f1 - f0);
+  };
+  EXPECT_GT(speed(6), speed(1) * 1.3) << "walk " << speed(1) << " m/s, run " << speed(6) << " m/s";
+}
+
+TEST(LatentSequence, BadPlansAndFilesNameTheField) {
+  auto expect_parse_error = [](const std::function<void()>& f, const std::vector<std::string>& needles) {
+    try {
+      f();
+      ADD_FAILURE() << "no error";
+    } catch (const ParseError& e) {
+      for (const auto& n : needles) EXPECT_NE(std::string(e.what()).find(n), std::string::npos) << e.what();
+    }
+  };
+  expect_parse_error([] { SequencePlan::parse("walk:0"); }, {"--plan", "positive", "walk"});
+  expect_parse_error([] { SequencePlan::parse("walk:-2"); }, {"--plan", "positive"});
+  expect_parse_error([] { SequencePlan::parse("walk3"); }, {"--plan", "walk3"});
+  expect_parse_error([] { SequencePlan::parse("walk:3x"); }, {"--plan", "3x"});
+  expect_parse_error([] { SequencePlan::parse(""); }, {"--plan", "empty"});
+  auto& model = *fixture().model;
+  ContentLatents contents = {{"walk", torch::zeros({2, 24})}, {"run", torch::zeros({1, 24})}};
+  expect_parse_error([&] { plan_sequence(model, SequencePlan::parse("fly:2"), contents, torch::zeros({8})); }, {"--plan", "fly", "known: run, walk"});
+  // A sequence file whose arrays disagree.
+  LatentSequence s;
+  s.z = torch::zeros({3, 24});
+  s.betas = torch::zeros({8});
+  s.boundaries = torch::tensor(std::vector<int64_t>{0, 10, 20});
+  s.offsets = torch::zeros({3, 3}, torch::kDouble);
+  s.kind = torch::zeros({3}, torch::kLong);
+  const auto dir = test::temp_dir("latent-sequence");
+  expect_parse_error([&] { s.save(dir + "/bad.npz"); }, {"bad.npz", "boundaries", "[4]"});
+  EXPECT_FALSE(std::filesystem::exists(dir + "/bad.npz"));
+  s.boundaries = torch::tensor(std::vector<int64_t>{0, 10, 20, 30});
+  s.kind[1] = 1;
+  expect_parse_error([&] { s.save(dir + "/bad.npz"); }, {"kind", "cycle 1"});
+  s.kind[1] = 0;
+  s.labels = {"walk", "walk", "run"};
+  s.save(dir + "/good.npz");
+  const auto back = LatentSequence::load(dir + "/good.npz");
+  EXPECT_TRUE(torch::equal(back.boundaries, s.boundaries));
+  EXPECT_EQ(back.labels, s.labels);
+  EXPECT_EQ(back.num_frames(), 31);
+  // A recording shorter than one cycle.
+  auto short_one = recording("walk", 1, 2);
+  short_one.poses = short_one.poses.narrow(0, 0, 6).clone();
+  short_one.trans = short_one.trans.narrow(0, 0, 6).clone();
+  short_one.source = "short.bvh";
+  expect_parse_error([&] { encode_sequence(model, *test::procedural_body(), short_one, encoding()); }, {"short.bvh", "frames", "cycle"});
+}
+
+}  // namespace
+}  // namespace motionspace
