@@ -356,37 +356,36 @@ void SequenceGenerationOptions::validate() const {
   if (!(fps > 0) || !std::isfinite(fps)) throw std::invalid_argument("generate: fps must be positive");
 }
 
-LatentSequence encode_sequence(CvaeImpl& model, BodyModelImpl& body, const RawMotion& recording, const SequenceEncodingOptions& options) {
-  options.validate();
-  recording.validate(recording.source);
-  torch::NoGradGuard no_grad;
-  model.eval();
-  const auto device = body.device();
+namespace {
+
+/// The pieces covering every frame of a recording (the DTW cycles, `cover_frames`).
+/// @throws ParseError (field "frames") when the recording holds no cycle
+std::vector<Piece> recording_pieces(const RawMotion& recording, BodyModelImpl& body, const CycleExtractionOptions& options) {
   RawDataset raw;
   raw.motions = {recording};
-  const auto found = extract_cycles(raw, body, {}, options.cycles);
+  const auto found = extract_cycles(raw, body, {}, options);
   const int64_t T = recording.num_frames();
   if (found.cycles.empty())
     throw ParseError(recording.source, "frames",
                      fmt::format("expected at least one gait cycle ({:.1f}–{:.1f} s matching a template), got {} frames ({:.2f} s) without one",
-                                 options.cycles.min_duration, options.cycles.max_duration, T, recording.duration()));
-  // 1. Pieces covering every frame.
-  const double ratio = recording.fps / options.cycles.analysis_fps;
-  const int64_t tolerance = std::max<int64_t>(1, std::llround(options.cycles.overlap_frames * ratio));
-  const int64_t min_frames = std::max<int64_t>(2, std::llround(options.cycles.min_duration * recording.fps));
-  const auto pieces = cover_frames(found.cycles, T, min_frames, tolerance);
-  // 2. Each full piece anchored and encoded; labels and placement from the recording.
-  const auto J0 = root_offset(body, recording.betas);
+                                 options.min_duration, options.max_duration, T, recording.duration()));
+  const double ratio = recording.fps / options.analysis_fps;
+  const int64_t tolerance = std::max<int64_t>(1, std::llround(options.overlap_frames * ratio));
+  const int64_t min_frames = std::max<int64_t>(2, std::llround(options.min_duration * recording.fps));
+  return cover_frames(found.cycles, T, min_frames, tolerance);
+}
+
+/// Boundaries, placement (the recording's heading and pelvis at each piece's first frame), kinds
+/// and labels (`label_by_motion`) of the pieces, into `s`. @param[in] J0 [3] the pelvis rest offset
+void describe_pieces(LatentSequence& s, const std::vector<Piece>& pieces, const RawMotion& recording, BodyModelImpl& body, const torch::Tensor& J0,
+                     const CycleExtractionOptions& options) {
+  const int64_t C = static_cast<int64_t>(pieces.size()), T = recording.num_frames();
   const auto feet = foot_heights(recording, body);
-  std::vector<AnchoredMotion> anchored;
-  LatentSequence s;
-  const int64_t C = static_cast<int64_t>(pieces.size());
+  auto heading = heading_angle(axis_angle_to_matrix(recording.poses.reshape({T, -1, 3}).select(1, 0).to(torch::kCPU, torch::kDouble)));  // [T]
+  auto pelvis = recording.trans.to(torch::kCPU, torch::kDouble) + J0.to(torch::kDouble).view({1, 3});
   s.boundaries = torch::empty({C + 1}, torch::kLong);
   s.offsets = torch::empty({C, 3}, torch::kDouble);
   s.kind = torch::empty({C}, torch::kLong);
-  auto R_root = axis_angle_to_matrix(recording.poses.reshape({T, -1, 3}).select(1, 0).to(torch::kCPU, torch::kDouble));  // [T,3,3]
-  auto heading = heading_angle(R_root);
-  auto pelvis = recording.trans.to(torch::kCPU, torch::kDouble) + J0.to(torch::kDouble).view({1, 3});
   for (int64_t c = 0; c < C; ++c) {
     const auto& p = pieces[static_cast<size_t>(c)];
     s.boundaries[c] = p.start;
@@ -394,24 +393,45 @@ LatentSequence encode_sequence(CvaeImpl& model, BodyModelImpl& body, const RawMo
     s.offsets[c][1] = pelvis[p.start][0];
     s.offsets[c][2] = pelvis[p.start][2];
     s.kind[c] = static_cast<int64_t>(p.kind);
-    s.labels.push_back(label_by_motion(describe_cycle(recording, feet, p.start, p.end, options.cycles.flight_clearance), options.cycles));
-    if (p.kind == CycleKind::kFull) anchored.push_back(anchor_motion(recording, p.start, p.end, J0, options.cycles.anchoring));
+    s.labels.push_back(label_by_motion(describe_cycle(recording, feet, p.start, p.end, options.flight_clearance), options));
   }
   s.boundaries[C] = pieces.back().end;
+}
+
+/// z [C,Z] of the pieces: μ of each full piece anchored as a cycle; each partial starts from its
+/// neighbour's μ and is fitted to its frames (`fit_partial`).
+torch::Tensor piece_latents(CvaeImpl& model, const RawMotion& recording, const std::vector<Piece>& pieces, const torch::Tensor& betas,
+                            const torch::Tensor& J0, const SequenceEncodingOptions& options, torch::Device device) {
+  std::vector<AnchoredMotion> anchored;
+  for (const auto& p : pieces)
+    if (p.kind == CycleKind::kFull) anchored.push_back(anchor_motion(recording, p.start, p.end, J0, options.cycles.anchoring));
   auto [mu, sigma] = encode_dataset(model, AnchoredDataset::from_motions(anchored), device);
-  // 3. Latents: μ of the full pieces; partials start from their neighbour's and are fitted.
-  s.betas = fit_betas(recording.betas, body.num_betas());
-  std::vector<torch::Tensor> z(static_cast<size_t>(C));
-  for (int64_t c = 0, next = 0; c < C; ++c)
-    if (pieces[static_cast<size_t>(c)].kind == CycleKind::kFull) z[static_cast<size_t>(c)] = mu[next++];
-  for (int64_t c = 0; c < C; ++c) {
-    const auto& p = pieces[static_cast<size_t>(c)];
-    if (p.kind == CycleKind::kFull) continue;
-    const auto& neighbour = z[static_cast<size_t>(p.kind == CycleKind::kLeading ? c + 1 : c - 1)];
+  const size_t C = pieces.size();
+  std::vector<torch::Tensor> z(C);
+  for (size_t c = 0, next = 0; c < C; ++c)
+    if (pieces[c].kind == CycleKind::kFull) z[c] = mu[static_cast<int64_t>(next++)];
+  for (size_t c = 0; c < C; ++c) {
+    if (pieces[c].kind == CycleKind::kFull) continue;
+    const auto& neighbour = z[pieces[c].kind == CycleKind::kLeading ? c + 1 : c - 1];
     torch::AutoGradMode grad(true);
-    z[static_cast<size_t>(c)] = fit_partial(model, recording, p, neighbour, s.betas, J0, options, device);
+    z[c] = fit_partial(model, recording, pieces[c], neighbour, betas, J0, options, device);
   }
-  s.z = torch::stack(z);
+  return torch::stack(z);
+}
+
+}  // namespace
+
+LatentSequence encode_sequence(CvaeImpl& model, BodyModelImpl& body, const RawMotion& recording, const SequenceEncodingOptions& options) {
+  options.validate();
+  recording.validate(recording.source);
+  torch::NoGradGuard no_grad;
+  model.eval();
+  const auto pieces = recording_pieces(recording, body, options.cycles);
+  const auto J0 = root_offset(body, recording.betas);
+  LatentSequence s;
+  describe_pieces(s, pieces, recording, body, J0, options.cycles);
+  s.betas = fit_betas(recording.betas, body.num_betas());
+  s.z = piece_latents(model, recording, pieces, s.betas, J0, options, body.device());
   s.fps = recording.fps;
   s.source = recording.source;
   s.validate(recording.source);
