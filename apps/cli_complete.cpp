@@ -18,6 +18,7 @@
 #include "motionspace/analysis/structure.h"
 #include "motionspace/body/body_spec.h"
 #include "motionspace/complete/completion.h"
+#include "motionspace/complete/sequence_completion.h"
 #include "motionspace/io/atomic_file.h"
 #include "motionspace/io/parse_error.h"
 #include "motionspace/io/point_cloud.h"
@@ -34,6 +35,8 @@ struct CompleteArgs {
   int64_t candidates = 32;
   std::vector<std::string> scans;
   CompletionOptions options;
+  bool sequence = false;               // a long recording as a latent sequence
+  SequenceCompletionOptions sequence_options;
   MotionOutputOptions output;
 };
 
@@ -55,6 +58,55 @@ std::vector<int64_t> parse_frames(const std::string& text) {
 }
 
 /// OUT/viewer/: the completed motion with the observed points over it, each observed frame shown
+/// `complete --sequence`: a recording of many cycles fitted by a latent sequence; writes
+/// OUT/sequence.npz, OUT/motion.npz (+ .glb) and OUT/completion.json.
+void run_complete_sequence(const CompleteArgs& a, CvaeImpl& model, BodyModelImpl& body, const CompletionInput& in) {
+  if (!in.at_times) throw ParseError("", "--sequence", "expected a recording: observations with --times (or a file with a frame rate), without --frames");
+  StopOnSignals stop;  // Ctrl-C: the joint fit ends with its current values, which are written
+  SequenceCompletionOptions options = a.sequence_options;
+  options.encoding.cycles.anchoring.num_anchors = static_cast<int>(model.options().num_anchors());
+  options.stop = &stop.requested();
+  if (::isatty(STDERR_FILENO))
+    options.callback = [](const SequenceCompletionProgress& p) {
+      std::fprintf(stderr, "\r[complete --sequence] step %d/%d, data %.3e m², continuity %.3e m², %.0f s   %s", p.iteration, p.iterations, p.data_loss,
+                   p.continuity_loss, p.seconds, p.iteration == p.iterations ? "\n" : "");
+      return CallbackReturn::kContinue;
+    };
+  SequenceCompletionResult r;
+  try {
+    r = complete_sequence(model, body, in, options);
+  } catch (const std::invalid_argument& e) {
+    throw ParseError("", "input", e.what());
+  }
+  std::cout << r.brief_report() << "\n";
+  if (r.stopped) std::cout << "note: stopped before the last step; the fit so far is written\n";
+  fs::create_directories(a.out);
+  const std::string seq = (fs::path(a.out) / "sequence.npz").string();
+  r.sequence.save(seq);
+  auto files = write_recording(a.out, "motion", r.motion, body, a.output.glb);
+  files.insert(files.begin(), seq);
+  nlohmann::json res = nlohmann::json::array();
+  for (const double v : r.residual_mm) res.push_back(std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr));
+  nlohmann::json j = {{"command", "complete --sequence"},
+                      {"model", a.model},
+                      {"frames", r.motion.num_frames()},
+                      {"fps", r.sequence.fps},
+                      {"cycles", r.sequence.num_cycles()},
+                      {"boundaries", std::vector<int64_t>(r.sequence.boundaries.data_ptr<int64_t>(), r.sequence.boundaries.data_ptr<int64_t>() + r.sequence.boundaries.numel())},
+                      {"labels", r.sequence.labels},
+                      {"data_loss_m2", {{"start", r.data_loss_start}, {"end", r.data_loss}}},
+                      {"continuity_m2", {{"start", r.continuity_start}, {"end", r.continuity}}},
+                      {"residual_mm_mean", mean_finite(r.residual_mm)},
+                      {"residual_mm", res},
+                      {"iterations", r.iterations},
+                      {"seconds", {{"frame_fit", r.frame_fit_seconds}, {"encoding", r.encoding_seconds}, {"joint_fit", r.fit_seconds}, {"total", r.seconds}}},
+                      {"files", files}};
+  const std::string report = (fs::path(a.out) / "completion.json").string();
+  write_file_atomically(report, j.dump(2) + "\n");
+  for (const auto& f : files) std::cout << "  " << f << "\n";
+  std::cout << "  " << report << "\n";
+}
+
 /// at its time in the completed motion (its anchor's τ̂, or its recording time). @return index.html
 std::string write_completion_viewer(const std::string& out, const std::vector<std::string>& files, const CompletionInput& in, const CompletionResult& r) {
   constexpr int64_t kMaxPoints = 4000;  // per frame, enough to see a scan
@@ -100,6 +152,8 @@ void run_complete(const CompleteArgs& a) {
   if (!a.markers.empty()) obs.markers = load_markers(a.markers, body->num_vertices());
   if (!a.times.empty()) obs.times = load_times(a.times);
   if (!a.frames.empty()) obs.frames = parse_frames(a.frames);
+  if (a.sequence && (!obs.frames.empty() || (obs.times.empty() && obs.scan_times.empty())))
+    throw ParseError("", "--sequence", "expected a recording: observations at --times (or scans from a file with a frame rate), without --frames");
   // 2. The observed anchors, or a recording compared at its times.
   CompletionInput in = observed_input(std::move(obs), N);
   // 3. Candidate starts: prototypes of the training motions' latent codes, when the run records its data.
@@ -118,6 +172,7 @@ void run_complete(const CompleteArgs& a) {
                           dev, in);
     }
   }
+  if (a.sequence) return run_complete_sequence(a, *tm.model, *body, in);
   // 4. Optimise, write the motion and the residuals.
   CompletionResult r;
   StopOnSignals stop;  // Ctrl-C: the best start so far is written
@@ -211,6 +266,11 @@ void add_complete_commands(CLI::App& app) {
   c->add_option("--seed", a->options.seed, "seed of the restarts")->capture_default_str();
   c->add_flag("!--no-rigid", a->options.rigid, "input is already aligned with the model's canonical frame: no global rotation/translation");
   c->add_flag("!--no-fit-betas", a->options.fit_betas, "keep the mean body shape");
+  c->add_flag("--sequence", a->sequence, "a recording of many cycles (markers or points at --times): fitted by a sequence of latent cycles, optimised jointly with continuity at the boundaries");
+  c->add_option("--sequence-iterations", a->sequence_options.iterations, "--sequence: Adam steps of the joint fit")->check(CLI::NonNegativeNumber)->capture_default_str();
+  c->add_option("--sequence-lr", a->sequence_options.lr, "--sequence: step size of the joint fit")->check(CLI::PositiveNumber)->capture_default_str();
+  c->add_option("--continuity-weight", a->sequence_options.continuity_weight, "--sequence: weight of the boundary continuity term")->check(CLI::NonNegativeNumber)->capture_default_str();
+  c->add_option("--blend", a->sequence_options.decoding.blend_seconds, "--sequence: seconds either side of a boundary over which poses are blended")->check(CLI::NonNegativeNumber)->capture_default_str();
   c->add_flag("!--fixed-weights", a->options.adaptive_weights, "weights 1 instead of GradNorm");
   add_output_options(c, a->output);
   add_common_options(*c, a->common);

@@ -1,7 +1,9 @@
-// Long motions as sequences of latent cycles: encode-sequence, decode-sequence, generate, eval sequence.
+// Long motions as sequences of latent cycles: encode-sequence, decode-sequence, generate, eval sequence,
+// eval sequence-completion.
 #include <nlohmann/json.hpp>
 
 #include <filesystem>
+#include <limits>
 #include <iostream>
 #include <memory>
 #include <set>
@@ -15,6 +17,8 @@
 #include "motionspace/body/body_spec.h"
 #include "motionspace/io/atomic_file.h"
 #include "motionspace/io/parse_error.h"
+#include "motionspace/complete/completion_benchmark.h"
+#include "motionspace/complete/sequence_completion.h"
 #include "motionspace/model/latent_sequence.h"
 
 namespace motionspace::cli {
@@ -29,6 +33,12 @@ struct SequenceArgs {
   SequenceGenerationOptions generation;
   ContinuityOptions continuity;
   bool glb = true, viewer = true;
+  // eval sequence-completion
+  double seconds = 10.0, noise = 0.002;
+  bool whole_windows = false;
+  int64_t markers = 16, recordings = 4, candidates = 32;
+  SequenceCompletionOptions completion;
+  CompletionOptions cycle_completion;
 };
 
 /// The motion of a raw dataset picked by INDEX or by its source (file name or path).
@@ -45,19 +55,6 @@ RawMotion pick_recording(const RawDataset& raw, const std::string& path, const s
   if (used != selector.size() || index < 0 || index >= static_cast<int64_t>(raw.size()))
     throw ParseError(path, "--motion", "expected an index in [0, " + std::to_string(raw.size()) + ") or a motion's source, got '" + selector + "'");
   return raw.motions[static_cast<size_t>(index)];
-}
-
-/// OUT/<stem>.npz (AMASS-style) and OUT/<stem>.glb of a continuous motion. @return the paths
-std::vector<std::string> write_sequence_motion(const std::string& dir, const std::string& stem, const RawMotion& motion, BodyModelImpl& body, bool glb) {
-  fs::create_directories(dir);
-  const auto frames = frames_as_anchors(motion);
-  std::vector<std::string> wrote = {(fs::path(dir) / (stem + ".npz")).string()};
-  write_amass_npz(wrote.back(), frames, motion.fps);
-  if (glb) {
-    wrote.push_back((fs::path(dir) / (stem + ".glb")).string());
-    write_glb(wrote.back(), body, frames, stem);
-  }
-  return wrote;
 }
 
 /// Continuity measured with the boundary region = the blend window (never narrower than 0.1 s),
@@ -161,7 +158,7 @@ void run_decode_sequence(const SequenceArgs& a) {
     j["error"] = {{"whole_mm", e.whole_mm}, {"per_cycle_mm", e.per_cycle_mm}, {"ratio", e.ratio()}, {"frames", e.frames}};
     std::cout << e.brief_report() << "\n";
   }
-  const auto wrote = write_sequence_motion(a.out, "sequence", motion, *body, a.glb);
+  const auto wrote = write_recording(a.out, "sequence", motion, *body, a.glb);
   write_file_atomically((fs::path(a.out) / "metrics.json").string(), j.dump(2) + "\n");
   std::cout << "wrote " << wrote.front() << " (" << motion.num_frames() << " frames), metrics.json\n";
 }
@@ -205,7 +202,7 @@ void run_generate(const SequenceArgs& a) {
   nlohmann::json j = {{"plan", plan.to_string()}, {"sequence", sequence_json(s)}, {"continuity", continuity_json(continuity)}};
   fs::create_directories(a.out);
   s.save((fs::path(a.out) / "sequence.npz").string());
-  const auto wrote = write_sequence_motion(a.out, "motion", motion, *body, a.glb || a.viewer);
+  const auto wrote = write_recording(a.out, "motion", motion, *body, a.glb || a.viewer);
   write_path_figures(a.out, motion, s);
   if (a.viewer && viewer_available()) write_viewer_site({{"plan " + plan.to_string(), wrote.back(), {}, ""}}, (fs::path(a.out) / "viewer").string());
   write_file_atomically((fs::path(a.out) / "metrics.json").string(), j.dump(2) + "\n");
@@ -213,27 +210,45 @@ void run_generate(const SequenceArgs& a) {
             << "\nwrote " << a.out << "/{sequence.npz, motion.npz" << (a.glb || a.viewer ? ", motion.glb" : "") << ", metrics.json}\n";
 }
 
+/// What the sequence evaluations start from: the run, its body, the recordings, and the sources
+/// of those whose cycles the run held out (empty for --split all).
+struct SequenceEvaluation {
+  torch::Device device = torch::kCPU;
+  TrainedModel tm;
+  BodyModel body{nullptr};
+  RawDataset raw;
+  std::set<std::string> held_out;
+  bool skips(const RawMotion& recording, const std::string& split) const { return split == "validation" && !held_out.count(recording.source); }
+};
+
+SequenceEvaluation open_evaluation(const SequenceArgs& a) {
+  SequenceEvaluation e;
+  e.device = apply_common_options(a.common);
+  e.tm = load_trained_model(a.model, a.which, e.device);
+  e.body = load_body(e.tm.config.body, e.device);
+  e.raw = RawDataset::load(a.data);
+  if (a.split == "validation") {
+    const int anchors = static_cast<int>(e.tm.config.model.num_anchors());
+    const auto cycles = split_by_source(load_anchored_or_raw(read_training_data_record(a.model), *e.body, anchors), e.tm.config, *e.body).second;
+    e.held_out.insert(cycles.sources.begin(), cycles.sources.end());
+  }
+  return e;
+}
+
 /// Every held-out recording encoded whole, decoded, scored: whole-recording against per-cycle error, continuity.
 void run_eval_sequence(const SequenceArgs& a) {
   const auto t0 = std::chrono::steady_clock::now();
-  const auto device = apply_common_options(a.common);
-  auto tm = load_trained_model(a.model, a.which, device);
-  BodyModel body = load_body(tm.config.body, device);
-  const RawDataset raw = RawDataset::load(a.data);
-  std::set<std::string> held_out;
-  if (a.split == "validation") {
-    const int anchors = static_cast<int>(tm.config.model.num_anchors());
-    const auto cycles = split_by_source(load_anchored_or_raw(read_training_data_record(a.model), *body, anchors), tm.config, *body).second;
-    held_out.insert(cycles.sources.begin(), cycles.sources.end());
-  }
+  auto context = open_evaluation(a);
+  auto& tm = context.tm;
+  auto& body = context.body;
   SequenceEncodingOptions encoding = a.encoding;
   encoding.cycles.anchoring.num_anchors = static_cast<int>(tm.config.model.num_anchors());
   nlohmann::json rows = nlohmann::json::array();
   double whole = 0, per_cycle = 0, frames = 0, cycles = 0;
   std::map<std::string, std::vector<double>> ratios;  // per recording: ours, and the recording itself at the same boundaries
   double skating_boundary = 0, skating_within = 0;
-  for (const auto& recording : raw.motions) {
-    if (a.split == "validation" && !held_out.count(recording.source)) continue;
+  for (const auto& recording : context.raw.motions) {
+    if (context.skips(recording, a.split)) continue;
     LatentSequence s;
     try {
       s = encode_sequence(*tm.model, *body, recording, encoding);
@@ -281,6 +296,117 @@ void run_eval_sequence(const SequenceArgs& a) {
                            rows.size(), frames, j["whole_mm"].get<double>(), j["per_cycle_mm"].get<double>(), j["ratio"].get<double>(), median_of("velocity"),
                            median_of("recording_velocity"), median_of("acceleration"), median_of("recording_acceleration"), median_of("root_velocity"),
                            median_of("recording_root_velocity"), skating_boundary / n, skating_within / n);
+  write_metrics(j, a.out, t0);
+}
+
+/// Per frame, the mean distance (mm) of corresponding vertices. @param[in] a, b [T,V,3] @return [T] (NaN where either is)
+torch::Tensor per_frame_vertex_mm(const torch::Tensor& a, const torch::Tensor& b) { return 1e3 * (a - b).norm(2, -1).mean(-1); }
+
+/// Markers of a recording as a user's mocap gives them: `count` fixed vertices
+/// (`benchmark_marker_vertices`) of the recorded meshes, with Gaussian noise, at the frame times.
+CompletionInput simulated_marker_recording(BodyModelImpl& body, const torch::Tensor& meshes, double fps, int64_t count, double noise, uint64_t seed) {
+  CompletionInput in;
+  in.at_times = true;
+  in.marker_vertices = benchmark_marker_vertices(body, count).to(torch::kCPU);
+  auto generator = at::make_generator<at::CPUGeneratorImpl>(seed);
+  auto clean = meshes.index_select(1, in.marker_vertices);
+  in.markers = clean + noise * at::normal(0.0, 1.0, clean.sizes(), generator);
+  for (int64_t t = 0; t < meshes.size(0); ++t) in.times.push_back(static_cast<double>(t) / fps);
+  return in;
+}
+
+/// Held-out recordings (their first --seconds) as noisy markers, completed as one latent sequence
+/// and, on the same cut, cycle by cycle alone; per-vertex error against the recorded meshes.
+void run_eval_sequence_completion(const SequenceArgs& a) {
+  const auto t0 = std::chrono::steady_clock::now();
+  auto context = open_evaluation(a);
+  auto& tm = context.tm;
+  auto& body = context.body;
+  const int anchors = static_cast<int>(tm.config.model.num_anchors());
+  SequenceCompletionOptions options = a.completion;
+  options.encoding.cycles.anchoring.num_anchors = anchors;
+  const auto train = a.candidates > 0 ? split_by_source(load_anchored_or_raw(read_training_data_record(a.model), *body, anchors), tm.config, *body).first
+                                       : AnchoredDataset{};
+  nlohmann::json rows = nlohmann::json::array();
+  std::map<std::string, double> sums;
+  for (const auto& full : context.raw.motions) {
+    if (static_cast<int64_t>(rows.size()) >= a.recordings) break;
+    if (context.skips(full, a.split)) continue;
+    if (a.whole_windows && full.duration() + 0.5 / full.fps < a.seconds) continue;
+    RawMotion recording = full;
+    const int64_t T = std::min<int64_t>(full.num_frames(), std::llround(a.seconds * full.fps) + 1);
+    recording.poses = full.poses.narrow(0, 0, T);
+    recording.trans = full.trans.narrow(0, 0, T);
+    const auto truth = frame_meshes(*body, recording);
+    auto in = simulated_marker_recording(*body, truth, recording.fps, a.markers, a.noise, rows.size());
+    if (a.candidates > 0) add_training_starts(*tm.model, train, a.candidates, context.device, in);
+    SequenceCompletionResult r;
+    try {
+      r = complete_sequence(*tm.model, *body, in, options);
+    } catch (const ParseError& e) {
+      std::cerr << "skipped " << recording.source << ": " << e.what() << "\n";
+      continue;
+    }
+    {  // OUT/completed/<stem>.npz: the recording, the per-frame fit and ours as one raw dataset, and the markers
+      fs::create_directories(fs::path(a.out) / "completed");
+      RawDataset fits;
+      fits.motions = {recording, r.frame_fit, r.motion};
+      fits.motions[0].label = "recording";
+      fits.motions[1].label = "frame_fit";
+      fits.motions[2].label = "ours";
+      const auto stem = (fs::path(a.out) / "completed" / fs::path(recording.source).stem()).string();
+      fits.save(stem + ".npz");
+      NpzWriter markers;  // the observations as `complete --sequence --markers M --times T` reads them
+      markers.add("markers", in.markers.to(torch::kDouble));
+      markers.add("vids", in.marker_vertices);
+      markers.add("mocap_framerate", torch::tensor(recording.fps, torch::kDouble));
+      markers.save(stem + "_markers.npz");
+      NpzWriter times;
+      times.add("times", torch::tensor(in.times, torch::kDouble));
+      times.save(stem + "_times.npz");
+    }
+    const auto t_alone = std::chrono::steady_clock::now();
+    auto alone = torch::full_like(truth, std::numeric_limits<float>::quiet_NaN());
+    complete_each_cycle(*tm.model, *body, in, r.sequence, a.cycle_completion, [&](int64_t c, const CompletionResult& done) {
+      alone.narrow(0, r.sequence.boundaries[c].item<int64_t>(), done.observed_vertices.size(0)).copy_(done.observed_vertices);
+    });
+    const double alone_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_alone).count();
+    auto ours = per_frame_vertex_mm(frame_meshes(*body, r.motion), truth), per_frame = per_frame_vertex_mm(frame_meshes(*body, r.frame_fit), truth);
+    auto each = per_frame_vertex_mm(alone, truth);
+    const auto continuity = sequence_continuity(*body, r.motion, r.sequence.boundaries, continuity_options(a));
+    const auto reference = sequence_continuity(*body, recording, r.sequence.boundaries, continuity_options(a));
+    auto covered = torch::isfinite(each);
+    nlohmann::json row = {{"source", recording.source},
+                          {"frames", T},
+                          {"cycles", r.sequence.num_cycles()},
+                          {"ours_mm", ours.mean().item<double>()},
+                          {"frame_fit_mm", per_frame.mean().item<double>()},
+                          {"full_cycle_frames", covered.sum().item<int64_t>()},
+                          {"ours_on_full_cycles_mm", ours.index({covered}).mean().item<double>()},
+                          {"cycles_alone_mm", each.index({covered}).mean().item<double>()},
+                          {"continuity_m2", {{"start", r.continuity_start}, {"end", r.continuity}}},
+                          {"data_loss_m2", {{"start", r.data_loss_start}, {"end", r.data_loss}}},
+                          {"output_continuity", continuity_json(continuity)},
+                          {"recording_continuity", continuity_json(reference)},
+                          {"seconds", r.seconds},
+                          {"cycles_alone_seconds", alone_seconds}};
+    std::cout << "  " << r.brief_report() << "\n";
+    std::cout << fmt::format("{}: {} frames, {} cycles: ours {:.1f} mm per vertex ({:.1f} s); on the {} frames of full cycles ours {:.1f} mm, each cycle alone "
+                             "{:.1f} mm ({:.1f} s); per-frame fit {:.1f} mm\n",
+                             fs::path(recording.source).filename().string(), T, r.sequence.num_cycles(), row["ours_mm"].get<double>(), r.seconds,
+                             row["full_cycle_frames"].get<int64_t>(), row["ours_on_full_cycles_mm"].get<double>(), row["cycles_alone_mm"].get<double>(),
+                             alone_seconds, row["frame_fit_mm"].get<double>());
+    for (const char* key : {"ours_mm", "frame_fit_mm", "ours_on_full_cycles_mm", "cycles_alone_mm", "seconds", "cycles_alone_seconds"}) sums[key] += row[key].get<double>();
+    rows.push_back(row);
+  }
+  if (rows.empty()) throw ParseError(a.data, "", "no recording to complete (split '" + a.split + "')");
+  nlohmann::json j = {{"recordings", rows.size()}, {"seconds_per_recording", a.seconds}, {"markers", a.markers}, {"noise_m", a.noise}, {"per_recording", rows}};
+  for (const auto& [key, sum] : sums) j[key] = sum / static_cast<double>(rows.size());
+  std::cout << fmt::format("{} recordings of {:.0f} s, {} markers: ours {:.1f} mm; on full cycles ours {:.1f} mm against each cycle alone {:.1f} mm ({:.2f}×); "
+                           "per-frame fit {:.1f} mm; {:.1f} s per recording (each cycle alone {:.1f} s)\n",
+                           rows.size(), a.seconds, a.markers, j["ours_mm"].get<double>(), j["ours_on_full_cycles_mm"].get<double>(), j["cycles_alone_mm"].get<double>(),
+                           j["ours_on_full_cycles_mm"].get<double>() / j["cycles_alone_mm"].get<double>(), j["frame_fit_mm"].get<double>(), j["seconds"].get<double>(),
+                           j["cycles_alone_seconds"].get<double>());
   write_metrics(j, a.out, t0);
 }
 
@@ -341,6 +467,24 @@ void add_sequence_commands(CLI::App& app) {
   add_encoding_options(seq, *a);
   add_decoding_options(seq, *a);
   seq->callback([a] { run_eval_sequence(*a); });
+
+  auto* sc = eval->add_subcommand("sequence-completion", "held-out recordings as noisy markers completed by one latent sequence, against completing each cycle alone");
+  add_model(sc);
+  sc->add_option("--data", a->data, "raw dataset FILE.npz of whole recordings")->required();
+  sc->add_option("--split", a->split, "all | validation (the recordings whose cycles the run held out)")->check(CLI::IsMember({"all", "validation"}))->capture_default_str();
+  sc->add_option("--recordings", a->recordings, "at most this many recordings")->check(CLI::PositiveNumber)->capture_default_str();
+  sc->add_option("--seconds", a->seconds, "the first seconds of each recording")->check(CLI::PositiveNumber)->capture_default_str();
+  sc->add_flag("--whole-windows", a->whole_windows, "only recordings at least --seconds long");
+  sc->add_option("--markers", a->markers, "markers on fixed vertices")->check(CLI::Range(3, 1000))->capture_default_str();
+  sc->add_option("--noise", a->noise, "Gaussian noise of the markers (m)")->check(CLI::NonNegativeNumber)->capture_default_str();
+  sc->add_option("--iterations", a->completion.iterations, "Adam steps of the joint fit")->check(CLI::NonNegativeNumber)->capture_default_str();
+  sc->add_option("--lr", a->completion.lr, "step size of the joint fit")->check(CLI::PositiveNumber)->capture_default_str();
+  sc->add_option("--continuity-weight", a->completion.continuity_weight, "weight of the boundary continuity term")->check(CLI::NonNegativeNumber)->capture_default_str();
+  sc->add_option("--frame-iterations", a->completion.frame_fit.iterations, "Adam steps of the per-frame fit")->check(CLI::PositiveNumber)->capture_default_str();
+  sc->add_option("--cycle-iterations", a->completion.cycle_completion.iterations, "evaluations of each cycle's completion that starts the joint fit")->check(CLI::PositiveNumber)->capture_default_str();
+  sc->add_option("--candidates", a->candidates, "training prototypes as starts of each cycle alone")->check(CLI::NonNegativeNumber)->capture_default_str();
+  sc->add_option("--out", a->out, "output folder (metrics.json)")->required();
+  sc->callback([a] { run_eval_sequence_completion(*a); });
 }
 
 }  // namespace motionspace::cli

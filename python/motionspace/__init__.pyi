@@ -80,6 +80,14 @@ class MotionSpace:
     def generate(self, plan: str, data: Optional[PathOrDataset] = None, transition_cycles: int = 1, fps: float = 30.0, seed: int = 0,
                  betas: Optional[torch.Tensor] = None, blend: float = 0.3, out: Optional[str] = None) -> Dict[str, Any]:
         """{"sequence": SEQ dict, "motion": poses/trans/betas/fps} of a plan "walk:3,walk-turn-left:1,run:4"."""
+    def complete_sequence(self, scans: Optional[Union[str, PathLike, Sequence[Union[torch.Tensor, str, PathLike]]]] = None,
+                          markers: Optional[Union[torch.Tensor, str, PathLike]] = None,
+                          marker_vertices: Optional[torch.Tensor] = None,
+                          times: Optional[Union[Sequence[float], str, PathLike]] = None, train_data: Optional[PathOrDataset] = None,
+                          candidates: int = 32, iterations: int = 500, continuity_weight: float = 0.001, blend: float = 0.3,
+                          out: Optional[str] = None) -> Dict[str, Any]:
+        """A recording of many cycles (markers and/or scans at evenly spaced times) completed as one latent sequence:
+        {"sequence", "motion", "frame_fit", "residual_mm", "data_loss", "continuity", "seconds", "report"} (docs/long-motions.md)."""
     def sequence_continuity(self, motion: Dict[str, Any], boundaries: torch.Tensor, window: float = 0.3) -> Dict[str, float]:
         """Boundary against within-cycle jumps of joint velocity, acceleration and root velocity; skating around boundaries."""
     def sequence_error(self, recording: Union[PathOrDataset, Dict[str, Any]], sequence: Union[str, Dict[str, Any]],

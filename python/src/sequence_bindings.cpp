@@ -2,6 +2,7 @@
 #include <filesystem>
 
 #include "motionspace/analysis/sequence_quality.h"
+#include "motionspace/complete/sequence_completion.h"
 #include "motionspace/io/motion_export.h"
 #include "motionspace/model/latent_sequence.h"
 #include "space.h"
@@ -49,13 +50,6 @@ RawMotion recording_from(const py::object& data, int64_t index) {
   return raw.motions[static_cast<size_t>(index)];
 }
 
-void write_frames(MotionSpace& s, const std::string& dir, const std::string& stem, const RawMotion& m) {
-  fs::create_directories(dir);
-  const auto frames = frames_as_anchors(m);
-  write_amass_npz((fs::path(dir) / (stem + ".npz")).string(), frames, m.fps);
-  write_glb((fs::path(dir) / (stem + ".glb")).string(), *s.body, frames, stem);
-}
-
 py::dict continuity_dict(const SequenceContinuity& c) {
   py::dict d;
   d["boundaries"] = c.boundaries;
@@ -95,7 +89,7 @@ py::dict decode_sequence_of(MotionSpace& s, const py::object& seq, double blend,
   if (sequence.z.size(1) != s.latent_dim())
     throw py::value_error("decode_sequence: z: expected dim " + std::to_string(s.latent_dim()) + ", got " + std::to_string(sequence.z.size(1)));
   const RawMotion m = decode_sequence(*s.trained.model, *s.body, sequence, o);
-  if (!out.is_none()) write_frames(s, py::str(out).cast<std::string>(), "sequence", m);
+  if (!out.is_none()) write_recording(py::str(out).cast<std::string>(), "sequence", m, *s.body);
   return frames_dict(m);
 }
 
@@ -116,12 +110,49 @@ py::dict generate_of(MotionSpace& s, const std::string& plan_text, const py::obj
   const RawMotion m = decode_sequence(*s.trained.model, *s.body, sequence, o);
   if (!out.is_none()) {
     const std::string dir = py::str(out).cast<std::string>();
-    write_frames(s, dir, "motion", m);
+    write_recording(dir, "motion", m, *s.body);
     sequence.save((fs::path(dir) / "sequence.npz").string());
   }
   py::dict d;
   d["sequence"] = sequence_dict(sequence);
   d["motion"] = frames_dict(m);
+  return d;
+}
+
+py::dict complete_sequence_of(MotionSpace& s, const py::object& scans, const py::object& markers, const py::object& marker_vertices,
+                              const py::object& times, const py::object& train_data, int64_t candidates, int iterations, double continuity_weight,
+                              double blend, const py::object& out) {
+  CompletionInput in = observed_input(observations(s, scans, markers, marker_vertices, times, py::none()), s.num_anchors());
+  add_candidate_starts(s, train_data, candidates, in);
+  SequenceCompletionOptions o;
+  o.encoding.cycles.anchoring.num_anchors = static_cast<int>(s.num_anchors());
+  o.iterations = iterations;
+  o.continuity_weight = continuity_weight;
+  o.decoding.blend_seconds = blend;
+  o.callback = [](const SequenceCompletionProgress&) {
+    py::gil_scoped_acquire gil;
+    if (PyErr_CheckSignals() != 0) throw py::error_already_set();  // Ctrl-C
+    return CallbackReturn::kContinue;
+  };
+  SequenceCompletionResult r;
+  {
+    py::gil_scoped_release no_gil;  // the fits run LibTorch's autograd engine
+    r = complete_sequence(*s.trained.model, *s.body, in, o);
+  }
+  if (!out.is_none()) {
+    const std::string dir = py::str(out).cast<std::string>();
+    write_recording(dir, "motion", r.motion, *s.body);
+    r.sequence.save((fs::path(dir) / "sequence.npz").string());
+  }
+  py::dict d;
+  d["sequence"] = sequence_dict(r.sequence);
+  d["motion"] = frames_dict(r.motion);
+  d["frame_fit"] = frames_dict(r.frame_fit);
+  d["residual_mm"] = r.residual_mm;
+  d["data_loss"] = py::make_tuple(r.data_loss_start, r.data_loss);
+  d["continuity"] = py::make_tuple(r.continuity_start, r.continuity);
+  d["seconds"] = r.seconds;
+  d["report"] = r.brief_report();
   return d;
 }
 
@@ -147,6 +178,17 @@ One continuous motion from a plan "walk:3,walk-turn-left:1,run:4", as `motionspa
 contents are the per-cycle labels of `data` (default: the run's training split), counts are
 cycles, `transition_cycles` cycles between two contents interpolate z. Returns {"sequence": SEQ
 dict, "motion": poses/trans/betas/fps}; with `out`, writes OUT/motion.npz, .glb and sequence.npz.)doc")
+      .def("complete_sequence", &complete_sequence_of, py::arg("scans") = py::none(), py::arg("markers") = py::none(), py::arg("marker_vertices") = py::none(),
+           py::arg("times") = py::none(), py::arg("train_data") = py::none(), py::arg("candidates") = 32,
+           py::arg("iterations") = SequenceCompletionOptions{}.iterations, py::arg("continuity_weight") = SequenceCompletionOptions{}.continuity_weight,
+           py::arg("blend") = SequenceDecodingOptions{}.blend_seconds, py::arg("out") = py::none(), R"doc(
+Completes a recording of many cycles (markers [T,K,3] with marker_vertices [K] and/or scans, at
+evenly spaced `times` [T], or the files `complete` reads), as `motionspace complete --sequence`:
+a per-frame fit cuts it into cycles, each cycle is completed alone, then every z, β and the
+placements are fitted jointly through the decoded sequence with continuity at the boundaries.
+Returns {"sequence": SEQ dict, "motion": poses/trans/betas/fps, "frame_fit": the per-frame poses,
+"residual_mm" [T], "data_loss", "continuity" (start, end), "seconds", "report"}; with `out`,
+writes OUT/motion.npz, .glb and sequence.npz.)doc")
       .def(
           "sequence_continuity",
           [](MotionSpace& s, const py::dict& motion, const torch::Tensor& boundaries, double window) {

@@ -3,6 +3,7 @@
 #include <string>
 
 #include "bindings.h"
+#include "motionspace/complete/completion.h"
 #include "motionspace/train/trainer.h"
 
 namespace motionspace::python {
@@ -24,7 +25,14 @@ torch::Tensor betas_for(const MotionSpace& s, const py::object& betas, int64_t c
 /// An anchored dataset argument: a dict (as load_dataset gives) or a path (raw files are anchored).
 AnchoredDataset to_anchored(MotionSpace& s, const py::object& data);
 
-/// Adds encode_sequence, decode_sequence, generate, sequence_error and sequence_continuity.
+/// The completion's candidate starts from the run's training motions (as `motionspace complete`):
+/// `count` prototypes of the training codes of `train_data` (None: the run's record).
+void add_candidate_starts(MotionSpace& s, const py::object& train_data, int64_t count, CompletionInput& in);
+/// The observations as `motionspace complete` reads them, from tensors or from its files.
+Observations observations(const MotionSpace& s, const py::object& scans, const py::object& markers, const py::object& marker_vertices,
+                          const py::object& times, const py::object& frames);
+
+/// Adds encode_sequence, decode_sequence, generate, complete_sequence, sequence_error and sequence_continuity.
 void bind_sequence(py::class_<MotionSpace>& space);
 
 }  // namespace motionspace::python

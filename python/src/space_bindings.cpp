@@ -229,6 +229,8 @@ py::dict written_if_asked(MotionSpace& s, py::dict d, const py::object& out, con
   return d;
 }
 
+}  // namespace
+
 /// The completion's candidate starts from the run's training motions (as `motionspace complete`).
 void add_candidate_starts(MotionSpace& s, const py::object& train_data, int64_t count, CompletionInput& in) {
   if (count <= 0) return;
@@ -277,6 +279,8 @@ Observations observations(const MotionSpace& s, const py::object& scans, const p
   if (!frames.is_none()) obs.frames = frames.cast<std::vector<int64_t>>();
   return obs;
 }
+
+namespace {
 
 py::dict complete(MotionSpace& s, const py::object& scans, const py::object& markers, const py::object& marker_vertices,
                   const py::object& frames, const py::object& times, const py::object& train_data, int64_t candidates, CompletionOptions o,

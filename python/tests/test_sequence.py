@@ -58,3 +58,24 @@ def test_bad_plans_raise_with_the_field(run_dir):
         space.generate("fly:2")
     with pytest.raises(Exception, match="positive"):
         space.generate("walk:0")
+
+
+def test_complete_sequence_from_markers(tmp_path, run_dir, long_walk):
+    """Noisy markers of a recording (those `eval sequence-completion` simulates and writes) completed as one latent sequence."""
+    run_cli("eval", "sequence-completion", "--model", run_dir, "--data", long_walk, "--seconds", 4, "--iterations", 10,
+            "--frame-iterations", 40, "--cycle-iterations", 10, "--candidates", 0, "--out", tmp_path / "ev")
+    marker_file = next((tmp_path / "ev/completed").glob("*_markers.npz"))
+    markers = np.load(marker_file)
+    times = [float(t) for t in np.load(str(marker_file).replace("_markers", "_times"))["times"]]
+    space = ms.MotionSpace.load(str(run_dir))
+    observed = dict(markers=torch.from_numpy(markers["markers"]).float(), marker_vertices=torch.from_numpy(markers["vids"]).long())
+    out = space.complete_sequence(**observed, times=times, candidates=0, iterations=20, out=str(tmp_path / "py"))
+    assert out["motion"]["poses"].shape == (len(times), 24, 3)
+    assert len(out["residual_mm"]) == len(times)
+    assert out["data_loss"][1] < out["data_loss"][0]
+    assert int(out["sequence"]["boundaries"][-1]) == len(times) - 1
+    assert (tmp_path / "py/motion.glb").exists() and (tmp_path / "py/sequence.npz").exists()
+    uneven = list(times)
+    uneven[3] += 0.01
+    with pytest.raises(Exception, match="evenly spaced"):
+        space.complete_sequence(**observed, times=uneven, candidates=0, iterations=1)

@@ -208,4 +208,17 @@ std::vector<std::string> write_motions(const std::string& dir, const std::string
   return wrote;
 }
 
+std::vector<std::string> write_recording(const std::string& dir, const std::string& stem, const RawMotion& motion, BodyModelImpl& body,
+                                         bool glb) {
+  std::filesystem::create_directories(dir);
+  const auto frames = frames_as_anchors(motion);
+  std::vector<std::string> wrote = {(std::filesystem::path(dir) / (stem + ".npz")).string()};
+  write_amass_npz(wrote.back(), frames, motion.fps);
+  if (glb) {
+    wrote.push_back((std::filesystem::path(dir) / (stem + ".glb")).string());
+    write_glb(wrote.back(), body, frames, stem);
+  }
+  return wrote;
+}
+
 }  // namespace motionspace

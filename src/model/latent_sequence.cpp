@@ -8,6 +8,7 @@
 #include <random>
 #include <sstream>
 #include <stdexcept>
+#include <tuple>
 
 #include "motionspace/body/body_model.h"
 #include "motionspace/io/parse_error.h"
@@ -106,15 +107,14 @@ torch::Tensor cycle_frame_times(const torch::Tensor& tau_end, const torch::Tenso
   return torch::where(kd == static_cast<int64_t>(CycleKind::kLeading), leading, torch::where(kd == static_cast<int64_t>(CycleKind::kTrailing), trailing, full));
 }
 
-/// Placement of each cycle (`latent_sequence.h`): heading ψ [C] and pelvis (x, z) [C,2] of its first frame.
-/// Chained: cycle c + 1 starts at the heading and pelvis that cycle c ends with.
+/// Placement of each cycle of a chained sequence: heading ψ [C] and pelvis (x, z) [C,2] of its first
+/// frame; cycle c + 1 starts at the heading and pelvis that cycle c ends with.
 /// @param[in] R_root [C,E,3,3] decoded root rotations @param[in] pelvis [C,E,3] decoded pelvis positions
 /// @param[in] first [C] index of each cycle's first frame in E, @param[in] last [C] of its last
 std::pair<torch::Tensor, torch::Tensor> placements(const LatentSequence& s, const torch::Tensor& R_root, const torch::Tensor& pelvis,
                                                    const torch::Tensor& first, const torch::Tensor& last) {
   auto psi = s.offsets.select(1, 0).to(torch::kDouble).clone();
   auto origin = s.offsets.narrow(1, 1, 2).to(torch::kDouble).clone();
-  if (!s.chained) return {psi, origin};
   const int64_t C = s.num_cycles();
   auto at = [&](const torch::Tensor& x, const torch::Tensor& index) {
     std::vector<int64_t> shape = {C, 1};
@@ -139,6 +139,12 @@ std::pair<torch::Tensor, torch::Tensor> placements(const LatentSequence& s, cons
   return {psi, origin};
 }
 
+/// R [C,E,J,3,3] with its root rotations (joint 0) replaced by `root` [C,E,3,3], out of place so
+/// that autograd keeps the values it saved (`sequence_frames` is differentiable).
+torch::Tensor with_root(const torch::Tensor& R, const torch::Tensor& root) {
+  return torch::cat({root.unsqueeze(2), R.narrow(2, 1, R.size(2) - 1)}, 2);
+}
+
 /// Brings decoded cycles into the world: root rotation Ry(ψ − h₀)·R, pelvis Ry(ψ − h₀)·(p − p₀ₕ) + o,
 /// with h₀, p₀ those of frame `first` of each cycle.
 /// @param[in,out] R [C,E,J,3,3] @param[in,out] trans [C,E,3] @param[in] J0 [3]
@@ -147,7 +153,7 @@ void place_cycles(torch::Tensor& R, torch::Tensor& trans, const torch::Tensor& p
   auto pelvis = trans + J0.view({1, 1, 3});
   auto h0 = heading_angle(R.select(2, 0).select(1, first));                             // [C]
   auto Ry = rotation_about_y(psi.to(R.options().dtype()) - h0);                         // [C,3,3]
-  R.select(2, 0).copy_(torch::matmul(Ry.unsqueeze(1), R.select(2, 0)));
+  R = with_root(R, torch::matmul(Ry.unsqueeze(1), R.select(2, 0)));
   auto p0 = pelvis.select(1, first).clone();
   p0.select(1, 1).zero_();
   auto o = torch::zeros({C, 3}, trans.options());
@@ -174,7 +180,7 @@ void remove_drift(torch::Tensor& R, torch::Tensor& trans, const torch::Tensor& l
   turn = torch::cat({torch::remainder(turn + M_PI, 2 * M_PI) - M_PI, zero});                                 // [C]
   auto ramp = (torch::arange(E, R.options()).unsqueeze(0) / lengths.to(dtype).unsqueeze(1)).clamp_max(1.0);  // [C,E]
   trans = trans + ramp.unsqueeze(-1) * offset.unsqueeze(1);
-  R.select(2, 0).copy_(torch::matmul(rotation_about_y(ramp * turn.unsqueeze(1)), R.select(2, 0)));
+  R = with_root(R, torch::matmul(rotation_about_y(ramp * turn.unsqueeze(1)), R.select(2, 0)));
 }
 
 /// Quintic Hermite weights of the boundary correction on one side of a boundary, u ∈ [0, 1] from
@@ -186,17 +192,11 @@ std::pair<torch::Tensor, torch::Tensor> hermite_weights(const torch::Tensor& u) 
   return {x3 * (10.0 - 15.0 * x + 6.0 * x * x), x3 * (-4.0 + 7.0 * x - 3.0 * x * x)};
 }
 
-/// Blends across the interior boundaries (`latent_sequence.h`): the differences of pose Δ and
-/// velocity Δv between the later cycle's first frames and the earlier one's last frames are shared,
-/// half each, over the w frames on either side by `hermite_weights`: the earlier side moves by
-/// +½(Δ·h + Δv·w·g)(u), the later by −½Δ·h(u') + ½Δv·w·g(u'), so both meet at the boundary with the
-/// same pose and velocity (and their own accelerations: matching those too, from second
-/// differences of decoded frames, made the jumps no smaller; docs/long-motions.md). Rotations take
-/// the same combination of rotation vectors (relative rotations between frames), pre-multiplied.
-/// @param[in,out] R [C,E,J,3,3] world-placed @param[in,out] trans [C,E,3] @param[in] lengths [C] L_c ≥ 1
-void blend_boundaries(torch::Tensor& R, torch::Tensor& trans, const torch::Tensor& lengths, int64_t blend_frames, double fps) {
-  const int64_t C = R.size(0), E = R.size(1);
-  if (C < 2 || blend_frames <= 0) return;
+/// The differences at each interior boundary c | c + 1 between the later cycle's first frames and
+/// the earlier one's last (`SequenceFrames`), from played cycles before the blend.
+/// @param[in] R [C,E,J,3,3] world-placed @param[in] trans [C,E,3] @param[in] lengths [C] L_c ≥ 1
+BoundaryJumps boundary_jumps(const torch::Tensor& R, const torch::Tensor& trans, const torch::Tensor& lengths, double fps) {
+  const int64_t C = R.size(0);
   auto at = [&](const torch::Tensor& x, const torch::Tensor& index) {  // x [C,E,…] at one frame per cycle
     std::vector<int64_t> shape(static_cast<size_t>(x.dim()), 1), expanded = x.sizes().vec();
     shape[0] = C;
@@ -208,13 +208,28 @@ void blend_boundaries(torch::Tensor& R, torch::Tensor& trans, const torch::Tenso
   auto early = [&](const torch::Tensor& x) { return x.narrow(0, 0, C - 1); };
   auto late = [&](const torch::Tensor& x) { return x.narrow(0, 1, C - 1); };
   auto log_between = [](const torch::Tensor& to, const torch::Tensor& from) { return matrix_to_axis_angle(torch::matmul(to, from.transpose(-1, -2))); };
-  // Differences at each boundary c | c + 1 (all [C−1,…]); rates per second.
   auto R_A = at(R, end_frame(0)), R_A1 = at(R, end_frame(1)), R_B = R.select(1, 0), R_B1 = at(R, start_frame(1));
-  auto delta_R = log_between(late(R_B), early(R_A));                                                   // [C−1,J,3]
-  auto delta_omega = (late(log_between(R_B1, R_B)) - early(log_between(R_A, R_A1))) * fps;
   auto t_A = at(trans, end_frame(0)), t_A1 = at(trans, end_frame(1)), t_B = trans.select(1, 0), t_B1 = at(trans, start_frame(1));
-  auto delta_t = late(t_B) - early(t_A);
-  auto delta_v = (late(t_B1 - t_B) - early(t_A - t_A1)) * fps;                                          // m/s
+  BoundaryJumps j;
+  j.pose = log_between(late(R_B), early(R_A));                                                        // [C−1,J,3]
+  j.angular_velocity = (late(log_between(R_B1, R_B)) - early(log_between(R_A, R_A1))) * fps;          // rad/s
+  j.trans = late(t_B) - early(t_A);                                                                   // [C−1,3]
+  j.velocity = (late(t_B1 - t_B) - early(t_A - t_A1)) * fps;                                          // m/s
+  return j;
+}
+
+/// Blends across the interior boundaries (`latent_sequence.h`): the differences of pose Δ and
+/// velocity Δv (`boundary_jumps`) are shared, half each, over the w frames on either side by
+/// `hermite_weights`: the earlier side moves by
+/// +½(Δ·h + Δv·w·g)(u), the later by −½Δ·h(u') + ½Δv·w·g(u'), so both meet at the boundary with the
+/// same pose and velocity (and their own accelerations: matching those too, from second
+/// differences of decoded frames, made the jumps no smaller; docs/long-motions.md). Rotations take
+/// the same combination of rotation vectors (relative rotations between frames), pre-multiplied.
+/// @param[in,out] R [C,E,J,3,3] world-placed @param[in,out] trans [C,E,3] @param[in] lengths [C] L_c ≥ 1
+void blend_boundaries(torch::Tensor& R, torch::Tensor& trans, const BoundaryJumps& jumps, const torch::Tensor& lengths, int64_t blend_frames,
+                      double fps) {
+  const int64_t C = R.size(0), E = R.size(1);
+  if (C < 2 || blend_frames <= 0) return;
   // Window per cycle side: blend_frames, at most half the cycle.
   const auto dtype = R.options().dtype();
   auto w = torch::clamp_max(torch::div(lengths, 2, "floor"), blend_frames).clamp_min(1).to(dtype).unsqueeze(1);  // [C,1] frames
@@ -237,8 +252,8 @@ void blend_boundaries(torch::Tensor& R, torch::Tensor& trans, const torch::Tenso
     return 0.5 * (spread(h_end * inside, offset, true) + spread(g_end * inside * ws, velocity, true) - spread(h_start, offset, false) +
                   spread(g_start * ws, velocity, false));
   };
-  R = torch::matmul(axis_angle_to_matrix(correction(delta_R, delta_omega)), R);
-  trans = trans + correction(delta_t, delta_v);
+  R = torch::matmul(axis_angle_to_matrix(correction(jumps.pose, jumps.angular_velocity)), R);
+  trans = trans + correction(jumps.trans, jumps.velocity);
 }
 
 /// Fits the z of a partial cycle to its frames: the decoded window, canonicalised at its first
@@ -438,11 +453,7 @@ LatentSequence encode_sequence(CvaeImpl& model, BodyModelImpl& body, const RawMo
   return s;
 }
 
-RawMotion decode_sequence(CvaeImpl& model, BodyModelImpl& body, const LatentSequence& s, const SequenceDecodingOptions& options) {
-  options.validate();
-  s.validate(s.source);
-  torch::NoGradGuard no_grad;
-  model.eval();
+SequenceFrames sequence_frames(CvaeImpl& model, BodyModelImpl& body, const LatentSequence& s, const SequenceDecodingOptions& options) {
   const auto device = body.device();
   const int64_t C = s.num_cycles();
   // 1. Every cycle decoded, then played over its frames.
@@ -462,20 +473,39 @@ RawMotion decode_sequence(CvaeImpl& model, BodyModelImpl& body, const LatentSequ
   auto times = cycle_frame_times(tau.select(1, -1).to(torch::kCPU), lengths, s.kind, s.fps, 0).clamp_min(0.0).to(device, torch::kFloat);
   auto [R, trans] = interpolate_anchor_batch(rotation_6d_to_matrix(theta), gamma, tau, times);     // [C,E,J,3,3], [C,E,3]
   // 2. Placed in the world, 3. blended across the boundaries.
-  auto first = torch::zeros({C}, torch::kLong);
-  auto [psi, origin] = placements(s, R.select(2, 0).to(torch::kCPU), (trans + J0.view({1, 1, 3})).to(torch::kCPU), first, lengths);
-  place_cycles(R, trans, psi.to(device), origin.to(device, torch::kFloat), J0, 0);
+  torch::Tensor psi = s.offsets.select(1, 0), origin = s.offsets.narrow(1, 1, 2);  // recorded: differentiable in the offsets
+  if (s.chained) {
+    torch::NoGradGuard from_decoded_ends;
+    auto first = torch::zeros({C}, torch::kLong);
+    std::tie(psi, origin) = placements(s, R.select(2, 0).to(torch::kCPU), (trans + J0.view({1, 1, 3})).to(torch::kCPU), first, lengths);
+  }
+  place_cycles(R, trans, psi.to(device, torch::kFloat), origin.to(device, torch::kFloat), J0, 0);
   auto lengths_d = lengths.to(device);
   if (!s.chained) remove_drift(R, trans, lengths_d);
-  blend_boundaries(R, trans, lengths_d, std::llround(options.blend_seconds * s.fps), s.fps);
+  SequenceFrames f;
+  if (C > 1) {
+    auto jumps = boundary_jumps(R, trans, lengths_d, s.fps);
+    blend_boundaries(R, trans, jumps, lengths_d, std::llround(options.blend_seconds * s.fps), s.fps);
+    f.jumps = jumps;
+  }
   // 4. Frames b_c … b_{c+1} − 1 of each cycle, and the last frame.
   auto i = torch::arange(R.size(1), lengths_d.options()).unsqueeze(0);
   auto keep = (i < lengths_d.unsqueeze(1)) | ((i == lengths_d.unsqueeze(1)) & (torch::arange(C, lengths_d.options()) == C - 1).unsqueeze(1));
-  auto R_out = R.index({keep}), t_out = trans.index({keep});
+  f.rotations = R.index({keep});
+  f.trans = trans.index({keep});
+  return f;
+}
+
+RawMotion decode_sequence(CvaeImpl& model, BodyModelImpl& body, const LatentSequence& s, const SequenceDecodingOptions& options) {
+  options.validate();
+  s.validate(s.source);
+  torch::NoGradGuard no_grad;
+  model.eval();
+  const auto f = sequence_frames(model, body, s, options);
   RawMotion out;
   out.fps = s.fps;
-  out.poses = matrix_to_axis_angle(R_out).to(torch::kCPU).contiguous();  // [T,J,3]
-  out.trans = t_out.to(torch::kCPU).contiguous();
+  out.poses = matrix_to_axis_angle(f.rotations).to(torch::kCPU).contiguous();  // [T,J,3]
+  out.trans = f.trans.to(torch::kCPU).contiguous();
   out.betas = s.betas.to(torch::kCPU);
   out.source = s.source;
   out.label = "sequence";
@@ -575,20 +605,6 @@ LatentSequence plan_sequence(CvaeImpl& model, const SequencePlan& plan, const Co
   s.source = "plan: " + plan.to_string();
   s.validate(s.source);
   return s;
-}
-
-AnchoredMotion frames_as_anchors(const RawMotion& motion) {
-  const int64_t T = motion.num_frames();
-  AnchoredMotion a;
-  a.theta = matrix_to_rotation_6d(axis_angle_to_matrix(motion.poses.reshape({T, -1, 3}).to(torch::kFloat))).contiguous();
-  a.gamma = motion.trans.to(torch::kFloat).contiguous();
-  a.tau = torch::arange(T, torch::kFloat) / static_cast<float>(motion.fps);
-  a.betas = motion.betas.to(torch::kFloat);
-  a.label = motion.label;
-  a.source = motion.source;
-  a.source_start = motion.source_start;
-  a.source_end = motion.source_start + T - 1;
-  return a;
 }
 
 }  // namespace motionspace

@@ -196,6 +196,20 @@ RawMotion playback(const AnchoredMotion& m, double fps) {
   return out;
 }
 
+AnchoredMotion frames_as_anchors(const RawMotion& motion) {
+  const int64_t T = motion.num_frames();
+  AnchoredMotion a;
+  a.theta = matrix_to_rotation_6d(axis_angle_to_matrix(motion.poses.reshape({T, -1, 3}).to(torch::kFloat))).contiguous();
+  a.gamma = motion.trans.to(torch::kFloat).contiguous();
+  a.tau = torch::arange(T, torch::kFloat) / static_cast<float>(motion.fps);
+  a.betas = motion.betas.to(torch::kFloat);
+  a.label = motion.label;
+  a.source = motion.source;
+  a.source_start = motion.source_start;
+  a.source_end = motion.source_start + T - 1;
+  return a;
+}
+
 torch::Tensor anchor_meshes(BodyModelImpl& body, const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& betas,
                             const torch::Tensor& vertex_ids) {
   TORCH_CHECK(theta.dim() == 4 && theta.size(3) == 6 && gamma.dim() == 3 && betas.dim() == 2 && theta.size(0) == gamma.size(0) &&

@@ -446,6 +446,25 @@ TEST(Cli, LongMotionsAsSequencesOfLatentCycles) {
   r = run("eval sequence --model " + dir + "/run --data " + dir + "/long.npz --out " + dir + "/evalseq");
   ASSERT_EQ(r.code, 0) << r.output;
   EXPECT_NE(r.output.find("1 recordings"), std::string::npos) << r.output;
+  // Complete it from noisy markers as one latent sequence, against each cycle alone; the markers
+  // it simulated, completed again by `complete --sequence`.
+  r = run("eval sequence-completion --model " + dir + "/run --data " + dir + "/long.npz --seconds 4 --iterations 20 --frame-iterations 60 " +
+          "--cycle-iterations 20 --candidates 0 --out " + dir + "/evalsc");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("1 recordings of 4 s"), std::string::npos) << r.output;
+  {
+    const auto j = nlohmann::json::parse(test::read_text(dir + "/evalsc/metrics.json"));
+    EXPECT_GT(j["ours_mm"].get<double>(), 0.0);
+    EXPECT_GT(j["cycles_alone_mm"].get<double>(), 0.0);
+  }
+  const std::string stem = dir + "/evalsc/completed/" + std::filesystem::path(raw.motions[0].source).stem().string();
+  r = run("complete --model " + dir + "/run --markers " + stem + "_markers.npz --times " + stem + "_times.npz --sequence --sequence-iterations 20 " +
+          "--candidates 0 --iterations 20 --no-glb --out " + dir + "/cseq");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_GE(LatentSequence::load(dir + "/cseq/sequence.npz").num_cycles(), 3);
+  EXPECT_EQ(NpzFile::load(dir + "/cseq/motion.npz").tensor("poses").size(0), 121);  // 4 s at 30 fps
+  expect_error("complete --model " + dir + "/run --markers " + stem + "_markers.npz --sequence --out " + dir + "/bad5", {"--sequence", "--times"});
+  EXPECT_FALSE(std::filesystem::exists(dir + "/bad5"));
   // Generate from a plan of the training data's contents.
   r = run("generate --model " + dir + "/run --plan walk:2,run:2 --no-viewer --out " + dir + "/gen");
   ASSERT_EQ(r.code, 0) << r.output;

@@ -39,4 +39,10 @@ std::vector<std::string> write_motions(const std::string& dir, const std::string
                                        const torch::Tensor& betas, const std::vector<std::string>& labels, BodyModelImpl& body,
                                        const MotionOutputOptions& options = {});
 
+/// Writes a continuous motion (a recording, a decoded or generated sequence) frame by frame as
+/// `DIR/STEM.npz` (AMASS-style at its own rate) and, with `glb`, `DIR/STEM.glb` (one keyframe per
+/// frame), creating `dir`. @return the paths written
+std::vector<std::string> write_recording(const std::string& dir, const std::string& stem, const RawMotion& motion, BodyModelImpl& body,
+                                         bool glb = true);
+
 }  // namespace motionspace

@@ -96,6 +96,28 @@ struct SequenceDecodingOptions {
   void validate() const;
 };
 
+/// The differences at each interior boundary c | c + 1 that the blend removes, of the later cycle's
+/// first frames against the earlier one's last, measured before the blend (all [C−1,…]).
+struct BoundaryJumps {
+  torch::Tensor pose;              ///< [C−1,J,3] rotation vectors of R_{c+1}(first)·R_c(last)ᵀ per joint
+  torch::Tensor angular_velocity;  ///< [C−1,J,3] rad/s, difference of the joint rates across the boundary
+  torch::Tensor trans;             ///< [C−1,3] m, root translation
+  torch::Tensor velocity;          ///< [C−1,3] m/s, root velocity
+};
+
+/// A decoded sequence's frames on the body's device, before they become a RawMotion: what
+/// `decode_sequence` returns, differentiable (with grad mode on) in z, β and, for recorded
+/// placement, the offsets, so that a sequence can be fitted to observations (`complete_sequence`).
+struct SequenceFrames {
+  torch::Tensor rotations;  ///< [T,J,3,3] local joint rotations
+  torch::Tensor trans;      ///< [T,3]
+  BoundaryJumps jumps;      ///< undefined tensors for a single cycle
+};
+
+/// The frames of `sequence` (see `decode_sequence`), as tensors. @param[in] model eval mode
+SequenceFrames sequence_frames(CvaeImpl& model, BodyModelImpl& body, const LatentSequence& sequence,
+                               const SequenceDecodingOptions& options = {});
+
 /// Decodes a latent sequence into one continuous motion at the sequence's frame rate, with
 /// `num_frames()` frames: each cycle decoded with the sequence's β, played over its frames
 /// (a full cycle time-scaled onto b_c … b_{c+1}, a partial one at its own rate), placed, blended.
@@ -133,8 +155,5 @@ struct SequenceGenerationOptions {
 /// @throws ParseError (field "--plan") naming the known contents when a step names another
 LatentSequence plan_sequence(CvaeImpl& model, const SequencePlan& plan, const ContentLatents& contents, const torch::Tensor& betas,
                              const SequenceGenerationOptions& options = {});
-
-/// A raw motion as an anchored one with one anchor per frame (τ = t / fps), for the exporters.
-AnchoredMotion frames_as_anchors(const RawMotion& motion);
 
 }  // namespace motionspace

@@ -111,6 +111,10 @@ RawMotion resample(const RawMotion& motion, double fps);
 /// Plays an anchored motion back at a frame rate: frames at 0, 1/fps, … ≤ τₙ as a RawMotion.
 RawMotion playback(const AnchoredMotion& motion, double fps);
 
+/// The inverse view of `playback`: a raw motion as an anchored one with one anchor per frame
+/// (τ = t / fps), so the exporters write recordings and decoded sequences as they write cycles.
+AnchoredMotion frames_as_anchors(const RawMotion& motion);
+
 /// F(χ, β): the timestamped anchor meshes, batched.
 /// @param[in] body  body model (device of the inputs)
 /// @param[in] theta [B,N,J,6] @param[in] gamma [B,N,3] @param[in] betas [B,NB]
