@@ -475,6 +475,7 @@ void add_sequence_commands(CLI::App& app) {
   sc->add_option("--recordings", a->recordings, "at most this many recordings")->check(CLI::PositiveNumber)->capture_default_str();
   sc->add_option("--seconds", a->seconds, "the first seconds of each recording")->check(CLI::PositiveNumber)->capture_default_str();
   sc->add_flag("--whole-windows", a->whole_windows, "only recordings at least --seconds long");
+  sc->add_option("--threshold", a->completion.encoding.cycles.threshold, "DTW distance below which a stretch of the per-frame fit is a cycle")->capture_default_str();
   sc->add_option("--markers", a->markers, "markers on fixed vertices")->check(CLI::Range(3, 1000))->capture_default_str();
   sc->add_option("--noise", a->noise, "Gaussian noise of the markers (m)")->check(CLI::NonNegativeNumber)->capture_default_str();
   sc->add_option("--iterations", a->completion.iterations, "Adam steps of the joint fit")->check(CLI::NonNegativeNumber)->capture_default_str();

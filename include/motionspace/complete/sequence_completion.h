@@ -48,7 +48,14 @@ using SequenceCompletionCallback = std::function<CallbackReturn(const SequenceCo
 /// Options of `complete_sequence`.
 struct SequenceCompletionOptions {
   StaticFitOptions frame_fit;          ///< step 1, the per-frame fit
-  SequenceEncodingOptions encoding;    ///< step 2, the cut (the DTW search on the per-frame poses)
+  /// Step 2, the cut (the DTW search on the per-frame poses). Its threshold is 1.2, not 0.8: the
+  /// hips and knees of poses fitted to sparse markers are noisier than a recording's, and at 0.8
+  /// the search found no cycle in 5 of 9 short held-out Bandai runs (docs/long-motions.md).
+  SequenceEncodingOptions encoding = [] {
+    SequenceEncodingOptions o;
+    o.cycles.threshold = 1.2;
+    return o;
+  }();
   /// Step 2, each full cycle completed alone: the first latents. 100 evaluations: the joint fit
   /// goes on from there (400 gave 1 mm less in twice the time, docs/long-motions.md).
   CompletionOptions cycle_completion = [] {
