@@ -2,15 +2,16 @@
 // Shared pieces of the motionspace command-line tool.
 #include <CLI/CLI.hpp>
 
+#include <set>
 #include <string>
 #include <vector>
 
 #include "motionspace/body/body_model.h"
 #include "motionspace/complete/completion.h"
-#include "motionspace/data/pose_spec.h"
 #include "motionspace/data/motion_dataset.h"
+#include "motionspace/data/pose_spec.h"
 #include "motionspace/model/cvae.h"
-#include "motionspace/io/motion_export.h"
+#include "motionspace/motion/motion_export.h"
 #include "motionspace/train/trainer.h"
 
 namespace motionspace::cli {
@@ -32,9 +33,8 @@ void add_output_options(CLI::App* c, MotionOutputOptions& o);
 /// line per epoch (validation error, best, time) on stderr.
 TrainCallback training_progress_printer();
 
-/// The descent options `complete` and `bench completion` share: --optimizer, --iterations, --lr,
-/// --lr-final, --tolerance, --no-coverage-weight. @param[in] iterations_help what one iteration is there
-void add_descent_options(CLI::App* c, CompletionOptions& o, const std::string& iterations_help);
+/// `complete`'s and `bench completion`'s flags of `CompletionOptions` (from its table), except those in `skip`.
+void add_completion_flags(CLI::App* c, CompletionOptions& o, const std::set<std::string>& skip = {});
 
 void add_body_commands(CLI::App& app);
 void add_model_commands(CLI::App& app);

@@ -250,9 +250,7 @@ void add_bench_commands(CLI::App& app) {
       ->excludes(points)
       ->excludes(frames)
       ->excludes(motions);
-  add_descent_options(c, a->options.completion, "steps per completion (the static fit takes 150 Adam steps)");
-  c->add_option("--restarts", a->options.completion.restarts, "random starts besides z = 0")->capture_default_str();
-  c->add_flag("--rigid", a->options.completion.rigid, "also optimise a global rotation about +Y and translation (inputs here are aligned)");
+  add_completion_flags(c, a->options.completion, {"seed"});  // --seed below seeds the shapes and scans too
   c->add_option("--pca-components", a->pca_components, "components of the PCA baseline (0: dim z + dim beta of the first run)")->capture_default_str();
   c->add_option("--candidates", a->candidates, "prototypes of the training motions tried as starts (farthest-point in z)")->check(CLI::PositiveNumber)->capture_default_str();
   c->add_option("--seed", a->options.seed, "shapes, scans, restarts")->capture_default_str();

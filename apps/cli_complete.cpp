@@ -14,6 +14,7 @@
 #include <fmt/format.h>
 
 #include "cli.h"
+#include "cli_options.h"
 #include "cli_eval.h"
 #include "motionspace/analysis/structure.h"
 #include "motionspace/body/body_spec.h"
@@ -228,25 +229,8 @@ void run_complete(const CompleteArgs& a) {
 
 }  // namespace
 
-void add_descent_options(CLI::App* c, CompletionOptions& o, const std::string& iterations_help) {
-  const std::map<std::string, CompletionOptimizer> optimizers{{"adam", CompletionOptimizer::kAdam}, {"lbfgs", CompletionOptimizer::kLbfgs}};
-  c->add_option("--optimizer", o.optimizer, "adam (GradNorm weights) | lbfgs (strong-Wolfe line search, terms scaled by 1/L(0))")
-      ->transform(CLI::CheckedTransformer(optimizers))
-      ->capture_default_str();
-  c->add_option("--iterations", o.iterations, iterations_help + " (L-BFGS: objective evaluations)")->capture_default_str();
-  c->add_option("--lr", o.lr, "Adam's learning rate")->capture_default_str();
-  c->add_option("--lr-final", o.lr_final_fraction, "cosine decay of the learning rate to lr times this (1 = constant)")->capture_default_str();
-  c->add_option("--tolerance", o.tolerance, "stop once the data loss fell by less than this fraction over 10 steps (0: run every iteration)")
-      ->capture_default_str();
-  c->add_flag("!--no-coverage-weight", o.coverage_weighted, "mesh-to-scan Chamfer term at full weight for sparse scans too");
-  c->add_flag("--observed-start", o.observed_start, "also start from the observations: per-frame fit, interpolated, encoded");
-  c->add_option("--coarse-points", o.coarse_points, "coarse to fine: denser scans are first matched through this many points per frame (0: off)")
-      ->capture_default_str();
-  c->add_option("--coarse-frames", o.coarse_frames, "coarse to fine in time: with more observed anchors, the coarse stage sees this many, spread evenly (0: all)")
-      ->capture_default_str();
-  c->add_option("--coarse-fraction", o.coarse_fraction, "share of the iterations matched through the coarse subset")->capture_default_str();
-  c->add_option("--prior-z", o.prior_z, "weight of the prior mean(z^2)")->check(CLI::Range(0.0, 1.0e3))->capture_default_str();
-  c->add_option("--prior-beta", o.prior_beta, "weight of the prior mean(beta^2)")->check(CLI::Range(0.0, 1.0e3))->capture_default_str();
+void add_completion_flags(CLI::App* c, CompletionOptions& o, const std::set<std::string>& skip) {
+  add_table_flags(c, CompletionOptions::table(), o, skip);
 }
 
 void add_complete_commands(CLI::App& app) {
@@ -261,17 +245,12 @@ void add_complete_commands(CLI::App& app) {
   c->add_option("--out", a->out, "output folder")->required();
   c->add_option("--train", a->train, "training data whose motions seed the starts (default: the run's, from RUN/data.json)");
   c->add_option("--candidates", a->candidates, "prototypes of the training motions tried as starts (0: z = 0 and random draws)")->capture_default_str();
-  add_descent_options(c, a->options, "steps per start");
-  c->add_option("--restarts", a->options.restarts, "starts besides z = 0")->capture_default_str();
-  c->add_option("--seed", a->options.seed, "seed of the restarts")->capture_default_str();
-  c->add_flag("!--no-rigid", a->options.rigid, "input is already aligned with the model's canonical frame: no global rotation/translation");
-  c->add_flag("!--no-fit-betas", a->options.fit_betas, "keep the mean body shape");
+  add_completion_flags(c, a->options);
   c->add_flag("--sequence", a->sequence, "a recording of many cycles (markers or points at --times): fitted by a sequence of latent cycles, optimised jointly with continuity at the boundaries");
   c->add_option("--sequence-iterations", a->sequence_options.iterations, "--sequence: Adam steps of the joint fit")->check(CLI::NonNegativeNumber)->capture_default_str();
   c->add_option("--sequence-lr", a->sequence_options.lr, "--sequence: step size of the joint fit")->check(CLI::PositiveNumber)->capture_default_str();
   c->add_option("--continuity-weight", a->sequence_options.continuity_weight, "--sequence: weight of the boundary continuity term")->check(CLI::NonNegativeNumber)->capture_default_str();
   c->add_option("--blend", a->sequence_options.decoding.blend_seconds, "--sequence: seconds either side of a boundary over which poses are blended")->check(CLI::NonNegativeNumber)->capture_default_str();
-  c->add_flag("!--fixed-weights", a->options.adaptive_weights, "weights 1 instead of GradNorm");
   add_output_options(c, a->output);
   add_common_options(*c, a->common);
   c->callback([a] { run_complete(*a); });

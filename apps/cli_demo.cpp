@@ -9,14 +9,14 @@
 #include "cli.h"
 #include "motionspace/process.h"
 #include "cli_eval.h"
+#include "motionspace/analysis/reconstruction.h"
 #include "motionspace/body/body_spec.h"
 #include "motionspace/body/smpl_npz.h"
 #include "motionspace/data/synthetic_locomotion.h"
+#include "motionspace/geometry/rotation.h"
 #include "motionspace/io/atomic_file.h"
 #include "motionspace/io/mesh_io.h"
 #include "motionspace/io/render.h"
-#include "motionspace/motion/rotation.h"
-#include "motionspace/analysis/reconstruction.h"
 #include "motionspace/train/trainer.h"
 
 namespace motionspace::cli {

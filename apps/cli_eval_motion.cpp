@@ -19,10 +19,10 @@
 #include "motionspace/analysis/structure.h"
 #include "motionspace/body/body_spec.h"
 #include "motionspace/body/smpl_skeleton.h"
-#include "motionspace/io/motion_export.h"
 #include "motionspace/io/parse_error.h"
 #include "motionspace/io/render.h"
 #include "motionspace/motion/motion.h"
+#include "motionspace/motion/motion_export.h"
 
 namespace motionspace::cli {
 namespace {

@@ -11,18 +11,19 @@
 #include <fmt/format.h>
 
 #include "cli.h"
+#include "cli_options.h"
 #include "motionspace/process.h"
 #include "cli_eval.h"
 #include "motionspace/analysis/reconstruction.h"
 #include "motionspace/analysis/structure.h"
 #include "motionspace/body/body_spec.h"
+#include "motionspace/geometry/rotation.h"
 #include "motionspace/io/atomic_file.h"
 #include "motionspace/io/mesh_io.h"
-#include "motionspace/io/motion_export.h"
 #include "motionspace/io/npz.h"
 #include "motionspace/io/parse_error.h"
 #include "motionspace/motion/foot_planting.h"
-#include "motionspace/motion/rotation.h"
+#include "motionspace/motion/motion_export.h"
 #include "motionspace/train/distributed.h"
 #include "motionspace/train/trainer.h"
 
@@ -52,6 +53,7 @@ struct ModelArgs {
   int world_size = -1, rank = -1, local_rank = -1, master_port = -1;
   std::string master_addr, dist_backend;
   double dist_timeout = 300, dist_rendezvous_timeout = 300;
+  nlohmann::json config_overrides = nlohmann::json::object();  // train: the TrainConfig flags given, over --config
 };
 
 TrainConfig read_config_file(const std::string& path) {
@@ -100,6 +102,8 @@ TrainConfig train_configuration(const ModelArgs& a, Communicator* comm) {
     config = TrainConfig::from_json(nlohmann::json::parse(text));
   }
   if (a.body_given || !a.resume) config.body = a.body;
+  TrainConfig::table().read_json(a.config_overrides, config, "train");
+  config.validate();
   return config;
 }
 
@@ -286,6 +290,7 @@ void add_model_commands(CLI::App& app) {
   auto* train_body = tr->add_option("--body", args->body, "body SPEC (with --resume: the run's unless given)")->capture_default_str();
   tr->add_option("--out", args->out, "run folder")->required();
   tr->add_option("--config", args->config, "training configuration JSON (see docs/training.md; with --resume: the run's unless given)");
+  add_table_overrides(tr, TrainConfig::table(), args->config_overrides, {"body"});  // every key also as a flag, over --config
   tr->add_option("--anchors", args->anchors, "anchors when --data is a raw dataset")->capture_default_str();
   tr->add_flag("--resume", args->resume, "continue from RUN_DIR/last.pt (from any world size)");
   // Data-parallel ranks, launched the torchrun way (scripts/launch-local.sh, docs/distributed.md).

@@ -6,7 +6,7 @@
 #include <memory>
 
 #include "motionspace/body/body_spec.h"
-#include "motionspace/motion/rotation.h"
+#include "motionspace/geometry/rotation.h"
 #include "shared_data.h"
 
 namespace motionspace {

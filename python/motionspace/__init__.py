@@ -23,6 +23,7 @@ from ._motionspace import (  # noqa: F401
     import_amass,
     import_bvh,
     load_dataset,
+    options,
     save_dataset,
     synthesize_locomotion,
     train,

@@ -1,7 +1,7 @@
 // motionspace.BodyModel: SMPL-family and procedural bodies, differentiable from Python.
 #include "bindings.h"
 #include "motionspace/body/body_spec.h"
-#include "motionspace/motion/rotation.h"
+#include "motionspace/geometry/rotation.h"
 
 namespace motionspace::python {
 namespace {

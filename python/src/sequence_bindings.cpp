@@ -3,8 +3,8 @@
 
 #include "motionspace/analysis/sequence_quality.h"
 #include "motionspace/complete/sequence_completion.h"
-#include "motionspace/io/motion_export.h"
 #include "motionspace/model/latent_sequence.h"
+#include "motionspace/motion/motion_export.h"
 #include "space.h"
 
 namespace motionspace::python {

@@ -5,6 +5,7 @@
 #include <filesystem>
 
 #include "bindings.h"
+#include "option_kwargs.h"
 #include "space.h"
 #include "motionspace/analysis/generation.h"
 #include "motionspace/analysis/motion_quality.h"
@@ -12,11 +13,11 @@
 #include "motionspace/body/body_spec.h"
 #include "motionspace/complete/completion.h"
 #include "motionspace/data/motion_dataset.h"
-#include "motionspace/io/motion_export.h"
 #include "motionspace/io/parse_error.h"
 #include "motionspace/io/point_cloud.h"
 #include "motionspace/motion/foot_planting.h"
 #include "motionspace/motion/motion.h"
+#include "motionspace/motion/motion_export.h"
 #include "motionspace/train/trainer.h"
 
 namespace motionspace::python {
@@ -284,11 +285,9 @@ namespace {
 
 py::dict complete(MotionSpace& s, const py::object& scans, const py::object& markers, const py::object& marker_vertices,
                   const py::object& frames, const py::object& times, const py::object& train_data, int64_t candidates, CompletionOptions o,
-                  const std::string& optimizer, const py::object& callback) {
+                  const py::object& callback) {
   CompletionInput in = observed_input(observations(s, scans, markers, marker_vertices, times, frames), s.num_anchors());
   add_candidate_starts(s, train_data, candidates, in);
-  if (optimizer != "lbfgs" && optimizer != "adam") throw py::value_error("complete: optimizer must be 'lbfgs' or 'adam', got '" + optimizer + "'");
-  o.optimizer = optimizer == "adam" ? CompletionOptimizer::kAdam : CompletionOptimizer::kLbfgs;
   o.validate();
   o.callback = [&callback](const CompletionProgress& p) {
     py::gil_scoped_acquire gil;
@@ -437,27 +436,16 @@ Writes OUT/PREFIX_000.npz (AMASS-style), .glb (animated, skinned) and optionally
       .def(
           "complete",
           [](MotionSpace& s, const py::object& scans, const py::object& markers, const py::object& marker_vertices, const py::object& frames,
-             const py::object& times, const py::object& train_data, int64_t candidates, const std::string& optimizer, int iterations, double lr,
-             double lr_final, int restarts, double tolerance, uint64_t seed, bool rigid, bool fit_betas, bool adaptive_weights,
-             bool coverage_weighted, bool observed_start, int64_t coarse_points, int64_t coarse_frames, double coarse_fraction, double prior_z, double prior_beta,
-             const py::object& callback,
-             const py::object& out) {
-            CompletionOptions o;  // the CLI's options, same names and defaults
-            o.iterations = iterations, o.lr = lr, o.lr_final_fraction = lr_final, o.restarts = restarts, o.tolerance = tolerance, o.seed = seed;
-            o.rigid = rigid, o.fit_betas = fit_betas, o.adaptive_weights = adaptive_weights, o.coverage_weighted = coverage_weighted;
-            o.observed_start = observed_start, o.coarse_points = coarse_points, o.coarse_frames = coarse_frames, o.coarse_fraction = coarse_fraction;
-            o.prior_z = prior_z, o.prior_beta = prior_beta;
-            return written_if_asked(s, complete(s, scans, markers, marker_vertices, frames, times, train_data, candidates, o, optimizer, callback),
-                                    out, "completed");
+             const py::object& times, const py::object& train_data, int64_t candidates, const py::object& callback, const py::object& out,
+             const py::kwargs& options) {
+            CompletionOptions o;  // the CLI's options: the same table (CompletionOptions::table)
+            read_kwargs(CompletionOptions::table(), options, o, "complete");
+            return written_if_asked(s, complete(s, scans, markers, marker_vertices, frames, times, train_data, candidates, o, callback), out,
+                                    "completed");
           },
           py::arg("scans") = py::none(), py::arg("markers") = py::none(), py::arg("marker_vertices") = py::none(), py::arg("frames") = py::none(),
-          py::arg("times") = py::none(), py::arg("train_data") = py::none(), py::arg("candidates") = 32, py::arg("optimizer") = "lbfgs",
-          py::arg("iterations") = CompletionOptions{}.iterations, py::arg("lr") = CompletionOptions{}.lr,
-          py::arg("lr_final") = CompletionOptions{}.lr_final_fraction, py::arg("restarts") = 0, py::arg("tolerance") = CompletionOptions{}.tolerance,
-          py::arg("seed") = 0, py::arg("rigid") = true, py::arg("fit_betas") = true, py::arg("adaptive_weights") = true,
-          py::arg("coverage_weighted") = true, py::arg("observed_start") = false, py::arg("coarse_points") = CompletionOptions{}.coarse_points,
-          py::arg("coarse_frames") = CompletionOptions{}.coarse_frames, py::arg("coarse_fraction") = CompletionOptions{}.coarse_fraction, py::arg("prior_z") = CompletionOptions{}.prior_z,
-          py::arg("prior_beta") = CompletionOptions{}.prior_beta, py::arg("callback") = py::none(), py::arg("out") = py::none(), R"doc(
+          py::arg("times") = py::none(), py::arg("train_data") = py::none(), py::arg("candidates") = 32,
+          py::arg("callback") = py::none(), py::arg("out") = py::none(), R"doc(
 Completes sparse 4D input by optimising (z, β) and a rigid transform (Section 5), as `motionspace
 complete`, with its options (same names, defaults and files): scans (list of [P_f,3], or paths as
 --scans), markers ([F,K,3] with marker_vertices [K], or a path as --markers), times ([F] s, or a path). Frames
@@ -465,7 +453,28 @@ are the observed anchors (default: spread evenly), or, with times and no frames,
 is compared with the motion at its time. Starts include `candidates` prototypes of the run's
 training motions (train_data, else the run's record). callback(dict) after each start; returning
 False stops. Returns a motion dict with z, vertices [N,V,3], residual_mm, loss, seconds, report;
-with `out`, the completed motion is also written (OUT/completed_000.npz + .glb).)doc");
+with `out`, the completed motion is also written (OUT/completed_000.npz + .glb). Every other
+keyword is a field of motionspace.options("completion") (optimizer, iterations, lr, lr_final,
+restarts, ...), checked and defaulted as the CLI's flags.)doc");
+  m.def(
+      "options",
+      [](const std::string& set) {
+        if (set == "completion") return table_as_list(CompletionOptions::table());
+        if (set == "train") return table_as_list(TrainConfig::table());
+        throw py::value_error("options: expected 'completion' or 'train', got '" + set + "'");
+      },
+      py::arg("set"), R"doc(
+The fields of an option set ("completion": space.complete's keywords and `complete`'s flags;
+"train": the training configuration's keys and `train`'s flags), each a dict with name, keyword,
+flag, type, default, min, max, range, choices and help.)doc");
+  m.def(
+      "option_stub",
+      [](const std::string& set) {
+        if (set == "completion") return CompletionOptions::table().python_parameters();
+        if (set == "train") return TrainConfig::table().python_parameters();
+        throw py::value_error("option_stub: expected 'completion' or 'train', got '" + set + "'");
+      },
+      py::arg("set"), "The fields as the parameters of a stub's signature (what python/motionspace/__init__.pyi holds).");
   m.def(
       "write_motions",
       [](const std::string& out, const py::dict& motion, const py::object& body, const py::object& betas, const std::string& prefix, bool glb,

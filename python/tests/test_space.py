@@ -137,7 +137,7 @@ def test_complete_from_sparse_scans(tmp_path, run_dir, anchored_path):
     from_files = space.complete(scans=[str(p) for p in paths], frames=frames, iterations=40)
     files_error_mm = 1000 * (from_files["vertices"] - truth).norm(dim=-1).mean().item()
     assert abs(files_error_mm - error_mm) < 0.5, (files_error_mm, error_mm)
-    with pytest.raises(ValueError, match="priors must be >= 0"):
+    with pytest.raises(ValueError, match="prior_z: expected a number in \\[0, 1000\\]"):
         space.complete(scans=scans, frames=frames, iterations=1, prior_z=-1.0)
 
 
@@ -151,6 +151,28 @@ def test_errors_arrive_as_python_exceptions(tmp_path, run_dir):
         ms.train({"epochs_phase3": 1}, "x.npz", str(tmp_path / "r"))
     with pytest.raises(ValueError, match="nothing to complete"):
         space.complete()
+
+
+def test_completion_keywords_are_the_option_table(run_dir):
+    """space.complete's keywords, defaults and checks come from CompletionOptions' table, and the
+    stub declares the same keywords with the same defaults."""
+    import ast
+    import pathlib
+
+    fields = ms.options("completion")
+    assert [f["keyword"] for f in fields][:3] == ["optimizer", "iterations", "lr"]
+    stub = pathlib.Path(__file__).resolve().parents[1] / "motionspace" / "__init__.pyi"
+    tree = ast.parse(stub.read_text())
+    space_class = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "MotionSpace")
+    complete = next(n for n in space_class.body if isinstance(n, ast.FunctionDef) and n.name == "complete")
+    stub_defaults = {a.arg: ast.literal_eval(d) for a, d in zip(complete.args.kwonlyargs, complete.args.kw_defaults)}
+    assert stub_defaults == {f["keyword"]: f["default"] for f in fields}
+    space = ms.MotionSpace.load(str(run_dir))
+    with pytest.raises(TypeError, match="unexpected keyword argument 'iteration'"):
+        space.complete(scans=[torch.zeros(10, 3)], frames=[0], iteration=5)
+    with pytest.raises(ValueError, match=r"complete: optimizer: expected adam \| lbfgs"):
+        space.complete(scans=[torch.zeros(10, 3)], frames=[0], optimizer="sgd")
+    assert {f["name"]: f["default"] for f in ms.options("train")}["kl_weight"] == 0.01
 
 
 def test_callback_stops_and_resume_continues(tmp_path, anchored_path):

@@ -5,7 +5,7 @@
 
 #include <stdexcept>
 
-#include "motionspace/motion/rotation.h"
+#include "motionspace/geometry/rotation.h"
 
 namespace motionspace {
 

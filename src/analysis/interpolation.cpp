@@ -1,7 +1,7 @@
 #include "motionspace/analysis/interpolation.h"
 
+#include "motionspace/geometry/rotation.h"
 #include "motionspace/motion/motion.h"
-#include "motionspace/motion/rotation.h"
 
 #include <stdexcept>
 

@@ -5,8 +5,8 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "motionspace/geometry/rotation.h"
 #include "motionspace/motion/motion.h"
-#include "motionspace/motion/rotation.h"
 
 namespace motionspace {
 

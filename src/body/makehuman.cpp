@@ -21,9 +21,9 @@
 
 #include "motionspace/body/lbs.h"
 #include "motionspace/body/smpl_skeleton.h"
+#include "motionspace/geometry/rotation.h"
 #include "motionspace/io/atomic_file.h"
 #include "motionspace/io/parse_error.h"
-#include "motionspace/motion/rotation.h"
 
 namespace motionspace {
 namespace {

@@ -1,5 +1,4 @@
 #include "motionspace/complete/completion.h"
-#include "motionspace/analysis/structure.h"
 #include "motionspace/io/parse_error.h"
 
 #include <torch/csrc/autograd/autograd.h>
@@ -20,8 +19,8 @@
 #include "motionspace/complete/chamfer.h"
 #include "motionspace/complete/scan_simulation.h"
 #include "motionspace/complete/static_fit.h"
+#include "motionspace/geometry/rotation.h"
 #include "motionspace/motion/motion.h"
-#include "motionspace/motion/rotation.h"
 #include "motionspace/train/gradnorm.h"
 
 namespace motionspace {
@@ -40,17 +39,43 @@ double recording_duration_of(const CompletionInput& in) {
 
 }  // namespace
 
+const OptionTable<CompletionOptions>& CompletionOptions::table() {
+  static const OptionTable<CompletionOptions> t = [] {
+    OptionTable<CompletionOptions> t;
+    using O = CompletionOptions;
+    t.add_choice("optimizer", &O::optimizer, {{"adam", CompletionOptimizer::kAdam}, {"lbfgs", CompletionOptimizer::kLbfgs}},
+                 "adam (GradNorm weights) | lbfgs (strong-Wolfe line search, terms scaled by 1/L(0))");
+    t.add("iterations", &O::iterations, "steps per start (L-BFGS: objective evaluations)").at_least(1);
+    t.add("lr", &O::lr, "Adam's learning rate").above(0);
+    t.add("lr_final_fraction", &O::lr_final_fraction, "cosine decay of the learning rate to lr times this (1 = constant)")
+        .range(0, 1, "(]")
+        .cli("lr-final")
+        .python("lr_final");
+    t.add("restarts", &O::restarts, "starts besides z = 0").at_least(0);
+    t.add("restart_std", &O::restart_std, "standard deviation of the random restarts' z").at_least(0);
+    t.add("rigid", &O::rigid, "optimise a rotation about +Y and a translation (off: the input is in the model's canonical frame)").cli("no-rigid");
+    t.add("fit_betas", &O::fit_betas, "fit the body shape (off: the mean body)").cli("no-fit-betas");
+    t.add("adaptive_weights", &O::adaptive_weights, "GradNorm weights over the terms (off: weights 1)").cli("fixed-weights");
+    t.add("prior_z", &O::prior_z, "weight of the prior mean(z^2)").range(0, 1e3);
+    t.add("prior_beta", &O::prior_beta, "weight of the prior mean(beta^2)").range(0, 1e3);
+    t.add("seed", &O::seed, "seed of the restarts");
+    t.add("observed_start", &O::observed_start, "also start from the observations: per-frame fit, interpolated, encoded");
+    t.add("observed_start_iterations", &O::observed_start_iterations, "Adam steps of the observed start's per-frame fit").at_least(1);
+    t.add("observed_start_points", &O::observed_start_points, "scan points per frame the observed start uses").at_least(1);
+    t.add("coverage_weighted", &O::coverage_weighted, "mesh-to-scan Chamfer term weighted by min(1, P/V) per frame").cli("no-coverage-weight");
+    t.add("coarse_points", &O::coarse_points, "coarse to fine: denser scans are first matched through this many points per frame (0: off)").at_least(0);
+    t.add("coarse_frames", &O::coarse_frames, "coarse to fine in time: with more observed anchors, the coarse stage sees this many, spread evenly (0: all; else >= 2)")
+        .at_least(0);
+    t.add("coarse_fraction", &O::coarse_fraction, "share of the iterations matched through the coarse subset").range(0, 1, "[)");
+    t.add("tolerance", &O::tolerance, "stop once the data loss fell by less than this fraction over 10 steps (0: run every iteration)").range(0, 1, "[)");
+    return t;
+  }();
+  return t;
+}
+
 void CompletionOptions::validate() const {
-  if (iterations < 1) throw std::invalid_argument("completion: iterations must be >= 1");
-  if (!(lr > 0)) throw std::invalid_argument("completion: lr must be positive");
-  if (!(lr_final_fraction > 0 && lr_final_fraction <= 1)) throw std::invalid_argument("completion: lr_final_fraction must be in (0, 1]");
-  if (restarts < 0) throw std::invalid_argument("completion: restarts must be >= 0");
-  if (observed_start_iterations < 1 || observed_start_points < 1)
-    throw std::invalid_argument("completion: observed_start_iterations and observed_start_points must be >= 1");
-  if (coarse_points < 0 || coarse_frames < 0 || coarse_frames == 1 || !(coarse_fraction >= 0 && coarse_fraction < 1))
-    throw std::invalid_argument("completion: coarse_points must be >= 0, coarse_frames 0 or >= 2, and coarse_fraction in [0, 1)");
-  if (!(tolerance >= 0 && tolerance < 1)) throw std::invalid_argument("completion: tolerance must be in [0, 1)");
-  if (!(restart_std >= 0) || !(prior_z >= 0) || !(prior_beta >= 0)) throw std::invalid_argument("completion: restart_std and priors must be >= 0");
+  table().check_all(*this, "completion");
+  if (coarse_frames == 1) throw std::invalid_argument("completion: coarse_frames must be 0 or >= 2");
 }
 
 void CompletionInput::validate(int64_t num_anchors, int64_t num_vertices) const {

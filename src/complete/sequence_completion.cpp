@@ -9,9 +9,9 @@
 #include <stdexcept>
 
 #include "motionspace/body/smpl_skeleton.h"
+#include "motionspace/geometry/rotation.h"
 #include "motionspace/io/parse_error.h"
 #include "motionspace/motion/motion.h"
-#include "motionspace/motion/rotation.h"
 
 namespace motionspace {
 namespace {

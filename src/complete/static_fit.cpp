@@ -10,8 +10,8 @@
 #include <stdexcept>
 
 #include "motionspace/body/smpl_skeleton.h"
+#include "motionspace/geometry/rotation.h"
 #include "motionspace/motion/motion.h"
-#include "motionspace/motion/rotation.h"
 
 namespace motionspace {
 

@@ -5,9 +5,9 @@
 
 #include "motionspace/body/body_model.h"
 #include "motionspace/data/file_labels.h"
+#include "motionspace/geometry/rotation.h"
 #include "motionspace/io/npz.h"
 #include "motionspace/io/parse_error.h"
-#include "motionspace/motion/rotation.h"
 
 namespace motionspace {
 

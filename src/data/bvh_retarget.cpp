@@ -22,9 +22,9 @@
 #include "motionspace/body/body_model.h"
 #include "motionspace/body/lbs.h"
 #include "motionspace/data/file_labels.h"
+#include "motionspace/geometry/rotation.h"
 #include "motionspace/io/atomic_file.h"
 #include "motionspace/io/parse_error.h"
-#include "motionspace/motion/rotation.h"
 #include "motionspace/runtime.h"
 
 namespace motionspace {

@@ -3,9 +3,9 @@
 #include "motionspace/data/amass_import.h"
 #include "motionspace/data/motion_dataset.h"
 #include "motionspace/data/synthetic_locomotion.h"
+#include "motionspace/geometry/rotation.h"
 #include "motionspace/io/npz.h"
 #include "motionspace/io/parse_error.h"
-#include "motionspace/motion/rotation.h"
 
 namespace motionspace {
 

@@ -9,7 +9,7 @@
 
 #include "motionspace/body/body_model.h"
 #include "motionspace/body/smpl_skeleton.h"
-#include "motionspace/motion/rotation.h"
+#include "motionspace/geometry/rotation.h"
 
 namespace motionspace {
 namespace {

@@ -40,15 +40,32 @@ torch::Tensor forward_stack(const torch::nn::Sequential& stack, torch::Tensor x)
 
 }  // namespace
 
-void CvaeOptions::validate() const {
-  if (latent_dim() < 1 || beta_dim() < 0 || num_anchors() < 4 || num_joints() < 1 || hidden() < 8)
-    throw std::invalid_argument("cvae: latent_dim >= 1, beta_dim >= 0, num_anchors >= 4, num_joints >= 1, hidden >= 8 required");
-  // Sizes no motion space needs: a corrupt or mistyped configuration, refused before allocating.
-  if (latent_dim() > 16384 || beta_dim() > 1024 || num_anchors() > 16384 || num_joints() > 1024 || hidden() > 65536)
-    throw std::invalid_argument("cvae: latent_dim <= 16384, beta_dim <= 1024, num_anchors <= 16384, num_joints <= 1024, hidden <= 65536 required");
-  if (architecture() != "mlp" && architecture() != "conv" && architecture() != "residual")
-    throw std::invalid_argument("cvae: architecture must be 'residual', 'mlp' or 'conv', got '" + architecture() + "'");
+const OptionTable<CvaeOptions>& CvaeOptions::table() {
+  // The upper bounds are sizes no motion space needs: a corrupt or mistyped configuration is
+  // refused before allocating.
+  static const OptionTable<CvaeOptions> t = [] {
+    OptionTable<CvaeOptions> t;
+    using O = CvaeOptions;
+    t.add_accessor<int64_t>("latent_dim", [](const O& o) { return o.latent_dim(); }, [](O& o, int64_t v) { o.latent_dim(v); }, "dim(z)")
+        .range(1, 16384);
+    t.add_accessor<int64_t>("beta_dim", [](const O& o) { return o.beta_dim(); }, [](O& o, int64_t v) { o.beta_dim(v); },
+                            "dim(β) the decoder is conditioned on")
+        .range(0, 1024);
+    t.add_accessor<int64_t>("hidden", [](const O& o) { return o.hidden(); }, [](O& o, int64_t v) { o.hidden(v); }, "width of the hidden layers / channels")
+        .range(8, 65536);
+    t.add_accessor<std::string>("architecture", [](const O& o) { return o.architecture(); }, [](O& o, std::string v) { o.architecture(v); },
+                                "residual (MLP plus a linear path initialised by PCA), mlp or conv")
+        .one_of({"residual", "mlp", "conv"});
+    t.add_accessor<int64_t>("num_anchors", [](const O& o) { return o.num_anchors(); }, [](O& o, int64_t v) { o.num_anchors(v); }, "anchors n per motion")
+        .range(4, 16384);
+    t.add_accessor<int64_t>("num_joints", [](const O& o) { return o.num_joints(); }, [](O& o, int64_t v) { o.num_joints(v); }, "joints J")
+        .range(1, 1024);
+    return t;
+  }();
+  return t;
 }
+
+void CvaeOptions::validate() const { table().check_all(*this, "cvae"); }
 
 namespace {
 constexpr double kBetaPriorVariance = 10.0;  // per β coefficient, in the body model's units: bodies span about ±3

@@ -11,8 +11,8 @@
 #include <tuple>
 
 #include "motionspace/body/body_model.h"
+#include "motionspace/geometry/rotation.h"
 #include "motionspace/io/parse_error.h"
-#include "motionspace/motion/rotation.h"
 
 namespace motionspace {
 namespace {

@@ -4,7 +4,7 @@
 #include <stdexcept>
 
 #include "motionspace/body/body_model.h"
-#include "motionspace/motion/rotation.h"
+#include "motionspace/geometry/rotation.h"
 
 namespace motionspace {
 namespace {

@@ -6,9 +6,9 @@
 #include "motionspace/body/body_model.h"
 #include "motionspace/body/lbs.h"
 #include "motionspace/body/smpl_skeleton.h"
+#include "motionspace/geometry/rotation.h"
 #include "motionspace/io/npz.h"
 #include "motionspace/io/parse_error.h"
-#include "motionspace/motion/rotation.h"
 
 namespace motionspace {
 using torch::indexing::Slice;

@@ -7,11 +7,19 @@
 
 namespace motionspace {
 
-void GradNormOptions::validate() const {
-  if (!(alpha >= 0 && alpha <= 10)) throw std::invalid_argument("gradnorm: alpha must be in [0, 10]");
-  if (!(lr > 0 && lr < 10)) throw std::invalid_argument("gradnorm: lr must be in (0, 10)");
-  if (!(min_weight > 0 && min_weight < 1)) throw std::invalid_argument("gradnorm: min_weight must be in (0, 1)");
+const OptionTable<GradNormOptions>& GradNormOptions::table() {
+  static const OptionTable<GradNormOptions> t = [] {
+    OptionTable<GradNormOptions> t;
+    t.add("alpha", &GradNormOptions::alpha, "asymmetry α of GradNorm").range(0, 10);
+    t.add("lr", &GradNormOptions::lr, "learning rate of the loss weights").range(0, 10, "()");
+    t.add("enabled", &GradNormOptions::enabled, "adapt the loss weights (false: fixed at 1)").cli("off");
+    t.add("min_weight", &GradNormOptions::min_weight, "floor of every loss weight").range(0, 1, "()");
+    return t;
+  }();
+  return t;
 }
+
+void GradNormOptions::validate() const { table().check_all(*this, "gradnorm"); }
 
 GradNorm::GradNorm(int num_terms, const GradNormOptions& options, torch::Device device) : options_(options) {
   options.validate();

@@ -2,8 +2,8 @@
 
 #include <chrono>
 
+#include "motionspace/geometry/rotation.h"
 #include "motionspace/motion/motion.h"
-#include "motionspace/motion/rotation.h"
 #include "motionspace/train/trainer.h"
 
 namespace motionspace {

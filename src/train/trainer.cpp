@@ -13,10 +13,10 @@
 #include <set>
 #include <sstream>
 
-#include "motionspace/analysis/reconstruction.h"
 #include "motionspace/io/atomic_file.h"
 #include "motionspace/io/parse_error.h"
 #include "motionspace/motion/motion.h"
+#include "motionspace/motion/vertex_error.h"
 #include "motionspace/train/distributed.h"
 #include "motionspace/train/train_step.h"
 
@@ -140,118 +140,46 @@ void load_model_from(torch::serialize::InputArchive& a, CvaeImpl& model, const s
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------
+const OptionTable<TrainConfig>& TrainConfig::table() {
+  static const OptionTable<TrainConfig> t = [] {
+    OptionTable<TrainConfig> t;
+    using C = TrainConfig;
+    t.nest("model", &C::model, CvaeOptions::table());
+    t.add("epochs_phase1", &C::epochs_phase1, "epochs on the parameter loss").at_least(0);
+    t.add("epochs_phase2", &C::epochs_phase2, "epochs on the vertex loss").at_least(0);
+    t.add("batch_size", &C::batch_size, "motions per step").at_least(1);
+    t.add("lr", &C::lr, "Adam learning rate at the start of phase 1").above(0);
+    t.add("lr_phase2", &C::lr_phase2, "Adam learning rate at the start of phase 2").above(0);
+    t.add("lr_final_fraction", &C::lr_final_fraction, "cosine decay to lr times this at the end of each phase").range(0, 1, "(]");
+    t.add("kl_weight", &C::kl_weight, "weight of the KL term (Section 3.3)").at_least(0);
+    t.add("kl_squared", &C::kl_squared, "the paper's squared KL instead of the standard KL");
+    t.nest("gradnorm", &C::gradnorm, GradNormOptions::table());
+    t.add("val_fraction", &C::val_fraction, "share of source files held out for validation").range(0, 1, "()");
+    t.add("seed", &C::seed, "initialisation, split, shuffling and epsilon");
+    t.add("spatial_vertices", &C::spatial_vertices, "vertices in the phase-2 vertex loss (0: all)").at_least(0);
+    t.add("grad_clip", &C::grad_clip, "global gradient-norm clip (0: off)").at_least(0);
+    t.add("morphology_init", &C::morphology_init, "start from the linear conditional autoencoder (false: plain PCA)").cli("no-morphology-init");
+    t.add("init_components", &C::init_components, "principal directions of the linear start, at most dim z (0: dim z)").at_least(0);
+    t.add("augment_mirror", &C::augment_mirror, "also train on every training motion's left-right mirror image");
+    t.add("contact_weight", &C::contact_weight, "phase 2: weight of the foot-contact term (0: off, the paper's loss)").at_least(0);
+    t.add("body", &C::body, "body SPEC the run is trained with");
+    return t;
+  }();
+  return t;
+}
+
 void TrainConfig::validate() const {
-  model.validate();
+  table().check_all(*this, "train config");
   auto fail = [](const std::string& m) { throw std::invalid_argument("train config: " + m); };
-  if (epochs_phase1 < 0 || epochs_phase2 < 0 || epochs_phase1 + epochs_phase2 == 0) fail("epochs_phase1/epochs_phase2 must be >= 0, not both 0");
-  if (batch_size < 1) fail("batch_size must be >= 1");
-  if (!(lr > 0) || !(lr_phase2 > 0) || !(lr_final_fraction > 0 && lr_final_fraction <= 1)) fail("lr, lr_phase2 > 0 and lr_final_fraction in (0, 1] required");
-  if (!(kl_weight >= 0)) fail("kl_weight must be >= 0");
-  if (!(val_fraction > 0 && val_fraction < 1)) fail("val_fraction must be in (0, 1)");
-  if (spatial_vertices < 0) fail("spatial_vertices must be >= 0");
-  if (!(grad_clip >= 0)) fail("grad_clip must be >= 0");
-  if (init_components < 0) fail("init_components must be >= 0");
-  if (!(contact_weight >= 0 && std::isfinite(contact_weight))) fail("contact_weight must be >= 0");
+  if (epochs_phase1 + epochs_phase2 == 0) fail("epochs_phase1 and epochs_phase2 are both 0");
   if (contact_weight > 0 && model.num_joints() < 12) fail("contact_weight needs the SMPL joint layout (ankles 7, 8 and feet 10, 11)");
-  gradnorm.validate();
 }
 
-json TrainConfig::to_json() const {
-  return {{"model", {{"latent_dim", model.latent_dim()}, {"beta_dim", model.beta_dim()}, {"hidden", model.hidden()},
-                     {"architecture", model.architecture()}, {"num_anchors", model.num_anchors()}, {"num_joints", model.num_joints()}}},
-          {"epochs_phase1", epochs_phase1}, {"epochs_phase2", epochs_phase2}, {"batch_size", batch_size}, {"lr", lr}, {"lr_phase2", lr_phase2},
-          {"lr_final_fraction", lr_final_fraction}, {"kl_weight", kl_weight}, {"kl_squared", kl_squared},
-          {"gradnorm", {{"alpha", gradnorm.alpha}, {"lr", gradnorm.lr}, {"enabled", gradnorm.enabled}, {"min_weight", gradnorm.min_weight}}},
-          {"val_fraction", val_fraction}, {"seed", seed}, {"spatial_vertices", spatial_vertices}, {"grad_clip", grad_clip},
-          {"morphology_init", morphology_init}, {"init_components", init_components}, {"augment_mirror", augment_mirror},
-          {"contact_weight", contact_weight}, {"body", body}};
-}
-
-namespace {
-
-/// Reads `object[key]` into `out` when present, checking its JSON type and range; errors name the
-/// key under `prefix` ("model.hidden: expected an integer, got \"big\"").
-template <typename T>
-void read_key(const json& object, const std::string& prefix, const std::string& key, T& out) {
-  if (!object.contains(key)) return;
-  const std::string path = prefix.empty() ? key : prefix + "." + key;
-  const json& v = object[key];
-  auto fail = [&](const std::string& expected) {
-    throw std::invalid_argument("train config: " + path + ": expected " + expected + ", got " + v.dump().substr(0, 40));
-  };
-  if constexpr (std::is_same_v<T, bool>) {
-    if (!v.is_boolean()) fail("true or false");
-    out = v.get<bool>();
-  } else if constexpr (std::is_integral_v<T>) {
-    if (!v.is_number_integer()) fail("an integer");
-    if (v.is_number_unsigned() ? v.get<uint64_t>() > static_cast<uint64_t>(std::numeric_limits<T>::max())
-                               : (v.get<int64_t>() < static_cast<int64_t>(std::numeric_limits<T>::min()) ||
-                                  (std::is_signed_v<T> && v.get<int64_t>() > static_cast<int64_t>(std::numeric_limits<T>::max()))))
-      fail(fmt::format("an integer in [{}, {}]", std::numeric_limits<T>::min(), std::numeric_limits<T>::max()));
-    out = v.is_number_unsigned() ? static_cast<T>(v.get<uint64_t>()) : static_cast<T>(v.get<int64_t>());
-  } else if constexpr (std::is_floating_point_v<T>) {
-    if (!v.is_number()) fail("a number");
-    out = v.get<T>();
-  } else {
-    if (!v.is_string()) fail("a string");
-    out = v.get<std::string>();
-  }
-}
-
-/// The keys of `object` must be among `known` (errors name `prefix.key`).
-void require_known_keys(const json& object, const std::set<std::string>& known, const std::string& prefix) {
-  if (!object.is_object()) throw std::invalid_argument("train config: " + (prefix.empty() ? std::string("the file") : prefix) + ": expected a JSON object");
-  for (const auto& [k, v] : object.items())
-    if (!known.count(k)) throw std::invalid_argument("train config: unknown key '" + (prefix.empty() ? k : prefix + "." + k) + "'");
-}
-
-}  // namespace
+json TrainConfig::to_json() const { return table().to_json(*this); }
 
 TrainConfig TrainConfig::from_json(const json& j) {
   TrainConfig c;
-  require_known_keys(j, {"model", "epochs_phase1", "epochs_phase2", "batch_size", "lr", "lr_phase2", "lr_final_fraction", "kl_weight",
-                         "kl_squared", "gradnorm", "val_fraction", "seed", "spatial_vertices", "grad_clip", "morphology_init",
-                         "init_components", "augment_mirror", "contact_weight", "body"},
-                     "");
-  if (j.contains("model")) {
-    const auto& m = j["model"];
-    require_known_keys(m, {"latent_dim", "beta_dim", "hidden", "architecture", "num_anchors", "num_joints"}, "model");
-    int64_t latent = c.model.latent_dim(), beta = c.model.beta_dim(), hidden = c.model.hidden(), anchors = c.model.num_anchors(),
-            joints = c.model.num_joints();
-    std::string architecture = c.model.architecture();
-    read_key(m, "model", "latent_dim", latent);
-    read_key(m, "model", "beta_dim", beta);
-    read_key(m, "model", "hidden", hidden);
-    read_key(m, "model", "architecture", architecture);
-    read_key(m, "model", "num_anchors", anchors);
-    read_key(m, "model", "num_joints", joints);
-    c.model.latent_dim(latent).beta_dim(beta).hidden(hidden).architecture(architecture).num_anchors(anchors).num_joints(joints);
-  }
-  read_key(j, "", "epochs_phase1", c.epochs_phase1);
-  read_key(j, "", "epochs_phase2", c.epochs_phase2);
-  read_key(j, "", "batch_size", c.batch_size);
-  read_key(j, "", "lr", c.lr);
-  read_key(j, "", "lr_phase2", c.lr_phase2);
-  read_key(j, "", "lr_final_fraction", c.lr_final_fraction);
-  read_key(j, "", "kl_weight", c.kl_weight);
-  read_key(j, "", "kl_squared", c.kl_squared);
-  if (j.contains("gradnorm")) {
-    const auto& g = j["gradnorm"];
-    require_known_keys(g, {"alpha", "lr", "enabled", "min_weight"}, "gradnorm");
-    read_key(g, "gradnorm", "alpha", c.gradnorm.alpha);
-    read_key(g, "gradnorm", "lr", c.gradnorm.lr);
-    read_key(g, "gradnorm", "enabled", c.gradnorm.enabled);
-    read_key(g, "gradnorm", "min_weight", c.gradnorm.min_weight);
-  }
-  read_key(j, "", "val_fraction", c.val_fraction);
-  read_key(j, "", "seed", c.seed);
-  read_key(j, "", "spatial_vertices", c.spatial_vertices);
-  read_key(j, "", "morphology_init", c.morphology_init);
-  read_key(j, "", "init_components", c.init_components);
-  read_key(j, "", "grad_clip", c.grad_clip);
-  read_key(j, "", "augment_mirror", c.augment_mirror);
-  read_key(j, "", "contact_weight", c.contact_weight);
-  read_key(j, "", "body", c.body);
+  table().read_json(j, c, "train config");
   c.validate();
   return c;
 }

@@ -5,9 +5,9 @@
 #include "motionspace/analysis/morphology.h"
 #include "motionspace/analysis/motion_quality.h"
 #include "motionspace/data/synthetic_locomotion.h"
+#include "motionspace/geometry/rotation.h"
 #include "motionspace/io/render.h"
 #include "motionspace/motion/motion.h"
-#include "motionspace/motion/rotation.h"
 #include "test_util.h"
 
 namespace motionspace {

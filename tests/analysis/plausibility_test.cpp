@@ -3,8 +3,8 @@
 
 #include "motionspace/analysis/motion_quality.h"
 #include "motionspace/data/synthetic_locomotion.h"
+#include "motionspace/geometry/rotation.h"
 #include "motionspace/motion/motion.h"
-#include "motionspace/motion/rotation.h"
 #include "test_util.h"
 
 namespace motionspace {

@@ -5,7 +5,7 @@
 #include <cmath>
 
 #include "motionspace/body/body_model.h"
-#include "motionspace/motion/rotation.h"
+#include "motionspace/geometry/rotation.h"
 #include "test_util.h"
 
 namespace motionspace {

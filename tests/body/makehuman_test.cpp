@@ -11,9 +11,9 @@
 #include "motionspace/body/smpl_npz.h"
 #include "motionspace/body/smpl_skeleton.h"
 #include "motionspace/data/synthetic_locomotion.h"
+#include "motionspace/geometry/rotation.h"
 #include "motionspace/io/atomic_file.h"
 #include "motionspace/io/render.h"
-#include "motionspace/motion/rotation.h"
 #include "test_util.h"
 
 namespace motionspace {

@@ -6,7 +6,7 @@
 
 #include "motionspace/body/smpl_skeleton.h"
 #include "motionspace/data/synthetic_locomotion.h"
-#include "motionspace/motion/rotation.h"
+#include "motionspace/geometry/rotation.h"
 #include "test_util.h"
 
 namespace motionspace {

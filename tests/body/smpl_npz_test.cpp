@@ -3,9 +3,9 @@
 #include <gtest/gtest.h>
 
 #include "motionspace/body/smpl_skeleton.h"
+#include "motionspace/geometry/rotation.h"
 #include "motionspace/io/npz.h"
 #include "motionspace/io/parse_error.h"
-#include "motionspace/motion/rotation.h"
 #include "test_util.h"
 
 namespace motionspace {

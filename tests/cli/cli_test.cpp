@@ -139,8 +139,15 @@ TEST(Cli, ResumeReadsTheRunsOwnConfigurationAndNamesWhatDiffers) {
   std::ofstream(dir + "/other.json") << R"({"model": {"latent_dim": 8, "hidden": 48}, "epochs_phase1": 1, "epochs_phase2": 2,
                                             "batch_size": 16, "spatial_vertices": 128})";
   ASSERT_EQ(run("synth --count 12 --seed 4 --out " + dir + "/raw.npz --anchored-out " + dir + "/a.npz --anchors 12").code, 0);
-  auto r = run("train --data " + dir + "/a.npz --out " + dir + "/run --config " + dir + "/cfg.json");
+  // A configuration key given as a flag is read over the file (the same table: option_table.h).
+  auto r = run("train --data " + dir + "/a.npz --out " + dir + "/run --config " + dir + "/cfg.json --kl-weight 0.02");
   ASSERT_EQ(r.code, 0) << r.output;
+  {
+    const auto written = nlohmann::json::parse(std::ifstream(dir + "/run/config.json"));
+    EXPECT_EQ(written.at("kl_weight").get<double>(), 0.02);
+    EXPECT_EQ(written.at("model").at("hidden").get<int>(), 32);
+  }
+  expect_error("train --data " + dir + "/a.npz --out " + dir + "/bad --batch-size 0", {"--batch-size: expected an integer in [1, "});
   // No --config: the run's own, from last.pt.
   r = run("train --data " + dir + "/a.npz --out " + dir + "/run --resume");
   EXPECT_EQ(r.code, 0) << r.output;

@@ -10,8 +10,8 @@
 #include "motionspace/body/body_model.h"
 #include "motionspace/data/file_labels.h"
 #include "motionspace/data/synthetic_locomotion.h"
+#include "motionspace/geometry/rotation.h"
 #include "motionspace/io/parse_error.h"
-#include "motionspace/motion/rotation.h"
 #include "test_util.h"
 
 namespace motionspace {

@@ -4,9 +4,9 @@
 #include <filesystem>
 
 #include "motionspace/data/bvh_retarget.h"
+#include "motionspace/geometry/rotation.h"
 #include "motionspace/io/bvh.h"
 #include "motionspace/io/parse_error.h"
-#include "motionspace/motion/rotation.h"
 #include "test_util.h"
 
 namespace motionspace {

@@ -22,13 +22,14 @@
 #include <string>
 #include <vector>
 
-#include "motionspace/analysis/reconstruction.h"
 #include "motionspace/body/body_model.h"
 #include "motionspace/callback.h"
 #include "motionspace/complete/chamfer.h"
 #include "motionspace/data/motion_dataset.h"
 #include "motionspace/io/point_cloud.h"
 #include "motionspace/model/cvae.h"
+#include "motionspace/model/pca_baseline.h"
+#include "motionspace/option_table.h"
 
 namespace motionspace {
 
@@ -93,6 +94,8 @@ struct CompletionOptions {
   const std::atomic<bool>* stop = nullptr;
   /// Throws std::invalid_argument on bad values.
   void validate() const;
+  /// Every option with its type, range and help: the CLI's flags, Python's keywords and the stub.
+  static const OptionTable<CompletionOptions>& table();
 };
 
 /// The observations, one entry per observed frame f: at anchor frames[f], or (`at_times`) at

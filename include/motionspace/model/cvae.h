@@ -21,6 +21,9 @@
 #include <memory>
 #include <string>
 
+#include "motionspace/motion/motion.h"
+#include "motionspace/option_table.h"
+
 namespace motionspace {
 
 struct AnchoredDataset;
@@ -36,13 +39,8 @@ struct CvaeOptions {
  public:
   /// Throws std::invalid_argument on bad values.
   void validate() const;
-};
-
-/// A decoded motion χ̂ (batched).
-struct DecodedMotion {
-  torch::Tensor theta;  ///< [B,N,J,6]
-  torch::Tensor gamma;  ///< [B,N,3]
-  torch::Tensor tau;    ///< [B,N], τ₁ = 0, increasing
+  /// The fields with their ranges and help (the "model" keys of a training configuration).
+  static const OptionTable<CvaeOptions>& table();
 };
 
 /// What a training pass leaves at the decoder's last shared layer h = ELU(W·x + b), so that

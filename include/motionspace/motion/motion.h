@@ -45,6 +45,13 @@ struct AnchoredMotion {
   double duration() const { return tau[-1].item<double>(); }
 };
 
+/// A batch of motions χ̂ in the decoder's layout (what `CvaeImpl::decode` and the baselines return).
+struct DecodedMotion {
+  torch::Tensor theta;  ///< [B,N,J,6]
+  torch::Tensor gamma;  ///< [B,N,3]
+  torch::Tensor tau;    ///< [B,N], τ₁ = 0, increasing
+};
+
 /// Options of `anchor_motion`.
 struct AnchoringOptions {
   int num_anchors = 100;    ///< n, the paper's default

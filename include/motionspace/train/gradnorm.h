@@ -12,6 +12,8 @@
 #include <memory>
 #include <vector>
 
+#include "motionspace/option_table.h"
+
 namespace torch::optim {
 class Adam;
 }
@@ -33,6 +35,7 @@ struct GradNormOptions {
   /// stops training it, leaving the KL term in charge (docs/training.md).
   double min_weight = 0.3;
   void validate() const;   ///< throws std::invalid_argument
+  static const OptionTable<GradNormOptions>& table();  ///< the fields with their ranges and help
 };
 
 class GradNorm {

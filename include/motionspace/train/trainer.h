@@ -70,6 +70,8 @@ struct TrainConfig {
   std::string body = "procedural"; ///< body SPEC the run was trained with
 
   void validate() const;  ///< throws std::invalid_argument
+  /// Every key with its type, range and help: the JSON reader and writer and `train`'s flags.
+  static const OptionTable<TrainConfig>& table();
   nlohmann::json to_json() const;
   /// Reads the keys present in `j` over the defaults; unknown keys are an error.
   static TrainConfig from_json(const nlohmann::json& j);

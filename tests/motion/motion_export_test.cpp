@@ -1,11 +1,11 @@
-#include "motionspace/io/motion_export.h"
+#include "motionspace/motion/motion_export.h"
 
 #include <gtest/gtest.h>
 #include <tiny_gltf.h>
 
 #include "motionspace/data/synthetic_locomotion.h"
+#include "motionspace/geometry/rotation.h"
 #include "motionspace/io/npz.h"
-#include "motionspace/motion/rotation.h"
 #include "test_util.h"
 
 namespace motionspace {

@@ -12,7 +12,6 @@
 #include <vector>
 
 #include "motionspace/body/body_model.h"
-#include "motionspace/model/cvae.h"
 #include "motionspace/motion/motion.h"
 
 namespace motionspace {

@@ -1,4 +1,4 @@
-#include "motionspace/io/motion_export.h"
+#include "motionspace/motion/motion_export.h"
 
 #include <tiny_gltf.h>
 
@@ -6,10 +6,10 @@
 #include <cstring>
 #include <filesystem>
 
+#include "motionspace/geometry/rotation.h"
 #include "motionspace/io/atomic_file.h"
 #include "motionspace/io/mesh_io.h"
 #include "motionspace/io/npz.h"
-#include "motionspace/motion/rotation.h"
 
 namespace motionspace {
 namespace {

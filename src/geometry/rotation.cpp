@@ -1,4 +1,4 @@
-#include "motionspace/motion/rotation.h"
+#include "motionspace/geometry/rotation.h"
 
 #include <ATen/ATen.h>
 

@@ -1,0 +1,112 @@
+// Every field of an option set reaches each surface from its one table (option_table.h): the JSON
+// writer, the CLI's flags (with the same default), and the Python stub's signature.
+#include <gtest/gtest.h>
+
+#include <array>
+#include <cstdio>
+#include <fstream>
+#include <memory>
+#include <regex>
+#include <sstream>
+#include <string>
+
+#include "motionspace/complete/completion.h"
+#include "motionspace/train/trainer.h"
+
+using namespace motionspace;
+
+namespace {
+
+std::string command_output(const std::string& command) {
+  std::unique_ptr<FILE, int (*)(FILE*)> pipe(::popen((command + " 2>&1").c_str(), "r"), ::pclose);
+  std::string out;
+  std::array<char, 4096> buffer{};
+  while (pipe && std::fgets(buffer.data(), buffer.size(), pipe.get())) out += buffer.data();
+  return out;
+}
+
+std::string escaped(const std::string& text) { return std::regex_replace(text, std::regex(R"([.^$|()\[\]{}*+?\\])"), R"(\$&)"); }
+
+/// Each field has its flag in `help`, and a valued flag shows the table's default.
+template <class Options>
+void expect_flags_with_defaults(const OptionTable<Options>& table, const std::string& help, const std::set<std::string>& skip) {
+  const Options defaults{};
+  for (const auto& f : table.fields()) {
+    if (skip.count(f.spec.name)) continue;
+    const nlohmann::json value = f.get(defaults);
+    if (f.spec.kind == OptionKind::kBool) {
+      EXPECT_NE(help.find(f.spec.cli_flag()), std::string::npos) << f.spec.name << ": no " << f.spec.cli_flag() << " in\n" << help;
+      continue;
+    }
+    const std::string shown = value.is_string() ? value.get<std::string>() : value.dump();
+    EXPECT_TRUE(std::regex_search(help, std::regex(escaped(f.spec.cli_flag()) + R"( [A-Z]+=)" + escaped(shown) + R"(\s)")))
+        << f.spec.name << ": no '" << f.spec.cli_flag() << " TYPE=" << shown << "' in\n"
+        << help;
+  }
+}
+
+std::string read_text(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+}  // namespace
+
+TEST(OptionSurfaces, TrainConfigJsonAndFlagsCarryEveryFieldWithItsDefault) {
+  const TrainConfig defaults;
+  const auto j = defaults.to_json();
+  for (const auto& f : TrainConfig::table().fields()) {
+    std::string pointer = "/" + f.spec.name;
+    for (auto& c : pointer)
+      if (c == '.') c = '/';
+    ASSERT_TRUE(j.contains(nlohmann::json::json_pointer(pointer))) << f.spec.name;
+    EXPECT_EQ(j.at(nlohmann::json::json_pointer(pointer)), f.get(defaults)) << f.spec.name;
+  }
+  // What the JSON holds reads back to the same set, and every flag is there with that default.
+  EXPECT_EQ(TrainConfig::from_json(j).to_json(), j);
+  expect_flags_with_defaults(TrainConfig::table(), command_output(std::string(MOTIONSPACE_CLI_PATH) + " train --help"), {"body"});
+}
+
+TEST(OptionSurfaces, CompletionFlagsAndPythonStubCarryEveryFieldWithItsDefault) {
+  expect_flags_with_defaults(CompletionOptions::table(), command_output(std::string(MOTIONSPACE_CLI_PATH) + " complete --help"), {});
+  // bench completion shares them, its own --seed apart.
+  const std::string bench = command_output(std::string(MOTIONSPACE_CLI_PATH) + " bench completion --help");
+  for (const auto& f : CompletionOptions::table().fields())
+    if (f.spec.kind != OptionKind::kBool) {
+      EXPECT_NE(bench.find(f.spec.cli_flag() + " "), std::string::npos) << f.spec.name;
+    }
+  // The stub's signature of MotionSpace.complete holds the keywords with the same defaults, in order.
+  const std::string stub = read_text(std::string(MOTIONSPACE_SOURCE_DIR) + "/python/motionspace/__init__.pyi");
+  std::string flat = std::regex_replace(stub, std::regex(R"(,\s*\n\s*)"), ", ");
+  EXPECT_NE(flat.find(CompletionOptions::table().python_parameters()), std::string::npos)
+      << "python/motionspace/__init__.pyi: MotionSpace.complete should hold\n  " << CompletionOptions::table().python_parameters()
+      << "\n(motionspace._motionspace.option_stub('completion') prints it)";
+}
+
+TEST(OptionSurfaces, ValuesAreCheckedAgainstTheTable) {
+  TrainConfig c;
+  EXPECT_THROW(TrainConfig::table().read_json({{"batch_size", 0}}, c, "t"), std::invalid_argument);
+  EXPECT_THROW(TrainConfig::table().read_json({{"gradnorm", {{"beta", 1}}}}, c, "t"), std::invalid_argument);
+  EXPECT_THROW(TrainConfig::table().read_json({{"lr", "fast"}}, c, "t"), std::invalid_argument);
+  EXPECT_THROW(TrainConfig::table().read_json({{"model", {{"architecture", "rnn"}}}}, c, "t"), std::invalid_argument);
+  try {
+    TrainConfig::table().read_json({{"lr_final_fraction", 0.0}}, c, "train config");
+    FAIL() << "lr_final_fraction 0 accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_STREQ(e.what(), "train config: lr_final_fraction: expected a number in (0, 1], got 0.0");
+  }
+  TrainConfig::table().read_json({{"gradnorm", {{"alpha", 2}}}, {"seed", 7}, {"model", {{"hidden", 64}}}}, c, "t");
+  EXPECT_EQ(c.gradnorm.alpha, 2.0);
+  EXPECT_EQ(c.seed, 7u);
+  EXPECT_EQ(c.model.hidden(), 64);
+  const auto* iterations = CompletionOptions::table().find("iterations");
+  ASSERT_NE(iterations, nullptr);
+  EXPECT_THROW(iterations->spec.parse("12x", "--iterations"), std::invalid_argument);
+  EXPECT_THROW(iterations->spec.parse("0", "--iterations"), std::invalid_argument);
+  EXPECT_EQ(iterations->spec.parse("12", "--iterations"), 12);
+  EXPECT_EQ(python_literal(1e-4), "0.0001");
+  EXPECT_EQ(python_literal(1.0), "1.0");
+  EXPECT_EQ(python_literal(true), "True");
+}
