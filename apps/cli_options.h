@@ -39,9 +39,7 @@ void add_table_flags_to(CLI::App* command, const OptionTable<Options>& table, co
     }
     std::string help = field.spec.help;
     if (field.spec.kind == OptionKind::kChoice) {
-      std::string list;
-      for (const auto& c : field.spec.choices) list += (list.empty() ? "" : " | ") + c;
-      help += " (" + list + ")";
+      help += " (" + field.spec.choices_text() + ")";
     } else if (field.spec.kind == OptionKind::kNumber && (std::isfinite(field.spec.min) || std::isfinite(field.spec.max))) {
       help += ", in " + field.spec.range_text();
     }
@@ -76,10 +74,7 @@ void add_table_overrides(CLI::App* command, const OptionTable<Options>& table, n
   add_table_flags_to(
       command, table, defaults,
       [&overrides](const auto& field, const nlohmann::json& v) {
-        std::string pointer = "/" + field.spec.name;
-        for (auto& c : pointer)
-          if (c == '.') c = '/';
-        overrides[nlohmann::json::json_pointer(pointer)] = v;
+        overrides[nlohmann::json::json_pointer(json_pointer_of(field.spec.name))] = v;
       },
       skip);
 }

@@ -33,6 +33,14 @@ std::string OptionSpec::range_text() const {
   return (min_open || std::isinf(min) ? "(" : "[") + bound(min) + ", " + bound(max) + (max_open || std::isinf(max) ? ")" : "]");
 }
 
+std::string OptionSpec::choices_text() const {
+  std::string list;
+  for (const auto& c : choices) list += (list.empty() ? "" : " | ") + c;
+  return list;
+}
+
+std::string json_pointer_of(const std::string& dotted_name) { return "/" + with(dotted_name, '.', '/'); }
+
 std::string OptionSpec::cli_flag() const { return "--" + (flag.empty() ? with(with(name, '_', '-'), '.', '-') : flag); }
 
 std::string OptionSpec::python_keyword() const { return keyword.empty() ? with(name, '.', '_') : keyword; }
@@ -73,14 +81,11 @@ nlohmann::json OptionSpec::checked(const nlohmann::json& value, const std::strin
     case OptionKind::kString:
       if (!value.is_string()) fail("a string");
       return value;
-    case OptionKind::kChoice: {
-      std::string list;
-      for (const auto& c : choices) list += (list.empty() ? "" : " | ") + c;
-      if (!value.is_string()) fail(list);
-      for (const auto& c : choices)
-        if (c == value.get<std::string>()) return value;
-      fail(list);
-    }
+    case OptionKind::kChoice:
+      if (value.is_string())
+        for (const auto& c : choices)
+          if (c == value.get<std::string>()) return value;
+      fail(choices_text());
   }
   return value;
 }
@@ -89,32 +94,28 @@ nlohmann::json OptionSpec::parse(const std::string& text, const std::string& whe
   auto fail = [&](const std::string& expected) {
     throw std::invalid_argument((where.empty() ? "" : where + ": ") + name + ": expected " + expected + ", got '" + text + "'");
   };
-  size_t used = 0;
-  try {
-    switch (kind) {
-      case OptionKind::kBool:
-        if (text == "true" || text == "1") return checked(true, where);
-        if (text == "false" || text == "0") return checked(false, where);
-        fail("true or false");
-        break;
-      case OptionKind::kInteger: {
-        const bool negative = !text.empty() && text[0] == '-';
-        const nlohmann::json v = negative ? nlohmann::json(std::stoll(text, &used)) : nlohmann::json(std::stoull(text, &used));
-        if (used != text.size()) fail("an integer");
-        return checked(v, where);
+  switch (kind) {
+    case OptionKind::kBool:
+      if (text == "true" || text == "1") return checked(true, where);
+      if (text == "false" || text == "0") return checked(false, where);
+      fail("true or false");
+      return {};
+    case OptionKind::kInteger:
+    case OptionKind::kNumber: {
+      nlohmann::json value;
+      size_t used = 0;
+      try {  // stoll/stoull/stod throw std::invalid_argument or std::out_of_range
+        if (kind == OptionKind::kNumber) value = std::stod(text, &used);
+        else if (!text.empty() && text[0] == '-') value = std::stoll(text, &used);
+        else value = std::stoull(text, &used);
+      } catch (const std::logic_error&) {
+        used = 0;
       }
-      case OptionKind::kNumber: {
-        const double v = std::stod(text, &used);
-        if (used != text.size()) fail("a number");
-        return checked(v, where);
-      }
-      default: return checked(text, where);
+      if (used == 0 || used != text.size()) fail(kind == OptionKind::kInteger ? "an integer" : "a number");
+      return checked(value, where);
     }
-  } catch (const std::logic_error& e) {  // stoll/stod: std::invalid_argument, std::out_of_range
-    if (std::string(e.what()).rfind((where.empty() ? "" : where + ": ") + name + ": ", 0) == 0) throw;
-    fail(kind == OptionKind::kInteger ? "an integer" : "a number");
+    default: return checked(text, where);
   }
-  return {};
 }
 
 std::string python_literal(const nlohmann::json& value) {

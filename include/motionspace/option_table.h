@@ -47,7 +47,8 @@ struct OptionSpec {
   std::string cli_flag() const;        ///< "--kl-weight", "--no-rigid"
   std::string python_keyword() const;  ///< "kl_weight"
   std::string python_type() const;     ///< "bool", "int", "float", "str"
-  std::string range_text() const;      ///< "[0, 1)", "(0, inf]"
+  std::string range_text() const;      ///< "[0, 1)", "(0, inf)"
+  std::string choices_text() const;    ///< "adam | lbfgs"
   /// Checks a value against the kind and range. @return the value as stored (integers as int64 or
   /// uint64, numbers as double) @throws std::invalid_argument "<where>: <name>: expected …, got …"
   /// (without "<where>: " when `where` is empty)
@@ -55,6 +56,9 @@ struct OptionSpec {
   /// Parses a command-line string as this field's value (then `checked`).
   nlohmann::json parse(const std::string& text, const std::string& where) const;
 };
+
+/// Where a field named "gradnorm.alpha" sits in a JSON object: "/gradnorm/alpha".
+std::string json_pointer_of(const std::string& dotted_name);
 
 /// A value as Python writes its literal (True, 0.0001, "lbfgs"), for stubs and help.
 std::string python_literal(const nlohmann::json& value);
@@ -158,7 +162,7 @@ class OptionTable {
   /// All fields as JSON, nested objects for dotted names.
   nlohmann::json to_json(const Options& o) const {
     nlohmann::json j = nlohmann::json::object();
-    for (const auto& f : fields_) j[nlohmann::json::json_pointer(pointer(f.spec.name))] = f.get(o);
+    for (const auto& f : fields_) j[nlohmann::json::json_pointer(json_pointer_of(f.spec.name))] = f.get(o);
     return j;
   }
 
@@ -168,7 +172,7 @@ class OptionTable {
   void read_json(const nlohmann::json& j, Options& o, const std::string& where) const {
     check_keys(j, "", where);
     for (const auto& f : fields_) {
-      const nlohmann::json::json_pointer at(pointer(f.spec.name));
+      const nlohmann::json::json_pointer at(json_pointer_of(f.spec.name));
       if (j.contains(at)) set(o, f, j.at(at), where);
     }
   }
@@ -180,13 +184,6 @@ class OptionTable {
     else if constexpr (std::is_integral_v<T>) return OptionKind::kInteger;
     else if constexpr (std::is_floating_point_v<T>) return OptionKind::kNumber;
     else return OptionKind::kString;
-  }
-
-  static std::string pointer(const std::string& dotted) {
-    std::string p = "/" + dotted;
-    for (auto& c : p)
-      if (c == '.') c = '/';
-    return p;
   }
 
   /// Every key of `j` (an object) below `prefix` must name a field or a nested set of fields.

@@ -58,11 +58,9 @@ TEST(OptionSurfaces, TrainConfigJsonAndFlagsCarryEveryFieldWithItsDefault) {
   const TrainConfig defaults;
   const auto j = defaults.to_json();
   for (const auto& f : TrainConfig::table().fields()) {
-    std::string pointer = "/" + f.spec.name;
-    for (auto& c : pointer)
-      if (c == '.') c = '/';
-    ASSERT_TRUE(j.contains(nlohmann::json::json_pointer(pointer))) << f.spec.name;
-    EXPECT_EQ(j.at(nlohmann::json::json_pointer(pointer)), f.get(defaults)) << f.spec.name;
+    const nlohmann::json::json_pointer pointer(json_pointer_of(f.spec.name));
+    ASSERT_TRUE(j.contains(pointer)) << f.spec.name;
+    EXPECT_EQ(j.at(pointer), f.get(defaults)) << f.spec.name;
   }
   // What the JSON holds reads back to the same set, and every flag is there with that default.
   EXPECT_EQ(TrainConfig::from_json(j).to_json(), j);
