@@ -234,7 +234,7 @@ void start_from_cycles(CvaeImpl& model, BodyModelImpl& body, const CompletionInp
   for (int64_t c = 0; c < C; ++c) {
     const auto kind = static_cast<CycleKind>(s.kind[c].item<int64_t>());
     if (kind == CycleKind::kLeading && c + 1 < C) s.z[c].copy_(s.z[c + 1]);
-    if (kind == CycleKind::kTrailing && c > 0) s.z[c].copy_(s.z[c - 1]);
+    if (kind == CycleKind::kStart && c > 0) s.z[c].copy_(s.z[c - 1]);
   }
 }
 

@@ -33,26 +33,20 @@ torch::Tensor fit_betas(const torch::Tensor& betas, int64_t nb) {
   return torch::cat({b, torch::zeros({nb - b.size(0)})});
 }
 
-/// One stretch of frames [start, end] of a recording and how it is represented.
-struct Piece {
-  int64_t start = 0, end = 0;
-  CycleKind kind = CycleKind::kFull;
-};
-
 /// Pieces covering frames [from, to] that lie before (`leading`) or after a cycle of `cycle_frames`
 /// frames: whole cycle lengths next to the cycle, the rest a partial cycle at the recording's end
 /// (or added to the last whole piece when at most `tolerance` frames).
-std::vector<Piece> cover_end(int64_t from, int64_t to, int64_t cycle_frames, int64_t tolerance, bool leading) {
-  std::vector<Piece> pieces;
+std::vector<SequencePiece> cover_end(int64_t from, int64_t to, int64_t cycle_frames, int64_t tolerance, bool leading) {
+  std::vector<SequencePiece> pieces;
   int64_t left = to - from;
   int64_t cursor = leading ? to : from;
   while (left >= cycle_frames) {
-    pieces.push_back(leading ? Piece{cursor - cycle_frames, cursor, CycleKind::kFull} : Piece{cursor, cursor + cycle_frames, CycleKind::kFull});
+    pieces.push_back(leading ? SequencePiece{cursor - cycle_frames, cursor, CycleKind::kFull} : SequencePiece{cursor, cursor + cycle_frames, CycleKind::kFull});
     cursor += leading ? -cycle_frames : cycle_frames;
     left -= cycle_frames;
   }
   if (left > tolerance) {
-    pieces.push_back(leading ? Piece{from, cursor, CycleKind::kLeading} : Piece{cursor, to, CycleKind::kTrailing});
+    pieces.push_back(leading ? SequencePiece{from, cursor, CycleKind::kLeading} : SequencePiece{cursor, to, CycleKind::kStart});
   } else if (left > 0 && !pieces.empty()) {
     (leading ? pieces.back().start : pieces.back().end) = leading ? from : to;
   }
@@ -60,51 +54,30 @@ std::vector<Piece> cover_end(int64_t from, int64_t to, int64_t cycle_frames, int
   return pieces;
 }
 
-/// Consecutive pieces that cover frames 0 … T−1, from the cycles found (sorted, disjoint but for
-/// shared boundary frames). A gap between two cycles shorter than `min_frames` goes half to each
-/// neighbour; a longer one becomes pieces of about the previous cycle's length. Frames before the
-/// first cycle and after the last become `cover_end` pieces; at most `tolerance` of them join the cycle.
-std::vector<Piece> cover_frames(std::vector<Cycle> cycles, int64_t T, int64_t min_frames, int64_t tolerance) {
-  std::vector<Piece> middle;
-  for (size_t i = 0; i < cycles.size(); ++i) {
-    if (i + 1 < cycles.size()) {
-      auto& next = cycles[i + 1];
-      const int64_t gap = next.start - cycles[i].end;
-      if (gap > 0 && gap < min_frames) {
-        const int64_t mid = cycles[i].end + gap / 2;
-        cycles[i].end = mid;
-        next.start = mid;
-      }
-    }
-    middle.push_back({cycles[i].start, cycles[i].end, CycleKind::kFull});
-    if (i + 1 < cycles.size() && cycles[i + 1].start > cycles[i].end) {
-      const int64_t gap = cycles[i + 1].start - cycles[i].end, length = std::max<int64_t>(1, cycles[i].end - cycles[i].start);
-      const int64_t count = std::max<int64_t>(1, std::llround(static_cast<double>(gap) / static_cast<double>(length)));
-      for (int64_t k = 0; k < count; ++k)
-        middle.push_back({cycles[i].end + gap * k / count, cycles[i].end + gap * (k + 1) / count, CycleKind::kFull});
-    }
-  }
-  auto head = cover_end(0, middle.front().start, middle.front().end - middle.front().start, tolerance, true);
-  auto tail = cover_end(middle.back().end, T - 1, middle.back().end - middle.back().start, tolerance, false);
-  if (head.empty()) middle.front().start = 0;
-  if (tail.empty()) middle.back().end = T - 1;
-  std::vector<Piece> all = head;
-  all.insert(all.end(), middle.begin(), middle.end());
-  all.insert(all.end(), tail.begin(), tail.end());
-  return all;
+/// The pieces of a gap of `gap` frames after frame `from`, behind a cycle of `cycle_frames` (`cover_recording`).
+std::vector<SequencePiece> cover_gap(int64_t from, int64_t gap, int64_t cycle_frames) {
+  const double ratio = static_cast<double>(gap) / static_cast<double>(std::max<int64_t>(1, cycle_frames));
+  const auto whole = static_cast<int64_t>(std::floor(ratio + 0.2));
+  const int64_t rest = gap - whole * cycle_frames;
+  const bool rest_is_start = rest > cycle_frames / 5;
+  const int64_t spanned = rest_is_start ? whole * cycle_frames : gap;
+  std::vector<SequencePiece> pieces;
+  for (int64_t k = 0; k < whole; ++k) pieces.push_back({from + spanned * k / whole, from + spanned * (k + 1) / whole, CycleKind::kFull});
+  if (rest_is_start || whole == 0) pieces.push_back({from + whole * cycle_frames, from + gap, CycleKind::kStart});
+  return pieces;
 }
 
 /// Decoded times [C,E] of each cycle's frames i = −W … L_c + W (E = max L + 2W + 1; L_c = b_{c+1} − b_c):
-/// a full cycle spans [0, τ_N] over i = 0 … L_c, a leading partial the last L_c/fps seconds, a
-/// trailing one the first; beyond those, times run on (outside [0, τ_N] they are wrapped by `extend_periodically`).
+/// a full cycle spans [0, τ_N] over i = 0 … L_c, a leading partial the last L_c/fps seconds, the
+/// start of a cycle the first; beyond those, times run on (outside [0, τ_N] they are wrapped by `extend_periodically`).
 torch::Tensor cycle_frame_times(const torch::Tensor& tau_end, const torch::Tensor& lengths, const torch::Tensor& kind, double fps, int64_t W) {
   const int64_t C = lengths.size(0), E = lengths.max().item<int64_t>() + 2 * W + 1;
   auto i = (torch::arange(E, torch::kDouble) - static_cast<double>(W)).unsqueeze(0).expand({C, E});
   auto L = lengths.to(torch::kDouble).unsqueeze(1), T_end = tau_end.to(torch::kDouble).unsqueeze(1);
   auto k = torch::minimum(i, L + W);
-  auto full = k / L * T_end, leading = T_end - (L - k) / fps, trailing = k / fps;
+  auto full = k / L * T_end, leading = T_end - (L - k) / fps, start = k / fps;
   auto kd = kind.unsqueeze(1);
-  return torch::where(kd == static_cast<int64_t>(CycleKind::kLeading), leading, torch::where(kd == static_cast<int64_t>(CycleKind::kTrailing), trailing, full));
+  return torch::where(kd == static_cast<int64_t>(CycleKind::kLeading), leading, torch::where(kd == static_cast<int64_t>(CycleKind::kStart), start, full));
 }
 
 /// Placement of each cycle of a chained sequence: heading ψ [C] and pelvis (x, z) [C,2] of its first
@@ -184,16 +157,21 @@ void remove_drift(torch::Tensor& R, torch::Tensor& trans, const torch::Tensor& l
 }
 
 /// Quintic Hermite weights of the boundary correction on one side of a boundary, u ∈ [0, 1] from
-/// the far end of the window (0, where both vanish to second order) to the boundary (1): the offset
-/// h (h = 1, h' = h'' = 0 at 1) and the velocity g (g' = 1, g = g'' = 0 at 1). @return {h, g}
-std::pair<torch::Tensor, torch::Tensor> hermite_weights(const torch::Tensor& u) {
+/// the far end of the window (0, where all vanish to second order) to the boundary (1): the offset
+/// h (h = 1, h' = h'' = 0 at 1), the velocity g (g' = 1, g = g'' = 0 at 1) and the acceleration
+/// k (k'' = 1, k = k' = 0 at 1). @return {h, g, k}
+std::tuple<torch::Tensor, torch::Tensor, torch::Tensor> hermite_weights(const torch::Tensor& u) {
   auto x = u.clamp(0.0, 1.0);
   auto x3 = x * x * x;
-  return {x3 * (10.0 - 15.0 * x + 6.0 * x * x), x3 * (-4.0 + 7.0 * x - 3.0 * x * x)};
+  return {x3 * (10.0 - 15.0 * x + 6.0 * x * x), x3 * (-4.0 + 7.0 * x - 3.0 * x * x), 0.5 * x3 * (1.0 - x) * (1.0 - x)};
 }
 
 /// The differences at each interior boundary c | c + 1 between the later cycle's first frames and
-/// the earlier one's last (`SequenceFrames`), from played cycles before the blend.
+/// the earlier one's last (`SequenceFrames`), from played cycles before the blend. Rates are
+/// one-sided differences of second order at the boundary frame itself: first differences would be
+/// rates half a frame inside, and matching those forces the acceleration at the boundary to zero.
+/// (A least-squares quadratic over four frames on each side instead made the jumps larger, on the
+/// Bandai and the demo runs alike; docs/long-motions.md.)
 /// @param[in] R [C,E,J,3,3] world-placed @param[in] trans [C,E,3] @param[in] lengths [C] L_c ≥ 1
 BoundaryJumps boundary_jumps(const torch::Tensor& R, const torch::Tensor& trans, const torch::Tensor& lengths, double fps) {
   const int64_t C = R.size(0);
@@ -208,23 +186,34 @@ BoundaryJumps boundary_jumps(const torch::Tensor& R, const torch::Tensor& trans,
   auto early = [&](const torch::Tensor& x) { return x.narrow(0, 0, C - 1); };
   auto late = [&](const torch::Tensor& x) { return x.narrow(0, 1, C - 1); };
   auto log_between = [](const torch::Tensor& to, const torch::Tensor& from) { return matrix_to_axis_angle(torch::matmul(to, from.transpose(-1, -2))); };
-  auto R_A = at(R, end_frame(0)), R_A1 = at(R, end_frame(1)), R_B = R.select(1, 0), R_B1 = at(R, start_frame(1));
-  auto t_A = at(trans, end_frame(0)), t_A1 = at(trans, end_frame(1)), t_B = trans.select(1, 0), t_B1 = at(trans, start_frame(1));
+  // Steps away from the boundary frame: d1 from it to the next frame, d2 from that to the one after.
+  // Rate (away from the boundary) = (3·d1 − d2)/2 · fps, second difference = (d2 − d1) · fps².
+  auto rate = [&](const torch::Tensor& d1, const torch::Tensor& d2) { return 0.5 * (3.0 * d1 - d2) * fps; };
+  auto second = [&](const torch::Tensor& d1, const torch::Tensor& d2) { return (d2 - d1) * fps * fps; };
+  auto R_A = at(R, end_frame(0)), R_A1 = at(R, end_frame(1)), R_A2 = at(R, end_frame(2));
+  auto R_B = R.select(1, 0), R_B1 = at(R, start_frame(1)), R_B2 = at(R, start_frame(2));
+  auto t_A = at(trans, end_frame(0)), t_A1 = at(trans, end_frame(1)), t_A2 = at(trans, end_frame(2));
+  auto t_B = trans.select(1, 0), t_B1 = at(trans, start_frame(1)), t_B2 = at(trans, start_frame(2));
+  // The earlier cycle steps backwards from its end (so its rate is negated), the later forwards
+  // from its start; rotations as rotation vectors of the relative rotations between frames.
+  auto rA1 = log_between(R_A1, R_A), rA2 = log_between(R_A2, R_A1), rB1 = log_between(R_B1, R_B), rB2 = log_between(R_B2, R_B1);
+  auto tA1 = t_A1 - t_A, tA2 = t_A2 - t_A1, tB1 = t_B1 - t_B, tB2 = t_B2 - t_B1;
   BoundaryJumps j;
-  j.pose = log_between(late(R_B), early(R_A));                                                        // [C−1,J,3]
-  j.angular_velocity = (late(log_between(R_B1, R_B)) - early(log_between(R_A, R_A1))) * fps;          // rad/s
-  j.trans = late(t_B) - early(t_A);                                                                   // [C−1,3]
-  j.velocity = (late(t_B1 - t_B) - early(t_A - t_A1)) * fps;                                          // m/s
+  j.pose = log_between(late(R_B), early(R_A));                                   // [C−1,J,3]
+  j.angular_velocity = late(rate(rB1, rB2)) + early(rate(rA1, rA2));             // rad/s
+  j.angular_acceleration = late(second(rB1, rB2)) - early(second(rA1, rA2));     // rad/s²
+  j.trans = late(t_B) - early(t_A);                                              // [C−1,3]
+  j.velocity = late(rate(tB1, tB2)) + early(rate(tA1, tA2));                     // m/s
+  j.acceleration = late(second(tB1, tB2)) - early(second(tA1, tA2));             // m/s²
   return j;
 }
 
-/// Blends across the interior boundaries (`latent_sequence.h`): the differences of pose Δ and
-/// velocity Δv (`boundary_jumps`) are shared, half each, over the w frames on either side by
-/// `hermite_weights`: the earlier side moves by
-/// +½(Δ·h + Δv·w·g)(u), the later by −½Δ·h(u') + ½Δv·w·g(u'), so both meet at the boundary with the
-/// same pose and velocity (and their own accelerations: matching those too, from second
-/// differences of decoded frames, made the jumps no smaller; docs/long-motions.md). Rotations take
-/// the same combination of rotation vectors (relative rotations between frames), pre-multiplied.
+/// Blends across the interior boundaries (`latent_sequence.h`): the differences of pose Δ,
+/// velocity Δv and acceleration Δa (`boundary_jumps`) are shared, half each, over the w frames on
+/// either side by `hermite_weights`: the earlier side moves by +½(Δ·h + Δv·w·g + Δa·w²·k)(u), the
+/// later by −½Δ·h(u') + ½Δv·w·g(u') − ½Δa·w²·k(u'), so both meet at the boundary with the same
+/// pose, velocity and acceleration. Rotations take the same combination of rotation vectors
+/// (relative rotations between frames), pre-multiplied.
 /// @param[in,out] R [C,E,J,3,3] world-placed @param[in,out] trans [C,E,3] @param[in] lengths [C] L_c ≥ 1
 void blend_boundaries(torch::Tensor& R, torch::Tensor& trans, const BoundaryJumps& jumps, const torch::Tensor& lengths, int64_t blend_frames,
                       double fps) {
@@ -236,8 +225,8 @@ void blend_boundaries(torch::Tensor& R, torch::Tensor& trans, const BoundaryJump
   auto i = torch::arange(E, R.options().dtype()).unsqueeze(0);
   auto L = lengths.to(dtype).unsqueeze(1);
   auto inside = (i <= L).to(dtype);
-  auto [h_end, g_end] = hermite_weights((i - (L - w)) / w);   // towards the end of cycle c (u = 1 at i = L)
-  auto [h_start, g_start] = hermite_weights((w - i) / w);     // towards its start (u = 1 at i = 0)
+  auto [h_end, g_end, k_end] = hermite_weights((i - (L - w)) / w);   // towards the end of cycle c (u = 1 at i = L)
+  auto [h_start, g_start, k_start] = hermite_weights((w - i) / w);   // towards its start (u = 1 at i = 0)
   auto ws = w / fps;                                                  // [C,1] seconds
   auto to_next = [&](const torch::Tensor& x) { return torch::cat({x, torch::zeros_like(x.narrow(0, 0, 1))}); };  // boundary after cycle c
   auto from_prev = [&](const torch::Tensor& x) { return torch::cat({torch::zeros_like(x.narrow(0, 0, 1)), x}); };
@@ -248,18 +237,19 @@ void blend_boundaries(torch::Tensor& R, torch::Tensor& trans, const BoundaryJump
     for (int64_t k = 2; k < d.dim(); ++k) wgt = wgt.unsqueeze(-1);
     return wgt * d;
   };
-  auto correction = [&](const torch::Tensor& offset, const torch::Tensor& velocity) {
-    return 0.5 * (spread(h_end * inside, offset, true) + spread(g_end * inside * ws, velocity, true) - spread(h_start, offset, false) +
-                  spread(g_start * ws, velocity, false));
+  auto correction = [&](const torch::Tensor& offset, const torch::Tensor& velocity, const torch::Tensor& acceleration) {
+    auto earlier = spread(h_end * inside, offset, true) + spread(g_end * inside * ws, velocity, true) + spread(k_end * inside * ws * ws, acceleration, true);
+    auto later = -spread(h_start, offset, false) + spread(g_start * ws, velocity, false) - spread(k_start * ws * ws, acceleration, false);
+    return 0.5 * (earlier + later);
   };
-  R = torch::matmul(axis_angle_to_matrix(correction(jumps.pose, jumps.angular_velocity)), R);
-  trans = trans + correction(jumps.trans, jumps.velocity);
+  R = torch::matmul(axis_angle_to_matrix(correction(jumps.pose, jumps.angular_velocity, jumps.angular_acceleration)), R);
+  trans = trans + correction(jumps.trans, jumps.velocity, jumps.acceleration);
 }
 
 /// Fits the z of a partial cycle to its frames: the decoded window, canonicalised at its first
 /// frame as the recorded frames are, against them (rotations chordal², pelvis path m²).
 /// @param[in] z0 [Z] start @return [Z]
-torch::Tensor fit_partial(CvaeImpl& model, const RawMotion& recording, const Piece& piece, const torch::Tensor& z0, const torch::Tensor& betas,
+torch::Tensor fit_partial(CvaeImpl& model, const RawMotion& recording, const SequencePiece& piece, const torch::Tensor& z0, const torch::Tensor& betas,
                           const torch::Tensor& J0, const SequenceEncodingOptions& options, torch::Device device) {
   const int64_t F = piece.end - piece.start + 1;
   auto R_rec = axis_angle_to_matrix(recording.poses.narrow(0, piece.start, F).reshape({F, -1, 3}).to(torch::kFloat));
@@ -287,6 +277,34 @@ torch::Tensor fit_partial(CvaeImpl& model, const RawMotion& recording, const Pie
 
 }  // namespace
 
+std::vector<SequencePiece> cover_recording(std::vector<Cycle> cycles, int64_t T, int64_t min_frames, int64_t tolerance) {
+  std::vector<SequencePiece> middle;
+  for (size_t i = 0; i < cycles.size(); ++i) {
+    if (i + 1 < cycles.size()) {
+      auto& next = cycles[i + 1];
+      const int64_t gap = next.start - cycles[i].end;
+      if (gap > 0 && gap < min_frames) {
+        const int64_t mid = cycles[i].end + gap / 2;
+        cycles[i].end = mid;
+        next.start = mid;
+      }
+    }
+    middle.push_back({cycles[i].start, cycles[i].end, CycleKind::kFull});
+    if (i + 1 < cycles.size() && cycles[i + 1].start > cycles[i].end) {
+      const auto gap_pieces = cover_gap(cycles[i].end, cycles[i + 1].start - cycles[i].end, cycles[i].end - cycles[i].start);
+      middle.insert(middle.end(), gap_pieces.begin(), gap_pieces.end());
+    }
+  }
+  auto head = cover_end(0, middle.front().start, middle.front().end - middle.front().start, tolerance, true);
+  auto tail = cover_end(middle.back().end, T - 1, middle.back().end - middle.back().start, tolerance, false);
+  if (head.empty()) middle.front().start = 0;
+  if (tail.empty()) middle.back().end = T - 1;
+  std::vector<SequencePiece> all = head;
+  all.insert(all.end(), middle.begin(), middle.end());
+  all.insert(all.end(), tail.begin(), tail.end());
+  return all;
+}
+
 int64_t LatentSequence::num_frames() const { return boundaries.defined() && boundaries.numel() > 0 ? boundaries[-1].item<int64_t>() + 1 : 0; }
 
 void LatentSequence::validate(const std::string& where) const {
@@ -303,8 +321,8 @@ void LatentSequence::validate(const std::string& where) const {
   if (!kind.defined() || kind.dim() != 1 || kind.size(0) != C) fail("kind", "expected [C] = [" + std::to_string(C) + "]");
   for (int64_t c = 0; c < C; ++c) {
     const int64_t k = kind[c].item<int64_t>();
-    const bool ok = k == 0 || (k == 1 && c == 0) || (k == 2 && c == C - 1);
-    if (!ok) fail("kind", "expected 0 (full), 1 (leading, first only) or 2 (trailing, last only) at cycle " + std::to_string(c) + ", got " + std::to_string(k));
+    const bool ok = k == 0 || (k == 1 && c == 0) || (k == 2 && c > 0);
+    if (!ok) fail("kind", "expected 0 (full), 1 (leading, first only) or 2 (start of a cycle, not first) at cycle " + std::to_string(c) + ", got " + std::to_string(k));
   }
   if (!labels.empty() && static_cast<int64_t>(labels.size()) != C) fail("labels", "expected " + std::to_string(C) + " labels, got " + std::to_string(labels.size()));
   if (!(fps > 0) || !std::isfinite(fps)) fail("fps", "expected a positive frame rate");
@@ -373,9 +391,9 @@ void SequenceGenerationOptions::validate() const {
 
 namespace {
 
-/// The pieces covering every frame of a recording (the DTW cycles, `cover_frames`).
+/// The pieces covering every frame of a recording (the DTW cycles, `cover_recording`).
 /// @throws ParseError (field "frames") when the recording holds no cycle
-std::vector<Piece> recording_pieces(const RawMotion& recording, BodyModelImpl& body, const CycleExtractionOptions& options) {
+std::vector<SequencePiece> recording_pieces(const RawMotion& recording, BodyModelImpl& body, const CycleExtractionOptions& options) {
   RawDataset raw;
   raw.motions = {recording};
   const auto found = extract_cycles(raw, body, {}, options);
@@ -387,12 +405,12 @@ std::vector<Piece> recording_pieces(const RawMotion& recording, BodyModelImpl& b
   const double ratio = recording.fps / options.analysis_fps;
   const int64_t tolerance = std::max<int64_t>(1, std::llround(options.overlap_frames * ratio));
   const int64_t min_frames = std::max<int64_t>(2, std::llround(options.min_duration * recording.fps));
-  return cover_frames(found.cycles, T, min_frames, tolerance);
+  return cover_recording(found.cycles, T, min_frames, tolerance);
 }
 
 /// Boundaries, placement (the recording's heading and pelvis at each piece's first frame), kinds
 /// and labels (`label_by_motion`) of the pieces, into `s`. @param[in] J0 [3] the pelvis rest offset
-void describe_pieces(LatentSequence& s, const std::vector<Piece>& pieces, const RawMotion& recording, BodyModelImpl& body, const torch::Tensor& J0,
+void describe_pieces(LatentSequence& s, const std::vector<SequencePiece>& pieces, const RawMotion& recording, BodyModelImpl& body, const torch::Tensor& J0,
                      const CycleExtractionOptions& options) {
   const int64_t C = static_cast<int64_t>(pieces.size()), T = recording.num_frames();
   const auto feet = foot_heights(recording, body);
@@ -415,7 +433,7 @@ void describe_pieces(LatentSequence& s, const std::vector<Piece>& pieces, const 
 
 /// z [C,Z] of the pieces: μ of each full piece anchored as a cycle; each partial starts from its
 /// neighbour's μ and is fitted to its frames (`fit_partial`).
-torch::Tensor piece_latents(CvaeImpl& model, const RawMotion& recording, const std::vector<Piece>& pieces, const torch::Tensor& betas,
+torch::Tensor piece_latents(CvaeImpl& model, const RawMotion& recording, const std::vector<SequencePiece>& pieces, const torch::Tensor& betas,
                             const torch::Tensor& J0, const SequenceEncodingOptions& options, torch::Device device) {
   std::vector<AnchoredMotion> anchored;
   for (const auto& p : pieces)

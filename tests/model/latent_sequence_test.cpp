@@ -84,6 +84,43 @@ TEST(LatentSequence, EncodesEveryFrameAndDecodesTheWholeRecording) {
   EXPECT_LT(e.whole_mm, 40.0) << e.brief_report();
 }
 
+/// "start:end:kind,…" of pieces, kind F (full), L (leading), S (start of a cycle).
+std::string pieces_text(const std::vector<SequencePiece>& pieces) {
+  std::string text;
+  for (const auto& p : pieces)
+    text += (text.empty() ? "" : ",") + std::to_string(p.start) + ":" + std::to_string(p.end) + ":" + "FLS"[static_cast<int>(p.kind)];
+  return text;
+}
+
+TEST(LatentSequence, GapsOfLessThanACycleBecomeTheStartOfOne) {
+  auto cycle = [](int64_t a, int64_t b) {
+    Cycle c;
+    c.start = a;
+    c.end = b;
+    return c;
+  };
+  // A short gap goes half to each neighbour; the frames after the last cycle are the start of one.
+  EXPECT_EQ(pieces_text(cover_recording({cycle(0, 30), cycle(34, 64)}, 80, 9, 2)), "0:32:F,32:64:F,64:79:S");
+  // Half a cycle between two cycles (the search changed feet): the start of a cycle, not a squeezed cycle.
+  EXPECT_EQ(pieces_text(cover_recording({cycle(0, 30), cycle(45, 75)}, 76, 9, 2)), "0:30:F,30:45:S,45:75:F");
+  // Two cycles' worth: two whole cycles; 1.17 cycles: one, stretched; 1.5: one and the start of another.
+  EXPECT_EQ(pieces_text(cover_recording({cycle(0, 30), cycle(90, 120)}, 121, 9, 2)), "0:30:F,30:60:F,60:90:F,90:120:F");
+  EXPECT_EQ(pieces_text(cover_recording({cycle(0, 30), cycle(65, 95)}, 96, 9, 2)), "0:30:F,30:65:F,65:95:F");
+  EXPECT_EQ(pieces_text(cover_recording({cycle(0, 30), cycle(75, 105)}, 106, 9, 2)), "0:30:F,30:60:F,60:75:S,75:105:F");
+  // Frames before the first cycle: whole cycles while they last, then the end of one.
+  EXPECT_EQ(pieces_text(cover_recording({cycle(40, 70)}, 71, 9, 2)), "0:10:L,10:40:F,40:70:F");
+  // A sequence with a start piece inside it reads back; a leading one anywhere but first does not.
+  LatentSequence s;
+  s.z = torch::zeros({3, 4});
+  s.betas = torch::zeros({10});
+  s.boundaries = torch::tensor({0, 30, 45, 75}, torch::kLong);
+  s.offsets = torch::zeros({3, 3}, torch::kDouble);
+  s.kind = torch::tensor({0, 2, 0}, torch::kLong);
+  EXPECT_NO_THROW(s.validate("seq.npz"));
+  s.kind = torch::tensor({0, 1, 0}, torch::kLong);
+  EXPECT_THROW(s.validate("seq.npz"), ParseError);
+}
+
 TEST(LatentSequence, KeepsThePartialCyclesAtBothEnds) {
   auto& body = *test::procedural_body();
   auto& model = *fixture().model;
@@ -94,7 +131,7 @@ TEST(LatentSequence, KeepsThePartialCyclesAtBothEnds) {
   cut.trans = walk.trans.narrow(0, from, to - from).clone();
   const auto s = encode_sequence(model, body, cut, encoding());
   EXPECT_EQ(s.kind[0].item<int64_t>(), static_cast<int64_t>(CycleKind::kLeading));
-  EXPECT_EQ(s.kind[-1].item<int64_t>(), static_cast<int64_t>(CycleKind::kTrailing));
+  EXPECT_EQ(s.kind[-1].item<int64_t>(), static_cast<int64_t>(CycleKind::kStart));
   const auto decoded = decode_sequence(model, body, s);
   ASSERT_EQ(decoded.num_frames(), cut.num_frames());
   // The partial frames are rebuilt, not dropped: their error is of the order of the full cycles'.
@@ -161,6 +198,18 @@ TEST(LatentSequence, PlanChainsCyclesWithTransitions) {
     return std::hypot(d[0].item<double>(), d[2].item<double>()) * motion.fps / static_cast<double>(f1 - f0);
   };
   EXPECT_GT(speed(6), speed(1) * 1.3) << "walk " << speed(1) << " m/s, run " << speed(6) << " m/s";
+  // The blend matches pose, velocity and acceleration at each boundary: jumps within issue 32's
+  // 1.5× the within-cycle p99.
+  const auto continuity = sequence_continuity(body, motion, s.boundaries);
+  EXPECT_LT(continuity.velocity_ratio(), 1.5) << continuity.brief_report();
+  EXPECT_LT(continuity.acceleration_ratio(), 1.5) << continuity.brief_report();
+  // The same at abrupt changes of content (no transition cycles).
+  SequenceGenerationOptions abrupt;
+  abrupt.transition_cycles = 0;
+  const auto switching = plan_sequence(model, SequencePlan::parse("walk:2,run:2,walk:2,run:2"), contents, data.betas[0], abrupt);
+  const auto switched = sequence_continuity(body, decode_sequence(model, body, switching), switching.boundaries);
+  EXPECT_LT(switched.velocity_ratio(), 1.5) << switched.brief_report();
+  EXPECT_LT(switched.acceleration_ratio(), 1.5) << switched.brief_report();
 }
 
 TEST(LatentSequence, BadPlansAndFilesNameTheField) {

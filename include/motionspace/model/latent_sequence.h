@@ -14,15 +14,17 @@
 ///
 /// Partial cycles. The frames before the first and after the last cycle found are kept: a
 /// leading partial is the end of a cycle (its window is the last d seconds of the decoded cycle),
-/// a trailing partial the start of one (the first d seconds); their z start from the neighbouring
-/// cycle's (gait is periodic) and are fitted to the partial frames.
+/// a trailing partial the start of one (the first d seconds); so is a gap between two cycles that
+/// holds less than a cycle (where the search changes from one foot's template to the other's).
+/// Their z start from the neighbouring cycle's (gait is periodic) and are fitted to their frames.
 ///
 /// Blend. First the drift: with recorded placement, each cycle's end is pinned to the next cycle's
 /// start (the pelvis offset and heading difference added progressively over the cycle). Then at
 /// each interior boundary the two cycles' poses at the shared frame differ by an offset Δ (per
-/// joint a rotation, and the root translation) and their velocities by Δv; each side takes half of
-/// both, spread over the `blend_seconds` before (after) the boundary by quintic Hermite weights, so
-/// both meet there with the same pose and velocity and nothing outside the window changes.
+/// joint a rotation, and the root translation), their velocities by Δv and their accelerations by
+/// Δa; each side takes half of each, spread over the `blend_seconds` before (after) the boundary by
+/// quintic Hermite weights, so both meet there with the same pose, velocity and acceleration and
+/// nothing outside the window changes.
 #include <torch/types.h>
 
 #include <map>
@@ -42,7 +44,7 @@ class BodyModelImpl;
 enum class CycleKind : int64_t {
   kFull = 0,      ///< a whole cycle (or a stretch between cycles), time-scaled onto its frames
   kLeading = 1,   ///< the end of a cycle: frames before the first full cycle
-  kTrailing = 2,  ///< the start of a cycle: frames after the last full cycle
+  kStart = 2,     ///< the start of a cycle: frames after the last full cycle, or a gap between two cycles shorter than one
 };
 
 /// A motion of many cycles in the cycle space (`SEQ.npz`, format "motionspace.sequence.v1").
@@ -68,6 +70,22 @@ struct LatentSequence {
   static LatentSequence load(const std::string& path);
 };
 
+/// One stretch of frames [start, end] of a recording and how it is represented.
+struct SequencePiece {
+  int64_t start = 0, end = 0;
+  CycleKind kind = CycleKind::kFull;
+};
+
+/// Consecutive pieces that cover frames 0 … T−1 from the cycles a search found (sorted, disjoint
+/// but for shared boundary frames). A gap between two cycles shorter than `min_frames` goes half to
+/// each neighbour; a longer one continues the earlier cycle with whole cycles while its length fits
+/// (within ±20 %, shared equally), and what is left, when more than a fifth of a cycle, is the
+/// start of a cycle (`kStart`): a gap of half a cycle lies where the search changes from one foot's
+/// template to the other's, and a decoded cycle squeezed into it would double the stride rate.
+/// Frames before the first cycle and after the last become whole cycles while they last and then a
+/// partial one; at most `tolerance` of them join the cycle next to them.
+std::vector<SequencePiece> cover_recording(std::vector<Cycle> cycles, int64_t T, int64_t min_frames, int64_t tolerance);
+
 /// Options of `encode_sequence`.
 struct SequenceEncodingOptions {
   CycleExtractionOptions cycles;  ///< the DTW cycle search (threshold, durations, anchors n)
@@ -80,7 +98,7 @@ struct SequenceEncodingOptions {
 
 /// Encodes a whole recording as consecutive latent cycles: the DTW search finds the cycles; the
 /// frames between two cycles go to the neighbours (gaps shorter than `cycles.min_duration`) or
-/// become cycles of their own; the frames before the first and after the last become partial
+/// become cycles of their own and, for what is left of less than a cycle, the start of one; the frames before the first and after the last become partial
 /// cycles (or whole ones and a partial, when longer than a cycle). Each full cycle is anchored and
 /// encoded to μ; β is the recording's.
 /// @param[in] model  eval mode  @param[in] recording any length ≥ one cycle, any frame rate
@@ -100,9 +118,11 @@ struct SequenceDecodingOptions {
 /// first frames against the earlier one's last, measured before the blend (all [C−1,…]).
 struct BoundaryJumps {
   torch::Tensor pose;              ///< [C−1,J,3] rotation vectors of R_{c+1}(first)·R_c(last)ᵀ per joint
-  torch::Tensor angular_velocity;  ///< [C−1,J,3] rad/s, difference of the joint rates across the boundary
-  torch::Tensor trans;             ///< [C−1,3] m, root translation
-  torch::Tensor velocity;          ///< [C−1,3] m/s, root velocity
+  torch::Tensor angular_velocity;      ///< [C−1,J,3] rad/s, difference of the joint rates across the boundary
+  torch::Tensor angular_acceleration;  ///< [C−1,J,3] rad/s², of their second differences
+  torch::Tensor trans;                 ///< [C−1,3] m, root translation
+  torch::Tensor velocity;              ///< [C−1,3] m/s, root velocity
+  torch::Tensor acceleration;          ///< [C−1,3] m/s², root acceleration
 };
 
 /// A decoded sequence's frames on the body's device, before they become a RawMotion: what
