@@ -164,7 +164,7 @@ void run_bench_completion(BenchArgs& a) {
   }
   j["cells"] = cells;
   nlohmann::json ms = nlohmann::json::array();
-  for (const auto& m : motions) ms.push_back({{"index", m.index}, {"label", m.label}, {"betas", to_vector(m.betas)}});
+  for (const auto& m : motions) ms.push_back({{"index", m.index}, {"label", m.label}, {"betas", to_doubles(m.betas)}});
   j["motions"] = ms;
   j["figures"] = nlohmann::json::array();
   write_file_atomically((fs::path(a.eval.out) / "table.md").string(), r.table());

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "cli.h"
+#include "motionspace/analysis/metrics_json.h"
 
 namespace motionspace::cli {
 
@@ -29,8 +30,6 @@ struct EvalArgs {
 
 /// The training data of a run: --train, else the run's record (`read_training_data_record`).
 std::string training_data_path(const EvalArgs& a);
-/// A tensor's values as doubles (CPU copy).
-std::vector<double> to_vector(const torch::Tensor& t);
 /// The evaluation data: `--data` (anchored or raw), restricted to the held-out sources with
 /// `--split validation`; checks the anchor count against the model's.
 AnchoredDataset load_eval_data(const EvalArgs& a, BodyModelImpl& body, const TrainedModel& tm);

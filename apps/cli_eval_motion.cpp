@@ -39,9 +39,9 @@ const std::vector<std::pair<std::string, std::string>>& standard_pairs() {
 }
 
 nlohmann::json quality_json(const MotionQuality& q) {
-  return {{"duration_s", to_vector(q.duration_s)},       {"skating_cm_s", to_vector(q.skating_cm_s)},
-          {"contact_fraction", to_vector(q.contact_fraction)}, {"penetration_mm", to_vector(q.penetration_mm)},
-          {"penetration_max_mm", to_vector(q.penetration_max_mm)}, {"jerk_m_s3", to_vector(q.jerk_m_s3)}};
+  return {{"duration_s", to_doubles(q.duration_s)},       {"skating_cm_s", to_doubles(q.skating_cm_s)},
+          {"contact_fraction", to_doubles(q.contact_fraction)}, {"penetration_mm", to_doubles(q.penetration_mm)},
+          {"penetration_max_mm", to_doubles(q.penetration_max_mm)}, {"jerk_m_s3", to_doubles(q.jerk_m_s3)}};
 }
 
 /// The 8 corners of the bounding box of point sets [...,3]: frame points shared by several panels.
@@ -104,7 +104,7 @@ nlohmann::json pair_record(const std::string& name, const MotionPair& p, const A
   e["name"] = name;
   e["from"] = {{"selector", p.from}, {"index", p.is}, {"label", pair.labels[0]}, {"source", pair.sources[0]}};
   e["to"] = {{"selector", p.to}, {"index", p.it}, {"label", pair.labels[1]}, {"source", pair.sources[1]}};
-  e["k"] = to_vector(torch::linspace(0, 1, K));
+  e["k"] = to_doubles(torch::linspace(0, 1, K));
   e["ground_y"] = c.ground_y;
   e["reference"] = quality_json(c.reference);
   for (const auto& m : c.methods) {
@@ -132,7 +132,7 @@ std::vector<std::string> write_pair_curves(const std::string& out, const std::st
   std::vector<std::string> files;
   for (const auto& [metric, ylabel, get] : curves) {
     std::vector<Series> lines;
-    for (const auto& m : c.methods) lines.push_back({legend.at(m.method), to_vector(get(m.quality))});
+    for (const auto& m : c.methods) lines.push_back({legend.at(m.method), to_doubles(get(m.quality))});
     const std::string stem = (fs::path(out) / ("interp_" + name + "_" + metric)).string();
     write_line_plot(stem, lines, fmt::format("{}: {} over k", name, metric), "k", ylabel, 0.0, 1.0 / static_cast<double>(K - 1));
     files.push_back(stem + ".png");
@@ -381,7 +381,7 @@ nlohmann::json run_morphology(const EvalArgs& a) {
                  {"source", data.sources[static_cast<size_t>(index)]}, {"duration_s", e.tau0[-1].item<double>()}};
   j["sigmas"] = mo.sigmas;
   j["beta_scale"] = a.beta_scale;
-  j["beta_mean"] = mo.beta_mean.defined() ? to_vector(mo.beta_mean) : std::vector<double>(static_cast<size_t>(kb), 0.0);
+  j["beta_mean"] = mo.beta_mean.defined() ? to_doubles(mo.beta_mean) : std::vector<double>(static_cast<size_t>(kb), 0.0);
   j["gradient"] = "central difference (epsilon 1e-2) of the anchor meshes F(D(z*, beta), 0) w.r.t. beta_c at beta = 0: the motion's response only; "
                   "'local' and the heat map and parts without each anchor's mean displacement (the whole body moving)";
   j["components"] = cj;

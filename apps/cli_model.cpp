@@ -143,7 +143,7 @@ void run_train(const ModelArgs& a) {
       j["mean_mm"][r.key] = r.error.mean_mm;
       j["median_mm"][r.key] = r.error.median_mm;
       j["squared_m2"][r.key] = r.error.squared_m2;
-      j["per_frame_mm"][r.key] = to_vector(r.error.per_anchor_mm);
+      j["per_frame_mm"][r.key] = to_doubles(r.error.per_anchor_mm);
     }
     write_file_atomically(a.out + "/heldout.json", j.dump(2) + "\n");
   }

@@ -21,7 +21,8 @@ find_library(MOTIONSPACE_TORCH_PYTHON_LIBRARY torch_python HINTS ${TORCH_INSTALL
 # No link-time optimisation: the module is a thin layer over the library (which is not built
 # with it), and pybind11's default -flto made a 30 s serial link that warns.
 set(CMAKE_INTERPROCEDURAL_OPTIMIZATION OFF)
-pybind11_add_module(motionspace_python MODULE src/module.cpp src/body_bindings.cpp src/data_bindings.cpp src/space_bindings.cpp src/sequence_bindings.cpp)
+pybind11_add_module(motionspace_python MODULE src/module.cpp src/body_bindings.cpp src/data_bindings.cpp src/space_bindings.cpp src/sequence_bindings.cpp
+  src/analysis_bindings.cpp)
 set_target_properties(motionspace_python PROPERTIES OUTPUT_NAME _motionspace
   LIBRARY_OUTPUT_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/motionspace)
 target_link_libraries(motionspace_python PRIVATE motionspace::core ${MOTIONSPACE_TORCH_PYTHON_LIBRARY})
@@ -29,7 +30,7 @@ target_compile_definitions(motionspace_python PRIVATE TORCH_EXTENSION_NAME=_moti
 target_compile_options(motionspace_python PRIVATE ${MOTIONSPACE_WARNING_FLAGS})
 
 # The pure-Python part next to the module, so the build tree is an importable package.
-set(MOTIONSPACE_PYTHON_FILES __init__.py __init__.pyi py.typed)
+set(MOTIONSPACE_PYTHON_FILES __init__.py __init__.pyi py.typed analysis.py)
 foreach(f ${MOTIONSPACE_PYTHON_FILES})
   configure_file(motionspace/${f} ${CMAKE_CURRENT_BINARY_DIR}/motionspace/${f} COPYONLY)
 endforeach()

@@ -29,9 +29,11 @@ from ._motionspace import (  # noqa: F401
     train,
     write_motions,
 )
+from . import analysis  # noqa: E402,F401  (motionspace.analysis.reconstruction, .structure)
 
 __all__ = [
     "BodyModel",
+    "analysis",
     "MotionSpace",
     "anchor_dataset",
     "extract_cycles",

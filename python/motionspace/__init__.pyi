@@ -4,6 +4,8 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
 
 import torch
 
+from . import analysis as analysis
+
 __version__: str
 
 Device = Union[str, torch.device]

@@ -16,6 +16,7 @@ namespace py = pybind11;
 void bind_body(py::module_& m);
 void bind_data(py::module_& m);
 void bind_space(py::module_& m);
+void bind_analysis(py::module_& m);  ///< motionspace.analysis (analysis_bindings.cpp)
 
 /// "cpu", "cuda:0" or a torch.device → a device (ValueError for anything else).
 torch::Device to_device(const py::object& device);

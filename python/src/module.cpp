@@ -95,4 +95,5 @@ PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
   mp::bind_body(m);
   mp::bind_data(m);
   mp::bind_space(m);
+  mp::bind_analysis(m);
 }

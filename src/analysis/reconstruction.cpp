@@ -5,9 +5,13 @@
 
 #include <ATen/ATen.h>
 #include <fmt/format.h>
+#include <nlohmann/json.hpp>
 
 #include <stdexcept>
 
+#include "motionspace/analysis/metrics_json.h"
+#include "motionspace/analysis/plot.h"
+#include "motionspace/body/smpl_skeleton.h"
 #include "motionspace/motion/motion.h"
 #include "motionspace/train/trainer.h"
 
@@ -75,6 +79,32 @@ ReconstructionComparison compare_reconstruction(BodyModelImpl& body, const std::
   }
   c.rows.push_back({"ours", "ours", error_of(reconstruct(*phase2.model, heldout, device))});
   return c;
+}
+
+nlohmann::json reconstruction_error_json(const ReconstructionError& e, const torch::Tensor& weights) {
+  auto pj = per_joint_mm(e.per_vertex_mm, weights);
+  nlohmann::json joints;
+  for (int64_t j = 0; j < pj.size(0); ++j)
+    if (std::isfinite(pj[j].item<double>())) joints[j < kSmplJoints ? kSmplJointNames[static_cast<size_t>(j)] : std::to_string(j)] = pj[j].item<double>();
+  const auto per_motion = to_doubles(e.per_motion_mm);
+  const auto box = tukey_box(per_motion);
+  return {{"mean_mm", e.mean_mm},
+          {"median_mm", e.median_mm},
+          {"squared_m2", e.squared_m2},
+          {"box_mm", {{"q1", box.q1}, {"median", box.median}, {"q3", box.q3}, {"whisker_low", box.whisker_low}, {"whisker_high", box.whisker_high},
+                      {"outliers", box.outliers.size()}}},
+          {"per_motion_mm", per_motion},
+          {"per_frame_mm", to_doubles(e.per_anchor_mm)},
+          {"per_joint_mm", joints}};
+}
+
+nlohmann::json ReconstructionComparison::to_json(const torch::Tensor& weights) const {
+  nlohmann::json j;
+  j["motions"] = heldout_motions;
+  j["pca_components"] = pca_components;
+  j["pca_training_motions"] = training_motions;
+  for (const auto& r : rows) j["models"][r.key] = reconstruction_error_json(r.error, weights);
+  return j;
 }
 
 }  // namespace motionspace

@@ -2,6 +2,7 @@
 /// @file reconstruction.h
 /// Reconstruction error of Section 4.2: the per-vertex error of the anchor meshes
 /// F(D(E(χ)), β) against F(χ, β), and the linear PCA baseline on [χ, β].
+#include <nlohmann/json_fwd.hpp>
 #include <torch/types.h>
 
 #include <string>
@@ -39,7 +40,15 @@ struct ReconstructionComparison {
   const ReconstructionError& at(const std::string& key) const;
   /// One line per row: mean and median (mm), and the change against PCA and the linear start.
   std::string brief_report() const;
+  /// The `eval recon` metrics: `motions`, `pca_components`, `pca_training_motions` and
+  /// `models.<key>` (`reconstruction_error_json` of each row). @param[in] weights the body's skinning weights [V,J]
+  nlohmann::json to_json(const torch::Tensor& weights) const;
 };
+
+/// One error's metrics: `mean_mm`, `median_mm`, `squared_m2`, `box_mm` (Tukey's box of the
+/// per-motion means), `per_motion_mm`, `per_frame_mm` (per anchor) and `per_joint_mm` (SMPL joint
+/// names; each vertex counted for the joint that skins it most). @param[in] weights [V,J]
+nlohmann::json reconstruction_error_json(const ReconstructionError& e, const torch::Tensor& weights);
 
 /// Runs the protocol for the run in `run_dir` (its best.pt and phase1_best.pt).
 /// @param[in] body          the run's body model

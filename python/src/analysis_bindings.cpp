@@ -1,0 +1,71 @@
+// motionspace.analysis: the analyses of `motionspace eval` as library calls on a MotionSpace,
+// returning what the command writes to metrics.json (the same library function and JSON).
+#include <nlohmann/json.hpp>
+
+#include <string>
+
+#include "motionspace/analysis/reconstruction.h"
+#include "motionspace/analysis/structure_study.h"
+#include "space.h"
+
+namespace motionspace::python {
+namespace {
+
+/// A JSON value as the Python object json.loads gives for it.
+py::object to_python(const nlohmann::json& j) { return py::module_::import("json").attr("loads")(j.dump()); }
+
+/// The run's training split: of `train` (a dataset or a path), else of the data its record names.
+AnchoredDataset training_split(MotionSpace& s, const py::object& train) {
+  const AnchoredDataset all = train.is_none() ? load_anchored_or_raw(read_training_data_record(s.run_dir), *s.body, static_cast<int>(s.num_anchors()))
+                                              : to_anchored(s, train);
+  return split_by_source(all, s.trained.config, *s.body).first;
+}
+
+/// The motions analysed: `data`, or with split "validation" only the sources the run held out of it.
+AnchoredDataset evaluation_data(MotionSpace& s, const py::object& data, const std::string& split) {
+  if (split != "all" && split != "validation") throw py::value_error("split: expected 'all' or 'validation', got '" + split + "'");
+  AnchoredDataset d = to_anchored(s, data);
+  if (split == "validation") d = split_by_source(d, s.trained.config, *s.body).second;
+  if (d.size() == 0) throw py::value_error("data: no motions to evaluate (split '" + split + "')");
+  return d;
+}
+
+py::object reconstruction(MotionSpace& s, const py::object& data, const py::object& train, const std::string& split) {
+  const auto heldout = evaluation_data(s, data, split);
+  const auto train_part = training_split(s, train);
+  const auto comparison = [&] {
+    py::gil_scoped_release unlocked;
+    return compare_reconstruction(*s.body, s.run_dir, train_part, heldout, s.device);
+  }();
+  auto j = comparison.to_json(s.body->data().weights);
+  j["report"] = comparison.brief_report();
+  return to_python(j);
+}
+
+py::object structure(MotionSpace& s, const py::object& data, const py::object& train, const std::string& split, int neighbours, int folds,
+                     uint64_t seed) {
+  const auto studied = evaluation_data(s, data, split);
+  const auto train_part = training_split(s, train);
+  StructureStudyOptions o;
+  o.neighbours = neighbours;
+  o.folds = folds;
+  o.seed = seed;
+  const int64_t k = s.trained.config.model.latent_dim() + s.trained.config.model.beta_dim();
+  const auto study = [&] {
+    py::gil_scoped_release unlocked;
+    return study_structure(*s.trained.model, studied, train_part, k, s.device, o);
+  }();
+  auto j = study.to_json();
+  j["report"] = study.brief_report();
+  return to_python(j);
+}
+
+}  // namespace
+
+void bind_analysis(py::module_& m) {
+  m.def("analysis_reconstruction", &reconstruction, py::arg("space"), py::arg("data"), py::arg("train") = py::none(), py::arg("split") = "all");
+  m.def("analysis_structure", &structure, py::arg("space"), py::arg("data"), py::arg("train") = py::none(), py::arg("split") = "all",
+        py::arg("neighbours") = 5, py::arg("folds") = 5, py::arg("seed") = 0);
+}
+
+}  // namespace motionspace::python

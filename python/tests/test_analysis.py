@@ -1,0 +1,44 @@
+"""motionspace.analysis: the analyses of `motionspace eval` from Python, equal to the command's metrics."""
+import json
+
+import pytest
+
+import motionspace as ms
+from conftest import run_cli
+
+# What the command adds to the analysis' own results in metrics.json.
+BOOKKEEPING = {"command", "model", "data", "training_data", "anchors", "figures", "seconds"}
+
+
+def same_as_the_command(result, metrics):
+    """The analysis' keys carry exactly the values the command wrote (JSON round trip of both)."""
+    keys = set(result) - {"report"}
+    assert keys == set(metrics) - BOOKKEEPING
+    for key in keys:
+        assert json.dumps(result[key], sort_keys=True) == json.dumps(metrics[key], sort_keys=True), key
+
+
+@pytest.mark.parametrize("name,command", [("reconstruction", "recon"), ("structure", "structure")])
+def test_analysis_equals_the_eval_command(tmp_path, run_dir, anchored_path, name, command):
+    space = ms.MotionSpace.load(str(run_dir))
+    result = getattr(ms.analysis, name)(space, str(anchored_path), split="validation")
+    run_cli("eval", command, "--model", run_dir, "--data", anchored_path, "--split", "validation", "--out", tmp_path / "out")
+    same_as_the_command(result, json.loads((tmp_path / "out" / "metrics.json").read_text()))
+    assert result["motions"] > 0 and result["report"]
+
+
+def test_analysis_results_measure_the_space(run_dir, anchored_path):
+    space = ms.MotionSpace.load(str(run_dir))
+    data = ms.load_dataset(anchored_path)
+    recon = ms.analysis.reconstruction(space, data, split="validation")
+    models = recon["models"]
+    assert {"pca", "ours", "ours_phase1"} <= set(models)
+    for row in models.values():
+        assert row["mean_mm"] > 0 and len(row["per_motion_mm"]) == recon["motions"]
+    structure = ms.analysis.structure(space, data, neighbours=3)
+    label = structure["labellings"]["label"]
+    assert set(label) >= {"latent", "latent_scaled", "pca", "raw_chi", "classes"}
+    assert 0.0 <= label["latent"]["knn3_accuracy"] <= 1.0
+    assert sum(label["classes"].values()) == structure["motions"]
+    with pytest.raises(ValueError, match="split"):
+        ms.analysis.structure(space, data, split="training")
