@@ -10,11 +10,15 @@ JSON: numbers, lists and dicts), without the command's bookkeeping (``command``,
     r["models"]["ours"]["mean_mm"], r["models"]["pca"]["mean_mm"]
     s = ms.analysis.structure(space, "bandai-cycles.npz", split="validation")
     s["labellings"]["label"]["latent"]["knn5_heldout_accuracy"]
+    g = ms.analysis.generation(space, "bandai-cycles.npz", split="validation")
+    g["generation"]["fid_ratio"], g["rows"]["pca"]["precision"]
+    p = ms.analysis.plausibility(space, "bandai-cycles.npz", split="validation")
+    p["plausibility"]["samples"]["skating_ratio"]
 
 ``data`` and ``train`` are dataset dicts (as ``load_dataset`` gives) or paths (raw files are
 anchored); ``train`` defaults to the data the run was trained on (its record), split as the run
 split it. ``split="validation"`` keeps only the sources the run held out of ``data``.
-See docs/analysis.md.
+See docs/analysis.md and docs/plausibility.md.
 """
 from typing import Any, Dict, Optional
 
@@ -35,3 +39,20 @@ def structure(space: "_motionspace.MotionSpace", data: Any, train: Optional[Any]
     training split with its confusion in μ; ``labellings.<name>.<space>.{silhouette, knn5_accuracy,
     knn5_heldout_accuracy}``."""
     return _motionspace.analysis_structure(space, data, train, split, neighbours, folds, seed)
+
+
+def generation(space: "_motionspace.MotionSpace", data: Any, train: Optional[Any] = None, split: str = "all",
+               samples: int = 0, seed: int = 0) -> Dict[str, Any]:
+    """``eval generation``: samples of ours (the run's prior and N(0, I)) and of the PCA baseline
+    scored against ``data``: ``generation.{fid, fid_ratio, precision, recall, diversity, …}`` and
+    ``rows.{ours, ours_standard_normal, pca}``. ``samples=0``: max(200, the data's count)."""
+    return _motionspace.analysis_generation(space, "generation", data, train, split, samples, seed)
+
+
+def plausibility(space: "_motionspace.MotionSpace", data: Any, train: Optional[Any] = None, split: str = "all",
+                 samples: int = 0, seed: int = 0) -> Dict[str, Any]:
+    """``eval plausibility``: foot plausibility of the ground truth, reconstructions, samples, PCA
+    samples, interpolation midpoints and planted variants on the data's floor:
+    ``plausibility.<row>.{skating_ratio, foot_skate_cm_per_frame, penetration_freq, penetration_mm,
+    float_mm, jerk, slip_cm_s, contact_fraction, anchors, motions}``, ``floor_y``."""
+    return _motionspace.analysis_generation(space, "plausibility", data, train, split, samples, seed)

@@ -4,6 +4,7 @@
 
 #include <string>
 
+#include "motionspace/analysis/generation_study.h"
 #include "motionspace/analysis/reconstruction.h"
 #include "motionspace/analysis/structure_study.h"
 #include "space.h"
@@ -60,9 +61,37 @@ py::object structure(MotionSpace& s, const py::object& data, const py::object& t
   return to_python(j);
 }
 
+/// `eval generation` (which = "generation") or `eval plausibility` ("plausibility").
+py::object generation(MotionSpace& s, const std::string& which, const py::object& data, const py::object& train, const std::string& split,
+                      int64_t samples, uint64_t seed) {
+  const auto studied = evaluation_data(s, data, split);
+  const auto train_part = training_split(s, train);
+  GenerationStudyOptions o;
+  o.samples = samples;
+  o.seed = seed;
+  if (which != "generation" && which != "plausibility") throw py::value_error("which: expected 'generation' or 'plausibility', got '" + which + "'");
+  const auto j = [&] {
+    py::gil_scoped_release unlocked;
+    auto result = nlohmann::json::object();
+    if (which == "generation") {
+      const auto study = study_generation(s.trained, *s.body, studied, train_part, o);
+      result = study.to_json();
+      result["report"] = study.brief_report();
+    } else {
+      const auto study = study_plausibility(s.trained, *s.body, studied, train_part, o);
+      result = study.to_json();
+      result["report"] = study.brief_report();
+    }
+    return result;
+  }();
+  return to_python(j);
+}
+
 }  // namespace
 
 void bind_analysis(py::module_& m) {
+  m.def("analysis_generation", &generation, py::arg("space"), py::arg("which"), py::arg("data"), py::arg("train") = py::none(),
+        py::arg("split") = "all", py::arg("samples") = 0, py::arg("seed") = 0);
   m.def("analysis_reconstruction", &reconstruction, py::arg("space"), py::arg("data"), py::arg("train") = py::none(), py::arg("split") = "all");
   m.def("analysis_structure", &structure, py::arg("space"), py::arg("data"), py::arg("train") = py::none(), py::arg("split") = "all",
         py::arg("neighbours") = 5, py::arg("folds") = 5, py::arg("seed") = 0);

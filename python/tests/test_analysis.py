@@ -18,13 +18,20 @@ def same_as_the_command(result, metrics):
         assert json.dumps(result[key], sort_keys=True) == json.dumps(metrics[key], sort_keys=True), key
 
 
-@pytest.mark.parametrize("name,command", [("reconstruction", "recon"), ("structure", "structure")])
-def test_analysis_equals_the_eval_command(tmp_path, run_dir, anchored_path, name, command):
+@pytest.mark.parametrize("name,split,extra", [
+    ("reconstruction", "validation", {}),
+    ("structure", "validation", {}),
+    ("generation", "all", {"samples": 20, "seed": 4}),
+    ("plausibility", "all", {"samples": 20, "seed": 4}),
+])
+def test_analysis_equals_the_eval_command(tmp_path, run_dir, anchored_path, name, split, extra):
     space = ms.MotionSpace.load(str(run_dir))
-    result = getattr(ms.analysis, name)(space, str(anchored_path), split="validation")
-    run_cli("eval", command, "--model", run_dir, "--data", anchored_path, "--split", "validation", "--out", tmp_path / "out")
+    result = getattr(ms.analysis, name)(space, str(anchored_path), split=split, **extra)
+    flags = [x for key, value in extra.items() for x in (f"--{key}", value)]
+    command = {"reconstruction": "recon"}.get(name, name)
+    run_cli("eval", command, "--model", run_dir, "--data", anchored_path, "--split", split, *flags, "--out", tmp_path / "out")
     same_as_the_command(result, json.loads((tmp_path / "out" / "metrics.json").read_text()))
-    assert result["motions"] > 0 and result["report"]
+    assert result["report"]
 
 
 def test_analysis_results_measure_the_space(run_dir, anchored_path):
@@ -40,5 +47,11 @@ def test_analysis_results_measure_the_space(run_dir, anchored_path):
     assert set(label) >= {"latent", "latent_scaled", "pca", "raw_chi", "classes"}
     assert 0.0 <= label["latent"]["knn3_accuracy"] <= 1.0
     assert sum(label["classes"].values()) == structure["motions"]
+    plausibility = ms.analysis.plausibility(space, data, samples=16)
+    rows = plausibility["plausibility"]
+    assert set(rows) >= {"ground_truth", "reconstruction", "samples", "pca_samples", "interp_ours", "interp_slerp"}
+    assert rows["samples"]["motions"] == 16 and 0.0 <= rows["ground_truth"]["skating_ratio"] <= 1.0
+    generation = ms.analysis.generation(space, data, samples=16)
+    assert generation["generation"]["sample_count"] == 16 and generation["generation"]["fid"] > 0
     with pytest.raises(ValueError, match="split"):
         ms.analysis.structure(space, data, split="training")
