@@ -12,6 +12,7 @@
 
 #include "cli_eval.h"
 #include "motionspace/analysis/interpolation.h"
+#include "motionspace/analysis/interpolation_study.h"
 #include "motionspace/analysis/morphology.h"
 #include "motionspace/analysis/motion_quality.h"
 #include "motionspace/analysis/plot.h"
@@ -28,21 +29,6 @@ namespace motionspace::cli {
 namespace {
 
 namespace fs = std::filesystem;
-
-/// The pairs of Fig. 4 (synthetic labels) and the ones the Bandai cycles offer.
-const std::vector<std::pair<std::string, std::string>>& standard_pairs() {
-  static const std::vector<std::pair<std::string, std::string>> p = {
-      {"run", "walk"},                 {"walk_backward", "walk"},         {"walk_turn_left", "walk_turn_right"},
-      {"walk", "walk_arms_raised"},    {"walk-turn-left", "walk-turn-right"}, {"walk:normal", "walk:exhausted"},
-      {"walk:youthful", "walk:elderly"}};
-  return p;
-}
-
-nlohmann::json quality_json(const MotionQuality& q) {
-  return {{"duration_s", to_doubles(q.duration_s)},       {"skating_cm_s", to_doubles(q.skating_cm_s)},
-          {"contact_fraction", to_doubles(q.contact_fraction)}, {"penetration_mm", to_doubles(q.penetration_mm)},
-          {"penetration_max_mm", to_doubles(q.penetration_max_mm)}, {"jerk_m_s3", to_doubles(q.jerk_m_s3)}};
-}
 
 /// The 8 corners of the bounding box of point sets [...,3]: frame points shared by several panels.
 torch::Tensor box_corners(const std::vector<torch::Tensor>& sets) {
@@ -76,49 +62,6 @@ std::vector<int64_t> parse_components(const std::string& text, int64_t available
     out.push_back(static_cast<int64_t>(c) - 1);
   }
   return out;
-}
-
-/// A pair of motions to interpolate between: selectors and their indices in the data.
-struct MotionPair {
-  std::string from, to;
-  int64_t is = 0, it = 0;
-};
-
-/// The given pair, or every standard pair the data has.
-std::vector<MotionPair> choose_pairs(const EvalArgs& a, const AnchoredDataset& data) {
-  std::vector<MotionPair> pairs;
-  if (!a.from.empty()) return {{a.from, a.to, select_motion(data, a.from, "--from"), select_motion(data, a.to, "--to")}};
-  for (const auto& [s, t] : standard_pairs()) {
-    try {
-      pairs.push_back({s, t, select_motion(data, s, "--from"), select_motion(data, t, "--to")});
-    } catch (const ParseError&) {
-    }
-  }
-  if (pairs.empty()) throw ParseError(a.data, "labels", "none of the standard pairs (run/walk, turns, …) is in the data: pass --from and --to");
-  return pairs;
-}
-
-/// metrics.json's record of one pair, and its lines of the console table.
-nlohmann::json pair_record(const std::string& name, const MotionPair& p, const AnchoredDataset& pair, const InterpolationComparison& c, int64_t K) {
-  nlohmann::json e;
-  e["name"] = name;
-  e["from"] = {{"selector", p.from}, {"index", p.is}, {"label", pair.labels[0]}, {"source", pair.sources[0]}};
-  e["to"] = {{"selector", p.to}, {"index", p.it}, {"label", pair.labels[1]}, {"source", pair.sources[1]}};
-  e["k"] = to_doubles(torch::linspace(0, 1, K));
-  e["ground_y"] = c.ground_y;
-  e["reference"] = quality_json(c.reference);
-  for (const auto& m : c.methods) {
-    const auto& mq = m.quality;
-    auto mj = quality_json(mq);
-    mj["duration_monotone"] = changes_monotonically(mq.duration_s);
-    mj["interior_mean"] = {{"skating_cm_s", interior_mean(mq.skating_cm_s)}, {"penetration_mm", interior_mean(mq.penetration_mm)},
-                           {"jerk_m_s3", interior_mean(mq.jerk_m_s3)}};
-    e["methods"][m.method] = mj;
-    std::cout << fmt::format("  {:<34} {:<6} {:>9.3f} → {:<6.3f}{:>6} {:>9.2f} {:>11.1f} {:>9.1f}\n", name, m.method, mq.duration_s[0].item<double>(),
-                             mq.duration_s[-1].item<double>(), changes_monotonically(mq.duration_s) ? "" : " (!)", interior_mean(mq.skating_cm_s),
-                             interior_mean(mq.penetration_mm), interior_mean(mq.jerk_m_s3));
-  }
-  return e;
 }
 
 /// The curves of each measure over k (PNG + SVG). @return the files written
@@ -207,8 +150,9 @@ nlohmann::json run_interpolation(const EvalArgs& a) {
   auto data = load_eval_data(a, *body, tm);
   const int64_t kdim = tm.config.model.latent_dim() + tm.config.model.beta_dim();
   const PcaBaseline pca(split_by_source(load_anchored_or_raw(training_data_path(a), *body, anchors), tm.config, *body).first, kdim);
-  // 2. The pairs.
-  const std::vector<MotionPair> pairs = choose_pairs(a, data);
+  // 2. The pairs, interpolated and measured; 3. curves, figure rows and viewer sites.
+  const auto study = study_interpolation(*tm.model, pca, *body, data, interpolation_pairs(data, a.from, a.to, a.data), a.steps);
+  std::cout << study.brief_report();
   fs::create_directories(a.out);
   RenderOptions ro;
   ro.width = 380;
@@ -218,27 +162,21 @@ nlohmann::json run_interpolation(const EvalArgs& a) {
   const bool figures_on = render_available();
   const bool viewer_on = viewer_available();  // the browser viewer per pair (web/ and its npm packages)
   const int64_t K = a.steps, mid = (K - 1) / 2;
-  nlohmann::json j, figures = nlohmann::json::array(), pj = nlohmann::json::array();
+  nlohmann::json j = study.to_json(), figures = nlohmann::json::array();
   std::vector<Image> rows;
-  std::cout << fmt::format("interpolation, {} values of k; means over 0 < k < 1 (skating cm/s, penetration mm, jerk m/s^3):\n", K);
-  std::cout << fmt::format("  {:<34} {:<6} {:>22} {:>9} {:>11} {:>9}\n", "pair", "method", "duration k=0 → 1 (s)", "skating", "penetration", "jerk");
-  for (const auto& p : pairs) {
-    // 3. The three interpolations and their measures; 4. curves and the figure row.
-    const auto pair = data.subset({p.is, p.it});
-    const InterpolationComparison comparison = compare_interpolations(*tm.model, pca, *body, pair, K);
-    std::string name = p.from + "_to_" + p.to;
-    std::replace(name.begin(), name.end(), ':', '-');
-    nlohmann::json e = pair_record(name, p, pair, comparison, K);
-    for (const auto& f : write_pair_curves(a.out, name, comparison, K)) figures.push_back(f);
-    if (viewer_on) e["viewer"] = write_pair_viewer(a.out, name, *body, pair, comparison);
+  for (size_t i = 0; i < study.pairs.size(); ++i) {
+    const auto& p = study.pairs[i];
+    const std::string name = p.spec.name();
+    auto& e = j["pairs"][i];
+    for (const auto& f : write_pair_curves(a.out, name, p.comparison, K)) figures.push_back(f);
+    if (viewer_on) e["viewer"] = write_pair_viewer(a.out, name, *body, p.motions, p.comparison);
     if (figures_on) {
-      rows.push_back(pair_figure_row(*body, pair, comparison, mid, ro));
+      rows.push_back(pair_figure_row(*body, p.motions, p.comparison, mid, ro));
       const std::string png = (fs::path(a.out) / ("interp_" + name + ".png")).string();
       write_png(png, rows.back());
       e["figure"] = png;
       figures.push_back(png);
     }
-    pj.push_back(e);
   }
   if (!rows.empty()) {
     const std::string png = (fs::path(a.out) / "interpolation.png").string();
@@ -248,11 +186,8 @@ nlohmann::json run_interpolation(const EvalArgs& a) {
   j["command"] = "eval interpolate";
   j["model"] = a.model;
   j["data"] = a.data;
-  j["steps"] = K;
   j["figure_k"] = static_cast<double>(mid) / static_cast<double>(K - 1);
   j["figure_layout"] = "start | PCA | SLERP | ours | target, anchor meshes coloured by frame time (viridis: dark = start, yellow = end)";
-  j["pca_components"] = kdim;
-  j["pairs"] = pj;
   j["figures"] = figures;
   if (!figures_on) j["note"] = "this build has no OSMesa: the mesh figures were skipped";
   if (!viewer_on) j["viewer_note"] = "web/ or its npm packages (npm ci in web/) not found: no browser viewer per pair";

@@ -56,3 +56,13 @@ def plausibility(space: "_motionspace.MotionSpace", data: Any, train: Optional[A
     ``plausibility.<row>.{skating_ratio, foot_skate_cm_per_frame, penetration_freq, penetration_mm,
     float_mm, jerk, slip_cm_s, contact_fraction, anchors, motions}``, ``floor_y``."""
     return _motionspace.analysis_generation(space, "plausibility", data, train, split, samples, seed)
+
+
+def interpolation(space: "_motionspace.MotionSpace", data: Any, train: Optional[Any] = None, split: str = "all",
+                  source: str = "", target: str = "", steps: int = 11) -> Dict[str, Any]:
+    """Section 4.3's interpolation (``eval interpolate``): ours, the PCA baseline and per-frame
+    SLERP between pairs of the data's motions (``source``/``target`` selectors as ``--from``/``--to``:
+    an index, a label, "label:style"; neither: every standard pair the data has), measured over
+    ``steps`` values of k: ``pairs[].methods.<ours|pca|slerp>.{duration_s, skating_cm_s,
+    penetration_mm, jerk_m_s3, …, interior_mean}``, ``steps``, ``pca_components``."""
+    return _motionspace.analysis_interpolation(space, data, train, split, source, target, steps)

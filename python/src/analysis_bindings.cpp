@@ -5,6 +5,7 @@
 #include <string>
 
 #include "motionspace/analysis/generation_study.h"
+#include "motionspace/analysis/interpolation_study.h"
 #include "motionspace/analysis/reconstruction.h"
 #include "motionspace/analysis/structure_study.h"
 #include "space.h"
@@ -87,9 +88,28 @@ py::object generation(MotionSpace& s, const std::string& which, const py::object
   return to_python(j);
 }
 
+py::object interpolation(MotionSpace& s, const py::object& data, const py::object& train, const std::string& split, const std::string& from,
+                         const std::string& to, int64_t steps) {
+  if (from.empty() != to.empty()) throw py::value_error("interpolation: give both source and target, or neither");
+  const auto studied = evaluation_data(s, data, split);
+  const int64_t k = s.trained.config.model.latent_dim() + s.trained.config.model.beta_dim();
+  const PcaBaseline pca(training_split(s, train), k);
+  const auto pairs = interpolation_pairs(studied, from, to, "data");
+  const auto j = [&] {
+    py::gil_scoped_release unlocked;
+    const auto study = study_interpolation(*s.trained.model, pca, *s.body, studied, pairs, steps);
+    auto result = study.to_json();
+    result["report"] = study.brief_report();
+    return result;
+  }();
+  return to_python(j);
+}
+
 }  // namespace
 
 void bind_analysis(py::module_& m) {
+  m.def("analysis_interpolation", &interpolation, py::arg("space"), py::arg("data"), py::arg("train") = py::none(), py::arg("split") = "all",
+        py::arg("source") = "", py::arg("target") = "", py::arg("steps") = 11);
   m.def("analysis_generation", &generation, py::arg("space"), py::arg("which"), py::arg("data"), py::arg("train") = py::none(),
         py::arg("split") = "all", py::arg("samples") = 0, py::arg("seed") = 0);
   m.def("analysis_reconstruction", &reconstruction, py::arg("space"), py::arg("data"), py::arg("train") = py::none(), py::arg("split") = "all");

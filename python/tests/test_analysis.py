@@ -7,13 +7,16 @@ import motionspace as ms
 from conftest import run_cli
 
 # What the command adds to the analysis' own results in metrics.json.
-BOOKKEEPING = {"command", "model", "data", "training_data", "anchors", "figures", "seconds"}
+BOOKKEEPING = {"command", "model", "data", "training_data", "anchors", "figures", "seconds", "figure_k", "figure_layout", "note", "viewer_note"}
 
 
 def same_as_the_command(result, metrics):
     """The analysis' keys carry exactly the values the command wrote (JSON round trip of both)."""
     keys = set(result) - {"report"}
     assert keys == set(metrics) - BOOKKEEPING
+    for pair in metrics.get("pairs", []):  # the command's figure and viewer files of each pair
+        pair.pop("figure", None)
+        pair.pop("viewer", None)
     for key in keys:
         assert json.dumps(result[key], sort_keys=True) == json.dumps(metrics[key], sort_keys=True), key
 
@@ -23,12 +26,13 @@ def same_as_the_command(result, metrics):
     ("structure", "validation", {}),
     ("generation", "all", {"samples": 20, "seed": 4}),
     ("plausibility", "all", {"samples": 20, "seed": 4}),
+    ("interpolation", "all", {"steps": 5}),
 ])
 def test_analysis_equals_the_eval_command(tmp_path, run_dir, anchored_path, name, split, extra):
     space = ms.MotionSpace.load(str(run_dir))
     result = getattr(ms.analysis, name)(space, str(anchored_path), split=split, **extra)
     flags = [x for key, value in extra.items() for x in (f"--{key}", value)]
-    command = {"reconstruction": "recon"}.get(name, name)
+    command = {"reconstruction": "recon", "interpolation": "interpolate"}.get(name, name)
     run_cli("eval", command, "--model", run_dir, "--data", anchored_path, "--split", split, *flags, "--out", tmp_path / "out")
     same_as_the_command(result, json.loads((tmp_path / "out" / "metrics.json").read_text()))
     assert result["report"]
