@@ -14,6 +14,7 @@
 #include "motionspace/analysis/interpolation.h"
 #include "motionspace/analysis/interpolation_study.h"
 #include "motionspace/analysis/morphology.h"
+#include "motionspace/analysis/morphology_study.h"
 #include "motionspace/analysis/motion_quality.h"
 #include "motionspace/analysis/plot.h"
 #include "motionspace/analysis/reconstruction.h"
@@ -195,131 +196,90 @@ nlohmann::json run_interpolation(const EvalArgs& a) {
   return j;
 }
 
+namespace {
+
+/// Fig. 5: the articulation gradient on the β = 0 motion; ours at ∓σ; the body swap coloured by its
+/// distance to ours; one camera for every panel. Appends the files to `figures`. @return the colour scales
+nlohmann::json write_morphology_figures(const MorphologyStudy& study, BodyModelImpl& body, const std::string& out, nlohmann::json& figures) {
+  const auto& e = study.effect;
+  RenderOptions ro;
+  ro.width = 380;
+  ro.height = 420;
+  ro.azimuth_deg = 65;
+  ro.elevation_deg = 18;
+  const auto faces = body.faces().to(torch::kCPU);
+  const int64_t N = e.mesh0.size(0);
+  const int frames = 5;
+  auto coloured = [&](const torch::Tensor& verts, const torch::Tensor& value, double vmax) {  // [N,V,3], [N,V]
+    std::vector<RenderMesh> meshes;
+    for (int f = 0; f < frames; ++f) {
+      const int64_t i = f * (N - 1) / (frames - 1);
+      RenderMesh m;
+      m.vertices = verts[i];
+      m.faces = faces;
+      m.colors = colormap(value[i] / std::max(vmax, 1e-12));
+      meshes.push_back(m);
+    }
+    return render_image(meshes, ro);
+  };
+  double gmax = 0, dmax = 0;
+  for (const auto& c : e.components) {
+    gmax = std::max(gmax, c.gradient_local.max().item<double>());
+    for (int s = 0; s < 2; ++s) dmax = std::max(dmax, c.distance[s].max().item<double>());
+  }
+  std::vector<torch::Tensor> drawn = {e.mesh0};
+  for (const auto& c : e.components)
+    for (int s = 0; s < 2; ++s) drawn.insert(drawn.end(), {c.ours[s], c.swap[s]});
+  ro.frame_points = box_corners(drawn);  // one camera for every panel: body sizes and strides compare
+  std::vector<Image> grad, ours, swap;
+  for (const auto& c : e.components) {
+    grad.push_back(coloured(e.mesh0, c.gradient_local, gmax));
+    for (int s = 0; s < 2; ++s) {
+      ours.push_back(render_image(time_coded_meshes(c.ours[s], c.tau[s], faces, frames), ro));
+      swap.push_back(coloured(c.swap[s], c.distance[s], dmax));
+    }
+  }
+  const std::vector<std::pair<std::string, Image>> rows = {
+      {"morphology_gradient", tile_images(grad, static_cast<int>(grad.size()), 6)},
+      {"morphology_ours", tile_images(ours, static_cast<int>(ours.size()), 6)},
+      {"morphology_swap", tile_images(swap, static_cast<int>(swap.size()), 6)}};
+  std::vector<Image> all;
+  for (const auto& [stem, im] : rows) {
+    const std::string png = (fs::path(out) / (stem + ".png")).string();
+    write_png(png, im);
+    figures.push_back(png);
+    all.push_back(im);
+  }
+  const std::string png = (fs::path(out) / "morphology.png").string();
+  write_png(png, tile_images(all, 1, 16));
+  figures.push_back(png);
+  return {{"gradient_max_mm_per_unit", gmax * 1000.0}, {"distance_max_mm", dmax * 1000.0}};
+}
+
+}  // namespace
+
 nlohmann::json run_morphology(const EvalArgs& a) {
   const auto t0 = std::chrono::steady_clock::now();
   const auto dev = apply_common_options(a.common);
-  // 1. Model, body, data, z* = μ of the chosen motion (default: the most typical run).
+  // 1. Model, body, data; 2. the protocol (z*, gradient, ±σ motions, swap baseline, body parts).
   auto tm = load_trained_model(a.model, "best", dev);
   BodyModel body = load_body(a.body.empty() ? tm.config.body : a.body, dev);
   auto data = load_eval_data(a, *body, tm);
-  std::string selector = a.motion;
-  if (selector.empty()) selector = std::find(data.labels.begin(), data.labels.end(), "run") != data.labels.end() ? "run" : "0";
-  const int64_t index = select_motion(data, selector, "--motion");
-  auto z = encode_dataset(*tm.model, data.subset({index}), dev).first[0];
-  MorphologyOptions mo;
-  mo.components = parse_components(a.components, std::min<int64_t>(tm.config.model.beta_dim(), body->num_betas()));
-  mo.sigmas = a.sigmas;
-  // The mean shape and spread of the data: SMPL-style spaces have β ~ N(0, I), fitted data (one
-  // actor, a few subjects) a narrow cloud the decoder never saw beyond.
-  const int64_t kb = std::min<int64_t>(tm.config.model.beta_dim(), data.betas.size(1));
-  if (a.beta_scale == "data") {
-    mo.beta_mean = data.betas.narrow(1, 0, kb).mean(0);
-    for (auto c : mo.components) mo.beta_std.push_back(c < kb && data.size() > 1 ? std::max(data.betas.select(1, c).std().item<double>(), 1e-3) : 1.0);
-  }
-  // 2. Gradient, ±σ motions, swap baseline.
-  const auto e = morphology_effect(*tm.model, *body, z, mo);
-  std::cout << e.brief_report();
-  // 3. Where the motion responds: mean gradient per body part and per joint.
-  const auto W = body->data().weights;
-  const std::vector<std::pair<std::string, std::vector<int64_t>>> parts = {
-      {"legs", {1, 2, 4, 5, 7, 8, 10, 11}}, {"arms", {16, 17, 18, 19, 20, 21, 22, 23}}, {"torso", {0, 3, 6, 9, 13, 14}}, {"head", {12, 15}}};
-  const auto& shape_names = body->data().shape_names;
-  nlohmann::json cj = nlohmann::json::array();
-  for (const auto& c : e.components) {
-    nlohmann::json x;
-    x["component"] = c.component + 1;
-    x["sigma"] = c.sigma;
-    if (static_cast<size_t>(c.component) < shape_names.size()) x["name"] = shape_names[static_cast<size_t>(c.component)];
-    x["gradient_mm_per_unit"] = {{"max", c.gradient.max().item<double>() * 1000.0}, {"mean", c.gradient.mean().item<double>() * 1000.0}};
-    x["gradient_local_mm_per_unit"] = {{"max", c.gradient_local.max().item<double>() * 1000.0},
-                                       {"mean", c.gradient_local.mean().item<double>() * 1000.0}};
-    std::string line = fmt::format("  beta_{} articulation gradient by part (mm per unit, RMS over time):", c.component + 1);
-    for (const auto& [part, joints] : parts) {
-      const double v = part_mean(c.gradient_vertex, W, joints) * 1000.0;
-      x["gradient_by_part_mm"][part] = v;
-      line += fmt::format(" {} {:.2f}", part, v);
-    }
-    std::cout << line << "\n";
-    auto pj = per_joint_mm(c.gradient_vertex * 1000.0, W);
-    for (int64_t jn = 0; jn < pj.size(0); ++jn)
-      if (std::isfinite(pj[jn].item<double>()))
-        x["gradient_by_joint_mm"][jn < kSmplJoints ? kSmplJointNames[static_cast<size_t>(jn)] : std::to_string(jn)] = pj[jn].item<double>();
-    for (int s = 0; s < 2; ++s) {
-      const std::string key = s == 0 ? "minus" : "plus";
-      x[key] = {{"beta_offset", (s == 0 ? -1 : 1) * mo.sigmas * c.sigma}, {"duration_s", c.tau[s][-1].item<double>()},
-                {"distance_to_swap_mm", {{"max", c.distance_max_mm[s]}, {"mean", c.distance_mean_mm[s]}}}};
-    }
-    cj.push_back(x);
-  }
-  // 4. Figures (Fig. 5): gradient heat on the β = 0 motion; ours at ∓σ; the swap coloured by distance to ours.
+  MorphologyStudyOptions options;
+  options.motion = a.motion;
+  options.components = parse_components(a.components, std::min<int64_t>(tm.config.model.beta_dim(), body->num_betas()));
+  options.sigmas = a.sigmas;
+  options.beta_scale = a.beta_scale;
+  const auto study = study_morphology(*tm.model, *body, data, tm.config.model.beta_dim(), options);
+  std::cout << study.brief_report();
+  // 3. Figures (Fig. 5) and metrics.
   fs::create_directories(a.out);
   nlohmann::json figures = nlohmann::json::array(), colour_scale;
-  if (render_available()) {
-    RenderOptions ro;
-    ro.width = 380;
-    ro.height = 420;
-    ro.azimuth_deg = 65;
-    ro.elevation_deg = 18;
-    const auto faces = body->faces().to(torch::kCPU);
-    const int64_t N = e.mesh0.size(0);
-    const int frames = 5;
-    auto coloured = [&](const torch::Tensor& verts, const torch::Tensor& value, double vmax) {  // [N,V,3], [N,V]
-      std::vector<RenderMesh> meshes;
-      for (int f = 0; f < frames; ++f) {
-        const int64_t i = f * (N - 1) / (frames - 1);
-        RenderMesh m;
-        m.vertices = verts[i];
-        m.faces = faces;
-        m.colors = colormap(value[i] / std::max(vmax, 1e-12));
-        meshes.push_back(m);
-      }
-      return render_image(meshes, ro);
-    };
-    double gmax = 0, dmax = 0;
-    for (const auto& c : e.components) {
-      gmax = std::max(gmax, c.gradient_local.max().item<double>());
-      for (int s = 0; s < 2; ++s) dmax = std::max(dmax, c.distance[s].max().item<double>());
-    }
-    std::vector<torch::Tensor> drawn = {e.mesh0};
-    for (const auto& c : e.components)
-      for (int s = 0; s < 2; ++s) drawn.insert(drawn.end(), {c.ours[s], c.swap[s]});
-    ro.frame_points = box_corners(drawn);  // one camera for every panel: body sizes and strides compare
-    std::vector<Image> grad, ours, swap;
-    for (const auto& c : e.components) {
-      grad.push_back(coloured(e.mesh0, c.gradient_local, gmax));
-      for (int s = 0; s < 2; ++s) {
-        ours.push_back(render_image(time_coded_meshes(c.ours[s], c.tau[s], faces, frames), ro));
-        swap.push_back(coloured(c.swap[s], c.distance[s], dmax));
-      }
-    }
-    const std::vector<std::pair<std::string, Image>> rows = {
-        {"morphology_gradient", tile_images(grad, static_cast<int>(grad.size()), 6)},
-        {"morphology_ours", tile_images(ours, static_cast<int>(ours.size()), 6)},
-        {"morphology_swap", tile_images(swap, static_cast<int>(swap.size()), 6)}};
-    std::vector<Image> all;
-    for (const auto& [stem, im] : rows) {
-      const std::string png = (fs::path(a.out) / (stem + ".png")).string();
-      write_png(png, im);
-      figures.push_back(png);
-      all.push_back(im);
-    }
-    const std::string png = (fs::path(a.out) / "morphology.png").string();
-    write_png(png, tile_images(all, 1, 16));
-    figures.push_back(png);
-    colour_scale = {{"gradient_max_mm_per_unit", gmax * 1000.0}, {"distance_max_mm", dmax * 1000.0}};
-  }
-  nlohmann::json j;
+  if (render_available()) colour_scale = write_morphology_figures(study, *body, a.out, figures);
+  nlohmann::json j = study.to_json();
   j["command"] = "eval morphology";
   j["model"] = a.model;
   j["data"] = a.data;
-  j["motion"] = {{"selector", selector}, {"index", index}, {"label", data.labels[static_cast<size_t>(index)]},
-                 {"source", data.sources[static_cast<size_t>(index)]}, {"duration_s", e.tau0[-1].item<double>()}};
-  j["sigmas"] = mo.sigmas;
-  j["beta_scale"] = a.beta_scale;
-  j["beta_mean"] = mo.beta_mean.defined() ? to_doubles(mo.beta_mean) : std::vector<double>(static_cast<size_t>(kb), 0.0);
-  j["gradient"] = "central difference (epsilon 1e-2) of the anchor meshes F(D(z*, beta), 0) w.r.t. beta_c at beta = 0: the motion's response only; "
-                  "'local' and the heat map and parts without each anchor's mean displacement (the whole body moving)";
-  j["components"] = cj;
   j["figures"] = figures;
   j["colour_scale"] = colour_scale;
   j["figure_layout"] = "rows: articulation gradient norm on the beta = 0 motion (viridis, normalised by the largest); ours at -sigma, +sigma per component "

@@ -20,7 +20,7 @@ anchored); ``train`` defaults to the data the run was trained on (its record), s
 split it. ``split="validation"`` keeps only the sources the run held out of ``data``.
 See docs/analysis.md and docs/plausibility.md.
 """
-from typing import Any, Dict, Optional
+from typing import Any, Dict, Optional, Sequence
 
 from . import _motionspace
 
@@ -66,3 +66,12 @@ def interpolation(space: "_motionspace.MotionSpace", data: Any, train: Optional[
     ``steps`` values of k: ``pairs[].methods.<ours|pca|slerp>.{duration_s, skating_cm_s,
     penetration_mm, jerk_m_s3, …, interior_mean}``, ``steps``, ``pca_components``."""
     return _motionspace.analysis_interpolation(space, data, train, split, source, target, steps)
+
+
+def morphology(space: "_motionspace.MotionSpace", data: Any, split: str = "all", motion: str = "",
+               components: Sequence[int] = (1, 2), sigmas: float = 3.0, beta_scale: str = "data") -> Dict[str, Any]:
+    """Section 4.4's morphology and motion (``eval morphology``): for z* = μ of one motion (``motion``
+    as ``--motion``; default a run, else the first), the gradient of the decoded motion along the
+    1-based shape ``components`` and the motions at β̄ ± ``sigmas``·σ against the body swap:
+    ``components[].{gradient_by_part_mm, gradient_by_joint_mm, minus, plus, …}``, ``motion``, ``beta_mean``."""
+    return _motionspace.analysis_morphology(space, data, split, motion, list(components), sigmas, beta_scale)

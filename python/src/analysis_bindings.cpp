@@ -2,10 +2,15 @@
 // returning what the command writes to metrics.json (the same library function and JSON).
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <string>
+#include <vector>
+
+#include <pybind11/stl.h>
 
 #include "motionspace/analysis/generation_study.h"
 #include "motionspace/analysis/interpolation_study.h"
+#include "motionspace/analysis/morphology_study.h"
 #include "motionspace/analysis/reconstruction.h"
 #include "motionspace/analysis/structure_study.h"
 #include "space.h"
@@ -105,9 +110,36 @@ py::object interpolation(MotionSpace& s, const py::object& data, const py::objec
   return to_python(j);
 }
 
+py::object morphology(MotionSpace& s, const py::object& data, const std::string& split, const std::string& motion,
+                      const std::vector<int64_t>& components, double sigmas, const std::string& beta_scale) {
+  const auto studied = evaluation_data(s, data, split);
+  const int64_t available = std::min<int64_t>(s.trained.config.model.beta_dim(), s.body->num_betas());
+  MorphologyStudyOptions o;
+  o.motion = motion;
+  o.sigmas = sigmas;
+  o.beta_scale = beta_scale;
+  o.components.clear();
+  for (const int64_t c : components) {
+    if (c < 1 || c > available)
+      throw py::value_error("components: expected 1-based component numbers in [1, " + std::to_string(available) + "] (the decoder's betas), got " +
+                            std::to_string(c));
+    o.components.push_back(c - 1);
+  }
+  const auto j = [&] {
+    py::gil_scoped_release unlocked;
+    const auto study = study_morphology(*s.trained.model, *s.body, studied, s.trained.config.model.beta_dim(), o);
+    auto result = study.to_json();
+    result["report"] = study.brief_report();
+    return result;
+  }();
+  return to_python(j);
+}
+
 }  // namespace
 
 void bind_analysis(py::module_& m) {
+  m.def("analysis_morphology", &morphology, py::arg("space"), py::arg("data"), py::arg("split") = "all", py::arg("motion") = "",
+        py::arg("components") = std::vector<int64_t>{1, 2}, py::arg("sigmas") = 3.0, py::arg("beta_scale") = "data");
   m.def("analysis_interpolation", &interpolation, py::arg("space"), py::arg("data"), py::arg("train") = py::none(), py::arg("split") = "all",
         py::arg("source") = "", py::arg("target") = "", py::arg("steps") = 11);
   m.def("analysis_generation", &generation, py::arg("space"), py::arg("which"), py::arg("data"), py::arg("train") = py::none(),

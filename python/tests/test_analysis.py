@@ -7,18 +7,35 @@ import motionspace as ms
 from conftest import run_cli
 
 # What the command adds to the analysis' own results in metrics.json.
-BOOKKEEPING = {"command", "model", "data", "training_data", "anchors", "figures", "seconds", "figure_k", "figure_layout", "note", "viewer_note"}
+BOOKKEEPING = {"command", "model", "data", "training_data", "anchors", "figures", "seconds", "figure_k", "figure_layout", "note", "viewer_note",
+               "colour_scale"}
+
+
+def same_values(a, b, where=""):
+    """Equal structure, strings and integers; floats within 1e-6 relative: the command and the module
+    may sum float32 tensors with other thread counts, which changes the last bits of a mean."""
+    if isinstance(a, dict):
+        assert set(a) == set(b), where
+        for key in a:
+            same_values(a[key], b[key], f"{where}/{key}")
+    elif isinstance(a, list):
+        assert len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b)):
+            same_values(x, y, f"{where}[{i}]")
+    elif isinstance(a, float) or isinstance(b, float):
+        assert a == pytest.approx(b, rel=1e-6, abs=1e-9), where
+    else:
+        assert a == b, where
 
 
 def same_as_the_command(result, metrics):
-    """The analysis' keys carry exactly the values the command wrote (JSON round trip of both)."""
+    """The analysis' keys carry the values the command wrote."""
     keys = set(result) - {"report"}
     assert keys == set(metrics) - BOOKKEEPING
     for pair in metrics.get("pairs", []):  # the command's figure and viewer files of each pair
         pair.pop("figure", None)
         pair.pop("viewer", None)
-    for key in keys:
-        assert json.dumps(result[key], sort_keys=True) == json.dumps(metrics[key], sort_keys=True), key
+    same_values({k: result[k] for k in keys}, {k: metrics[k] for k in keys})
 
 
 @pytest.mark.parametrize("name,split,extra", [
@@ -27,6 +44,7 @@ def same_as_the_command(result, metrics):
     ("generation", "all", {"samples": 20, "seed": 4}),
     ("plausibility", "all", {"samples": 20, "seed": 4}),
     ("interpolation", "all", {"steps": 5}),
+    ("morphology", "all", {"sigmas": 2.0}),
 ])
 def test_analysis_equals_the_eval_command(tmp_path, run_dir, anchored_path, name, split, extra):
     space = ms.MotionSpace.load(str(run_dir))
