@@ -77,7 +77,7 @@ if(MOTIONSPACE_HAVE_JEMALLOC)
 endif()
 
 # ---- command-line tool -----------------------------------------------------
-add_executable(motionspace apps/motionspace.cpp apps/cli_common.cpp apps/cli_body.cpp apps/cli_data.cpp apps/cli_model.cpp apps/cli_demo.cpp apps/cli_import.cpp apps/cli_eval.cpp apps/cli_eval_motion.cpp apps/cli_eval_generation.cpp apps/cli_report.cpp apps/cli_complete.cpp apps/cli_bench.cpp apps/cli_view.cpp apps/cli_sequence.cpp)
+add_executable(motionspace apps/motionspace.cpp apps/cli_common.cpp apps/cli_body.cpp apps/cli_data.cpp apps/cli_model.cpp apps/cli_demo.cpp apps/cli_import.cpp apps/cli_eval.cpp apps/cli_eval_motion.cpp apps/cli_eval_generation.cpp apps/cli_report.cpp apps/cli_complete.cpp apps/cli_bench.cpp apps/cli_view.cpp apps/cli_sequence.cpp apps/cli_export.cpp)
 target_link_libraries(motionspace PRIVATE motionspace::core motionspace::process CLI11::CLI11)
 target_compile_options(motionspace PRIVATE ${MOTIONSPACE_WARNING_FLAGS})
 target_link_options(motionspace PRIVATE ${MOTIONSPACE_EXECUTABLE_LINK_OPTIONS})

@@ -27,7 +27,7 @@ torch::Device apply_common_options(const CommonOptions& common);
 /// "0.5,-1,2" → {0.5,-1,2}; rejects non-numbers and NaN/Inf naming the option.
 std::vector<double> parse_numbers(const std::string& text, const std::string& option);
 
-/// --fps, --no-glb, --meshes.
+/// --fps, --no-glb, --bvh, --bvh-unit, --meshes.
 void add_output_options(CLI::App* c, MotionOutputOptions& o);
 /// The training callback of `train` and `demo`: a progress bar with the ETA on a terminal, one
 /// line per epoch (validation error, best, time) on stderr.
@@ -41,6 +41,8 @@ void add_model_commands(CLI::App& app);
 void add_data_commands(CLI::App& app);
 void add_demo_command(CLI::App& app);
 void add_view_command(CLI::App& app);
+/// export bvh.
+void add_export_commands(CLI::App& app);
 
 /// One column of the viewer: a motion (`file`), or the steps of an interpolation at k = 0 … 1.
 struct ViewerColumn {

@@ -33,6 +33,8 @@ namespace fs = std::filesystem;
 void add_output_options(CLI::App* c, MotionOutputOptions& o) {
   c->add_option("--fps", o.fps, "frame rate of the AMASS-style npz playback")->capture_default_str();
   c->add_flag("!--no-glb", o.glb, "do not write animated .glb files");
+  c->add_flag("--bvh", o.bvh, "also write each motion as .bvh (SMPL joint names, ZXY Euler angles, played back at --fps)");
+  c->add_option("--bvh-unit", o.bvh_format.unit, "length unit of the .bvh files: m or cm")->capture_default_str()->check(CLI::IsMember({"m", "cm"}));
   c->add_option("--meshes", o.meshes, "also write every anchor mesh: obj or ply")->check(CLI::IsMember({"obj", "ply"}));
 }
 

@@ -32,7 +32,7 @@ struct SequenceArgs {
   SequenceDecodingOptions decoding;
   SequenceGenerationOptions generation;
   ContinuityOptions continuity;
-  bool glb = true, viewer = true;
+  bool glb = true, viewer = true, bvh = false;
   // eval sequence-completion
   double seconds = 10.0, noise = 0.002;
   bool whole_windows = false;
@@ -158,7 +158,7 @@ void run_decode_sequence(const SequenceArgs& a) {
     j["error"] = {{"whole_mm", e.whole_mm}, {"per_cycle_mm", e.per_cycle_mm}, {"ratio", e.ratio()}, {"frames", e.frames}};
     std::cout << e.brief_report() << "\n";
   }
-  const auto wrote = write_recording(a.out, "sequence", motion, *body, a.glb);
+  const auto wrote = write_recording(a.out, "sequence", motion, *body, a.glb, a.bvh);
   write_file_atomically((fs::path(a.out) / "metrics.json").string(), j.dump(2) + "\n");
   std::cout << "wrote " << wrote.front() << " (" << motion.num_frames() << " frames), metrics.json\n";
 }
@@ -202,12 +202,12 @@ void run_generate(const SequenceArgs& a) {
   nlohmann::json j = {{"plan", plan.to_string()}, {"sequence", sequence_json(s)}, {"continuity", continuity_json(continuity)}};
   fs::create_directories(a.out);
   s.save((fs::path(a.out) / "sequence.npz").string());
-  const auto wrote = write_recording(a.out, "motion", motion, *body, a.glb || a.viewer);
+  const auto wrote = write_recording(a.out, "motion", motion, *body, a.glb || a.viewer, a.bvh);
   write_path_figures(a.out, motion, s);
-  if (a.viewer && viewer_available()) write_viewer_site({{"plan " + plan.to_string(), wrote.back(), {}, ""}}, (fs::path(a.out) / "viewer").string());
+  if (a.viewer && viewer_available()) write_viewer_site({{"plan " + plan.to_string(), wrote.at(1), {}, ""}}, (fs::path(a.out) / "viewer").string());
   write_file_atomically((fs::path(a.out) / "metrics.json").string(), j.dump(2) + "\n");
   std::cout << "generated " << s.num_cycles() << " cycles, " << motion.num_frames() << " frames (" << motion.duration() << " s): " << continuity.brief_report()
-            << "\nwrote " << a.out << "/{sequence.npz, motion.npz" << (a.glb || a.viewer ? ", motion.glb" : "") << ", metrics.json}\n";
+            << "\nwrote " << a.out << "/{sequence.npz, motion.npz" << (a.glb || a.viewer ? ", motion.glb" : "") << (a.bvh ? ", motion.bvh" : "") << ", metrics.json}\n";
 }
 
 /// What the sequence evaluations start from: the run, its body, the recordings, and the sources
@@ -442,6 +442,7 @@ void add_sequence_commands(CLI::App& app) {
   dec->add_option("--data", a->data, "the raw dataset of the recording, to report the error against it");
   dec->add_option("--motion", a->motion, "which recording of --data: INDEX or its source")->capture_default_str();
   dec->add_flag("!--no-glb", a->glb, "no glb");
+  dec->add_flag("--bvh", a->bvh, "also write sequence.bvh (SMPL joint names, ZXY Euler angles, metres)");
   add_decoding_options(dec, *a);
   dec->callback([a] { run_decode_sequence(*a); });
 
@@ -455,6 +456,7 @@ void add_sequence_commands(CLI::App& app) {
   gen->add_option("--betas", a->betas, "shape coefficients (default: the mean of the run's training bodies)");
   gen->add_option("--out", a->out, "output folder")->required();
   gen->add_flag("!--no-viewer", a->viewer, "no viewer site");
+  gen->add_flag("--bvh", a->bvh, "also write motion.bvh (SMPL joint names, ZXY Euler angles, metres)");
   add_decoding_options(gen, *a);
   gen->callback([a] { run_generate(*a); });
 

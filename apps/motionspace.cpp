@@ -30,6 +30,7 @@ int main(int argc, char** argv) {
   motionspace::cli::add_bench_commands(app);
   motionspace::cli::add_demo_command(app);
   motionspace::cli::add_view_command(app);
+  motionspace::cli::add_export_commands(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

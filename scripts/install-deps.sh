@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Installs the Debian packages motionspace builds with and the pinned npm packages of web/; does
-# nothing when all are present.
+# nothing when all are present. `install-deps.sh --tests` adds what only the tests use (Blender).
 set -euo pipefail
 packages=(
   build-essential cmake ninja-build pkg-config
@@ -20,6 +20,10 @@ packages=(
   libnanoflann-dev                           # exact k-d tree nearest neighbours (Chamfer in completion)
   chromium                                   # the viewer's test in a real browser (headless; python/tests/test_viewer.py)
 )
+# With --tests (scripts/test.sh): what only the tests need; the demo does without.
+if [ "${1:-}" = "--tests" ]; then
+  packages+=(blender)                        # Blender imports our glb and BVH headless (python/tests/test_blender.py)
+fi
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -207,26 +207,30 @@ torch::Tensor meshes(MotionSpace& s, const py::dict& motion, const py::object& b
 
 /// Writes a motion dict on `body` as the CLI writes motions (`write_motions`). @return the paths
 std::vector<std::string> write_on(BodyModelImpl& body, const std::string& out, const py::dict& motion, const py::object& betas,
-                                  const std::string& prefix, bool glb, const std::string& mesh_format, double fps) {
+                                  const std::string& prefix, bool glb, const std::string& mesh_format, double fps, bool bvh,
+                                  const std::string& bvh_unit) {
   const DecodedMotion m = motion_from(motion);
   const py::object b = betas.is_none() && motion.contains("betas") ? py::object(motion["betas"]) : betas;
   MotionOutputOptions o;
   o.glb = glb;
   o.meshes = mesh_format;
   o.fps = fps;
+  o.bvh = bvh;
+  o.bvh_format.unit = bvh_unit;
   if (!mesh_format.empty() && mesh_format != "obj" && mesh_format != "ply") throw py::value_error("write: meshes must be '', 'obj' or 'ply', got '" + mesh_format + "'");
+  if (bvh_unit != "m" && bvh_unit != "cm") throw py::value_error("write: bvh_unit must be 'm' or 'cm', got '" + bvh_unit + "'");
   torch::NoGradGuard no_grad;
   return write_motions(out, prefix, {m.theta.detach(), m.gamma.detach(), m.tau.detach()}, betas_for(body, b, m.theta.size(0)).cpu(), {}, body, o);
 }
 
 std::vector<std::string> write(MotionSpace& s, const std::string& out, const py::dict& motion, const py::object& betas, const std::string& prefix,
-                               bool glb, const std::string& mesh_format, double fps) {
-  return write_on(*s.body, out, motion, betas, prefix, glb, mesh_format, fps);
+                               bool glb, const std::string& mesh_format, double fps, bool bvh, const std::string& bvh_unit) {
+  return write_on(*s.body, out, motion, betas, prefix, glb, mesh_format, fps, bvh, bvh_unit);
 }
 
 /// `out` given: writes the motions of `d` as `write` does (npz + glb per motion) and lists the files in d["files"].
 py::dict written_if_asked(MotionSpace& s, py::dict d, const py::object& out, const std::string& prefix) {
-  if (!out.is_none()) d["files"] = write(s, py::str(out), d, py::none(), prefix, true, "", 30.0);
+  if (!out.is_none()) d["files"] = write(s, py::str(out), d, py::none(), prefix, true, "", 30.0, false, "m");
   return d;
 }
 
@@ -430,9 +434,10 @@ Foot plausibility of a motion dict, as `motionspace eval plausibility` measures 
       .def_property_readonly("prior", [](const MotionSpace& s) { return s.trained.prior.description(); },
                              "What sample() draws z from: the run's fitted mixture (RUN/prior.npz) or N(0, I).")
       .def("write", &write, py::arg("out"), py::arg("motion"), py::arg("betas") = py::none(), py::arg("prefix") = "motion", py::arg("glb") = true,
-           py::arg("meshes") = "", py::arg("fps") = 30.0, R"doc(
-Writes OUT/PREFIX_000.npz (AMASS-style), .glb (animated, skinned) and optionally every anchor mesh
-(meshes='obj' or 'ply') per motion, as the CLI does. Returns the paths.)doc")
+           py::arg("meshes") = "", py::arg("fps") = 30.0, py::arg("bvh") = false, py::arg("bvh_unit") = "m", R"doc(
+Writes OUT/PREFIX_000.npz (AMASS-style), .glb (animated, skinned), with bvh=True .bvh (the body's
+skeleton, SMPL joint names, ZXY Euler angles, played back at fps; bvh_unit 'm' or 'cm') and
+optionally every anchor mesh (meshes='obj' or 'ply') per motion, as the CLI does. Returns the paths.)doc")
       .def(
           "complete",
           [](MotionSpace& s, const py::object& scans, const py::object& markers, const py::object& marker_vertices, const py::object& frames,
@@ -478,16 +483,16 @@ flag, type, default, min, max, range, choices and help.)doc");
   m.def(
       "write_motions",
       [](const std::string& out, const py::dict& motion, const py::object& body, const py::object& betas, const std::string& prefix, bool glb,
-         const std::string& meshes, double fps) {
+         const std::string& meshes, double fps, bool bvh, const std::string& bvh_unit) {
         BodyModel b = to_body(body);
-        return write_on(*b, out, motion, betas, prefix, glb, meshes, fps);
+        return write_on(*b, out, motion, betas, prefix, glb, meshes, fps, bvh, bvh_unit);
       },
       py::arg("out"), py::arg("motion"), py::arg("body") = "procedural", py::arg("betas") = py::none(), py::arg("prefix") = "motion",
-      py::arg("glb") = true, py::arg("meshes") = "", py::arg("fps") = 30.0, R"doc(
+      py::arg("glb") = true, py::arg("meshes") = "", py::arg("fps") = 30.0, py::arg("bvh") = false, py::arg("bvh_unit") = "m", R"doc(
 Writes a motion dict (theta [S,N,24,6], gamma [S,N,3], tau [S,N], betas) on any 24-joint body as the
 CLI writes motions: OUT/PREFIX_000.npz (AMASS-style), .glb (animated, skinned: the four largest
-skinning weights per vertex, renormalised, keys at the anchors' τ), optionally anchor meshes.
-Returns the paths.)doc");
+skinning weights per vertex, renormalised, keys at the anchors' τ), with bvh=True .bvh, optionally
+anchor meshes. Returns the paths.)doc");
   bind_sequence(space_class);
   m.def("generation_score", &generation_of, py::arg("train"), py::arg("real"), py::arg("samples"), py::arg("feature_dims") = 32,
         py::arg("neighbours") = 3, R"doc(

@@ -149,4 +149,27 @@ torch::Tensor rotation_between(const torch::Tensor& a, const torch::Tensor& b) {
 
 torch::Tensor z_up_to_y_up() { return torch::tensor({1.f, 0.f, 0.f, 0.f, 0.f, 1.f, 0.f, -1.f, 0.f}).view({3, 3}); }
 
+torch::Tensor matrix_to_euler_zxy(const torch::Tensor& R) {
+  TORCH_CHECK(R.dim() >= 2 && R.size(-1) == 3 && R.size(-2) == 3, "matrix_to_euler_zxy: expected [...,3,3], got ", R.sizes());
+  auto at = [&](int64_t i, int64_t j) { return R.select(-2, i).select(-1, j); };
+  // R = R_Z(a)R_X(b)R_Y(c) has R21 = sin b, R01 = −sin a cos b, R11 = cos a cos b,
+  // R20 = −cos b sin c, R22 = cos b cos c; at cos b = 0 only a + c (or a − c) is defined.
+  auto cos_b = torch::sqrt(at(0, 1).pow(2) + at(1, 1).pow(2));
+  auto b = torch::atan2(at(2, 1), cos_b);
+  auto locked = cos_b < 1e-6;
+  auto a = torch::where(locked, torch::atan2(at(1, 0), at(0, 0)), torch::atan2(-at(0, 1), at(1, 1)));
+  auto c = torch::where(locked, torch::zeros_like(b), torch::atan2(-at(2, 0), at(2, 2)));
+  return torch::stack({a, b, c}, -1);
+}
+
+torch::Tensor euler_zxy_to_matrix(const torch::Tensor& angles) {
+  TORCH_CHECK(angles.dim() >= 1 && angles.size(-1) == 3, "euler_zxy_to_matrix: expected [...,3], got ", angles.sizes());
+  auto about = [&](int64_t axis, int64_t component) {
+    auto aa = torch::zeros_like(angles);
+    aa.select(-1, axis).copy_(angles.select(-1, component));
+    return axis_angle_to_matrix(aa);
+  };
+  return torch::matmul(torch::matmul(about(2, 0), about(0, 1)), about(1, 2));
+}
+
 }  // namespace motionspace

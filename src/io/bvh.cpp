@@ -2,7 +2,11 @@
 
 #include <charconv>
 #include <cmath>
+#include <iterator>
 #include <limits>
+#include <stdexcept>
+
+#include <fmt/format.h>
 
 #include "motionspace/io/atomic_file.h"
 #include "motionspace/io/parse_error.h"
@@ -220,5 +224,89 @@ BvhFile parse_bvh(std::string_view text, const std::string& path) {
 }
 
 BvhFile load_bvh(const std::string& path) { return parse_bvh(read_file(path), path); }
+
+namespace {
+
+constexpr const char* kChannelNames[] = {"Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation"};
+
+/// What `format_bvh` needs of a file: one root first, parents before children, End Sites without
+/// channels or children, the joints' channel columns in joint order, T·C frame values.
+void check_writable(const BvhFile& bvh) {
+  auto fail = [](const std::string& what) { throw std::invalid_argument("format_bvh: " + what); };
+  if (bvh.joints.empty() || bvh.joints[0].parent != -1) fail("the first joint must be the root (parent -1)");
+  int column = 0;
+  for (size_t j = 0; j < bvh.joints.size(); ++j) {
+    const auto& joint = bvh.joints[j];
+    if (j > 0 && (joint.parent < 0 || static_cast<size_t>(joint.parent) >= j))
+      fail(fmt::format("joint {} ('{}'): parent {} must be an earlier joint", j, joint.name, joint.parent));
+    if (j > 0 && bvh.joints[static_cast<size_t>(joint.parent)].end_site) fail(fmt::format("joint {} ('{}'): an End Site cannot have children", j, joint.name));
+    if (joint.end_site && !joint.channels.empty()) fail(fmt::format("End Site {} ('{}') has channels", j, joint.name));
+    if (!joint.end_site && joint.first_channel != column) fail(fmt::format("joint {} ('{}'): first channel {}, expected {}", j, joint.name, joint.first_channel, column));
+    column += static_cast<int>(joint.channels.size());
+  }
+  if (column != bvh.num_channels) fail(fmt::format("the joints have {} channels, num_channels is {}", column, bvh.num_channels));
+  if (bvh.num_frames < 1 || bvh.frames.size() != static_cast<size_t>(bvh.num_frames) * static_cast<size_t>(bvh.num_channels))
+    fail(fmt::format("expected {} frames × {} channels of motion data, got {} values", bvh.num_frames, bvh.num_channels, bvh.frames.size()));
+  if (!(bvh.frame_time > 0) || !std::isfinite(bvh.frame_time)) fail(fmt::format("frame time must be positive, got {}", bvh.frame_time));
+}
+
+/// The HIERARCHY section: the joints depth first, which must be their order in `bvh.joints`.
+void format_hierarchy(const BvhFile& bvh, fmt::memory_buffer& out) {
+  const size_t J = bvh.joints.size();
+  std::vector<std::vector<size_t>> children(J);
+  for (size_t j = 1; j < J; ++j) children[static_cast<size_t>(bvh.joints[j].parent)].push_back(j);
+  struct Open {
+    size_t joint, next_child;
+  };
+  std::vector<Open> open;
+  size_t expected = 0;
+  auto begin_joint = [&](size_t j) {
+    if (j != expected++) throw std::invalid_argument(fmt::format("format_bvh: joint {} ('{}') is not in depth-first order", j, bvh.joints[j].name));
+    const auto& joint = bvh.joints[j];
+    const std::string indent(open.size(), '\t');
+    const char* keyword = j == 0 ? "ROOT " : joint.end_site ? "End Site" : "JOINT ";
+    fmt::format_to(std::back_inserter(out), "{}{}{}\n{}{{\n", indent, keyword, joint.end_site ? "" : joint.name, indent);
+    fmt::format_to(std::back_inserter(out), "{}\tOFFSET {:.6f} {:.6f} {:.6f}\n", indent, joint.offset[0], joint.offset[1], joint.offset[2]);
+    if (!joint.end_site) {
+      fmt::format_to(std::back_inserter(out), "{}\tCHANNELS {}", indent, joint.channels.size());
+      for (auto c : joint.channels) fmt::format_to(std::back_inserter(out), " {}", kChannelNames[static_cast<int>(c)]);
+      fmt::format_to(std::back_inserter(out), "\n");
+    }
+    open.push_back({j, 0});
+  };
+  begin_joint(0);
+  while (!open.empty()) {
+    Open& top = open.back();
+    if (top.next_child < children[top.joint].size()) {
+      begin_joint(children[top.joint][top.next_child++]);
+    } else {
+      fmt::format_to(std::back_inserter(out), "{}}}\n", std::string(open.size() - 1, '\t'));
+      open.pop_back();
+    }
+  }
+  if (expected != J) throw std::invalid_argument(fmt::format("format_bvh: {} of {} joints are not reached from the root", J - expected, J));
+}
+
+}  // namespace
+
+std::string format_bvh(const BvhFile& bvh) {
+  check_writable(bvh);
+  fmt::memory_buffer out;
+  fmt::format_to(std::back_inserter(out), "HIERARCHY\n");
+  format_hierarchy(bvh, out);
+  fmt::format_to(std::back_inserter(out), "MOTION\nFrames: {}\nFrame Time: {:.9f}\n", bvh.num_frames, bvh.frame_time);
+  const size_t C = static_cast<size_t>(bvh.num_channels);
+  for (size_t t = 0; t < static_cast<size_t>(bvh.num_frames); ++t) {
+    for (size_t c = 0; c < C; ++c) {
+      const double v = bvh.frames[t * C + c];
+      if (!std::isfinite(v)) throw std::invalid_argument(fmt::format("format_bvh: frame {} channel {} is {}", t, c, v));
+      fmt::format_to(std::back_inserter(out), c == 0 ? "{:.6f}" : " {:.6f}", v);
+    }
+    out.push_back('\n');
+  }
+  return fmt::to_string(out);
+}
+
+void save_bvh(const std::string& path, const BvhFile& bvh) { write_file_atomically(path, format_bvh(bvh)); }
 
 }  // namespace motionspace

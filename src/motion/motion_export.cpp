@@ -5,7 +5,9 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
+#include <stdexcept>
 
+#include "motionspace/body/smpl_skeleton.h"
 #include "motionspace/geometry/rotation.h"
 #include "motionspace/io/atomic_file.h"
 #include "motionspace/io/mesh_io.h"
@@ -47,7 +49,120 @@ int add_accessor(tinygltf::Model& m, const torch::Tensor& t_in, int component, i
   return static_cast<int>(m.accessors.size() - 1);
 }
 
+constexpr double kRadiansToDegrees = 57.29577951308232;
+
+/// SMPL's joints in depth-first order (children in index order): the order a BVH lists them in.
+std::vector<int64_t> depth_first_joints() {
+  std::vector<int64_t> order, open = {0};
+  while (!open.empty()) {
+    const int64_t j = open.back();
+    open.pop_back();
+    order.push_back(j);
+    for (int64_t c = kSmplJoints - 1; c > j; --c)
+      if (kSmplParents[static_cast<size_t>(c)] == j) open.push_back(c);
+  }
+  return order;
+}
+
+/// Adds 2π·k to each frame's angle so that no step between frames exceeds π (the rotation is the
+/// same, and tools that interpolate the channels do not spin). @param[in] angle [T,K] @return [T,K]
+torch::Tensor unwrap_columns(const torch::Tensor& angle) {
+  if (angle.size(0) < 2) return angle.clone();
+  auto step = angle.narrow(0, 1, angle.size(0) - 1) - angle.narrow(0, 0, angle.size(0) - 1);
+  auto turns = torch::round(step / (2 * M_PI));
+  return angle - 2 * M_PI * torch::cat({torch::zeros_like(angle.narrow(0, 0, 1)), turns.cumsum(0)});
+}
+
+/// The BVH hierarchy of the 24 SMPL joints in `order` with OFFSETs from the rest joints. @param[in] J_rest [24,3] in the file's unit
+std::vector<BvhJoint> smpl_bvh_hierarchy(const std::vector<int64_t>& order, const torch::Tensor& J_rest) {
+  std::vector<int64_t> position_of(kSmplJoints);
+  for (size_t k = 0; k < order.size(); ++k) position_of[static_cast<size_t>(order[k])] = static_cast<int64_t>(k);
+  auto offset_of = [&](int64_t j, int64_t parent, double scale) {
+    auto d = (J_rest[j] - J_rest[parent]).to(torch::kDouble) * scale;
+    return std::array<double, 3>{d[0].item<double>(), d[1].item<double>(), d[2].item<double>()};
+  };
+  const std::vector<BvhChannel> rotation = {BvhChannel::kZrotation, BvhChannel::kXrotation, BvhChannel::kYrotation};
+  std::vector<BvhJoint> joints;
+  int column = 0;
+  for (const int64_t j : order) {
+    BvhJoint joint;
+    joint.name = kSmplJointNames[static_cast<size_t>(j)];
+    const int parent = kSmplParents[static_cast<size_t>(j)];
+    if (parent >= 0) {
+      joint.parent = static_cast<int>(position_of[static_cast<size_t>(parent)]);
+      joint.offset = offset_of(j, parent, 1.0);
+      joint.channels = rotation;
+    } else {
+      joint.channels = {BvhChannel::kXposition, BvhChannel::kYposition, BvhChannel::kZposition};
+      joint.channels.insert(joint.channels.end(), rotation.begin(), rotation.end());
+    }
+    joint.first_channel = column;
+    column += static_cast<int>(joint.channels.size());
+    joints.push_back(joint);
+  }
+  return joints;
+}
+
+/// `hierarchy` with an End Site after each leaf, half the leaf's bone beyond it; parents reindexed.
+std::vector<BvhJoint> with_end_sites(const std::vector<BvhJoint>& hierarchy) {
+  std::vector<bool> has_child(hierarchy.size(), false);
+  for (const auto& j : hierarchy)
+    if (j.parent >= 0) has_child[static_cast<size_t>(j.parent)] = true;
+  std::vector<BvhJoint> out;
+  std::vector<int> new_index(hierarchy.size());
+  for (size_t i = 0; i < hierarchy.size(); ++i) {
+    BvhJoint joint = hierarchy[i];
+    if (joint.parent >= 0) joint.parent = new_index[static_cast<size_t>(joint.parent)];
+    new_index[i] = static_cast<int>(out.size());
+    out.push_back(joint);
+    if (has_child[i]) continue;
+    BvhJoint end;
+    end.name = joint.name + "_end";
+    end.parent = new_index[i];
+    end.end_site = true;
+    end.first_channel = joint.first_channel + static_cast<int>(joint.channels.size());
+    for (int k = 0; k < 3; ++k) end.offset[static_cast<size_t>(k)] = 0.5 * joint.offset[static_cast<size_t>(k)];
+    out.push_back(end);
+  }
+  return out;
+}
+
 }  // namespace
+
+void BvhExportOptions::validate() const {
+  if (unit != "m" && unit != "cm") throw std::invalid_argument("BvhExportOptions.unit: expected 'm' or 'cm', got '" + unit + "'");
+}
+
+BvhFile motion_to_bvh(BodyModelImpl& body, const RawMotion& motion, const BvhExportOptions& options) {
+  options.validate();
+  motion.validate("motion_to_bvh");
+  TORCH_CHECK(body.num_joints() == kSmplJoints && motion.poses.size(1) == kSmplJoints, "motion_to_bvh: expected a 24-joint body and poses [T,24,3], got ",
+              body.num_joints(), " joints and poses ", motion.poses.sizes());
+  torch::NoGradGuard no_grad;
+  const double scale = options.unit == "cm" ? 100.0 : 1.0;
+  const int64_t T = motion.num_frames();
+  auto betas = motion.betas.to(body.device()).unsqueeze(0).narrow(1, 0, std::min<int64_t>(motion.betas.size(0), body.num_betas()));
+  auto J_rest = (body.rest_joints(betas)[0].to(torch::kCPU, torch::kDouble) * scale).contiguous();  // [24,3]
+  const auto order = depth_first_joints();
+  BvhFile bvh;
+  bvh.joints = with_end_sites(smpl_bvh_hierarchy(order, J_rest));
+  bvh.num_channels = 3 + 3 * kSmplJoints;
+  bvh.num_frames = T;
+  bvh.frame_time = 1.0 / motion.fps;
+  // One row per frame: root position, then Z, X, Y angles per joint in file order.
+  auto order_t = torch::tensor(order, torch::kLong);
+  auto angles = matrix_to_euler_zxy(axis_angle_to_matrix(motion.poses.to(torch::kCPU, torch::kDouble).index_select(1, order_t)));  // [T,24,3]
+  angles.select(2, 0).copy_(unwrap_columns(angles.select(2, 0)));
+  angles.select(2, 2).copy_(unwrap_columns(angles.select(2, 2)));
+  auto root = motion.trans.to(torch::kCPU, torch::kDouble) * scale + J_rest[0];  // [T,3]
+  auto rows = torch::cat({root, (angles * kRadiansToDegrees).reshape({T, -1})}, 1).contiguous();
+  bvh.frames.assign(rows.data_ptr<double>(), rows.data_ptr<double>() + rows.numel());
+  return bvh;
+}
+
+void write_bvh(const std::string& path, BodyModelImpl& body, const RawMotion& motion, const BvhExportOptions& options) {
+  save_bvh(path, motion_to_bvh(body, motion, options));
+}
 
 void write_amass_npz(const std::string& path, const AnchoredMotion& motion, double fps) {
   auto played = playback(motion, fps);
@@ -191,6 +306,10 @@ std::vector<std::string> write_motions(const std::string& dir, const std::string
       write_glb(stem + ".glb", body, a, base);
       wrote.push_back(stem + ".glb");
     }
+    if (o.bvh) {
+      write_bvh(stem + ".bvh", body, playback(a, o.fps), o.bvh_format);
+      wrote.push_back(stem + ".bvh");
+    }
     if (!o.meshes.empty()) {
       torch::NoGradGuard no_grad;
       const auto dev = body.device();
@@ -209,7 +328,7 @@ std::vector<std::string> write_motions(const std::string& dir, const std::string
 }
 
 std::vector<std::string> write_recording(const std::string& dir, const std::string& stem, const RawMotion& motion, BodyModelImpl& body,
-                                         bool glb) {
+                                         bool glb, bool bvh) {
   std::filesystem::create_directories(dir);
   const auto frames = frames_as_anchors(motion);
   std::vector<std::string> wrote = {(std::filesystem::path(dir) / (stem + ".npz")).string()};
@@ -217,6 +336,10 @@ std::vector<std::string> write_recording(const std::string& dir, const std::stri
   if (glb) {
     wrote.push_back((std::filesystem::path(dir) / (stem + ".glb")).string());
     write_glb(wrote.back(), body, frames, stem);
+  }
+  if (bvh) {
+    wrote.push_back((std::filesystem::path(dir) / (stem + ".bvh")).string());
+    write_bvh(wrote.back(), body, motion);
   }
   return wrote;
 }

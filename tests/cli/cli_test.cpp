@@ -11,6 +11,7 @@
 
 #include <sstream>
 
+#include "motionspace/io/bvh.h"
 #include "motionspace/io/npz.h"
 #include "motionspace/model/latent_sequence.h"
 #include "cli_process.h"
@@ -191,6 +192,21 @@ TEST(Cli, TrainThenUseTheSpace) {
   ASSERT_EQ(r.code, 0) << r.output;
   EXPECT_TRUE(std::ifstream(dir + "/samples/sample_001.glb").good());
   EXPECT_TRUE(std::ifstream(dir + "/samples/sample_000_anchors/anchor_019.obj").good());
+  // BVH: written beside the sample, or afterwards from its npz on the run's body: the same file.
+  r = run("sample --model " + dir + "/run --count 1 --betas 1,0.5 --no-glb --bvh --bvh-unit cm --out " + dir + "/bvh_samples");
+  ASSERT_EQ(r.code, 0) << r.output;
+  r = run("export bvh --in " + dir + "/bvh_samples/sample_000.npz --model " + dir + "/run --unit cm --out " + dir + "/exported.bvh");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("wrote " + dir + "/exported.bvh"), std::string::npos) << r.output;
+  {
+    const auto beside = load_bvh(dir + "/bvh_samples/sample_000.bvh"), exported = load_bvh(dir + "/exported.bvh");
+    ASSERT_EQ(beside.frames.size(), exported.frames.size());
+    EXPECT_EQ(beside.joint_names(), exported.joint_names());
+    double worst = 0;
+    for (size_t i = 0; i < beside.frames.size(); ++i) worst = std::max(worst, std::abs(beside.frames[i] - exported.frames[i]));
+    EXPECT_LT(worst, 1e-2);  // degrees or cm: the npz holds the same playback
+  }
+  expect_error("export bvh --in " + dir + "/bvh_samples/sample_000.npz --unit inch --out " + dir + "/x.bvh", {"--unit", "inch"});
   r = run("interpolate --model " + dir + "/run --data " + dir + "/a.npz --from 0 --to 1 --steps 3 --out " + dir + "/interp");
   ASSERT_EQ(r.code, 0) << r.output;
   EXPECT_NE(r.output.find("durations (s):"), std::string::npos);

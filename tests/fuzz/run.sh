@@ -35,7 +35,7 @@ for p in "${pids[@]}"; do wait "$p"; done
 link_libs=("$build/libmotionspace.a" -ltorch -ltorch_cpu -lc10 -lzip -lz -lfmt -lOSMesa -ldnnl -l:libgomp.so.1 -lpthread -ldl)
 "$clangxx" "${flags[@]}" -fsanitize=fuzzer "$out/obj/harness.o" "$out"/obj/io_*.o "$out/obj/train_trainer.o" "${link_libs[@]}" -o "$out/file_fuzz"
 "$clangxx" -std=c++17 -O1 -g -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined -I"$root/include" \
-  "$here/bvh_fuzz.cpp" "$root/src/io/bvh.cpp" "$root/src/io/parse_error.cpp" "$root/src/io/atomic_file.cpp" -o "$out/bvh_fuzz"
+  "$here/bvh_fuzz.cpp" "$root/src/io/bvh.cpp" "$root/src/io/parse_error.cpp" "$root/src/io/atomic_file.cpp" -lfmt -o "$out/bvh_fuzz"
 
 # 2. Seed corpora from the test data: files the CLI writes, and small hand-made ones.
 seeds=$out/seeds

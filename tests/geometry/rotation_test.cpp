@@ -108,5 +108,32 @@ TEST(Rotation, RotationBetweenTurnsOneDirectionIntoTheOther) {
   EXPECT_LT(max_abs_diff(torch::matmul(C, torch::tensor({0.f, 1.f, 0.f})), torch::tensor({0.f, 0.f, -1.f})), 1e-7);
 }
 
+TEST(Rotation, EulerZxyRoundTripsAndMatchesTheAxisProduct) {
+  auto R = axis_angle_to_matrix(test_rotations());
+  auto angles = matrix_to_euler_zxy(R);
+  EXPECT_LT(max_abs_diff(euler_zxy_to_matrix(angles), R), 1e-9);
+  EXPECT_LE(angles.select(1, 1).abs().max().item<double>(), kPi / 2 + 1e-12);
+  // R_Z(a)·R_X(b)·R_Y(c) term by term, and single-axis rotations give their own angle.
+  auto abc = torch::tensor({{0.3, -0.7, 1.9}}, torch::kDouble);
+  auto about = [](int axis, double angle) {
+    auto aa = torch::zeros({1, 3}, torch::kDouble);
+    aa[0][axis] = angle;
+    return axis_angle_to_matrix(aa);
+  };
+  auto product = torch::matmul(torch::matmul(about(2, 0.3), about(0, -0.7)), about(1, 1.9));
+  EXPECT_LT(max_abs_diff(euler_zxy_to_matrix(abc), product), 1e-12);
+  EXPECT_LT(max_abs_diff(matrix_to_euler_zxy(product), abc), 1e-9);
+  EXPECT_NEAR(matrix_to_euler_zxy(about(1, -2.5))[0][2].item<double>(), -2.5, 1e-12);
+}
+
+TEST(Rotation, EulerZxyAtGimbalLockKeepsTheRotation) {
+  // b = ±90°: only a ± c is defined; the decomposition sets c = 0 and keeps R.
+  auto locked = torch::tensor({{0.4, kPi / 2, 0.9}, {-1.2, -kPi / 2, 0.5}, {0.0, kPi / 2 - 1e-8, 0.0}}, torch::kDouble);
+  auto R = euler_zxy_to_matrix(locked);
+  auto angles = matrix_to_euler_zxy(R);
+  EXPECT_LT(max_abs_diff(euler_zxy_to_matrix(angles), R), 1e-7);
+  EXPECT_TRUE(angles.isfinite().all().item<bool>());
+}
+
 }  // namespace
 }  // namespace motionspace

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <stdexcept>
 
 #include "motionspace/data/bvh_retarget.h"
 #include "motionspace/geometry/rotation.h"
@@ -113,6 +114,51 @@ Frame Time: 0.1
 )";
   auto k3 = bvh_forward_kinematics(parse_bvh(zup), 1.0, "z");
   EXPECT_LT(test::max_abs_diff(k3.positions[0][1], torch::tensor({0.0f, 1.0f, 0.0f})), 1e-6);
+}
+
+TEST(Bvh, WrittenTextParsesBackToTheSameFile) {
+  const auto bvh = parse_bvh(kTwoJoints, "two.bvh");
+  const auto again = parse_bvh(format_bvh(bvh), "again.bvh");
+  ASSERT_EQ(again.joints.size(), bvh.joints.size());
+  for (size_t j = 0; j < bvh.joints.size(); ++j) {
+    EXPECT_EQ(again.joints[j].name, bvh.joints[j].name);
+    EXPECT_EQ(again.joints[j].parent, bvh.joints[j].parent);
+    EXPECT_EQ(again.joints[j].end_site, bvh.joints[j].end_site);
+    EXPECT_EQ(again.joints[j].channels, bvh.joints[j].channels);
+    EXPECT_EQ(again.joints[j].offset, bvh.joints[j].offset);
+  }
+  EXPECT_EQ(again.num_frames, bvh.num_frames);
+  EXPECT_NEAR(again.frame_time, bvh.frame_time, 1e-12);
+  EXPECT_EQ(again.frames, bvh.frames);
+  // Two siblings: the second child of the root after the first child's subtree.
+  auto siblings = bvh;
+  BvhJoint arm;
+  arm.name = "Arm";
+  arm.parent = 0;
+  arm.offset = {10, 0, 0};
+  arm.channels = {BvhChannel::kYrotation};
+  arm.first_channel = 10;
+  siblings.joints.push_back(arm);
+  siblings.num_channels = 11;
+  siblings.frames = {1, 2, 3, 0, 0, 0, 0, 10, 0, 0, 45.25, 4, 5, 6, 90, 0, 0, 0, 20, 0, 90, -7.5};
+  const auto text = format_bvh(siblings);
+  const auto parsed = parse_bvh(text, "siblings.bvh");
+  ASSERT_EQ(parsed.joint_names(), (std::vector<std::string>{"Hips", "Spine", "Arm"}));
+  EXPECT_EQ(parsed.joints[3].parent, 0);
+  EXPECT_EQ(parsed.frames, siblings.frames);
+}
+
+TEST(Bvh, WriterRefusesFilesItCannotWriteFaithfully) {
+  auto bvh = parse_bvh(kTwoJoints, "two.bvh");
+  auto short_frames = bvh;
+  short_frames.frames.pop_back();
+  EXPECT_THROW(format_bvh(short_frames), std::invalid_argument);
+  auto nan = bvh;
+  nan.frames[3] = std::nan("");
+  EXPECT_THROW(format_bvh(nan), std::invalid_argument);
+  auto later_parent = bvh;
+  later_parent.joints[1].parent = 2;
+  EXPECT_THROW(format_bvh(later_parent), std::invalid_argument);
 }
 
 TEST(Bvh, DetectsUnitsFromSkeletonHeight) {

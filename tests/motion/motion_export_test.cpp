@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 #include <tiny_gltf.h>
 
+#include "motionspace/body/smpl_skeleton.h"
+#include "motionspace/data/bvh_retarget.h"
 #include "motionspace/data/synthetic_locomotion.h"
 #include "motionspace/geometry/rotation.h"
 #include "motionspace/io/npz.h"
@@ -56,6 +58,74 @@ TEST(MotionExport, GlbLoadsBackAsASkinnedAnimation) {
   const auto& prim = model.meshes[0].primitives[0];
   EXPECT_EQ(model.accessors[static_cast<size_t>(prim.attributes.at("POSITION"))].count, static_cast<size_t>(body->num_vertices()));
   EXPECT_EQ(model.accessors[static_cast<size_t>(prim.indices)].count, static_cast<size_t>(body->faces().numel()));
+}
+
+/// A played-back walk on a shaped body, turned so that its heading covers every angle, and posed
+/// far from the rest pose (a spin about Y of up to 2π over the motion, large arm rotations).
+RawMotion turning_walk() {
+  auto walk = playback(one_walk(), 30.0);
+  const int64_t T = walk.num_frames();
+  auto spin = torch::linspace(0, 2 * M_PI, T).unsqueeze(1) * torch::tensor({{0.0, 1.0, 0.0}});
+  auto R = axis_angle_to_matrix(walk.poses);
+  R.select(1, 0).copy_(torch::matmul(axis_angle_to_matrix(spin), R.select(1, 0)));
+  R.select(1, 16).copy_(torch::matmul(axis_angle_to_matrix(torch::tensor({0.3, 0.2, 1.4}).expand({T, 3})), R.select(1, 16)));
+  walk.poses = matrix_to_axis_angle(R);
+  walk.betas = torch::tensor({1.5, -1.0, 0.5, 0.0, 0.3, 0.0, 0.0, 0.0, 0.0, 0.0});
+  return walk;
+}
+
+TEST(MotionExport, BvhJointsMatchTheBodyWithinAMillimetre) {
+  auto& body = *test::procedural_body();
+  const auto motion = turning_walk();
+  const int64_t T = motion.num_frames();
+  auto betas = motion.betas.narrow(0, 0, std::min<int64_t>(10, body.num_betas())).unsqueeze(0).expand({T, -1});
+  auto ours = body.posed_joints(betas, axis_angle_to_matrix(motion.poses), motion.trans);  // [T,24,3]
+  for (const std::string unit : {"m", "cm"}) {
+    BvhExportOptions o;
+    o.unit = unit;
+    const auto dir = test::temp_dir("bvh_" + unit);
+    write_bvh(dir + "/walk.bvh", body, motion, o);
+    const auto bvh = load_bvh(dir + "/walk.bvh");
+    EXPECT_EQ(bvh.num_frames, T);
+    EXPECT_NEAR(bvh.fps(), 30.0, 1e-6);
+    ASSERT_EQ(bvh.joint_names().size(), 24u);
+    EXPECT_EQ(bvh.joints.size(), 24u + 5u);  // End Sites beyond the head, both hands and both feet
+    const auto fk = bvh_forward_kinematics(bvh, unit == "cm" ? 0.01 : 1.0);
+    double worst = 0;
+    for (int j = 0; j < kSmplJoints; ++j) {
+      const int k = bvh.find(kSmplJointNames[static_cast<size_t>(j)]);
+      ASSERT_GE(k, 0) << kSmplJointNames[static_cast<size_t>(j)];
+      worst = std::max(worst, test::max_abs_diff(fk.positions.select(1, k), ours.select(1, j)));
+    }
+    EXPECT_LT(worst, 1e-3) << unit;
+  }
+  // Z and Y angles are unwrapped: the root turns through 360° without a jump between frames.
+  const auto bvh = motion_to_bvh(body, motion);
+  double largest_step = 0;
+  for (int64_t t = 1; t < T; ++t)
+    for (int c = 3; c < bvh.num_channels; ++c)
+      largest_step = std::max(largest_step, std::abs(bvh.frames[static_cast<size_t>(t * bvh.num_channels + c)] -
+                                                     bvh.frames[static_cast<size_t>((t - 1) * bvh.num_channels + c)]));
+  EXPECT_LT(largest_step, 90.0);
+  BvhExportOptions bad;
+  bad.unit = "inch";
+  EXPECT_THROW(motion_to_bvh(body, motion, bad), std::invalid_argument);
+}
+
+TEST(MotionExport, WriteMotionsAddsBvhWhenAsked) {
+  const auto dir = test::temp_dir("write_bvh");
+  auto m = one_walk();
+  MotionOutputOptions o;
+  o.glb = false;
+  o.bvh = true;
+  o.bvh_format.unit = "cm";
+  const auto wrote = write_motions(dir, "sample", {m.theta.unsqueeze(0), m.gamma.unsqueeze(0), m.tau.unsqueeze(0)}, m.betas.unsqueeze(0), {},
+                                   *test::procedural_body(), o);
+  ASSERT_EQ(wrote, (std::vector<std::string>{dir + "/sample_000.npz", dir + "/sample_000.bvh"}));
+  const auto bvh = load_bvh(dir + "/sample_000.bvh");
+  EXPECT_EQ(bvh.num_frames, playback(m, 30.0).num_frames());
+  EXPECT_GT(detect_bvh_scale(bvh), 0.009);  // centimetres
+  EXPECT_LT(detect_bvh_scale(bvh), 0.011);
 }
 
 }  // namespace

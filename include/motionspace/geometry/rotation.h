@@ -39,6 +39,12 @@ torch::Tensor rotation_about_y(const torch::Tensor& angle);
 /// Minimal rotation turning directions a into b (about a × b; a and b need not be unit).
 /// @param[in] a,b [...,3] @return [...,3,3]
 torch::Tensor rotation_between(const torch::Tensor& a, const torch::Tensor& b);
+/// Euler angles (a, b, c) of R = R_Z(a)·R_X(b)·R_Y(c), the intrinsic ZXY order of BVH's
+/// "Zrotation Xrotation Yrotation" channels: b ∈ [−π/2, π/2], a, c ∈ (−π, π]; at gimbal lock
+/// (|cos b| < 10⁻⁶) c = 0. @param[in] R [...,3,3] @return [...,3] radians
+torch::Tensor matrix_to_euler_zxy(const torch::Tensor& R);
+/// R_Z(a)·R_X(b)·R_Y(c). @param[in] angles [...,3] radians (a, b, c) @return [...,3,3]
+torch::Tensor euler_zxy_to_matrix(const torch::Tensor& angles);
 /// R_c = R_x(−90°), taking Z-up coordinates to Y-up ones: (x, y, z) ↦ (x, z, −y). @return [3,3]
 torch::Tensor z_up_to_y_up();
 

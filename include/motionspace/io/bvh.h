@@ -1,7 +1,7 @@
 #pragma once
 /// @file bvh.h
 /// Biovision Hierarchy (BVH) motion-capture files: a torch-free parser (so the fuzz target in
-/// `tests/fuzz/` builds it alone).
+/// `tests/fuzz/` builds it alone) and its inverse, the writer.
 ///
 /// Supported: any channel order and subset per joint (`Xposition Yposition Zposition Xrotation
 /// Yrotation Zrotation`, in any order, at most one of each), position channels on any joint, End
@@ -52,5 +52,14 @@ BvhFile parse_bvh(std::string_view text, const std::string& path = "");
 
 /// Reads and parses a BVH file. @throws ParseError (also when the file cannot be read)
 BvhFile load_bvh(const std::string& path);
+
+/// BVH text of `bvh`: the hierarchy indented by tabs, one frame per line, numbers with 6 decimals
+/// (1 µm in metres, 10⁻⁶° in angles). `parse_bvh(format_bvh(b))` gives back `b` up to that
+/// rounding. End Sites must follow their parent joint, as `parse_bvh` lists them.
+/// @throws std::invalid_argument on an inconsistent file (parents after children, channel counts)
+std::string format_bvh(const BvhFile& bvh);
+
+/// Writes `format_bvh(bvh)` to `path` atomically.
+void save_bvh(const std::string& path, const BvhFile& bvh);
 
 }  // namespace motionspace
