@@ -1,6 +1,7 @@
 """`motionspace view`: the site plays in a real browser (Debian's chromium, headless, driven by
 puppeteer-core): no console errors, the bodies are drawn, the pose changes between two times of
-the slider, all panels share one canvas and camera. Served by `motionspace view --serve`."""
+the slider, all panels share one canvas and camera, the bodies fill most of the view's height and
+their labels sit under them. Served by `motionspace view --serve`."""
 import json
 import os
 import shutil
@@ -56,6 +57,11 @@ def test_viewer_site_plays_in_chromium(tmp_path, run_dir, anchored_path):
         assert report["errors"] == [], report
         assert report["drawn_pixels"] > 500 and report["changed_pixels"] > 100, report
         assert report["canvases"] == 1 and len(report["panels"]) == 3, report
+        # The camera frames the bodies to fill most of the view's height; labels sit under them.
+        assert report["bodies"]["height_fraction"] > 0.6, report
+        assert [label["text"] for label in report["labels"]] == ["sample_000", "sample_001", "walk_to_run"], report
+        for label in report["labels"]:
+            assert label["body_bottom"] is not None and label["body_bottom"] - 10 < label["top"] < label["body_bottom"] + 80, label
         assert done.returncode == 0, done.stdout + done.stderr
         assert (tmp_path / "viewer.png").stat().st_size > 10_000
     finally:

@@ -88,8 +88,8 @@ void write_box_plot(const std::string& stem, const std::vector<Series>& groups, 
       "$medians using 1:2:3:4:5 with candlesticks lc rgb '#000000' lw 2 notitle, "
       "$outliers using 1:2 with points pt 6 ps 0.6 lc rgb '#d62728' notitle\n",
       quote(title), quote(ylabel), groups.size() + 0.6, xtics, boxes, medians, outliers);
-  run_gnuplot(body, "pngcairo size 900,600 font 'Sans,11'", stem + ".png");
-  run_gnuplot(body, "svg size 900,600 font 'Sans,11'", stem + ".svg");
+  run_gnuplot(body, "pngcairo noenhanced size 900,600 font 'Sans,11'", stem + ".png");
+  run_gnuplot(body, "svg noenhanced size 900,600 font 'Sans,11'", stem + ".svg");
 }
 
 void write_line_plot(const std::string& stem, const std::vector<Series>& lines, const std::string& title, const std::string& xlabel,
@@ -104,8 +104,8 @@ void write_line_plot(const std::string& stem, const std::vector<Series>& lines, 
   }
   const std::string body = fmt::format("set title {}\nset xlabel {}\nset ylabel {}\nset grid\nset key top left\n{}{}\n", quote(title), quote(xlabel),
                                        quote(ylabel), data, plot);
-  run_gnuplot(body, "pngcairo size 900,600 font 'Sans,11'", stem + ".png");
-  run_gnuplot(body, "svg size 900,600 font 'Sans,11'", stem + ".svg");
+  run_gnuplot(body, "pngcairo noenhanced size 900,600 font 'Sans,11'", stem + ".png");
+  run_gnuplot(body, "svg noenhanced size 900,600 font 'Sans,11'", stem + ".svg");
 }
 
 void write_scatter_plot(const std::string& stem, const std::vector<PointSeries>& groups, const std::string& title, const std::string& xlabel,
@@ -123,8 +123,8 @@ void write_scatter_plot(const std::string& stem, const std::vector<PointSeries>&
   }
   const std::string body = fmt::format("set title {}\nset xlabel {}\nset ylabel {}\nset grid\nset key outside right top\n{}{}\n", quote(title),
                                        quote(xlabel), quote(ylabel), data, plot);
-  run_gnuplot(body, "pngcairo size 1000,700 font 'Sans,11'", stem + ".png");
-  run_gnuplot(body, "svg size 1000,700 font 'Sans,11'", stem + ".svg");
+  run_gnuplot(body, "pngcairo noenhanced size 1000,700 font 'Sans,11'", stem + ".png");
+  run_gnuplot(body, "svg noenhanced size 1000,700 font 'Sans,11'", stem + ".svg");
 }
 
 }  // namespace motionspace

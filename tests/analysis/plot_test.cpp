@@ -28,13 +28,15 @@ TEST(TukeyBox, QuartilesWhiskersAndOutliers) {
 TEST(Plot, WritesPngAndSvg) {
   if (!gnuplot_available()) GTEST_SKIP() << "gnuplot not installed (apt-get install gnuplot-nox): skipping";
   const auto dir = test::temp_dir("plot");
-  write_box_plot(dir + "/box", {{"a", {1, 2, 3, 4, 50}}, {"b \"quoted\"", {2, 3, 4}}}, "title", "mm");
+  write_box_plot(dir + "/box", {{"jumping_jacks", {1, 2, 3, 4, 50}}, {"b \"quoted\"", {2, 3, 4}}}, "title", "mm");
   write_line_plot(dir + "/line", {{"x", {1, 2, 3}}, {"y", {3, 2, 1}}}, "t", "frame", "mm", 1.0, 1.0);
   for (const char* f : {"/box.png", "/box.svg", "/line.png", "/line.svg"}) EXPECT_GT(std::filesystem::file_size(dir + f), 1000u) << f;
   std::ifstream svg(dir + "/box.svg");
   std::stringstream ss;
   ss << svg.rdbuf();
   EXPECT_NE(ss.str().find("<svg"), std::string::npos);
+  // Labels print as written: gnuplot's enhanced text would set "jacks" as a subscript.
+  EXPECT_NE(ss.str().find("jumping_jacks"), std::string::npos);
   std::ifstream png(dir + "/box.png", std::ios::binary);
   char magic[4] = {};
   png.read(magic, 4);

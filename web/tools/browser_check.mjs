@@ -1,7 +1,9 @@
 // Drives Debian's chromium headless over a served viewer site and checks what a user would see.
 //   node web/tools/browser_check.mjs URL SCREENSHOT.png
 // Prints one JSON line: console errors, whether the body is drawn, whether the pose changes between
-// two times, whether the panels share the camera; exits 1 when a check fails.
+// two times, whether the panels share the camera, the height of the drawn bodies (the rows of
+// pixels that differ from the background with the grid hidden) as a share of the canvas height,
+// and where the panel labels sit against them; exits 1 when a check fails.
 import puppeteer from "puppeteer-core";
 
 const [url, screenshot] = process.argv.slice(2);
@@ -46,12 +48,41 @@ try {
       if (Math.max(...ra.map((v, j) => Math.abs(v - background[j]))) > 40) ++drawn;
       if (Math.max(...ra.map((v, j) => Math.abs(v - rb[j]))) > 40) ++changed;
     }
+  // The bodies alone: the rows and columns the canvas draws on with the grid hidden.
+  await page.evaluate(() => window.motionspaceViewer.showGrid(false));
+  const bare = await frame(0.45);
+  await page.evaluate(() => window.motionspaceViewer.showGrid(true));
+  let top = bare.h, bottom = -1;
+  for (let y = 0; y < bare.h; ++y)
+    for (let x = 0; x < bare.w; x += 2) {
+      const i = 4 * (y * bare.w + x);
+      if (Math.max(...[0, 1, 2].map((j) => Math.abs(bare.data[i + j] - background[j]))) > 24) { top = Math.min(top, y); bottom = Math.max(bottom, y); break; }
+    }
+  const canvasTop = await page.evaluate(() => document.querySelector("canvas").getBoundingClientRect().top);
+  const scale = bare.h / (await page.evaluate(() => document.querySelector("canvas").getBoundingClientRect().height));
+  // Each label against the body above it: the lowest drawn row within 60 px of the label's centre (legs apart included).
+  const labels = await page.evaluate(() => Array.from(document.querySelectorAll("#labels span"), (s) => {
+    const r = s.getBoundingClientRect();
+    return { text: s.textContent, top: r.top, x: (r.left + r.right) / 2 };
+  }));
+  const canvasLeft = await page.evaluate(() => document.querySelector("canvas").getBoundingClientRect().left);
+  for (const label of labels) {
+    const cx = Math.round((label.x - canvasLeft) * scale);
+    let lowest = -1;
+    for (let y = bare.h - 1; y >= 0 && lowest < 0; --y)
+      for (let x = Math.max(0, cx - 60); x < Math.min(bare.w, cx + 60); ++x) {
+        const i = 4 * (y * bare.w + x);
+        if (Math.max(...[0, 1, 2].map((j) => Math.abs(bare.data[i + j] - background[j]))) > 24) { lowest = y; break; }
+      }
+    label.body_bottom = lowest >= 0 ? lowest / scale + canvasTop : null;
+  }
+  const bodies = { height_fraction: bottom >= top ? (bottom - top + 1) / bare.h : 0, top_px: top / scale + canvasTop, bottom_px: bottom / scale + canvasTop };
   const cameras = await page.evaluate(() => {
     const v = window.motionspaceViewer;
     return { panels: v.panelNames(), cameras: document.querySelectorAll("canvas").length };
   });
   if (screenshot) await page.screenshot({ path: screenshot });
-  const result = { errors, drawn_pixels: drawn, changed_pixels: changed, panels: cameras.panels, canvases: cameras.cameras };
+  const result = { errors, drawn_pixels: drawn, changed_pixels: changed, panels: cameras.panels, canvases: cameras.cameras, bodies, labels };
   console.log(JSON.stringify(result));
   const ok = errors.length === 0 && drawn > 500 && changed > 100 && cameras.cameras === 1 && cameras.panels.length >= 1;
   await browser.close();

@@ -1,7 +1,9 @@
 // motionspace viewer: plays the .glb motions of manifest.json side by side in one scene (so one
 // orbit camera serves every panel), on a ground grid, with a time slider over the decoded
-// timestamps and a "ghost" of the anchor meshes coloured by frame time (viridis, the paper's Fig. 4).
-// URL: ?t=SECONDS&paused=1 opens paused at that time; &k=STEP at an interpolation step.
+// timestamps and, when switched on, a "ghost" of the anchor meshes coloured by frame time (viridis,
+// the paper's Fig. 4), drawn behind the bodies.
+// URL: ?t=SECONDS&paused=1 opens paused at that time; &k=STEP at an interpolation step; &ghost=1 with the ghost;
+// &follow=0 with a camera that stays put (by default it travels with the bodies).
 import * as THREE from "three";
 import { GLTFLoader } from "three/addons/loaders/GLTFLoader.js";
 import { OrbitControls } from "three/addons/controls/OrbitControls.js";
@@ -9,6 +11,8 @@ import * as SkeletonUtils from "three/addons/utils/SkeletonUtils.js";
 
 const kPanelSpacing = 1.4;  // metres between panels along X
 const kGhostCount = 6;      // anchor meshes in the ghost
+const kFillHeight = 0.85;   // share of the view's height the bodies' box fills (its width: at most kFillWidth)
+const kFillWidth = 0.95;
 const params = new URLSearchParams(location.search);
 
 // Viridis at u in [0, 1] (matplotlib's map, 5 stops, linear in between).
@@ -40,15 +44,25 @@ class Panel {
     this.clip = gltf.animations[0];
     this.times = this.clip.tracks[0].times;  // the anchors' τ: the keys sit at the decoded timestamps
     this.duration = this.times[this.times.length - 1];
-    const body = new THREE.MeshStandardMaterial({ color: 0xb8bcc4, metalness: 0, roughness: 0.75 });
+    // Sorted with the ghost (both "transparent", the body at full opacity) and drawn after it, so
+    // the ghost never covers the body.
+    const body = new THREE.MeshStandardMaterial({ color: 0x8fa3c0, metalness: 0, roughness: 0.75, transparent: true, opacity: 1 });
     this.root.traverse((o) => {
       if (!o.isMesh) return;
       if (!o.geometry.attributes.normal) o.geometry.computeVertexNormals();  // our .glb carries positions only
       o.material = body;
+      o.renderOrder = 1;
     });
     this.mixer = new THREE.AnimationMixer(this.root);
     this.mixer.clipAction(this.clip).play();
     this.ghost = this.makeGhost(gltf, x);
+    this.root.traverse((o) => { if (o.isBone && !this.pelvis) this.pelvis = o; });  // the skeleton's root joint
+  }
+  /// How far the body has travelled on the floor from its panel's place: the pelvis' (x − panel x, 0, z).
+  travel() {
+    this.root.updateMatrixWorld(true);
+    const p = this.pelvis.getWorldPosition(new THREE.Vector3());
+    return new THREE.Vector3(p.x - this.root.position.x, 0, p.z);
   }
   /// Copies of the body posed at kGhostCount anchors, coloured by their time, translucent.
   makeGhost(gltf, x) {
@@ -62,7 +76,7 @@ class Panel {
       mixer.setTime(this.times[anchor]);
       const colour = viridis(this.times[anchor] / this.duration);
       const material = new THREE.MeshLambertMaterial({ color: colour, emissive: colour, emissiveIntensity: 0.35, transparent: true, opacity: 0.45, depthWrite: false });
-      copy.traverse((o) => { if (o.isMesh) o.material = material; });
+      copy.traverse((o) => { if (o.isMesh) { o.material = material; o.renderOrder = 0; } });
       group.add(copy);
     }
     return group;
@@ -92,8 +106,9 @@ class Panel {
 
 // columns: side by side, each one motion ({fixed: Panel}) or the steps of an interpolation ({steps: [Panel]}),
 // all step columns switched together by the k slider.
-const state = { columns: [], step: 0, steps: 0, playing: params.get("paused") !== "1", speed: 1, time: Number(params.get("t") || 0), loop: true };
-const ui = Object.fromEntries(["play", "speed", "time", "time-label", "loop", "ghost", "k-control", "k", "k-label", "labels"].map((id) => [id, document.getElementById(id)]));
+const state = { columns: [], step: 0, steps: 0, playing: params.get("paused") !== "1", speed: 1, time: Number(params.get("t") || 0), loop: true,
+                follow: params.get("follow") !== "0", followed: new THREE.Vector3() };
+const ui = Object.fromEntries(["play", "speed", "time", "time-label", "loop", "ghost", "follow", "k-control", "k", "k-label", "labels"].map((id) => [id, document.getElementById(id)]));
 
 function visiblePanels() { return state.columns.map((c) => c.fixed || c.steps[state.step]); }
 function allPanels() { return state.columns.flatMap((c) => (c.fixed ? [c.fixed] : c.steps)); }
@@ -103,6 +118,7 @@ function setTime(t) {
   const d = duration();
   state.time = state.loop ? ((t % d) + d) % d : Math.min(Math.max(t, 0), d);
   for (const p of visiblePanels()) p.setTime(state.time);
+  follow();
   ui.time.max = d;
   ui.time.value = state.time;
   ui["time-label"].textContent = `${state.time.toFixed(3)} s / ${d.toFixed(3)} s`;
@@ -120,13 +136,15 @@ function showStep(i) {
 function labelPanels() {
   ui.labels.replaceChildren(...visiblePanels().map((p) => Object.assign(document.createElement("span"), { textContent: p.name })));
 }
-/// Each label above its panel: the panel's start position projected to the screen.
+/// Each label under its body: a point on the floor just in front of the pelvis, projected to the screen.
 function placeLabels() {
   const panels = visiblePanels(), spans = ui.labels.children;
   panels.forEach((p, i) => {
-    if (!spans[i]) return;
-    const at = new THREE.Vector3(p.root.position.x, 0, 0).project(camera);
+    if (!spans[i] || !state.box) return;
+    const travel = p.travel();
+    const at = new THREE.Vector3(p.root.position.x + travel.x, state.box.min.y, travel.z + 0.25).project(camera);
     spans[i].style.left = `${((at.x + 1) / 2) * container.clientWidth}px`;
+    spans[i].style.top = `${Math.min(((1 - at.y) / 2) * container.clientHeight + 6, container.clientHeight - 22)}px`;
   });
 }
 /// The time slider's ticks at the anchors' decoded timestamps (of the first panel).
@@ -136,28 +154,74 @@ function markAnchors() {
   document.getElementById("anchor-times").replaceChildren(...Array.from(first.times, (t) => Object.assign(document.createElement("option"), { value: t })));
 }
 
-function frameCamera() {
-  const box = new THREE.Box3();
-  // From the joints over the whole motion (the skinned meshes' own boxes follow the rest pose).
+/// Where the camera looks while following: the visible bodies' mean travel.
+function meanTravel() {
+  const panels = visiblePanels(), sum = new THREE.Vector3();
+  for (const p of panels) sum.add(p.travel());
+  return sum.divideScalar(Math.max(panels.length, 1));
+}
+
+/// The boxes around the panels' bodies over their whole motions, from the joints (the skinned
+/// meshes' own boxes follow the rest pose), padded by the body around its joints: `bodies` as
+/// if each stood at its panel's place (what following keeps in view), `path` where they go.
+function bodiesBoxes() {
+  const bodies = new THREE.Box3(), path = new THREE.Box3();
   for (const p of allPanels())
-    for (const f of [0, 0.25, 0.5, 0.75, 1]) {
+    for (const f of [0, 0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875, 1]) {
       p.setTime(f * p.duration);
-      p.root.updateMatrixWorld(true);
-      p.root.traverse((o) => { if (o.isBone) box.expandByPoint(o.getWorldPosition(new THREE.Vector3())); });
+      const travel = p.travel();
+      p.root.traverse((o) => {
+        if (!o.isBone) return;
+        const at = o.getWorldPosition(new THREE.Vector3());
+        path.expandByPoint(at);
+        bodies.expandByPoint(at.sub(travel));
+      });
     }
-  box.expandByVector(new THREE.Vector3(0.3, 0.15, 0.3));  // the body around its joints
-  const centre = box.getCenter(new THREE.Vector3()), size = box.getSize(new THREE.Vector3());
-  const grid = new THREE.GridHelper(Math.ceil(Math.max(size.x, size.z) + 4), Math.ceil(Math.max(size.x, size.z) + 4), 0x999999, 0xcccccc);
-  grid.position.set(centre.x, box.min.y, centre.z);
+  const pad = new THREE.Vector3(0.2, 0.12, 0.2);
+  return { bodies: bodies.expandByVector(pad), path: path.expandByVector(pad) };
+}
+
+/// The camera on `direction` from the box's centre, as close as lets every corner of the box
+/// project within kFillHeight of the view's height and kFillWidth of its width.
+function frameCamera() {
+  const boxes = bodiesBoxes(), box = state.follow ? boxes.bodies : boxes.path;
+  state.box = box;
+  const path = boxes.path, pathSize = path.getSize(new THREE.Vector3()), pathCentre = path.getCenter(new THREE.Vector3());
+  const gridSize = Math.ceil(Math.max(pathSize.x, pathSize.z) + 4);
+  const grid = new THREE.GridHelper(gridSize, gridSize, 0x999999, 0xcccccc);
+  grid.position.set(pathCentre.x, path.min.y, pathCentre.z);
   scene.add(grid);
+  state.grid = grid;
+  setTime(state.time);
+  state.followed = state.follow ? meanTravel() : new THREE.Vector3();
+  const centre = box.getCenter(new THREE.Vector3()).add(state.followed);
   controls.target.copy(centre);
-  // Far enough for the box's bounding sphere to fit the narrower field of view.
-  const radius = size.length() / 2, aspect = container.clientWidth / Math.max(container.clientHeight, 1);
-  const half = THREE.MathUtils.degToRad(camera.fov / 2), narrow = Math.min(half, Math.atan(Math.tan(half) * aspect));
-  const distance = (radius / Math.sin(narrow)) * 0.7;
-  const direction = new THREE.Vector3(0.25, 0.25, 1).normalize();
+  const aspect = container.clientWidth / Math.max(container.clientHeight, 1);
+  const tanV = Math.tan(THREE.MathUtils.degToRad(camera.fov / 2)), tanH = tanV * aspect;
+  const direction = new THREE.Vector3(0.35, 0.18, 1).normalize();
+  const right = new THREE.Vector3(0, 1, 0).cross(direction).normalize(), up = direction.clone().cross(right);
+  let distance = 0;
+  for (const cx of [box.min.x, box.max.x])
+    for (const cy of [box.min.y, box.max.y])
+      for (const cz of [box.min.z, box.max.z]) {
+        const v = new THREE.Vector3(cx, cy, cz).sub(centre);
+        const towards = v.dot(direction);  // how much nearer the camera than the centre
+        distance = Math.max(distance, towards + Math.abs(v.dot(right)) / (tanH * kFillWidth), towards + Math.abs(v.dot(up)) / (tanV * kFillHeight));
+      }
   camera.position.copy(centre).addScaledVector(direction, distance);
+  camera.near = Math.max(0.01, distance / 100);
+  camera.far = distance * 20 + 50;
+  camera.updateProjectionMatrix();
   controls.update();
+}
+
+/// Moves the camera and its target with the bodies' mean travel (the user's orbit is kept).
+function follow() {
+  if (!state.follow || !state.box) return;
+  const now = meanTravel(), moved = now.clone().sub(state.followed);
+  camera.position.add(moved);
+  controls.target.add(moved);
+  state.followed = now;
 }
 
 function resize() {
@@ -189,6 +253,7 @@ async function load() {
     state.steps = state.steps ? Math.min(state.steps, steps.length) : steps.length;
   }
   for (const p of allPanels()) scene.add(p.root, p.ghost);
+  for (const c of state.columns) if (c.fixed) c.fixed.ghost.visible = ui.ghost.checked;
   frameCamera();
   labelPanels();
   if (state.steps) {
@@ -200,8 +265,14 @@ async function load() {
   setTime(state.time);
 }
 
+ui.ghost.checked = params.get("ghost") === "1";
+ui.follow.checked = state.follow;
+ui.follow.onchange = () => { state.follow = ui.follow.checked; state.followed = meanTravel(); };
 ui.play.textContent = state.playing ? "pause" : "play";
-ui.play.onclick = () => { state.playing = !state.playing; ui.play.textContent = state.playing ? "pause" : "play"; };
+ui.play.onclick = () => { state.playing = !state.playing; ui.ghost.checked = params.get("ghost") === "1";
+ui.follow.checked = state.follow;
+ui.follow.onchange = () => { state.follow = ui.follow.checked; state.followed = meanTravel(); };
+ui.play.textContent = state.playing ? "pause" : "play"; };
 ui.speed.onchange = () => { state.speed = Number(ui.speed.value); };
 ui.time.oninput = () => { state.playing = false; ui.play.textContent = "play"; setTime(Number(ui.time.value)); };
 ui.loop.onchange = () => { state.loop = ui.loop.checked; };
@@ -231,4 +302,6 @@ window.motionspaceViewer = {
   camera,
   frames: () => frames,
   panelNames: () => visiblePanels().map((p) => p.name),
+  /// Hides or shows the ground grid (a test measures the drawn bodies alone).
+  showGrid: (on) => { if (state.grid) state.grid.visible = on; },
 };
