@@ -1,0 +1,42 @@
+"""The README's Python quick start runs as written: its code block, unchanged, in a folder laid out
+as `./scripts/demo.sh` leaves it (`motionspace-demo/run`, `motionspace-demo/synthetic_test_anchored.npz`,
+here from a tiny run on 100-anchor synthetic motions, so that it takes seconds instead of the demo's
+minutes). `scripts/demo.sh` builds the module the block imports."""
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import motionspace as ms
+from conftest import TINY_CONFIG, run_cli
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def readme_code(heading, language):
+    """The first ```language block after `heading` in README.md."""
+    text = (ROOT / "README.md").read_text()
+    section = text[text.index(heading):]
+    return re.search(rf"```{language}\n(.*?)```", section, re.S).group(1)
+
+
+def test_python_quick_start_runs_as_written(tmp_path):
+    demo = tmp_path / "motionspace-demo"
+    demo.mkdir()
+    run_cli("synth", "--count", 24, "--seed", 2, "--out", demo / "raw.npz", "--anchored-out", demo / "synthetic_test_anchored.npz",
+            "--anchors", 100)
+    ms.train(TINY_CONFIG, str(demo / "synthetic_test_anchored.npz"), str(demo / "run"))
+    code = readme_code("## Python: `import motionspace`", "python")
+    # As the block's first line says: PYTHONPATH names the folder that holds the package.
+    env = {**os.environ, "PYTHONPATH": str(Path(ms.__file__).resolve().parents[1])}
+    done = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=600, env=env)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert (tmp_path / "samples" / "motion_003.glb").is_file()
+
+
+def test_demo_script_builds_what_the_quick_start_imports():
+    # The block says "After ./scripts/demo.sh": that script must build the Python module too.
+    assert "After `./scripts/demo.sh`" in (ROOT / "README.md").read_text()
+    build_line = next(line for line in (ROOT / "scripts" / "demo.sh").read_text().splitlines() if "scripts/build.sh" in line)
+    assert "motionspace_python" in build_line.split()
