@@ -218,7 +218,7 @@ std::vector<std::string> write_on(BodyModelImpl& body, const std::string& out, c
   o.bvh = bvh;
   o.bvh_format.unit = bvh_unit;
   if (!mesh_format.empty() && mesh_format != "obj" && mesh_format != "ply") throw py::value_error("write: meshes must be '', 'obj' or 'ply', got '" + mesh_format + "'");
-  if (bvh_unit != "m" && bvh_unit != "cm") throw py::value_error("write: bvh_unit must be 'm' or 'cm', got '" + bvh_unit + "'");
+  o.bvh_format.validate();  // std::invalid_argument: a ValueError in Python
   torch::NoGradGuard no_grad;
   return write_motions(out, prefix, {m.theta.detach(), m.gamma.detach(), m.tau.detach()}, betas_for(body, b, m.theta.size(0)).cpu(), {}, body, o);
 }

@@ -77,8 +77,8 @@ torch::Tensor unwrap_columns(const torch::Tensor& angle) {
 std::vector<BvhJoint> smpl_bvh_hierarchy(const std::vector<int64_t>& order, const torch::Tensor& J_rest) {
   std::vector<int64_t> position_of(kSmplJoints);
   for (size_t k = 0; k < order.size(); ++k) position_of[static_cast<size_t>(order[k])] = static_cast<int64_t>(k);
-  auto offset_of = [&](int64_t j, int64_t parent, double scale) {
-    auto d = (J_rest[j] - J_rest[parent]).to(torch::kDouble) * scale;
+  auto offset_of = [&](int64_t j, int64_t parent) {
+    auto d = (J_rest[j] - J_rest[parent]).to(torch::kDouble);
     return std::array<double, 3>{d[0].item<double>(), d[1].item<double>(), d[2].item<double>()};
   };
   const std::vector<BvhChannel> rotation = {BvhChannel::kZrotation, BvhChannel::kXrotation, BvhChannel::kYrotation};
@@ -90,7 +90,7 @@ std::vector<BvhJoint> smpl_bvh_hierarchy(const std::vector<int64_t>& order, cons
     const int parent = kSmplParents[static_cast<size_t>(j)];
     if (parent >= 0) {
       joint.parent = static_cast<int>(position_of[static_cast<size_t>(parent)]);
-      joint.offset = offset_of(j, parent, 1.0);
+      joint.offset = offset_of(j, parent);
       joint.channels = rotation;
     } else {
       joint.channels = {BvhChannel::kXposition, BvhChannel::kYposition, BvhChannel::kZposition};
@@ -120,7 +120,6 @@ std::vector<BvhJoint> with_end_sites(const std::vector<BvhJoint>& hierarchy) {
     end.name = joint.name + "_end";
     end.parent = new_index[i];
     end.end_site = true;
-    end.first_channel = joint.first_channel + static_cast<int>(joint.channels.size());
     for (int k = 0; k < 3; ++k) end.offset[static_cast<size_t>(k)] = 0.5 * joint.offset[static_cast<size_t>(k)];
     out.push_back(end);
   }

@@ -194,7 +194,7 @@ function frameCamera() {
   state.grid = grid;
   setTime(state.time);
   state.followed = state.follow ? meanTravel() : new THREE.Vector3();
-  const centre = box.getCenter(new THREE.Vector3()).add(state.followed);
+  const boxCentre = box.getCenter(new THREE.Vector3()), centre = boxCentre.clone().add(state.followed);
   controls.target.copy(centre);
   const aspect = container.clientWidth / Math.max(container.clientHeight, 1);
   const tanV = Math.tan(THREE.MathUtils.degToRad(camera.fov / 2)), tanH = tanV * aspect;
@@ -204,7 +204,7 @@ function frameCamera() {
   for (const cx of [box.min.x, box.max.x])
     for (const cy of [box.min.y, box.max.y])
       for (const cz of [box.min.z, box.max.z]) {
-        const v = new THREE.Vector3(cx, cy, cz).sub(centre);
+        const v = new THREE.Vector3(cx, cy, cz).sub(boxCentre);  // the box's own corners: following moves the box, not its shape
         const towards = v.dot(direction);  // how much nearer the camera than the centre
         distance = Math.max(distance, towards + Math.abs(v.dot(right)) / (tanH * kFillWidth), towards + Math.abs(v.dot(up)) / (tanV * kFillHeight));
       }
