@@ -187,16 +187,16 @@ nlohmann::json demo_reconstruction(BodyModel& body, const std::string& run_dir, 
   return recon;
 }
 
-/// Four samples of the prior (for the first held-out bodies) and a walk → run interpolation in 7
+/// Four samples of the prior (with training bodies as `sample` draws them) and a walk → run interpolation in 7
 /// steps, written as motions. @return the interpolation's durations (s), empty without a walk and a run
 std::vector<double> write_demo_motions(const DemoArgs& a, BodyModel& body, TrainedModel& space, const AnchoredDataset& test, torch::Device dev,
                                        DemoFiles& files) {
   namespace fs = std::filesystem;
   MotionOutputOptions mo;
-  auto gen = at::detail::createCPUGenerator(a.seed + 5);
-  auto z = space.prior.sample(4, gen).to(dev);
-  auto sample_betas = test.betas.narrow(0, 0, 4);
-  auto samples = space.model->decode(z, sample_betas.to(dev));
+  auto gen = at::detail::createCPUGenerator(a.seed + 5), body_gen = at::detail::createCPUGenerator(a.seed + 12);
+  auto [z, sample_betas] = space.prior.sample_with_betas(4, gen, body_gen);
+  if (!sample_betas.defined()) sample_betas = test.betas.narrow(0, 0, 4);
+  auto samples = space.model->decode(z.to(dev), sample_betas.to(dev));
   for (const auto& w : write_motions((fs::path(a.out) / "samples").string(), "sample", samples, sample_betas, {}, *body, mo)) files.wrote.push_back(w);
   int64_t walk = -1, run = -1;
   for (int64_t i = 0; i < test.size(); ++i) {

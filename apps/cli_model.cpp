@@ -44,6 +44,7 @@ struct ModelArgs {
   CommonOptions common;
   std::string data, body = "procedural", out, config, model, z, betas, betas_from, which = "best", prior = "fitted";
   int64_t prior_components = 0;
+  std::string prior_kind = "posterior";
   bool resume = false, body_given = false;
   bool plant_feet = false;  // sample, decode: re-derive the root translation so stance feet do not slide
   int anchors = 100, count = 8, steps = 7;
@@ -232,9 +233,16 @@ void run_sample(const ModelArgs& a) {
   auto gen = at::detail::createCPUGenerator(a.seed);
   if (a.prior == "fitted" && tm.prior.is_standard_normal())
     std::cerr << "note: " << a.model << " has no prior.npz for this checkpoint: z ~ N(0, I) (`motionspace prior --model RUN` fits one)\n";
-  const LatentPrior prior = a.prior == "standard" ? LatentPrior::standard_normal(tm.config.model.latent_dim()) : tm.prior;
-  auto z = prior.sample(a.count, gen);
-  auto betas = choose_betas(a, a.count, body->num_betas(), tm.prior, true);
+  const LatentPrior prior = choose_prior(tm.prior, a.prior);
+  torch::Tensor z, betas;
+  if (a.betas.empty() && a.betas_from.empty() && prior.has_betas()) {
+    auto body_gen = at::detail::createCPUGenerator(a.seed + 7);  // the same bodies as choose_betas draws
+    std::tie(z, betas) = prior.sample_with_betas(a.count, gen, body_gen);
+    betas = fit_width(betas, body->num_betas());
+  } else {
+    z = prior.sample(a.count, gen);
+    betas = choose_betas(a, a.count, body->num_betas(), tm.prior, true);
+  }
   torch::NoGradGuard no_grad;
   auto m = tm.model->decode(z.to(dev), betas.to(dev));
   if (a.plant_feet) m.gamma = plant_feet(*body, m.theta, m.gamma, m.tau, betas);
@@ -250,6 +258,7 @@ void run_prior(const ModelArgs& a) {
   auto data = load_anchored_or_raw(data_path, *body, static_cast<int>(config.model.num_anchors()));
   LatentPriorOptions options;
   options.components = a.prior_components;
+  options.kind = latent_prior_kind_from_string(a.prior_kind);
   const LatentPrior prior = fit_run_prior(a.model, split_by_source(data, config, *body).first, dev, options);
   std::cout << "wrote " << (fs::path(a.model) / "prior.npz").string() << ": " << prior.description() << "\n";
 }
@@ -335,8 +344,10 @@ void add_model_commands(CLI::App& app) {
 
   auto* smp = app.add_subcommand("sample", "sample motions: z from the run's fitted prior (or N(0, I)); beta given, drawn from a dataset or from the training bodies");
   add_model(smp);
-  smp->add_option("--prior", args->prior, "fitted: RUN/prior.npz, the training posteriors' mixture; standard: N(0, I) as in the paper")
-      ->check(CLI::IsMember({"fitted", "standard"}))
+  smp->add_option("--prior", args->prior,
+                  "fitted: RUN/prior.npz as fitted (new runs: posterior); posterior: one training motion's N(mu, sigma^2) with its body; "
+                  "mixture: the Gaussian mixture over the training mu; standard: N(0, I) as in the paper")
+      ->check(CLI::IsMember({"fitted", "posterior", "mixture", "standard"}))
       ->capture_default_str();
   smp->add_option("--count", args->count, "motions")->capture_default_str();
   smp->add_flag("--plant-feet", args->plant_feet, "re-derive the root translation so that stance feet do not slide (docs/plausibility.md)");
@@ -351,6 +362,9 @@ void add_model_commands(CLI::App& app) {
   pri->add_option("--model", args->model, "run folder of a trained model")->required();
   pri->add_option("--data", args->data, "the run's training data (default: RUN/data.json's record)");
   pri->add_option("--components", args->prior_components, "mixture components (0: chosen by BIC)")->check(CLI::NonNegativeNumber)->capture_default_str();
+  pri->add_option("--kind", args->prior_kind, "what `sample --prior fitted` draws from: posterior (the aggregate posterior) or mixture")
+      ->check(CLI::IsMember({"posterior", "mixture"}))
+      ->capture_default_str();
   add_common_options(*pri, args->common);
   pri->callback([args] { run_prior(*args); });
 

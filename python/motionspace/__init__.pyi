@@ -63,7 +63,7 @@ class MotionSpace:
         """z [S,Z], betas None | [NB] | [S,k] → motion dict. Differentiable."""
     def sample(self, count: int = 8, betas: Optional[torch.Tensor] = None, seed: int = 0, out: Optional[str] = None,
                prior: str = "fitted", plant_feet: bool = False) -> Motion:
-        """z from the run's fitted prior ("fitted") or N(0, I) ("standard"); with `out`, also written (npz + glb per motion; paths in "files")."""
+        """z from the run's fitted prior ("fitted": new runs sample their aggregate posterior), one training motion's posterior with its body ("posterior"), the Gaussian mixture over the training mu ("mixture") or N(0, I) ("standard"); with `out`, also written (npz + glb per motion; paths in "files")."""
     def plant_feet(self, motion: Motion, floor_y: Optional[float] = None) -> Motion:
         """The motion with gamma re-derived so the supporting foot does not slide and touches the floor (docs/plausibility.md)."""
     def interpolate(self, data: PathOrDataset, source: Union[int, str], target: Union[int, str], steps: int = 7,

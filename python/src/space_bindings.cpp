@@ -112,20 +112,16 @@ py::dict planted(MotionSpace& s, const py::dict& motion, const py::object& floor
 }
 
 py::dict sample(MotionSpace& s, int64_t count, const py::object& betas, uint64_t seed, const std::string& prior, bool plant) {
-  if (prior != "fitted" && prior != "standard") throw py::value_error("sample: prior must be 'fitted' or 'standard', got '" + prior + "'");
+  const LatentPrior p = choose_prior(s.trained.prior, prior);
   auto generator = at::detail::createCPUGenerator(seed);
-  const LatentPrior& p = prior == "standard" ? LatentPrior::standard_normal(s.latent_dim()) : s.trained.prior;
-  const auto z = p.sample(count, generator).to(s.device);
   // Without a body, training bodies drawn as `motionspace sample` draws them (the seed + 7).
   auto body_generator = at::detail::createCPUGenerator(seed + 7);
+  auto [z, drawn] = p.sample_with_betas(count, generator, body_generator);
   py::object b = betas;
-  if (betas.is_none() && s.trained.prior.has_betas()) {
-    const torch::Tensor drawn = s.trained.prior.sample_betas(count, body_generator);
-    b = py::cast(drawn.narrow(1, 0, std::min(drawn.size(1), s.body->num_betas())).contiguous());
-  }
+  if (betas.is_none() && drawn.defined()) b = py::cast(drawn.narrow(1, 0, std::min(drawn.size(1), s.body->num_betas())).contiguous());
   torch::NoGradGuard no_grad;
-  py::dict d = decode(s, z, b);
-  d["z"] = z;
+  py::dict d = decode(s, z.to(s.device), b);
+  d["z"] = z.to(s.device);
   return plant ? planted(s, d, py::none()) : d;
 }
 
@@ -194,6 +190,8 @@ py::dict generation_of(const py::dict& train, const py::dict& real, const py::di
   d["reference_recall"] = g.reference_recall;
   d["diversity"] = g.diversity;
   d["data_diversity"] = g.data_diversity;
+  d["nearest_train"] = g.nearest_train;
+  d["data_nearest_train"] = g.data_nearest_train;
   d["samples"] = stats(g.samples);
   d["data"] = stats(g.data);
   return d;
@@ -408,8 +406,10 @@ D(z, β): a motion dict theta [S,N,J,6], gamma [S,N,3], tau [S,N], betas [S,NB];
           },
           py::arg("count") = 8, py::arg("betas") = py::none(), py::arg("seed") = 0, py::arg("out") = py::none(), py::arg("prior") = "fitted",
           py::arg("plant_feet") = false,
-          "z drawn from the run's fitted prior (prior='fitted', RUN/prior.npz; N(0, I) for a run without one) or from N(0, I) "
-          "(prior='standard'), decoded: a motion dict with z [S,Z]; with `out`, written as `motionspace sample` writes it; "
+          "z drawn from the run's fitted prior (prior='fitted', RUN/prior.npz as fitted: for new runs the aggregate posterior; N(0, I) "
+          "for a run without one), from one training motion's posterior N(mu, sigma^2) with that motion's body (prior='posterior'), "
+          "from the Gaussian mixture over the training mu (prior='mixture') or from N(0, I) (prior='standard'), decoded: a motion "
+          "dict with z [S,Z]; with `out`, written as `motionspace sample` writes it; "
           "plant_feet=True as `sample --plant-feet` (see plant_feet).")
       .def("plant_feet", &planted, py::arg("motion"), py::arg("floor_y") = py::none(),
            "The motion dict with gamma re-derived so that the foot carrying the body does not slide and touches the floor "

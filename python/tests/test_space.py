@@ -67,16 +67,17 @@ def test_sample_written_as_the_cli_writes_it(tmp_path, run_dir):
 
 def test_samples_come_from_the_fitted_prior_and_are_scored(run_dir, anchored_path):
     space = ms.MotionSpace.load(str(run_dir))
-    assert space.prior.startswith("Gaussian mixture"), space.prior
+    assert space.prior.startswith("aggregate posterior"), space.prior
     fitted = space.sample(64, seed=1)
+    mixture = space.sample(64, seed=1, prior="mixture")
     standard = space.sample(64, seed=1, prior="standard")
     # N(0, I) draws what torch.randn draws with the same seed; the fitted prior lies where the data's codes are.
     assert torch.equal(standard["z"], torch.randn(64, 8, generator=torch.Generator().manual_seed(1)))
     data = ms.load_dataset(anchored_path)
     mu, _ = space.encode(data)
     to_data = lambda z: torch.cdist(z, mu).min(dim=1).values.mean().item()  # noqa: E731
-    assert to_data(fitted["z"]) < to_data(standard["z"]), (to_data(fitted["z"]), to_data(standard["z"]))
-    with pytest.raises(ValueError, match="prior must be"):
+    assert to_data(fitted["z"]) < to_data(mixture["z"]) < to_data(standard["z"]), [to_data(m["z"]) for m in (fitted, mixture, standard)]
+    with pytest.raises(ValueError, match="expected fitted, posterior, mixture or standard"):
         space.sample(2, prior="uniform")
     real = {k: data[k] for k in ("theta", "gamma", "tau")}
     score = ms.generation_score(real, real, fitted, feature_dims=8)

@@ -124,6 +124,12 @@ double mean_pairwise_distance(const torch::Tensor& x) {
   return (torch::cdist(x.to(torch::kDouble), x.to(torch::kDouble)).sum() / (S * (S - 1))).item<double>();
 }
 
+double median_nearest_distance(const torch::Tensor& x, const torch::Tensor& reference) {
+  TORCH_CHECK(x.dim() == 2 && reference.dim() == 2 && x.size(1) == reference.size(1) && x.size(0) >= 1 && reference.size(0) >= 1,
+              "median_nearest_distance: expected [S,K] and [R,K], got ", x.sizes(), " and ", reference.sizes());
+  return std::get<0>(torch::cdist(x.to(torch::kDouble), reference.to(torch::kDouble)).min(1)).median().item<double>();
+}
+
 GenerationScore generation_score(const DecodedMotion& train, const DecodedMotion& real, const DecodedMotion& samples, const GenerationOptions& o) {
   const GenerationFeatures features(train, o);
   auto f_train = features(train), f_real = features(real), f_samples = features(samples);
@@ -134,6 +140,8 @@ GenerationScore generation_score(const DecodedMotion& train, const DecodedMotion
   std::tie(g.reference_precision, g.reference_recall) = precision_recall(f_real, f_train, o.neighbours);
   g.diversity = mean_pairwise_distance(f_samples);
   g.data_diversity = mean_pairwise_distance(f_real);
+  g.nearest_train = median_nearest_distance(f_samples, f_train);
+  g.data_nearest_train = median_nearest_distance(f_real, f_train);
   g.samples = motion_statistics(samples);
   g.data = motion_statistics(real);
   g.sample_count = f_samples.size(0);
@@ -148,7 +156,8 @@ std::string GenerationScore::brief_report() const {
                               data_count, feature_dims, train_count);
   r += fmt::format("  FID {:.3f} (training vs held-out data: {:.3f}, ratio {:.2f}); precision {:.3f}, recall {:.3f} (training data: {:.3f}, {:.3f})\n",
                    fid, reference_fid, fid / std::max(reference_fid, 1e-12), precision, recall, reference_precision, reference_recall);
-  r += fmt::format("  diversity {:.2f} (data {:.2f})\n", diversity, data_diversity);
+  r += fmt::format("  diversity {:.2f} (data {:.2f}); distance to the nearest training motion {:.2f} (held-out data {:.2f}, ratio {:.2f})\n",
+                   diversity, data_diversity, nearest_train, data_nearest_train, nearest_train / std::max(data_nearest_train, 1e-12));
   auto row = [](const char* name, const Percentiles& s, const Percentiles& d) {
     return fmt::format("  {:<24} samples {:.3f} / {:.3f} / {:.3f}   data {:.3f} / {:.3f} / {:.3f} (p10 / p50 / p90)\n", name, s.p10, s.p50, s.p90,
                        d.p10, d.p50, d.p90);

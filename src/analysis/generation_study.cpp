@@ -19,7 +19,7 @@ namespace {
 DecodedMotion as_motion(const AnchoredDataset& d) { return {d.theta, d.gamma, d.tau}; }
 DecodedMotion to_cpu(const DecodedMotion& m) { return {m.theta.cpu(), m.gamma.cpu(), m.tau.cpu()}; }
 
-/// The data's betas, repeated in order to `count` rows: samples are drawn for the same bodies.
+/// The data's betas, repeated in order to `count` rows: the bodies of samples from a prior that keeps none.
 torch::Tensor betas_for(const AnchoredDataset& d, int64_t count) {
   return d.betas.index_select(0, torch::arange(count, torch::kLong) % d.size()).contiguous();
 }
@@ -40,12 +40,20 @@ StudySetup setup(TrainedModel& trained, BodyModelImpl& body, const AnchoredDatas
   return {trained, body.device(), PcaBaseline(train_part, components), options.samples > 0 ? options.samples : std::max<int64_t>(200, data.size())};
 }
 
-/// Samples of the model from `prior`, decoded for `betas`.
-DecodedMotion model_samples(StudySetup& s, const LatentPrior& prior, const torch::Tensor& betas, uint64_t seed) {
-  auto gen = at::detail::createCPUGenerator(seed);
+/// Samples of the model and their bodies.
+struct ModelSamples {
+  DecodedMotion motion;
+  torch::Tensor betas;  ///< [S,NB]
+};
+
+/// Samples of the model from `prior`, with bodies as `motionspace sample` draws them (the body
+/// generator seeded seed + 7); `fallback_betas` [S,NB] when the prior keeps no bodies.
+ModelSamples model_samples(StudySetup& s, const LatentPrior& prior, const torch::Tensor& fallback_betas, uint64_t seed) {
+  auto gen = at::detail::createCPUGenerator(seed), body_gen = at::detail::createCPUGenerator(seed + 7);
+  auto [z, betas] = prior.sample_with_betas(fallback_betas.size(0), gen, body_gen);
+  if (!betas.defined() || betas.size(1) != fallback_betas.size(1)) betas = fallback_betas;
   torch::NoGradGuard no_grad;
-  auto z = prior.sample(betas.size(0), gen).to(s.device);
-  return to_cpu(s.trained.model->decode(z, betas.to(s.device)));
+  return {to_cpu(s.trained.model->decode(z.to(s.device), betas.to(s.device))), betas.cpu()};
 }
 
 DecodedMotion pca_samples(const StudySetup& s, uint64_t seed) {
@@ -101,6 +109,9 @@ nlohmann::json score_json(const GenerationScore& g) {
           {"reference_recall", g.reference_recall},
           {"diversity", g.diversity},
           {"data_diversity", g.data_diversity},
+          {"nearest_train", g.nearest_train},
+          {"data_nearest_train", g.data_nearest_train},
+          {"nearest_train_ratio", g.nearest_train / std::max(g.data_nearest_train, 1e-12)},
           {"samples", stats(g.samples)},
           {"data", stats(g.data)},
           {"sample_count", g.sample_count},
@@ -128,10 +139,13 @@ GenerationStudy study_generation(TrainedModel& trained, BodyModelImpl& body, con
   StudySetup s = setup(trained, body, data, train_part, options);
   const auto betas = betas_for(data, s.sample_count);
   const DecodedMotion train = as_motion(train_part), real = as_motion(data);
-  const LatentPrior standard = LatentPrior::standard_normal(trained.config.model.latent_dim());
+  const LatentPrior standard = trained.prior.with_kind(LatentPriorKind::kStandardNormal);
   GenerationStudy g;
-  g.ours = generation_score(train, real, model_samples(s, trained.prior, betas, options.seed), options.scoring);
-  g.ours_standard = generation_score(train, real, model_samples(s, standard, betas, options.seed), options.scoring);
+  g.ours = generation_score(train, real, model_samples(s, trained.prior, betas, options.seed).motion, options.scoring);
+  if (trained.prior.kind() == LatentPriorKind::kPosterior)
+    g.ours_mixture = generation_score(train, real, model_samples(s, trained.prior.with_kind(LatentPriorKind::kMixture), betas, options.seed).motion,
+                                      options.scoring);
+  g.ours_standard = generation_score(train, real, model_samples(s, standard, betas, options.seed).motion, options.scoring);
   g.pca = generation_score(train, real, pca_samples(s, options.seed), options.scoring);
   g.prior = trained.prior.description();
   g.train_count = train_part.size();
@@ -144,13 +158,16 @@ nlohmann::json GenerationStudy::to_json() const {
   j["generation"] = score_json(ours);
   j["generation"]["prior"] = prior;
   j["rows"] = {{"ours", score_json(ours)}, {"ours_standard_normal", score_json(ours_standard)}, {"pca", score_json(pca)}};
+  if (ours_mixture) j["rows"]["ours_mixture"] = score_json(*ours_mixture);
   j["features"] = fmt::format("chi standardised on the {} training motions, blocks Theta/Gamma/T at equal variance, {} principal directions",
                               train_count, feature_dims);
   return j;
 }
 
 std::string GenerationStudy::brief_report() const {
-  return "ours (" + prior + "):\n" + ours.brief_report() + "ours, z ~ N(0, I):\n" + ours_standard.brief_report() + "PCA samples:\n" + pca.brief_report();
+  std::string out = "ours (" + prior + "):\n" + ours.brief_report();
+  if (ours_mixture) out += "ours, z from the fitted mixture:\n" + ours_mixture->brief_report();
+  return out + "ours, z ~ N(0, I):\n" + ours_standard.brief_report() + "PCA samples:\n" + pca.brief_report();
 }
 
 PlausibilityStudy study_plausibility(TrainedModel& trained, BodyModelImpl& body, const AnchoredDataset& data, const AnchoredDataset& train_part,
@@ -160,7 +177,7 @@ PlausibilityStudy study_plausibility(TrainedModel& trained, BodyModelImpl& body,
   measures.floor_y = estimate_floor(body, as_motion(data), data.betas);
   const auto betas = betas_for(data, s.sample_count);
   const Midpoints mid = interpolation_midpoints(s, data, options.interpolation_pairs, options.seed);
-  const DecodedMotion samples = model_samples(s, trained.prior, betas, options.seed);
+  const ModelSamples samples = model_samples(s, trained.prior, betas, options.seed);
   FootPlantingOptions planting;
   planting.floor_y = measures.floor_y;
   auto planted = [&](DecodedMotion m, const torch::Tensor& b) {
@@ -170,12 +187,12 @@ PlausibilityStudy study_plausibility(TrainedModel& trained, BodyModelImpl& body,
   const std::vector<std::tuple<std::string, DecodedMotion, torch::Tensor>> rows = {
       {"ground_truth", as_motion(data), data.betas},
       {"reconstruction", to_cpu(reconstruct(*trained.model, data, s.device)), data.betas},
-      {"samples", samples, betas},
+      {"samples", samples.motion, samples.betas},
       {"pca_samples", pca_samples(s, options.seed), betas},
       {"interp_ours", mid.ours, mid.betas},
       {"interp_pca", mid.pca, mid.betas},
       {"interp_slerp", mid.slerp, mid.betas},
-      {"samples_planted", planted(samples, betas), betas},
+      {"samples_planted", planted(samples.motion, samples.betas), samples.betas},
       {"interp_ours_planted", planted(mid.ours, mid.betas), mid.betas}};
   PlausibilityStudy p;
   p.floor_y = measures.floor_y;

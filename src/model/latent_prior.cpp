@@ -75,10 +75,34 @@ MixtureFit fit_mixture(const torch::Tensor& x, int64_t K, const torch::Tensor& f
   return fit;
 }
 
+/// log N(z; μᵢ, diag σᵢ²) for every point and training posterior, without a [Q,S,Z] temporary.
+/// @param[in] z [Q,Z] @param[in] mu [S,Z] @param[in] sigma [S,Z] @return [Q,S]
+torch::Tensor posterior_log_densities(const torch::Tensor& z, const torch::Tensor& mu, const torch::Tensor& sigma) {
+  auto precision = sigma.pow(-2);                                              // [S,Z]
+  auto mahalanobis = z.pow(2).mm(precision.t()) - 2.0 * z.mm((mu * precision).t()) + (mu.pow(2) * precision).sum(1).unsqueeze(0);
+  auto log_det = 2.0 * sigma.log().sum(1).unsqueeze(0);                        // [1,S]
+  return -0.5 * (mahalanobis.clamp_min(0) + log_det + static_cast<double>(z.size(1)) * kLogTwoPi);
+}
+
 /// Free parameters of a K-component full-covariance mixture in Z dimensions.
 double parameter_count(int64_t K, int64_t Z) { return static_cast<double>(K * (Z + Z * (Z + 1) / 2) + K - 1); }
 
 }  // namespace
+
+std::string to_string(LatentPriorKind kind) {
+  switch (kind) {
+    case LatentPriorKind::kStandardNormal: return "standard";
+    case LatentPriorKind::kMixture: return "mixture";
+    case LatentPriorKind::kPosterior: return "posterior";
+  }
+  return "?";
+}
+
+LatentPriorKind latent_prior_kind_from_string(const std::string& name) {
+  for (const auto kind : {LatentPriorKind::kStandardNormal, LatentPriorKind::kMixture, LatentPriorKind::kPosterior})
+    if (to_string(kind) == name) return kind;
+  throw std::invalid_argument("latent prior: kind must be one of standard, mixture, posterior; got '" + name + "'");
+}
 
 void LatentPriorOptions::validate() const {
   if (components < 0) throw std::invalid_argument("latent prior: components must be >= 0 (0 = chosen by BIC), got " + std::to_string(components));
@@ -97,7 +121,7 @@ LatentPrior LatentPrior::standard_normal(int64_t latent_dim) {
   TORCH_CHECK(latent_dim > 0, "LatentPrior::standard_normal: latent_dim must be positive, got ", latent_dim);
   const auto f64 = torch::TensorOptions().dtype(torch::kDouble);
   LatentPrior p(torch::ones({1}, f64), torch::zeros({1, latent_dim}, f64), torch::eye(latent_dim, f64).unsqueeze(0));
-  p.standard_ = true;
+  p.kind_ = LatentPriorKind::kStandardNormal;
   return p;
 }
 
@@ -131,6 +155,9 @@ LatentPrior LatentPrior::fit(const torch::Tensor& mu, const torch::Tensor& sigma
   LatentPrior p(best.weights, best.means, best.covariances);
   p.fitted_on_ = S;
   p.chosen_by_bic_ = o.components == 0;
+  p.posterior_mu_ = x;
+  p.posterior_sigma_ = sigma.to(torch::kCPU, torch::kDouble).clamp_min(1e-12).contiguous();
+  p.kind_ = o.kind == LatentPriorKind::kStandardNormal ? LatentPriorKind::kMixture : o.kind;
   if (betas.defined()) {
     TORCH_CHECK(betas.dim() == 2 && betas.size(0) == S && torch::isfinite(betas).all().item<bool>(),
                 "LatentPrior::fit: expected finite betas [", S, ",NB], got ", betas.sizes());
@@ -155,12 +182,28 @@ LatentPrior LatentPrior::load(const std::string& path) {
   const auto [L, info] = torch::linalg_cholesky_ex(c);
   if ((info != 0).any().item<bool>()) throw ParseError(path, "covariances", "expected positive definite matrices");
   LatentPrior p(w, m, c);
-  p.standard_ = f.has("standard_normal") && f.scalar("standard_normal") != 0;
+  if (f.has("posterior_mu")) {
+    p.posterior_mu_ = f.tensor("posterior_mu", torch::kDouble, {-1, m.size(1)});
+    p.posterior_sigma_ = f.tensor("posterior_sigma", torch::kDouble, {p.posterior_mu_.size(0), m.size(1)});
+    if (!torch::isfinite(p.posterior_mu_).all().item<bool>()) throw ParseError(path, "posterior_mu", "expected finite values, got NaN or Inf");
+    if (!(p.posterior_sigma_ > 0).all().item<bool>() || !torch::isfinite(p.posterior_sigma_).all().item<bool>())
+      throw ParseError(path, "posterior_sigma", "expected finite positive values");
+  }
+  // Files written before the kind was kept hold a mixture or N(0, I).
+  const bool standard = f.has("standard_normal") && f.scalar("standard_normal") != 0;
+  try {
+    p.kind_ = f.has("kind") ? latent_prior_kind_from_string(f.string("kind")) : standard ? LatentPriorKind::kStandardNormal : LatentPriorKind::kMixture;
+  } catch (const std::invalid_argument& e) {
+    throw ParseError(path, "kind", e.what());
+  }
+  if (p.kind_ == LatentPriorKind::kPosterior && !p.has_posteriors()) throw ParseError(path, "posterior_mu", "missing: the kind 'posterior' needs the training posteriors");
   p.fitted_on_ = f.has("fitted_on") ? static_cast<int64_t>(f.scalar("fitted_on")) : 0;
   p.chosen_by_bic_ = f.has("chosen_by_bic") && f.scalar("chosen_by_bic") != 0;
   if (f.has("betas")) {
     p.betas_ = f.tensor("betas", torch::kFloat, {-1, -1});
     if (!torch::isfinite(p.betas_).all().item<bool>()) throw ParseError(path, "betas", "expected finite values, got NaN or Inf");
+    if (p.has_posteriors() && p.betas_.size(0) != p.posterior_mu_.size(0))
+      throw ParseError(path, "betas", fmt::format("expected one body per training posterior ({}), got {}", p.posterior_mu_.size(0), p.betas_.size(0)));
   }
   return p;
 }
@@ -169,32 +212,73 @@ void LatentPrior::save(const std::string& path) const {
   TORCH_CHECK(components() > 0, "LatentPrior::save: an empty prior");
   NpzWriter w;
   w.add_string("format", "motionspace.latent_prior.v1");
+  w.add_string("kind", to_string(kind_));
   w.add("weights", weights_);
   w.add("means", means_);
   w.add("covariances", covariances_);
-  w.add("standard_normal", torch::scalar_tensor(standard_ ? 1 : 0, torch::kLong));
+  w.add("standard_normal", torch::scalar_tensor(is_standard_normal() ? 1 : 0, torch::kLong));
+  if (has_posteriors()) {
+    w.add("posterior_mu", posterior_mu_);
+    w.add("posterior_sigma", posterior_sigma_);
+  }
   w.add("fitted_on", torch::scalar_tensor(fitted_on_, torch::kLong));
   w.add("chosen_by_bic", torch::scalar_tensor(chosen_by_bic_ ? 1 : 0, torch::kLong));
   if (has_betas()) w.add("betas", betas_);
   w.save(path);
 }
 
+LatentPrior LatentPrior::with_kind(LatentPriorKind kind) const {
+  if (kind == LatentPriorKind::kPosterior && !has_posteriors())
+    throw std::invalid_argument("latent prior: this prior keeps no training posteriors (refit it: `motionspace prior --model RUN`)");
+  if (kind == LatentPriorKind::kMixture && is_standard_normal()) throw std::invalid_argument("latent prior: N(0, I) has no fitted mixture");
+  if (kind == LatentPriorKind::kStandardNormal) {
+    LatentPrior standard = standard_normal(latent_dim());
+    standard.betas_ = betas_;
+    return standard;
+  }
+  LatentPrior p = *this;
+  p.kind_ = kind;
+  return p;
+}
+
 torch::Tensor LatentPrior::sample(int64_t count, at::Generator& generator) const {
   TORCH_CHECK(components() > 0, "LatentPrior::sample: an empty prior");
   TORCH_CHECK(count >= 0, "LatentPrior::sample: count must be >= 0, got ", count);
+  return sample_with_motions(count, generator).first;
+}
+
+std::pair<torch::Tensor, torch::Tensor> LatentPrior::sample_with_motions(int64_t count, at::Generator& generator) const {
   const int64_t Z = latent_dim();
-  if (count == 0) return torch::zeros({0, Z});
+  if (count == 0) return {torch::zeros({0, Z}), torch::zeros({0}, torch::kLong)};
+  if (kind_ == LatentPriorKind::kPosterior) {
+    auto motion = torch::randint(posterior_mu_.size(0), {count}, generator, torch::kLong);
+    auto eps = torch::randn({count, Z}, generator, torch::kDouble);
+    auto z = posterior_mu_.index_select(0, motion) + posterior_sigma_.index_select(0, motion) * eps;
+    return {z.to(torch::kFloat), motion};
+  }
   // N(0, I) draws exactly what `torch::randn` draws, so seeds keep their samples.
-  if (standard_) return torch::randn({count, Z}, generator, torch::kFloat);
+  if (is_standard_normal()) return {torch::randn({count, Z}, generator, torch::kFloat), torch::Tensor()};
   auto component = components() == 1 ? torch::zeros({count}, torch::kLong) : torch::multinomial(weights_, count, true, generator);
   auto eps = torch::randn({count, Z, 1}, generator, torch::kDouble);
   auto z = means_.index_select(0, component) + cholesky_.index_select(0, component).bmm(eps).squeeze(2);
-  return z.to(torch::kFloat);
+  return {z.to(torch::kFloat), torch::Tensor()};
+}
+
+std::pair<torch::Tensor, torch::Tensor> LatentPrior::sample_with_betas(int64_t count, at::Generator& generator, at::Generator& body_generator) const {
+  TORCH_CHECK(components() > 0, "LatentPrior::sample: an empty prior");
+  TORCH_CHECK(count >= 0, "LatentPrior::sample: count must be >= 0, got ", count);
+  auto [z, motion] = sample_with_motions(count, generator);
+  if (!has_betas()) return {z, torch::Tensor()};
+  if (motion.defined()) return {z, betas_.index_select(0, motion)};
+  return {z, sample_betas(count, body_generator)};
 }
 
 torch::Tensor LatentPrior::log_prob(const torch::Tensor& z) const {
   TORCH_CHECK(z.dim() == 2 && z.size(1) == latent_dim(), "LatentPrior::log_prob: expected z [S,", latent_dim(), "], got ", z.sizes());
-  auto joint = component_log_densities(z.to(torch::kCPU, torch::kDouble), means_, cholesky_) + weights_.log().unsqueeze(0);
+  const auto x = z.to(torch::kCPU, torch::kDouble);
+  if (kind_ == LatentPriorKind::kPosterior)
+    return posterior_log_densities(x, posterior_mu_, posterior_sigma_).logsumexp(1) - std::log(static_cast<double>(posterior_mu_.size(0)));
+  auto joint = component_log_densities(x, means_, cholesky_) + weights_.log().unsqueeze(0);
   return joint.logsumexp(1);
 }
 
@@ -209,9 +293,21 @@ torch::Tensor LatentPrior::mean_betas() const {
 }
 
 std::string LatentPrior::description() const {
-  if (standard_) return "N(0, I)";
+  if (is_standard_normal()) return "N(0, I)";
+  if (kind_ == LatentPriorKind::kPosterior)
+    return fmt::format("aggregate posterior of {} training motions (each draw one motion's N(mu, sigma^2), with its body)", posterior_mu_.size(0));
   return fmt::format("Gaussian mixture, {} component{}{}, full covariances, fitted on {} training posteriors", components(),
                      components() == 1 ? "" : "s", chosen_by_bic_ ? " (BIC)" : "", fitted_on_);
+}
+
+LatentPrior choose_prior(const LatentPrior& run_prior, const std::string& name) {
+  if (name == "fitted") return run_prior;
+  try {
+    return run_prior.with_kind(latent_prior_kind_from_string(name));
+  } catch (const std::invalid_argument& e) {
+    if (name == "standard" || name == "mixture" || name == "posterior") throw;
+    throw std::invalid_argument("prior: expected fitted, posterior, mixture or standard, got '" + name + "'");
+  }
 }
 
 }  // namespace motionspace

@@ -170,9 +170,15 @@ TEST(Cli, TrainThenUseTheSpace) {
   ASSERT_EQ(r.code, 0) << r.output;
   EXPECT_NE(r.output.find("phase 2: 1 epochs"), std::string::npos) << r.output;
   EXPECT_TRUE(std::filesystem::exists(dir + "/run/prior.npz")) << "training fits the prior sample draws from";
-  r = run("prior --model " + dir + "/run --components 1");
+  EXPECT_NE(r.output.find("aggregate posterior of"), std::string::npos) << r.output;
+  r = run("prior --model " + dir + "/run --components 1 --kind mixture");
   ASSERT_EQ(r.code, 0) << r.output;
   EXPECT_NE(r.output.find("Gaussian mixture, 1 component, full covariances"), std::string::npos) << r.output;
+  r = run("sample --model " + dir + "/run --count 2 --prior posterior --no-glb --out " + dir + "/posterior");
+  EXPECT_EQ(r.code, 0) << "the file keeps the posteriors beside the mixture: " << r.output;
+  r = run("prior --model " + dir + "/run");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("aggregate posterior of"), std::string::npos) << r.output;
   r = run("sample --model " + dir + "/run --count 2 --prior standard --no-glb --out " + dir + "/standard");
   ASSERT_EQ(r.code, 0) << r.output;
   // --plant-feet changes only the root translation of the same samples.
@@ -284,6 +290,13 @@ TEST(Cli, TrainThenUseTheSpace) {
     EXPECT_GE(gen["generation"]["precision"].get<double>(), 0.0);
     EXPECT_LE(gen["generation"]["recall"].get<double>(), 1.0);
     EXPECT_EQ(gen["generation"]["sample_count"].get<int>(), 200);
+    // The run samples its aggregate posterior: its samples lie nearer the training motions than the
+    // mixture's and N(0, I)'s, which are scored beside it.
+    ASSERT_TRUE(gen["rows"].contains("ours_mixture")) << gen["rows"].dump();
+    const double nearest = gen["generation"]["nearest_train"].get<double>();
+    EXPECT_LT(nearest, gen["rows"]["ours_mixture"]["nearest_train"].get<double>());
+    EXPECT_LT(nearest, gen["rows"]["ours_standard_normal"]["nearest_train"].get<double>());
+    EXPECT_GT(gen["generation"]["data_nearest_train"].get<double>(), 0.0);
     std::ifstream mp(dir + "/report/plausibility/metrics.json");
     std::stringstream sp;
     sp << mp.rdbuf();

@@ -16,6 +16,9 @@
 ///    precision = share of samples inside the real manifold, recall = share of real motions inside
 ///    the samples' manifold;
 ///  * diversity: the mean distance between two different motions of a set (all pairs);
+///  * novelty: the median distance from a sample to its nearest training motion, next to the same
+///    for the held-out motions — near 0 a model replays its training set, near 1 its samples are
+///    as new as unseen recordings, far above 1 they leave the data;
 ///  * the distributions a viewer sees first: duration τₙ, horizontal root displacement
 ///    ‖(γₙ − γ₁)ₓ𝓏‖ and the pelvis height range max γ_y − min γ_y.
 #include <torch/types.h>
@@ -73,6 +76,8 @@ struct GenerationScore {
   double reference_precision = 0, reference_recall = 0;
   double diversity = 0;            ///< of the samples
   double data_diversity = 0;       ///< of the real motions
+  double nearest_train = 0;        ///< median distance from a sample to its nearest training motion
+  double data_nearest_train = 0;   ///< the same for the real motions
   MotionStatistics samples, data;  ///< the distributions side by side
   int64_t sample_count = 0, data_count = 0, train_count = 0, feature_dims = 0;
   /// Lines: FID (and the reference), precision, recall, diversity, the medians of the distributions.
@@ -92,5 +97,7 @@ double frechet_distance(const torch::Tensor& a, const torch::Tensor& b);
 std::pair<double, double> precision_recall(const torch::Tensor& real, const torch::Tensor& fake, int64_t k);
 /// Mean distance between two different rows. @param[in] x [S,K], S ≥ 2
 double mean_pairwise_distance(const torch::Tensor& x);
+/// Median over the rows of x of the distance to the nearest row of `reference`. @param[in] x [S,K] @param[in] reference [R,K]
+double median_nearest_distance(const torch::Tensor& x, const torch::Tensor& reference);
 
 }  // namespace motionspace

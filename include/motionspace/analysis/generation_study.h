@@ -7,6 +7,7 @@
 #include <nlohmann/json_fwd.hpp>
 #include <torch/types.h>
 
+#include <optional>
 #include <string>
 #include <tuple>
 #include <vector>
@@ -34,17 +35,19 @@ struct GenerationStudyOptions {
 struct GenerationStudy {
   GenerationScore ours;           ///< z from the run's prior
   GenerationScore ours_standard;  ///< z ~ N(0, I), the paper's sampling
+  std::optional<GenerationScore> ours_mixture;  ///< z from the fitted mixture, when the run samples its aggregate posterior
   GenerationScore pca;            ///< the PCA baseline's samples
   std::string prior;              ///< the prior's description
   int64_t train_count = 0;
   int64_t feature_dims = 0;
-  /// `generation` (ours, with `prior`), `rows.{ours, ours_standard_normal, pca}`, `features`.
+  /// `generation` (ours, with `prior`), `rows.{ours, ours_standard_normal, pca[, ours_mixture]}`, `features`.
   nlohmann::json to_json() const;
   std::string brief_report() const;
 };
 
 /// Scores samples of the model (from its prior and from N(0, I)) and of the PCA baseline against
-/// `data`, in the feature space fitted on `train_part`, samples drawn for the data's bodies in order.
+/// `data`, in the feature space fitted on `train_part`, with bodies as `motionspace sample` draws
+/// them (the training bodies; the data's in order for a prior that keeps none).
 /// @param[in] trained the run (model on `body`'s device, eval mode) @param[in] data at least 8 motions
 GenerationStudy study_generation(TrainedModel& trained, BodyModelImpl& body, const AnchoredDataset& data, const AnchoredDataset& train_part,
                                  const GenerationStudyOptions& options = {});
