@@ -195,7 +195,7 @@ std::vector<double> write_demo_motions(const DemoArgs& a, BodyModel& body, Train
   MotionOutputOptions mo;
   auto gen = at::detail::createCPUGenerator(a.seed + 5), body_gen = at::detail::createCPUGenerator(a.seed + 12);
   auto [z, sample_betas] = space.prior.sample_with_betas(4, gen, body_gen);
-  if (!sample_betas.defined()) sample_betas = test.betas.narrow(0, 0, 4);
+  sample_betas = sample_betas.defined() ? fit_beta_width(sample_betas, body->num_betas()) : test.betas.narrow(0, 0, 4);
   auto samples = space.model->decode(z.to(dev), sample_betas.to(dev));
   for (const auto& w : write_motions((fs::path(a.out) / "samples").string(), "sample", samples, sample_betas, {}, *body, mo)) files.wrote.push_back(w);
   int64_t walk = -1, run = -1;

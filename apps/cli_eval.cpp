@@ -94,12 +94,21 @@ namespace {
 /// Fig. 1 for one labelling: the motions' 2D projections coloured by class, for μ and μ/σ̄.
 /// @return the files written
 std::vector<std::string> write_structure_figures(const StructureStudy& study, const LabellingStructure& l, const std::string& out) {
-  const std::vector<std::tuple<std::string, std::string, torch::Tensor>> pictures = {
-      {"", "Latent means (mu)", study.mu_2d}, {"_scaled", "Latent means in posterior units (mu/sigma)", study.scaled_2d}};
+  const std::string pcs = "first two principal components", lda = l.lda_fitted_on_training ? "discriminants of the training split" : "discriminants";
+  const std::vector<std::tuple<std::string, std::string, torch::Tensor, std::string, std::string>> pictures = {
+      {"", "Latent means (mu)", study.mu_2d, pcs, "PC"},
+      {"_scaled", "Latent means in posterior units (mu/sigma)", study.scaled_2d, pcs, "PC"},
+      {"_lda", "mu", l.lda_2d, lda, "LD"}};
   std::vector<std::string> files;
-  for (const auto& [suffix, title, xy] : pictures) {
+  for (const auto& [suffix, title, xy, projection, axis] : pictures) {
     std::vector<PointSeries> groups(l.classes.size());
-    for (size_t c = 0; c < l.classes.size(); ++c) groups[c].name = l.classes[c].empty() ? "(none)" : l.classes[c];
+    for (size_t c = 0; c < l.classes.size(); ++c) {
+      groups[c].name = l.classes[c].empty() ? "(none)" : l.classes[c];
+      // The discriminant view's legend carries each class's k-NN accuracy in μ (the caption of Fig. 1):
+      // held out against the training split when measured, else cross-validated by source.
+      const auto& by_class = l.latent_knn_heldout_accuracy_by_class.empty() ? l.latent_knn_accuracy_by_class : l.latent_knn_heldout_accuracy_by_class;
+      if (axis == "LD") groups[c].name += fmt::format(": {:.0f} %", 100 * by_class[c]);
+    }
     auto xy_cpu = xy.to(torch::kCPU, torch::kDouble).contiguous();
     for (size_t i = 0; i < l.motion_class.size(); ++i) {
       auto& g = groups[static_cast<size_t>(l.motion_class[i])];
@@ -107,7 +116,10 @@ std::vector<std::string> write_structure_figures(const StructureStudy& study, co
       g.y.push_back(xy_cpu[static_cast<int64_t>(i)][1].item<double>());
     }
     const std::string stem = (std::filesystem::path(out) / ("structure_" + l.name + suffix)).string();
-    write_scatter_plot(stem, groups, fmt::format("{} of {} motions, first two principal components, by {}", title, study.motions, l.name), "PC 1", "PC 2");
+    const std::string caption = axis != "LD" ? ""
+                                : fmt::format(" ({}{}-NN accuracy)", l.latent_knn_heldout_accuracy_by_class.empty() ? "" : "held-out ", study.options.neighbours);
+    write_scatter_plot(stem, groups, fmt::format("{} of {} motions, {}, by {}{}", title, study.motions, projection, l.name, caption), axis + " 1",
+                       axis + " 2");
     files.insert(files.end(), {stem + ".png", stem + ".svg"});
   }
   return files;

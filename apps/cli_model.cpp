@@ -170,12 +170,6 @@ void run_encode(const ModelArgs& a) {
   std::cout << "wrote " << a.out << " (" << data.size() << " motions, dim(z) = " << tm.config.model.latent_dim() << ")\n";
 }
 
-/// β [S,nb] from rows [S,k]: the first nb columns, zero-padded.
-torch::Tensor fit_width(const torch::Tensor& b, int64_t nb) {
-  if (b.size(1) >= nb) return b.narrow(1, 0, nb).contiguous();
-  return torch::cat({b, torch::zeros({b.size(0), nb - b.size(1)})}, 1);
-}
-
 /// β for S motions: from a list, from a dataset (drawn with the seed), else the run's training
 /// bodies (`draw`: drawn with the seed, as samples; otherwise their mean), else zeros.
 torch::Tensor choose_betas(const ModelArgs& a, int64_t S, int64_t nb, const LatentPrior& prior, bool draw) {
@@ -190,9 +184,9 @@ torch::Tensor choose_betas(const ModelArgs& a, int64_t S, int64_t nb, const Late
   if (!a.betas_from.empty()) {
     const NpzFile f = NpzFile::load(a.betas_from);
     auto all = f.tensor("betas", torch::kFloat, {-1, -1});
-    return fit_width(all.index_select(0, torch::randint(all.size(0), {S}, gen, torch::kLong)), nb);
+    return fit_beta_width(all.index_select(0, torch::randint(all.size(0), {S}, gen, torch::kLong)), nb);
   }
-  if (prior.has_betas()) return fit_width(draw ? prior.sample_betas(S, gen) : prior.mean_betas().unsqueeze(0).expand({S, -1}), nb);
+  if (prior.has_betas()) return fit_beta_width(draw ? prior.sample_betas(S, gen) : prior.mean_betas().unsqueeze(0).expand({S, -1}), nb);
   std::cerr << "note: " << a.model << " keeps no training bodies (prior.npz): beta = 0 (`motionspace prior --model RUN` keeps them)\n";
   return torch::zeros({S, nb});
 }
@@ -238,7 +232,7 @@ void run_sample(const ModelArgs& a) {
   if (a.betas.empty() && a.betas_from.empty() && prior.has_betas()) {
     auto body_gen = at::detail::createCPUGenerator(a.seed + 7);  // the same bodies as choose_betas draws
     std::tie(z, betas) = prior.sample_with_betas(a.count, gen, body_gen);
-    betas = fit_width(betas, body->num_betas());
+    betas = fit_beta_width(betas, body->num_betas());
   } else {
     z = prior.sample(a.count, gen);
     betas = choose_betas(a, a.count, body->num_betas(), tm.prior, true);
@@ -260,7 +254,9 @@ void run_prior(const ModelArgs& a) {
   options.components = a.prior_components;
   options.kind = latent_prior_kind_from_string(a.prior_kind);
   const LatentPrior prior = fit_run_prior(a.model, split_by_source(data, config, *body).first, dev, options);
-  std::cout << "wrote " << (fs::path(a.model) / "prior.npz").string() << ": " << prior.description() << "\n";
+  std::cout << "wrote " << (fs::path(a.model) / "prior.npz").string() << ": " << prior.description();
+  if (prior.kind() == LatentPriorKind::kPosterior) std::cout << "; beside it (--prior mixture): " << prior.with_kind(LatentPriorKind::kMixture).description();
+  std::cout << "\n";
 }
 
 int64_t pick(const AnchoredDataset& d, int64_t index, const std::string& label, const std::string& option) {
@@ -342,7 +338,7 @@ void add_model_commands(CLI::App& app) {
   add_output_options(dec, args->output);
   dec->callback([args] { run_decode(*args); });
 
-  auto* smp = app.add_subcommand("sample", "sample motions: z from the run's fitted prior (or N(0, I)); beta given, drawn from a dataset or from the training bodies");
+  auto* smp = app.add_subcommand("sample", "sample motions: z from the run's prior (its aggregate posterior, the mixture or N(0, I)); beta given, drawn from a dataset or from the training bodies");
   add_model(smp);
   smp->add_option("--prior", args->prior,
                   "fitted: RUN/prior.npz as fitted (new runs: posterior); posterior: one training motion's N(mu, sigma^2) with its body; "

@@ -59,6 +59,19 @@ std::string recon_html(const json& j, const std::string& root) {
   return h;
 }
 
+/// The caption of a discriminant figure: what it was fitted on and each class's 5-NN accuracy in μ.
+std::string structure_caption(const json& j, const std::string& labelling) {
+  if (!j["labellings"].contains(labelling)) return "";
+  const auto& m = j["labellings"][labelling];
+  std::string h = "<p class=\"small\">Fisher's linear discriminants of μ by " + escape(labelling) + ", fitted on " +
+                  escape(m.value("lda_fitted_on", std::string("these motions"))) + ".";
+  const bool held_out = m["latent"].contains("knn5_heldout_accuracy_by_class");
+  h += held_out ? " Held-out 5-NN accuracy in μ (against the training split):" : " 5-NN accuracy in μ (cross-validated by source):";
+  for (const auto& [name, accuracy] : m["latent"][held_out ? "knn5_heldout_accuracy_by_class" : "knn5_accuracy_by_class"].items())
+    h += fmt::format(" {} {} %;", escape(name), num(100.0 * accuracy.get<double>(), 0));
+  return h + "</p>\n";
+}
+
 std::string structure_html(const json& j, const std::string& root) {
   std::string h = fmt::format("<p>{} motions. Silhouette / 5-NN accuracy (5 folds, grouped by source).</p>\n", j["motions"].get<int>());
   h += "<table><tr><th>labels</th><th>latent μ</th><th>latent μ/σ</th><th>PCA</th><th>raw χ</th></tr>\n";
@@ -71,7 +84,10 @@ std::string structure_html(const json& j, const std::string& root) {
   h += "</table>\n";
   for (const auto& f : j["figures"]) {
     const auto s = f.get<std::string>();
-    if (s.size() > 4 && s.substr(s.size() - 4) == ".png") h += img(s, root, fs::path(s).stem().string());
+    if (s.size() <= 4 || s.substr(s.size() - 4) != ".png") continue;
+    h += img(s, root, fs::path(s).stem().string());
+    const std::string stem = fs::path(s).stem().string();
+    if (stem.size() > 4 && stem.substr(stem.size() - 4) == "_lda") h += structure_caption(j, stem.substr(10, stem.size() - 14));
   }
   return h;
 }
@@ -130,17 +146,19 @@ std::string generation_html(const json& j, const std::string&) {
                   "); FID of the training motions against the same held-out motions for reference. Prior: " +
                   escape(j["generation"]["prior"].get<std::string>()) + ".</p>\n";
   h += "<table><tr><th>samples</th><th>FID</th><th>FID / reference</th><th>precision</th><th>recall</th><th>diversity (data)</th>"
-       "<th>duration p50 (s)</th><th>displacement p50 (m)</th><th>pelvis range p50 (m)</th></tr>\n";
+       "<th>nearest training motion (data)</th><th>duration p50 (s)</th><th>displacement p50 (m)</th><th>pelvis range p50 (m)</th></tr>\n";
   const auto& data = j["generation"]["data"];
   for (const auto& [key, name] : std::vector<std::pair<std::string, std::string>>{
-           {"ours", "ours (fitted prior)"}, {"ours_standard_normal", "ours, z ~ N(0, I)"}, {"pca", "PCA"}}) {
+           {"ours", "ours (the run's prior)"}, {"ours_mixture", "ours, the fitted mixture"}, {"ours_standard_normal", "ours, z ~ N(0, I)"}, {"pca", "PCA"}}) {
+    if (!j["rows"].contains(key)) continue;
     const auto& r = j["rows"][key];
-    h += fmt::format("<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{} ({})</td><td>{}</td><td>{}</td><td>{}</td></tr>\n", name,
-                     num(r["fid"], 2), num(r["fid_ratio"], 2), num(r["precision"], 3), num(r["recall"], 3), num(r["diversity"], 2),
-                     num(r["data_diversity"], 2), num(r["samples"]["duration_s"]["p50"], 2), num(r["samples"]["displacement_m"]["p50"], 2),
+    h += fmt::format("<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{} ({})</td><td>{} ({})</td><td>{}</td><td>{}</td><td>{}</td></tr>\n",
+                     name, num(r["fid"], 2), num(r["fid_ratio"], 2), num(r["precision"], 3), num(r["recall"], 3), num(r["diversity"], 2),
+                     num(r["data_diversity"], 2), num(r["nearest_train"], 2), num(r["data_nearest_train"], 2),
+                     num(r["samples"]["duration_s"]["p50"], 2), num(r["samples"]["displacement_m"]["p50"], 2),
                      num(r["samples"]["pelvis_range_m"]["p50"], 3));
   }
-  h += fmt::format("<tr><td>held-out data</td><td>–</td><td>–</td><td>–</td><td>–</td><td>–</td><td>{}</td><td>{}</td><td>{}</td></tr>\n",
+  h += fmt::format("<tr><td>held-out data</td><td>–</td><td>–</td><td>–</td><td>–</td><td>–</td><td>–</td><td>{}</td><td>{}</td><td>{}</td></tr>\n",
                    num(data["duration_s"]["p50"], 2), num(data["displacement_m"]["p50"], 2), num(data["pelvis_range_m"]["p50"], 3));
   return h + "</table>\n";
 }

@@ -30,7 +30,7 @@ target_compile_definitions(motionspace_python PRIVATE TORCH_EXTENSION_NAME=_moti
 target_compile_options(motionspace_python PRIVATE ${MOTIONSPACE_WARNING_FLAGS})
 
 # The pure-Python part next to the module, so the build tree is an importable package.
-set(MOTIONSPACE_PYTHON_FILES __init__.py __init__.pyi py.typed analysis.py)
+set(MOTIONSPACE_PYTHON_FILES __init__.py __init__.pyi __main__.py py.typed analysis.py)
 foreach(f ${MOTIONSPACE_PYTHON_FILES})
   configure_file(motionspace/${f} ${CMAKE_CURRENT_BINARY_DIR}/motionspace/${f} COPYONLY)
 endforeach()

@@ -15,6 +15,7 @@ packages=(
   python3-numpy                              # the tests that open our npz files with numpy
   python3-torch python3-dev pybind11-dev     # the Python module (same LibTorch as libtorch-dev; python/)
   python3-pytest                             # its tests (python/tests)
+  python3-pip python3-setuptools python3-wheel python3-venv  # `pip install .` (pyproject.toml; python/tests/test_pip_install.py)
   clang libclang-rt-14-dev                   # libFuzzer for the BVH parser fuzz test (tests/fuzz)
   gnuplot-nox                                # headless plots (PNG + SVG) of the analysis commands
   libnanoflann-dev                           # exact k-d tree nearest neighbours (Chamfer in completion)

@@ -45,7 +45,8 @@ def generation(space: "_motionspace.MotionSpace", data: Any, train: Optional[Any
                samples: int = 0, seed: int = 0) -> Dict[str, Any]:
     """``eval generation``: samples of ours (the run's prior and N(0, I)) and of the PCA baseline
     scored against ``data``: ``generation.{fid, fid_ratio, precision, recall, diversity, …}`` and
-    ``rows.{ours, ours_standard_normal, pca}``. ``samples=0``: max(200, the data's count)."""
+    ``rows.{ours, ours_standard_normal, pca}`` (and ``ours_mixture`` when the run samples its aggregate
+    posterior), with ``nearest_train`` / ``nearest_train_ratio`` (novelty). ``samples=0``: max(200, the data's count)."""
     return _motionspace.analysis_generation(space, "generation", data, train, split, samples, seed)
 
 

@@ -192,6 +192,7 @@ py::dict generation_of(const py::dict& train, const py::dict& real, const py::di
   d["data_diversity"] = g.data_diversity;
   d["nearest_train"] = g.nearest_train;
   d["data_nearest_train"] = g.data_nearest_train;
+  d["nearest_train_ratio"] = g.data_nearest_train > 1e-9 ? py::object(py::float_(g.nearest_train / g.data_nearest_train)) : py::object(py::none());
   d["samples"] = stats(g.samples);
   d["data"] = stats(g.data);
   return d;

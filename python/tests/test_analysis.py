@@ -69,6 +69,11 @@ def test_analysis_results_measure_the_space(run_dir, anchored_path):
     assert set(label) >= {"latent", "latent_scaled", "pca", "raw_chi", "classes"}
     assert 0.0 <= label["latent"]["knn3_accuracy"] <= 1.0
     assert sum(label["classes"].values()) == structure["motions"]
+    # Per-class accuracies (the discriminant figure's caption) average, weighted by class size, to the overall one.
+    by_class = label["latent"]["knn3_accuracy_by_class"]
+    assert set(by_class) == set(label["classes"]) and label["lda_fitted_on"] == "these motions"
+    weighted = sum(by_class[c] * n for c, n in label["classes"].items()) / structure["motions"]
+    assert abs(weighted - label["latent"]["knn3_accuracy"]) < 1e-9, (weighted, label["latent"]["knn3_accuracy"])
     plausibility = ms.analysis.plausibility(space, data, samples=16)
     rows = plausibility["plausibility"]
     assert set(rows) >= {"ground_truth", "reconstruction", "samples", "pca_samples", "interp_ours", "interp_slerp"}

@@ -127,7 +127,10 @@ double mean_pairwise_distance(const torch::Tensor& x) {
 double median_nearest_distance(const torch::Tensor& x, const torch::Tensor& reference) {
   TORCH_CHECK(x.dim() == 2 && reference.dim() == 2 && x.size(1) == reference.size(1) && x.size(0) >= 1 && reference.size(0) >= 1,
               "median_nearest_distance: expected [S,K] and [R,K], got ", x.sizes(), " and ", reference.sizes());
-  return std::get<0>(torch::cdist(x.to(torch::kDouble), reference.to(torch::kDouble)).min(1)).median().item<double>();
+  // Exact differences (no matrix-product shortcut), so that a motion of the reference is at distance 0.
+  constexpr int64_t kNoMatrixProduct = 2;
+  auto distances = torch::cdist(x.to(torch::kDouble), reference.to(torch::kDouble), 2.0, kNoMatrixProduct);
+  return std::get<0>(distances.min(1)).median().item<double>();
 }
 
 GenerationScore generation_score(const DecodedMotion& train, const DecodedMotion& real, const DecodedMotion& samples, const GenerationOptions& o) {

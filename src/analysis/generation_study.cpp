@@ -51,7 +51,7 @@ struct ModelSamples {
 ModelSamples model_samples(StudySetup& s, const LatentPrior& prior, const torch::Tensor& fallback_betas, uint64_t seed) {
   auto gen = at::detail::createCPUGenerator(seed), body_gen = at::detail::createCPUGenerator(seed + 7);
   auto [z, betas] = prior.sample_with_betas(fallback_betas.size(0), gen, body_gen);
-  if (!betas.defined() || betas.size(1) != fallback_betas.size(1)) betas = fallback_betas;
+  betas = betas.defined() ? fit_beta_width(betas, fallback_betas.size(1)) : fallback_betas;
   torch::NoGradGuard no_grad;
   return {to_cpu(s.trained.model->decode(z.to(s.device), betas.to(s.device))), betas.cpu()};
 }
@@ -111,7 +111,8 @@ nlohmann::json score_json(const GenerationScore& g) {
           {"data_diversity", g.data_diversity},
           {"nearest_train", g.nearest_train},
           {"data_nearest_train", g.data_nearest_train},
-          {"nearest_train_ratio", g.nearest_train / std::max(g.data_nearest_train, 1e-12)},
+          // Undefined when the "held-out" motions are training motions (split all): null.
+          {"nearest_train_ratio", g.data_nearest_train > 1e-9 ? nlohmann::json(g.nearest_train / g.data_nearest_train) : nlohmann::json()},
           {"samples", stats(g.samples)},
           {"data", stats(g.data)},
           {"sample_count", g.sample_count},
@@ -178,13 +179,15 @@ PlausibilityStudy study_plausibility(TrainedModel& trained, BodyModelImpl& body,
   const auto betas = betas_for(data, s.sample_count);
   const Midpoints mid = interpolation_midpoints(s, data, options.interpolation_pairs, options.seed);
   const ModelSamples samples = model_samples(s, trained.prior, betas, options.seed);
+  const bool posterior = trained.prior.kind() == LatentPriorKind::kPosterior;
+  const ModelSamples mixture = posterior ? model_samples(s, trained.prior.with_kind(LatentPriorKind::kMixture), betas, options.seed) : ModelSamples{};
   FootPlantingOptions planting;
   planting.floor_y = measures.floor_y;
   auto planted = [&](DecodedMotion m, const torch::Tensor& b) {
     m.gamma = plant_feet(body, m.theta, m.gamma, m.tau, b, planting);
     return m;
   };
-  const std::vector<std::tuple<std::string, DecodedMotion, torch::Tensor>> rows = {
+  std::vector<std::tuple<std::string, DecodedMotion, torch::Tensor>> rows = {
       {"ground_truth", as_motion(data), data.betas},
       {"reconstruction", to_cpu(reconstruct(*trained.model, data, s.device)), data.betas},
       {"samples", samples.motion, samples.betas},
@@ -194,6 +197,7 @@ PlausibilityStudy study_plausibility(TrainedModel& trained, BodyModelImpl& body,
       {"interp_slerp", mid.slerp, mid.betas},
       {"samples_planted", planted(samples.motion, samples.betas), samples.betas},
       {"interp_ours_planted", planted(mid.ours, mid.betas), mid.betas}};
+  if (posterior) rows.emplace_back("samples_mixture", mixture.motion, mixture.betas);
   PlausibilityStudy p;
   p.floor_y = measures.floor_y;
   p.fps = measures.fps;

@@ -4,6 +4,7 @@
 #include <torch/linalg.h>
 
 #include <algorithm>
+#include <cmath>
 #include <map>
 #include <numeric>
 #include <random>
@@ -75,8 +76,8 @@ torch::Tensor knn_predict(const torch::Tensor& query, const torch::Tensor& refer
 
 }  // namespace
 
-double knn_accuracy(const torch::Tensor& X, const std::vector<int64_t>& classes, int k, int folds, uint64_t seed,
-                    const std::vector<int64_t>& groups) {
+torch::Tensor knn_cross_validated_predictions(const torch::Tensor& X, const std::vector<int64_t>& classes, int k, int folds, uint64_t seed,
+                                              const std::vector<int64_t>& groups) {
   const int64_t S = X.size(0);
   TORCH_CHECK(static_cast<int64_t>(classes.size()) == S && S >= 2 && k >= 1 && folds >= 2, "knn_accuracy: bad arguments");
   TORCH_CHECK(groups.empty() || static_cast<int64_t>(groups.size()) == S, "knn_accuracy: expected ", S, " groups, got ", groups.size());
@@ -93,16 +94,35 @@ double knn_accuracy(const torch::Tensor& X, const std::vector<int64_t>& classes,
   auto c = torch::tensor(classes, torch::kLong);
   const int64_t C = c.max().item<int64_t>() + 1;
   auto Xd = X.to(torch::kCPU, torch::kDouble);
-  int64_t correct = 0;
+  auto predicted = torch::full({S}, -1, torch::kLong);  // -1: in a fold with nothing to train on
   for (int f = 0; f < folds; ++f) {
     std::vector<int64_t> test, train;
     for (int64_t i = 0; i < S; ++i) (fold_of[group[static_cast<size_t>(i)]] == f ? test : train).push_back(i);
     if (test.empty() || train.empty()) continue;
     auto ti = torch::tensor(test, torch::kLong), tr = torch::tensor(train, torch::kLong);
-    auto pred = knn_predict(Xd.index_select(0, ti), Xd.index_select(0, tr), c.index_select(0, tr), C, k);
-    correct += (pred == c.index_select(0, ti)).sum().item<int64_t>();
+    predicted.index_put_({ti}, knn_predict(Xd.index_select(0, ti), Xd.index_select(0, tr), c.index_select(0, tr), C, k));
   }
-  return static_cast<double>(correct) / static_cast<double>(S);
+  return predicted;
+}
+
+double knn_accuracy(const torch::Tensor& X, const std::vector<int64_t>& classes, int k, int folds, uint64_t seed,
+                    const std::vector<int64_t>& groups) {
+  const auto predicted = knn_cross_validated_predictions(X, classes, k, folds, seed, groups);
+  return (predicted == torch::tensor(classes, torch::kLong)).to(torch::kDouble).mean().item<double>();
+}
+
+std::vector<double> accuracy_by_class(const std::vector<int64_t>& classes, const torch::Tensor& predicted) {
+  TORCH_CHECK(predicted.dim() == 1 && predicted.size(0) == static_cast<int64_t>(classes.size()) && !classes.empty(),
+              "accuracy_by_class: expected one prediction per class label");
+  const int64_t C = *std::max_element(classes.begin(), classes.end()) + 1;
+  std::vector<double> correct(static_cast<size_t>(C), 0.0), count(static_cast<size_t>(C), 0.0);
+  const auto p = predicted.to(torch::kCPU, torch::kLong).contiguous();
+  for (size_t i = 0; i < classes.size(); ++i) {
+    count[static_cast<size_t>(classes[i])] += 1;
+    correct[static_cast<size_t>(classes[i])] += p.data_ptr<int64_t>()[i] == classes[i] ? 1 : 0;
+  }
+  for (size_t c = 0; c < correct.size(); ++c) correct[c] = count[c] > 0 ? correct[c] / count[c] : 0.0;
+  return correct;
 }
 
 double knn_accuracy_against(const torch::Tensor& query, const std::vector<int64_t>& query_classes, const torch::Tensor& reference,
@@ -141,6 +161,37 @@ torch::Tensor pca_2d(const torch::Tensor& X) {
   Xc = Xc - Xc.mean(0);
   auto [U, Sv, Vh] = torch::linalg::svd(Xc, /*full_matrices=*/false, c10::nullopt);
   return torch::matmul(Xc, Vh.narrow(0, 0, std::min<int64_t>(2, Vh.size(0))).t()).to(torch::kFloat);
+}
+
+torch::Tensor lda_2d(const torch::Tensor& fit, const std::vector<int64_t>& fit_classes, const torch::Tensor& X, double shrinkage) {
+  TORCH_CHECK(fit.dim() == 2 && X.dim() == 2 && fit.size(1) == X.size(1) && static_cast<int64_t>(fit_classes.size()) == fit.size(0),
+              "lda_2d: expected fit [R,D] with one class each and X [S,D], got ", fit.sizes(), " and ", X.sizes());
+  TORCH_CHECK(shrinkage > 0 && shrinkage < 1, "lda_2d: shrinkage must be in (0, 1), got ", shrinkage);
+  auto F = fit.to(torch::kCPU, torch::kDouble);
+  auto c = torch::tensor(fit_classes, torch::kLong);
+  const int64_t C = c.max().item<int64_t>() + 1, D = F.size(1);
+  auto one_hot = torch::one_hot(c, C).to(torch::kDouble);                      // [R,C]
+  auto counts = one_hot.sum(0);                                                // [C]
+  auto present = counts > 0;
+  TORCH_CHECK(present.sum().item<int64_t>() >= 2, "lda_2d: need at least two classes");
+  auto m = F.mean(0);
+  auto class_means = one_hot.t().mm(F) / counts.clamp_min(1).unsqueeze(1);     // [C,D]
+  auto within = F - one_hot.mm(class_means);                                   // x − m_c
+  auto S_W = within.t().mm(within);
+  auto between = (class_means - m) * counts.sqrt().unsqueeze(1);               // √n_c (m_c − m)
+  auto S_B = between.t().mm(between);
+  S_W = (1 - shrinkage) * S_W + shrinkage * S_W.trace() / static_cast<double>(D) * torch::eye(D, torch::kDouble);
+  // S_B w = λ S_W w through the Cholesky factor S_W = L Lᵀ: (L⁻¹ S_B L⁻ᵀ) u = λ u, w = L⁻ᵀ u.
+  auto L = torch::linalg_cholesky(S_W);
+  auto Linv_SB = torch::linalg_solve_triangular(L, S_B, /*upper=*/false);
+  auto M = torch::linalg_solve_triangular(L, Linv_SB.t(), /*upper=*/false);
+  auto [eigenvalues, U] = torch::linalg_eigh(0.5 * (M + M.t()), "L");           // ascending
+  auto top = U.narrow(1, D - std::min<int64_t>(2, D), std::min<int64_t>(2, D)).flip({1});
+  // wᵀ S_W w = 1 for w = L⁻ᵀ u: scaled to unit pooled within-class variance, so that a second
+  // direction without class information does not outweigh the first in the picture.
+  const double dof = std::max<double>(1.0, static_cast<double>(F.size(0) - present.sum().item<int64_t>()));
+  auto W = torch::linalg_solve_triangular(L.t(), top, /*upper=*/true) * std::sqrt(dof);  // [D,2]
+  return ((X.to(torch::kCPU, torch::kDouble) - m).mm(W)).to(torch::kFloat);
 }
 
 int64_t select_motion(const AnchoredDataset& data, const std::string& selector, const std::string& option) {

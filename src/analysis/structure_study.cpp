@@ -63,6 +63,18 @@ void score_against_reference(LabellingStructure& l, const std::vector<std::strin
   }
 }
 
+/// Each class's share of correct held-out predictions in μ, from the confusion counts, in `l.classes` order.
+std::vector<double> heldout_accuracy_by_class(const LabellingStructure& l) {
+  std::vector<double> accuracy;
+  for (const auto& name : l.classes) {
+    const auto at = std::find(l.confusion_classes.begin(), l.confusion_classes.end(), name) - l.confusion_classes.begin();
+    const auto row = l.confusion[at];
+    const auto total = row.sum().item<int64_t>();
+    accuracy.push_back(total > 0 ? static_cast<double>(row[at].item<int64_t>()) / static_cast<double>(total) : 0.0);
+  }
+  return accuracy;
+}
+
 /// The held-out confusion matrix of one labelling as text: rows the true classes held out, columns
 /// every class by its row number ([k]; a class only the training split has gets a column alone).
 std::string format_confusion(const LabellingStructure& l, int k) {
@@ -118,7 +130,18 @@ StructureStudy study_structure(CvaeImpl& model, const AnchoredDataset& data, con
     if (l.classes.size() < 2) continue;
     for (const auto& [space, X] : spaces)
       l.spaces.push_back({space, silhouette_score(X, l.motion_class), knn_accuracy(X, l.motion_class, options.neighbours, options.folds, options.seed, groups)});
-    if (!reference.empty() && reference_labels.count(name)) score_against_reference(l, labels, reference_labels.at(name), reference, options.neighbours);
+    l.latent_knn_accuracy_by_class =
+        accuracy_by_class(l.motion_class, knn_cross_validated_predictions(mu, l.motion_class, options.neighbours, options.folds, options.seed, groups));
+    const bool held_out = !reference.empty() && reference_labels.count(name);
+    if (held_out) {
+      score_against_reference(l, labels, reference_labels.at(name), reference, options.neighbours);
+      l.latent_knn_heldout_accuracy_by_class = heldout_accuracy_by_class(l);
+    }
+    // Fig. 1's discriminant view: fitted on the training split when these motions are held out from
+    // it (so the picture does not fit the very points it shows), else on them.
+    const auto reference_classes = held_out ? label_classes(reference_labels.at(name)) : std::vector<int64_t>{};
+    l.lda_fitted_on_training = held_out && *std::max_element(reference_classes.begin(), reference_classes.end()) >= 1;
+    l.lda_2d = l.lda_fitted_on_training ? lda_2d(reference.at("latent").second, reference_classes, mu) : lda_2d(mu, l.motion_class, mu);
     study.labellings.push_back(std::move(l));
   }
   return study;
@@ -139,6 +162,16 @@ nlohmann::json StructureStudy::to_json() const {
     for (size_t c = 0; c < l.classes.size(); ++c)
       counts[l.classes[c].empty() ? "(none)" : l.classes[c]] = std::count(l.motion_class.begin(), l.motion_class.end(), static_cast<int64_t>(c));
     m["classes"] = counts;
+    nlohmann::json by_class;
+    for (size_t c = 0; c < l.classes.size() && c < l.latent_knn_accuracy_by_class.size(); ++c)
+      by_class[l.classes[c].empty() ? "(none)" : l.classes[c]] = l.latent_knn_accuracy_by_class[c];
+    m["latent"][knn + "accuracy_by_class"] = by_class;
+    if (!l.latent_knn_heldout_accuracy_by_class.empty()) {
+      nlohmann::json heldout;
+      for (size_t c = 0; c < l.classes.size(); ++c) heldout[l.classes[c].empty() ? "(none)" : l.classes[c]] = l.latent_knn_heldout_accuracy_by_class[c];
+      m["latent"][knn + "heldout_accuracy_by_class"] = heldout;
+    }
+    m["lda_fitted_on"] = l.lda_fitted_on_training ? "training split" : "these motions";
     j["labellings"][l.name] = m;
   }
   j["heldout_reference_motions"] = heldout_reference_motions;

@@ -105,6 +105,7 @@ LatentPriorKind latent_prior_kind_from_string(const std::string& name) {
 }
 
 void LatentPriorOptions::validate() const {
+  if (kind == LatentPriorKind::kStandardNormal) throw std::invalid_argument("latent prior: a fitted prior's kind is posterior or mixture, got standard");
   if (components < 0) throw std::invalid_argument("latent prior: components must be >= 0 (0 = chosen by BIC), got " + std::to_string(components));
   if (max_components < 1) throw std::invalid_argument("latent prior: max_components must be >= 1, got " + std::to_string(max_components));
   if (iterations < 1) throw std::invalid_argument("latent prior: iterations must be >= 1");
@@ -157,7 +158,7 @@ LatentPrior LatentPrior::fit(const torch::Tensor& mu, const torch::Tensor& sigma
   p.chosen_by_bic_ = o.components == 0;
   p.posterior_mu_ = x;
   p.posterior_sigma_ = sigma.to(torch::kCPU, torch::kDouble).clamp_min(1e-12).contiguous();
-  p.kind_ = o.kind == LatentPriorKind::kStandardNormal ? LatentPriorKind::kMixture : o.kind;
+  p.kind_ = o.kind;
   if (betas.defined()) {
     TORCH_CHECK(betas.dim() == 2 && betas.size(0) == S && torch::isfinite(betas).all().item<bool>(),
                 "LatentPrior::fit: expected finite betas [", S, ",NB], got ", betas.sizes());
@@ -298,6 +299,13 @@ std::string LatentPrior::description() const {
     return fmt::format("aggregate posterior of {} training motions (each draw one motion's N(mu, sigma^2), with its body)", posterior_mu_.size(0));
   return fmt::format("Gaussian mixture, {} component{}{}, full covariances, fitted on {} training posteriors", components(),
                      components() == 1 ? "" : "s", chosen_by_bic_ ? " (BIC)" : "", fitted_on_);
+}
+
+torch::Tensor fit_beta_width(const torch::Tensor& betas, int64_t nb) {
+  TORCH_CHECK(betas.dim() == 2 && nb >= 0, "fit_beta_width: expected betas [S,k] and nb >= 0, got ", betas.sizes(), " and ", nb);
+  const int64_t k = betas.size(1);
+  if (k >= nb) return betas.narrow(1, 0, nb).contiguous();
+  return torch::cat({betas, torch::zeros({betas.size(0), nb - k}, betas.options())}, 1);
 }
 
 LatentPrior choose_prior(const LatentPrior& run_prior, const std::string& name) {

@@ -41,6 +41,47 @@ TEST(Structure, SeparatedClustersScoreHighAndRandomLabelsLow) {
   EXPECT_LT(s, 0.5);
 }
 
+TEST(Structure, DiscriminantsSeparateClassesThatPrincipalComponentsMix) {
+  // Three classes that differ only along dimension 0 by 1 unit, inside large variance along 1..5:
+  // the first two principal components see the noise, Fisher's discriminants the classes.
+  torch::manual_seed(5);
+  std::vector<torch::Tensor> parts;
+  std::vector<int64_t> classes;
+  for (int c = 0; c < 3; ++c) {
+    auto x = torch::randn({60, 6}) * torch::tensor({0.1, 5.0, 5.0, 4.0, 3.0, 2.0});
+    x.select(1, 0).add_(static_cast<double>(c));
+    parts.push_back(x);
+    classes.insert(classes.end(), 60, c);
+  }
+  auto X = torch::cat(parts);
+  const auto lda = lda_2d(X, classes, X), pca = pca_2d(X);
+  ASSERT_EQ(lda.sizes(), torch::IntArrayRef({180, 2}));
+  EXPECT_GT(silhouette_score(lda, classes), 0.6);
+  EXPECT_LT(silhouette_score(pca, classes), 0.1);
+  // Fitted on half the points, the projection of the other half separates them as well.
+  std::vector<int64_t> even, odd, even_classes, odd_classes;
+  for (int64_t i = 0; i < 180; ++i) {
+    (i % 2 == 0 ? even : odd).push_back(i);
+    (i % 2 == 0 ? even_classes : odd_classes).push_back(classes[static_cast<size_t>(i)]);
+  }
+  const auto held_out = lda_2d(X.index_select(0, torch::tensor(even)), even_classes, X.index_select(0, torch::tensor(odd)));
+  EXPECT_GT(silhouette_score(held_out, odd_classes), 0.6);
+  EXPECT_THROW(lda_2d(X, std::vector<int64_t>(180, 0), X), c10::Error);
+}
+
+TEST(Structure, AccuracyByClassCountsEachClassAlone) {
+  auto [X, c] = blobs(0.5);
+  const auto predicted = knn_cross_validated_predictions(X, c);
+  EXPECT_DOUBLE_EQ(knn_accuracy(X, c), (predicted == torch::tensor(c)).to(torch::kDouble).mean().item<double>());
+  auto wrong = predicted.clone();
+  wrong.narrow(0, 0, 15).fill_(2);  // half of class 0 predicted as class 2
+  const auto by_class = accuracy_by_class(c, wrong);
+  ASSERT_EQ(by_class.size(), 3u);
+  EXPECT_DOUBLE_EQ(by_class[0], 0.5);
+  EXPECT_DOUBLE_EQ(by_class[1], 1.0);
+  EXPECT_DOUBLE_EQ(by_class[2], 1.0);
+}
+
 TEST(Structure, HeldOutPointsAreClassifiedByTheReferenceSet) {
   auto [X, c] = blobs(0.5);
   // Every third point is a query; the others are the reference.

@@ -243,6 +243,7 @@ TEST(Cli, TrainThenUseTheSpace) {
   ASSERT_EQ(r.code, 0) << r.output;
   EXPECT_NE(r.output.find("latent mu"), std::string::npos) << r.output;
   EXPECT_TRUE(std::ifstream(dir + "/structure/structure_label.svg").good());
+  EXPECT_TRUE(std::ifstream(dir + "/structure/structure_label_lda.png").good()) << "the discriminant view of Fig. 1";
   {
     std::ifstream in(dir + "/structure/metrics.json");
     std::stringstream ss;
@@ -296,7 +297,8 @@ TEST(Cli, TrainThenUseTheSpace) {
     const double nearest = gen["generation"]["nearest_train"].get<double>();
     EXPECT_LT(nearest, gen["rows"]["ours_mixture"]["nearest_train"].get<double>());
     EXPECT_LT(nearest, gen["rows"]["ours_standard_normal"]["nearest_train"].get<double>());
-    EXPECT_GT(gen["generation"]["data_nearest_train"].get<double>(), 0.0);
+    // The report's data are its training data here: the held-out novelty is 0 and the ratio undefined.
+    EXPECT_TRUE(gen["generation"]["nearest_train_ratio"].is_null()) << gen["generation"].dump();
     std::ifstream mp(dir + "/report/plausibility/metrics.json");
     std::stringstream sp;
     sp << mp.rdbuf();

@@ -53,7 +53,8 @@ GenerationStudy study_generation(TrainedModel& trained, BodyModelImpl& body, con
                                  const GenerationStudyOptions& options = {});
 
 /// The rows of `eval plausibility`, in order: ground_truth, reconstruction, samples, pca_samples,
-/// interp_ours, interp_pca, interp_slerp, samples_planted, interp_ours_planted.
+/// interp_ours, interp_pca, interp_slerp, samples_planted, interp_ours_planted, and samples_mixture
+/// (the fitted mixture's samples, drawn the same way) when the run samples its aggregate posterior.
 struct PlausibilityStudy {
   double floor_y = 0;  ///< `estimate_floor` of the data, one floor for every row
   double fps = 30;

@@ -39,6 +39,11 @@ double silhouette_score(const torch::Tensor& X, const std::vector<int64_t>& clas
 /// @param[in] X [S,D] @param[in] classes [S] @param[in] groups [S] or empty
 double knn_accuracy(const torch::Tensor& X, const std::vector<int64_t>& classes, int k = 5, int folds = 5, uint64_t seed = 0,
                     const std::vector<int64_t>& groups = {});
+/// The class `knn_accuracy` predicts for every point (from the folds it is not in). @return [S] int64 (CPU)
+torch::Tensor knn_cross_validated_predictions(const torch::Tensor& X, const std::vector<int64_t>& classes, int k = 5, int folds = 5,
+                                              uint64_t seed = 0, const std::vector<int64_t>& groups = {});
+/// Share of each class's points predicted as that class. @param[in] predicted [S] int64 @return [C] (C = classes' maximum + 1)
+std::vector<double> accuracy_by_class(const std::vector<int64_t>& classes, const torch::Tensor& predicted);
 
 /// k-NN label accuracy of `query` motions classified by the k nearest `reference` motions
 /// (majority vote, ties to the nearer): the held-out protocol, e.g. a run's validation motions
@@ -57,6 +62,14 @@ torch::Tensor confusion_matrix(const std::vector<int64_t>& truth, const torch::T
 
 /// First two principal components. @param[in] X [S,D] @return [S,2]
 torch::Tensor pca_2d(const torch::Tensor& X);
+
+/// Fisher's linear discriminant in two dimensions (the paper's Fig. 1 is a linear 2-D view in
+/// which actions form clusters; the first principal components need not separate them): the two
+/// directions w maximising between-class over within-class scatter, wᵀS_B w / wᵀS_W w, fitted on
+/// (`fit`, `fit_classes`) and applied to `X`. S_W is shrunk towards its mean eigenvalue by
+/// `shrinkage` so that it stays invertible with few points per class.
+/// @param[in] fit [R,D] @param[in] fit_classes [R] (at least two classes) @param[in] X [S,D] @return [S,2]
+torch::Tensor lda_2d(const torch::Tensor& fit, const std::vector<int64_t>& fit_classes, const torch::Tensor& X, double shrinkage = 1e-3);
 
 /// One motion of `data`: an index ("12"), a label ("run"), or a label and a text-attribute value
 /// ("walk:exhausted"). Among the matches the medoid in raw χ (the most typical) is taken.

@@ -40,6 +40,10 @@ struct LabellingStructure {
   std::vector<std::string> classes;     ///< sorted class names of the motions
   std::vector<int64_t> motion_class;    ///< [S] index into `classes`
   std::vector<SpaceScores> spaces;      ///< latent, latent_scaled, pca, raw_chi
+  std::vector<double> latent_knn_accuracy_by_class;  ///< [C] the cross-validated k-NN accuracy in μ of each class
+  std::vector<double> latent_knn_heldout_accuracy_by_class;  ///< [C] the held-out one (empty when not measured)
+  torch::Tensor lda_2d;                 ///< [S,2] μ projected on this labelling's Fisher discriminants (`lda_2d`)
+  bool lda_fitted_on_training = false;  ///< the discriminants were fitted on the training split's μ (else on these motions)
   /// The held-out confusion in μ (empty when not measured): classes over both sets, counts [C,C].
   std::vector<std::string> confusion_classes;
   torch::Tensor confusion;
@@ -53,7 +57,8 @@ struct StructureStudy {
   std::vector<LabellingStructure> labellings;  ///< those with at least two classes
   torch::Tensor mu_2d, scaled_2d;              ///< [S,2] first two principal components of μ and of μ/σ̄ (Fig. 1)
   /// The `eval structure` metrics: `labellings.<name>.{<space>.{silhouette, knn5_accuracy,
-  /// knn5_heldout_accuracy, knn5_heldout_confusion}, classes}`, `heldout_reference_motions`,
+  /// knn5_heldout_accuracy, knn5_heldout_confusion}, latent.knn5_[heldout_]accuracy_by_class, classes,
+  /// lda_fitted_on}`, `heldout_reference_motions`,
   /// `motions`, `pca_components`, `raw_chi_features`.
   nlohmann::json to_json() const;
   /// The table the command prints: silhouette / k-NN accuracy per labelling and space, the

@@ -118,6 +118,10 @@ class LatentPrior {
   bool chosen_by_bic_ = false;
 };
 
+/// β of another width: the first NB columns, or zeros appended (shape coefficients are ordered by
+/// importance, so a body of fewer terms is the same body truncated). @param[in] betas [S,k] @return [S,NB]
+torch::Tensor fit_beta_width(const torch::Tensor& betas, int64_t nb);
+
 /// The prior `sample --prior NAME` draws from: "fitted" the run's own (its file's kind), or
 /// "posterior", "mixture", "standard" that kind of it (`with_kind`); std::invalid_argument otherwise.
 LatentPrior choose_prior(const LatentPrior& run_prior, const std::string& name);
