@@ -9,6 +9,8 @@ the wheel. Environment:
   MOTIONSPACE_CMAKE_BUILD_DIR  reuse this configured build tree (e.g. build/release) instead of a
                                fresh one; it must have been configured for an interpreter that
                                imports the same torch (checked)
+  MOTIONSPACE_PIP_NO_BUILD=1   with it: package the module and CLI the tree already holds, build
+                               nothing (the tests, which run beside other users of that tree)
   CMAKE_BUILD_PARALLEL_LEVEL   build jobs (CMake's own variable)
 """
 import os
@@ -85,7 +87,13 @@ def prepare_build_dir() -> Path:
         return build_dir
     check_abi()
     build_dir = fresh_build_dir()
+    # CMake keeps a found LibTorch in its cache: a tree configured for another torch starts afresh.
+    identity_file = build_dir / "motionspace-torch.txt"
+    ours = torch_identity(sys.executable)
+    if identity_file.is_file() and identity_file.read_text() != ours:
+        (build_dir / "CMakeCache.txt").unlink(missing_ok=True)
     subprocess.run(configure_command(build_dir), check=True)
+    identity_file.write_text(ours)
     return build_dir
 
 
@@ -109,7 +117,8 @@ if __name__ == "__main__":
     class CMakeBuild(build_ext):
         def build_extension(self, ext):
             build_dir = prepare_build_dir()
-            subprocess.run(["cmake", "--build", str(build_dir), "--target", "motionspace_python", "motionspace"], check=True)
+            if not (os.environ.get("MOTIONSPACE_PIP_NO_BUILD") and os.environ.get("MOTIONSPACE_CMAKE_BUILD_DIR")):
+                subprocess.run(["cmake", "--build", str(build_dir), "--target", "motionspace_python", "motionspace"], check=True)
             target = Path(self.get_ext_fullpath(ext.name))
             target.parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(module_file(build_dir), target)

@@ -1,8 +1,9 @@
 """`pip install --no-build-isolation .` (pyproject.toml, setup.py) into a virtual environment that
 sees Debian's torch (`--system-site-packages`): the package imports from a folder outside the
 tree, samples a trained run, and `python -m motionspace` / the installed `motionspace` script run
-the CLI. The install reuses the test build's CMake tree (MOTIONSPACE_CMAKE_BUILD_DIR), so it
-builds nothing new; a fresh tree's configure line, which a first install runs, is run on its own."""
+the CLI. The install packages what the test build's CMake tree holds (MOTIONSPACE_CMAKE_BUILD_DIR,
+MOTIONSPACE_PIP_NO_BUILD: other tests use that tree meanwhile); a fresh tree's configure line,
+which a first install runs, is run on its own."""
 import importlib.util
 import os
 import subprocess
@@ -40,7 +41,8 @@ def venv(tmp_path_factory):
     subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", "--without-pip", str(env_dir)], check=True)
     python = env_dir / "bin" / "python"
     r = subprocess.run([str(python), "-m", "pip", "install", "--no-build-isolation", "--no-index", "--no-cache-dir", str(SOURCE)],
-                       env=clean_env(MOTIONSPACE_CMAKE_BUILD_DIR=str(build_dir)), cwd=root, capture_output=True, text=True, timeout=600)
+                       env=clean_env(MOTIONSPACE_CMAKE_BUILD_DIR=str(build_dir), MOTIONSPACE_PIP_NO_BUILD="1"), cwd=root, capture_output=True,
+                       text=True, timeout=600)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     return env_dir
 

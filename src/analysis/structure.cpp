@@ -79,8 +79,9 @@ torch::Tensor knn_predict(const torch::Tensor& query, const torch::Tensor& refer
 torch::Tensor knn_cross_validated_predictions(const torch::Tensor& X, const std::vector<int64_t>& classes, int k, int folds, uint64_t seed,
                                               const std::vector<int64_t>& groups) {
   const int64_t S = X.size(0);
-  TORCH_CHECK(static_cast<int64_t>(classes.size()) == S && S >= 2 && k >= 1 && folds >= 2, "knn_accuracy: bad arguments");
-  TORCH_CHECK(groups.empty() || static_cast<int64_t>(groups.size()) == S, "knn_accuracy: expected ", S, " groups, got ", groups.size());
+  TORCH_CHECK(static_cast<int64_t>(classes.size()) == S && S >= 2 && k >= 1 && folds >= 2, "knn_cross_validated_predictions: bad arguments");
+  TORCH_CHECK(groups.empty() || static_cast<int64_t>(groups.size()) == S, "knn_cross_validated_predictions: expected ", S, " groups, got ",
+              groups.size());
   // Fold of every sample: groups (or samples) in random order, dealt out round robin.
   std::vector<int64_t> group(static_cast<size_t>(S));
   for (int64_t i = 0; i < S; ++i) group[static_cast<size_t>(i)] = groups.empty() ? i : groups[static_cast<size_t>(i)];
@@ -167,6 +168,7 @@ torch::Tensor lda_2d(const torch::Tensor& fit, const std::vector<int64_t>& fit_c
   TORCH_CHECK(fit.dim() == 2 && X.dim() == 2 && fit.size(1) == X.size(1) && static_cast<int64_t>(fit_classes.size()) == fit.size(0),
               "lda_2d: expected fit [R,D] with one class each and X [S,D], got ", fit.sizes(), " and ", X.sizes());
   TORCH_CHECK(shrinkage > 0 && shrinkage < 1, "lda_2d: shrinkage must be in (0, 1), got ", shrinkage);
+  TORCH_CHECK(fit.size(1) >= 2, "lda_2d: expected at least 2 dimensions, got ", fit.size(1));
   auto F = fit.to(torch::kCPU, torch::kDouble);
   auto c = torch::tensor(fit_classes, torch::kLong);
   const int64_t C = c.max().item<int64_t>() + 1, D = F.size(1);
@@ -180,17 +182,31 @@ torch::Tensor lda_2d(const torch::Tensor& fit, const std::vector<int64_t>& fit_c
   auto S_W = within.t().mm(within);
   auto between = (class_means - m) * counts.sqrt().unsqueeze(1);               // √n_c (m_c − m)
   auto S_B = between.t().mm(between);
-  S_W = (1 - shrinkage) * S_W + shrinkage * S_W.trace() / static_cast<double>(D) * torch::eye(D, torch::kDouble);
+  // Classes of one point each scatter nothing: shrink towards the identity then.
+  double mean_eigenvalue = S_W.trace().item<double>() / static_cast<double>(D);
+  if (!(mean_eigenvalue > 1e-12)) mean_eigenvalue = 1.0;
+  S_W = (1 - shrinkage) * S_W + shrinkage * mean_eigenvalue * torch::eye(D, torch::kDouble);
   // S_B w = λ S_W w through the Cholesky factor S_W = L Lᵀ: (L⁻¹ S_B L⁻ᵀ) u = λ u, w = L⁻ᵀ u.
   auto L = torch::linalg_cholesky(S_W);
   auto Linv_SB = torch::linalg_solve_triangular(L, S_B, /*upper=*/false);
   auto M = torch::linalg_solve_triangular(L, Linv_SB.t(), /*upper=*/false);
   auto [eigenvalues, U] = torch::linalg_eigh(0.5 * (M + M.t()), "L");           // ascending
-  auto top = U.narrow(1, D - std::min<int64_t>(2, D), std::min<int64_t>(2, D)).flip({1});
+  auto top = U.narrow(1, D - 2, 2).flip({1});
   // wᵀ S_W w = 1 for w = L⁻ᵀ u: scaled to unit pooled within-class variance, so that a second
   // direction without class information does not outweigh the first in the picture.
   const double dof = std::max<double>(1.0, static_cast<double>(F.size(0) - present.sum().item<int64_t>()));
   auto W = torch::linalg_solve_triangular(L.t(), top, /*upper=*/true) * std::sqrt(dof);  // [D,2]
+  // Two classes give one discriminant; the second axis is then the direction of largest variance
+  // of the fitted points Euclidean-orthogonal to it, at the same within-class unit.
+  if (present.sum().item<int64_t>() == 2) {
+    auto w1 = W.select(1, 0) / W.select(1, 0).norm();
+    auto centred = F - m;
+    auto residual = centred - centred.mv(w1).unsqueeze(1) * w1.unsqueeze(0);
+    auto Vh = std::get<2>(torch::linalg::svd(residual, /*full_matrices=*/false, c10::nullopt));
+    auto v = Vh[0];
+    const double within_variance = v.dot(S_W.mv(v)).item<double>() / dof;
+    W.select(1, 1).copy_(v / std::sqrt(std::max(within_variance, 1e-300)));
+  }
   return ((X.to(torch::kCPU, torch::kDouble) - m).mm(W)).to(torch::kFloat);
 }
 

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstring>
 #include <fstream>
+#include <initializer_list>
 #include <sstream>
 
 #include "motionspace/io/atomic_file.h"
@@ -49,108 +50,151 @@ struct PlyElement {
   std::vector<PlyProperty> props;
 };
 
-MeshData read_ply(const std::string& path, const std::string& text) {
-  std::istringstream in(text);
-  std::string line, format;
+/// What a PLY header declares, and where its data start.
+struct PlyHeader {
+  std::string format;  ///< "ascii" or "binary_little_endian"
   std::vector<PlyElement> elements;
+  size_t data_start = 0;
+};
+
+/// One `property …` line of the header into `element`.
+void parse_ply_property(const std::string& path, int lineno, const std::string& line, std::istringstream& words, PlyElement& element) {
+  PlyProperty p;
+  std::string type;
+  words >> type;
+  if (type == "list") {
+    words >> p.count_type >> p.type >> p.name;
+  } else {
+    p.type = type;
+    words >> p.name;
+  }
+  if (!words || type_size(p.type) == 0 || (!p.count_type.empty() && type_size(p.count_type) == 0))
+    throw ParseError(path, "line " + std::to_string(lineno), "unsupported property '" + line + "'");
+  element.props.push_back(p);
+}
+
+PlyHeader parse_ply_header(const std::string& path, const std::string& text) {
+  std::istringstream in(text);
+  std::string line;
+  PlyHeader h;
   int lineno = 0;
   if (!std::getline(in, line) || line.rfind("ply", 0) != 0) throw ParseError(path, "line 1", "expected 'ply'");
   ++lineno;
   while (std::getline(in, line)) {
     ++lineno;
     if (!line.empty() && line.back() == '\r') line.pop_back();
-    std::istringstream ls(line);
-    std::string w;
-    ls >> w;
-    if (w == "format") ls >> format;
-    else if (w == "element") {
+    std::istringstream words(line);
+    std::string keyword;
+    words >> keyword;
+    if (keyword == "format") {
+      words >> h.format;
+    } else if (keyword == "element") {
       PlyElement e;
-      ls >> e.name >> e.count;
-      if (!ls || e.count < 0) throw ParseError(path, "line " + std::to_string(lineno), "malformed element line");
-      elements.push_back(e);
-    } else if (w == "property") {
-      if (elements.empty()) throw ParseError(path, "line " + std::to_string(lineno), "property before element");
-      PlyProperty p;
-      std::string t;
-      ls >> t;
-      if (t == "list") ls >> p.count_type >> p.type >> p.name;
-      else { p.type = t; ls >> p.name; }
-      if (!ls || type_size(p.type) == 0 || (!p.count_type.empty() && type_size(p.count_type) == 0))
-        throw ParseError(path, "line " + std::to_string(lineno), "unsupported property '" + line + "'");
-      elements.back().props.push_back(p);
-    } else if (w == "end_header") break;
+      words >> e.name >> e.count;
+      if (!words || e.count < 0) throw ParseError(path, "line " + std::to_string(lineno), "malformed element line");
+      h.elements.push_back(e);
+    } else if (keyword == "property") {
+      if (h.elements.empty()) throw ParseError(path, "line " + std::to_string(lineno), "property before element");
+      parse_ply_property(path, lineno, line, words, h.elements.back());
+    } else if (keyword == "end_header") {
+      break;
+    }
   }
-  if (format != "ascii" && format != "binary_little_endian")
-    throw ParseError(path, "header", "unsupported PLY format '" + format + "' (ascii or binary_little_endian)");
-  std::vector<float> verts;
-  std::vector<int64_t> faces;
-  const bool binary = format == "binary_little_endian";
-  size_t pos = static_cast<size_t>(in.tellg());
-  if (in.tellg() < 0) pos = text.size();
-  for (const auto& e : elements) {
-    int ix = -1, iy = -1, iz = -1, iface = -1;
+  if (h.format != "ascii" && h.format != "binary_little_endian")
+    throw ParseError(path, "header", "unsupported PLY format '" + h.format + "' (ascii or binary_little_endian)");
+  h.data_start = in.tellg() < 0 ? text.size() : static_cast<size_t>(in.tellg());
+  return h;
+}
+
+/// Reads the values of a PLY body one at a time, binary or ASCII, naming the element in errors.
+class PlyValueReader {
+ public:
+  PlyValueReader(const std::string& path, const std::string& text, size_t start, bool binary)
+      : path_(path), text_(text), pos_(start), binary_(binary) {}
+  /// The next value of `type` in element `element`.
+  double next(const std::string& type, const std::string& element) { return binary_ ? next_binary(type, element) : next_ascii(element); }
+  size_t position() const { return pos_; }
+
+ private:
+  double next_binary(const std::string& type, const std::string& element) {
+    const int size = type_size(type);
+    if (pos_ + static_cast<size_t>(size) > text_.size()) throw ParseError(path_, "element " + element, "truncated binary data");
+    const double v = read_binary(text_.data() + pos_, type);
+    pos_ += static_cast<size_t>(size);
+    return v;
+  }
+  double next_ascii(const std::string& element) {
+    while (pos_ < text_.size() && std::isspace(static_cast<unsigned char>(text_[pos_]))) ++pos_;
+    size_t end = pos_;
+    while (end < text_.size() && !std::isspace(static_cast<unsigned char>(text_[end]))) ++end;
+    if (end == pos_) throw ParseError(path_, "element " + element, "truncated ASCII data");
+    char* stop = nullptr;
+    const std::string token = text_.substr(pos_, end - pos_);
+    const double v = std::strtod(token.c_str(), &stop);
+    if (stop == token.c_str()) throw ParseError(path_, "element " + element, "bad number '" + token + "'");
+    pos_ = end;
+    return v;
+  }
+  const std::string& path_;
+  const std::string& text_;
+  size_t pos_;
+  bool binary_;
+};
+
+/// Index of the last property of `e` with one of `names`, or −1.
+int property_index(const PlyElement& e, std::initializer_list<const char*> names) {
+  int found = -1;
+  for (size_t k = 0; k < e.props.size(); ++k)
+    for (const char* name : names)
+      if (e.props[k].name == name) found = static_cast<int>(k);
+  return found;
+}
+
+/// Reads every row of `e`, appending vertex positions to `vertices` and fan-triangulated faces to `faces`.
+void read_ply_element(const std::string& path, const std::string& text, const PlyElement& e, PlyValueReader& reader, std::vector<float>& vertices,
+                      std::vector<int64_t>& faces) {
+  const int ix = property_index(e, {"x"}), iy = property_index(e, {"y"}), iz = property_index(e, {"z"});
+  const int iface = property_index(e, {"vertex_indices", "vertex_index"});
+  if (e.name == "vertex" && (ix < 0 || iy < 0 || iz < 0)) throw ParseError(path, "element vertex", "needs x, y and z properties");
+  // Every row of an element with properties takes at least a byte: a larger count is corrupt
+  // (and a row without properties reads nothing, so a huge count would only spin).
+  const size_t pos = reader.position();
+  if (e.props.empty() ? e.count > 0 : e.count > static_cast<int64_t>(text.size() - std::min(pos, text.size())))
+    throw ParseError(path, "element " + e.name, fmt::format("{} rows cannot fit in the file's {} bytes", e.count, text.size()));
+  for (int64_t r = 0; r < e.count; ++r) {
+    std::vector<double> values(e.props.size(), 0.0);
+    std::vector<int64_t> list;
     for (size_t k = 0; k < e.props.size(); ++k) {
-      if (e.props[k].name == "x") ix = static_cast<int>(k);
-      if (e.props[k].name == "y") iy = static_cast<int>(k);
-      if (e.props[k].name == "z") iz = static_cast<int>(k);
-      if (e.props[k].name == "vertex_indices" || e.props[k].name == "vertex_index") iface = static_cast<int>(k);
+      const auto& p = e.props[k];
+      if (p.count_type.empty()) {
+        values[k] = reader.next(p.type, e.name);
+        continue;
+      }
+      const double n = reader.next(p.count_type, e.name);
+      if (!(n >= 0 && n <= 1e6) || n != std::floor(n)) throw ParseError(path, "element " + e.name, "bad list length");
+      for (int q = 0; q < static_cast<int>(n); ++q) {
+        const double v = reader.next(p.type, e.name);
+        if (static_cast<int>(k) != iface) continue;
+        if (!(std::abs(v) < 9e18)) throw ParseError(path, "element " + e.name, "bad vertex index");  // NaN too, before the cast
+        list.push_back(static_cast<int64_t>(v));
+      }
     }
-    if (e.name == "vertex" && (ix < 0 || iy < 0 || iz < 0)) throw ParseError(path, "element vertex", "needs x, y and z properties");
-    // Every row of an element with properties takes at least a byte: a larger count is corrupt
-    // (and a row without properties reads nothing, so a huge count would only spin).
-    if (e.props.empty() ? e.count > 0 : e.count > static_cast<int64_t>(text.size() - std::min(pos, text.size())))
-      throw ParseError(path, "element " + e.name, fmt::format("{} rows cannot fit in the file's {} bytes", e.count, text.size()));
-    for (int64_t r = 0; r < e.count; ++r) {
-      std::vector<double> vals(e.props.size(), 0.0);
-      std::vector<int64_t> list;
-      for (size_t k = 0; k < e.props.size(); ++k) {
-        const auto& p = e.props[k];
-        auto read_one = [&](const std::string& t) -> double {
-          if (binary) {
-            const int sz = type_size(t);
-            if (pos + static_cast<size_t>(sz) > text.size()) throw ParseError(path, "element " + e.name, "truncated binary data");
-            const double v = read_binary(text.data() + pos, t);
-            pos += static_cast<size_t>(sz);
-            return v;
-          }
-          // ASCII: parse the next token.
-          while (pos < text.size() && std::isspace(static_cast<unsigned char>(text[pos]))) ++pos;
-          size_t end = pos;
-          while (end < text.size() && !std::isspace(static_cast<unsigned char>(text[end]))) ++end;
-          if (end == pos) throw ParseError(path, "element " + e.name, "truncated ASCII data");
-          char* stop = nullptr;
-          const std::string tok = text.substr(pos, end - pos);
-          const double v = std::strtod(tok.c_str(), &stop);
-          if (stop == tok.c_str()) throw ParseError(path, "element " + e.name, "bad number '" + tok + "'");
-          pos = end;
-          return v;
-        };
-        if (p.count_type.empty()) {
-          vals[k] = read_one(p.type);
-        } else {
-          const double n = read_one(p.count_type);
-          if (!(n >= 0 && n <= 1e6) || n != std::floor(n)) throw ParseError(path, "element " + e.name, "bad list length");
-          for (int q = 0; q < static_cast<int>(n); ++q) {
-            const double v = read_one(p.type);
-            if (static_cast<int>(k) != iface) continue;
-            if (!(std::abs(v) < 9e18)) throw ParseError(path, "element " + e.name, "bad vertex index");  // NaN too, before the cast
-            list.push_back(static_cast<int64_t>(v));
-          }
-        }
-      }
-      if (e.name == "vertex") {
-        verts.push_back(static_cast<float>(vals[static_cast<size_t>(ix)]));
-        verts.push_back(static_cast<float>(vals[static_cast<size_t>(iy)]));
-        verts.push_back(static_cast<float>(vals[static_cast<size_t>(iz)]));
-      } else if (e.name == "face") {
-        for (size_t q = 2; q < list.size(); ++q) {
-          faces.push_back(list[0]); faces.push_back(list[q - 1]); faces.push_back(list[q]);
-        }
-      }
+    if (e.name == "vertex") {
+      for (const int i : {ix, iy, iz}) vertices.push_back(static_cast<float>(values[static_cast<size_t>(i)]));
+    } else if (e.name == "face") {
+      for (size_t q = 2; q < list.size(); ++q) faces.insert(faces.end(), {list[0], list[q - 1], list[q]});
     }
   }
+}
+
+MeshData read_ply(const std::string& path, const std::string& text) {
+  const PlyHeader header = parse_ply_header(path, text);
+  PlyValueReader reader(path, text, header.data_start, header.format == "binary_little_endian");
+  std::vector<float> vertices;
+  std::vector<int64_t> faces;
+  for (const auto& e : header.elements) read_ply_element(path, text, e, reader, vertices, faces);
   MeshData m;
-  m.vertices = torch::from_blob(verts.data(), {static_cast<int64_t>(verts.size() / 3), 3}, torch::kFloat).clone();
+  m.vertices = torch::from_blob(vertices.data(), {static_cast<int64_t>(vertices.size() / 3), 3}, torch::kFloat).clone();
   m.faces = torch::from_blob(faces.data(), {static_cast<int64_t>(faces.size() / 3), 3}, torch::kLong).clone();
   return m;
 }

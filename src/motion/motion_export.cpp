@@ -181,99 +181,115 @@ void write_amass_npz(const std::string& path, const AnchoredMotion& motion, doub
   w.save(path);
 }
 
-void write_glb(const std::string& path, BodyModelImpl& body, const AnchoredMotion& motion, const std::string& name) {
-  TORCH_CHECK(body.num_joints() == 24, "write_glb: expected a 24-joint body, got ", body.num_joints());
-  torch::NoGradGuard no_grad;
-  const auto dev = body.device();
-  const int64_t J = 24;
-  // 1. Shaped rest mesh and joints.
-  auto betas = motion.betas.to(dev).unsqueeze(0).narrow(1, 0, std::min<int64_t>(motion.betas.size(0), body.num_betas()));
+namespace {
+
+/// Node indices of the glb: 0 = the skeleton's root, 1 = the skinned mesh (a scene root too:
+/// parent transforms do not apply to a skinned mesh), kFirstJointNode.. = the joints.
+constexpr int kFirstJointNode = 2;
+
+/// Appends the body shaped by β as mesh 0: positions, faces, and the four strongest skinning
+/// influences per vertex. @param[in] betas [1,NB] on the body's device
+void add_skinned_mesh(tinygltf::Model& m, BodyModelImpl& body, const torch::Tensor& betas) {
   auto v = body.shaped_vertices(betas)[0].to(torch::kCPU).contiguous();
-  auto Jr = body.rest_joints(betas)[0].to(torch::kCPU).contiguous();
   auto faces = body.faces().to(torch::kCPU, torch::kInt).contiguous();
-  auto W = body.data().weights;
-  auto top = W.topk(4, 1);
-  auto wts = std::get<0>(top);
-  wts = (wts / wts.sum(1, true).clamp_min(1e-12)).to(torch::kFloat).contiguous();
+  auto [top_weights, top_joints] = body.data().weights.topk(4, 1);
+  auto weights = (top_weights / top_weights.sum(1, true).clamp_min(1e-12)).to(torch::kFloat).contiguous();
   // UNSIGNED_SHORT in glTF (values < 24); an unused influence (weight 0) names joint 0, as the
   // validator expects.
-  auto ids = torch::where(wts > 0, std::get<1>(top), torch::zeros_like(std::get<1>(top))).to(torch::kShort).contiguous();
-  tinygltf::Model m;
-  m.asset.version = "2.0";
-  m.asset.generator = "motionspace";
-  m.buffers.resize(1);
-  const int pos = add_accessor(m, v, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, TINYGLTF_TARGET_ARRAY_BUFFER, true);
-  const int joints_acc = add_accessor(m, ids, TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT, TINYGLTF_TYPE_VEC4, TINYGLTF_TARGET_ARRAY_BUFFER);
-  const int weights_acc = add_accessor(m, wts, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC4, TINYGLTF_TARGET_ARRAY_BUFFER);
-  const int idx = add_accessor(m, faces.flatten(), TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT, TINYGLTF_TYPE_SCALAR, TINYGLTF_TARGET_ELEMENT_ARRAY_BUFFER);
-  tinygltf::Primitive prim;
-  prim.attributes["POSITION"] = pos;
-  prim.attributes["JOINTS_0"] = joints_acc;
-  prim.attributes["WEIGHTS_0"] = weights_acc;
-  prim.indices = idx;
-  prim.mode = TINYGLTF_MODE_TRIANGLES;
+  auto joints = torch::where(weights > 0, top_joints, torch::zeros_like(top_joints)).to(torch::kShort).contiguous();
+  tinygltf::Primitive primitive;
+  primitive.attributes["POSITION"] = add_accessor(m, v, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, TINYGLTF_TARGET_ARRAY_BUFFER, true);
+  primitive.attributes["JOINTS_0"] = add_accessor(m, joints, TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT, TINYGLTF_TYPE_VEC4, TINYGLTF_TARGET_ARRAY_BUFFER);
+  primitive.attributes["WEIGHTS_0"] = add_accessor(m, weights, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC4, TINYGLTF_TARGET_ARRAY_BUFFER);
+  primitive.indices =
+      add_accessor(m, faces.flatten(), TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT, TINYGLTF_TYPE_SCALAR, TINYGLTF_TARGET_ELEMENT_ARRAY_BUFFER);
+  primitive.mode = TINYGLTF_MODE_TRIANGLES;
   tinygltf::Mesh mesh;
   mesh.name = "body";
-  mesh.primitives.push_back(prim);
+  mesh.primitives.push_back(primitive);
   m.meshes.push_back(mesh);
-  // 2. Nodes: 0 = the skeleton's root, 1 = the skinned mesh (a scene root too: parent transforms
-  //    do not apply to a skinned mesh), 2.. = joints (local rest translations).
+}
+
+/// Appends the root node, the mesh node and one node per joint at its local rest translation.
+/// @param[in] J_rest [J,3] rest joints of the shaped body
+void add_skeleton_nodes(tinygltf::Model& m, BodyModelImpl& body, const torch::Tensor& J_rest, const std::string& name) {
   const auto& parents = body.parents();
   const auto& names = body.joint_names();
   tinygltf::Node root, mesh_node;
   root.name = name;
+  root.children = {kFirstJointNode};
   mesh_node.name = "body";
   mesh_node.mesh = 0;
   mesh_node.skin = 0;
   m.nodes.push_back(root);
   m.nodes.push_back(mesh_node);
-  m.nodes[0].children = {2};
+  const int64_t J = J_rest.size(0);
   for (int64_t j = 0; j < J; ++j) {
     tinygltf::Node n;
     n.name = names[static_cast<size_t>(j)];
-    auto off = j == 0 ? Jr[0] : Jr[j] - Jr[parents[static_cast<size_t>(j)]];
-    n.translation = {off[0].item<double>(), off[1].item<double>(), off[2].item<double>()};
+    auto offset = j == 0 ? J_rest[0] : J_rest[j] - J_rest[parents[static_cast<size_t>(j)]];
+    n.translation = {offset[0].item<double>(), offset[1].item<double>(), offset[2].item<double>()};
     m.nodes.push_back(n);
   }
-  for (int64_t j = 1; j < J; ++j) m.nodes[static_cast<size_t>(2 + parents[static_cast<size_t>(j)])].children.push_back(static_cast<int>(2 + j));
-  // 3. Skin: inverse bind matrices translate by −J (column-major 4×4).
-  auto ibm = torch::eye(4).repeat({J, 1, 1});
-  ibm.index_put_({torch::indexing::Slice(), torch::indexing::Slice(0, 3), 3}, -Jr);
+  for (int64_t j = 1; j < J; ++j)
+    m.nodes[static_cast<size_t>(kFirstJointNode + parents[static_cast<size_t>(j)])].children.push_back(static_cast<int>(kFirstJointNode + j));
+}
+
+/// Appends skin 0: the joint nodes, with inverse bind matrices that translate by −J (column-major 4×4).
+void add_skin(tinygltf::Model& m, const torch::Tensor& J_rest) {
+  const int64_t J = J_rest.size(0);
+  auto inverse_bind = torch::eye(4).repeat({J, 1, 1});
+  inverse_bind.index_put_({torch::indexing::Slice(), torch::indexing::Slice(0, 3), 3}, -J_rest);
   tinygltf::Skin skin;
-  skin.inverseBindMatrices = add_accessor(m, ibm.transpose(1, 2).contiguous(), TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_MAT4, 0);
-  for (int64_t j = 0; j < J; ++j) skin.joints.push_back(static_cast<int>(2 + j));
-  skin.skeleton = 2;
+  skin.inverseBindMatrices = add_accessor(m, inverse_bind.transpose(1, 2).contiguous(), TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_MAT4, 0);
+  for (int64_t j = 0; j < J; ++j) skin.joints.push_back(static_cast<int>(kFirstJointNode + j));
+  skin.skeleton = kFirstJointNode;
   m.skins.push_back(skin);
-  // 4. Animation: one key per anchor at τ (the decoded timing).
-  auto R = rotation_6d_to_matrix(motion.theta.to(torch::kCPU));
-  auto q = matrix_to_quaternion(R);                                      // [N,J,4] (w,x,y,z)
-  auto q_xyzw = torch::cat({q.narrow(2, 1, 3), q.narrow(2, 0, 1)}, 2);  // glTF order
+}
+
+/// One linear channel of `animation` from the key times accessor to `values` [N,…] on a node's `path`.
+void add_channel(tinygltf::Model& m, tinygltf::Animation& animation, int times, const torch::Tensor& values, int type, int node, const std::string& path) {
+  tinygltf::AnimationSampler sampler;
+  sampler.input = times;
+  sampler.output = add_accessor(m, values.contiguous(), TINYGLTF_COMPONENT_TYPE_FLOAT, type, 0);
+  sampler.interpolation = "LINEAR";
+  animation.samplers.push_back(sampler);
+  tinygltf::AnimationChannel channel;
+  channel.sampler = static_cast<int>(animation.samplers.size() - 1);
+  channel.target_node = node;
+  channel.target_path = path;
+  animation.channels.push_back(channel);
+}
+
+/// Appends the animation: one key per anchor at τ (the decoded timing), a rotation per joint and
+/// the root's translation.
+void add_animation(tinygltf::Model& m, const AnchoredMotion& motion, const torch::Tensor& J_rest, const std::string& name) {
+  auto q = matrix_to_quaternion(rotation_6d_to_matrix(motion.theta.to(torch::kCPU)));  // [N,J,4] (w,x,y,z)
+  auto q_xyzw = torch::cat({q.narrow(2, 1, 3), q.narrow(2, 0, 1)}, 2);               // glTF order
   const int times = add_accessor(m, motion.tau.to(torch::kCPU, torch::kFloat), TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_SCALAR, 0, true);
-  tinygltf::Animation anim;
-  anim.name = motion.label.empty() ? name : motion.label;
-  for (int64_t j = 0; j < J; ++j) {
-    tinygltf::AnimationSampler s;
-    s.input = times;
-    s.output = add_accessor(m, q_xyzw.select(1, j).contiguous(), TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC4, 0);
-    s.interpolation = "LINEAR";
-    anim.samplers.push_back(s);
-    tinygltf::AnimationChannel c;
-    c.sampler = static_cast<int>(anim.samplers.size() - 1);
-    c.target_node = static_cast<int>(2 + j);
-    c.target_path = "rotation";
-    anim.channels.push_back(c);
-  }
-  tinygltf::AnimationSampler ts;
-  ts.input = times;
-  ts.output = add_accessor(m, (motion.gamma.to(torch::kCPU) + Jr[0]).contiguous(), TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, 0);
-  ts.interpolation = "LINEAR";
-  anim.samplers.push_back(ts);
-  tinygltf::AnimationChannel tc;
-  tc.sampler = static_cast<int>(anim.samplers.size() - 1);
-  tc.target_node = 2;
-  tc.target_path = "translation";
-  anim.channels.push_back(tc);
-  m.animations.push_back(anim);
+  tinygltf::Animation animation;
+  animation.name = motion.label.empty() ? name : motion.label;
+  for (int64_t j = 0; j < J_rest.size(0); ++j)
+    add_channel(m, animation, times, q_xyzw.select(1, j), TINYGLTF_TYPE_VEC4, static_cast<int>(kFirstJointNode + j), "rotation");
+  add_channel(m, animation, times, motion.gamma.to(torch::kCPU) + J_rest[0], TINYGLTF_TYPE_VEC3, kFirstJointNode, "translation");
+  m.animations.push_back(animation);
+}
+
+}  // namespace
+
+void write_glb(const std::string& path, BodyModelImpl& body, const AnchoredMotion& motion, const std::string& name) {
+  TORCH_CHECK(body.num_joints() == kSmplJoints, "write_glb: expected a 24-joint body, got ", body.num_joints());
+  torch::NoGradGuard no_grad;
+  auto betas = motion.betas.to(body.device()).unsqueeze(0).narrow(1, 0, std::min<int64_t>(motion.betas.size(0), body.num_betas()));
+  auto J_rest = body.rest_joints(betas)[0].to(torch::kCPU).contiguous();  // [24,3]
+  tinygltf::Model m;
+  m.asset.version = "2.0";
+  m.asset.generator = "motionspace";
+  m.buffers.resize(1);
+  add_skinned_mesh(m, body, betas);
+  add_skeleton_nodes(m, body, J_rest, name);
+  add_skin(m, J_rest);
+  add_animation(m, motion, J_rest, name);
   tinygltf::Scene scene;
   scene.nodes = {0, 1};
   m.scenes.push_back(scene);

@@ -67,6 +67,15 @@ TEST(Structure, DiscriminantsSeparateClassesThatPrincipalComponentsMix) {
   const auto held_out = lda_2d(X.index_select(0, torch::tensor(even)), even_classes, X.index_select(0, torch::tensor(odd)));
   EXPECT_GT(silhouette_score(held_out, odd_classes), 0.6);
   EXPECT_THROW(lda_2d(X, std::vector<int64_t>(180, 0), X), c10::Error);
+  // Two classes: one discriminant; the second axis spreads the points instead of collapsing them.
+  std::vector<int64_t> two(classes.begin(), classes.begin() + 120);
+  const auto pair = lda_2d(X.narrow(0, 0, 120), two, X.narrow(0, 0, 120));
+  EXPECT_GT(silhouette_score(pair, two), 0.6);
+  EXPECT_GT(pair.select(1, 1).std().item<double>(), 0.5);
+  // Classes of one point each (nothing scatters within them) still give a finite projection.
+  std::vector<int64_t> singletons(10);
+  for (int64_t i = 0; i < 10; ++i) singletons[static_cast<size_t>(i)] = i;
+  EXPECT_TRUE(torch::isfinite(lda_2d(X.narrow(0, 0, 10), singletons, X)).all().item<bool>());
 }
 
 TEST(Structure, AccuracyByClassCountsEachClassAlone) {
