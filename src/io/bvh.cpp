@@ -5,6 +5,9 @@
 #include <iterator>
 #include <limits>
 #include <stdexcept>
+#include <tuple>
+#include <utility>
+#include <vector>
 
 #include <fmt/format.h>
 
@@ -107,6 +110,116 @@ BvhChannel parse_channel(Tokenizer& tok) {
   tok.fail("expected a channel name (Xposition … Zrotation), got '" + Tokenizer::clip(t) + "'");
 }
 
+/// The name after JOINT (to the end of the line); a '{' on the same line is taken too.
+/// @return the name and whether the brace was on its line
+std::pair<std::string, bool> parse_joint_name(Tokenizer& tok) {
+  auto name = tok.rest_of_line();
+  bool brace = false;
+  if (!name.empty() && name.back() == '{') {  // "JOINT name {" on one line
+    brace = true;
+    name.remove_suffix(1);
+    while (!name.empty() && (name.back() == ' ' || name.back() == '\t')) name.remove_suffix(1);
+  }
+  if (name.empty()) tok.fail("expected a joint name");
+  return {std::string(name), brace};
+}
+
+/// CHANNELS n c₁ … cₙ of joint `j`, numbered on from the file's channels so far.
+void parse_channels(Tokenizer& tok, BvhJoint& j, BvhFile& bvh) {
+  tok.expect("CHANNELS");
+  const auto n = tok.integer("channel count", 0, 6);
+  bool seen[6] = {false, false, false, false, false, false};
+  for (int64_t c = 0; c < n; ++c) {
+    const auto ch = parse_channel(tok);
+    if (seen[static_cast<int>(ch)]) tok.fail("channel listed twice in joint '" + Tokenizer::clip(j.name) + "'");
+    seen[static_cast<int>(ch)] = true;
+    j.channels.push_back(ch);
+  }
+  j.first_channel = bvh.num_channels;
+  bvh.num_channels += static_cast<int>(n);
+}
+
+/// One ROOT, JOINT or End Site up to its OFFSET and CHANNELS, appended to `bvh` and opened.
+/// @param[in,out] open the joints whose '{' is open
+void begin_joint(Tokenizer& tok, BvhFile& bvh, std::vector<int>& open, bool end_site) {
+  if (bvh.joints.size() >= static_cast<size_t>(kMaxJoints)) tok.fail("more than " + std::to_string(kMaxJoints) + " joints");
+  BvhJoint j;
+  j.end_site = end_site;
+  j.parent = open.empty() ? -1 : open.back();
+  bool brace = false;
+  if (end_site) {
+    auto site = tok.expect_token("'Site'");
+    if (site != "Site") tok.fail("expected 'End Site', got 'End " + Tokenizer::clip(site) + "'");
+    if (j.parent < 0) tok.fail("End Site outside a joint");
+    j.name = bvh.joints[static_cast<size_t>(j.parent)].name + "_end";
+  } else {
+    std::tie(j.name, brace) = parse_joint_name(tok);
+  }
+  if (!brace) tok.expect("{");
+  tok.expect("OFFSET");
+  for (double& v : j.offset) v = tok.number("OFFSET value");
+  if (!end_site) parse_channels(tok, j, bvh);
+  if (j.parent >= 0 && bvh.joints[static_cast<size_t>(j.parent)].end_site) tok.fail("an End Site cannot have children");
+  bvh.joints.push_back(std::move(j));
+  open.push_back(static_cast<int>(bvh.joints.size() - 1));
+}
+
+/// HIERARCHY … up to MOTION: an explicit stack of open joints instead of recursion.
+void parse_hierarchy(Tokenizer& tok, BvhFile& bvh) {
+  tok.expect("HIERARCHY");
+  tok.expect("ROOT");
+  std::vector<int> open;
+  begin_joint(tok, bvh, open, false);
+  while (!open.empty()) {
+    auto t = tok.expect_token("'JOINT', 'End Site' or '}'");
+    if (t == "}") {
+      open.pop_back();
+    } else if (t == "JOINT") {
+      if (bvh.joints[static_cast<size_t>(open.back())].end_site) tok.fail("an End Site cannot have children");
+      begin_joint(tok, bvh, open, false);
+    } else if (t == "End") {
+      begin_joint(tok, bvh, open, true);
+      tok.expect("}");
+      open.pop_back();
+    } else if (t == "ROOT") {
+      tok.fail("a second ROOT inside the hierarchy (unbalanced braces?)");
+    } else {
+      tok.fail("expected 'JOINT', 'End Site' or '}', got '" + Tokenizer::clip(t) + "'");
+    }
+  }
+  auto t = tok.expect_token("'MOTION'");
+  if (t == "ROOT") tok.fail("files with several ROOT hierarchies are not supported");
+  if (t != "MOTION") tok.fail("expected 'MOTION', got '" + Tokenizer::clip(t) + "'");
+}
+
+/// Frames:, Frame Time: and the T·C motion values.
+void parse_motion(Tokenizer& tok, BvhFile& bvh) {
+  tok.expect("Frames:");
+  bvh.num_frames = tok.integer("frame count", 1, std::numeric_limits<int32_t>::max());
+  tok.expect("Frame");
+  tok.expect("Time:");
+  bvh.frame_time = tok.number("frame time");
+  if (!(bvh.frame_time > 0) || bvh.frame_time > 10) tok.fail("Frame Time must be in (0, 10] seconds, got " + std::to_string(bvh.frame_time));
+  // Each number takes at least 2 bytes of text, which bounds the allocation.
+  const int64_t C = bvh.num_channels, T = bvh.num_frames;
+  if (C == 0) tok.fail("the hierarchy has no channels");
+  const int64_t total = T * C;
+  if (static_cast<uint64_t>(total) > tok.remaining() / 2 + 1)
+    tok.fail("Frames: " + std::to_string(T) + " × " + std::to_string(C) + " channels, but the file is too short to hold them");
+  bvh.frames.resize(static_cast<size_t>(total));
+  for (int64_t t = 0; t < T; ++t) {
+    for (int64_t c = 0; c < C; ++c) {
+      if (tok.at_end())
+        tok.fail("expected " + std::to_string(T) + " frames of " + std::to_string(C) + " values, the file ends in frame " + std::to_string(t + 1));
+      bvh.frames[static_cast<size_t>(t * C + c)] = tok.number("motion value");
+    }
+  }
+  if (!tok.at_end()) {
+    tok.next();
+    tok.fail("unexpected data after " + std::to_string(T) + " frames (Frames: too small?)");
+  }
+}
+
 }  // namespace
 
 int BvhFile::find(const std::string& name) const {
@@ -126,100 +239,8 @@ BvhFile parse_bvh(std::string_view text, const std::string& path) {
   Tokenizer tok(text, path);
   BvhFile bvh;
   bvh.path = path;
-  // 1. Hierarchy: an explicit stack of open joints instead of recursion.
-  tok.expect("HIERARCHY");
-  tok.expect("ROOT");
-  std::vector<int> open;  // joints whose '{' is open
-  auto begin_joint = [&](bool end_site) {
-    if (bvh.joints.size() >= static_cast<size_t>(kMaxJoints)) tok.fail("more than " + std::to_string(kMaxJoints) + " joints");
-    BvhJoint j;
-    j.end_site = end_site;
-    j.parent = open.empty() ? -1 : open.back();
-    if (end_site) {
-      auto site = tok.expect_token("'Site'");
-      if (site != "Site") tok.fail("expected 'End Site', got 'End " + Tokenizer::clip(site) + "'");
-      if (j.parent < 0) tok.fail("End Site outside a joint");
-      j.name = bvh.joints[static_cast<size_t>(j.parent)].name + "_end";
-    }
-    bool brace = false;
-    if (!end_site) {
-      auto name = tok.rest_of_line();
-      if (!name.empty() && name.back() == '{') {  // "JOINT name {" on one line
-        brace = true;
-        name.remove_suffix(1);
-        while (!name.empty() && (name.back() == ' ' || name.back() == '\t')) name.remove_suffix(1);
-      }
-      if (name.empty()) tok.fail("expected a joint name");
-      j.name = std::string(name);
-    }
-    if (!brace) tok.expect("{");
-    tok.expect("OFFSET");
-    for (double& v : j.offset) v = tok.number("OFFSET value");
-    if (!end_site) {
-      tok.expect("CHANNELS");
-      const auto n = tok.integer("channel count", 0, 6);
-      bool seen[6] = {false, false, false, false, false, false};
-      for (int64_t c = 0; c < n; ++c) {
-        const auto ch = parse_channel(tok);
-        if (seen[static_cast<int>(ch)]) tok.fail("channel listed twice in joint '" + Tokenizer::clip(j.name) + "'");
-        seen[static_cast<int>(ch)] = true;
-        j.channels.push_back(ch);
-      }
-      j.first_channel = bvh.num_channels;
-      bvh.num_channels += static_cast<int>(n);
-    }
-    if (j.parent >= 0 && bvh.joints[static_cast<size_t>(j.parent)].end_site) tok.fail("an End Site cannot have children");
-    bvh.joints.push_back(std::move(j));
-    open.push_back(static_cast<int>(bvh.joints.size() - 1));
-  };
-  begin_joint(false);
-  while (!open.empty()) {
-    auto t = tok.expect_token("'JOINT', 'End Site' or '}'");
-    if (t == "}") {
-      open.pop_back();
-    } else if (t == "JOINT") {
-      if (bvh.joints[static_cast<size_t>(open.back())].end_site) tok.fail("an End Site cannot have children");
-      begin_joint(false);
-    } else if (t == "End") {
-      begin_joint(true);
-      tok.expect("}");
-      open.pop_back();
-    } else if (t == "ROOT") {
-      tok.fail("a second ROOT inside the hierarchy (unbalanced braces?)");
-    } else {
-      tok.fail("expected 'JOINT', 'End Site' or '}', got '" + Tokenizer::clip(t) + "'");
-    }
-  }
-  {
-    auto t = tok.expect_token("'MOTION'");
-    if (t == "ROOT") tok.fail("files with several ROOT hierarchies are not supported");
-    if (t != "MOTION") tok.fail("expected 'MOTION', got '" + Tokenizer::clip(t) + "'");
-  }
-  // 2. Frame count and time.
-  tok.expect("Frames:");
-  bvh.num_frames = tok.integer("frame count", 1, std::numeric_limits<int32_t>::max());
-  tok.expect("Frame");
-  tok.expect("Time:");
-  bvh.frame_time = tok.number("frame time");
-  if (!(bvh.frame_time > 0) || bvh.frame_time > 10) tok.fail("Frame Time must be in (0, 10] seconds, got " + std::to_string(bvh.frame_time));
-  // 3. Motion data: T·C numbers (each takes at least 2 bytes of text, which bounds the allocation).
-  const int64_t C = bvh.num_channels, T = bvh.num_frames;
-  if (C == 0) tok.fail("the hierarchy has no channels");
-  const int64_t total = T * C;
-  if (static_cast<uint64_t>(total) > tok.remaining() / 2 + 1)
-    tok.fail("Frames: " + std::to_string(T) + " × " + std::to_string(C) + " channels, but the file is too short to hold them");
-  bvh.frames.resize(static_cast<size_t>(total));
-  for (int64_t t = 0; t < T; ++t) {
-    for (int64_t c = 0; c < C; ++c) {
-      if (tok.at_end())
-        tok.fail("expected " + std::to_string(T) + " frames of " + std::to_string(C) + " values, the file ends in frame " + std::to_string(t + 1));
-      bvh.frames[static_cast<size_t>(t * C + c)] = tok.number("motion value");
-    }
-  }
-  if (!tok.at_end()) {
-    tok.next();
-    tok.fail("unexpected data after " + std::to_string(T) + " frames (Frames: too small?)");
-  }
+  parse_hierarchy(tok, bvh);
+  parse_motion(tok, bvh);
   return bvh;
 }
 

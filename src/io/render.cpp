@@ -107,48 +107,74 @@ std::vector<RenderMesh> time_coded_meshes(const torch::Tensor& vertices, const t
   return meshes;
 }
 
-Image render_image(const std::vector<RenderMesh>& meshes, const RenderOptions& o) {
-  o.validate();
-#if !MOTIONSPACE_HAVE_OSMESA
-  throw std::runtime_error("render: this build has no OSMesa (install libosmesa6-dev and rebuild)");
-#else
-  // 1. Bounds of everything.
+#if MOTIONSPACE_HAVE_OSMESA
+namespace {
+
+/// Where the camera looks and how much it sees: the orthographic box that fits what is drawn.
+struct ViewBox {
+  torch::Tensor centre;  ///< [3] of the points' bounding box
+  float ground_y = 0;    ///< the lowest point
+  double radius = 0;     ///< half the bounding box's diagonal
+  double cx = 0, cy = 0, hx = 0, hy = 0;  ///< the view's centre and half extents in camera space
+};
+
+ViewBox fit_view(const std::vector<RenderMesh>& meshes, const RenderOptions& o) {
   std::vector<torch::Tensor> all;
   for (const auto& m : meshes) all.push_back(m.vertices.detach().to(torch::kCPU, torch::kFloat).reshape({-1, 3}));
   TORCH_CHECK(!all.empty(), "render_image: nothing to draw");
-  auto cat = o.frame_points.defined() ? o.frame_points.detach().to(torch::kCPU, torch::kFloat).reshape({-1, 3}) : torch::cat(all, 0);
-  auto lo = std::get<0>(cat.min(0)), hi = std::get<0>(cat.max(0));
-  auto centre = ((lo + hi) * 0.5).contiguous();
-  const float ground_y = lo[1].item<float>();
-  const double radius = (hi - lo).norm().item<double>() * 0.5;
+  auto points = o.frame_points.defined() ? o.frame_points.detach().to(torch::kCPU, torch::kFloat).reshape({-1, 3}) : torch::cat(all, 0);
+  auto lo = std::get<0>(points.min(0)), hi = std::get<0>(points.max(0));
+  ViewBox box;
+  box.centre = ((lo + hi) * 0.5).contiguous();
+  box.ground_y = lo[1].item<float>();
+  box.radius = (hi - lo).norm().item<double>() * 0.5;
   // Camera rotation (elevation about X after azimuth about Y) to fit the view to what is drawn.
   const double az = -o.azimuth_deg * M_PI / 180.0, el = o.elevation_deg * M_PI / 180.0;
   auto Ry = torch::tensor({std::cos(az), 0.0, std::sin(az), 0.0, 1.0, 0.0, -std::sin(az), 0.0, std::cos(az)}).view({3, 3});
   auto Rx = torch::tensor({1.0, 0.0, 0.0, 0.0, std::cos(el), -std::sin(el), 0.0, std::sin(el), std::cos(el)}).view({3, 3});
-  auto view = torch::matmul(cat - centre, torch::matmul(Rx, Ry).t().to(torch::kFloat));
+  auto view = torch::matmul(points - box.centre, torch::matmul(Rx, Ry).t().to(torch::kFloat));
   auto vlo = std::get<0>(view.min(0)), vhi = std::get<0>(view.max(0));
-  const double cx = 0.5 * (vlo[0].item<double>() + vhi[0].item<double>()), cy = 0.5 * (vlo[1].item<double>() + vhi[1].item<double>());
-  double hx = 0.5 * (vhi[0].item<double>() - vlo[0].item<double>()) * o.margin, hy = 0.5 * (vhi[1].item<double>() - vlo[1].item<double>()) * o.margin;
+  box.cx = 0.5 * (vlo[0].item<double>() + vhi[0].item<double>());
+  box.cy = 0.5 * (vlo[1].item<double>() + vhi[1].item<double>());
+  box.hx = 0.5 * (vhi[0].item<double>() - vlo[0].item<double>()) * o.margin;
+  box.hy = 0.5 * (vhi[1].item<double>() - vlo[1].item<double>()) * o.margin;
   const double aspect = static_cast<double>(o.width) / o.height;
-  if (hx / hy > aspect) hy = hx / aspect; else hx = hy * aspect;
-  // 2. Context.
-  OSMesaContext ctx = OSMesaCreateContextExt(OSMESA_RGBA, 24, 0, 0, nullptr);
-  if (!ctx) throw std::runtime_error("render: OSMesaCreateContextExt failed");
-  std::vector<unsigned char> buffer(static_cast<size_t>(o.width) * o.height * 4);
-  if (!OSMesaMakeCurrent(ctx, buffer.data(), GL_UNSIGNED_BYTE, o.width, o.height)) {
-    OSMesaDestroyContext(ctx);
-    throw std::runtime_error("render: OSMesaMakeCurrent failed");
+  if (box.hx / box.hy > aspect) box.hy = box.hx / aspect; else box.hx = box.hy * aspect;
+  return box;
+}
+
+/// An OSMesa context drawing into its own RGBA buffer, destroyed with it.
+class OffscreenContext {
+ public:
+  OffscreenContext(int width, int height) : buffer_(static_cast<size_t>(width) * height * 4) {
+    context_ = OSMesaCreateContextExt(OSMESA_RGBA, 24, 0, 0, nullptr);
+    if (!context_) throw std::runtime_error("render: OSMesaCreateContextExt failed");
+    if (!OSMesaMakeCurrent(context_, buffer_.data(), GL_UNSIGNED_BYTE, width, height)) {
+      OSMesaDestroyContext(context_);
+      throw std::runtime_error("render: OSMesaMakeCurrent failed");
+    }
   }
+  ~OffscreenContext() { OSMesaDestroyContext(context_); }
+  OffscreenContext(const OffscreenContext&) = delete;
+  OffscreenContext& operator=(const OffscreenContext&) = delete;
+  const std::vector<unsigned char>& buffer() const { return buffer_; }
+
+ private:
+  std::vector<unsigned char> buffer_;
+  OSMesaContext context_ = nullptr;
+};
+
+/// Clears, sets the orthographic camera on `box` and a light fixed to the camera (upper left, in eye space).
+void set_camera_and_light(const RenderOptions& o, const ViewBox& box) {
   glViewport(0, 0, o.width, o.height);
   glClearColor(o.background[0], o.background[1], o.background[2], 1.0f);
   glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
   glEnable(GL_DEPTH_TEST);
   glMatrixMode(GL_PROJECTION);
   glLoadIdentity();
-  glOrtho(cx - hx, cx + hx, cy - hy, cy + hy, -4 * radius - 1, 4 * radius + 1);
+  glOrtho(box.cx - box.hx, box.cx + box.hx, box.cy - box.hy, box.cy + box.hy, -4 * box.radius - 1, 4 * box.radius + 1);
   glMatrixMode(GL_MODELVIEW);
   glLoadIdentity();
-  // 3. Light fixed to the camera (upper left, in eye space).
   glEnable(GL_LIGHTING);
   glEnable(GL_LIGHT0);
   const GLfloat light_pos[] = {-0.4f, 0.6f, 1.0f, 0.0f}, diffuse[] = {0.8f, 0.8f, 0.8f, 1.0f}, ambient[] = {0.28f, 0.28f, 0.28f, 1.0f};
@@ -161,25 +187,28 @@ Image render_image(const std::vector<RenderMesh>& meshes, const RenderOptions& o
   glEnable(GL_NORMALIZE);
   glRotated(o.elevation_deg, 1, 0, 0);
   glRotated(-o.azimuth_deg, 0, 1, 0);
-  glTranslated(-centre[0].item<double>(), -centre[1].item<double>(), -centre[2].item<double>());
-  // 4. Ground.
-  if (o.ground) {
-    const float c0 = centre[0].item<float>(), c2 = centre[2].item<float>(), r = static_cast<float>(radius * 1.1);
-    const int n = 12;
-    glNormal3f(0, 1, 0);
-    glBegin(GL_QUADS);
-    for (int i = 0; i < n; ++i)
-      for (int k = 0; k < n; ++k) {
-        const float g = ((i + k) % 2) ? 0.86f : 0.93f;
-        glColor3f(g, g, g);
-        const float x0 = c0 - r + 2 * r * i / n, x1 = c0 - r + 2 * r * (i + 1) / n;
-        const float z0 = c2 - r + 2 * r * k / n, z1 = c2 - r + 2 * r * (k + 1) / n;
-        glVertex3f(x0, ground_y - 1e-3f, z0); glVertex3f(x0, ground_y - 1e-3f, z1);
-        glVertex3f(x1, ground_y - 1e-3f, z1); glVertex3f(x1, ground_y - 1e-3f, z0);
-      }
-    glEnd();
-  }
-  // 5. Meshes.
+  glTranslated(-box.centre[0].item<double>(), -box.centre[1].item<double>(), -box.centre[2].item<double>());
+}
+
+/// A 12 × 12 checkerboard just below the lowest point.
+void draw_ground(const ViewBox& box) {
+  const float c0 = box.centre[0].item<float>(), c2 = box.centre[2].item<float>(), r = static_cast<float>(box.radius * 1.1), y = box.ground_y - 1e-3f;
+  const int n = 12;
+  glNormal3f(0, 1, 0);
+  glBegin(GL_QUADS);
+  for (int i = 0; i < n; ++i)
+    for (int k = 0; k < n; ++k) {
+      const float g = ((i + k) % 2) ? 0.86f : 0.93f;
+      glColor3f(g, g, g);
+      const float x0 = c0 - r + 2 * r * i / n, x1 = c0 - r + 2 * r * (i + 1) / n;
+      const float z0 = c2 - r + 2 * r * k / n, z1 = c2 - r + 2 * r * (k + 1) / n;
+      glVertex3f(x0, y, z0); glVertex3f(x0, y, z1);
+      glVertex3f(x1, y, z1); glVertex3f(x1, y, z0);
+    }
+  glEnd();
+}
+
+void draw_meshes(const std::vector<RenderMesh>& meshes) {
   glEnableClientState(GL_VERTEX_ARRAY);
   glEnableClientState(GL_NORMAL_ARRAY);
   glEnableClientState(GL_COLOR_ARRAY);
@@ -195,16 +224,34 @@ Image render_image(const std::vector<RenderMesh>& meshes, const RenderOptions& o
     glDrawElements(GL_TRIANGLES, static_cast<GLsizei>(f.numel()), GL_UNSIGNED_INT, f.data_ptr<int>());
   }
   glFinish();
-  OSMesaDestroyContext(ctx);
-  // 6. OSMesa's rows run bottom-up.
+}
+
+/// The image of an OSMesa buffer, whose rows run bottom-up.
+Image top_down(const std::vector<unsigned char>& buffer, int width, int height) {
   Image image;
-  image.width = o.width;
-  image.height = o.height;
+  image.width = width;
+  image.height = height;
   image.rgba.resize(buffer.size());
-  const size_t row = static_cast<size_t>(o.width) * 4;
-  for (int y = 0; y < o.height; ++y)
-    std::copy_n(buffer.begin() + static_cast<std::ptrdiff_t>((o.height - 1 - y) * row), row, image.rgba.begin() + static_cast<std::ptrdiff_t>(y * row));
+  const size_t row = static_cast<size_t>(width) * 4;
+  for (int y = 0; y < height; ++y)
+    std::copy_n(buffer.begin() + static_cast<std::ptrdiff_t>((height - 1 - y) * row), row, image.rgba.begin() + static_cast<std::ptrdiff_t>(y * row));
   return image;
+}
+
+}  // namespace
+#endif
+
+Image render_image(const std::vector<RenderMesh>& meshes, const RenderOptions& o) {
+  o.validate();
+#if !MOTIONSPACE_HAVE_OSMESA
+  throw std::runtime_error("render: this build has no OSMesa (install libosmesa6-dev and rebuild)");
+#else
+  const ViewBox box = fit_view(meshes, o);
+  OffscreenContext context(o.width, o.height);
+  set_camera_and_light(o, box);
+  if (o.ground) draw_ground(box);
+  draw_meshes(meshes);
+  return top_down(context.buffer(), o.width, o.height);
 #endif
 }
 

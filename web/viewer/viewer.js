@@ -161,11 +161,13 @@ function meanTravel() {
   return sum.divideScalar(Math.max(panels.length, 1));
 }
 
-/// The boxes around the panels' bodies over their whole motions, from the joints (the skinned
-/// meshes' own boxes follow the rest pose), padded by the body around its joints: `bodies` as
-/// if each stood at its panel's place (what following keeps in view), `path` where they go.
-function bodiesBoxes() {
-  const bodies = new THREE.Box3(), path = new THREE.Box3();
+const kBodyPad = new THREE.Vector3(0.2, 0.12, 0.2);  // the body around its joints (m)
+
+/// The panels' joints over their whole motions (the skinned meshes' own boxes follow the rest
+/// pose): `bodies` as if each stood at its panel's place (what following keeps in view), with
+/// their box padded by the body around its joints, and `path`'s box where they go.
+function bodiesPoints() {
+  const points = [], bodies = new THREE.Box3(), path = new THREE.Box3();
   for (const p of allPanels())
     for (const f of [0, 0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875, 1]) {
       p.setTime(f * p.duration);
@@ -174,17 +176,19 @@ function bodiesBoxes() {
         if (!o.isBone) return;
         const at = o.getWorldPosition(new THREE.Vector3());
         path.expandByPoint(at);
-        bodies.expandByPoint(at.sub(travel));
+        const still = at.clone().sub(travel);
+        bodies.expandByPoint(still);
+        points.push({ still, at });
       });
     }
-  const pad = new THREE.Vector3(0.2, 0.12, 0.2);
-  return { bodies: bodies.expandByVector(pad), path: path.expandByVector(pad) };
+  return { points, bodies: bodies.expandByVector(kBodyPad), path: path.expandByVector(kBodyPad) };
 }
 
-/// The camera on `direction` from the box's centre, as close as lets every corner of the box
-/// project within kFillHeight of the view's height and kFillWidth of its width.
+/// The camera on `direction` from the bodies' box centre, as close as lets every joint, padded
+/// by the body around it, project within kFillHeight of the view's height and kFillWidth of its
+/// width. (The box's corners would be a looser bound: no body fills the box's nearest corners.)
 function frameCamera() {
-  const boxes = bodiesBoxes(), box = state.follow ? boxes.bodies : boxes.path;
+  const boxes = bodiesPoints(), box = state.follow ? boxes.bodies : boxes.path;
   state.box = box;
   const path = boxes.path, pathSize = path.getSize(new THREE.Vector3()), pathCentre = path.getCenter(new THREE.Vector3());
   const gridSize = Math.ceil(Math.max(pathSize.x, pathSize.z) + 4);
@@ -200,14 +204,16 @@ function frameCamera() {
   const tanV = Math.tan(THREE.MathUtils.degToRad(camera.fov / 2)), tanH = tanV * aspect;
   const direction = new THREE.Vector3(0.35, 0.18, 1).normalize();
   const right = new THREE.Vector3(0, 1, 0).cross(direction).normalize(), up = direction.clone().cross(right);
+  // The pad seen along each camera axis: the padding box's half extent projected on it.
+  const padAlong = (axis) => Math.abs(axis.x) * kBodyPad.x + Math.abs(axis.y) * kBodyPad.y + Math.abs(axis.z) * kBodyPad.z;
+  const padRight = padAlong(right), padUp = padAlong(up), padTowards = padAlong(direction);
   let distance = 0;
-  for (const cx of [box.min.x, box.max.x])
-    for (const cy of [box.min.y, box.max.y])
-      for (const cz of [box.min.z, box.max.z]) {
-        const v = new THREE.Vector3(cx, cy, cz).sub(boxCentre);  // the box's own corners: following moves the box, not its shape
-        const towards = v.dot(direction);  // how much nearer the camera than the centre
-        distance = Math.max(distance, towards + Math.abs(v.dot(right)) / (tanH * kFillWidth), towards + Math.abs(v.dot(up)) / (tanV * kFillHeight));
-      }
+  for (const { still, at } of boxes.points) {
+    const v = (state.follow ? still : at).clone().sub(boxCentre);  // following moves the box, not its shape
+    const towards = v.dot(direction) + padTowards;  // how much nearer the camera than the centre
+    distance = Math.max(distance, towards + (Math.abs(v.dot(right)) + padRight) / (tanH * kFillWidth),
+                        towards + (Math.abs(v.dot(up)) + padUp) / (tanV * kFillHeight));
+  }
   camera.position.copy(centre).addScaledVector(direction, distance);
   camera.near = Math.max(0.01, distance / 100);
   camera.far = distance * 20 + 50;
