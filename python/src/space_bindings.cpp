@@ -379,10 +379,9 @@ py::dict train_space(const py::object& config, const py::object& data, const std
   }
   return summary_dict(summary);
 }
-}  // namespace
 
-void bind_space(py::module_& m) {
-  py::class_<MotionSpace> space_class(m, "MotionSpace", "A trained motion space (a run folder of `motionspace train` or `train`) with its body.");
+/// MotionSpace: loading, encoding, decoding, sampling, interpolating, measuring and writing.
+void def_space_methods(py::class_<MotionSpace>& space_class) {
   space_class.def_static("load", &load_space, py::arg("run"), py::arg("which") = "best", py::arg("device") = "cpu",
                   "Loads RUN/WHICH.pt (best, phase1_best or last) in eval mode and the body it was trained with.")
       .def_property_readonly("latent_dim", &MotionSpace::latent_dim)
@@ -433,13 +432,17 @@ Foot plausibility of a motion dict, as `motionspace eval plausibility` measures 
 (NeMF), penetration_freq, penetration_mm, float_mm, jerk, slip_cm_s, contact_fraction [S], and
 "floor_y" (given, else the 10th percentile of the lowest foot vertex over the motions' anchors).)doc")
       .def_property_readonly("prior", [](const MotionSpace& s) { return s.trained.prior.description(); },
-                             "What sample() draws z from: the run's fitted mixture (RUN/prior.npz) or N(0, I).")
+                             "What sample() draws z from by default: the run's aggregate posterior or fitted mixture (RUN/prior.npz), or N(0, I).")
       .def("write", &write, py::arg("out"), py::arg("motion"), py::arg("betas") = py::none(), py::arg("prefix") = "motion", py::arg("glb") = true,
            py::arg("meshes") = "", py::arg("fps") = 30.0, py::arg("bvh") = false, py::arg("bvh_unit") = "m", R"doc(
 Writes OUT/PREFIX_000.npz (AMASS-style), .glb (animated, skinned), with bvh=True .bvh (the body's
 skeleton, SMPL joint names, ZXY Euler angles, played back at fps; bvh_unit 'm' or 'cm') and
-optionally every anchor mesh (meshes='obj' or 'ply') per motion, as the CLI does. Returns the paths.)doc")
-      .def(
+optionally every anchor mesh (meshes='obj' or 'ply') per motion, as the CLI does. Returns the paths.)doc");
+}
+
+/// MotionSpace.complete: Section 5, with the CLI's option table as keywords.
+void def_complete(py::class_<MotionSpace>& space_class) {
+  space_class.def(
           "complete",
           [](MotionSpace& s, const py::object& scans, const py::object& markers, const py::object& marker_vertices, const py::object& frames,
              const py::object& times, const py::object& train_data, int64_t candidates, const py::object& callback, const py::object& out,
@@ -462,6 +465,10 @@ False stops. Returns a motion dict with z, vertices [N,V,3], residual_mm, loss, 
 with `out`, the completed motion is also written (OUT/completed_000.npz + .glb). Every other
 keyword is a field of motionspace.options("completion") (optimizer, iterations, lr, lr_final,
 restarts, ...), checked and defaulted as the CLI's flags.)doc");
+}
+
+/// options() and option_stub(): the option tables as Python sees them.
+void bind_option_tables(py::module_& m) {
   m.def(
       "options",
       [](const std::string& set) {
@@ -481,6 +488,10 @@ flag, type, default, min, max, range, choices and help.)doc");
         throw py::value_error("option_stub: expected 'completion' or 'train', got '" + set + "'");
       },
       py::arg("set"), "The fields as the parameters of a stub's signature (what python/motionspace/__init__.pyi holds).");
+}
+
+/// write_motions, generation_score and train: the module's functions over motions and runs.
+void bind_space_functions(py::module_& m) {
   m.def(
       "write_motions",
       [](const std::string& out, const py::dict& motion, const py::object& body, const py::object& betas, const std::string& prefix, bool glb,
@@ -494,13 +505,14 @@ Writes a motion dict (theta [S,N,24,6], gamma [S,N,3], tau [S,N], betas) on any 
 CLI writes motions: OUT/PREFIX_000.npz (AMASS-style), .glb (animated, skinned: the four largest
 skinning weights per vertex, renormalised, keys at the anchors' τ), with bvh=True .bvh, optionally
 anchor meshes. Returns the paths.)doc");
-  bind_sequence(space_class);
   m.def("generation_score", &generation_of, py::arg("train"), py::arg("real"), py::arg("samples"), py::arg("feature_dims") = 32,
         py::arg("neighbours") = 3, R"doc(
 Scores motion dicts of samples against real (held-out) motions as `motionspace eval generation`
 does, in the feature space fitted on `train` (standardised χ, blocks at equal variance, principal
-directions): fid, reference_fid (train vs real), precision, recall, diversity, data_diversity, and
-the (p10, p50, p90) of duration_s, displacement_m, pelvis_range_m for "samples" and "data".)doc");
+directions): fid, reference_fid (train vs real), precision, recall, diversity, data_diversity,
+nearest_train, data_nearest_train, nearest_train_ratio (novelty: median distance to the nearest
+training motion; the ratio None when real motions are training motions), and the (p10, p50, p90)
+of duration_s, displacement_m, pelvis_range_m for "samples" and "data".)doc");
   m.def("train", &train_space, py::arg("config"), py::arg("data"), py::arg("out"), py::arg("callback") = py::none(), py::arg("resume") = false,
         py::arg("device") = "cpu", R"doc(
 Trains a motion space (Section 3.3) on `data` (an anchored or raw dataset path, or an anchored
@@ -509,6 +521,17 @@ folder `out`. callback(dict) after every step (phase, epoch, epochs, step, steps
 (NaN between reads), seconds_remaining, end_of_epoch; val_mm, best_mm, epoch_seconds at the end
 of an epoch); returning False stops. Ctrl-C saves out/last.pt and raises KeyboardInterrupt;
 resume=True continues exactly. Returns the summary as a dict.)doc");
+}
+
+}  // namespace
+
+void bind_space(py::module_& m) {
+  py::class_<MotionSpace> space_class(m, "MotionSpace", "A trained motion space (a run folder of `motionspace train` or `train`) with its body.");
+  def_space_methods(space_class);
+  def_complete(space_class);
+  bind_option_tables(m);
+  bind_space_functions(m);
+  bind_sequence(space_class);
 }
 
 }  // namespace motionspace::python

@@ -260,20 +260,20 @@ std::string CycleExtractionResult::brief_report() const {
                      dtw_seconds > 0 ? static_cast<double>(frames) / dtw_seconds : 0.0, seconds);
 }
 
-CycleExtractionResult extract_cycles(const RawDataset& raw, BodyModelImpl& body, const std::vector<CycleTemplate>& templates_in,
-                                     const CycleExtractionOptions& options) {
-  options.validate();
-  if (raw.size() == 0) throw std::invalid_argument("cycles: the dataset has no motions");
-  const auto t0 = std::chrono::steady_clock::now();
-  torch::NoGradGuard no_grad;
-  const auto dev = body.device();
+namespace {
+
+/// Every motion's cycle features at the analysis rate, padded: X [B,T,36], gaps G [B,T], lengths.
+struct PaddedFeatures {
+  torch::Tensor X, G, L;
+  std::vector<int64_t> lengths;
+  int64_t Tmax = 0;
+};
+
+PaddedFeatures padded_cycle_features(const RawDataset& raw, torch::Device dev, const CycleExtractionOptions& options) {
   const double afps = options.analysis_fps;
-  auto templates = templates_in.empty() ? default_cycle_templates(body, afps) : templates_in;
-  CycleExtractionResult res;
-  // 1. Features at the analysis rate, padded: X [B,T,36], lengths [B]; gaps [B,T].
   const int64_t B = static_cast<int64_t>(raw.size());
   std::vector<torch::Tensor> feats, gaps;
-  std::vector<int64_t> lengths;
+  PaddedFeatures p;
   const double chord_gap = 2.0 * std::sqrt(2.0) * std::sin(options.gap_rotation / 2.0);
   for (const auto& m : raw.motions) {
     RawMotion a = resample(m, afps);
@@ -282,44 +282,53 @@ CycleExtractionResult extract_cycles(const RawDataset& raw, BodyModelImpl& body,
     f = f - f.mean(0, true);  // a constant posture offset (toe-out, retargeting rest offsets) is not motion
     auto g = torch::zeros({T}, torch::TensorOptions().dtype(torch::kBool).device(dev));
     if (T > 1) {
-      auto speed = (a.trans.to(dev).diff(1, 0)).norm(2, -1) * afps;                                      // [T−1]
-      auto jump = (f.diff(1, 0)).view({T - 1, 4, 9}).norm(2, -1).amax(-1);                              // [T−1] chordal
+      auto speed = (a.trans.to(dev).diff(1, 0)).norm(2, -1) * afps;          // [T−1]
+      auto jump = (f.diff(1, 0)).view({T - 1, 4, 9}).norm(2, -1).amax(-1);  // [T−1] chordal
       g.narrow(0, 1, T - 1).copy_((speed > options.gap_speed) | (jump > chord_gap));
     }
     feats.push_back(f);
     gaps.push_back(g);
-    lengths.push_back(T);
-    res.frames += m.num_frames();
+    p.lengths.push_back(T);
   }
-  const int64_t Tmax = *std::max_element(lengths.begin(), lengths.end());
-  auto X = torch::zeros({B, Tmax, 36}, torch::TensorOptions().dtype(torch::kFloat).device(dev));
-  auto G = torch::zeros({B, Tmax}, torch::TensorOptions().dtype(torch::kBool).device(dev));
+  p.Tmax = *std::max_element(p.lengths.begin(), p.lengths.end());
+  p.X = torch::zeros({B, p.Tmax, 36}, torch::TensorOptions().dtype(torch::kFloat).device(dev));
+  p.G = torch::zeros({B, p.Tmax}, torch::TensorOptions().dtype(torch::kBool).device(dev));
   for (int64_t b = 0; b < B; ++b) {
-    X[b].narrow(0, 0, lengths[static_cast<size_t>(b)]).copy_(feats[static_cast<size_t>(b)]);
-    G[b].narrow(0, 0, lengths[static_cast<size_t>(b)]).copy_(gaps[static_cast<size_t>(b)]);
+    p.X[b].narrow(0, 0, p.lengths[static_cast<size_t>(b)]).copy_(feats[static_cast<size_t>(b)]);
+    p.G[b].narrow(0, 0, p.lengths[static_cast<size_t>(b)]).copy_(gaps[static_cast<size_t>(b)]);
   }
-  auto L = torch::tensor(lengths, torch::TensorOptions().dtype(torch::kLong).device(dev));
-  // 2. DTW against every template; candidates = (template, motion, end) below the threshold and
-  //    within the duration range.
+  p.L = torch::tensor(p.lengths, torch::TensorOptions().dtype(torch::kLong).device(dev));
+  return p;
+}
+
+/// DTW against every template: cost [K,B,T] of the cycle ending at t (∞ above the threshold or
+/// outside the duration range) and its start [K,B,T], on the CPU.
+std::pair<torch::Tensor, torch::Tensor> template_costs(const PaddedFeatures& p, const std::vector<CycleTemplate>& templates, torch::Device dev,
+                                                       const CycleExtractionOptions& options) {
+  const double afps = options.analysis_fps;
   std::vector<torch::Tensor> costs, starts;
   for (const auto& t : templates) {
     auto Y = cycle_features(resample(t.motion, afps).poses.to(dev));
     Y = Y - Y.mean(0, true);
-    auto [cost, start] = subsequence_dtw(X, L, Y, G);
-    auto ends = torch::arange(Tmax, start.options()).unsqueeze(0);
+    auto [cost, start] = subsequence_dtw(p.X, p.L, Y, p.G);
+    auto ends = torch::arange(p.Tmax, start.options()).unsqueeze(0);
     auto dur = (ends - start).to(torch::kDouble) / afps;
     cost.masked_fill_((dur < options.min_duration) | (dur > options.max_duration) | ~(cost <= options.threshold), kInf);
     costs.push_back(cost);
     starts.push_back(start);
   }
-  auto cost = torch::stack(costs).to(torch::kCPU), start = torch::stack(starts).to(torch::kCPU);  // [K,B,T]
-  auto cand = torch::nonzero(torch::isfinite(cost));                                               // [C,3] (k,b,t)
+  return {torch::stack(costs).to(torch::kCPU), torch::stack(starts).to(torch::kCPU)};
+}
+
+/// Best first, non-overlapping (cycles may share their boundary frame): a greedy pass over the
+/// candidates sorted by cost, as in non-maximum suppression. @return the cycles by motion and start
+std::vector<Cycle> select_cycles(const torch::Tensor& cost, const torch::Tensor& start, const std::vector<int64_t>& lengths,
+                                 const CycleExtractionOptions& options) {
+  auto cand = torch::nonzero(torch::isfinite(cost));  // [C,3] (k,b,t)
   auto cand_cost = cost.index({cand.select(1, 0), cand.select(1, 1), cand.select(1, 2)});
   auto order = torch::argsort(cand_cost).contiguous();
-  // 3. Best first, non-overlapping (cycles may share their boundary frame): a greedy pass over the
-  //    sorted candidates, as in non-maximum suppression.
-  std::vector<std::vector<char>> taken(static_cast<size_t>(B));  // taken[b][t]: the step t → t+1 is used
-  for (int64_t b = 0; b < B; ++b) taken[static_cast<size_t>(b)].assign(static_cast<size_t>(lengths[static_cast<size_t>(b)]), 0);
+  std::vector<std::vector<char>> taken(lengths.size());  // taken[b][t]: the step t → t+1 is used
+  for (size_t b = 0; b < lengths.size(); ++b) taken[b].assign(static_cast<size_t>(lengths[b]), 0);
   auto ca = cand.accessor<int64_t, 2>();
   auto sa = start.accessor<int64_t, 3>();
   auto cc = cand_cost.accessor<double, 1>();
@@ -335,52 +344,86 @@ CycleExtractionResult extract_cycles(const RawDataset& raw, BodyModelImpl& body,
     while (s < e && s - s0 < tol && tk[static_cast<size_t>(s)]) ++s;
     while (e > s && e0 - e < tol && tk[static_cast<size_t>(e - 1)]) --e;
     if (std::any_of(tk.begin() + s, tk.begin() + e, [](char x) { return x != 0; })) continue;
-    const double duration = static_cast<double>(e - s) / afps;
+    const double duration = static_cast<double>(e - s) / options.analysis_fps;
     if (duration < options.min_duration) continue;
     std::fill(tk.begin() + s, tk.begin() + e, 1);
     accepted.push_back({b, s, e, static_cast<int>(k), cc[c], duration});
   }
   std::sort(accepted.begin(), accepted.end(), [](const Cycle& a, const Cycle& b) { return a.motion != b.motion ? a.motion < b.motion : a.start < b.start; });
-  res.dtw_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  // 4. Anchor each cycle on the motion's own frames.
-  res.per_motion.assign(static_cast<size_t>(B), 0);
+  return accepted;
+}
+
+/// Each cycle anchored on its motion's own frames (its bounds moved from the analysis rate to the
+/// motion's); counts per motion into `per_motion`.
+std::vector<AnchoredMotion> anchor_cycles(const RawDataset& raw, BodyModelImpl& body, std::vector<Cycle>& cycles, const CycleExtractionOptions& options,
+                                          std::vector<int64_t>& per_motion) {
+  per_motion.assign(raw.size(), 0);
   std::vector<AnchoredMotion> anchored;
-  for (auto& c : accepted) {
+  for (auto& c : cycles) {
     const RawMotion& m = raw.motions[static_cast<size_t>(c.motion)];
-    const double ratio = m.fps / afps;
+    const double ratio = m.fps / options.analysis_fps;
     c.start = std::clamp<int64_t>(std::llround(static_cast<double>(c.start) * ratio), 0, m.num_frames() - 2);
     c.end = std::clamp<int64_t>(std::llround(static_cast<double>(c.end) * ratio), c.start + 1, m.num_frames() - 1);
     c.duration = static_cast<double>(c.end - c.start) / m.fps;
-    auto betas = m.betas.to(dev, torch::kFloat).unsqueeze(0);
+    auto betas = m.betas.to(body.device(), torch::kFloat).unsqueeze(0);
     auto root = body.rest_joints(betas.narrow(1, 0, std::min<int64_t>(betas.size(1), body.num_betas())))[0][0].to(torch::kCPU);
     anchored.push_back(anchor_motion(m, c.start, c.end, root, options.anchoring));
-    ++res.per_motion[static_cast<size_t>(c.motion)];
+    ++per_motion[static_cast<size_t>(c.motion)];
   }
+  return anchored;
+}
+
+/// The dataset's attributes per cycle: the motion's own, then what the cycle does (speed,
+/// direction, turn, flight, double support) and the label that follows from it.
+void describe_cycles(const RawDataset& raw, BodyModelImpl& body, const std::vector<Cycle>& cycles, const CycleExtractionOptions& options,
+                     AnchoredDataset& dataset) {
+  for (const auto& [name, values] : raw.attributes)
+    for (const auto& c : cycles) dataset.attributes[name].push_back(values[static_cast<size_t>(c.motion)]);
+  for (const auto& [name, values] : raw.text_attributes)
+    for (const auto& c : cycles) dataset.text_attributes[name].push_back(values[static_cast<size_t>(c.motion)]);
+  std::vector<torch::Tensor> feet(raw.motions.size());
+  for (size_t i = 0; i < cycles.size(); ++i) {
+    const auto& c = cycles[i];
+    const RawMotion& m = raw.motions[static_cast<size_t>(c.motion)];
+    auto& motion_feet = feet[static_cast<size_t>(c.motion)];
+    if (!motion_feet.defined()) motion_feet = foot_heights(m, body);
+    const CycleMotion measured = describe_cycle(m, motion_feet, c.start, c.end, options.flight_clearance);
+    auto& attributes = dataset.attributes;
+    attributes["cycle_template"].push_back(c.template_index);
+    attributes["dtw_distance"].push_back(c.distance);
+    attributes["speed_m_s"].push_back(measured.speed);
+    attributes["direction_deg"].push_back(measured.direction_deg);
+    attributes["heading_change_deg"].push_back(measured.heading_change_deg);
+    attributes["flight_fraction"].push_back(measured.flight_fraction);
+    attributes["double_support"].push_back(measured.double_support);
+    dataset.text_attributes["file_label"].push_back(m.label);
+    dataset.labels[i] = label_by_motion(measured, options);
+  }
+}
+
+}  // namespace
+
+CycleExtractionResult extract_cycles(const RawDataset& raw, BodyModelImpl& body, const std::vector<CycleTemplate>& templates_in,
+                                     const CycleExtractionOptions& options) {
+  options.validate();
+  if (raw.size() == 0) throw std::invalid_argument("cycles: the dataset has no motions");
+  const auto t0 = std::chrono::steady_clock::now();
+  torch::NoGradGuard no_grad;
+  const auto dev = body.device();
+  const auto templates = templates_in.empty() ? default_cycle_templates(body, options.analysis_fps) : templates_in;
+  CycleExtractionResult res;
+  for (const auto& m : raw.motions) res.frames += m.num_frames();
+  // 1. Features; 2. DTW against every template; 3. the best non-overlapping cycles.
+  const PaddedFeatures features = padded_cycle_features(raw, dev, options);
+  const auto [cost, start] = template_costs(features, templates, dev, options);
+  std::vector<Cycle> accepted = select_cycles(cost, start, features.lengths, options);
+  res.dtw_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  // 4. Anchored on the motions' own frames, 5. described and labelled by what they do.
+  const auto anchored = anchor_cycles(raw, body, accepted, options, res.per_motion);
   res.cycles = accepted;
   if (!anchored.empty()) {
     res.dataset = AnchoredDataset::from_motions(anchored);
-    for (const auto& [name, values] : raw.attributes)
-      for (const auto& c : accepted) res.dataset.attributes[name].push_back(values[static_cast<size_t>(c.motion)]);
-    for (const auto& [name, values] : raw.text_attributes)
-      for (const auto& c : accepted) res.dataset.text_attributes[name].push_back(values[static_cast<size_t>(c.motion)]);
-    std::vector<torch::Tensor> feet(raw.motions.size());
-    for (size_t i = 0; i < accepted.size(); ++i) {
-      const auto& c = accepted[i];
-      const RawMotion& m = raw.motions[static_cast<size_t>(c.motion)];
-      auto& motion_feet = feet[static_cast<size_t>(c.motion)];
-      if (!motion_feet.defined()) motion_feet = foot_heights(m, body);
-      const CycleMotion measured = describe_cycle(m, motion_feet, c.start, c.end, options.flight_clearance);
-      auto& attributes = res.dataset.attributes;
-      attributes["cycle_template"].push_back(c.template_index);
-      attributes["dtw_distance"].push_back(c.distance);
-      attributes["speed_m_s"].push_back(measured.speed);
-      attributes["direction_deg"].push_back(measured.direction_deg);
-      attributes["heading_change_deg"].push_back(measured.heading_change_deg);
-      attributes["flight_fraction"].push_back(measured.flight_fraction);
-      attributes["double_support"].push_back(measured.double_support);
-      res.dataset.text_attributes["file_label"].push_back(m.label);
-      res.dataset.labels[i] = label_by_motion(measured, options);
-    }
+    describe_cycles(raw, body, accepted, options, res.dataset);
   }
   res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return res;

@@ -206,6 +206,127 @@ std::pair<torch::Tensor, torch::Tensor> morphology(BodyModelImpl& body, const to
   return {leg, (xz - c).norm(2, -1).mean(1)};
 }
 
+/// Vertex regions of the template body (β = 0) the generator measures and plants.
+struct TemplateRegions {
+  torch::Tensor band;            ///< torso vertices between the navel and the hips (the waist)
+  torch::Tensor feet_l, feet_r;  ///< sole vertices (below the ankles), left (+X) and right
+  double leg_mean = 0, girth_mean = 0;
+};
+
+TemplateRegions template_regions(BodyModelImpl& body, int64_t NB, const torch::TensorOptions& options) {
+  TemplateRegions t;
+  auto vt = body.shaped_vertices(torch::zeros({1, NB}, options))[0];
+  t.band = torch::nonzero((vt.select(1, 1) > -0.13) & (vt.select(1, 1) < -0.05) & (vt.select(1, 0).abs() < 0.2)).squeeze(1);
+  auto [leg0, girth0] = morphology(body, torch::zeros({1, NB}, options), t.band);
+  t.leg_mean = leg0.item<double>();
+  t.girth_mean = girth0.item<double>();
+  auto sole = vt.select(1, 1) < vt.select(1, 1).min() + 0.06;
+  t.feet_l = torch::nonzero(sole & (vt.select(1, 0) > 0)).squeeze(1);
+  t.feet_r = torch::nonzero(sole & (vt.select(1, 0) < 0)).squeeze(1);
+  return t;
+}
+
+/// One sample's draw: its action, body and the action's parameters (the random numbers in a
+/// fixed order, so that a seed keeps its dataset).
+struct SampleDraw {
+  std::string action;
+  torch::Tensor betas;  ///< [1,NB]
+  double leg = 0, girth = 0, abduction = 0;
+  Draw d;
+};
+
+SampleDraw draw_sample(Rng& rng, BodyModelImpl& body, const SyntheticOptions& o, const std::vector<std::string>& actions, const TemplateRegions& t,
+                       int64_t NB, const torch::TensorOptions& options) {
+  SampleDraw s;
+  s.action = actions[static_cast<size_t>(rng.index(static_cast<int>(actions.size())))];
+  const ActionRanges r = ranges(s.action);
+  std::vector<float> b(static_cast<size_t>(NB));
+  for (auto& x : b) x = static_cast<float>(std::clamp(rng.normal() * o.beta_std, -2.5 * o.beta_std, 2.5 * o.beta_std));
+  s.betas = torch::tensor(b, options).view({1, NB});
+  auto [leg_t, girth_t] = morphology(body, s.betas, t.band);
+  s.leg = leg_t.item<double>();
+  s.girth = girth_t.item<double>();
+  s.d.duration = rng.uniform(r.dur_lo, r.dur_hi);
+  s.d.amplitude = rng.uniform(r.amp_lo, r.amp_hi);
+  s.d.arm_swing = rng.uniform(r.swing_lo, r.swing_hi);
+  s.d.hop_height = rng.uniform(r.hop_lo, r.hop_hi);
+  s.d.turn = rng.uniform(0.5, 1.4);
+  if (o.coupling) s.d.amplitude *= std::sqrt(s.leg / t.leg_mean);
+  s.abduction = o.coupling ? std::clamp(0.10 + 1.5 * (s.girth / t.girth_mean - 1.0), 0.03, 0.5) : 0.10;
+  return s;
+}
+
+/// Joint rotations [T,24,3,3] of the curves (SMPL local frames; see docs/synthetic-data.md for the axes).
+torch::Tensor joint_rotations(const Curves& c, double abduction, int64_t T, const torch::TensorOptions& options) {
+  const double hang = kPi / 2 - abduction;
+  auto eye = torch::eye(3, options.dtype(torch::kDouble)).expand({T, 3, 3});
+  std::vector<torch::Tensor> R(kSmplJoints, eye);
+  R[0] = torch::matmul(ry(c.heading), torch::matmul(rx(c.lean), torch::matmul(ry(c.pelvis_yaw), rz(c.pelvis_roll))));
+  R[1] = torch::matmul(rz(c.abd_l), rx(-c.flex_l));
+  R[2] = torch::matmul(rz(-c.abd_r), rx(-c.flex_r));
+  R[4] = rx(c.knee_l);
+  R[5] = rx(c.knee_r);
+  R[7] = torch::matmul(rz(-c.abd_l), rx(-c.dorsi_l));  // keep the sole flat when the hip abducts
+  R[8] = torch::matmul(rz(c.abd_r), rx(-c.dorsi_r));
+  R[9] = ry(c.spine_yaw);
+  R[6] = rx(-0.5 * c.lean);
+  R[16] = torch::matmul(rx(-c.swing_l), rz(-(hang + c.arm_down_l)));
+  R[17] = torch::matmul(rx(-c.swing_r), rz(hang + c.arm_down_r));
+  R[18] = ry(-c.elbow_l);
+  R[19] = ry(c.elbow_r);
+  R[15] = ry(-0.5 * c.spine_yaw);
+  return torch::stack(R, 1).to(torch::kFloat);
+}
+
+/// Horizontal root steps [T-1,3]: the lowest vertex of the stance (lower) foot does not slide,
+/// i.e. the same vertex keeps its ground position from one frame to the next (rolling contact).
+/// In flight (running, skipping) the body keeps the mean velocity of the contact frames. The foot
+/// stays planted until it has left the ground by kFlightClearance: a foot that travels with the
+/// body while still skimming the floor slides. @param[in] verts [T,V,3] posed at the origin
+torch::Tensor planted_root_steps(const torch::Tensor& verts, const TemplateRegions& t, const Curves& c, const Draw& d) {
+  const int64_t T = verts.size(0);
+  auto yl = verts.index_select(1, t.feet_l).select(2, 1), yr = verts.index_select(1, t.feet_r).select(2, 1);  // [T,K]
+  auto [ml, il] = yl.min(1);
+  auto [mr, ir] = yr.min(1);
+  auto stance_l = (ml <= mr).narrow(0, 0, T - 1);  // the lower foot carries the body
+  auto k = torch::where(stance_l, t.feet_l.index_select(0, il.narrow(0, 0, T - 1)), t.feet_r.index_select(0, ir.narrow(0, 0, T - 1)));
+  auto frames = torch::arange(T - 1, k.options());
+  auto now = verts.index({frames, k}), next = verts.index({frames + 1, k});  // [T-1,3]
+  auto step = now - next;
+  step.select(1, 1).zero_();
+  auto flight = (c.hop.narrow(0, 0, T - 1) > std::max(0.15 * d.hop_height, kFlightClearance)).to(torch::kFloat).unsqueeze(1).to(verts.device());
+  if (d.hop_height > 0 && flight.sum().item<double>() > 0 && flight.sum().item<double>() < T - 1) {
+    auto mean_step = (step * (1 - flight)).sum(0, true) / (1 - flight).sum();
+    step = step * (1 - flight) + mean_step * flight;
+  }
+  return step;
+}
+
+/// The root translation [T,3]: planted steps horizontally; vertically the lowest vertex on the
+/// ground, plus flight. @param[in] verts [T,V,3] posed at the origin
+torch::Tensor root_translation(const torch::Tensor& verts, const TemplateRegions& t, const Curves& c, const Draw& d) {
+  const int64_t T = verts.size(0);
+  auto root = torch::zeros({T, 3}, verts.options());
+  if (c.lock_feet && T > 1) root.narrow(0, 1, T - 1).copy_(torch::cumsum(planted_root_steps(verts, t, c, d), 0));
+  auto lowest = std::get<0>(verts.select(2, 1).min(1));
+  root.select(1, 1).copy_(-lowest + c.hop.to(torch::kFloat));
+  return root;
+}
+
+/// Appends one sample's attributes to the dataset's columns.
+void record_attributes(RawDataset& out, const SampleDraw& s, double cycle, double stride, double phase0, int cycles) {
+  out.attributes["duration"].push_back(cycle);
+  out.attributes["stride"].push_back(stride);
+  out.attributes["speed"].push_back(stride / cycle);
+  out.attributes["arm_swing"].push_back(s.d.arm_swing);
+  out.attributes["arm_abduction"].push_back(s.abduction);
+  out.attributes["hip_amplitude"].push_back(s.d.amplitude);
+  out.attributes["leg_length"].push_back(s.leg);
+  out.attributes["girth"].push_back(s.girth);
+  out.attributes["cycles"].push_back(cycles);
+  out.attributes["phase_offset"].push_back(phase0);
+}
+
 }  // namespace
 
 const std::vector<std::string>& synthetic_actions() {
@@ -232,122 +353,44 @@ RawDataset synthesize_locomotion(BodyModelImpl& body, const SyntheticOptions& o)
   o.validate();
   TORCH_CHECK(body.num_joints() == kSmplJoints, "synthesize_locomotion: needs a 24-joint SMPL-layout body, got ", body.num_joints(), " joints");
   torch::NoGradGuard no_grad;
-  const auto dev = body.device();
-  const auto fopt = torch::TensorOptions().dtype(torch::kFloat).device(dev);
+  const auto float_options = torch::TensorOptions().dtype(torch::kFloat).device(body.device());
   const int64_t NB = o.num_betas > 0 ? std::min<int64_t>(o.num_betas, body.num_betas()) : body.num_betas();
   const auto& actions = o.actions.empty() ? synthetic_actions() : o.actions;
   Rng rng(o.seed);
-  // Waist band of the template (torso vertices between the navel and the hips).
-  auto vt = body.shaped_vertices(torch::zeros({1, NB}, fopt))[0];
-  auto band = torch::nonzero((vt.select(1, 1) > -0.13) & (vt.select(1, 1) < -0.05) & (vt.select(1, 0).abs() < 0.2)).squeeze(1);
-  auto [leg0, girth0] = morphology(body, torch::zeros({1, NB}, fopt), band);
-  const double leg_mean = leg0.item<double>(), girth_mean = girth0.item<double>();
-  // Sole regions of the template (below the ankles), left (+X) and right.
-  auto sole = vt.select(1, 1) < vt.select(1, 1).min() + 0.06;
-  auto feet_l = torch::nonzero(sole & (vt.select(1, 0) > 0)).squeeze(1);
-  auto feet_r = torch::nonzero(sole & (vt.select(1, 0) < 0)).squeeze(1);
-
+  const TemplateRegions regions = template_regions(body, NB, float_options);
   RawDataset out;
   for (const char* k : {"duration", "stride", "speed", "arm_swing", "arm_abduction", "hip_amplitude", "leg_length", "girth", "cycles", "phase_offset"})
     out.attributes[k] = {};
   for (int s = 0; s < o.count; ++s) {
-    // 1. Draw the sample.
-    const std::string action = actions[static_cast<size_t>(rng.index(static_cast<int>(actions.size())))];
-    const ActionRanges r = ranges(action);
-    std::vector<float> b(static_cast<size_t>(NB));
-    for (auto& x : b) x = static_cast<float>(std::clamp(rng.normal() * o.beta_std, -2.5 * o.beta_std, 2.5 * o.beta_std));
-    auto betas = torch::tensor(b, fopt).view({1, NB});
-    auto [leg_t, girth_t] = morphology(body, betas, band);
-    const double leg = leg_t.item<double>(), girth = girth_t.item<double>();
-    Draw d;
-    d.duration = rng.uniform(r.dur_lo, r.dur_hi);
-    d.amplitude = rng.uniform(r.amp_lo, r.amp_hi);
-    d.arm_swing = rng.uniform(r.swing_lo, r.swing_hi);
-    d.hop_height = rng.uniform(r.hop_lo, r.hop_hi);
-    d.turn = rng.uniform(0.5, 1.4);
-    if (o.coupling) d.amplitude *= std::sqrt(leg / leg_mean);
-    const double abduction = o.coupling ? std::clamp(0.10 + 1.5 * (girth / girth_mean - 1.0), 0.03, 0.5) : 0.10;
-    // 2. Frames and phase.
-    const int64_t per_cycle = std::max<int64_t>(2, std::llround(d.duration * o.fps));  // whole frames per cycle
+    // 1. The sample's action, body and parameters; 2. frames and phase (whole frames per cycle).
+    const SampleDraw draw = draw_sample(rng, body, o, actions, regions, NB, float_options);
+    const int64_t per_cycle = std::max<int64_t>(2, std::llround(draw.d.duration * o.fps));
     const int64_t T = per_cycle * o.cycles + 1;
     const double cycle = static_cast<double>(per_cycle) / o.fps;  // realised duration of one cycle
-    auto t = torch::arange(T, fopt.dtype(torch::kDouble)) / o.fps;
+    auto t = torch::arange(T, float_options.dtype(torch::kDouble)) / o.fps;
     const double phase0 = rng.uniform(-o.phase_jitter, o.phase_jitter);
     const double warp = rng.uniform(-o.time_warp, o.time_warp), warp_phase = rng.uniform(0, 2 * kPi);
     auto cycles_phase = phase0 + t / cycle + warp * (torch::sin(2 * kPi * t / cycle + warp_phase) - std::sin(warp_phase)) / (2 * kPi);
     auto phi = torch::remainder(cycles_phase, 1.0);
     cycles_phase = cycles_phase - phase0;  // heading and turns start at 0
-    Curves c = action_curves(action, phi, cycles_phase, d);
-    auto zero = torch::zeros_like(phi);
-    if (!c.arm_down_l.defined()) { c.arm_down_l = zero; c.arm_down_r = zero; }
-    const double hang = kPi / 2 - abduction;
-    // 3. Joint rotations [T,24,3,3] (SMPL local frames; see docs/synthetic-data.md for the axes).
-    auto eye = torch::eye(3, fopt.dtype(torch::kDouble)).expand({T, 3, 3});
-    std::vector<torch::Tensor> R(kSmplJoints, eye);
-    R[0] = torch::matmul(ry(c.heading), torch::matmul(rx(c.lean), torch::matmul(ry(c.pelvis_yaw), rz(c.pelvis_roll))));
-    R[1] = torch::matmul(rz(c.abd_l), rx(-c.flex_l));
-    R[2] = torch::matmul(rz(-c.abd_r), rx(-c.flex_r));
-    R[4] = rx(c.knee_l);
-    R[5] = rx(c.knee_r);
-    R[7] = torch::matmul(rz(-c.abd_l), rx(-c.dorsi_l));  // keep the sole flat when the hip abducts
-    R[8] = torch::matmul(rz(c.abd_r), rx(-c.dorsi_r));
-    R[9] = ry(c.spine_yaw);
-    R[6] = rx(-0.5 * c.lean);
-    R[16] = torch::matmul(rx(-c.swing_l), rz(-(hang + c.arm_down_l)));
-    R[17] = torch::matmul(rx(-c.swing_r), rz(hang + c.arm_down_r));
-    R[18] = ry(-c.elbow_l);
-    R[19] = ry(c.elbow_r);
-    R[15] = ry(-0.5 * c.spine_yaw);
-    auto rotations = torch::stack(R, 1).to(torch::kFloat);  // [T,24,3,3]
-    // 4. Horizontal root path: the lowest vertex of the stance (lower) foot does not slide, i.e.
-    //    the same vertex keeps its ground position from one frame to the next (rolling contact).
-    auto bt = betas.expand({T, NB});
-    auto verts = body.forward(bt, rotations, torch::zeros({T, 3}, fopt)).vertices;  // [T,V,3]
-    auto root = torch::zeros({T, 3}, fopt);
-    if (c.lock_feet && T > 1) {
-      auto yl = verts.index_select(1, feet_l).select(2, 1), yr = verts.index_select(1, feet_r).select(2, 1);  // [T,K]
-      auto [ml, il] = yl.min(1);
-      auto [mr, ir] = yr.min(1);
-      auto stance_l = (ml <= mr).narrow(0, 0, T - 1);  // the lower foot carries the body
-      auto k = torch::where(stance_l, feet_l.index_select(0, il.narrow(0, 0, T - 1)), feet_r.index_select(0, ir.narrow(0, 0, T - 1)));
-      auto frames = torch::arange(T - 1, k.options());
-      auto now = verts.index({frames, k}), next = verts.index({frames + 1, k});  // [T-1,3]
-      auto step = now - next;
-      step.select(1, 1).zero_();
-      // In flight (running, skipping) the body keeps the mean velocity of the contact frames. The
-      // foot stays planted until it has left the ground by kFlightClearance: a foot that travels
-      // with the body while still skimming the floor slides.
-      auto flight = (c.hop.narrow(0, 0, T - 1) > std::max(0.15 * d.hop_height, kFlightClearance)).to(torch::kFloat).unsqueeze(1).to(dev);
-      if (d.hop_height > 0 && flight.sum().item<double>() > 0 && flight.sum().item<double>() < T - 1) {
-        auto mean_step = (step * (1 - flight)).sum(0, true) / (1 - flight).sum();
-        step = step * (1 - flight) + mean_step * flight;
-      }
-      root.narrow(0, 1, T - 1).copy_(torch::cumsum(step, 0));
-    }
-    // 5. Vertical: lowest vertex on the ground, plus flight.
-    auto lowest = std::get<0>(verts.select(2, 1).min(1));
-    root.select(1, 1).copy_(-lowest + c.hop.to(torch::kFloat));
-    // 6. Record.
+    Curves c = action_curves(draw.action, phi, cycles_phase, draw.d);
+    if (!c.arm_down_l.defined()) c.arm_down_l = c.arm_down_r = torch::zeros_like(phi);
+    // 3. Joint rotations; 4. the root, planted on the stance foot.
+    auto rotations = joint_rotations(c, draw.abduction, T, float_options);  // [T,24,3,3]
+    auto verts = body.forward(draw.betas.expand({T, NB}), rotations, torch::zeros({T, 3}, float_options)).vertices;  // [T,V,3]
+    auto root = root_translation(verts, regions, c, draw.d);
+    // 5. Record.
     RawMotion m;
     m.fps = o.fps;
     m.poses = matrix_to_axis_angle(rotations).to(torch::kCPU);
     m.trans = root.to(torch::kCPU);
-    m.betas = betas[0].to(torch::kCPU);
-    m.label = action;
+    m.betas = draw.betas[0].to(torch::kCPU);
+    m.label = draw.action;
     m.source = "synthetic:" + std::to_string(o.seed) + ":" + std::to_string(s);
     m.source_start = 0;
     m.source_end = T - 1;
     const double stride = (root[T - 1] - root[0]).index({torch::tensor({0, 2})}).norm().item<double>() / o.cycles;
-    out.attributes["duration"].push_back(cycle);
-    out.attributes["stride"].push_back(stride);
-    out.attributes["speed"].push_back(stride / cycle);
-    out.attributes["arm_swing"].push_back(d.arm_swing);
-    out.attributes["arm_abduction"].push_back(abduction);
-    out.attributes["hip_amplitude"].push_back(d.amplitude);
-    out.attributes["leg_length"].push_back(leg);
-    out.attributes["girth"].push_back(girth);
-    out.attributes["cycles"].push_back(o.cycles);
-    out.attributes["phase_offset"].push_back(phase0);
+    record_attributes(out, draw, cycle, stride, phase0, o.cycles);
     out.motions.push_back(std::move(m));
   }
   return out;
