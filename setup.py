@@ -3,7 +3,8 @@
 The extension `motionspace._motionspace` and the CLI executable are CMake targets of this
 repository (`motionspace_python`, `motionspace`). This file configures CMake for the installing
 interpreter — its `torch.utils.cmake_prefix_path` first on CMAKE_PREFIX_PATH, MOTIONSPACE_PYTHON
-set to it — builds the two targets, and puts the module and the CLI (as `motionspace/bin/`) into
+set to it — builds the two targets, and puts the module, the CLI (as `motionspace/bin/`) and the web viewer
+with the three.js files it imports (`motionspace/web/`, where the CLI's `view` finds them) into
 the wheel. Environment:
 
   MOTIONSPACE_CMAKE_BUILD_DIR  reuse this configured build tree (e.g. build/release) instead of a
@@ -97,6 +98,25 @@ def prepare_build_dir() -> Path:
     return build_dir
 
 
+def copy_web_viewer(package: Path) -> bool:
+    """web/viewer and the three.js files of web/viewer/vendor.txt into package/web (the layout the
+    CLI's `view` looks for beside its executable's folder). False, copying nothing, when three.js is
+    not installed in web/node_modules (`npm ci` in web/): `view` then needs MOTIONSPACE_WEB_DIR."""
+    web = ROOT / "web"
+    vendor = [line for line in (web / "viewer" / "vendor.txt").read_text().splitlines() if line and not line.startswith("#")]
+    three = web / "node_modules" / "three"
+    if not all((three / f).is_file() for f in vendor):
+        print(f"setup.py: three.js is not installed in {three}: the package's `motionspace view` will need MOTIONSPACE_WEB_DIR", file=sys.stderr)
+        return False
+    target = package / "web"
+    shutil.rmtree(target, ignore_errors=True)
+    shutil.copytree(web / "viewer", target / "viewer")
+    for f in vendor:
+        (target / "node_modules" / "three" / f).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(three / f, target / "node_modules" / "three" / f)
+    return True
+
+
 def module_file(build_dir: Path) -> Path:
     found = sorted((build_dir / "python" / "motionspace").glob("_motionspace*.so"))
     if len(found) != 1:
@@ -125,5 +145,6 @@ if __name__ == "__main__":
             cli = target.parent / "bin" / "motionspace"
             cli.parent.mkdir(exist_ok=True)
             shutil.copy2(build_dir / "motionspace", cli)
+            copy_web_viewer(target.parent)
 
     setup(ext_modules=[CMakeExtension("motionspace._motionspace")], cmdclass={"build_ext": CMakeBuild})

@@ -59,19 +59,19 @@ nlohmann::json options_json(const BenchArgs& a, const std::string& data) {
           {"prior_z", o.completion.prior_z}, {"prior_beta", o.completion.prior_beta}};
 }
 
-void run_bench_completion(BenchArgs& a) {
-  const auto t0 = std::chrono::steady_clock::now();
-  const auto dev = apply_common_options(a.eval.common);
-  auto& o = a.options;
-  o.points = parse_counts(a.points, "--points");
-  o.frames = parse_counts(a.frames, "--frames");
-  o.noise_std = a.noise_mm / 1000.0;
+/// --methods as a set of ours, pca, static.
+std::set<std::string> parse_methods(const std::string& text) {
   std::set<std::string> methods;
-  for (const auto& m : [&] { std::vector<std::string> v; std::stringstream ss(a.methods); for (std::string t; std::getline(ss, t, ',');) v.push_back(t); return v; }()) {
-    if (m != "ours" && m != "pca" && m != "static") throw ParseError("", "--methods", "expected ours, pca or static, got '" + m + "'");
-    methods.insert(m);
+  std::stringstream list(text);
+  for (std::string method; std::getline(list, method, ',');) {
+    if (method != "ours" && method != "pca" && method != "static") throw ParseError("", "--methods", "expected ours, pca or static, got '" + method + "'");
+    methods.insert(method);
   }
-  // 1. The runs (one row each), their body, the test motions.
+  return methods;
+}
+
+/// The runs of --model, one row each; they must share the first run's body and anchor count.
+std::vector<TrainedModel> load_runs(const BenchArgs& a, torch::Device dev) {
   std::vector<TrainedModel> runs;
   for (const auto& m : a.models) runs.push_back(load_trained_model(m, a.which, dev));
   const auto& cfg = runs[0].config;
@@ -79,6 +79,102 @@ void run_bench_completion(BenchArgs& a) {
     if (runs[r].config.body != cfg.body || runs[r].config.model.num_anchors() != cfg.model.num_anchors())
       throw ParseError(a.models[r], "config", fmt::format("body '{}' with {} anchors, but {} has '{}' with {}", runs[r].config.body,
                                                           runs[r].config.model.num_anchors(), a.models[0], cfg.body, cfg.model.num_anchors()));
+  return runs;
+}
+
+/// The table's rows, with the PCA baseline they decode through (kept alive beside them).
+struct BenchRows {
+  std::vector<BenchmarkMethod> rows;
+  std::unique_ptr<PcaBaseline> pca;
+};
+
+/// The methods: ours per run, PCA on the first run's training data, the static fit. The motion
+/// spaces start from the best of z = 0 and prototypes of their training motions.
+BenchRows benchmark_rows(const BenchArgs& a, const std::set<std::string>& methods, std::vector<TrainedModel>& runs, BodyModelImpl& body,
+                         const AnchoredDataset& train, torch::Device dev) {
+  const auto& cfg = runs[0].config;
+  BenchRows out;
+  if (methods.count("ours"))
+    for (size_t r = 0; r < runs.size(); ++r) {
+      std::string name = fmt::format("ours (dim z = {})", runs[r].config.model.latent_dim());
+      for (const auto& row : out.rows) if (row.name == name) name += " " + fs::path(a.models[r]).filename().string();
+      runs[r].model->eval();
+      for (auto& p : runs[r].model->parameters()) p.set_requires_grad(false);
+      auto& model = *runs[r].model;
+      out.rows.push_back({name, MotionDecoder::from_cvae(model, body.num_betas()), latent_prototypes(encode_dataset(model, train, dev).first, a.candidates),
+                          train.betas.mean(0)});
+    }
+  if (methods.count("pca")) {
+    const int64_t k = a.pca_components > 0 ? a.pca_components : cfg.model.latent_dim() + cfg.model.beta_dim();
+    out.pca = std::make_unique<PcaBaseline>(train, k);
+    auto codes = out.pca->project(train) / out.pca->coefficient_std().to(torch::kCPU);  // whitened, as the decoder takes them
+    out.pca->to(dev);
+    out.rows.push_back({fmt::format("PCA ({} components)", out.pca->components()), MotionDecoder::from_pca(*out.pca, cfg.model.beta_dim()),
+                        latent_prototypes(codes, a.candidates), train.betas.mean(0)});
+  }
+  if (methods.count("static")) out.rows.push_back({"static per-frame fit (scans only)", {}});
+  return out;
+}
+
+/// OUT/trials.json: the trials of an interrupted run of the same protocol, reused, and every new
+/// one saved as soon as it is scored (atomically).
+class TrialLog {
+ public:
+  TrialLog(const std::string& out, const nlohmann::json& protocol) : path_((fs::path(out) / "trials.json").string()) {
+    saved_ = {{"protocol", protocol}, {"trials", nlohmann::json::object()}};
+    if (!fs::exists(path_)) return;
+    auto j = nlohmann::json::parse(read_file(path_), nullptr, false);
+    if (j.is_discarded() || j.value("protocol", nlohmann::json()) != protocol) {
+      std::cout << "a different protocol's trials.json is in " << out << ": starting over\n";
+      return;
+    }
+    saved_ = j;
+    for (const auto& [key, t] : j["trials"].items())
+      if (t.contains("chamfer_mm") && t.contains("v2v_mm") && t.contains("seconds"))  // else scored before v2v: run again
+        done_[key] = {t["chamfer_mm"].get<double>(), t["v2v_mm"].get<double>(), t["seconds"].get<double>()};
+    std::cout << fmt::format("resuming from {}\n", path_);
+  }
+  const std::map<std::string, BenchmarkTrial>& done() const { return done_; }
+  void record(const std::string& key, const BenchmarkTrial& t) {
+    saved_["trials"][key] = {{"chamfer_mm", t.chamfer_mm}, {"v2v_mm", t.v2v_mm}, {"seconds", t.seconds}};
+    write_file_atomically(path_, saved_.dump(1) + "\n");
+  }
+
+ private:
+  std::string path_;
+  nlohmann::json saved_;
+  std::map<std::string, BenchmarkTrial> done_;
+};
+
+/// metrics.json of the benchmark: the protocol, the tables, every cell with its trials, the motions.
+nlohmann::json benchmark_json(const CompletionBenchmarkResult& r, const std::vector<BenchmarkMotion>& motions, const nlohmann::json& protocol) {
+  nlohmann::json j{{"command", "bench completion"}, {"protocol", protocol}, {"table_markdown", r.table()}};
+  nlohmann::json cells = nlohmann::json::array();
+  for (const auto& c : r.cells) {
+    nlohmann::json per_motion = nlohmann::json::array();
+    for (const auto& t : c.trials) per_motion.push_back({{"chamfer_mm", t.chamfer_mm}, {"v2v_mm", t.v2v_mm}, {"seconds", t.seconds}});
+    cells.push_back({{"method", c.method}, {"points", c.points}, {"frames", c.frames}, {"chamfer_mm", c.chamfer_mm}, {"chamfer_std_mm", c.chamfer_std_mm},
+                     {"v2v_mm", c.v2v_mm}, {"v2v_std_mm", c.v2v_std_mm}, {"seconds", c.seconds}, {"per_motion", per_motion}});
+  }
+  j["cells"] = cells;
+  nlohmann::json listed = nlohmann::json::array();
+  for (const auto& m : motions) listed.push_back({{"index", m.index}, {"label", m.label}, {"betas", to_doubles(m.betas)}});
+  j["motions"] = listed;
+  j["figures"] = nlohmann::json::array();
+  return j;
+}
+
+void run_bench_completion(BenchArgs& a) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto dev = apply_common_options(a.eval.common);
+  auto& o = a.options;
+  o.points = parse_counts(a.points, "--points");
+  o.frames = parse_counts(a.frames, "--frames");
+  o.noise_std = a.noise_mm / 1000.0;
+  const auto methods = parse_methods(a.methods);
+  // 1. The runs (one row each), their body, the test motions.
+  std::vector<TrainedModel> runs = load_runs(a, dev);
+  const auto& cfg = runs[0].config;
   if (a.quick) {  // the short protocol: spatial completion at three densities, temporal at f = 5
     o.points = {0, 100, 10000};
     o.frames = {std::min<int64_t>(5, cfg.model.num_anchors()), cfg.model.num_anchors()};
@@ -93,82 +189,34 @@ void run_bench_completion(BenchArgs& a) {
   const auto data = load_eval_data(a.eval, *body, runs[0]);
   o.validate(cfg.model.num_anchors());
   const auto motions = benchmark_motions(*body, data, o);
-  // 2. The methods: ours per run, PCA on the first run's training data, the static fit. The
-  //    motion spaces start from the best of z = 0 and prototypes of their training motions.
-  std::vector<BenchmarkMethod> rows;
+  // 2. The methods.
   const auto train = split_by_source(load_anchored_or_raw(training_data_path(a.eval), *body, static_cast<int>(cfg.model.num_anchors())), cfg, *body).first;
-  if (methods.count("ours"))
-    for (size_t r = 0; r < runs.size(); ++r) {
-      std::string name = fmt::format("ours (dim z = {})", runs[r].config.model.latent_dim());
-      for (const auto& row : rows) if (row.name == name) name += " " + fs::path(a.models[r]).filename().string();
-      runs[r].model->eval();
-      for (auto& p : runs[r].model->parameters()) p.set_requires_grad(false);
-      auto& model = *runs[r].model;
-      rows.push_back({name, MotionDecoder::from_cvae(model, body->num_betas()), latent_prototypes(encode_dataset(model, train, dev).first, a.candidates),
-                      train.betas.mean(0)});
-    }
-  std::unique_ptr<PcaBaseline> pca;
-  if (methods.count("pca")) {
-    const int64_t k = a.pca_components > 0 ? a.pca_components : cfg.model.latent_dim() + cfg.model.beta_dim();
-    pca = std::make_unique<PcaBaseline>(train, k);
-    auto codes = pca->project(train) / pca->coefficient_std().to(torch::kCPU);  // whitened, as the decoder takes them
-    pca->to(dev);
-    rows.push_back({fmt::format("PCA ({} components)", pca->components()), MotionDecoder::from_pca(*pca, cfg.model.beta_dim()),
-                    latent_prototypes(codes, a.candidates), train.betas.mean(0)});
-  }
-  if (methods.count("static")) rows.push_back({"static per-frame fit (scans only)", {}});
+  const BenchRows bench = benchmark_rows(a, methods, runs, *body, train, dev);
   // 3. Resume the trials of an interrupted run of the same protocol; save after each new one.
   fs::create_directories(a.eval.out);
   remove_stale_temporaries(a.eval.out);  // a killed run's half-written trials.json
-  const std::string trials_path = (fs::path(a.eval.out) / "trials.json").string();
   const auto protocol = options_json(a, a.eval.data);
-  nlohmann::json saved{{"protocol", protocol}, {"trials", nlohmann::json::object()}};
-  std::map<std::string, BenchmarkTrial> done;
-  if (fs::exists(trials_path)) {
-    auto j = nlohmann::json::parse(read_file(trials_path), nullptr, false);
-    if (!j.is_discarded() && j.value("protocol", nlohmann::json()) == protocol) {
-      saved = j;
-      for (const auto& [key, t] : j["trials"].items())
-        if (t.contains("chamfer_mm") && t.contains("v2v_mm") && t.contains("seconds"))  // else scored before v2v: run again
-          done[key] = {t["chamfer_mm"].get<double>(), t["v2v_mm"].get<double>(), t["seconds"].get<double>()};
-      std::cout << fmt::format("resuming from {}\n", trials_path);
-    } else {
-      std::cout << "a different protocol's trials.json is in " << a.eval.out << ": starting over\n";
-    }
-  }
+  TrialLog log(a.eval.out, protocol);
   size_t total = 0, reused = 0;
   for (const auto& [p, f] : o.cells())
-    for (const auto& row : rows)
+    for (const auto& row : bench.rows)
       if (row.applies(p, f, cfg.model.num_anchors()))
-        for (const auto& m : motions) ++total, reused += done.count(trial_key(row.name, p, f, m.index));
+        for (const auto& m : motions) ++total, reused += log.done().count(trial_key(row.name, p, f, m.index));
   size_t count = 0;
   auto on_trial = [&](const std::string& key, const BenchmarkTrial& t) {
-    saved["trials"][key] = {{"chamfer_mm", t.chamfer_mm}, {"v2v_mm", t.v2v_mm}, {"seconds", t.seconds}};
-    write_file_atomically(trials_path, saved.dump(1) + "\n");
+    log.record(key, t);
     std::cout << fmt::format("  [{}/{}] {}: Chamfer {:.1f} mm, per vertex {:.1f} mm, in {:.1f} s\n", reused + ++count, total, key, t.chamfer_mm,
                              t.v2v_mm, t.seconds)
               << std::flush;
   };
-  std::cout << fmt::format("completion benchmark: {} methods x {} cells x {} motions of {} ({} trials, {} already done)\n", rows.size(),
+  std::cout << fmt::format("completion benchmark: {} methods x {} cells x {} motions of {} ({} trials, {} already done)\n", bench.rows.size(),
                            o.cells().size(), motions.size(), a.eval.data, total, reused);
-  const auto r = run_completion_benchmark(*body, rows, motions, o, done, on_trial);
+  const auto r = run_completion_benchmark(*body, bench.rows, motions, o, log.done(), on_trial);
   // 4. The table and the cells.
   std::cout << r.brief_report();
-  nlohmann::json j{{"command", "bench completion"}, {"protocol", protocol}, {"table_markdown", r.table()}};
-  nlohmann::json cells = nlohmann::json::array();
-  for (const auto& c : r.cells) {
-    nlohmann::json per_motion = nlohmann::json::array();
-    for (const auto& t : c.trials) per_motion.push_back({{"chamfer_mm", t.chamfer_mm}, {"v2v_mm", t.v2v_mm}, {"seconds", t.seconds}});
-    cells.push_back({{"method", c.method}, {"points", c.points}, {"frames", c.frames}, {"chamfer_mm", c.chamfer_mm}, {"chamfer_std_mm", c.chamfer_std_mm},
-                     {"v2v_mm", c.v2v_mm}, {"v2v_std_mm", c.v2v_std_mm}, {"seconds", c.seconds}, {"per_motion", per_motion}});
-  }
-  j["cells"] = cells;
-  nlohmann::json ms = nlohmann::json::array();
-  for (const auto& m : motions) ms.push_back({{"index", m.index}, {"label", m.label}, {"betas", to_doubles(m.betas)}});
-  j["motions"] = ms;
-  j["figures"] = nlohmann::json::array();
   write_file_atomically((fs::path(a.eval.out) / "table.md").string(), r.table());
-  write_metrics(j, a.eval.out, t0);
+  nlohmann::json metrics = benchmark_json(r, motions, protocol);
+  write_metrics(metrics, a.eval.out, t0);
 }
 
 struct ScansArgs {

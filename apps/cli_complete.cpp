@@ -58,7 +58,6 @@ std::vector<int64_t> parse_frames(const std::string& text) {
   return out;
 }
 
-/// OUT/viewer/: the completed motion with the observed points over it, each observed frame shown
 /// `complete --sequence`: a recording of many cycles fitted by a latent sequence; writes
 /// OUT/sequence.npz, OUT/motion.npz (+ .glb) and OUT/completion.json.
 void run_complete_sequence(const CompleteArgs& a, CvaeImpl& model, BodyModelImpl& body, const CompletionInput& in) {
@@ -108,6 +107,7 @@ void run_complete_sequence(const CompleteArgs& a, CvaeImpl& model, BodyModelImpl
   std::cout << "  " << report << "\n";
 }
 
+/// OUT/viewer/: the completed motion with the observed points over it, each observed frame shown
 /// at its time in the completed motion (its anchor's τ̂, or its recording time). @return index.html
 std::string write_completion_viewer(const std::string& out, const std::vector<std::string>& files, const CompletionInput& in, const CompletionResult& r) {
   constexpr int64_t kMaxPoints = 4000;  // per frame, enough to see a scan
@@ -136,13 +136,8 @@ std::string write_completion_viewer(const std::string& out, const std::vector<st
   return (site / "index.html").string();
 }
 
-void run_complete(const CompleteArgs& a) {
-  const auto dev = apply_common_options(a.common);
-  a.options.validate();
-  // 1. Model, body, observations.
-  auto tm = load_trained_model(a.model, a.which, dev);
-  BodyModel body = load_body(tm.config.body, dev);
-  const int64_t N = tm.config.model.num_anchors();
+/// The observations of --scans, --markers, --times and --frames, named by their flags.
+Observations load_observations(const CompleteArgs& a, int64_t num_vertices) {
   Observations obs;
   obs.scans_name = "--scans", obs.markers_name = "--markers", obs.times_name = "--times", obs.frames_name = "--frames";
   if (!a.scans.empty()) {
@@ -150,33 +145,34 @@ void run_complete(const CompleteArgs& a) {
     obs.scans = std::move(seq.scans);
     obs.scan_times = std::move(seq.times);  // from a scan file with a frame rate
   }
-  if (!a.markers.empty()) obs.markers = load_markers(a.markers, body->num_vertices());
+  if (!a.markers.empty()) obs.markers = load_markers(a.markers, num_vertices);
   if (!a.times.empty()) obs.times = load_times(a.times);
   if (!a.frames.empty()) obs.frames = parse_frames(a.frames);
   if (a.sequence && (!obs.frames.empty() || (obs.times.empty() && obs.scan_times.empty())))
     throw ParseError("", "--sequence", "expected a recording: observations at --times (or scans from a file with a frame rate), without --frames");
-  // 2. The observed anchors, or a recording compared at its times.
-  CompletionInput in = observed_input(std::move(obs), N);
-  // 3. Candidate starts: prototypes of the training motions' latent codes, when the run records its data.
-  if (a.candidates > 0) {
-    EvalArgs ea;
-    ea.model = a.model;
-    ea.train = a.train;
-    std::string path;
-    try {
-      path = training_data_path(ea);
-    } catch (const ParseError&) {
-      std::cout << "note: the run does not record its training data (pass --train DATA.npz): starting from z = 0 and random draws\n";
-    }
-    if (!path.empty()) {
-      add_training_starts(*tm.model, split_by_source(load_anchored_or_raw(path, *body, static_cast<int>(N)), tm.config, *body).first, a.candidates,
-                          dev, in);
-    }
+  return obs;
+}
+
+/// Candidate starts: prototypes of the training motions' latent codes, when the run records its data.
+void add_run_starts(const CompleteArgs& a, TrainedModel& trained, BodyModelImpl& body, torch::Device dev, CompletionInput& in) {
+  if (a.candidates <= 0) return;
+  EvalArgs ea;
+  ea.model = a.model;
+  ea.train = a.train;
+  std::string path;
+  try {
+    path = training_data_path(ea);
+  } catch (const ParseError&) {
+    std::cout << "note: the run does not record its training data (pass --train DATA.npz): starting from z = 0 and random draws\n";
+    return;
   }
-  if (a.sequence) return run_complete_sequence(a, *tm.model, *body, in);
-  // 4. Optimise, write the motion and the residuals.
-  CompletionResult r;
-  StopOnSignals stop;  // Ctrl-C: the best start so far is written
+  const int num_anchors = static_cast<int>(trained.config.model.num_anchors());
+  add_training_starts(*trained.model, split_by_source(load_anchored_or_raw(path, body, num_anchors), trained.config, body).first, a.candidates, dev, in);
+}
+
+/// `complete_motion` with Ctrl-C (the best start so far is kept) and progress on a terminal.
+CompletionResult complete_with_progress(const CompleteArgs& a, CvaeImpl& model, BodyModelImpl& body, const CompletionInput& in) {
+  StopOnSignals stop;
   CompletionOptions options = a.options;
   options.stop = &stop.requested();
   if (::isatty(STDERR_FILENO))
@@ -186,14 +182,15 @@ void run_complete(const CompleteArgs& a) {
       return CallbackReturn::kContinue;
     };
   try {
-    r = complete_motion(*tm.model, *body, in, options);
+    return complete_motion(model, body, in, options);
   } catch (const std::invalid_argument& e) {
     throw ParseError("", "input", e.what());
   }
-  std::cout << r.brief_report();
-  if (r.stopped) std::cout << "note: stopped before every start was descended; the best so far is written\n";
-  fs::create_directories(a.out);
-  auto files = write_motions(a.out, "completed", r.motion, r.betas.unsqueeze(0), {"completed"}, *body, a.output);
+}
+
+/// OUT/completion.json: what was observed, the final losses and weights, the residual per observed
+/// frame, the motion's times, β, the rigid alignment and the optimisation's cost.
+nlohmann::json completion_json(const CompleteArgs& a, const CompletionInput& in, const CompletionResult& r, const std::vector<std::string>& files) {
   nlohmann::json j;
   j["command"] = "complete";
   j["model"] = a.model;
@@ -202,12 +199,12 @@ void run_complete(const CompleteArgs& a) {
   j["terms"] = {{"dense", !in.scans.empty()}, {"markers", in.markers.defined()}, {"time", !in.times.empty() && !in.at_times}};
   j["final_losses"] = {{"dense_m2", r.loss_dense}, {"markers_m2", r.loss_mocap}, {"time_s2", r.loss_time}};
   j["weights"] = {{"dense", r.weights[0].item<double>()}, {"markers", r.weights[1].item<double>()}, {"time", r.weights[2].item<double>()}};
-  nlohmann::json res = nlohmann::json::array();
+  nlohmann::json residuals = nlohmann::json::array();
   for (size_t f = 0; f < r.residual_mm.size(); ++f)
-    res.push_back({{"frame", f}, {in.at_times ? "time_s" : "anchor", in.at_times ? nlohmann::json(in.times[f]) : nlohmann::json(in.frames[f])},
-                   {"points", in.scans.empty() ? 0 : in.scans[f].size(0)},
-                   {"residual_mm", std::isfinite(r.residual_mm[f]) ? nlohmann::json(r.residual_mm[f]) : nlohmann::json(nullptr)}});
-  j["residuals"] = res;
+    residuals.push_back({{"frame", f}, {in.at_times ? "time_s" : "anchor", in.at_times ? nlohmann::json(in.times[f]) : nlohmann::json(in.frames[f])},
+                         {"points", in.scans.empty() ? 0 : in.scans[f].size(0)},
+                         {"residual_mm", std::isfinite(r.residual_mm[f]) ? nlohmann::json(r.residual_mm[f]) : nlohmann::json(nullptr)}});
+  j["residuals"] = residuals;
   std::vector<double> tau(r.motion.tau.size(1));
   for (size_t i = 0; i < tau.size(); ++i) tau[i] = r.motion.tau[0][static_cast<int64_t>(i)].item<double>();
   j["anchor_times_s"] = tau;
@@ -220,6 +217,26 @@ void run_complete(const CompleteArgs& a) {
   j["step_ms"] = 1000.0 * r.step_seconds;
   j["search_share"] = r.seconds > 0 ? r.search_seconds / r.seconds : 0.0;
   j["files"] = files;
+  return j;
+}
+
+void run_complete(const CompleteArgs& a) {
+  const auto dev = apply_common_options(a.common);
+  a.options.validate();
+  // 1. Model, body, observations: the observed anchors, or a recording compared at its times.
+  auto trained = load_trained_model(a.model, a.which, dev);
+  BodyModel body = load_body(trained.config.body, dev);
+  CompletionInput in = observed_input(load_observations(a, body->num_vertices()), trained.config.model.num_anchors());
+  // 2. Candidate starts.
+  add_run_starts(a, trained, *body, dev, in);
+  if (a.sequence) return run_complete_sequence(a, *trained.model, *body, in);
+  // 3. Optimise, write the motion and the residuals.
+  const CompletionResult r = complete_with_progress(a, *trained.model, *body, in);
+  std::cout << r.brief_report();
+  if (r.stopped) std::cout << "note: stopped before every start was descended; the best so far is written\n";
+  fs::create_directories(a.out);
+  const auto files = write_motions(a.out, "completed", r.motion, r.betas.unsqueeze(0), {"completed"}, *body, a.output);
+  nlohmann::json j = completion_json(a, in, r, files);
   if (viewer_available()) j["viewer"] = write_completion_viewer(a.out, files, in, r);
   const std::string report = (fs::path(a.out) / "completion.json").string();
   write_file_atomically(report, j.dump(2) + "\n");

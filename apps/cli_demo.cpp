@@ -138,12 +138,15 @@ void render_demo_pictures(BodyModel& body, const torch::Tensor& shapes, const Ra
       }
 }
 
-/// The library's default training configuration with the demo's schedule and seed.
+/// The library's default training configuration with the demo's schedule and seed, and the
+/// phase-2 foot-skate term on mixed decodes, so that the demo's interpolations lift their feet
+/// (docs/plausibility.md, "The foot-skate term").
 TrainConfig demo_config(const DemoArgs& a) {
   TrainConfig cfg;
   cfg.epochs_phase1 = a.epochs_phase1;
   cfg.epochs_phase2 = a.epochs_phase2;
   cfg.seed = a.seed;
+  cfg.skate_weight = 10;
   return cfg;
 }
 

@@ -288,10 +288,15 @@ void run_interpolate(const ModelArgs& a) {
   std::cout << "\n";
 }
 
-}  // namespace
+/// --model, --checkpoint and the common options of the commands that use a trained model.
+void add_model_options(CLI::App* c, ModelArgs& args) {
+  c->add_option("--model", args.model, "run folder of a trained model")->required();
+  c->add_option("--checkpoint", args.which, "best | phase1_best | last")->capture_default_str();
+  add_common_options(*c, args.common);
+}
 
-void add_model_commands(CLI::App& app) {
-  auto args = std::make_shared<ModelArgs>();
+/// `train`, with every configuration key as a flag and the data-parallel launch options.
+void add_train_command(CLI::App& app, const std::shared_ptr<ModelArgs>& args) {
   auto* tr = app.add_subcommand("train", "train the motion space (phase 1 on chi, phase 2 on vertices)");
   tr->add_option("--data", args->data, "anchored (or raw) dataset FILE.npz")->required();
   auto* train_body = tr->add_option("--body", args->body, "body SPEC (with --resume: the run's unless given)")->capture_default_str();
@@ -316,20 +321,18 @@ void add_model_commands(CLI::App& app) {
     args->body_given = train_body->count() > 0;
     run_train(*args);
   });
+}
 
-  auto add_model = [&](CLI::App* c) {
-    c->add_option("--model", args->model, "run folder of a trained model")->required();
-    c->add_option("--checkpoint", args->which, "best | phase1_best | last")->capture_default_str();
-    add_common_options(*c, args->common);
-  };
+/// `encode` and `decode`.
+void add_code_commands(CLI::App& app, const std::shared_ptr<ModelArgs>& args) {
   auto* enc = app.add_subcommand("encode", "encode a dataset: mu and sigma per motion, with labels (npz)");
-  add_model(enc);
+  add_model_options(enc, *args);
   enc->add_option("--data", args->data, "dataset FILE.npz")->required();
   enc->add_option("--out", args->out, "output FILE.npz")->required();
   enc->callback([args] { run_encode(*args); });
 
   auto* dec = app.add_subcommand("decode", "decode latent vectors with a body shape into motions");
-  add_model(dec);
+  add_model_options(dec, *args);
   dec->add_option("--z", args->z, "npz with 'z' or 'mu' [S,Z], or comma-separated values")->required();
   dec->add_option("--betas", args->betas, "shape coefficients (default: the mean of the run's training bodies)");
   dec->add_option("--betas-from", args->betas_from, "draw betas from this dataset instead");
@@ -337,9 +340,12 @@ void add_model_commands(CLI::App& app) {
   dec->add_flag("--plant-feet", args->plant_feet, "re-derive the root translation so that stance feet do not slide (docs/plausibility.md)");
   add_output_options(dec, args->output);
   dec->callback([args] { run_decode(*args); });
+}
 
+/// `sample` and `prior`: drawing from the space, and fitting what it draws from.
+void add_sampling_commands(CLI::App& app, const std::shared_ptr<ModelArgs>& args) {
   auto* smp = app.add_subcommand("sample", "sample motions: z from the run's prior (its aggregate posterior, the mixture or N(0, I)); beta given, drawn from a dataset or from the training bodies");
-  add_model(smp);
+  add_model_options(smp, *args);
   smp->add_option("--prior", args->prior,
                   "fitted: RUN/prior.npz as fitted (new runs: posterior); posterior: one training motion's N(mu, sigma^2) with its body; "
                   "mixture: the Gaussian mixture over the training mu; standard: N(0, I) as in the paper")
@@ -363,9 +369,12 @@ void add_model_commands(CLI::App& app) {
       ->capture_default_str();
   add_common_options(*pri, args->common);
   pri->callback([args] { run_prior(*args); });
+}
 
+/// `interpolate`.
+void add_interpolate_command(CLI::App& app, const std::shared_ptr<ModelArgs>& args) {
   auto* itp = app.add_subcommand("interpolate", "decode ((1-k) z_s + k z_t, (1-k) beta_s + k beta_t) for k in [0, 1]");
-  add_model(itp);
+  add_model_options(itp, *args);
   itp->add_option("--data", args->data, "dataset FILE.npz")->required();
   itp->add_option("--from", args->from, "index of the start motion")->capture_default_str();
   itp->add_option("--to", args->to, "index of the target motion")->capture_default_str();
@@ -375,6 +384,16 @@ void add_model_commands(CLI::App& app) {
   itp->add_option("--out", args->out, "output folder")->required();
   add_output_options(itp, args->output);
   itp->callback([args] { run_interpolate(*args); });
+}
+
+}  // namespace
+
+void add_model_commands(CLI::App& app) {
+  auto args = std::make_shared<ModelArgs>();
+  add_train_command(app, args);
+  add_code_commands(app, args);
+  add_sampling_commands(app, args);
+  add_interpolate_command(app, args);
 }
 
 }  // namespace motionspace::cli

@@ -315,91 +315,76 @@ CompletionInput simulated_marker_recording(BodyModelImpl& body, const torch::Ten
   return in;
 }
 
-/// Held-out recordings (their first --seconds) as noisy markers, completed as one latent sequence
-/// and, on the same cut, cycle by cycle alone; per-vertex error against the recorded meshes.
-void run_eval_sequence_completion(const SequenceArgs& a) {
-  const auto t0 = std::chrono::steady_clock::now();
-  auto context = open_evaluation(a);
-  auto& tm = context.tm;
-  auto& body = context.body;
-  const int anchors = static_cast<int>(tm.config.model.num_anchors());
-  SequenceCompletionOptions options = a.completion;
-  options.encoding.cycles.anchoring.num_anchors = anchors;
-  const auto train = a.candidates > 0 ? split_by_source(load_anchored_or_raw(read_training_data_record(a.model), *body, anchors), tm.config, *body).first
-                                       : AnchoredDataset{};
-  nlohmann::json rows = nlohmann::json::array();
-  std::map<std::string, double> sums;
-  for (const auto& full : context.raw.motions) {
-    if (static_cast<int64_t>(rows.size()) >= a.recordings) break;
-    if (context.skips(full, a.split)) continue;
-    if (a.whole_windows && full.duration() + 0.5 / full.fps < a.seconds) continue;
-    RawMotion recording = full;
-    const int64_t T = std::min<int64_t>(full.num_frames(), std::llround(a.seconds * full.fps) + 1);
-    recording.poses = full.poses.narrow(0, 0, T);
-    recording.trans = full.trans.narrow(0, 0, T);
-    const auto truth = frame_meshes(*body, recording);
-    auto in = simulated_marker_recording(*body, truth, recording.fps, a.markers, a.noise, rows.size());
-    if (a.candidates > 0) add_training_starts(*tm.model, train, a.candidates, context.device, in);
-    SequenceCompletionResult r;
-    try {
-      r = complete_sequence(*tm.model, *body, in, options);
-    } catch (const ParseError& e) {
-      std::cerr << "skipped " << recording.source << ": " << e.what() << "\n";
-      continue;
-    }
-    {  // OUT/completed/<stem>.npz: the recording, the per-frame fit and ours as one raw dataset, and the markers
-      fs::create_directories(fs::path(a.out) / "completed");
-      RawDataset fits;
-      fits.motions = {recording, r.frame_fit, r.motion};
-      fits.motions[0].label = "recording";
-      fits.motions[1].label = "frame_fit";
-      fits.motions[2].label = "ours";
-      const auto stem = (fs::path(a.out) / "completed" / fs::path(recording.source).stem()).string();
-      fits.save(stem + ".npz");
-      NpzWriter markers;  // the observations as `complete --sequence --markers M --times T` reads them
-      markers.add("markers", in.markers.to(torch::kDouble));
-      markers.add("vids", in.marker_vertices);
-      markers.add("mocap_framerate", torch::tensor(recording.fps, torch::kDouble));
-      markers.save(stem + "_markers.npz");
-      NpzWriter times;
-      times.add("times", torch::tensor(in.times, torch::kDouble));
-      times.save(stem + "_times.npz");
-    }
-    const auto t_alone = std::chrono::steady_clock::now();
-    auto alone = torch::full_like(truth, std::numeric_limits<float>::quiet_NaN());
-    complete_each_cycle(*tm.model, *body, in, r.sequence, a.cycle_completion, [&](int64_t c, const CompletionResult& done) {
-      alone.narrow(0, r.sequence.boundaries[c].item<int64_t>(), done.observed_vertices.size(0)).copy_(done.observed_vertices);
-    });
-    const double alone_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_alone).count();
-    auto ours = per_frame_vertex_mm(frame_meshes(*body, r.motion), truth), per_frame = per_frame_vertex_mm(frame_meshes(*body, r.frame_fit), truth);
-    auto each = per_frame_vertex_mm(alone, truth);
-    const auto continuity = sequence_continuity(*body, r.motion, r.sequence.boundaries, continuity_options(a));
-    const auto reference = sequence_continuity(*body, recording, r.sequence.boundaries, continuity_options(a));
-    auto covered = torch::isfinite(each);
-    nlohmann::json row = {{"source", recording.source},
-                          {"frames", T},
-                          {"cycles", r.sequence.num_cycles()},
-                          {"ours_mm", ours.mean().item<double>()},
-                          {"frame_fit_mm", per_frame.mean().item<double>()},
-                          {"full_cycle_frames", covered.sum().item<int64_t>()},
-                          {"ours_on_full_cycles_mm", ours.index({covered}).mean().item<double>()},
-                          {"cycles_alone_mm", each.index({covered}).mean().item<double>()},
-                          {"continuity_m2", {{"start", r.continuity_start}, {"end", r.continuity}}},
-                          {"data_loss_m2", {{"start", r.data_loss_start}, {"end", r.data_loss}}},
-                          {"output_continuity", continuity_json(continuity)},
-                          {"recording_continuity", continuity_json(reference)},
-                          {"seconds", r.seconds},
-                          {"cycles_alone_seconds", alone_seconds}};
-    std::cout << "  " << r.brief_report() << "\n";
-    std::cout << fmt::format("{}: {} frames, {} cycles: ours {:.1f} mm per vertex ({:.1f} s); on the {} frames of full cycles ours {:.1f} mm, each cycle alone "
-                             "{:.1f} mm ({:.1f} s); per-frame fit {:.1f} mm\n",
-                             fs::path(recording.source).filename().string(), T, r.sequence.num_cycles(), row["ours_mm"].get<double>(), r.seconds,
-                             row["full_cycle_frames"].get<int64_t>(), row["ours_on_full_cycles_mm"].get<double>(), row["cycles_alone_mm"].get<double>(),
-                             alone_seconds, row["frame_fit_mm"].get<double>());
-    for (const char* key : {"ours_mm", "frame_fit_mm", "ours_on_full_cycles_mm", "cycles_alone_mm", "seconds", "cycles_alone_seconds"}) sums[key] += row[key].get<double>();
-    rows.push_back(row);
-  }
-  if (rows.empty()) throw ParseError(a.data, "", "no recording to complete (split '" + a.split + "')");
+/// The first `seconds` of a recording (all of it when shorter).
+RawMotion first_seconds(const RawMotion& full, double seconds) {
+  RawMotion recording = full;
+  const int64_t T = std::min<int64_t>(full.num_frames(), std::llround(seconds * full.fps) + 1);
+  recording.poses = full.poses.narrow(0, 0, T);
+  recording.trans = full.trans.narrow(0, 0, T);
+  return recording;
+}
+
+/// OUT/completed/<stem>.npz: the recording, the per-frame fit and ours as one raw dataset, and the
+/// markers and times as `complete --sequence --markers M --times T` reads them.
+void write_completed_recording(const std::string& out, const RawMotion& recording, const SequenceCompletionResult& r, const CompletionInput& in) {
+  fs::create_directories(fs::path(out) / "completed");
+  RawDataset fits;
+  fits.motions = {recording, r.frame_fit, r.motion};
+  fits.motions[0].label = "recording";
+  fits.motions[1].label = "frame_fit";
+  fits.motions[2].label = "ours";
+  const auto stem = (fs::path(out) / "completed" / fs::path(recording.source).stem()).string();
+  fits.save(stem + ".npz");
+  NpzWriter markers;
+  markers.add("markers", in.markers.to(torch::kDouble));
+  markers.add("vids", in.marker_vertices);
+  markers.add("mocap_framerate", torch::tensor(recording.fps, torch::kDouble));
+  markers.save(stem + "_markers.npz");
+  NpzWriter times;
+  times.add("times", torch::tensor(in.times, torch::kDouble));
+  times.save(stem + "_times.npz");
+}
+
+/// The baseline on the same cut: every full cycle completed alone. @return per-frame meshes [T,V,3]
+/// (NaN outside full cycles) and the seconds it took
+std::pair<torch::Tensor, double> cycles_completed_alone(const SequenceArgs& a, CvaeImpl& model, BodyModelImpl& body, const CompletionInput& in,
+                                                        const SequenceCompletionResult& r, const torch::Tensor& truth) {
+  const auto start = std::chrono::steady_clock::now();
+  auto alone = torch::full_like(truth, std::numeric_limits<float>::quiet_NaN());
+  complete_each_cycle(model, body, in, r.sequence, a.cycle_completion, [&](int64_t c, const CompletionResult& done) {
+    alone.narrow(0, r.sequence.boundaries[c].item<int64_t>(), done.observed_vertices.size(0)).copy_(done.observed_vertices);
+  });
+  return {alone, std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count()};
+}
+
+/// One recording's row: ours, the per-frame fit and each cycle alone against the recorded meshes,
+/// the fit's losses and the output's continuity against the recording's.
+nlohmann::json sequence_completion_row(const SequenceArgs& a, BodyModelImpl& body, const RawMotion& recording, const torch::Tensor& truth,
+                                       const SequenceCompletionResult& r, const torch::Tensor& alone, double alone_seconds) {
+  auto ours = per_frame_vertex_mm(frame_meshes(body, r.motion), truth), per_frame = per_frame_vertex_mm(frame_meshes(body, r.frame_fit), truth);
+  auto each = per_frame_vertex_mm(alone, truth);
+  const auto continuity = sequence_continuity(body, r.motion, r.sequence.boundaries, continuity_options(a));
+  const auto reference = sequence_continuity(body, recording, r.sequence.boundaries, continuity_options(a));
+  auto covered = torch::isfinite(each);
+  return {{"source", recording.source},
+          {"frames", recording.num_frames()},
+          {"cycles", r.sequence.num_cycles()},
+          {"ours_mm", ours.mean().item<double>()},
+          {"frame_fit_mm", per_frame.mean().item<double>()},
+          {"full_cycle_frames", covered.sum().item<int64_t>()},
+          {"ours_on_full_cycles_mm", ours.index({covered}).mean().item<double>()},
+          {"cycles_alone_mm", each.index({covered}).mean().item<double>()},
+          {"continuity_m2", {{"start", r.continuity_start}, {"end", r.continuity}}},
+          {"data_loss_m2", {{"start", r.data_loss_start}, {"end", r.data_loss}}},
+          {"output_continuity", continuity_json(continuity)},
+          {"recording_continuity", continuity_json(reference)},
+          {"seconds", r.seconds},
+          {"cycles_alone_seconds", alone_seconds}};
+}
+
+/// The means over recordings, written and printed.
+void write_sequence_completion_summary(const SequenceArgs& a, const nlohmann::json& rows, const std::map<std::string, double>& sums,
+                                       std::chrono::steady_clock::time_point t0) {
   nlohmann::json j = {{"recordings", rows.size()}, {"seconds_per_recording", a.seconds}, {"markers", a.markers}, {"noise_m", a.noise}, {"per_recording", rows}};
   for (const auto& [key, sum] : sums) j[key] = sum / static_cast<double>(rows.size());
   std::cout << fmt::format("{} recordings of {:.0f} s, {} markers: ours {:.1f} mm; on full cycles ours {:.1f} mm against each cycle alone {:.1f} mm ({:.2f}×); "
@@ -408,6 +393,51 @@ void run_eval_sequence_completion(const SequenceArgs& a) {
                            j["ours_on_full_cycles_mm"].get<double>() / j["cycles_alone_mm"].get<double>(), j["frame_fit_mm"].get<double>(), j["seconds"].get<double>(),
                            j["cycles_alone_seconds"].get<double>());
   write_metrics(j, a.out, t0);
+}
+
+/// Held-out recordings (their first --seconds) as noisy markers, completed as one latent sequence
+/// and, on the same cut, cycle by cycle alone; per-vertex error against the recorded meshes.
+void run_eval_sequence_completion(const SequenceArgs& a) {
+  const auto t0 = std::chrono::steady_clock::now();
+  auto context = open_evaluation(a);
+  auto& model = *context.tm.model;
+  auto& body = *context.body;
+  const int anchors = static_cast<int>(context.tm.config.model.num_anchors());
+  SequenceCompletionOptions options = a.completion;
+  options.encoding.cycles.anchoring.num_anchors = anchors;
+  const auto train = a.candidates > 0 ? split_by_source(load_anchored_or_raw(read_training_data_record(a.model), body, anchors), context.tm.config, body).first
+                                       : AnchoredDataset{};
+  nlohmann::json rows = nlohmann::json::array();
+  std::map<std::string, double> sums;
+  for (const auto& full : context.raw.motions) {
+    if (static_cast<int64_t>(rows.size()) >= a.recordings) break;
+    if (context.skips(full, a.split)) continue;
+    if (a.whole_windows && full.duration() + 0.5 / full.fps < a.seconds) continue;
+    const RawMotion recording = first_seconds(full, a.seconds);
+    const auto truth = frame_meshes(body, recording);
+    auto in = simulated_marker_recording(body, truth, recording.fps, a.markers, a.noise, rows.size());
+    if (a.candidates > 0) add_training_starts(model, train, a.candidates, context.device, in);
+    SequenceCompletionResult r;
+    try {
+      r = complete_sequence(model, body, in, options);
+    } catch (const ParseError& e) {
+      std::cerr << "skipped " << recording.source << ": " << e.what() << "\n";
+      continue;
+    }
+    write_completed_recording(a.out, recording, r, in);
+    const auto [alone, alone_seconds] = cycles_completed_alone(a, model, body, in, r, truth);
+    const nlohmann::json row = sequence_completion_row(a, body, recording, truth, r, alone, alone_seconds);
+    std::cout << "  " << r.brief_report() << "\n";
+    std::cout << fmt::format("{}: {} frames, {} cycles: ours {:.1f} mm per vertex ({:.1f} s); on the {} frames of full cycles ours {:.1f} mm, each cycle alone "
+                             "{:.1f} mm ({:.1f} s); per-frame fit {:.1f} mm\n",
+                             fs::path(recording.source).filename().string(), recording.num_frames(), r.sequence.num_cycles(), row["ours_mm"].get<double>(),
+                             r.seconds, row["full_cycle_frames"].get<int64_t>(), row["ours_on_full_cycles_mm"].get<double>(),
+                             row["cycles_alone_mm"].get<double>(), alone_seconds, row["frame_fit_mm"].get<double>());
+    for (const char* key : {"ours_mm", "frame_fit_mm", "ours_on_full_cycles_mm", "cycles_alone_mm", "seconds", "cycles_alone_seconds"}) sums[key] += row[key].get<double>();
+    rows.push_back(row);
+  }
+  if (rows.empty()) throw ParseError(a.data, "", "no recording to complete (split '" + a.split + "')");
+  write_sequence_completion_summary(a, rows, sums, t0);
 }
 
 void add_encoding_options(CLI::App* c, SequenceArgs& a) {

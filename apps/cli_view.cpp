@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <regex>
 
@@ -23,14 +24,37 @@ struct ViewArgs {
   int port = 8000;
 };
 
-/// web/ of this build: $MOTIONSPACE_WEB_DIR, else the source tree's.
+/// The three.js files the viewer imports (web/viewer/vendor.txt, relative to node_modules/three).
+std::vector<std::string> vendor_files(const fs::path& web) {
+  std::ifstream in(web / "viewer" / "vendor.txt");
+  std::vector<std::string> files;
+  for (std::string line; std::getline(in, line);)
+    if (!line.empty() && line[0] != '#') files.push_back(line);
+  return files;
+}
+
+/// Whether `dir` holds the viewer and every three.js file it imports.
+bool is_web_dir(const fs::path& dir) {
+  if (!fs::exists(dir / "viewer" / "viewer.js") || !fs::exists(dir / "viewer" / "vendor.txt")) return false;
+  const auto files = vendor_files(dir);
+  return !files.empty() && std::all_of(files.begin(), files.end(), [&](const std::string& f) { return fs::exists(dir / "node_modules" / "three" / f); });
+}
+
+/// The viewer's files: $MOTIONSPACE_WEB_DIR, else web/ beside the executable's folder (the Python
+/// package's `motionspace/bin/motionspace` and `motionspace/web/`), else the source tree's web/.
 fs::path web_dir() {
-  const char* env = std::getenv("MOTIONSPACE_WEB_DIR");
-  const fs::path dir = env ? fs::path(env) : fs::path(MOTIONSPACE_WEB_SOURCE_DIR);
-  if (!fs::exists(dir / "viewer" / "viewer.js")) throw ParseError(dir.string(), "viewer", "the viewer's files are missing (set MOTIONSPACE_WEB_DIR to motionspace's web/)");
-  if (!fs::exists(dir / "node_modules" / "three" / "build" / "three.module.js"))
-    throw ParseError(dir.string(), "node_modules/three", "three.js is not installed: run `npm ci` in web/ (scripts/install-deps.sh does)");
-  return dir;
+  if (const char* env = std::getenv("MOTIONSPACE_WEB_DIR")) {
+    if (!is_web_dir(env)) throw ParseError(env, "MOTIONSPACE_WEB_DIR", "expected motionspace's web/ with viewer/ and node_modules/three (run `npm ci` in it)");
+    return env;
+  }
+  std::error_code ec;
+  const fs::path beside = fs::read_symlink("/proc/self/exe", ec).parent_path().parent_path() / "web";
+  if (!ec && is_web_dir(beside)) return beside;
+  const fs::path source = MOTIONSPACE_WEB_SOURCE_DIR;
+  if (!fs::exists(source / "viewer" / "viewer.js")) throw ParseError(source.string(), "viewer", "the viewer's files are missing (set MOTIONSPACE_WEB_DIR to motionspace's web/)");
+  if (!is_web_dir(source))
+    throw ParseError(source.string(), "node_modules/three", "three.js is not installed: run `npm ci` in web/ (scripts/install-deps.sh does)");
+  return source;
 }
 
 /// The .glb files of a directory, sorted.
@@ -53,8 +77,7 @@ void copy_viewer(const fs::path& web, const fs::path& site) {
   for (const char* f : {"index.html", "viewer.js", "viewer.css"})
     fs::copy_file(web / "viewer" / f, site / f, fs::copy_options::overwrite_existing);
   const fs::path three = web / "node_modules" / "three", vendor = site / "vendor" / "three";
-  for (const char* f : {"build/three.module.js", "build/three.core.js", "examples/jsm/loaders/GLTFLoader.js", "examples/jsm/controls/OrbitControls.js",
-                        "examples/jsm/utils/SkeletonUtils.js", "examples/jsm/utils/BufferGeometryUtils.js", "LICENSE"}) {
+  for (const auto& f : vendor_files(web)) {
     fs::create_directories((vendor / f).parent_path());
     fs::copy_file(three / f, vendor / f, fs::copy_options::overwrite_existing);
   }
@@ -91,7 +114,7 @@ void run_view(const ViewArgs& a, bool serve) {
   for (const auto& c : columns) interpolations += c.file.empty() ? 1 : 0;
   std::cout << "wrote " << (site / "index.html").string() << " (" << columns.size() - interpolations << " panels"
             << (interpolations ? ", " + std::to_string(interpolations) + " interpolation(s) of " + std::to_string(columns.back().steps.size()) + " steps" : "")
-            << ")\n";
+            << "; viewer files from " << web_dir().string() << ")\n";
   if (!serve) {
     std::cout << "serve it with: motionspace view … --serve, or any static HTTP server (browsers load modules over http only)\n";
     return;

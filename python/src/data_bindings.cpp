@@ -46,7 +46,10 @@ RawDataset to_raw(const py::object& data) {
   return RawDataset::from_npz(dict_to_npz(data.cast<py::dict>(), "raw dataset"));
 }
 
-void bind_data(py::module_& m) {
+namespace {
+
+/// load_dataset, save_dataset.
+void bind_dataset_files(py::module_& m) {
   m.def(
       "load_dataset",
       [](const py::object& path) {
@@ -68,6 +71,10 @@ optional attr_NAME [S] and tattr_NAME (lists of str). Validated as the CLI valid
         else AnchoredDataset::from_npz(file).save(target);
       },
       py::arg("path"), py::arg("data"), "Validates a dataset dict (as load_dataset returns) and writes it atomically as npz.");
+}
+
+/// import_bvh, import_amass: recordings onto a body.
+void bind_importers(py::module_& m) {
   m.def(
       "import_bvh",
       [](const py::object& files, const py::object& body, double scale, const std::string& up, double fps, int iterations, bool fit_betas,
@@ -106,6 +113,10 @@ map file as --map (default: detect bandai, cmu, mixamo).)doc");
       },
       py::arg("files"), py::arg("body") = "procedural", py::arg("fps") = 0.0, py::arg("up") = "auto",
       "AMASS-style npz files (poses, trans, betas, mocap_framerate) as a raw dataset dict.");
+}
+
+/// extract_cycles, anchor_dataset, synthesize_locomotion: datasets from datasets, or made.
+void bind_dataset_builders(py::module_& m) {
   m.def(
       "extract_cycles",
       [](const py::object& raw, const py::object& body, int anchors, double threshold, double min_duration, double max_duration) {
@@ -147,6 +158,14 @@ turn; `label_by_motion`), the file's label as text attribute `file_label`, and a
       },
       py::arg("count") = 200, py::arg("seed") = 0, py::arg("cycles") = 1, py::arg("body") = "procedural",
       "Procedural locomotion (the demo's data) as a raw dataset dict.");
+}
+
+}  // namespace
+
+void bind_data(py::module_& m) {
+  bind_dataset_files(m);
+  bind_importers(m);
+  bind_dataset_builders(m);
 }
 
 }  // namespace motionspace::python

@@ -47,7 +47,6 @@ DecodedMotion motion_from(const py::dict& d) {
   return {d["theta"].cast<torch::Tensor>(), d["gamma"].cast<torch::Tensor>(), d["tau"].cast<torch::Tensor>()};
 }
 
-/// β [S,NB of the body] from None (zeros), a tensor [NB] (repeated) or [S,k] (zero-padded).
 /// β [S,NB of `body`] from None (zeros), a tensor [NB] (repeated) or [S,k] (zero-padded).
 torch::Tensor betas_for(const BodyModelImpl& body, const py::object& betas, int64_t count) {
   const int64_t nb = body.num_betas();
@@ -58,7 +57,7 @@ torch::Tensor betas_for(const BodyModelImpl& body, const py::object& betas, int6
   if (b.dim() != 2 || b.size(0) != count || b.size(1) > nb)
     throw py::value_error("betas: expected [" + std::to_string(nb) + "] or [" + std::to_string(count) + ",k<=" + std::to_string(nb) + "], got " +
                           shape_to_string(b.sizes()));
-  return b.size(1) == nb ? b.contiguous() : torch::cat({b, torch::zeros({count, nb - b.size(1)}, b.options())}, 1);
+  return fit_beta_width(b, nb);
 }
 }  // namespace
 
@@ -67,7 +66,7 @@ torch::Tensor betas_for(const BodyModelImpl& body, const py::object& betas, int6
 torch::Tensor betas_for(const MotionSpace& s, const py::object& betas, int64_t count) {
   if (!betas.is_none() || !s.trained.prior.has_betas()) return betas_for(*s.body, betas, count);
   const torch::Tensor mean = s.trained.prior.mean_betas();
-  return betas_for(*s.body, py::cast(mean.narrow(0, 0, std::min(mean.size(0), s.body->num_betas()))), count);
+  return betas_for(*s.body, py::cast(fit_beta_width(mean.unsqueeze(0), s.body->num_betas())[0]), count);
 }
 
 /// An anchored dataset argument: a dict (as load_dataset gives) or a path (raw files are anchored).
@@ -118,7 +117,7 @@ py::dict sample(MotionSpace& s, int64_t count, const py::object& betas, uint64_t
   auto body_generator = at::detail::createCPUGenerator(seed + 7);
   auto [z, drawn] = p.sample_with_betas(count, generator, body_generator);
   py::object b = betas;
-  if (betas.is_none() && drawn.defined()) b = py::cast(drawn.narrow(1, 0, std::min(drawn.size(1), s.body->num_betas())).contiguous());
+  if (betas.is_none() && drawn.defined()) b = py::cast(fit_beta_width(drawn, s.body->num_betas()));
   torch::NoGradGuard no_grad;
   py::dict d = decode(s, z.to(s.device), b);
   d["z"] = z.to(s.device);

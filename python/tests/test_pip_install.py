@@ -73,6 +73,21 @@ def test_python_m_motionspace_and_the_script_run_the_cli(venv, run_dir, tmp_path
     assert r.returncode != 0 and "checkpoint not found" in r.stdout + r.stderr
 
 
+def test_the_installed_cli_views_motions_with_the_packaged_viewer(venv, run_dir, tmp_path):
+    # `view` from the installed script, outside the tree: its viewer comes from the package's
+    # motionspace/web/, not from the clone the binary was built in.
+    r = subprocess.run([str(venv / "bin" / "motionspace"), "sample", "--model", str(run_dir), "--count", "1", "--out", str(tmp_path / "m")],
+                       env=clean_env(), cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    r = subprocess.run([str(venv / "bin" / "motionspace"), "view", str(tmp_path / "m"), "--out", str(tmp_path / "site")],
+                       env=clean_env(), cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    used = r.stdout.split("viewer files from ")[1].split(")")[0]
+    assert Path(used).resolve().is_relative_to(venv.resolve()), f"viewer files from {used}, not from the installed package in {venv}"
+    for f in ("index.html", "viewer.js", "vendor/three/build/three.module.js", "manifest.json"):
+        assert (tmp_path / "site" / f).is_file(), f
+
+
 def test_a_fresh_build_is_configured_for_the_installing_interpreters_torch(tmp_path):
     setup = setup_module_functions()
     command = setup.configure_command(tmp_path / "build")

@@ -40,3 +40,34 @@ def test_demo_script_builds_what_the_quick_start_imports():
     assert "After `./scripts/demo.sh`" in (ROOT / "README.md").read_text()
     build_line = next(line for line in (ROOT / "scripts" / "demo.sh").read_text().splitlines() if "scripts/build.sh" in line)
     assert "motionspace_python" in build_line.split()
+
+
+def readme_command_rows():
+    """(subcommand words, flags) of every row of the README's command table."""
+    rows = []
+    for line in (ROOT / "README.md").read_text().splitlines():
+        match = re.match(r"\| `motionspace ([^`]*)` \|", line)
+        if not match:
+            continue
+        usage = match.group(1).replace("\\|", "|")
+        words = []
+        for token in usage.split():
+            if not re.fullmatch(r"[a-z][a-z0-9-]*", token):
+                break
+            words.append(token)
+        rows.append((words, sorted(set(re.findall(r"--[a-z][a-z0-9-]*", usage)))))
+    return rows
+
+
+def test_readme_command_table_names_real_commands_and_flags():
+    # Every command of the table exists and takes every flag its row names (the docs do not drift
+    # from the CLI); the paragraph under it names sample's output flags.
+    rows = readme_command_rows()
+    assert len(rows) >= 30, rows
+    helps = {}
+    for words, flags in rows + [(["sample"], ["--bvh", "--bvh-unit", "--meshes", "--device", "--threads"])]:
+        key = " ".join(words)
+        if key not in helps:
+            helps[key] = run_cli(*words, "--help")
+        missing = [flag for flag in flags if not re.search(rf"{re.escape(flag)}(?![a-z0-9-])", helps[key])]
+        assert not missing, f"README: `motionspace {key}` names {missing}, which its --help does not list"

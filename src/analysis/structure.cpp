@@ -108,8 +108,13 @@ torch::Tensor knn_cross_validated_predictions(const torch::Tensor& X, const std:
 
 double knn_accuracy(const torch::Tensor& X, const std::vector<int64_t>& classes, int k, int folds, uint64_t seed,
                     const std::vector<int64_t>& groups) {
-  const auto predicted = knn_cross_validated_predictions(X, classes, k, folds, seed, groups);
-  return (predicted == torch::tensor(classes, torch::kLong)).to(torch::kDouble).mean().item<double>();
+  return prediction_accuracy(classes, knn_cross_validated_predictions(X, classes, k, folds, seed, groups));
+}
+
+double prediction_accuracy(const std::vector<int64_t>& classes, const torch::Tensor& predicted) {
+  TORCH_CHECK(predicted.dim() == 1 && predicted.size(0) == static_cast<int64_t>(classes.size()) && !classes.empty(),
+              "prediction_accuracy: expected one prediction per class label");
+  return (predicted.to(torch::kCPU, torch::kLong) == torch::tensor(classes, torch::kLong)).to(torch::kDouble).mean().item<double>();
 }
 
 std::vector<double> accuracy_by_class(const std::vector<int64_t>& classes, const torch::Tensor& predicted) {

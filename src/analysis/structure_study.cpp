@@ -128,10 +128,11 @@ StructureStudy study_structure(CvaeImpl& model, const AnchoredDataset& data, con
     l.name = name;
     l.motion_class = label_classes(labels, &l.classes);
     if (l.classes.size() < 2) continue;
-    for (const auto& [space, X] : spaces)
-      l.spaces.push_back({space, silhouette_score(X, l.motion_class), knn_accuracy(X, l.motion_class, options.neighbours, options.folds, options.seed, groups)});
-    l.latent_knn_accuracy_by_class =
-        accuracy_by_class(l.motion_class, knn_cross_validated_predictions(mu, l.motion_class, options.neighbours, options.folds, options.seed, groups));
+    for (const auto& [space, X] : spaces) {
+      const auto predicted = knn_cross_validated_predictions(X, l.motion_class, options.neighbours, options.folds, options.seed, groups);
+      l.spaces.push_back({space, silhouette_score(X, l.motion_class), prediction_accuracy(l.motion_class, predicted)});
+      if (space == "latent") l.latent_knn_accuracy_by_class = accuracy_by_class(l.motion_class, predicted);
+    }
     const bool held_out = !reference.empty() && reference_labels.count(name);
     if (held_out) {
       score_against_reference(l, labels, reference_labels.at(name), reference, options.neighbours);

@@ -199,35 +199,49 @@ struct Mesh {
   std::vector<std::array<int64_t, 3>> f;
 };
 
-Mesh surface_nets(const Field& field, double h) {
+/// The sampling grid around the body: nodes at lo + (i, j, k)·h, cells between them.
+struct Grid {
   V3 lo{-0.95, kGroundY - 0.03, -0.20}, hi{0.95, 0.58, 0.22};
-  const int nx = static_cast<int>(std::ceil((hi.x - lo.x) / h)) + 1;
-  const int ny = static_cast<int>(std::ceil((hi.y - lo.y) / h)) + 1;
-  const int nz = static_cast<int>(std::ceil((hi.z - lo.z) / h)) + 1;
-  auto node = [&](int i, int j, int k) { return V3{lo.x + i * h, lo.y + j * h, lo.z + k * h}; };
-  auto nid = [&](int i, int j, int k) { return (static_cast<size_t>(k) * ny + j) * nx + i; };
-  std::vector<double> f(static_cast<size_t>(nx) * ny * nz);
-  for (int k = 0; k < nz; ++k)
-    for (int j = 0; j < ny; ++j)
-      for (int i = 0; i < nx; ++i) {
-        double d = field(node(i, j, k));
-        if (d == 0.0) d = 1e-9;  // no exact zeros: every crossing is a strict sign change
-        f[nid(i, j, k)] = d;
+  double h;
+  int nx, ny, nz;
+  explicit Grid(double spacing)
+      : h(spacing),
+        nx(static_cast<int>(std::ceil((hi.x - lo.x) / h)) + 1),
+        ny(static_cast<int>(std::ceil((hi.y - lo.y) / h)) + 1),
+        nz(static_cast<int>(std::ceil((hi.z - lo.z) / h)) + 1) {}
+  V3 node(int i, int j, int k) const { return V3{lo.x + i * h, lo.y + j * h, lo.z + k * h}; }
+  size_t node_id(int i, int j, int k) const { return (static_cast<size_t>(k) * ny + j) * nx + i; }
+  size_t cell_id(int i, int j, int k) const { return (static_cast<size_t>(k) * (ny - 1) + j) * (nx - 1) + i; }
+  size_t cells() const { return static_cast<size_t>(nx - 1) * (ny - 1) * (nz - 1); }
+};
+
+/// The field at every node, without exact zeros: every crossing is a strict sign change.
+std::vector<double> sample_field(const Field& field, const Grid& g) {
+  std::vector<double> f(static_cast<size_t>(g.nx) * g.ny * g.nz);
+  for (int k = 0; k < g.nz; ++k)
+    for (int j = 0; j < g.ny; ++j)
+      for (int i = 0; i < g.nx; ++i) {
+        const double d = field(g.node(i, j, k));
+        f[g.node_id(i, j, k)] = d == 0.0 ? 1e-9 : d;
       }
-  auto cid = [&](int i, int j, int k) { return (static_cast<size_t>(k) * (ny - 1) + j) * (nx - 1) + i; };
-  std::vector<int64_t> cell_vertex(static_cast<size_t>(nx - 1) * (ny - 1) * (nz - 1), -1);
+  return f;
+}
+
+/// One vertex per cell the surface crosses, at the mean of its edges' crossings. @return the
+/// vertex of each cell (−1 where none), the vertices added to `mesh`
+std::vector<int64_t> cell_vertices(const std::vector<double>& f, const Grid& g, Mesh& mesh) {
   static const int kEdges[12][2] = {{0, 1}, {2, 3}, {4, 5}, {6, 7}, {0, 2}, {1, 3}, {4, 6}, {5, 7}, {0, 4}, {1, 5}, {2, 6}, {3, 7}};
-  Mesh mesh;
-  for (int k = 0; k < nz - 1; ++k)
-    for (int j = 0; j < ny - 1; ++j)
-      for (int i = 0; i < nx - 1; ++i) {
+  std::vector<int64_t> cell_vertex(g.cells(), -1);
+  for (int k = 0; k < g.nz - 1; ++k)
+    for (int j = 0; j < g.ny - 1; ++j)
+      for (int i = 0; i < g.nx - 1; ++i) {
         double c[8];
         V3 p[8];
         int inside = 0;
         for (int q = 0; q < 8; ++q) {
           const int di = q & 1, dj = (q >> 1) & 1, dk = (q >> 2) & 1;
-          c[q] = f[nid(i + di, j + dj, k + dk)];
-          p[q] = node(i + di, j + dj, k + dk);
+          c[q] = f[g.node_id(i + di, j + dj, k + dk)];
+          p[q] = g.node(i + di, j + dj, k + dk);
           inside += c[q] < 0;
         }
         if (inside == 0 || inside == 8) continue;
@@ -240,38 +254,43 @@ Mesh surface_nets(const Field& field, double h) {
           sum = sum + (p[e[0]] + t * (p[e[1]] - p[e[0]]));
           ++n;
         }
-        cell_vertex[cid(i, j, k)] = static_cast<int64_t>(mesh.v.size());
+        cell_vertex[g.cell_id(i, j, k)] = static_cast<int64_t>(mesh.v.size());
         mesh.v.push_back((1.0 / n) * sum);
       }
-  auto quad = [&](int64_t a, int64_t b, int64_t c, int64_t d, bool flip) {
-    if (flip) std::swap(b, d);
-    // Split along the shorter diagonal.
-    if (norm(mesh.v[static_cast<size_t>(a)] - mesh.v[static_cast<size_t>(c)]) <=
-        norm(mesh.v[static_cast<size_t>(b)] - mesh.v[static_cast<size_t>(d)])) {
-      mesh.f.push_back({a, b, c});
-      mesh.f.push_back({a, c, d});
-    } else {
-      mesh.f.push_back({a, b, d});
-      mesh.f.push_back({b, c, d});
-    }
-  };
-  for (int k = 1; k < nz - 1; ++k)
-    for (int j = 1; j < ny - 1; ++j)
-      for (int i = 1; i < nx - 1; ++i) {
-        const double f0 = f[nid(i, j, k)];
-        const bool in0 = f0 < 0;
+  return cell_vertex;
+}
+
+/// The quad a, b, c, d (counter-clockwise, or reversed with `flip`) as two triangles split along
+/// its shorter diagonal.
+void add_quad(Mesh& mesh, int64_t a, int64_t b, int64_t c, int64_t d, bool flip) {
+  if (flip) std::swap(b, d);
+  if (norm(mesh.v[static_cast<size_t>(a)] - mesh.v[static_cast<size_t>(c)]) <= norm(mesh.v[static_cast<size_t>(b)] - mesh.v[static_cast<size_t>(d)])) {
+    mesh.f.push_back({a, b, c});
+    mesh.f.push_back({a, c, d});
+  } else {
+    mesh.f.push_back({a, b, d});
+    mesh.f.push_back({b, c, d});
+  }
+}
+
+/// Surface nets (Gibson 1998): a vertex per crossed cell, a quad of the four cells around every
+/// grid edge the surface crosses, facing out of the body.
+Mesh surface_nets(const Field& field, double h) {
+  const Grid g(h);
+  const auto f = sample_field(field, g);
+  Mesh mesh;
+  const auto cell_vertex = cell_vertices(f, g, mesh);
+  auto vertex = [&](int i, int j, int k) { return cell_vertex[g.cell_id(i, j, k)]; };
+  for (int k = 1; k < g.nz - 1; ++k)
+    for (int j = 1; j < g.ny - 1; ++j)
+      for (int i = 1; i < g.nx - 1; ++i) {
+        const bool in0 = f[g.node_id(i, j, k)] < 0;
         // Edge along +x: cells sharing it lie at (i, j-1..j, k-1..k); CCW seen from +x in (y, z).
-        if (in0 != (f[nid(i + 1, j, k)] < 0))
-          quad(cell_vertex[cid(i, j - 1, k - 1)], cell_vertex[cid(i, j, k - 1)], cell_vertex[cid(i, j, k)],
-               cell_vertex[cid(i, j - 1, k)], !in0);
+        if (in0 != (f[g.node_id(i + 1, j, k)] < 0)) add_quad(mesh, vertex(i, j - 1, k - 1), vertex(i, j, k - 1), vertex(i, j, k), vertex(i, j - 1, k), !in0);
         // Edge along +y: CCW seen from +y in (z, x).
-        if (in0 != (f[nid(i, j + 1, k)] < 0))
-          quad(cell_vertex[cid(i - 1, j, k - 1)], cell_vertex[cid(i - 1, j, k)], cell_vertex[cid(i, j, k)],
-               cell_vertex[cid(i, j, k - 1)], !in0);
+        if (in0 != (f[g.node_id(i, j + 1, k)] < 0)) add_quad(mesh, vertex(i - 1, j, k - 1), vertex(i - 1, j, k), vertex(i, j, k), vertex(i, j, k - 1), !in0);
         // Edge along +z: CCW seen from +z in (x, y).
-        if (in0 != (f[nid(i, j, k + 1)] < 0))
-          quad(cell_vertex[cid(i - 1, j - 1, k)], cell_vertex[cid(i, j - 1, k)], cell_vertex[cid(i, j, k)],
-               cell_vertex[cid(i - 1, j, k)], !in0);
+        if (in0 != (f[g.node_id(i, j, k + 1)] < 0)) add_quad(mesh, vertex(i - 1, j - 1, k), vertex(i, j - 1, k), vertex(i, j, k), vertex(i - 1, j, k), !in0);
       }
   return mesh;
 }

@@ -530,76 +530,61 @@ RetargetResult retarget_bvh(const BvhFile& bvh, BodyModelImpl& body, const Skele
   return retarget_bvh(std::vector<const BvhFile*>{&bvh}, body, map, options)[0];
 }
 
-RawDataset import_bvh(const std::vector<std::string>& files, BodyModelImpl& body, const RetargetOptions& options,
-                      const std::string& map_json, int jobs, std::vector<RetargetResult>* reports) {
-  options.validate();
-  if (files.empty()) throw std::invalid_argument("import bvh: no input files");
-  // A user map's candidate lists are resolved per file.
-  std::optional<std::array<std::vector<std::string>, kSmplJoints>> user_candidates;
-  if (!map_json.empty()) user_candidates = SkeletonMap::candidates_from_json(map_json);
-  // 1. Parse and choose maps, in parallel.
-  std::vector<BvhFile> parsed(files.size());
-  std::vector<SkeletonMap> maps(files.size());
-  std::vector<std::exception_ptr> errors(files.size());
-  const int n = std::max(1, std::min<int>(jobs > 0 ? jobs : static_cast<int>(std::thread::hardware_concurrency()), static_cast<int>(files.size())));
-  auto parallel = [&](size_t count, const std::function<void(size_t)>& fn) {
-    std::atomic<size_t> next{0};
-    auto work = [&] {
-      for (size_t i = next++; i < count; i = next++) {
-        try {
-          fn(i);
-        } catch (...) {
-          errors[i] = std::current_exception();
-        }
-      }
-    };
-    std::vector<std::thread> pool;
-    for (int k = 1; k < std::min<int>(n, static_cast<int>(count)); ++k) pool.emplace_back(work);
-    work();
-    for (auto& t : pool) t.join();
-    for (const auto& e : errors)
-      if (e) std::rethrow_exception(e);
-  };
-  parallel(files.size(), [&](size_t i) {
-    parsed[i] = load_bvh(files[i]);
-    maps[i] = user_candidates ? resolve_skeleton_map(SkeletonMap::json_name(map_json), *user_candidates, parsed[i].joint_names())
-                              : detect_skeleton_map(parsed[i]);
-  });
-  // 2. Fit files with the same joint map together, in batches of about equal frame counts: at
-  //    least one per worker, and none much above options.frames_per_batch, so that one iteration's
-  //    tensors stay in cache (a batch of 50 000 frames fitted 35 % slower per frame than one of 7 000).
-  std::vector<std::vector<size_t>> batches;
-  {
-    std::map<std::array<std::string, kSmplJoints>, std::vector<size_t>> by_map;
-    for (size_t i = 0; i < files.size(); ++i) by_map[maps[i].bvh_joint].push_back(i);
-    for (auto& [key, idx] : by_map) {
-      int64_t total = 0;
-      for (size_t i : idx) total += parsed[i].num_frames;
-      const int64_t wanted = std::max<int64_t>(n, (total + options.frames_per_batch - 1) / options.frames_per_batch);
-      std::vector<std::vector<size_t>> part(static_cast<size_t>(std::min<int64_t>(wanted, static_cast<int64_t>(idx.size()))));
-      std::vector<int64_t> frames(part.size(), 0);
-      // Longest files first, each to the batch with the fewest frames so far (LPT scheduling).
-      std::stable_sort(idx.begin(), idx.end(), [&](size_t a, size_t b) { return parsed[a].num_frames > parsed[b].num_frames; });
-      for (size_t i : idx) {
-        const size_t k = static_cast<size_t>(std::min_element(frames.begin(), frames.end()) - frames.begin());
-        part[k].push_back(i);
-        frames[k] += parsed[i].num_frames;
-      }
-      for (auto& p : part) {
-        std::sort(p.begin(), p.end());
-        batches.push_back(std::move(p));
+namespace {
+
+/// fn(0 … count − 1) on `workers` threads (this one among them); the first failing index's
+/// exception is rethrown once all have run.
+void parallel_for(size_t count, int workers, const std::function<void(size_t)>& fn) {
+  std::vector<std::exception_ptr> errors(count);
+  std::atomic<size_t> next{0};
+  auto work = [&] {
+    for (size_t i = next++; i < count; i = next++) {
+      try {
+        fn(i);
+      } catch (...) {
+        errors[i] = std::current_exception();
       }
     }
+  };
+  std::vector<std::thread> pool;
+  for (int k = 1; k < std::min<int>(workers, static_cast<int>(count)); ++k) pool.emplace_back(work);
+  work();
+  for (auto& t : pool) t.join();
+  for (const auto& e : errors)
+    if (e) std::rethrow_exception(e);
+}
+
+/// Files with the same joint map fitted together, in batches of about equal frame counts: at least
+/// one per worker, and none much above `frames_per_batch`, so that one iteration's tensors stay in
+/// cache (a batch of 50 000 frames fitted 35 % slower per frame than one of 7 000). @return file indices per batch
+std::vector<std::vector<size_t>> fit_batches(const std::vector<BvhFile>& parsed, const std::vector<SkeletonMap>& maps, int workers,
+                                             int64_t frames_per_batch) {
+  std::vector<std::vector<size_t>> batches;
+  std::map<std::array<std::string, kSmplJoints>, std::vector<size_t>> by_map;
+  for (size_t i = 0; i < parsed.size(); ++i) by_map[maps[i].bvh_joint].push_back(i);
+  for (auto& [key, idx] : by_map) {
+    int64_t total = 0;
+    for (size_t i : idx) total += parsed[i].num_frames;
+    const int64_t wanted = std::max<int64_t>(workers, (total + frames_per_batch - 1) / frames_per_batch);
+    std::vector<std::vector<size_t>> part(static_cast<size_t>(std::min<int64_t>(wanted, static_cast<int64_t>(idx.size()))));
+    std::vector<int64_t> frames(part.size(), 0);
+    // Longest files first, each to the batch with the fewest frames so far (LPT scheduling).
+    std::stable_sort(idx.begin(), idx.end(), [&](size_t a, size_t b) { return parsed[a].num_frames > parsed[b].num_frames; });
+    for (size_t i : idx) {
+      const size_t k = static_cast<size_t>(std::min_element(frames.begin(), frames.end()) - frames.begin());
+      part[k].push_back(i);
+      frames[k] += parsed[i].num_frames;
+    }
+    for (auto& p : part) {
+      std::sort(p.begin(), p.end());
+      batches.push_back(std::move(p));
+    }
   }
-  std::vector<RetargetResult> results(files.size());
-  errors.assign(batches.size(), nullptr);
-  ScopedBlasThreads one_blas_thread(batches.size() > 1 ? 1 : std::max(1, blas_threads()));
-  parallel(batches.size(), [&](size_t k) {
-    std::vector<const BvhFile*> group;
-    for (size_t i : batches[k]) group.push_back(&parsed[i]);
-    auto r = retarget_bvh(group, body, maps[batches[k][0]], options);
-    for (size_t g = 0; g < batches[k].size(); ++g) results[batches[k][g]] = std::move(r[g]);
-  });
+  return batches;
+}
+
+/// The fitted motions as a raw dataset, with the file name's style and take and the fit errors.
+RawDataset imported_dataset(const std::vector<std::string>& files, const std::vector<RetargetResult>& results) {
   RawDataset ds;
   for (size_t i = 0; i < files.size(); ++i) {
     const auto lab = labels_from_file_name(files[i]);
@@ -609,6 +594,38 @@ RawDataset import_bvh(const std::vector<std::string>& files, BodyModelImpl& body
     ds.attributes["fit_max_mm"].push_back(results[i].max_mm);
     ds.motions.push_back(results[i].motion);
   }
+  return ds;
+}
+
+}  // namespace
+
+RawDataset import_bvh(const std::vector<std::string>& files, BodyModelImpl& body, const RetargetOptions& options,
+                      const std::string& map_json, int jobs, std::vector<RetargetResult>* reports) {
+  options.validate();
+  if (files.empty()) throw std::invalid_argument("import bvh: no input files");
+  // A user map's candidate lists are resolved per file.
+  std::optional<std::array<std::vector<std::string>, kSmplJoints>> user_candidates;
+  if (!map_json.empty()) user_candidates = SkeletonMap::candidates_from_json(map_json);
+  const int workers = std::max(1, std::min<int>(jobs > 0 ? jobs : static_cast<int>(std::thread::hardware_concurrency()), static_cast<int>(files.size())));
+  // 1. Parse and choose maps, in parallel.
+  std::vector<BvhFile> parsed(files.size());
+  std::vector<SkeletonMap> maps(files.size());
+  parallel_for(files.size(), workers, [&](size_t i) {
+    parsed[i] = load_bvh(files[i]);
+    maps[i] = user_candidates ? resolve_skeleton_map(SkeletonMap::json_name(map_json), *user_candidates, parsed[i].joint_names())
+                              : detect_skeleton_map(parsed[i]);
+  });
+  // 2. Fit the batches, in parallel, each on one BLAS thread when there are several.
+  const auto batches = fit_batches(parsed, maps, workers, options.frames_per_batch);
+  std::vector<RetargetResult> results(files.size());
+  ScopedBlasThreads one_blas_thread(batches.size() > 1 ? 1 : std::max(1, blas_threads()));
+  parallel_for(batches.size(), workers, [&](size_t k) {
+    std::vector<const BvhFile*> group;
+    for (size_t i : batches[k]) group.push_back(&parsed[i]);
+    auto r = retarget_bvh(group, body, maps[batches[k][0]], options);
+    for (size_t g = 0; g < batches[k].size(); ++g) results[batches[k][g]] = std::move(r[g]);
+  });
+  RawDataset ds = imported_dataset(files, results);
   if (reports) *reports = std::move(results);
   return ds;
 }

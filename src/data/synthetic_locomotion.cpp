@@ -86,13 +86,105 @@ Curves walk_curves(const torch::Tensor& phi, double A, double S) {
   return c;
 }
 
+/// Walking while steadying an object on the head (Fig. 4(d)): upper arms raised sideways above
+/// the horizontal, elbows flexed so the hands meet over the head, almost no arm swing.
+Curves arms_raised_curves(const torch::Tensor& phi, double A, double S) {
+  auto z = torch::zeros_like(phi);
+  Curves c = walk_curves(phi, A, 0.15 * S);
+  c.arm_down_l = z - (kPi / 2 + 1.05);
+  c.arm_down_r = c.arm_down_l;
+  c.elbow_l = z + 1.5; c.elbow_r = z + 1.5;
+  c.swing_l = c.swing_l + 0.2; c.swing_r = c.swing_r + 0.2;
+  c.spine_yaw = 0.5 * c.spine_yaw;
+  return c;
+}
+
+/// Running: more flexion, knees high in the swing, a flight after each push-off.
+Curves run_curves(const torch::Tensor& phi, double A, double S, double hop_height) {
+  auto z = torch::zeros_like(phi);
+  Curves c;
+  auto flex = [&](const torch::Tensor& p) { return A * cos2pi(p) + 0.15; };
+  auto knee = [&](const torch::Tensor& p) { return 0.5 * bump(p, 0.15, 0.07) + (1.2 + A) * bump(p, 0.68, 0.11); };
+  auto dorsi = [&](const torch::Tensor& p) { return 0.15 * bump(p, 0.1, 0.06) - 0.45 * bump(p, 0.45, 0.07) + 0.2 * bump(p, 0.8, 0.08); };
+  c.flex_l = flex(phi); c.flex_r = flex(phi + 0.5);
+  c.knee_l = knee(phi); c.knee_r = knee(phi + 0.5);
+  c.dorsi_l = dorsi(phi); c.dorsi_r = dorsi(phi + 0.5);
+  c.abd_l = z; c.abd_r = z;
+  c.swing_l = -S * cos2pi(phi) + 0.1; c.swing_r = S * cos2pi(phi) + 0.1;
+  c.elbow_l = 1.3 + 0.2 * S * cos2pi(phi); c.elbow_r = 1.3 - 0.2 * S * cos2pi(phi);
+  c.heading = z; c.lean = z + 0.12;
+  c.pelvis_yaw = -0.25 * A * cos2pi(phi); c.spine_yaw = 0.3 * A * cos2pi(phi);
+  c.pelvis_roll = 0.05 * torch::cos(4 * kPi * phi);
+  // Flight after each push-off.
+  c.hop = hop_height * (torch::relu(torch::sin(4 * kPi * (phi - 0.3))));
+  return c;
+}
+
+/// Side steps to the left or right: the legs spread and close, the leading leg lifted first.
+Curves side_step_curves(const torch::Tensor& phi, double A, double S, bool left) {
+  auto z = torch::zeros_like(phi);
+  Curves c;
+  // The spread changes only while the swinging foot is lifted, so the feet stay put in double
+  // support (a spread that grows all cycle long slides the stance-to-be foot sideways).
+  auto s = open_close(phi, 0.08);
+  c.abd_l = A * s; c.abd_r = A * s;
+  auto lead = 1.0 * bump(phi, 0.25, 0.11), trail = 1.0 * bump(phi, 0.75, 0.11);
+  c.knee_l = (left ? lead : trail) + 0.05; c.knee_r = (left ? trail : lead) + 0.05;
+  c.flex_l = 0.5 * c.knee_l; c.flex_r = 0.5 * c.knee_r;
+  c.dorsi_l = z; c.dorsi_r = z;
+  c.swing_l = z + 0.05 * S; c.swing_r = z + 0.05 * S;
+  c.elbow_l = z + 0.3; c.elbow_r = z + 0.3;
+  c.heading = z; c.lean = z + 0.02; c.hop = z;
+  c.pelvis_yaw = z; c.spine_yaw = z;
+  // No pelvis roll: a roll that follows the spread holds the landed foot above the floor, and the
+  // lower foot, which carries the body, would then be the one that slides.
+  c.pelvis_roll = z;
+  c.arm_down_l = -S * s;  // arms lift a little with the step (added to the abduction below)
+  c.arm_down_r = -S * s;
+  return c;
+}
+
+/// Skipping: walking with a hop and a high knee on every step.
+Curves skip_curves(const torch::Tensor& phi, double A, double S, double hop_height) {
+  auto z = torch::zeros_like(phi);
+  Curves c = walk_curves(phi, A, S);
+  c.flex_r = c.flex_r + 0.7 * bump(phi, 0.25, 0.08); c.knee_r = c.knee_r + 1.1 * bump(phi, 0.25, 0.08);
+  c.flex_l = c.flex_l + 0.7 * bump(phi, 0.75, 0.08); c.knee_l = c.knee_l + 1.1 * bump(phi, 0.75, 0.08);
+  c.swing_l = c.swing_l + 0.6 * bump(phi, 0.25, 0.1); c.swing_r = c.swing_r + 0.6 * bump(phi, 0.75, 0.1);
+  c.elbow_l = c.elbow_l + 0.6; c.elbow_r = c.elbow_r + 0.6;
+  c.hop = hop_height * (bump(phi, 0.25, 0.07) + bump(phi, 0.75, 0.07));
+  // Toes up while the stepping foot comes down after the hop, so it does not skim the floor.
+  c.dorsi_r = c.dorsi_r + 0.5 * bump(phi, 0.4, 0.07); c.dorsi_l = c.dorsi_l + 0.5 * bump(phi, 0.9, 0.07);
+  c.lean = z + 0.06;
+  return c;
+}
+
+/// Jumping jacks: legs spread and arms go overhead in the air; no travel.
+Curves jumping_jacks_curves(const torch::Tensor& phi, double A, double hop_height) {
+  auto z = torch::zeros_like(phi);
+  Curves c;
+  // Feet move apart and together only in the air (the hops at 0.25 and 0.75), as in a real jack.
+  auto s = open_close(phi, 0.07);
+  c.abd_l = A * s; c.abd_r = A * s;
+  c.knee_l = 0.25 * (bump(phi, 0.0, 0.06) + bump(phi, 0.5, 0.06)); c.knee_r = c.knee_l;
+  c.flex_l = 0.5 * c.knee_l; c.flex_r = c.flex_l;
+  c.dorsi_l = z; c.dorsi_r = z;
+  c.swing_l = z; c.swing_r = z;
+  c.arm_down_l = -(kPi / 2 + 1.2) * s;  // from hanging to overhead (added to the rest below)
+  c.arm_down_r = c.arm_down_l;
+  c.elbow_l = 0.15 + 0.2 * s; c.elbow_r = c.elbow_l;
+  c.heading = z; c.lean = z; c.pelvis_yaw = z; c.spine_yaw = z; c.pelvis_roll = z;
+  c.hop = hop_height * (bump(phi, 0.25, 0.08) + bump(phi, 0.75, 0.08));
+  c.lock_feet = false;  // both feet leave the ground: no horizontal travel
+  return c;
+}
+
 Curves action_curves(const std::string& action, const torch::Tensor& phi, const torch::Tensor& cycles_phase, const Draw& d) {
   const double A = d.amplitude, S = d.arm_swing;
-  auto z = torch::zeros_like(phi);
   if (action == "walk") return walk_curves(phi, A, S);
   if (action == "walk_backward") {
     Curves c = walk_curves(1.0 - phi, A, S);  // time-reversed walking
-    c.lean = z - 0.04;
+    c.lean = torch::zeros_like(phi) - 0.04;
     return c;
   }
   if (action == "walk_turn_left" || action == "walk_turn_right") {
@@ -100,86 +192,11 @@ Curves action_curves(const std::string& action, const torch::Tensor& phi, const 
     c.heading = (action == "walk_turn_left" ? 1.0 : -1.0) * d.turn * cycles_phase;
     return c;
   }
-  if (action == "walk_arms_raised") {
-    // Walking while steadying an object on the head (Fig. 4(d)): upper arms raised sideways above
-    // the horizontal, elbows flexed so the hands meet over the head, almost no arm swing.
-    Curves c = walk_curves(phi, A, 0.15 * S);
-    c.arm_down_l = z - (kPi / 2 + 1.05);
-    c.arm_down_r = c.arm_down_l;
-    c.elbow_l = z + 1.5; c.elbow_r = z + 1.5;
-    c.swing_l = c.swing_l + 0.2; c.swing_r = c.swing_r + 0.2;
-    c.spine_yaw = 0.5 * c.spine_yaw;
-    return c;
-  }
-  if (action == "run") {
-    Curves c;
-    auto flex = [&](const torch::Tensor& p) { return A * cos2pi(p) + 0.15; };
-    auto knee = [&](const torch::Tensor& p) { return 0.5 * bump(p, 0.15, 0.07) + (1.2 + A) * bump(p, 0.68, 0.11); };
-    auto dorsi = [&](const torch::Tensor& p) { return 0.15 * bump(p, 0.1, 0.06) - 0.45 * bump(p, 0.45, 0.07) + 0.2 * bump(p, 0.8, 0.08); };
-    c.flex_l = flex(phi); c.flex_r = flex(phi + 0.5);
-    c.knee_l = knee(phi); c.knee_r = knee(phi + 0.5);
-    c.dorsi_l = dorsi(phi); c.dorsi_r = dorsi(phi + 0.5);
-    c.abd_l = z; c.abd_r = z;
-    c.swing_l = -S * cos2pi(phi) + 0.1; c.swing_r = S * cos2pi(phi) + 0.1;
-    c.elbow_l = 1.3 + 0.2 * S * cos2pi(phi); c.elbow_r = 1.3 - 0.2 * S * cos2pi(phi);
-    c.heading = z; c.lean = z + 0.12;
-    c.pelvis_yaw = -0.25 * A * cos2pi(phi); c.spine_yaw = 0.3 * A * cos2pi(phi);
-    c.pelvis_roll = 0.05 * torch::cos(4 * kPi * phi);
-    // Flight after each push-off.
-    c.hop = d.hop_height * (torch::relu(torch::sin(4 * kPi * (phi - 0.3))));
-    return c;
-  }
-  if (action == "side_step_left" || action == "side_step_right") {
-    Curves c;
-    const bool left = action == "side_step_left";
-    // The spread changes only while the swinging foot is lifted, so the feet stay put in double
-    // support (a spread that grows all cycle long slides the stance-to-be foot sideways).
-    auto s = open_close(phi, 0.08);
-    c.abd_l = A * s; c.abd_r = A * s;
-    auto lead = 1.0 * bump(phi, 0.25, 0.11), trail = 1.0 * bump(phi, 0.75, 0.11);
-    c.knee_l = (left ? lead : trail) + 0.05; c.knee_r = (left ? trail : lead) + 0.05;
-    c.flex_l = 0.5 * c.knee_l; c.flex_r = 0.5 * c.knee_r;
-    c.dorsi_l = z; c.dorsi_r = z;
-    c.swing_l = z + 0.05 * S; c.swing_r = z + 0.05 * S;
-    c.elbow_l = z + 0.3; c.elbow_r = z + 0.3;
-    c.heading = z; c.lean = z + 0.02; c.hop = z;
-    c.pelvis_yaw = z; c.spine_yaw = z;
-    // No pelvis roll: a roll that follows the spread holds the landed foot above the floor, and the
-    // lower foot, which carries the body, would then be the one that slides.
-    c.pelvis_roll = z;
-    c.arm_down_l = -S * s;  // arms lift a little with the step (added to the abduction below)
-    c.arm_down_r = -S * s;
-    return c;
-  }
-  if (action == "skip") {
-    Curves c = walk_curves(phi, A, S);
-    c.flex_r = c.flex_r + 0.7 * bump(phi, 0.25, 0.08); c.knee_r = c.knee_r + 1.1 * bump(phi, 0.25, 0.08);
-    c.flex_l = c.flex_l + 0.7 * bump(phi, 0.75, 0.08); c.knee_l = c.knee_l + 1.1 * bump(phi, 0.75, 0.08);
-    c.swing_l = c.swing_l + 0.6 * bump(phi, 0.25, 0.1); c.swing_r = c.swing_r + 0.6 * bump(phi, 0.75, 0.1);
-    c.elbow_l = c.elbow_l + 0.6; c.elbow_r = c.elbow_r + 0.6;
-    c.hop = d.hop_height * (bump(phi, 0.25, 0.07) + bump(phi, 0.75, 0.07));
-    // Toes up while the stepping foot comes down after the hop, so it does not skim the floor.
-    c.dorsi_r = c.dorsi_r + 0.5 * bump(phi, 0.4, 0.07); c.dorsi_l = c.dorsi_l + 0.5 * bump(phi, 0.9, 0.07);
-    c.lean = z + 0.06;
-    return c;
-  }
-  if (action == "jumping_jacks") {
-    Curves c;
-    // Feet move apart and together only in the air (the hops at 0.25 and 0.75), as in a real jack.
-    auto s = open_close(phi, 0.07);
-    c.abd_l = A * s; c.abd_r = A * s;
-    c.knee_l = 0.25 * (bump(phi, 0.0, 0.06) + bump(phi, 0.5, 0.06)); c.knee_r = c.knee_l;
-    c.flex_l = 0.5 * c.knee_l; c.flex_r = c.flex_l;
-    c.dorsi_l = z; c.dorsi_r = z;
-    c.swing_l = z; c.swing_r = z;
-    c.arm_down_l = -(kPi / 2 + 1.2) * s;  // from hanging to overhead (added to the rest below)
-    c.arm_down_r = c.arm_down_l;
-    c.elbow_l = 0.15 + 0.2 * s; c.elbow_r = c.elbow_l;
-    c.heading = z; c.lean = z; c.pelvis_yaw = z; c.spine_yaw = z; c.pelvis_roll = z;
-    c.hop = d.hop_height * (bump(phi, 0.25, 0.08) + bump(phi, 0.75, 0.08));
-    c.lock_feet = false;  // both feet leave the ground: no horizontal travel
-    return c;
-  }
+  if (action == "walk_arms_raised") return arms_raised_curves(phi, A, S);
+  if (action == "run") return run_curves(phi, A, S, d.hop_height);
+  if (action == "side_step_left" || action == "side_step_right") return side_step_curves(phi, A, S, action == "side_step_left");
+  if (action == "skip") return skip_curves(phi, A, S, d.hop_height);
+  if (action == "jumping_jacks") return jumping_jacks_curves(phi, A, d.hop_height);
   throw std::invalid_argument("synthetic: unknown action '" + action + "'");
 }
 

@@ -147,7 +147,10 @@ std::string encode_npy(const NpyArray& a) {
   return out;
 }
 
-NpyArray decode_npy(const std::string& blob, const std::string& file, const std::string& key) {
+namespace {
+
+/// The npy header's extent: where its text starts and how long it is (versions 1, 2, 3).
+std::pair<size_t, size_t> npy_header_extent(const std::string& blob, const std::string& file, const std::string& key) {
   if (blob.size() < 10 || blob.compare(0, 6, std::string(kNpyMagic, 6)) != 0)
     throw ParseError(file, key, "not an npy array (bad magic)");
   const int major = static_cast<unsigned char>(blob[6]);
@@ -163,43 +166,67 @@ NpyArray decode_npy(const std::string& blob, const std::string& file, const std:
     throw ParseError(file, key, "unsupported npy version " + std::to_string(major));
   }
   if (offset + header_len > blob.size()) throw ParseError(file, key, "truncated npy header");
-  const std::string header = blob.substr(offset, header_len);
-  NpyArray a;
-  // 1. dtype
-  {
-    std::string v = find_value(header, "descr", file, key);
-    const auto q0 = v.find('\'');
-    const auto q1 = q0 == std::string::npos ? q0 : v.find('\'', q0 + 1);
-    if (q1 == std::string::npos) throw ParseError(file, key, "unsupported dtype in header (structured arrays cannot be read)");
-    a.descr = v.substr(q0 + 1, q1 - q0 - 1);
-  }
-  const DtypeInfo info = parse_descr(a.descr, file, key);
-  // 2. order
-  const bool fortran = find_value(header, "fortran_order", file, key).find("True") <
-                       find_value(header, "fortran_order", file, key).find(',');
-  // 3. shape
-  {
-    std::string v = find_value(header, "shape", file, key);
-    const auto p0 = v.find('('), p1 = v.find(')');
-    if (p0 == std::string::npos || p1 == std::string::npos || p1 < p0) throw ParseError(file, key, "malformed shape in npy header");
-    std::stringstream ss(v.substr(p0 + 1, p1 - p0 - 1));
-    std::string item;
-    // Byte strides (the Fortran reorder views the data as bytes) multiply in the element size.
-    int64_t nonzero_product = std::max<int64_t>(info.size, 1);
-    while (std::getline(ss, item, ',')) {
-      if (item.find_first_not_of(" ") == std::string::npos) continue;
-      try {
-        const long long d = std::stoll(item);
-        if (d < 0) throw std::out_of_range("negative");
-        a.shape.push_back(d);
-        // The strides multiply the non-zero dimensions even when another is 0: they must fit.
-        if (d > 0 && __builtin_mul_overflow(nonzero_product, static_cast<int64_t>(d), &nonzero_product)) throw std::out_of_range("too large");
-      } catch (...) {
-        throw ParseError(file, key, "malformed shape in npy header");
-      }
+  return {offset, header_len};
+}
+
+/// The header's 'descr' string, e.g. "<f4".
+std::string npy_descr(const std::string& header, const std::string& file, const std::string& key) {
+  std::string v = find_value(header, "descr", file, key);
+  const auto q0 = v.find('\'');
+  const auto q1 = q0 == std::string::npos ? q0 : v.find('\'', q0 + 1);
+  if (q1 == std::string::npos) throw ParseError(file, key, "unsupported dtype in header (structured arrays cannot be read)");
+  return v.substr(q0 + 1, q1 - q0 - 1);
+}
+
+/// The header's shape; its byte strides (the product of the non-zero dimensions and the element
+/// size) must fit in 64 bits, as the Fortran reorder views the data as bytes.
+std::vector<int64_t> npy_shape(const std::string& header, int64_t element_size, const std::string& file, const std::string& key) {
+  std::string v = find_value(header, "shape", file, key);
+  const auto p0 = v.find('('), p1 = v.find(')');
+  if (p0 == std::string::npos || p1 == std::string::npos || p1 < p0) throw ParseError(file, key, "malformed shape in npy header");
+  std::stringstream ss(v.substr(p0 + 1, p1 - p0 - 1));
+  std::vector<int64_t> shape;
+  int64_t nonzero_product = std::max<int64_t>(element_size, 1);
+  for (std::string item; std::getline(ss, item, ',');) {
+    if (item.find_first_not_of(" ") == std::string::npos) continue;
+    try {
+      const long long d = std::stoll(item);
+      if (d < 0) throw std::out_of_range("negative");
+      shape.push_back(d);
+      if (d > 0 && __builtin_mul_overflow(nonzero_product, static_cast<int64_t>(d), &nonzero_product)) throw std::out_of_range("too large");
+    } catch (...) {
+      throw ParseError(file, key, "malformed shape in npy header");
     }
   }
-  // 4. data
+  return shape;
+}
+
+/// Fortran-ordered data reordered to C order in place, through torch (bytes views, so strings too).
+void fortran_to_c_order(NpyArray& a, int64_t element_size) {
+  const int64_t n = a.numel();
+  std::vector<int64_t> reversed(a.shape.rbegin(), a.shape.rend());
+  std::vector<int64_t> byte_shape = reversed;
+  byte_shape.push_back(element_size);
+  auto elements = torch::from_blob(a.data.data(), {n, element_size}, torch::kByte).view(byte_shape);
+  std::vector<int64_t> perm;
+  for (int64_t d = static_cast<int64_t>(reversed.size()) - 1; d >= 0; --d) perm.push_back(d);
+  perm.push_back(static_cast<int64_t>(reversed.size()));
+  auto c = elements.permute(perm).contiguous();
+  a.data.assign(reinterpret_cast<const char*>(c.data_ptr()), a.data.size());
+}
+
+}  // namespace
+
+NpyArray decode_npy(const std::string& blob, const std::string& file, const std::string& key) {
+  const auto [offset, header_len] = npy_header_extent(blob, file, key);
+  const std::string header = blob.substr(offset, header_len);
+  NpyArray a;
+  a.descr = npy_descr(header, file, key);
+  const DtypeInfo info = parse_descr(a.descr, file, key);
+  const bool fortran = find_value(header, "fortran_order", file, key).find("True") <
+                       find_value(header, "fortran_order", file, key).find(',');
+  a.shape = npy_shape(header, info.size, file, key);
+  // The data: as many bytes as the shape needs, checked before they are multiplied out.
   const int64_t n = a.numel();
   const size_t start = offset + header_len;
   if (n < 0 || static_cast<uint64_t>(n) > (blob.size() - start) / static_cast<size_t>(std::max<int64_t>(info.size, 1)))
@@ -208,17 +235,7 @@ NpyArray decode_npy(const std::string& blob, const std::string& file, const std:
   if (blob.size() - start < bytes)
     throw ParseError(file, key, "truncated data: expected " + std::to_string(bytes) + " bytes, got " + std::to_string(blob.size() - start));
   a.data = blob.substr(start, bytes);
-  if (fortran && a.shape.size() > 1 && n > 0) {
-    // Reorder to C order through torch for numeric types (bytes views for strings).
-    std::vector<int64_t> rev(a.shape.rbegin(), a.shape.rend());
-    auto elem = torch::from_blob(a.data.data(), {n, info.size}, torch::kByte).view(
-        [&] { auto s = rev; s.push_back(info.size); return s; }());
-    std::vector<int64_t> perm;
-    for (int64_t d = static_cast<int64_t>(rev.size()) - 1; d >= 0; --d) perm.push_back(d);
-    perm.push_back(static_cast<int64_t>(rev.size()));
-    auto c = elem.permute(perm).contiguous();
-    a.data.assign(reinterpret_cast<const char*>(c.data_ptr()), bytes);
-  }
+  if (fortran && a.shape.size() > 1 && n > 0) fortran_to_c_order(a, info.size);
   return a;
 }
 

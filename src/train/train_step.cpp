@@ -4,6 +4,7 @@
 
 #include "motionspace/geometry/rotation.h"
 #include "motionspace/motion/motion.h"
+#include "motionspace/train/foot_terms.h"
 #include "motionspace/train/trainer.h"
 
 namespace motionspace {
@@ -12,27 +13,10 @@ namespace {
 /// (a − b)² summed over each motion's elements, averaged over the batch: the paper's (χ − χ̂)².
 torch::Tensor sq_error(const torch::Tensor& a, const torch::Tensor& b) { return (a - b).pow(2).flatten(1).sum(1).mean(); }
 
-/// The foot-contact term of decoded motions (`TrainConfig::contact_weight`): Σ over the ankle and
-/// foot joints (SMPL 7, 8, 10, 11) of ∫ w·‖v_xz‖² dt over the anchors, averaged over the batch, with
-/// v a joint's horizontal velocity between anchors and w = exp(−(h_ankle + h_foot) / 1 cm) of its
-/// foot, h a joint's height above its lowest in the motion: a foot is down when its ankle and toe
-/// both are (a swing foot's toe passes within a centimetre or two of the floor, its ankle does not).
-/// w and dt are held fixed, so the term makes feet that are down stand still and never lifts them.
-/// @param[in] m decoded [B,…] @param[in] betas [B,NB] @param[in] foot_joints [4] (left/right ankle, left/right foot)
-torch::Tensor foot_contact_loss(BodyModelImpl& body, const DecodedMotion& m, const torch::Tensor& betas, const torch::Tensor& foot_joints) {
-  const int64_t N = m.theta.size(1);
+/// Joint positions of decoded motions at their anchors. @return [B,N,J,3]
+torch::Tensor decoded_joints(BodyModelImpl& body, const DecodedMotion& m, const torch::Tensor& betas) {
   const auto one_vertex = torch::zeros({1}, torch::TensorOptions().dtype(torch::kLong).device(betas.device()));
-  auto joints = body.forward_sequences(betas, rotation_6d_to_matrix(m.theta), m.gamma, one_vertex).joints;  // [B,N,J,3]
-  auto feet = joints.index_select(2, foot_joints);                                                       // [B,N,4,3]
-  auto height = feet.select(3, 1).detach();
-  height = height - std::get<0>(height.min(1, true));
-  auto down = torch::exp(-(height.narrow(2, 0, 2) + height.narrow(2, 2, 2)) / 0.01);  // [B,N,2] per foot
-  auto w = torch::cat({down, down}, 2);                                                // ankles, then feet
-  auto w_step = torch::minimum(w.narrow(1, 1, N - 1), w.narrow(1, 0, N - 1));
-  auto dt = (m.tau.narrow(1, 1, N - 1) - m.tau.narrow(1, 0, N - 1)).detach().clamp_min(1e-4).unsqueeze(-1);
-  auto step = feet.narrow(1, 1, N - 1) - feet.narrow(1, 0, N - 1);
-  auto horizontal_sq = step.select(3, 0).pow(2) + step.select(3, 2).pow(2);
-  return (w_step * horizontal_sq / dt).sum({1, 2}).mean();
+  return body.forward_sequences(betas, rotation_6d_to_matrix(m.theta), m.gamma, one_vertex).joints;
 }
 
 }  // namespace
@@ -91,7 +75,7 @@ StepLosses TrainStep::phase2_losses(const CvaeOutput& out, const MotionBatch& ba
   s.parts["spatial"] = anchor_mesh_squared_error(*body_, batch.theta, batch.gamma, m.theta, m.gamma, batch.betas, spatial_ids_).mean() * vertex_scale_;
   s.parts["time"] = sq_error(m.tau / tau_std_, batch.tau / tau_std_);
   s.total = gradnorm_->weighted_sum({s.parts["spatial"], s.parts["time"]});
-  if (config_->contact_weight > 0) {
+  if (config_->contact_weight > 0 || config_->skate_weight > 0) {
     // On decodes between two training motions of the batch (z mixed with a uniform weight, the
     // first motion's body), where samples and interpolations are decoded, away from any training
     // code. This decode records no GradNorm tap: the tap's head gradients stay the weighted terms'.
@@ -104,8 +88,15 @@ StepLosses TrainStep::phase2_losses(const CvaeOutput& out, const MotionBatch& ba
     } tap_off{*model_, config_->gradnorm.enabled};
     model_->set_tap_shared_layer(false);
     const DecodedMotion mixed = model_->decode(z_mixed, batch.betas);
-    s.parts["contact"] = foot_contact_loss(*body_, mixed, batch.betas, foot_joints_);
-    s.total = s.total + config_->contact_weight * s.parts["contact"];
+    const auto joints = decoded_joints(*body_, mixed, batch.betas);
+    if (config_->contact_weight > 0) {
+      s.parts["contact"] = foot_contact_loss(joints, mixed.tau, foot_joints_);
+      s.total = s.total + config_->contact_weight * s.parts["contact"];
+    }
+    if (config_->skate_weight > 0) {
+      s.parts["skate"] = foot_skate_loss(joints, mixed.tau, foot_joints_);
+      s.total = s.total + config_->skate_weight * s.parts["skate"];
+    }
   }
   return s;
 }

@@ -171,30 +171,41 @@ TEST(Trainer, ANonFiniteStepChangesNothingAndDivergenceStopsWithAnError) {
   }
 }
 
-TEST(Trainer, TheContactTermIsAddedInPhaseTwoOnlyWhenWeighted) {
+TEST(Trainer, TheFootTermsAreAddedInPhaseTwoOnlyWhenWeighted) {
   auto data = small_data(16, 2, 12);
   TrainConfig config = tiny_config();
   config.model.num_anchors(12).num_joints(data.theta.size(2));
   const auto stats = MotionStats::from_data(data.theta, data.gamma, data.tau, config.init_components, data.betas.narrow(1, 0, config.model.beta_dim()));
   const MotionBatch batch{data.theta, data.gamma, data.tau, data.betas};
-  for (const double weight : {0.0, 50.0}) {
-    config.contact_weight = weight;
+  for (const auto& [contact_weight, skate_weight] : std::vector<std::pair<double, double>>{{0.0, 0.0}, {50.0, 0.0}, {0.0, 10.0}, {50.0, 10.0}}) {
+    config.contact_weight = contact_weight;
+    config.skate_weight = skate_weight;
     torch::manual_seed(0);
     Cvae model(config.model);
     model->set_stats(stats);
     TrainStep step(model, *test::procedural_body(), config, stats, torch::kCPU);
-    EXPECT_EQ(step.run(batch).parts.count("contact"), 0u) << "phase 1 has no contact term";
+    const StepLosses first = step.run(batch);
+    EXPECT_EQ(first.parts.count("contact") + first.parts.count("skate"), 0u) << "phase 1 has no foot terms";
     step.start_phase(2);
     const StepLosses s = step.run(batch);
     ASSERT_FALSE(s.skipped);
-    ASSERT_EQ(s.parts.count("contact"), weight > 0 ? 1u : 0u);
-    if (weight > 0) {
-      const double contact = s.parts.at("contact").item<double>();
-      EXPECT_GT(contact, 0.0);
-      EXPECT_GT(s.total.item<double>(), weight * contact);  // the weighted terms and the KL come on top
+    ASSERT_EQ(s.parts.count("contact"), contact_weight > 0 ? 1u : 0u);
+    ASSERT_EQ(s.parts.count("skate"), skate_weight > 0 ? 1u : 0u);
+    double feet = 0;
+    if (contact_weight > 0) {
+      EXPECT_GT(s.parts.at("contact").item<double>(), 0.0);
+      feet += contact_weight * s.parts.at("contact").item<double>();
     }
+    if (skate_weight > 0) {
+      EXPECT_GE(s.parts.at("skate").item<double>(), 0.0);
+      feet += skate_weight * s.parts.at("skate").item<double>();
+    }
+    EXPECT_GT(s.total.item<double>(), feet);  // the weighted terms and the KL come on top
   }
   config.contact_weight = -1;
+  EXPECT_THROW(config.validate(), std::invalid_argument);
+  config.contact_weight = 0;
+  config.skate_weight = -1;
   EXPECT_THROW(config.validate(), std::invalid_argument);
 }
 

@@ -124,7 +124,7 @@ function setTime(t) {
   ui["time-label"].textContent = `${state.time.toFixed(3)} s / ${d.toFixed(3)} s`;
 }
 function showStep(i) {
-  state.step = Math.min(Math.max(i, 0), state.steps - 1);
+  state.step = Number.isFinite(i) ? Math.min(Math.max(Math.round(i), 0), state.steps - 1) : 0;  // a bad ?k= shows the first step
   for (const c of state.columns)
     if (c.steps) c.steps.forEach((p, j) => { p.root.visible = j === state.step; p.ghost.visible = j === state.step && ui.ghost.checked; });
   ui.k.value = state.step;

@@ -42,6 +42,8 @@ double knn_accuracy(const torch::Tensor& X, const std::vector<int64_t>& classes,
 /// The class `knn_accuracy` predicts for every point (from the folds it is not in). @return [S] int64 (CPU)
 torch::Tensor knn_cross_validated_predictions(const torch::Tensor& X, const std::vector<int64_t>& classes, int k = 5, int folds = 5,
                                               uint64_t seed = 0, const std::vector<int64_t>& groups = {});
+/// Share of points predicted as their own class. @param[in] predicted [S] int64
+double prediction_accuracy(const std::vector<int64_t>& classes, const torch::Tensor& predicted);
 /// Share of each class's points predicted as that class. @param[in] predicted [S] int64 @return [C] (C = classes' maximum + 1)
 std::vector<double> accuracy_by_class(const std::vector<int64_t>& classes, const torch::Tensor& predicted);
 

@@ -67,6 +67,10 @@ struct TrainConfig {
   /// horizontal speed² of ankle and foot joints near their lowest height, on decodes of latents
   /// mixed between two training motions of a batch. 0 = off (the paper's loss).
   double contact_weight = 0.0;
+  /// Phase 2: weight of the foot-skate term (train_step.cpp, docs/plausibility.md): GMD's
+  /// skating (a toe within 5 cm of the floor moving faster than 0.5 m/s) made smooth, on the same
+  /// mixed decodes; a low fast toe may lift or slow down. 0 = off (the paper's loss).
+  double skate_weight = 0.0;
   std::string body = "procedural"; ///< body SPEC the run was trained with
 
   void validate() const;  ///< throws std::invalid_argument
