@@ -34,6 +34,8 @@ set(MOTIONSPACE_PYTHON_FILES __init__.py __init__.pyi __main__.py py.typed analy
 foreach(f ${MOTIONSPACE_PYTHON_FILES})
   configure_file(motionspace/${f} ${CMAKE_CURRENT_BINARY_DIR}/motionspace/${f} COPYONLY)
 endforeach()
+# The launcher of `python -m motionspace` and the pip script, beside the package (motionspace_cli.py says why).
+configure_file(motionspace_cli.py ${CMAKE_CURRENT_BINARY_DIR}/motionspace_cli.py COPYONLY)
 
 execute_process(COMMAND ${MOTIONSPACE_PYTHON} -c "import sys; print(f'{sys.version_info[0]}.{sys.version_info[1]}')"
   OUTPUT_VARIABLE MOTIONSPACE_PYTHON_VERSION OUTPUT_STRIP_TRAILING_WHITESPACE)
@@ -43,6 +45,7 @@ install(TARGETS motionspace_python LIBRARY DESTINATION ${MOTIONSPACE_PYTHON_INST
 foreach(f ${MOTIONSPACE_PYTHON_FILES})
   install(FILES ${CMAKE_CURRENT_BINARY_DIR}/motionspace/${f} DESTINATION ${MOTIONSPACE_PYTHON_INSTALL_DIR}/motionspace)
 endforeach()
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/motionspace_cli.py DESTINATION ${MOTIONSPACE_PYTHON_INSTALL_DIR})
 
 if(MOTIONSPACE_BUILD_TESTS)
   execute_process(COMMAND ${MOTIONSPACE_PYTHON} -c "import pytest" RESULT_VARIABLE MOTIONSPACE_HAVE_PYTEST ERROR_QUIET)

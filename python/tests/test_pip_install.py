@@ -73,6 +73,17 @@ def test_python_m_motionspace_and_the_script_run_the_cli(venv, run_dir, tmp_path
     assert r.returncode != 0 and "checkpoint not found" in r.stdout + r.stderr
 
 
+def test_the_script_finds_the_cli_without_importing_torch(venv, tmp_path):
+    # The `motionspace` script's module finds the package's CLI without running the package's
+    # __init__, whose extension loads torch (seconds of start-up for every command).
+    code = "import sys, motionspace_cli\nprint(motionspace_cli.cli_path())\nprint('torch' in sys.modules, 'motionspace' in sys.modules)\n"
+    r = subprocess.run([str(venv / "bin" / "python"), "-c", code], env=clean_env(), cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr[-3000:]
+    path, imported = r.stdout.split("\n")[:2]
+    assert Path(path).resolve().is_relative_to(venv.resolve()), path
+    assert imported == "False False", imported
+
+
 def test_the_installed_cli_views_motions_with_the_packaged_viewer(venv, run_dir, tmp_path):
     # `view` from the installed script, outside the tree: its viewer comes from the package's
     # motionspace/web/, not from the clone the binary was built in.
