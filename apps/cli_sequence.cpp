@@ -84,12 +84,14 @@ nlohmann::json continuity_json(const SequenceContinuity& c) {
 nlohmann::json sequence_json(const LatentSequence& s) {
   std::map<std::string, int64_t> counts;
   for (const auto& l : s.labels) ++counts[l];
-  return {{"cycles", s.num_cycles()},
-          {"frames", s.num_frames()},
-          {"fps", s.fps},
-          {"seconds", static_cast<double>(s.num_frames() - 1) / s.fps},
-          {"partial", (s.kind != 0).sum().item<int64_t>()},
-          {"labels", counts}};
+  nlohmann::json j = {{"cycles", s.num_cycles()},
+                      {"frames", s.num_frames()},
+                      {"fps", s.fps},
+                      {"seconds", static_cast<double>(s.num_frames() - 1) / s.fps},
+                      {"partial", (s.kind != 0).sum().item<int64_t>()},
+                      {"labels", counts}};
+  if (!s.cut.empty()) j["cut"] = s.cut;  // the templates of a recording's cut
+  return j;
 }
 
 /// Root path (x, z per frame, one series per cycle label) and horizontal speed over time (0.2 s mean), as figures.
@@ -133,7 +135,7 @@ void run_encode_sequence(const SequenceArgs& a) {
   const auto s = encode_sequence(*tm.model, *body, recording, options);
   s.save(a.out);
   std::cout << "wrote " << a.out << ": " << s.num_cycles() << " cycles (" << (s.kind != 0).sum().item<int64_t>() << " partial) over "
-            << s.num_frames() << " frames at " << s.fps << " fps\n";
+            << s.num_frames() << " frames at " << s.fps << " fps, cut with " << (s.cut == "both" ? "both feet's" : s.cut + "-foot-first") << " templates\n";
 }
 
 void run_decode_sequence(const SequenceArgs& a) {
@@ -443,6 +445,9 @@ void run_eval_sequence_completion(const SequenceArgs& a) {
 void add_encoding_options(CLI::App* c, SequenceArgs& a) {
   c->add_option("--threshold", a.encoding.cycles.threshold, "DTW distance below which a subsequence is a cycle")->capture_default_str();
   c->add_option("--partial-iterations", a.encoding.partial_iterations, "Adam steps fitting each partial cycle's z")->check(CLI::NonNegativeNumber)->capture_default_str();
+  c->add_option("--cut", a.encoding.cut, "templates that cut the recording: best (of left-foot-first, right-foot-first and both, by how well the space reconstructs the cycles), both, left or right")
+      ->check(CLI::IsMember({"best", "both", "left", "right"}))
+      ->capture_default_str();
 }
 void add_decoding_options(CLI::App* c, SequenceArgs& a) {
   c->add_option("--blend", a.decoding.blend_seconds, "seconds either side of a boundary over which the poses are blended")->check(CLI::NonNegativeNumber)->capture_default_str();

@@ -63,12 +63,17 @@ const RawMotion& recording(int minutes) {
   return cache.emplace(minutes, m).first->second;
 }
 
+/// Encoding with the cut chosen by fit (arg 1: 1, `cut` = "best", the default) against one cut
+/// with both feet's templates (0, "both"), same recording.
 void BM_EncodeSequence(benchmark::State& state) {
   const auto& r = recording(static_cast<int>(state.range(0)));
-  for (auto _ : state) benchmark::DoNotOptimize(encode_sequence(*model(), *body(), r).z);
+  SequenceEncodingOptions o;
+  o.cut = state.range(1) ? "best" : "both";
+  for (auto _ : state) benchmark::DoNotOptimize(encode_sequence(*model(), *body(), r, o).z);
   state.counters["frames"] = static_cast<double>(r.num_frames());
 }
-BENCHMARK(BM_EncodeSequence)->ArgName("minutes")->Arg(1)->Arg(10)->Iterations(1)->Unit(benchmark::kSecond)->UseRealTime();
+BENCHMARK(BM_EncodeSequence)->ArgNames({"minutes", "best_cut"})->Args({1, 0})->Args({1, 1})->Args({10, 0})->Args({10, 1})->Iterations(1)
+    ->Unit(benchmark::kSecond)->UseRealTime();
 
 /// Decoding with the blend (arg 1: blend ms) against without it (0), same sequence.
 void BM_DecodeSequence(benchmark::State& state) {

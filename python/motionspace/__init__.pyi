@@ -75,7 +75,7 @@ class MotionSpace:
                      fps: float = 30.0) -> Dict[str, Any]:
         """{"playback": {measure: [S]}, "anchors": {measure: [S]}, "floor_y": float} (docs/plausibility.md)."""
     def encode_sequence(self, recording: Union[PathOrDataset, Dict[str, Any]], motion: int = 0, threshold: float = 0.8,
-                        partial_iterations: int = 150) -> Dict[str, Any]:
+                        partial_iterations: int = 150, cut: str = "best") -> Dict[str, Any]:
         """A whole recording as consecutive latent cycles: the SEQ dict z [C,Z], betas, boundaries [C+1], offsets [C,3], kind [C], labels, fps (docs/long-motions.md)."""
     def decode_sequence(self, sequence: Union[str, Dict[str, Any]], blend: float = 0.3, out: Optional[str] = None) -> Dict[str, Any]:
         """One continuous motion of a SEQ dict or path: poses [T,24,3], trans [T,3], betas, fps."""

@@ -68,8 +68,10 @@ py::dict continuity_dict(const SequenceContinuity& c) {
   return d;
 }
 
-py::dict encode_sequence_of(MotionSpace& s, const py::object& recording, int64_t motion, double threshold, int partial_iterations) {
+py::dict encode_sequence_of(MotionSpace& s, const py::object& recording, int64_t motion, double threshold, int partial_iterations,
+                            const std::string& cut) {
   SequenceEncodingOptions o;
+  o.cut = cut;
   o.cycles.threshold = threshold;
   o.cycles.anchoring.num_anchors = static_cast<int>(s.num_anchors());
   o.partial_iterations = partial_iterations;
@@ -160,11 +162,13 @@ py::dict complete_sequence_of(MotionSpace& s, const py::object& scans, const py:
 
 void bind_sequence(py::class_<MotionSpace>& space) {
   space.def("encode_sequence", &encode_sequence_of, py::arg("recording"), py::arg("motion") = 0, py::arg("threshold") = SequenceEncodingOptions{}.cycles.threshold,
-            py::arg("partial_iterations") = SequenceEncodingOptions{}.partial_iterations, R"doc(
+            py::arg("partial_iterations") = SequenceEncodingOptions{}.partial_iterations, py::arg("cut") = SequenceEncodingOptions{}.cut, R"doc(
 Encodes a whole recording (a raw dataset dict or path and the index `motion` of it, or a dict with
 poses [T,24,3], trans [T,3], fps, betas) as consecutive latent cycles, as `motionspace
 encode-sequence`: the DTW cycle search cuts every frame into cycles (partial ones at both ends
-kept), each encoded to μ. Returns the SEQ dict: z [C,Z], betas, boundaries [C+1] (frames),
+kept), each encoded to μ. `cut`: the templates that cut it, "best" (of the left-foot-first, the
+right-foot-first and both, by how well the space reconstructs the full cycles), "both", "left" or
+"right". Returns the SEQ dict: z [C,Z], betas, boundaries [C+1] (frames),
 offsets [C,3] (heading, x, z), kind [C] (0 full, 1 leading, 2 trailing partial), labels, fps.)doc")
       .def("decode_sequence", &decode_sequence_of, py::arg("sequence"), py::arg("blend") = SequenceDecodingOptions{}.blend_seconds, py::arg("out") = py::none(), R"doc(
 Decodes a SEQ dict or path into one continuous motion at its frame rate, as `motionspace

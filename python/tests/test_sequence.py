@@ -31,6 +31,12 @@ def test_encode_decode_sequence_matches_the_cli(tmp_path, run_dir, long_walk):
     assert motion["poses"].shape == (frames, 24, 3) and motion["trans"].shape == (frames, 3)
     run_cli("decode-sequence", "--model", run_dir, "--seq", tmp_path / "seq.npz", "--out", tmp_path / "cli")
     np.testing.assert_allclose(np.load(tmp_path / "cli/sequence.npz")["trans"], np.load(tmp_path / "py/sequence.npz")["trans"], atol=1e-4)
+    # The cut's templates, chosen by name, reach the library the same way from both.
+    right = space.encode_sequence(str(long_walk), cut="right")
+    run_cli("encode-sequence", "--model", run_dir, "--data", long_walk, "--cut", "right", "--out", tmp_path / "right.npz")
+    np.testing.assert_array_equal(np.load(tmp_path / "right.npz")["boundaries"], right["boundaries"].numpy())
+    with pytest.raises(ValueError, match="cut"):
+        space.encode_sequence(str(long_walk), cut="middle")
     error = space.sequence_error(str(long_walk), seq, motion)
     assert 0 < error["whole_mm"] < 1.2 * error["per_cycle_mm"] + 5.0
     continuity = space.sequence_continuity(motion, seq["boundaries"])

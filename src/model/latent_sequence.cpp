@@ -5,6 +5,7 @@
 #include <torch/csrc/autograd/autograd.h>
 #include <torch/optim/adam.h>
 #include <cmath>
+#include <limits>
 #include <random>
 #include <sstream>
 #include <stdexcept>
@@ -340,6 +341,7 @@ NpzWriter LatentSequence::to_npz() const {
   w.add("fps", torch::tensor(fps, torch::kDouble));
   w.add_string("placement", chained ? "chained" : "recorded");
   w.add_string("source", source);
+  if (!cut.empty()) w.add_string("cut", cut);
   return w;
 }
 
@@ -362,6 +364,7 @@ LatentSequence LatentSequence::from_npz(const NpzFile& f) {
     s.chained = placement == "chained";
   }
   if (f.has("source")) s.source = f.string("source");
+  if (f.has("cut")) s.cut = f.string("cut");
   s.validate(where);
   return s;
 }
@@ -373,8 +376,22 @@ void LatentSequence::save(const std::string& path) const {
 
 LatentSequence LatentSequence::load(const std::string& path) { return from_npz(NpzFile::load(path)); }
 
+std::pair<torch::Tensor, torch::Tensor> cut_fit_cost(CvaeImpl& model, const AnchoredDataset& cycles, const torch::Tensor& betas,
+                                                     double path_weight, torch::Device device) {
+  torch::NoGradGuard no_grad;
+  auto mu = encode_dataset(model, cycles, device).first;  // [S,Z]
+  const int64_t S = mu.size(0);
+  auto decoded = model.decode(mu.to(device), betas.to(device, torch::kFloat).reshape({1, -1}).expand({S, -1}));
+  auto R_hat = rotation_6d_to_matrix(decoded.theta), R = rotation_6d_to_matrix(cycles.theta.to(device, torch::kFloat));
+  auto rotation_cost = (R_hat - R).pow(2).sum({-1, -2}).mean({1, 2});                                         // [S]
+  auto path_cost = (decoded.gamma - cycles.gamma.to(device, torch::kFloat)).pow(2).sum(-1).mean(1);          // [S]
+  return {(rotation_cost + path_weight * path_cost).to(torch::kCPU), mu};
+}
+
 void SequenceEncodingOptions::validate() const {
   cycles.validate();
+  if (cut != "best" && cut != "both" && cut != "left" && cut != "right")
+    throw std::invalid_argument("encode-sequence: cut must be best, both, left or right, got '" + cut + "'");
   if (partial_iterations < 0) throw std::invalid_argument("encode-sequence: partial_iterations must be >= 0");
   if (!(partial_lr > 0) || !(path_weight >= 0)) throw std::invalid_argument("encode-sequence: partial_lr must be positive and path_weight >= 0");
 }
@@ -391,21 +408,80 @@ void SequenceGenerationOptions::validate() const {
 
 namespace {
 
-/// The pieces covering every frame of a recording (the DTW cycles, `cover_recording`).
-/// @throws ParseError (field "frames") when the recording holds no cycle
-std::vector<SequencePiece> recording_pieces(const RawMotion& recording, BodyModelImpl& body, const CycleExtractionOptions& options) {
+/// The built-in templates of one cut (`SequenceEncodingOptions::cut`): those whose name ends in
+/// "/left" or "/right", or all of them for "both".
+std::vector<CycleTemplate> cut_templates(BodyModelImpl& body, const std::string& cut, double fps) {
+  auto templates = default_cycle_templates(body, fps);
+  if (cut == "both") return templates;
+  const std::string suffix = "/" + cut;
+  templates.erase(std::remove_if(templates.begin(), templates.end(),
+                                 [&](const CycleTemplate& t) {
+                                   return t.name.size() < suffix.size() || t.name.compare(t.name.size() - suffix.size(), suffix.size(), suffix) != 0;
+                                 }),
+                  templates.end());
+  return templates;
+}
+
+/// The pieces covering every frame of a recording (the DTW cycles of `templates`,
+/// `cover_recording`); empty when the recording holds none of their cycles.
+std::vector<SequencePiece> recording_pieces(const RawMotion& recording, BodyModelImpl& body, const std::vector<CycleTemplate>& templates,
+                                            const CycleExtractionOptions& options) {
   RawDataset raw;
   raw.motions = {recording};
-  const auto found = extract_cycles(raw, body, {}, options);
-  const int64_t T = recording.num_frames();
-  if (found.cycles.empty())
-    throw ParseError(recording.source, "frames",
-                     fmt::format("expected at least one gait cycle ({:.1f}–{:.1f} s matching a template), got {} frames ({:.2f} s) without one",
-                                 options.min_duration, options.max_duration, T, recording.duration()));
+  const auto found = extract_cycles(raw, body, templates, options);
+  if (found.cycles.empty()) return {};
   const double ratio = recording.fps / options.analysis_fps;
   const int64_t tolerance = std::max<int64_t>(1, std::llround(options.overlap_frames * ratio));
   const int64_t min_frames = std::max<int64_t>(2, std::llround(options.min_duration * recording.fps));
-  return cover_recording(found.cycles, T, min_frames, tolerance);
+  return cover_recording(found.cycles, recording.num_frames(), min_frames, tolerance);
+}
+
+/// One way of cutting a recording, with the μ of its full pieces and how well they reconstruct.
+struct RecordingCut {
+  std::string templates;  ///< "left", "right" or "both"
+  std::vector<SequencePiece> pieces;
+  torch::Tensor mu;  ///< [F,Z] of the full pieces, in order
+  double cost = std::numeric_limits<double>::infinity();  ///< `cut_fit_cost` of the full pieces, weighted by their frames
+};
+
+/// The full pieces of `pieces` anchored as cycles, encoded, and their cost.
+RecordingCut encoded_cut(CvaeImpl& model, const RawMotion& recording, std::vector<SequencePiece> pieces, const torch::Tensor& betas,
+                         const torch::Tensor& J0, const SequenceEncodingOptions& options, torch::Device device) {
+  RecordingCut cut;
+  cut.pieces = std::move(pieces);
+  std::vector<AnchoredMotion> anchored;
+  std::vector<double> frames;
+  for (const auto& p : cut.pieces)
+    if (p.kind == CycleKind::kFull) {
+      anchored.push_back(anchor_motion(recording, p.start, p.end, J0, options.cycles.anchoring));
+      frames.push_back(static_cast<double>(p.end - p.start));
+    }
+  if (anchored.empty()) return cut;
+  auto [cost, mu] = cut_fit_cost(model, AnchoredDataset::from_motions(anchored), betas, options.path_weight, device);
+  const auto weights = torch::tensor(frames, torch::kDouble);
+  cut.cost = ((cost.to(torch::kDouble) * weights).sum() / weights.sum()).item<double>();
+  cut.mu = mu;
+  return cut;
+}
+
+/// The cut of `options.cut`: one template set, or the best of the three (`SequenceEncodingOptions::cut`).
+/// @throws ParseError (field "frames") when the recording holds no cycle
+RecordingCut choose_cut(CvaeImpl& model, BodyModelImpl& body, const RawMotion& recording, const torch::Tensor& betas, const torch::Tensor& J0,
+                        const SequenceEncodingOptions& options) {
+  const std::vector<std::string> candidates = options.cut == "best" ? std::vector<std::string>{"both", "left", "right"} : std::vector<std::string>{options.cut};
+  RecordingCut best;
+  for (const auto& name : candidates) {
+    auto pieces = recording_pieces(recording, body, cut_templates(body, name, options.cycles.analysis_fps), options.cycles);
+    if (pieces.empty()) continue;
+    auto cut = encoded_cut(model, recording, std::move(pieces), betas, J0, options, body.device());
+    cut.templates = name;
+    if (best.pieces.empty() || cut.cost < best.cost) best = std::move(cut);
+  }
+  if (best.pieces.empty())
+    throw ParseError(recording.source, "frames",
+                     fmt::format("expected at least one gait cycle ({:.1f}–{:.1f} s matching a template), got {} frames ({:.2f} s) without one",
+                                 options.cycles.min_duration, options.cycles.max_duration, recording.num_frames(), recording.duration()));
+  return best;
 }
 
 /// Boundaries, placement (the recording's heading and pelvis at each piece's first frame), kinds
@@ -431,18 +507,15 @@ void describe_pieces(LatentSequence& s, const std::vector<SequencePiece>& pieces
   s.boundaries[C] = pieces.back().end;
 }
 
-/// z [C,Z] of the pieces: μ of each full piece anchored as a cycle; each partial starts from its
+/// z [C,Z] of the pieces: the cut's μ for each full piece; each partial starts from its
 /// neighbour's μ and is fitted to its frames (`fit_partial`).
-torch::Tensor piece_latents(CvaeImpl& model, const RawMotion& recording, const std::vector<SequencePiece>& pieces, const torch::Tensor& betas,
+torch::Tensor piece_latents(CvaeImpl& model, const RawMotion& recording, const RecordingCut& cut, const torch::Tensor& betas,
                             const torch::Tensor& J0, const SequenceEncodingOptions& options, torch::Device device) {
-  std::vector<AnchoredMotion> anchored;
-  for (const auto& p : pieces)
-    if (p.kind == CycleKind::kFull) anchored.push_back(anchor_motion(recording, p.start, p.end, J0, options.cycles.anchoring));
-  auto [mu, sigma] = encode_dataset(model, AnchoredDataset::from_motions(anchored), device);
+  const auto& pieces = cut.pieces;
   const size_t C = pieces.size();
   std::vector<torch::Tensor> z(C);
   for (size_t c = 0, next = 0; c < C; ++c)
-    if (pieces[c].kind == CycleKind::kFull) z[c] = mu[static_cast<int64_t>(next++)];
+    if (pieces[c].kind == CycleKind::kFull) z[c] = cut.mu[static_cast<int64_t>(next++)];
   for (size_t c = 0; c < C; ++c) {
     if (pieces[c].kind == CycleKind::kFull) continue;
     const auto& neighbour = z[pieces[c].kind == CycleKind::kLeading ? c + 1 : c - 1];
@@ -459,12 +532,13 @@ LatentSequence encode_sequence(CvaeImpl& model, BodyModelImpl& body, const RawMo
   recording.validate(recording.source);
   torch::NoGradGuard no_grad;
   model.eval();
-  const auto pieces = recording_pieces(recording, body, options.cycles);
   const auto J0 = root_offset(body, recording.betas);
   LatentSequence s;
-  describe_pieces(s, pieces, recording, body, J0, options.cycles);
   s.betas = fit_betas(recording.betas, body.num_betas());
-  s.z = piece_latents(model, recording, pieces, s.betas, J0, options, body.device());
+  const RecordingCut cut = choose_cut(model, body, recording, s.betas, J0, options);
+  describe_pieces(s, cut.pieces, recording, body, J0, options.cycles);
+  s.z = piece_latents(model, recording, cut, s.betas, J0, options, body.device());
+  s.cut = cut.templates;
   s.fps = recording.fps;
   s.source = recording.source;
   s.validate(recording.source);

@@ -36,15 +36,16 @@ Fixture& fixture() {
   return f;
 }
 
-/// One recording of `cycles` gait cycles of `action`, starting at a random phase (a partial cycle first).
-RawMotion recording(const std::string& action, int cycles, uint64_t seed, double fps = 30.0) {
+/// One recording of `cycles` gait cycles of `action`, starting at a random phase within
+/// ±`phase_jitter` cycles of the left heel strike (a partial cycle first).
+RawMotion recording(const std::string& action, int cycles, uint64_t seed, double fps = 30.0, double phase_jitter = 0.3) {
   SyntheticOptions o;
   o.count = 1;
   o.seed = seed;
   o.cycles = cycles;
   o.fps = fps;
   o.actions = {action};
-  o.phase_jitter = 0.3;
+  o.phase_jitter = phase_jitter;
   auto m = synthesize_locomotion(*test::procedural_body(), o).motions[0];
   m.poses = m.poses.cpu();
   m.trans = m.trans.cpu();
@@ -82,6 +83,42 @@ TEST(LatentSequence, EncodesEveryFrameAndDecodesTheWholeRecording) {
   EXPECT_GT(e.per_cycle_mm, 0.0);
   EXPECT_LT(e.whole_mm, 1.2 * e.per_cycle_mm) << e.brief_report();
   EXPECT_LT(e.whole_mm, 40.0) << e.brief_report();
+}
+
+TEST(LatentSequence, CutsWithTheTemplatesWhoseCyclesTheSpaceKnows) {
+  // The fixture's space saw only cycles that start at the left heel strike; cut with the
+  // right-foot-first templates, every cycle of a recording is a phase it never saw.
+  auto& body = *test::procedural_body();
+  auto& model = *fixture().model;
+  RawMotion walk = recording("walk", 6, 1, 30.0, 0.0);
+  const int64_t T = walk.num_frames(), cycle = (T - 1) / 6, from = cycle / 2;  // from the right heel strike
+  walk.poses = walk.poses.narrow(0, from, T - from).clone();
+  walk.trans = walk.trans.narrow(0, from, T - from).clone();
+  AnchoringOptions anchoring;
+  anchoring.num_anchors = 40;
+  auto per_cycle_mm = [&](const std::string& cut) {
+    auto options = encoding();
+    options.cut = cut;
+    const auto s = encode_sequence(model, body, walk, options);
+    return sequence_error(model, body, walk, s, decode_sequence(model, body, s), anchoring).per_cycle_mm;
+  };
+  const double left = per_cycle_mm("left"), right = per_cycle_mm("right"), best = per_cycle_mm("best");
+  const double both = per_cycle_mm("both");
+  // Both feet's templates (the cut before "best") take the right-foot-first ones here.
+  EXPECT_GT(right, 2.0 * left) << "left " << left << " mm, right " << right << " mm";
+  EXPECT_GT(both, 2.0 * left) << "left " << left << " mm, both " << both << " mm";
+  EXPECT_NEAR(best, left, 1e-6) << "best " << best << " mm, left " << left << " mm";
+  // The sequence says which cut it took, also once written and read back.
+  const auto s = encode_sequence(model, body, walk, encoding());
+  EXPECT_EQ(s.cut, "left");
+  EXPECT_EQ(LatentSequence::from_npz(NpzFile::from_arrays("seq.npz", s.to_npz().arrays())).cut, "left");
+  EXPECT_THROW(
+      [] {
+        SequenceEncodingOptions bad;
+        bad.cut = "middle";
+        bad.validate();
+      }(),
+      std::invalid_argument);
 }
 
 /// "start:end:kind,…" of pieces, kind F (full), L (leading), S (start of a cycle).

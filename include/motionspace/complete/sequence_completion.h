@@ -50,14 +50,17 @@ struct SequenceCompletionOptions {
   StaticFitOptions frame_fit;          ///< step 1, the per-frame fit
   /// Step 2, the cut (the DTW search on the per-frame poses). Its threshold is 1.2, not 0.8: the
   /// hips and knees of poses fitted to sparse markers are noisier than a recording's, and at 0.8
-  /// the search found no cycle in 5 of 9 short held-out Bandai runs (docs/long-motions.md).
+  /// the search misses the cycles of short runs (measured in docs/long-motions.md). Its
+  /// templates are both feet's: the per-frame poses are nothing the encoder has seen, so their μ
+  /// cannot tell which cut the space reconstructs best.
   SequenceEncodingOptions encoding = [] {
     SequenceEncodingOptions o;
     o.cycles.threshold = 1.2;
+    o.cut = "both";
     return o;
   }();
   /// Step 2, each full cycle completed alone: the first latents. 100 evaluations: the joint fit
-  /// goes on from there (400 gave 1 mm less in twice the time, docs/long-motions.md).
+  /// goes on from there (400 against 100: docs/long-motions.md).
   CompletionOptions cycle_completion = [] {
     CompletionOptions o;
     o.iterations = 100;

@@ -58,6 +58,7 @@ struct LatentSequence {
   double fps = 30.0;         ///< frame rate of the boundaries (the recording's)
   bool chained = false;      ///< place cycle c > 0 where cycle c − 1 ends (`offsets` rows c > 0 unused)
   std::string source;        ///< the recording it was encoded from, or "plan: …"
+  std::string cut;           ///< the templates that cut the recording ("left", "right" or "both"; empty for a plan)
 
   int64_t num_cycles() const { return z.defined() ? z.size(0) : 0; }
   int64_t num_frames() const;
@@ -91,16 +92,30 @@ struct SequenceEncodingOptions {
   CycleExtractionOptions cycles;  ///< the DTW cycle search (threshold, durations, anchors n)
   int partial_iterations = 150;   ///< Adam steps fitting a partial cycle's z to its frames
   double partial_lr = 0.05;       ///< their step size
-  double path_weight = 10.0;      ///< weight of the pelvis path (m²) against the rotations (chordal²) in that fit
+  double path_weight = 10.0;      ///< weight of the pelvis path (m²) against the rotations (chordal²) in that fit and in the choice of cut
+  /// Which templates cut the recording: "best" cuts it three times, with the left-foot-first
+  /// templates, the right-foot-first ones and both, and keeps the cut whose full cycles the space
+  /// reconstructs best (`cut_fit_cost`): a space trained on cycles that all start with one foot,
+  /// as the demo's, has no latent for a cycle that starts with the other. "both", "left" or
+  /// "right" take that set alone ("both" was the only cut before).
+  std::string cut = "best";
   /// Throws std::invalid_argument on bad values.
   void validate() const;
 };
+
+/// How well the space reconstructs anchored cycles through its own code, the cost `encode_sequence`
+/// chooses its cut by: per cycle, the mean over anchors and joints of ‖R̂ − R‖²_F plus
+/// `path_weight` × the mean squared root displacement ‖γ̂ − γ‖² (m²) of D(μ, β) against the cycle
+/// (the terms of the partial-cycle fit). @param[in] model eval mode @param[in] cycles [S,…]
+/// @param[in] betas [NB] the recording's body @return {[S] costs on the CPU, μ [S,Z] on the CPU}
+std::pair<torch::Tensor, torch::Tensor> cut_fit_cost(CvaeImpl& model, const AnchoredDataset& cycles, const torch::Tensor& betas,
+                                                     double path_weight, torch::Device device);
 
 /// Encodes a whole recording as consecutive latent cycles: the DTW search finds the cycles; the
 /// frames between two cycles go to the neighbours (gaps shorter than `cycles.min_duration`) or
 /// become cycles of their own and, for what is left of less than a cycle, the start of one; the frames before the first and after the last become partial
 /// cycles (or whole ones and a partial, when longer than a cycle). Each full cycle is anchored and
-/// encoded to μ; β is the recording's.
+/// encoded to μ; β is the recording's. The templates that cut it: `options.cut`.
 /// @param[in] model  eval mode  @param[in] recording any length ≥ one cycle, any frame rate
 /// @throws ParseError (field "frames") when the recording holds no cycle
 LatentSequence encode_sequence(CvaeImpl& model, BodyModelImpl& body, const RawMotion& recording,
