@@ -69,7 +69,8 @@ void BM_EncodeSequence(benchmark::State& state) {
   const auto& r = recording(static_cast<int>(state.range(0)));
   SequenceEncodingOptions o;
   o.cut = state.range(1) ? "best" : "both";
-  for (auto _ : state) benchmark::DoNotOptimize(encode_sequence(*model(), *body(), r, o).z);
+  auto& cvae = *model();  // built before the clock starts
+  for (auto _ : state) benchmark::DoNotOptimize(encode_sequence(cvae, *body(), r, o).z);
   state.counters["frames"] = static_cast<double>(r.num_frames());
 }
 BENCHMARK(BM_EncodeSequence)->ArgNames({"minutes", "best_cut"})->Args({1, 0})->Args({1, 1})->Args({10, 0})->Args({10, 1})->Iterations(1)

@@ -353,18 +353,24 @@ std::vector<Cycle> select_cycles(const torch::Tensor& cost, const torch::Tensor&
   return accepted;
 }
 
-/// Each cycle anchored on its motion's own frames (its bounds moved from the analysis rate to the
-/// motion's); counts per motion into `per_motion`.
-std::vector<AnchoredMotion> anchor_cycles(const RawDataset& raw, BodyModelImpl& body, std::vector<Cycle>& cycles, const CycleExtractionOptions& options,
-                                          std::vector<int64_t>& per_motion) {
-  per_motion.assign(raw.size(), 0);
-  std::vector<AnchoredMotion> anchored;
+/// The cycles' bounds moved from the analysis rate to their motions' own frames.
+void to_motion_frames(const RawDataset& raw, std::vector<Cycle>& cycles, const CycleExtractionOptions& options) {
   for (auto& c : cycles) {
     const RawMotion& m = raw.motions[static_cast<size_t>(c.motion)];
     const double ratio = m.fps / options.analysis_fps;
     c.start = std::clamp<int64_t>(std::llround(static_cast<double>(c.start) * ratio), 0, m.num_frames() - 2);
     c.end = std::clamp<int64_t>(std::llround(static_cast<double>(c.end) * ratio), c.start + 1, m.num_frames() - 1);
     c.duration = static_cast<double>(c.end - c.start) / m.fps;
+  }
+}
+
+/// Each cycle anchored on its motion's own frames; counts per motion into `per_motion`.
+std::vector<AnchoredMotion> anchor_cycles(const RawDataset& raw, BodyModelImpl& body, const std::vector<Cycle>& cycles, const CycleExtractionOptions& options,
+                                          std::vector<int64_t>& per_motion) {
+  per_motion.assign(raw.size(), 0);
+  std::vector<AnchoredMotion> anchored;
+  for (const auto& c : cycles) {
+    const RawMotion& m = raw.motions[static_cast<size_t>(c.motion)];
     auto betas = m.betas.to(body.device(), torch::kFloat).unsqueeze(0);
     auto root = body.rest_joints(betas.narrow(1, 0, std::min<int64_t>(betas.size(1), body.num_betas())))[0][0].to(torch::kCPU);
     anchored.push_back(anchor_motion(m, c.start, c.end, root, options.anchoring));
@@ -403,22 +409,30 @@ void describe_cycles(const RawDataset& raw, BodyModelImpl& body, const std::vect
 
 }  // namespace
 
-CycleExtractionResult extract_cycles(const RawDataset& raw, BodyModelImpl& body, const std::vector<CycleTemplate>& templates_in,
-                                     const CycleExtractionOptions& options) {
+std::vector<Cycle> find_cycles(const RawDataset& raw, BodyModelImpl& body, const std::vector<CycleTemplate>& templates_in,
+                               const CycleExtractionOptions& options) {
   options.validate();
   if (raw.size() == 0) throw std::invalid_argument("cycles: the dataset has no motions");
-  const auto t0 = std::chrono::steady_clock::now();
   torch::NoGradGuard no_grad;
   const auto dev = body.device();
   const auto templates = templates_in.empty() ? default_cycle_templates(body, options.analysis_fps) : templates_in;
-  CycleExtractionResult res;
-  for (const auto& m : raw.motions) res.frames += m.num_frames();
-  // 1. Features; 2. DTW against every template; 3. the best non-overlapping cycles.
+  // 1. Features; 2. DTW against every template; 3. the best non-overlapping cycles, 4. on the motions' own frames.
   const PaddedFeatures features = padded_cycle_features(raw, dev, options);
   const auto [cost, start] = template_costs(features, templates, dev, options);
   std::vector<Cycle> accepted = select_cycles(cost, start, features.lengths, options);
+  to_motion_frames(raw, accepted, options);
+  return accepted;
+}
+
+CycleExtractionResult extract_cycles(const RawDataset& raw, BodyModelImpl& body, const std::vector<CycleTemplate>& templates,
+                                     const CycleExtractionOptions& options) {
+  const auto t0 = std::chrono::steady_clock::now();
+  torch::NoGradGuard no_grad;
+  CycleExtractionResult res;
+  std::vector<Cycle> accepted = find_cycles(raw, body, templates, options);
+  for (const auto& m : raw.motions) res.frames += m.num_frames();
   res.dtw_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  // 4. Anchored on the motions' own frames, 5. described and labelled by what they do.
+  // 5. Anchored, 6. described and labelled by what they do.
   const auto anchored = anchor_cycles(raw, body, accepted, options, res.per_motion);
   res.cycles = accepted;
   if (!anchored.empty()) {

@@ -428,12 +428,12 @@ std::vector<SequencePiece> recording_pieces(const RawMotion& recording, BodyMode
                                             const CycleExtractionOptions& options) {
   RawDataset raw;
   raw.motions = {recording};
-  const auto found = extract_cycles(raw, body, templates, options);
-  if (found.cycles.empty()) return {};
+  const auto found = find_cycles(raw, body, templates, options);
+  if (found.empty()) return {};
   const double ratio = recording.fps / options.analysis_fps;
   const int64_t tolerance = std::max<int64_t>(1, std::llround(options.overlap_frames * ratio));
   const int64_t min_frames = std::max<int64_t>(2, std::llround(options.min_duration * recording.fps));
-  return cover_recording(found.cycles, recording.num_frames(), min_frames, tolerance);
+  return cover_recording(found, recording.num_frames(), min_frames, tolerance);
 }
 
 /// One way of cutting a recording, with the μ of its full pieces and how well they reconstruct.

@@ -30,4 +30,16 @@ torch::Tensor foot_skate_loss(const torch::Tensor& joints, const torch::Tensor& 
   return (low * torch::relu(speed - 0.5).pow(2) * dt).sum({1, 2}).mean();
 }
 
+torch::Tensor foot_stance_loss(const torch::Tensor& feet, const torch::Tensor& data_feet, const torch::Tensor& tau) {
+  const int64_t B = feet.size(0), N = feet.size(1);
+  auto height = data_feet.select(3, 1).detach();                                        // [B,N,K]
+  height = height - std::get<0>(height.flatten(1).min(1)).view({B, 1, 1});
+  auto step_height = torch::maximum(height.narrow(1, 1, N - 1), height.narrow(1, 0, N - 1));
+  auto w = torch::exp(-step_height / 0.01);                                             // [B,N-1,K]
+  auto dt = (tau.narrow(1, 1, N - 1) - tau.narrow(1, 0, N - 1)).detach().clamp_min(1e-4).unsqueeze(-1);
+  auto step = feet.narrow(1, 1, N - 1) - feet.narrow(1, 0, N - 1);
+  auto horizontal_sq = step.select(3, 0).pow(2) + step.select(3, 2).pow(2);
+  return (w * horizontal_sq / dt).mean(2).sum(1).mean();
+}
+
 }  // namespace motionspace

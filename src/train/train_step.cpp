@@ -13,10 +13,10 @@ namespace {
 /// (a − b)² summed over each motion's elements, averaged over the batch: the paper's (χ − χ̂)².
 torch::Tensor sq_error(const torch::Tensor& a, const torch::Tensor& b) { return (a - b).pow(2).flatten(1).sum(1).mean(); }
 
-/// Joint positions of decoded motions at their anchors. @return [B,N,J,3]
-torch::Tensor decoded_joints(BodyModelImpl& body, const DecodedMotion& m, const torch::Tensor& betas) {
+/// Joint positions of motions at their anchors. @param[in] theta [B,N,J,6] @param[in] gamma [B,N,3] @return [B,N,J,3]
+torch::Tensor anchor_joints(BodyModelImpl& body, const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& betas) {
   const auto one_vertex = torch::zeros({1}, torch::TensorOptions().dtype(torch::kLong).device(betas.device()));
-  return body.forward_sequences(betas, rotation_6d_to_matrix(m.theta), m.gamma, one_vertex).joints;
+  return body.forward_sequences(betas, rotation_6d_to_matrix(theta), gamma, one_vertex).joints;
 }
 
 }  // namespace
@@ -38,6 +38,7 @@ TrainStep::TrainStep(Cvae model, BodyModelImpl& body, const TrainConfig& config,
   }
   model_->set_tap_shared_layer(config.gradnorm.enabled);
   foot_joints_ = torch::tensor({7, 8, 10, 11}, torch::TensorOptions().dtype(torch::kLong).device(device));
+  if (config.stance_weight > 0) foot_vertex_ids_ = foot_vertex_ids(*body_).to(device);
   start_phase(1);
 }
 
@@ -75,6 +76,17 @@ StepLosses TrainStep::phase2_losses(const CvaeOutput& out, const MotionBatch& ba
   s.parts["spatial"] = anchor_mesh_squared_error(*body_, batch.theta, batch.gamma, m.theta, m.gamma, batch.betas, spatial_ids_).mean() * vertex_scale_;
   s.parts["time"] = sq_error(m.tau / tau_std_, batch.tau / tau_std_);
   s.total = gradnorm_->weighted_sum({s.parts["spatial"], s.parts["time"]});
+  if (config_->stance_weight > 0) {
+    // The reconstructions' feet where the data's are down: contact from the training motion.
+    torch::Tensor data_feet;
+    {
+      torch::NoGradGuard labels_only;
+      data_feet = body_->forward_sequences(batch.betas, rotation_6d_to_matrix(batch.theta), batch.gamma, foot_vertex_ids_).vertices;
+    }
+    const auto feet = body_->forward_sequences(batch.betas, rotation_6d_to_matrix(m.theta), m.gamma, foot_vertex_ids_).vertices;
+    s.parts["stance"] = foot_stance_loss(feet, data_feet, m.tau);
+    s.total = s.total + config_->stance_weight * s.parts["stance"];
+  }
   if (config_->contact_weight > 0 || config_->skate_weight > 0) {
     // On decodes between two training motions of the batch (z mixed with a uniform weight, the
     // first motion's body), where samples and interpolations are decoded, away from any training
@@ -88,7 +100,7 @@ StepLosses TrainStep::phase2_losses(const CvaeOutput& out, const MotionBatch& ba
     } tap_off{*model_, config_->gradnorm.enabled};
     model_->set_tap_shared_layer(false);
     const DecodedMotion mixed = model_->decode(z_mixed, batch.betas);
-    const auto joints = decoded_joints(*body_, mixed, batch.betas);
+    const auto joints = anchor_joints(*body_, mixed.theta, mixed.gamma, batch.betas);
     if (config_->contact_weight > 0) {
       s.parts["contact"] = foot_contact_loss(joints, mixed.tau, foot_joints_);
       s.total = s.total + config_->contact_weight * s.parts["contact"];

@@ -163,6 +163,7 @@ const OptionTable<TrainConfig>& TrainConfig::table() {
     t.add("augment_mirror", &C::augment_mirror, "also train on every training motion's left-right mirror image");
     t.add("contact_weight", &C::contact_weight, "phase 2: weight of the foot-contact term (0: off, the paper's loss)").at_least(0);
     t.add("skate_weight", &C::skate_weight, "phase 2: weight of the foot-skate term on mixed decodes (0: off, the paper's loss)").at_least(0);
+    t.add("stance_weight", &C::stance_weight, "phase 2: weight of the stance term on reconstructions, feet down where the data's are (0: off, the paper's loss)").at_least(0);
     t.add("body", &C::body, "body SPEC the run is trained with");
     return t;
   }();
@@ -173,8 +174,8 @@ void TrainConfig::validate() const {
   table().check_all(*this, "train config");
   auto fail = [](const std::string& m) { throw std::invalid_argument("train config: " + m); };
   if (epochs_phase1 + epochs_phase2 == 0) fail("epochs_phase1 and epochs_phase2 are both 0");
-  if ((contact_weight > 0 || skate_weight > 0) && model.num_joints() < 12)
-    fail("contact_weight and skate_weight need the SMPL joint layout (ankles 7, 8 and feet 10, 11)");
+  if ((contact_weight > 0 || skate_weight > 0 || stance_weight > 0) && model.num_joints() < 12)
+    fail("contact_weight, skate_weight and stance_weight need the SMPL joint layout (ankles 7, 8 and feet 10, 11)");
 }
 
 json TrainConfig::to_json() const { return table().to_json(*this); }

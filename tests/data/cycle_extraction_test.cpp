@@ -123,6 +123,21 @@ TEST(CycleExtraction, FindsKnownBoundariesWithinTwoFrames) {
   EXPECT_EQ(r.dataset.attributes.at("stride").size(), r.cycles.size());
 }
 
+TEST(CycleExtraction, FindCyclesIsTheSearchOfExtractCycles) {
+  // The search alone (what a sequence needs) gives the extraction's cycles, bound for bound.
+  const auto raw = known_cycles();
+  const auto found = find_cycles(raw, *test::procedural_body());
+  const auto extracted = extract_cycles(raw, *test::procedural_body()).cycles;
+  ASSERT_EQ(found.size(), extracted.size());
+  for (size_t i = 0; i < found.size(); ++i) {
+    EXPECT_EQ(found[i].motion, extracted[i].motion);
+    EXPECT_EQ(found[i].start, extracted[i].start);
+    EXPECT_EQ(found[i].end, extracted[i].end);
+    EXPECT_EQ(found[i].template_index, extracted[i].template_index);
+    EXPECT_DOUBLE_EQ(found[i].duration, extracted[i].duration);
+  }
+}
+
 TEST(CycleExtraction, HeadingChangeAndTurnLabels) {
   // A root turning about +Y (Y up) by 90° to the left over 11 frames, then 45° back.
   auto poses = torch::zeros({16, 24, 3});

@@ -66,5 +66,24 @@ TEST(FootTerms, ContactHoldsDownFeetAndNeverLifts) {
   EXPECT_LT(foot_contact_loss(standing, tau2, foot_joints()).item<double>(), 1e-6);
 }
 
+TEST(FootTerms, StanceTakesTheContactsFromTheData) {
+  // Two foot vertices over 1 s: the reconstruction's first slides at 0.2 m/s where the data's
+  // stands on the floor, ∫ v² dt averaged over the two vertices; where the data's is lifted 15 cm
+  // (its floor is the other vertex), nothing, although the reconstruction's is down.
+  auto tau = torch::linspace(0, 1, kAnchors).unsqueeze(0);
+  auto feet = torch::zeros({1, kAnchors, 2, 3});
+  feet.select(2, 0).select(2, 0).copy_(0.2 * tau[0]);
+  auto data = torch::zeros({1, kAnchors, 2, 3});
+  EXPECT_NEAR(foot_stance_loss(feet, data, tau).item<double>(), 0.5 * 0.2 * 0.2, 1e-4);
+  data.select(2, 0).select(2, 1).fill_(0.15);
+  EXPECT_LT(foot_stance_loss(feet, data, tau).item<double>(), 1e-6);
+  // Its gradient slows the sliding vertex and never moves heights.
+  data.zero_();
+  feet.requires_grad_(true);
+  foot_stance_loss(feet, data, tau).backward();
+  EXPECT_EQ(feet.grad().select(3, 1).abs().max().item<double>(), 0.0);
+  EXPECT_GT(feet.grad().select(2, 0).select(2, 0)[0][kAnchors - 1].item<double>(), 0.0) << "the last anchor pulled back";
+}
+
 }  // namespace
 }  // namespace motionspace

@@ -177,28 +177,29 @@ TEST(Trainer, TheFootTermsAreAddedInPhaseTwoOnlyWhenWeighted) {
   config.model.num_anchors(12).num_joints(data.theta.size(2));
   const auto stats = MotionStats::from_data(data.theta, data.gamma, data.tau, config.init_components, data.betas.narrow(1, 0, config.model.beta_dim()));
   const MotionBatch batch{data.theta, data.gamma, data.tau, data.betas};
-  for (const auto& [contact_weight, skate_weight] : std::vector<std::pair<double, double>>{{0.0, 0.0}, {50.0, 0.0}, {0.0, 10.0}, {50.0, 10.0}}) {
-    config.contact_weight = contact_weight;
-    config.skate_weight = skate_weight;
+  struct Weights {
+    double contact, skate, stance;
+  };
+  for (const Weights w : std::vector<Weights>{{0, 0, 0}, {50, 0, 0}, {0, 10, 0}, {0, 0, 20}, {50, 10, 20}}) {
+    config.contact_weight = w.contact;
+    config.skate_weight = w.skate;
+    config.stance_weight = w.stance;
     torch::manual_seed(0);
     Cvae model(config.model);
     model->set_stats(stats);
     TrainStep step(model, *test::procedural_body(), config, stats, torch::kCPU);
     const StepLosses first = step.run(batch);
-    EXPECT_EQ(first.parts.count("contact") + first.parts.count("skate"), 0u) << "phase 1 has no foot terms";
+    EXPECT_EQ(first.parts.count("contact") + first.parts.count("skate") + first.parts.count("stance"), 0u) << "phase 1 has no foot terms";
     step.start_phase(2);
     const StepLosses s = step.run(batch);
     ASSERT_FALSE(s.skipped);
-    ASSERT_EQ(s.parts.count("contact"), contact_weight > 0 ? 1u : 0u);
-    ASSERT_EQ(s.parts.count("skate"), skate_weight > 0 ? 1u : 0u);
     double feet = 0;
-    if (contact_weight > 0) {
-      EXPECT_GT(s.parts.at("contact").item<double>(), 0.0);
-      feet += contact_weight * s.parts.at("contact").item<double>();
-    }
-    if (skate_weight > 0) {
-      EXPECT_GE(s.parts.at("skate").item<double>(), 0.0);
-      feet += skate_weight * s.parts.at("skate").item<double>();
+    for (const auto& [term, weight] : std::vector<std::pair<std::string, double>>{{"contact", w.contact}, {"skate", w.skate}, {"stance", w.stance}}) {
+      ASSERT_EQ(s.parts.count(term), weight > 0 ? 1u : 0u) << term;
+      if (weight == 0) continue;
+      EXPECT_GE(s.parts.at(term).item<double>(), 0.0) << term;
+      if (term != "skate") EXPECT_GT(s.parts.at(term).item<double>(), 0.0) << term;
+      feet += weight * s.parts.at(term).item<double>();
     }
     EXPECT_GT(s.total.item<double>(), feet);  // the weighted terms and the KL come on top
   }
@@ -206,6 +207,9 @@ TEST(Trainer, TheFootTermsAreAddedInPhaseTwoOnlyWhenWeighted) {
   EXPECT_THROW(config.validate(), std::invalid_argument);
   config.contact_weight = 0;
   config.skate_weight = -1;
+  EXPECT_THROW(config.validate(), std::invalid_argument);
+  config.skate_weight = 0;
+  config.stance_weight = -1;
   EXPECT_THROW(config.validate(), std::invalid_argument);
 }
 

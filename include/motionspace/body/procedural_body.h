@@ -29,7 +29,7 @@ struct ProceduralBodyOptions {
   void validate() const;
 };
 
-/// Builds the procedural body (deterministic; ~0.1–0.3 s).
+/// Builds the procedural body (deterministic).
 BodyModelData make_procedural_body(const ProceduralBodyOptions& options = {});
 
 /// The names of the semantic deformations, in the order of their loadings in `shape_names`.

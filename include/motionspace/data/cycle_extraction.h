@@ -135,6 +135,13 @@ CycleMotion describe_cycle(const RawMotion& motion, const torch::Tensor& feet, i
 std::string label_by_motion(const CycleMotion& cycle, const CycleExtractionOptions& options);
 
 
+/// The cycles of every motion of `raw` (the search of `extract_cycles`: features, DTW against
+/// every template, the best non-overlapping subsequences), on the motions' own frames, in order of
+/// motion and start, without anchoring or describing them.
+/// @param[in] templates empty = default_cycle_templates(body)
+std::vector<Cycle> find_cycles(const RawDataset& raw, BodyModelImpl& body, const std::vector<CycleTemplate>& templates = {},
+                               const CycleExtractionOptions& options = {});
+
 /// Extracts the cycles of every motion of `raw` (Section 4.1). Attributes (numeric and text) are
 /// carried over from each motion; `cycle_template` (index), `dtw_distance`, the `CycleMotion`
 /// measures (`speed_m_s`, `direction_deg`, `heading_change_deg`, `flight_fraction`, `double_support`) and the text

@@ -96,6 +96,7 @@ class TrainStep {
   torch::Tensor theta_std_, gamma_std_, tau_std_;  // [N,J,6], [N,3], [N]
   torch::Tensor spatial_ids_;                      // [K] or undefined
   torch::Tensor foot_joints_;                      // [4] the ankle and foot joints of the contact term
+  torch::Tensor foot_vertex_ids_;                  // [K] the foot surface of the stance term (when weighted)
   double vertex_scale_ = 1.0;                      // V / K
   int phase_ = 1;
   std::unique_ptr<FusedAdam> optimizer_;

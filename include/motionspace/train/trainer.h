@@ -53,12 +53,11 @@ struct TrainConfig {
   /// "residual" architecture: start from the linear *conditional* autoencoder (the decoder knows
   /// the least-squares effect of β on χ, `MotionStats::from_data`), so D(z, β) responds to
   /// morphology (Section 4.4). false: start from plain PCA; z then carries the body's effect too,
-  /// reconstruction is closer (demo: 8.3 vs 11.6 mm) but D barely depends on β (docs/analysis.md).
+  /// reconstruction is closer but D barely depends on β (measured in docs/analysis.md).
   bool morphology_init = true;
   /// Principal directions the linear start uses, at most dim z (0 = dim z). The other latent
   /// dimensions start unused and are left to the non-linear part: whitening trailing,
-  /// barely-sampled directions amplifies noise on held-out motions (dim z = 256 on the demo data:
-  /// 39.3 mm phase-1 validation error with all 256, 13.5 mm with 64; docs/model.md).
+  /// barely-sampled directions amplifies noise on held-out motions (measured in docs/model.md).
   int64_t init_components = 64;
   /// Train on every training motion and its left–right mirror image (`mirror_dataset`): twice
   /// the motions, left and right turns balanced. Validation motions are never mirrored.
@@ -71,6 +70,11 @@ struct TrainConfig {
   /// skating (a toe within 5 cm of the floor moving faster than 0.5 m/s) made smooth, on the same
   /// mixed decodes; a low fast toe may lift or slow down. 0 = off (the paper's loss).
   double skate_weight = 0.0;
+  /// Phase 2: weight of the stance term (train_step.cpp, docs/plausibility.md): the horizontal
+  /// speed² of the reconstructed ankle and foot joints where the training motion's own foot is
+  /// down (contact taken from the data), so that a reconstruction's stance foot stands still. 0 =
+  /// off (the paper's loss).
+  double stance_weight = 0.0;
   std::string body = "procedural"; ///< body SPEC the run was trained with
 
   void validate() const;  ///< throws std::invalid_argument
