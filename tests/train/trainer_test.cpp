@@ -198,7 +198,9 @@ TEST(Trainer, TheFootTermsAreAddedInPhaseTwoOnlyWhenWeighted) {
       ASSERT_EQ(s.parts.count(term), weight > 0 ? 1u : 0u) << term;
       if (weight == 0) continue;
       EXPECT_GE(s.parts.at(term).item<double>(), 0.0) << term;
-      if (term != "skate") EXPECT_GT(s.parts.at(term).item<double>(), 0.0) << term;
+      if (term != "skate") {
+        EXPECT_GT(s.parts.at(term).item<double>(), 0.0) << term;
+      }
       feet += weight * s.parts.at(term).item<double>();
     }
     EXPECT_GT(s.total.item<double>(), feet);  // the weighted terms and the KL come on top
