@@ -45,7 +45,7 @@ target_link_libraries(motionspace_core
   PRIVATE PkgConfig::MOTIONSPACE_LIBZIP TinyGLTF::TinyGLTF ZLIB::ZLIB nanoflann::nanoflann ${MOTIONSPACE_RENDER_LIBS} ${CMAKE_DL_LIBS})
 target_compile_options(motionspace_core PRIVATE ${MOTIONSPACE_WARNING_FLAGS})
 target_include_directories(motionspace_core SYSTEM PRIVATE ${MOTIONSPACE_DNNL_INCLUDE_DIR})
-target_link_libraries(motionspace_core PRIVATE ${MOTIONSPACE_DNNL_LIBRARY})
+target_link_libraries(motionspace_core PRIVATE ${MOTIONSPACE_DNNL_LIBRARY} ${MOTIONSPACE_LAPACK_LIBRARY})
 # at::parallel_for is a header template that runs in parallel only where OpenMP is enabled (ATen
 # is built on OpenMP): the files that call it compile with it (outside the shared precompiled
 # header, whose flags must match every target's), and the fused optimiser loop vectorises

@@ -216,7 +216,7 @@ void run_decode(const ModelArgs& a) {
   auto betas = choose_betas(a, z.size(0), body->num_betas(), tm.prior, false);
   torch::NoGradGuard no_grad;
   auto m = tm.model->decode(z.to(dev), betas.to(dev));
-  if (a.plant_feet) m.gamma = plant_feet(*body, m.theta, m.gamma, m.tau, betas);
+  if (a.plant_feet) m = plant_feet(*body, m, betas);
   print_wrote(write_motions(a.out, "decoded", m, betas, labels, *body, a.output));
 }
 
@@ -239,7 +239,7 @@ void run_sample(const ModelArgs& a) {
   }
   torch::NoGradGuard no_grad;
   auto m = tm.model->decode(z.to(dev), betas.to(dev));
-  if (a.plant_feet) m.gamma = plant_feet(*body, m.theta, m.gamma, m.tau, betas);
+  if (a.plant_feet) m = plant_feet(*body, m, betas);
   print_wrote(write_motions(a.out, "sample", m, betas, {}, *body, a.output));
 }
 
@@ -337,7 +337,7 @@ void add_code_commands(CLI::App& app, const std::shared_ptr<ModelArgs>& args) {
   dec->add_option("--betas", args->betas, "shape coefficients (default: the mean of the run's training bodies)");
   dec->add_option("--betas-from", args->betas_from, "draw betas from this dataset instead");
   dec->add_option("--out", args->out, "output folder")->required();
-  dec->add_flag("--plant-feet", args->plant_feet, "re-derive the root translation so that stance feet do not slide (docs/plausibility.md)");
+  dec->add_flag("--plant-feet", args->plant_feet, "re-fit the root translation and the legs so that stance feet do not slide (docs/plausibility.md)");
   add_output_options(dec, args->output);
   dec->callback([args] { run_decode(*args); });
 }
@@ -352,7 +352,7 @@ void add_sampling_commands(CLI::App& app, const std::shared_ptr<ModelArgs>& args
       ->check(CLI::IsMember({"fitted", "posterior", "mixture", "standard"}))
       ->capture_default_str();
   smp->add_option("--count", args->count, "motions")->capture_default_str();
-  smp->add_flag("--plant-feet", args->plant_feet, "re-derive the root translation so that stance feet do not slide (docs/plausibility.md)");
+  smp->add_flag("--plant-feet", args->plant_feet, "re-fit the root translation and the legs so that stance feet do not slide (docs/plausibility.md)");
   smp->add_option("--seed", args->seed, "random seed")->capture_default_str();
   smp->add_option("--betas", args->betas, "shape coefficients (default: bodies drawn from the run's training motions)");
   smp->add_option("--betas-from", args->betas_from, "draw betas from this dataset");

@@ -146,7 +146,7 @@ void run_decode_sequence(const SequenceArgs& a) {
   if (s.z.size(1) != tm.config.model.latent_dim())
     throw ParseError(a.seq, "z", "expected dim(z) = " + std::to_string(tm.config.model.latent_dim()) + " (the model's), got " + std::to_string(s.z.size(1)));
   const auto motion = decode_sequence(*tm.model, *body, s, a.decoding);
-  nlohmann::json j = {{"sequence", sequence_json(s)}, {"blend_seconds", a.decoding.blend_seconds}};
+  nlohmann::json j = {{"sequence", sequence_json(s)}, {"blend_seconds", a.decoding.blend_seconds}, {"plant_feet", a.decoding.plant_feet}};
   j["continuity"] = continuity_json(sequence_continuity(*body, motion, s.boundaries, continuity_options(a)));
   if (!a.data.empty()) {
     const RawDataset raw = RawDataset::load(a.data);
@@ -201,7 +201,7 @@ void run_generate(const SequenceArgs& a) {
   const auto s = plan_sequence(*tm.model, plan, contents, plan_betas(a, tm, body->num_betas()), a.generation);
   const auto motion = decode_sequence(*tm.model, *body, s, a.decoding);
   const auto continuity = sequence_continuity(*body, motion, s.boundaries, continuity_options(a));
-  nlohmann::json j = {{"plan", plan.to_string()}, {"sequence", sequence_json(s)}, {"continuity", continuity_json(continuity)}};
+  nlohmann::json j = {{"plan", plan.to_string()}, {"sequence", sequence_json(s)}, {"plant_feet", a.decoding.plant_feet}, {"continuity", continuity_json(continuity)}};
   fs::create_directories(a.out);
   s.save((fs::path(a.out) / "sequence.npz").string());
   const auto wrote = write_recording(a.out, "motion", motion, *body, a.glb || a.viewer, a.bvh);
@@ -286,6 +286,7 @@ void run_eval_sequence(const SequenceArgs& a) {
                       {"skating_boundary", skating_boundary / n},
                       {"skating_within", skating_within / n},
                       {"blend_seconds", a.decoding.blend_seconds},
+                      {"plant_feet", a.decoding.plant_feet},
                       {"per_recording", rows}};
   for (auto& [name, values] : ratios) {
     std::sort(values.begin(), values.end());
@@ -451,6 +452,7 @@ void add_encoding_options(CLI::App* c, SequenceArgs& a) {
 }
 void add_decoding_options(CLI::App* c, SequenceArgs& a) {
   c->add_option("--blend", a.decoding.blend_seconds, "seconds either side of a boundary over which the poses are blended")->check(CLI::NonNegativeNumber)->capture_default_str();
+  c->add_flag("--plant-feet", a.decoding.plant_feet, "plant the feet of the whole motion: root and legs re-fitted so stance feet do not slide (docs/plausibility.md)");
 }
 
 }  // namespace

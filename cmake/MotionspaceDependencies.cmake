@@ -33,6 +33,13 @@ if(NOT MOTIONSPACE_DNNL_INCLUDE_DIR OR NOT MOTIONSPACE_DNNL_LIBRARY)
   message(FATAL_ERROR "oneDNN not found: install libdnnl-dev (scripts/install-deps.sh)")
 endif()
 
+# LAPACK (Debian's liblapack-dev, which libtorch-dev depends on; LibTorch links the same
+# liblapack.so.3): the banded least-squares solves of foot planting (src/motion/foot_planting.cpp).
+find_library(MOTIONSPACE_LAPACK_LIBRARY NAMES lapack)
+if(NOT MOTIONSPACE_LAPACK_LIBRARY)
+  message(FATAL_ERROR "LAPACK not found: install liblapack-dev (scripts/install-deps.sh)")
+endif()
+
 # stb_image_write (PNG output) and OSMesa (headless OpenGL) for rendering.
 pkg_check_modules(MOTIONSPACE_STB REQUIRED IMPORTED_TARGET stb)
 set(MOTIONSPACE_RENDER_LIBS PkgConfig::MOTIONSPACE_STB)

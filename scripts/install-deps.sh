@@ -6,6 +6,7 @@ packages=(
   build-essential cmake ninja-build pkg-config
   libtorch-dev libopenblas0-pthread          # LibTorch 1.13 (CPU) on OpenBLAS, ~4x faster than reference BLAS
   libdnnl-dev                                # oneDNN (the one LibTorch links): the model's matrix products (src/model/linear.cpp)
+  liblapack-dev                              # LAPACK (the one LibTorch links): banded least squares of foot planting
   libgloo-dev                                # Gloo's headers for LibTorch's c10d process group (distributed training)
   libopenblas0-openmp                        # OpenBLAS on LibTorch's OpenMP pool: the executables load it (cmake/MotionspaceDependencies.cmake)
   libcli11-dev nlohmann-json3-dev libzip-dev zlib1g-dev libfmt-dev libspdlog-dev

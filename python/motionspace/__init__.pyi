@@ -65,7 +65,7 @@ class MotionSpace:
                prior: str = "fitted", plant_feet: bool = False) -> Motion:
         """z from the run's fitted prior ("fitted": new runs sample their aggregate posterior), one training motion's posterior with its body ("posterior"), the Gaussian mixture over the training mu ("mixture") or N(0, I) ("standard"); with `out`, also written (npz + glb per motion; paths in "files")."""
     def plant_feet(self, motion: Motion, floor_y: Optional[float] = None) -> Motion:
-        """The motion with gamma re-derived so the supporting foot does not slide and touches the floor (docs/plausibility.md)."""
+        """The motion with its root (gamma) and legs' rotations re-fitted so stance feet neither slide nor float (docs/plausibility.md)."""
     def interpolate(self, data: PathOrDataset, source: Union[int, str], target: Union[int, str], steps: int = 7,
                     out: Optional[str] = None) -> Motion:
         """Motion dict of `steps` motions and k [steps]."""
@@ -77,10 +77,12 @@ class MotionSpace:
     def encode_sequence(self, recording: Union[PathOrDataset, Dict[str, Any]], motion: int = 0, threshold: float = 0.8,
                         partial_iterations: int = 150, cut: str = "best") -> Dict[str, Any]:
         """A whole recording as consecutive latent cycles: the SEQ dict z [C,Z], betas, boundaries [C+1], offsets [C,3], kind [C], labels, fps (docs/long-motions.md)."""
-    def decode_sequence(self, sequence: Union[str, Dict[str, Any]], blend: float = 0.3, out: Optional[str] = None) -> Dict[str, Any]:
-        """One continuous motion of a SEQ dict or path: poses [T,24,3], trans [T,3], betas, fps."""
+    def decode_sequence(self, sequence: Union[str, Dict[str, Any]], blend: float = 0.3, plant_feet: bool = False,
+                        out: Optional[str] = None) -> Dict[str, Any]:
+        """One continuous motion of a SEQ dict or path: poses [T,24,3], trans [T,3], betas, fps (plant_feet: as --plant-feet)."""
     def generate(self, plan: str, data: Optional[PathOrDataset] = None, transition_cycles: int = 1, fps: float = 30.0, seed: int = 0,
-                 betas: Optional[torch.Tensor] = None, blend: float = 0.3, out: Optional[str] = None) -> Dict[str, Any]:
+                 betas: Optional[torch.Tensor] = None, blend: float = 0.3, plant_feet: bool = False,
+                 out: Optional[str] = None) -> Dict[str, Any]:
         """{"sequence": SEQ dict, "motion": poses/trans/betas/fps} of a plan "walk:3,walk-turn-left:1,run:4"."""
     def complete_sequence(self, scans: Optional[Union[str, PathLike, Sequence[Union[torch.Tensor, str, PathLike]]]] = None,
                           markers: Optional[Union[torch.Tensor, str, PathLike]] = None,

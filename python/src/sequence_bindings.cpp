@@ -84,9 +84,10 @@ py::dict encode_sequence_of(MotionSpace& s, const py::object& recording, int64_t
   return sequence_dict(sequence);
 }
 
-py::dict decode_sequence_of(MotionSpace& s, const py::object& seq, double blend, const py::object& out) {
+py::dict decode_sequence_of(MotionSpace& s, const py::object& seq, double blend, bool plant, const py::object& out) {
   SequenceDecodingOptions o;
   o.blend_seconds = blend;
+  o.plant_feet = plant;
   const LatentSequence sequence = sequence_from(seq);
   if (sequence.z.size(1) != s.latent_dim())
     throw py::value_error("decode_sequence: z: expected dim " + std::to_string(s.latent_dim()) + ", got " + std::to_string(sequence.z.size(1)));
@@ -96,7 +97,7 @@ py::dict decode_sequence_of(MotionSpace& s, const py::object& seq, double blend,
 }
 
 py::dict generate_of(MotionSpace& s, const std::string& plan_text, const py::object& data, int64_t transition_cycles, double fps, uint64_t seed,
-                     const py::object& betas, double blend, const py::object& out) {
+                     const py::object& betas, double blend, bool plant, const py::object& out) {
   const auto plan = SequencePlan::parse(plan_text);
   AnchoredDataset labelled = data.is_none() ? split_by_source(load_anchored_or_raw(read_training_data_record(s.run_dir), *s.body, static_cast<int>(s.num_anchors())),
                                                               s.trained.config, *s.body).first
@@ -109,6 +110,7 @@ py::dict generate_of(MotionSpace& s, const std::string& plan_text, const py::obj
   const auto sequence = plan_sequence(*s.trained.model, plan, group_latents(mu, labelled.labels), betas_for(s, betas, 1)[0], g);
   SequenceDecodingOptions o;
   o.blend_seconds = blend;
+  o.plant_feet = plant;
   const RawMotion m = decode_sequence(*s.trained.model, *s.body, sequence, o);
   if (!out.is_none()) {
     const std::string dir = py::str(out).cast<std::string>();
@@ -170,17 +172,20 @@ kept), each encoded to μ. `cut`: the templates that cut it, "best" (of the left
 right-foot-first and both, by how well the space reconstructs the full cycles), "both", "left" or
 "right". Returns the SEQ dict: z [C,Z], betas, boundaries [C+1] (frames),
 offsets [C,3] (heading, x, z), kind [C] (0 full, 1 leading, 2 trailing partial), labels, fps.)doc")
-      .def("decode_sequence", &decode_sequence_of, py::arg("sequence"), py::arg("blend") = SequenceDecodingOptions{}.blend_seconds, py::arg("out") = py::none(), R"doc(
+      .def("decode_sequence", &decode_sequence_of, py::arg("sequence"), py::arg("blend") = SequenceDecodingOptions{}.blend_seconds,
+           py::arg("plant_feet") = SequenceDecodingOptions{}.plant_feet, py::arg("out") = py::none(), R"doc(
 Decodes a SEQ dict or path into one continuous motion at its frame rate, as `motionspace
 decode-sequence`: poses [T,24,3], trans [T,3], betas, fps. The poses are blended over `blend`
-seconds either side of each boundary. With `out`, writes OUT/sequence.npz (AMASS-style) and .glb.)doc")
+seconds either side of each boundary; plant_feet=True as `--plant-feet` (the root and the legs
+re-fitted so that stance feet do not slide). With `out`, writes OUT/sequence.npz (AMASS-style) and .glb.)doc")
       .def("generate", &generate_of, py::arg("plan"), py::arg("data") = py::none(), py::arg("transition_cycles") = SequenceGenerationOptions{}.transition_cycles,
            py::arg("fps") = SequenceGenerationOptions{}.fps, py::arg("seed") = SequenceGenerationOptions{}.seed, py::arg("betas") = py::none(),
-           py::arg("blend") = SequenceDecodingOptions{}.blend_seconds,
+           py::arg("blend") = SequenceDecodingOptions{}.blend_seconds, py::arg("plant_feet") = SequenceDecodingOptions{}.plant_feet,
            py::arg("out") = py::none(), R"doc(
 One continuous motion from a plan "walk:3,walk-turn-left:1,run:4", as `motionspace generate`:
 contents are the per-cycle labels of `data` (default: the run's training split), counts are
-cycles, `transition_cycles` cycles between two contents interpolate z. Returns {"sequence": SEQ
+cycles, `transition_cycles` cycles between two contents interpolate z; plant_feet as in
+decode_sequence. Returns {"sequence": SEQ
 dict, "motion": poses/trans/betas/fps}; with `out`, writes OUT/motion.npz, .glb and sequence.npz.)doc")
       .def("complete_sequence", &complete_sequence_of, py::arg("scans") = py::none(), py::arg("markers") = py::none(), py::arg("marker_vertices") = py::none(),
            py::arg("times") = py::none(), py::arg("train_data") = py::none(), py::arg("candidates") = 32,

@@ -99,14 +99,16 @@ py::dict decode(MotionSpace& s, const torch::Tensor& z, const py::object& betas)
   return motion_dict(s.trained.model->decode(z.to(s.device), b), b);
 }
 
-/// `plant_feet` on a motion dict: the same dict with the planted gamma.
+/// `plant_feet` on a motion dict: the same dict with the planted theta and gamma.
 py::dict planted(MotionSpace& s, const py::dict& motion, const py::object& floor_y) {
   const DecodedMotion m = motion_from(motion);
   if (!motion.contains("betas")) throw py::value_error("plant_feet: motion: missing key 'betas'");
   FootPlantingOptions o;
   if (!floor_y.is_none()) o.floor_y = floor_y.cast<double>();
   py::dict out(motion);
-  out["gamma"] = plant_feet(*s.body, m.theta, m.gamma, m.tau, motion["betas"].cast<torch::Tensor>(), o);
+  const DecodedMotion p = plant_feet(*s.body, m, motion["betas"].cast<torch::Tensor>(), o);
+  out["theta"] = p.theta;
+  out["gamma"] = p.gamma;
   return out;
 }
 
@@ -411,8 +413,9 @@ D(z, β): a motion dict theta [S,N,J,6], gamma [S,N,3], tau [S,N], betas [S,NB];
           "dict with z [S,Z]; with `out`, written as `motionspace sample` writes it; "
           "plant_feet=True as `sample --plant-feet` (see plant_feet).")
       .def("plant_feet", &planted, py::arg("motion"), py::arg("floor_y") = py::none(),
-           "The motion dict with gamma re-derived so that the foot carrying the body does not slide and touches the floor "
-           "(each motion's own, or floor_y); poses and timestamps kept. A post-process (docs/plausibility.md).")
+           "The motion dict with its root translation (gamma) and its hips', knees' and ankles' rotations re-fitted so that "
+           "stance feet do not slide and touch the floor (each motion's own, or floor_y); the other joints and the timestamps "
+           "kept. A post-process (docs/plausibility.md).")
       .def(
           "interpolate",
           [](MotionSpace& s, const py::object& data, const py::object& source, const py::object& target, int64_t steps, const py::object& out) {

@@ -43,6 +43,16 @@ def test_encode_decode_sequence_matches_the_cli(tmp_path, run_dir, long_walk):
     hard = space.sequence_continuity(space.decode_sequence(seq, blend=0.0), seq["boundaries"])
     assert continuity["boundaries"] == len(seq["boundaries"]) - 2
     assert continuity["velocity_jump_boundary"] < hard["velocity_jump_boundary"]
+    # Planted frame by frame, as --plant-feet: only the legs' joints and the root translation move,
+    # and the recorded path is kept (within a few centimetres).
+    planted = space.decode_sequence(seq, plant_feet=True)
+    legs = [1, 2, 4, 5, 7, 8]
+    others = [j for j in range(24) if j not in legs]
+    torch.testing.assert_close(planted["poses"][:, others], motion["poses"][:, others])
+    assert not torch.equal(planted["poses"][:, legs], motion["poses"][:, legs])
+    assert float((planted["trans"] - motion["trans"]).abs().max()) < 0.1
+    run_cli("decode-sequence", "--model", run_dir, "--seq", tmp_path / "seq.npz", "--plant-feet", "--out", tmp_path / "cli_planted")
+    np.testing.assert_allclose(np.load(tmp_path / "cli_planted/sequence.npz")["trans"], planted["trans"].numpy(), atol=1e-4)
 
 
 def test_generate_from_a_plan(tmp_path, run_dir):

@@ -87,10 +87,12 @@ def test_samples_come_from_the_fitted_prior_and_are_scored(run_dir, anchored_pat
     assert set(quality) == {"playback", "anchors", "floor_y"}
     assert quality["playback"]["skating_ratio"].shape == (48,)
     assert bool((quality["anchors"]["penetration_freq"] >= 0).all())
-    # Planting keeps the poses and timestamps, moves only gamma, and does not make feet slide more.
+    # Planting keeps the timestamps and all but the legs' rotations, moves gamma, and does not make feet slide more.
     planted = space.sample(64, seed=1, plant_feet=True)
-    assert torch.equal(planted["theta"], fitted["theta"]) and torch.equal(planted["tau"], fitted["tau"])
-    assert not torch.equal(planted["gamma"], fitted["gamma"])
+    legs = [1, 2, 4, 5, 7, 8]
+    others = [j for j in range(planted["theta"].shape[2]) if j not in legs]
+    assert torch.equal(planted["theta"][:, :, others], fitted["theta"][:, :, others]) and torch.equal(planted["tau"], fitted["tau"])
+    assert not torch.equal(planted["gamma"], fitted["gamma"]) and not torch.equal(planted["theta"], fitted["theta"])
     slip = lambda m: space.plausibility(m)["playback"]["slip_cm_s"].mean().item()  # noqa: E731
     assert slip(planted) < slip(fitted), (slip(planted), slip(fitted))
     with pytest.raises(ValueError, match="missing key 'gamma'"):

@@ -183,9 +183,8 @@ PlausibilityStudy study_plausibility(TrainedModel& trained, BodyModelImpl& body,
   const ModelSamples mixture = posterior ? model_samples(s, trained.prior.with_kind(LatentPriorKind::kMixture), betas, options.seed) : ModelSamples{};
   FootPlantingOptions planting;
   planting.floor_y = measures.floor_y;
-  auto planted = [&](DecodedMotion m, const torch::Tensor& b) {
-    m.gamma = plant_feet(body, m.theta, m.gamma, m.tau, b, planting);
-    return m;
+  auto planted = [&](const DecodedMotion& m, const torch::Tensor& b) {
+    return plant_feet(body, m, b, planting);
   };
   std::vector<std::tuple<std::string, DecodedMotion, torch::Tensor>> rows = {
       {"ground_truth", as_motion(data), data.betas},

@@ -399,6 +399,7 @@ void SequenceEncodingOptions::validate() const {
 void SequenceDecodingOptions::validate() const {
   if (!(blend_seconds >= 0) || !std::isfinite(blend_seconds)) throw std::invalid_argument("decode-sequence: blend_seconds must be >= 0");
   if (batch < 1) throw std::invalid_argument("decode-sequence: batch must be >= 1");
+  if (!(follow_seconds >= 0) || !std::isfinite(follow_seconds)) throw std::invalid_argument("decode-sequence: follow_seconds must be >= 0");
 }
 
 void SequenceGenerationOptions::validate() const {
@@ -601,7 +602,10 @@ RawMotion decode_sequence(CvaeImpl& model, BodyModelImpl& body, const LatentSequ
   out.betas = s.betas.to(torch::kCPU);
   out.source = s.source;
   out.label = "sequence";
-  return out;
+  if (!options.plant_feet) return out;
+  FootPlantingOptions planting;
+  planting.follow_seconds = s.chained ? 0.0 : options.follow_seconds;
+  return plant_feet(body, out, planting);
 }
 
 SequencePlan SequencePlan::parse(const std::string& text) {

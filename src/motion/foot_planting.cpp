@@ -1,30 +1,269 @@
 #include "motionspace/motion/foot_planting.h"
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include "motionspace/body/body_model.h"
 #include "motionspace/geometry/rotation.h"
 
+// LAPACK's banded Cholesky solver (the liblapack.so.3 LibTorch itself links).
+extern "C" void dpbsv_(const char* uplo, const int* n, const int* kd, const int* nrhs, double* ab, const int* ldab, double* b, const int* ldb, int* info);
+
 namespace motionspace {
 namespace {
 
-/// Values given at the marked anchors, linearly interpolated in time to the others (held constant
-/// before the first and after the last mark; zero for a motion without marks).
-/// @param[in] value [B,N] @param[in] marked [B,N] bool @param[in] tau [B,N] @return [B,N]
-torch::Tensor interpolate_from_marks(const torch::Tensor& value, const torch::Tensor& marked, const torch::Tensor& tau) {
-  const int64_t N = value.size(1);
-  auto index = torch::arange(N, torch::TensorOptions().dtype(torch::kLong).device(value.device())).unsqueeze(0).expand_as(marked);
-  // The nearest marked anchor at or before each anchor, and at or after it (−1 / N when none).
-  auto before = std::get<0>(torch::where(marked, index, torch::full_like(index, -1)).cummax(1));
-  auto after = std::get<0>(torch::where(marked, index, torch::full_like(index, N)).flip({1}).cummin(1)).flip({1});
-  auto has_before = before >= 0, has_after = after < N;
-  auto b = torch::where(has_before, before, torch::where(has_after, after, torch::zeros_like(after)));
-  auto a = torch::where(has_after, after, b);
-  auto v_b = value.gather(1, b), v_a = value.gather(1, a), t_b = tau.gather(1, b), t_a = tau.gather(1, a);
-  auto w = ((tau - t_b) / (t_a - t_b).clamp_min(1e-9)).clamp(0.0, 1.0);
-  auto out = v_b + (v_a - v_b) * w;
-  return torch::where(has_before | has_after, out, torch::zeros_like(out));
+/// Normal equations of B least-squares problems Σ_r w_r (c_r·x − t_r)² whose rows each touch at
+/// most three consecutive unknowns x_i ∈ R^K: a symmetric matrix of bandwidth 2 and its right-hand side.
+struct BandedSystem {
+  torch::Tensor diagonal;  ///< [B,N] A(i, i)
+  torch::Tensor below1;    ///< [B,N−1] A(i + 1, i)
+  torch::Tensor below2;    ///< [B,N−2] A(i + 2, i)
+  torch::Tensor rhs;       ///< [B,N,K]
+
+  BandedSystem(int64_t B, int64_t N, int64_t K, const torch::TensorOptions& options)
+      : diagonal(torch::zeros({B, N}, options)), below1(torch::zeros({B, N - 1}, options)), below2(torch::zeros({B, std::max<int64_t>(N - 2, 0)}, options)),
+        rhs(torch::zeros({B, N, K}, options)) {}
+};
+
+/// x [...,M] with `before` zeros in front of its last dimension and `after` behind.
+torch::Tensor shifted(const torch::Tensor& x, int64_t before, int64_t after) { return torch::constant_pad_nd(x, {before, after}); }
+
+/// Rows w_i (x_i − t_i)². @param[in] w [B,N] @param[in] t [B,N,K]
+void add_value_rows(BandedSystem& s, const torch::Tensor& w, const torch::Tensor& t) {
+  s.diagonal += w;
+  s.rhs += w.unsqueeze(-1) * t;
+}
+
+/// Rows w_i (x_{i+1} − x_i − t_i)². @param[in] w [B,N−1] @param[in] t [B,N−1,K]
+void add_step_rows(BandedSystem& s, const torch::Tensor& w, const torch::Tensor& t) {
+  s.diagonal += shifted(w, 0, 1) + shifted(w, 1, 0);
+  s.below1 -= w;
+  auto wt = (w.unsqueeze(-1) * t).transpose(1, 2);  // [B,K,N−1]
+  s.rhs += (shifted(wt, 1, 0) - shifted(wt, 0, 1)).transpose(1, 2);
+}
+
+/// Rows w_i (a_i x_i − (a_i + b_i) x_{i+1} + b_i x_{i+2})²: a change of rate between two steps.
+/// @param[in] w [B,N−2] @param[in] a [B,N−2] @param[in] b [B,N−2]
+void add_rate_change_rows(BandedSystem& s, const torch::Tensor& w, const torch::Tensor& a, const torch::Tensor& b) {
+  const auto c = -(a + b);
+  s.diagonal += shifted(w * a * a, 0, 2) + shifted(w * c * c, 1, 1) + shifted(w * b * b, 2, 0);
+  s.below1 += shifted(w * a * c, 0, 1) + shifted(w * c * b, 1, 0);
+  s.below2 += w * a * b;
+}
+
+/// x [B,N,K] of the normal equations (symmetric positive definite), by LAPACK's dpbsv on the CPU.
+torch::Tensor solve(const BandedSystem& s) {
+  const int64_t B = s.diagonal.size(0), N = s.diagonal.size(1), K = s.rhs.size(2);
+  const auto cpu = torch::TensorOptions().dtype(torch::kDouble);
+  // Lower band storage, column-major: column j holds A(j, j), A(j + 1, j), A(j + 2, j).
+  auto ab = torch::zeros({B, N, 3}, cpu);
+  ab.select(2, 0).copy_(s.diagonal);
+  ab.select(2, 1).narrow(1, 0, N - 1).copy_(s.below1);
+  if (N > 2) ab.select(2, 2).narrow(1, 0, N - 2).copy_(s.below2);
+  auto x = s.rhs.to(torch::kCPU, torch::kDouble).transpose(1, 2).contiguous();  // [B,K,N]: column-major N × K
+  const int n = static_cast<int>(N), kd = 2, nrhs = static_cast<int>(K), ldab = 3, ldb = n;
+  for (int64_t m = 0; m < B; ++m) {
+    int info = 0;
+    dpbsv_("L", &n, &kd, &nrhs, ab[m].data_ptr<double>(), &ldab, x[m].data_ptr<double>(), &ldb, &info);
+    if (info != 0) throw std::runtime_error("foot planting: the least-squares system is singular (dpbsv info " + std::to_string(info) + ")");
+  }
+  return x.transpose(1, 2).to(s.rhs.options());
+}
+
+/// Time steps Δτ_i [B,N−1] of anchors at times τ [B,N].
+torch::Tensor time_steps(const torch::Tensor& tau) {
+  const int64_t N = tau.size(1);
+  return (tau.narrow(1, 1, N - 1) - tau.narrow(1, 0, N - 1)).clamp_min(1e-6);
+}
+
+/// Rows of one correction x [B,N,K], each an integral over time so that weights and time scales
+/// mean the same at any spacing of the anchors (100 per cycle, or a recording's frames):
+/// values ∫ w_v (x − t_v)² dt, steps ∫ w_s (ẋ − t_s/Δτ)² dt = w_s (Δx − t_s)²/Δτ, and a smoothing
+/// term T^p ∫ ẍ² dt with p = 2 for a correction fitted by its steps (rates), 4 by its values.
+struct CorrectionRows {
+  torch::Tensor value_weight, value;  ///< [B,N], [B,N,K]
+  torch::Tensor step_weight, step;    ///< [B,N−1], [B,N−1,K] (undefined: no step rows)
+};
+
+/// The least-squares correction x [B,N,K] of `rows` at anchors τ [B,N], smoothed over `seconds` (T).
+torch::Tensor smooth_correction(const CorrectionRows& rows, const torch::Tensor& tau, double seconds) {
+  const int64_t B = rows.value.size(0), N = rows.value.size(1);
+  const auto f64 = [](const torch::Tensor& x) { return x.to(torch::kDouble); };  // the normal equations square the rows' scales
+  BandedSystem s(B, N, rows.value.size(2), rows.value.options().dtype(torch::kDouble));
+  auto dt = time_steps(f64(tau));
+  add_value_rows(s, f64(rows.value_weight) * 0.5 * (shifted(dt, 0, 1) + shifted(dt, 1, 0)), f64(rows.value));
+  if (rows.step.defined()) add_step_rows(s, f64(rows.step_weight) / dt, f64(rows.step));
+  if (N > 2 && seconds > 0) {
+    auto before = dt.narrow(1, 0, N - 2), after = dt.narrow(1, 1, N - 2);
+    const double scale = std::pow(seconds, rows.step.defined() ? 2 : 4);
+    add_rate_change_rows(s, scale / (0.5 * (before + after)), 1.0 / before, 1.0 / after);  // ∫ ẍ² dt ≈ Σ (Δrate)² / Δτ̄
+  }
+  return solve(s).to(rows.value.scalar_type());
+}
+
+/// The vertical correction η [B,N] that puts a contact point on the floor at the anchors where it
+/// touches (weight 1) and keeps the decode elsewhere (`free_weight`).
+/// @param[in] lowest [B,N] height of the contact point @param[in] floor [B,1]
+torch::Tensor onto_floor(const torch::Tensor& lowest, const torch::Tensor& floor, const torch::Tensor& tau, double seconds, const FootPlantingOptions& o) {
+  auto on = (lowest < floor + o.contact_height).to(lowest.dtype());
+  CorrectionRows rows;
+  rows.value_weight = on + (1.0 - on) * o.free_weight;
+  rows.value = (on * (floor - lowest)).unsqueeze(-1);
+  return smooth_correction(rows, tau, seconds).squeeze(-1);
+}
+
+/// What planting needs of a set of foot vertices: at each anchor the height of the lowest one, and
+/// how far that vertex slides horizontally (x, z) to the next anchor.
+struct FootTrack {
+  torch::Tensor lowest;  ///< [B,N]
+  torch::Tensor slide;   ///< [B,N−1,2]
+};
+
+/// The track of foot vertices [B,N,K,3].
+FootTrack track(const torch::Tensor& feet) {
+  const int64_t N = feet.size(1);
+  auto [lowest, vertex] = feet.select(3, 1).min(2);                                        // [B,N]
+  auto k = vertex.narrow(1, 0, N - 1).unsqueeze(-1).unsqueeze(-1).expand({-1, -1, 1, 3});
+  auto slide = (feet.narrow(1, 1, N - 1).gather(2, k) - feet.narrow(1, 0, N - 1).gather(2, k)).squeeze(2);  // [B,N−1,3]
+  return {lowest, torch::stack({slide.select(2, 0), slide.select(2, 2)}, 2)};
+}
+
+/// A root-relative track moved by the root translation γ [B,N,3].
+FootTrack in_world(const FootTrack& rel, const torch::Tensor& gamma) {
+  const int64_t N = gamma.size(1);
+  auto step = gamma.narrow(1, 1, N - 1) - gamma.narrow(1, 0, N - 1);
+  return {rel.lowest + gamma.select(2, 1), rel.slide + torch::stack({step.select(2, 0), step.select(2, 2)}, 2)};
+}
+
+/// The track of two feet together: at each anchor, the lower one's.
+FootTrack lower_of(const FootTrack& a, const FootTrack& b) {
+  const int64_t N = a.lowest.size(1);
+  auto a_lower = a.lowest <= b.lowest;
+  return {torch::where(a_lower, a.lowest, b.lowest), torch::where(a_lower.narrow(1, 0, N - 1).unsqueeze(-1), a.slide, b.slide)};
+}
+
+/// Steps whose two anchors touch: the lowest of `feet` within `contact_height` of the floor at both.
+/// @param[in] lowest [B,N] @param[in] floor [B,1] @return [B,N−1] bool
+torch::Tensor touching_steps(const torch::Tensor& lowest, const torch::Tensor& floor, const FootPlantingOptions& o) {
+  const int64_t N = lowest.size(1);
+  auto touching = lowest < floor + o.contact_height;
+  return touching.narrow(1, 0, N - 1) & touching.narrow(1, 1, N - 1);
+}
+
+/// Puts the x and z of `horizontal` [B,N,2] and `vertical` [B,N] together as [B,N,3].
+torch::Tensor xyz(const torch::Tensor& horizontal, const torch::Tensor& vertical) {
+  return torch::stack({horizontal.select(2, 0), vertical, horizontal.select(2, 1)}, 2);
+}
+
+/// The root's correction [B,N,3] (stage 1) from the track of both feet in the world.
+torch::Tensor root_correction(const FootTrack& feet, const torch::Tensor& floor, const torch::Tensor& tau, const FootPlantingOptions& o) {
+  const int64_t B = feet.lowest.size(0), N = feet.lowest.size(1);
+  auto eta = onto_floor(feet.lowest, floor, tau, o.height_seconds, o);                     // [B,N]
+  auto planted = touching_steps(feet.lowest + eta, floor, o).to(eta.dtype());            // [B,N−1]
+  CorrectionRows rows;
+  rows.step_weight = torch::ones_like(planted);  // held or decoded, every step counts alike
+  rows.step = -planted.unsqueeze(-1) * feet.slide;
+  const double follow = o.follow_seconds;
+  rows.value_weight = torch::full({B, N}, follow > 0 ? 1.0 / (follow * follow) : 0.0, eta.options());  // the decoded path, beyond `follow_seconds`
+  if (follow <= 0) rows.value_weight.select(1, 0).fill_(1.0);                                        // or only its first anchor
+  rows.value = torch::zeros({B, N, 2}, eta.options());
+  return xyz(smooth_correction(rows, tau, o.root_seconds), eta);
+}
+
+/// One foot's horizontal correction [B,N,3] (stage 2; y = 0: heights are the root's, and a foot
+/// pulled to the floor by its leg pops at every landing): over its stance steps — both anchors
+/// within `contact_height` of the floor and slower than `stance_speed`, so that a swing passing
+/// low is not stopped — its contact vertex held in place; elsewhere the correction released to
+/// zero (`foot_release_seconds`). @param[in] foot the foot's track in the world
+torch::Tensor foot_correction(const FootTrack& foot, const torch::Tensor& floor, const torch::Tensor& tau, const FootPlantingOptions& o) {
+  const int64_t B = foot.lowest.size(0), N = foot.lowest.size(1);
+  auto stance = touching_steps(foot.lowest, floor, o) & (foot.slide.norm(2, -1) < o.stance_speed * time_steps(tau));
+  auto planted = stance.to(foot.lowest.dtype());
+  auto on = (shifted(planted, 0, 1) + shifted(planted, 1, 0)).clamp_max(1.0);            // [B,N] anchors of stance steps
+  CorrectionRows rows;
+  rows.step_weight = planted;
+  rows.step = -planted.unsqueeze(-1) * foot.slide;
+  rows.value_weight = on * o.free_weight + (1.0 - on) / (o.foot_release_seconds * o.foot_release_seconds);
+  rows.value = torch::zeros({B, N, 2}, planted.options());
+  return xyz(smooth_correction(rows, tau, o.foot_seconds), torch::zeros_like(foot.lowest));
+}
+
+/// SMPL joints of one leg; the hip's parent is the pelvis (joint 0).
+struct Leg {
+  int64_t hip, knee, ankle;
+  FootSide side;
+};
+constexpr Leg kLegs[] = {{1, 4, 7, FootSide::kLeft}, {2, 5, 8, FootSide::kRight}};
+
+/// Two-bone inverse kinematics: new local rotations of a leg's hip, knee and ankle so that the
+/// ankle moves by `offset` (as far as the leg reaches), the knee stays in the plane of the hip, the
+/// target and its old position, and the foot keeps its world orientation.
+/// @param[in,out] R [B,N,J,3,3] local rotations @param[in] G [B,N,J,3,3] global rotations
+/// @param[in] P [B,N,J,3] joint positions @param[in] offset [B,N,3]
+void reach(torch::Tensor& R, const torch::Tensor& G, const torch::Tensor& P, const torch::Tensor& offset, const Leg& leg) {
+  auto joint = [](const torch::Tensor& x, int64_t j) { return x.select(2, j); };
+  auto dot = [](const torch::Tensor& a, const torch::Tensor& b) { return (a * b).sum(-1, true); };
+  auto H = joint(P, leg.hip), K = joint(P, leg.knee), A = joint(P, leg.ankle);
+  auto l1 = (K - H).norm(2, -1, true), l2 = (A - K).norm(2, -1, true);
+  auto v = A + offset - H;
+  auto u = v / v.norm(2, -1, true).clamp_min(1e-9);
+  auto d = torch::max(torch::min(v.norm(2, -1, true), 0.9999 * (l1 + l2)), (l1 - l2).abs() + 1e-4);
+  // The knee's new place in the plane of u and the old knee's direction away from u; a leg held
+  // straight has none, and takes the thigh's forward axis (SMPL: z) instead of numerical noise.
+  auto forward = joint(G, leg.hip).select(-1, 2);
+  auto across = (K - H) - dot(K - H, u) * u + 1e-3 * (forward - dot(forward, u) * u);
+  auto w = across / across.norm(2, -1, true).clamp_min(1e-9);
+  auto along = (l1 * l1 - l2 * l2 + d * d) / (2.0 * d);
+  auto K_new = H + along * u + torch::sqrt((l1 * l1 - along * along).clamp_min(0.0)) * w;
+  auto A_new = H + d * u;
+  auto thigh = rotation_between(K - H, K_new - H);                                                         // [B,N,3,3]
+  auto shin = rotation_between(torch::matmul(thigh, (A - K).unsqueeze(-1)).squeeze(-1), A_new - K_new);
+  auto G_hip = torch::matmul(thigh, joint(G, leg.hip));
+  auto G_knee = torch::matmul(shin, torch::matmul(thigh, joint(G, leg.knee)));
+  joint(R, leg.hip).copy_(torch::matmul(joint(G, 0).transpose(-1, -2), G_hip));
+  joint(R, leg.knee).copy_(torch::matmul(G_hip.transpose(-1, -2), G_knee));
+  joint(R, leg.ankle).copy_(torch::matmul(G_knee.transpose(-1, -2), joint(G, leg.ankle)));
+}
+
+/// Whether `parents` chain pelvis → hip → knee → ankle as SMPL does (legs can be bent by `reach`).
+bool has_smpl_legs(const std::vector<int64_t>& parents) {
+  for (const auto& leg : kLegs)
+    if (static_cast<int64_t>(parents.size()) <= leg.ankle || parents[leg.hip] != 0 || parents[leg.knee] != leg.hip || parents[leg.ankle] != leg.knee) return false;
+  return true;
+}
+
+constexpr int64_t kAnchorsPerChunk = 4096;  // anchors posed at once: a long recording's foot vertices need not be held all at once
+
+/// The root-relative tracks of the left and right foot of B bodies in N poses, posed in chunks of
+/// anchors that overlap by one (the slide of a chunk's last anchor needs the next chunk's first).
+/// @param[in] betas [B,NB] @param[in] R [B,N,J,3,3]
+std::pair<FootTrack, FootTrack> foot_tracks(BodyModelImpl& body, const torch::Tensor& betas, const torch::Tensor& R) {
+  const int64_t B = R.size(0), N = R.size(1);
+  const auto left = foot_vertex_ids(body, FootSide::kLeft), right = foot_vertex_ids(body, FootSide::kRight);
+  const auto ids = torch::cat({left, right});
+  std::vector<torch::Tensor> lowest[2], slide[2];
+  for (int64_t from = 0;; from += kAnchorsPerChunk) {  // N ≥ 2: the last chunk holds at least two anchors
+    const int64_t n = std::min(kAnchorsPerChunk + 1, N - from);
+    auto feet = body.forward_sequences(betas, R.narrow(1, from, n), torch::zeros({B, n, 3}, R.options()), ids).vertices;  // [B,n,K,3]
+    const FootTrack side[2] = {track(feet.narrow(2, 0, left.size(0))), track(feet.narrow(2, left.size(0), right.size(0)))};
+    const bool last = from + n == N;
+    for (int s = 0; s < 2; ++s) {
+      lowest[s].push_back(last ? side[s].lowest : side[s].lowest.narrow(1, 0, n - 1));
+      slide[s].push_back(side[s].slide);
+    }
+    if (last) break;
+  }
+  return {{torch::cat(lowest[0], 1), torch::cat(slide[0], 1)}, {torch::cat(lowest[1], 1), torch::cat(slide[1], 1)}};
+}
+
+/// The motion's floor [B,1]: the given one, or its own (10th percentile of the lowest foot vertex).
+torch::Tensor motion_floor(const torch::Tensor& lowest, const FootPlantingOptions& o) {
+  auto own = torch::quantile(lowest, 0.1, 1, /*keepdim=*/true);
+  return std::isnan(o.floor_y) ? own : torch::full_like(own, o.floor_y);
 }
 
 }  // namespace
@@ -32,6 +271,12 @@ torch::Tensor interpolate_from_marks(const torch::Tensor& value, const torch::Te
 void FootPlantingOptions::validate() const {
   if (!(contact_height > 0 && contact_height < 1)) throw std::invalid_argument("foot planting: contact_height must be in (0, 1) m");
   if (std::isinf(floor_y)) throw std::invalid_argument("foot planting: floor_y must be finite (or NaN for each motion's own floor)");
+  for (const double seconds : {root_seconds, height_seconds, foot_seconds, follow_seconds})
+    if (!(seconds >= 0 && std::isfinite(seconds)))
+      throw std::invalid_argument("foot planting: root_seconds, height_seconds, foot_seconds and follow_seconds must be finite and >= 0");
+  if (!(foot_release_seconds > 0 && std::isfinite(foot_release_seconds))) throw std::invalid_argument("foot planting: foot_release_seconds must be positive");
+  if (!(stance_speed > 0)) throw std::invalid_argument("foot planting: stance_speed must be positive");
+  if (!(free_weight > 0 && std::isfinite(free_weight))) throw std::invalid_argument("foot planting: free_weight must be positive");
 }
 
 torch::Tensor planted_translation(const torch::Tensor& feet, const torch::Tensor& gamma, const torch::Tensor& tau,
@@ -41,38 +286,54 @@ torch::Tensor planted_translation(const torch::Tensor& feet, const torch::Tensor
                   feet.size(1) == gamma.size(1) && tau.sizes() == gamma.sizes().slice(0, 2) && feet.size(1) >= 2,
               "planted_translation: expected feet [B,N,K,3], gamma [B,N,3], tau [B,N] with N >= 2, got ", feet.sizes(), ", ", gamma.sizes(),
               ", ", tau.sizes());
-  const int64_t N = feet.size(1);
-  // 1. The contact vertex of every anchor and whether it touches the motion's floor.
-  auto [lowest_rel, contact_vertex] = feet.select(3, 1).min(2);                           // [B,N] root-relative
-  auto lowest = lowest_rel + gamma.select(2, 1);                                           // [B,N] world
-  auto own_floor = torch::quantile(lowest, 0.1, 1, /*keepdim=*/true);                      // [B,1]
-  auto contact = lowest < own_floor + o.contact_height;                                    // [B,N]
-  // 2. Vertical: the contact vertex on the floor where it touches, the offset interpolated between.
-  auto floor = std::isnan(o.floor_y) ? own_floor : torch::full_like(own_floor, o.floor_y);
-  auto height = gamma.select(2, 1) + interpolate_from_marks(floor - lowest, contact, tau.to(gamma.dtype()));  // [B,N]
-  // 3. Horizontal: over a step in contact at both ends — on the corrected heights, so that a foot
-  //    brought down to the floor is also held there — the contact vertex stays put.
-  auto touching = lowest_rel + height < floor + o.contact_height;
-  auto k = contact_vertex.narrow(1, 0, N - 1).unsqueeze(-1).unsqueeze(-1).expand({-1, -1, 1, 3});
-  auto now = feet.narrow(1, 0, N - 1).gather(2, k).squeeze(2), next = feet.narrow(1, 1, N - 1).gather(2, k).squeeze(2);  // [B,N-1,3]
-  auto decoded_step = gamma.narrow(1, 1, N - 1) - gamma.narrow(1, 0, N - 1);
-  auto planted = (touching.narrow(1, 0, N - 1) & touching.narrow(1, 1, N - 1)).unsqueeze(-1);
-  auto step = torch::where(planted, now - next, decoded_step);
-  auto out = torch::cat({gamma.narrow(1, 0, 1), gamma.narrow(1, 0, 1) + step.cumsum(1)}, 1);
-  out.select(2, 1).copy_(height);
-  return out;
+  const auto feet_world = in_world(track(feet), gamma);
+  return gamma + root_correction(feet_world, motion_floor(feet_world.lowest, o), tau.to(gamma.dtype()), o);
 }
 
-torch::Tensor plant_feet(BodyModelImpl& body, const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& tau,
-                         const torch::Tensor& betas, const FootPlantingOptions& o) {
-  TORCH_CHECK(theta.dim() == 4 && theta.size(3) == 6 && gamma.dim() == 3 && betas.dim() == 2 && betas.size(0) == theta.size(0),
-              "plant_feet: expected theta [B,N,J,6], gamma [B,N,3], betas [B,NB], got ", theta.sizes(), ", ", gamma.sizes(), ", ", betas.sizes());
+DecodedMotion plant_feet(BodyModelImpl& body, const DecodedMotion& m, const torch::Tensor& betas, const FootPlantingOptions& o) {
+  const auto &theta = m.theta, &gamma = m.gamma, &tau = m.tau;
+  TORCH_CHECK(theta.dim() == 4 && theta.size(3) == 6 && theta.size(1) >= 2 && gamma.dim() == 3 && betas.dim() == 2 && betas.size(0) == theta.size(0),
+              "plant_feet: expected theta [B,N,J,6] with N >= 2, gamma [B,N,3], betas [B,NB], got ", theta.sizes(), ", ", gamma.sizes(), ", ", betas.sizes());
+  o.validate();
   torch::NoGradGuard no_grad;
   const auto dev = body.device();
   auto R = rotation_6d_to_matrix(theta.to(dev, torch::kFloat));                           // [B,N,J,3,3]
-  auto zero = torch::zeros({theta.size(0), theta.size(1), 3}, R.options());
-  auto feet = body.forward_sequences(betas.to(dev, torch::kFloat), R, zero, foot_vertex_ids(body)).vertices;  // [B,N,K,3]
-  return planted_translation(feet, gamma.to(dev, torch::kFloat), tau.to(dev, torch::kFloat), o).to(gamma.device(), gamma.scalar_type());
+  auto b = betas.to(dev, torch::kFloat);
+  auto t = tau.to(dev, torch::kFloat);
+  // 1. The root: the decode's own feet, the contact point of each anchor held.
+  const auto [left, right] = foot_tracks(body, b, R);
+  auto g = gamma.to(dev, torch::kFloat);
+  const auto both = in_world(lower_of(left, right), g);
+  const auto floor = motion_floor(both.lowest, o);
+  g = g + root_correction(both, floor, t, o);
+  DecodedMotion out{theta, g.to(gamma.device(), gamma.scalar_type()), tau};
+  if (!o.legs || !has_smpl_legs(body.parents())) return out;
+  // 2. Each leg: its foot's residual sliding and height taken up by the hip, knee and ankle.
+  auto A = body.joint_transforms(b, R);                                                    // [B,N,J,4,4]
+  auto G = A.narrow(-2, 0, 3).narrow(-1, 0, 3);
+  auto J = body.rest_joints(b).unsqueeze(1);                                               // [B,1,J,3]
+  auto P = torch::matmul(G, J.unsqueeze(-1)).squeeze(-1) + A.narrow(-2, 0, 3).select(-1, 3);  // [B,N,J,3] root-relative
+  auto R_planted = R.clone();
+  for (const auto& leg : kLegs) reach(R_planted, G, P, foot_correction(in_world(leg.side == FootSide::kLeft ? left : right, g), floor, t, o), leg);
+  out.theta = theta.clone();
+  for (const auto& leg : kLegs)
+    for (const int64_t j : {leg.hip, leg.knee, leg.ankle}) out.theta.select(2, j).copy_(matrix_to_rotation_6d(R_planted.select(2, j)));
+  return out;
+}
+
+RawMotion plant_feet(BodyModelImpl& body, const RawMotion& m, const FootPlantingOptions& o) {
+  m.validate("plant_feet");
+  const int64_t T = m.num_frames();
+  auto R = axis_angle_to_matrix(m.poses.to(torch::kFloat));                                // [T,J,3,3]
+  const DecodedMotion frames{matrix_to_rotation_6d(R).unsqueeze(0), m.trans.to(torch::kFloat).unsqueeze(0),
+                             (torch::arange(T, torch::kFloat) / static_cast<float>(m.fps)).unsqueeze(0)};
+  const auto planted = plant_feet(body, frames, m.betas.to(torch::kFloat).reshape({1, -1}), o);
+  RawMotion out = m;
+  out.trans = planted.gamma[0].to(m.trans.scalar_type());
+  out.poses = m.poses.clone();
+  const auto legs = torch::tensor({1, 2, 4, 5, 7, 8}, torch::kLong);
+  out.poses.index_copy_(1, legs, matrix_to_axis_angle(rotation_6d_to_matrix(planted.theta[0].index_select(1, legs.to(planted.theta.device())))).to(torch::kCPU, m.poses.scalar_type()));
+  return out;
 }
 
 }  // namespace motionspace

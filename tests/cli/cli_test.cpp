@@ -181,12 +181,15 @@ TEST(Cli, TrainThenUseTheSpace) {
   EXPECT_NE(r.output.find("aggregate posterior of"), std::string::npos) << r.output;
   r = run("sample --model " + dir + "/run --count 2 --prior standard --no-glb --out " + dir + "/standard");
   ASSERT_EQ(r.code, 0) << r.output;
-  // --plant-feet changes only the root translation of the same samples.
+  // --plant-feet changes only the root translation and the legs of the same samples.
   r = run("sample --model " + dir + "/run --count 2 --prior standard --no-glb --plant-feet --out " + dir + "/planted");
   ASSERT_EQ(r.code, 0) << r.output;
   {
     auto plain = NpzFile::load(dir + "/standard/sample_000.npz"), planted = NpzFile::load(dir + "/planted/sample_000.npz");
-    EXPECT_TRUE(torch::equal(plain.tensor("poses"), planted.tensor("poses")));
+    const auto joints = [](const torch::Tensor& poses) { return poses.reshape({poses.size(0), -1, 3}); };
+    const auto legs = torch::tensor({1, 2, 4, 5, 7, 8}), others = torch::tensor({0, 3, 6, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 23});
+    EXPECT_TRUE(torch::allclose(joints(plain.tensor("poses")).index_select(1, others), joints(planted.tensor("poses")).index_select(1, others), 0, 1e-5));
+    EXPECT_FALSE(torch::equal(joints(plain.tensor("poses")).index_select(1, legs), joints(planted.tensor("poses")).index_select(1, legs)));
     EXPECT_FALSE(torch::equal(plain.tensor("trans"), planted.tensor("trans")));
   }
   r = run("encode --model " + dir + "/run --data " + dir + "/a.npz --out " + dir + "/codes.npz");

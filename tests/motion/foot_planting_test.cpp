@@ -2,9 +2,14 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <limits>
+
+#include "motionspace/analysis/motion_quality.h"
 #include "motionspace/body/body_model.h"
 #include "motionspace/data/motion_dataset.h"
 #include "motionspace/data/synthetic_locomotion.h"
+#include "motionspace/geometry/rotation.h"
 #include "test_util.h"
 
 namespace motionspace {
@@ -29,47 +34,167 @@ TEST(FootPlanting, ASlidingStanceFootIsHeldAndASunkOneLifted) {
   FootPlantingOptions o;
   o.floor_y = 0.0;
   auto planted = planted_translation(standing_foot(N), gamma, tau, o);
-  EXPECT_LT(test::max_abs_diff(planted.select(2, 2), torch::zeros({1, N})), 1e-6);
-  EXPECT_LT(test::max_abs_diff(planted.select(2, 1), torch::zeros({1, N})), 1e-6);
+  EXPECT_LT(test::max_abs_diff(planted.select(2, 2), torch::zeros({1, N})), 1e-5);
+  EXPECT_LT(test::max_abs_diff(planted.select(2, 1), torch::zeros({1, N})), 1e-5);
   EXPECT_LT(test::max_abs_diff(planted.select(2, 0), gamma.select(2, 0)), 1e-6);
   // Without a floor the motion's own is kept: only the sliding goes.
   auto own = planted_translation(standing_foot(N), gamma, tau);
-  EXPECT_LT(test::max_abs_diff(own.select(2, 1), gamma.select(2, 1)), 1e-6);
+  EXPECT_LT(test::max_abs_diff(own.select(2, 1), gamma.select(2, 1)), 1e-5);
 }
 
-TEST(FootPlanting, FlightKeepsTheDecodedStepAndTheArc) {
-  const int64_t N = 12;
-  auto tau = torch::linspace(0, 1.1, N).unsqueeze(0);
-  auto gamma = torch::zeros({1, N, 3});
-  gamma.select(2, 2).copy_(2.0 * tau[0]);  // 2 m/s
-  // Airborne (20 cm up) over anchors 4–7, with the foot fixed to the root.
-  for (int64_t i = 4; i <= 7; ++i) gamma[0][i][1] = 0.2;
-  auto planted = planted_translation(standing_foot(N), gamma, tau);
-  auto z = planted.select(2, 2)[0];
-  for (int64_t i = 4; i <= 8; ++i) EXPECT_NEAR((z[i] - z[i - 1]).item<double>(), 0.2, 1e-5) << "flight step " << i;
-  EXPECT_NEAR((z[2] - z[1]).item<double>(), 0.0, 1e-6);  // stance: held
-  EXPECT_LT(test::max_abs_diff(planted.select(2, 1), gamma.select(2, 1)), 1e-6);  // the arc, on its own floor
+/// A root running 2 m/s forward over N anchors 10 ms apart, airborne (20 cm up) over anchors
+/// [N/3, 2N/3), with the foot fixed to it: held in stance, it must change speed at take-off and landing.
+struct FlightCase {
+  static constexpr int64_t N = 180;
+  torch::Tensor tau = torch::arange(N, torch::kFloat).unsqueeze(0) * 0.01f;
+  torch::Tensor gamma = torch::zeros({1, N, 3});
+  FlightCase() {
+    gamma.select(2, 2).copy_(2.0 * tau[0]);
+    gamma.narrow(1, N / 3, N / 3).select(2, 1).fill_(0.2);
+  }
+  /// Steps of the planted root along z [N−1].
+  torch::Tensor steps(const FootPlantingOptions& o) const {
+    auto z = planted_translation(standing_foot(N), gamma, tau, o).select(2, 2)[0];
+    return z.narrow(0, 1, N - 1) - z.narrow(0, 0, N - 1);
+  }
+};
+
+TEST(FootPlanting, TheHardRuleHoldsStanceStepsAndKeepsFlightSteps) {
+  FlightCase c;
+  FootPlantingOptions hard;
+  hard.root_seconds = hard.height_seconds = 0;
+  auto dz = c.steps(hard);
+  for (int64_t i = c.N / 3; i <= 2 * c.N / 3 - 1; ++i) EXPECT_NEAR(dz[i - 1].item<double>(), 0.02, 1e-4) << "flight step " << i;
+  EXPECT_NEAR(dz.narrow(0, 0, c.N / 3 - 2).abs().max().item<double>(), 0.0, 1e-5);  // stance: held
+  auto planted = planted_translation(standing_foot(c.N), c.gamma, c.tau, hard);
+  EXPECT_LT(test::max_abs_diff(planted.select(2, 1), c.gamma.select(2, 1)), 1e-5);  // the arc, on its own floor
 }
 
-TEST(FootPlanting, PlantedDataStaysAsItIs) {
-  // The synthetic walks are built with planted feet: planting moves their root by millimetres.
+TEST(FootPlanting, TheRootChangesSpeedOverRootSecondsNotAtOnce) {
+  FlightCase c;
+  FootPlantingOptions hard, smooth;
+  hard.root_seconds = hard.height_seconds = 0;
+  auto change = [](const torch::Tensor& dz) { return (dz.narrow(0, 1, dz.size(0) - 1) - dz.narrow(0, 0, dz.size(0) - 1)).abs().max().item<double>(); };
+  auto hard_dz = c.steps(hard), smooth_dz = c.steps(smooth);
+  // The hard rule jumps from 0 to 2 m/s between two steps; over 0.1 s the largest change per step is far smaller.
+  EXPECT_NEAR(change(hard_dz), 0.02, 1e-4);
+  EXPECT_LT(change(smooth_dz), 0.25 * change(hard_dz));
+  // Away from take-off and landing (0.25 s) the stance is still held and the flight keeps its speed.
+  EXPECT_LT(smooth_dz.narrow(0, 0, c.N / 3 - 25).abs().max().item<double>(), 2e-3);
+  EXPECT_NEAR(smooth_dz[c.N / 2].item<double>(), 0.02, 2e-3);
+}
+
+/// Six synthetic walks, turns and side steps (built with planted feet), anchored.
+AnchoredDataset planted_walks(BodyModelImpl& body) {
   SyntheticOptions so;
   so.count = 6;
   so.seed = 4;
   so.actions = {"walk", "walk_turn_left", "side_step_left"};
+  return anchor_dataset(synthesize_locomotion(body, so), body);
+}
+
+/// The walks' root path stretched by `factor`: the stance feet slide.
+torch::Tensor stretched(const torch::Tensor& gamma, double factor = 1.5) {
+  auto start = gamma.narrow(1, 0, 1);
+  auto slid = gamma.clone();
+  for (int64_t axis : {0, 2}) slid.narrow(2, axis, 1).copy_(start.narrow(2, axis, 1) + factor * (gamma.narrow(2, axis, 1) - start.narrow(2, axis, 1)));
+  return slid;
+}
+
+TEST(FootPlanting, PlantedDataStaysAsItIs) {
   auto& body = *test::procedural_body();
-  auto data = anchor_dataset(synthesize_locomotion(body, so), body);
-  auto planted = plant_feet(body, data.theta, data.gamma, data.tau, data.betas);
+  const auto data = planted_walks(body);
+  auto planted = plant_feet(body, {data.theta, data.gamma, data.tau}, data.betas).gamma;
   ASSERT_EQ(planted.sizes(), data.gamma.sizes());
-  EXPECT_LT((planted - data.gamma).abs().max().item<double>(), 0.04);  // 2.8 cm: rolling contact sampled at anchors
-  // A decode that slides: the same walks with the root path stretched by half.
-  auto start = data.gamma.narrow(1, 0, 1);
-  auto slid = data.gamma.clone();
-  slid.narrow(2, 0, 1).copy_(start.narrow(2, 0, 1) + 1.5 * (data.gamma.narrow(2, 0, 1) - start.narrow(2, 0, 1)));
-  slid.narrow(2, 2, 1).copy_(start.narrow(2, 2, 1) + 1.5 * (data.gamma.narrow(2, 2, 1) - start.narrow(2, 2, 1)));
-  auto fixed = plant_feet(body, data.theta, slid, data.tau, data.betas);
-  EXPECT_LT((fixed - data.gamma).abs().max().item<double>(), 0.04);
+  EXPECT_LT((planted - data.gamma).abs().max().item<double>(), 0.04);  // rolling contact sampled at anchors
+  auto slid = stretched(data.gamma);
+  auto fixed = plant_feet(body, {data.theta, slid, data.tau}, data.betas).gamma;
+  EXPECT_LT((fixed - data.gamma).abs().max().item<double>(), 0.05);
   EXPECT_GT((slid - data.gamma).abs().max().item<double>(), 0.2);
+}
+
+TEST(FootPlanting, TheLegsTakeUpWhatTheRootLeavesAndNothingElseMoves) {
+  auto& body = *test::procedural_body();
+  const auto data = planted_walks(body);
+  const DecodedMotion slid{data.theta, stretched(data.gamma), data.tau};
+  FootPlantingOptions root_only;
+  root_only.legs = false;
+  const auto with_legs = plant_feet(body, slid, data.betas), without = plant_feet(body, slid, data.betas, root_only);
+  EXPECT_TRUE(torch::equal(without.theta, data.theta));
+  EXPECT_TRUE(torch::equal(with_legs.gamma, without.gamma));  // stage 2 leaves the root
+  // Only the hips, knees and ankles turn.
+  for (int64_t j = 0; j < data.theta.size(2); ++j) {
+    const bool leg = j == 1 || j == 2 || j == 4 || j == 5 || j == 7 || j == 8;
+    if (!leg) {
+      EXPECT_TRUE(torch::equal(with_legs.theta.select(2, j), data.theta.select(2, j))) << "joint " << j;
+    }
+  }
+  EXPECT_GT((with_legs.theta - data.theta).abs().max().item<double>(), 1e-4);
+  const auto slip = [&](const DecodedMotion& m) { return plausibility(body, m, data.betas).playback.slip_cm_s.mean().item<double>(); };
+  const auto jerk = [&](const DecodedMotion& m) { return plausibility(body, m, data.betas).playback.jerk.mean().item<double>(); };
+  const double slid_slip = slip(slid), root_slip = slip(without), legs_slip = slip(with_legs);
+  EXPECT_LT(root_slip, 0.5 * slid_slip) << root_slip << " vs " << slid_slip;
+  EXPECT_LT(legs_slip, root_slip) << legs_slip << " vs " << root_slip;
+  EXPECT_LT(jerk(with_legs), 1.3 * jerk(slid)) << "planting must not make the motion jerk";
+}
+
+TEST(FootPlanting, FollowingTheDecodedPathLeavesTheSlidingToTheLegs) {
+  auto& body = *test::procedural_body();
+  const auto data = planted_walks(body);
+  // A decode's root that wanders ±3 cm about the walks' path every 0.6 s: stance feet slide.
+  auto wander = 0.03 * torch::sin(data.tau * (2 * M_PI / 0.6));
+  const DecodedMotion slid{data.theta, data.gamma + torch::stack({wander, torch::zeros_like(wander), wander}, 2), data.tau};
+  FootPlantingOptions follow;
+  follow.follow_seconds = 0.2;
+  const auto free = plant_feet(body, slid, data.betas), followed = plant_feet(body, slid, data.betas, follow);
+  const auto off_path = [&](const DecodedMotion& m) { return (m.gamma - slid.gamma).narrow(2, 0, 1).abs().max().item<double>(); };
+  // Free, the root goes where the feet lead (the data's path); following, it stays nearer the
+  // decoded path, and the legs hold the feet where the root may not.
+  EXPECT_LT(off_path(followed), off_path(free));
+  FootPlantingOptions follow_root_only = follow;
+  follow_root_only.legs = false;
+  const auto slip = [&](const DecodedMotion& m) { return plausibility(body, m, data.betas).playback.slip_cm_s.mean().item<double>(); };
+  const double slid_slip = slip(slid), root_slip = slip(plant_feet(body, slid, data.betas, follow_root_only)), legs_slip = slip(followed);
+  EXPECT_LT(legs_slip, 0.25 * slid_slip) << legs_slip << " vs " << slid_slip;
+  EXPECT_LT(legs_slip, 0.5 * root_slip) << legs_slip << " vs " << root_slip;
+}
+
+TEST(FootPlanting, ARecordingIsPlantedFrameByFrame) {
+  auto& body = *test::procedural_body();
+  SyntheticOptions so;
+  so.count = 1;
+  so.seed = 7;
+  so.actions = {"walk"};
+  RawMotion walk = synthesize_locomotion(body, so).motions.at(0);
+  walk.trans = torch::cat({walk.trans.narrow(1, 0, 1) * 1.5, walk.trans.narrow(1, 1, 1), walk.trans.narrow(1, 2, 1) * 1.5}, 1);  // sliding
+  const RawMotion planted = plant_feet(body, walk);
+  ASSERT_EQ(planted.poses.sizes(), walk.poses.sizes());
+  for (int64_t j = 0; j < walk.poses.size(1); ++j) {
+    const bool leg = j == 1 || j == 2 || j == 4 || j == 5 || j == 7 || j == 8;
+    EXPECT_EQ(torch::equal(planted.poses.select(1, j), walk.poses.select(1, j)), !leg) << "joint " << j;
+  }
+  const auto slip = [&](const RawMotion& m) {
+    const int64_t T = m.num_frames();
+    const DecodedMotion frames{matrix_to_rotation_6d(axis_angle_to_matrix(m.poses.to(torch::kFloat))).unsqueeze(0), m.trans.to(torch::kFloat).unsqueeze(0),
+                               (torch::arange(T, torch::kFloat) / static_cast<float>(m.fps)).unsqueeze(0)};
+    return plausibility(body, frames, m.betas.to(torch::kFloat).reshape({1, -1})).anchors.slip_cm_s[0].item<double>();
+  };
+  EXPECT_LT(slip(planted), 0.25 * slip(walk)) << slip(planted) << " vs " << slip(walk);
+}
+
+TEST(FootPlanting, RejectsBadOptions) {
+  FootPlantingOptions o;
+  o.root_seconds = -1;
+  EXPECT_THROW(o.validate(), std::invalid_argument);
+  o = {};
+  o.height_seconds = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_THROW(o.validate(), std::invalid_argument);
+  o = {};
+  o.stance_speed = 0;
+  EXPECT_THROW(o.validate(), std::invalid_argument);
+  o = {};
+  o.foot_release_seconds = std::numeric_limits<double>::infinity();
+  EXPECT_THROW(o.validate(), std::invalid_argument);
 }
 
 }  // namespace

@@ -35,6 +35,7 @@
 #include "motionspace/data/cycle_extraction.h"
 #include "motionspace/io/npz.h"
 #include "motionspace/model/cvae.h"
+#include "motionspace/motion/foot_planting.h"
 
 namespace motionspace {
 
@@ -124,6 +125,11 @@ LatentSequence encode_sequence(CvaeImpl& model, BodyModelImpl& body, const RawMo
 /// Options of `decode_sequence`.
 struct SequenceDecodingOptions {
   double blend_seconds = 0.3;   ///< half-width of the blend at each boundary (at most half of each cycle is used)
+  bool plant_feet = false;      ///< plant the feet of the whole motion after the blend (`plant_feet`, motion/foot_planting.h)
+  /// Planted, a sequence with recorded placements (encode-sequence's) keeps its path beyond this
+  /// time scale and the legs take the rest (`FootPlantingOptions::follow_seconds`); a chained one
+  /// (a plan's) lets the feet lead its path.
+  double follow_seconds = 0.2;
   int64_t batch = 256;          ///< cycles decoded at once
   /// Throws std::invalid_argument on bad values.
   void validate() const;
