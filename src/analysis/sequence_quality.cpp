@@ -19,8 +19,8 @@ constexpr int64_t kFramesPerChunk = 4096; // frames posed at once for the joints
 
 /// Frames of a raw motion as anchors: theta [T,J,6], gamma [T,3] (float).
 std::pair<torch::Tensor, torch::Tensor> frame_parameters(const RawMotion& m) {
-  const int64_t T = m.num_frames();
-  return {matrix_to_rotation_6d(axis_angle_to_matrix(m.poses.reshape({T, -1, 3}).to(torch::kFloat))), m.trans.to(torch::kFloat)};
+  const auto frames = frames_as_anchors(m);
+  return {frames.theta, frames.gamma};
 }
 
 /// Joints [T,J,3] of a motion posed frame by frame (CPU, double).

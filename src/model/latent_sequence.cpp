@@ -14,6 +14,7 @@
 #include "motionspace/body/body_model.h"
 #include "motionspace/geometry/rotation.h"
 #include "motionspace/io/parse_error.h"
+#include "motionspace/motion/foot_planting.h"
 
 namespace motionspace {
 namespace {
@@ -409,10 +410,9 @@ void SequenceGenerationOptions::validate() const {
 
 namespace {
 
-/// The built-in templates of one cut (`SequenceEncodingOptions::cut`): those whose name ends in
+/// The templates of one cut (`SequenceEncodingOptions::cut`) among `templates`: those whose name ends in
 /// "/left" or "/right", or all of them for "both".
-std::vector<CycleTemplate> cut_templates(BodyModelImpl& body, const std::string& cut, double fps) {
-  auto templates = default_cycle_templates(body, fps);
+std::vector<CycleTemplate> cut_templates(std::vector<CycleTemplate> templates, const std::string& cut) {
   if (cut == "both") return templates;
   const std::string suffix = "/" + cut;
   templates.erase(std::remove_if(templates.begin(), templates.end(),
@@ -470,9 +470,10 @@ RecordingCut encoded_cut(CvaeImpl& model, const RawMotion& recording, std::vecto
 RecordingCut choose_cut(CvaeImpl& model, BodyModelImpl& body, const RawMotion& recording, const torch::Tensor& betas, const torch::Tensor& J0,
                         const SequenceEncodingOptions& options) {
   const std::vector<std::string> candidates = options.cut == "best" ? std::vector<std::string>{"both", "left", "right"} : std::vector<std::string>{options.cut};
+  const auto templates = default_cycle_templates(body, options.cycles.analysis_fps);
   RecordingCut best;
   for (const auto& name : candidates) {
-    auto pieces = recording_pieces(recording, body, cut_templates(body, name, options.cycles.analysis_fps), options.cycles);
+    auto pieces = recording_pieces(recording, body, cut_templates(templates, name), options.cycles);
     if (pieces.empty()) continue;
     auto cut = encoded_cut(model, recording, std::move(pieces), betas, J0, options, body.device());
     cut.templates = name;

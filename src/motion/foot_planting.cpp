@@ -323,11 +323,8 @@ DecodedMotion plant_feet(BodyModelImpl& body, const DecodedMotion& m, const torc
 
 RawMotion plant_feet(BodyModelImpl& body, const RawMotion& m, const FootPlantingOptions& o) {
   m.validate("plant_feet");
-  const int64_t T = m.num_frames();
-  auto R = axis_angle_to_matrix(m.poses.to(torch::kFloat));                                // [T,J,3,3]
-  const DecodedMotion frames{matrix_to_rotation_6d(R).unsqueeze(0), m.trans.to(torch::kFloat).unsqueeze(0),
-                             (torch::arange(T, torch::kFloat) / static_cast<float>(m.fps)).unsqueeze(0)};
-  const auto planted = plant_feet(body, frames, m.betas.to(torch::kFloat).reshape({1, -1}), o);
+  const auto frames = frames_as_anchors(m);
+  const auto planted = plant_feet(body, {frames.theta.unsqueeze(0), frames.gamma.unsqueeze(0), frames.tau.unsqueeze(0)}, frames.betas.reshape({1, -1}), o);
   RawMotion out = m;
   out.trans = planted.gamma[0].to(m.trans.scalar_type());
   out.poses = m.poses.clone();

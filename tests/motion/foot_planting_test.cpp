@@ -9,7 +9,6 @@
 #include "motionspace/body/body_model.h"
 #include "motionspace/data/motion_dataset.h"
 #include "motionspace/data/synthetic_locomotion.h"
-#include "motionspace/geometry/rotation.h"
 #include "test_util.h"
 
 namespace motionspace {
@@ -174,10 +173,8 @@ TEST(FootPlanting, ARecordingIsPlantedFrameByFrame) {
     EXPECT_EQ(torch::equal(planted.poses.select(1, j), walk.poses.select(1, j)), !leg) << "joint " << j;
   }
   const auto slip = [&](const RawMotion& m) {
-    const int64_t T = m.num_frames();
-    const DecodedMotion frames{matrix_to_rotation_6d(axis_angle_to_matrix(m.poses.to(torch::kFloat))).unsqueeze(0), m.trans.to(torch::kFloat).unsqueeze(0),
-                               (torch::arange(T, torch::kFloat) / static_cast<float>(m.fps)).unsqueeze(0)};
-    return plausibility(body, frames, m.betas.to(torch::kFloat).reshape({1, -1})).anchors.slip_cm_s[0].item<double>();
+    const auto f = frames_as_anchors(m);
+    return plausibility(body, {f.theta.unsqueeze(0), f.gamma.unsqueeze(0), f.tau.unsqueeze(0)}, f.betas.reshape({1, -1})).anchors.slip_cm_s[0].item<double>();
   };
   EXPECT_LT(slip(planted), 0.25 * slip(walk)) << slip(planted) << " vs " << slip(walk);
 }

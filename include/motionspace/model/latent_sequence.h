@@ -35,7 +35,6 @@
 #include "motionspace/data/cycle_extraction.h"
 #include "motionspace/io/npz.h"
 #include "motionspace/model/cvae.h"
-#include "motionspace/motion/foot_planting.h"
 
 namespace motionspace {
 
