@@ -17,6 +17,7 @@
 #include "motionspace/io/atomic_file.h"
 #include "motionspace/io/mesh_io.h"
 #include "motionspace/io/render.h"
+#include "motionspace/motion/foot_planting.h"
 #include "motionspace/train/trainer.h"
 
 namespace motionspace::cli {
@@ -195,11 +196,14 @@ nlohmann::json demo_reconstruction(BodyModel& body, const std::string& run_dir, 
 std::vector<double> write_demo_motions(const DemoArgs& a, BodyModel& body, TrainedModel& space, const AnchoredDataset& test, torch::Device dev,
                                        DemoFiles& files) {
   namespace fs = std::filesystem;
+  torch::NoGradGuard no_grad;
   MotionOutputOptions mo;
   auto gen = at::detail::createCPUGenerator(a.seed + 5), body_gen = at::detail::createCPUGenerator(a.seed + 12);
   auto [z, sample_betas] = space.prior.sample_with_betas(4, gen, body_gen);
   sample_betas = sample_betas.defined() ? fit_beta_width(sample_betas, body->num_betas()) : test.betas.narrow(0, 0, 4);
-  auto samples = space.model->decode(z.to(dev), sample_betas.to(dev));
+  // Written with their feet planted (as `sample --plant-feet`): what the viewer shows first is
+  // whether the feet slide; `sample` and `decode` without the flag give the raw decode.
+  auto samples = plant_feet(*body, space.model->decode(z.to(dev), sample_betas.to(dev)), sample_betas.to(dev));
   for (const auto& w : write_motions((fs::path(a.out) / "samples").string(), "sample", samples, sample_betas, {}, *body, mo)) files.wrote.push_back(w);
   int64_t walk = -1, run = -1;
   for (int64_t i = 0; i < test.size(); ++i) {
@@ -211,6 +215,7 @@ std::vector<double> write_demo_motions(const DemoArgs& a, BodyModel& body, Train
   auto idx = torch::tensor({walk, run}, torch::kLong);
   auto [m, betas] = interpolate_motions(*space.model, test.theta.index_select(0, idx).to(dev), test.gamma.index_select(0, idx).to(dev),
                                         test.tau.index_select(0, idx).to(dev), test.betas.index_select(0, idx).to(dev), 7);
+  m = plant_feet(*body, m, betas);
   std::vector<std::string> labels(7, "walk->run");
   for (const auto& w : write_motions((fs::path(a.out) / "walk_to_run").string(), "interp", m, betas.cpu(), labels, *body, mo)) files.wrote.push_back(w);
   auto d = m.tau.select(1, -1).cpu();

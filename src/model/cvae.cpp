@@ -56,6 +56,9 @@ const OptionTable<CvaeOptions>& CvaeOptions::table() {
     t.add_accessor<std::string>("architecture", [](const O& o) { return o.architecture(); }, [](O& o, std::string v) { o.architecture(v); },
                                 "residual (MLP plus a linear path initialised by PCA), mlp or conv")
         .one_of({"residual", "mlp", "conv"});
+    t.add_accessor<std::string>("timestamps", [](const O& o) { return o.timestamps(); }, [](O& o, std::string v) { o.timestamps(v); },
+                                "uniform (anchors evenly spaced over the decoded duration, as sampled from the data) or free (one increment per anchor)")
+        .one_of({"uniform", "free"});
     t.add_accessor<int64_t>("num_anchors", [](const O& o) { return o.num_anchors(); }, [](O& o, int64_t v) { o.num_anchors(v); }, "anchors n per motion")
         .range(4, 16384);
     t.add_accessor<int64_t>("num_joints", [](const O& o) { return o.num_joints(); }, [](O& o, int64_t v) { o.num_joints(v); }, "joints J")
@@ -69,6 +72,14 @@ void CvaeOptions::validate() const { table().check_all(*this, "cvae"); }
 
 namespace {
 constexpr double kBetaPriorVariance = 10.0;  // per β coefficient, in the body model's units: bodies span about ±3
+
+/// The fractions 1/(n−1), 2/(n−1), …, 1 of the duration at anchors 2 … n, shaped and placed as
+/// `increment_logits` [B,N−1] (whose values the uniform timestamps do not use).
+torch::Tensor evenly_spaced_steps(const torch::Tensor& increment_logits) {
+  const int64_t M = increment_logits.size(-1);
+  return (torch::arange(1, M + 1, increment_logits.options()) / static_cast<double>(M)).expand_as(increment_logits);
+}
+
 }  // namespace
 
 MotionStats MotionStats::from_data(const torch::Tensor& theta, const torch::Tensor& gamma, const torch::Tensor& tau, int64_t pca_components,
@@ -294,7 +305,8 @@ DecodedMotion CvaeImpl::heads(const torch::Tensor& theta_n, const torch::Tensor&
   m.gamma = gamma_n * gamma_std_ + gamma_mean_;
   auto lo = duration_range_[0], hi = duration_range_[1];
   auto duration = lo + (hi - lo) * torch::sigmoid(duration_logit);  // [B,1]
-  auto steps = torch::cumsum(torch::softmax(increment_logits, -1), -1);  // [B,N-1], last = 1
+  auto steps = options_.timestamps() == "free" ? torch::cumsum(torch::softmax(increment_logits, -1), -1)  // [B,N-1], last = 1
+                                               : evenly_spaced_steps(increment_logits);
   m.tau = duration * torch::cat({torch::zeros_like(duration), steps}, -1);
   return m;
 }

@@ -168,14 +168,20 @@ std::tuple<torch::Tensor, torch::Tensor, torch::Tensor> hermite_weights(const to
   return {x3 * (10.0 - 15.0 * x + 6.0 * x * x), x3 * (-4.0 + 7.0 * x - 3.0 * x * x), 0.5 * x3 * (1.0 - x) * (1.0 - x)};
 }
 
-/// The differences at each interior boundary c | c + 1 between the later cycle's first frames and
-/// the earlier one's last (`SequenceFrames`), from played cycles before the blend. Rates are
-/// one-sided differences of second order at the boundary frame itself: first differences would be
-/// rates half a frame inside, and matching those forces the acceleration at the boundary to zero.
-/// (A least-squares quadratic over four frames on each side instead made the jumps larger, on the
-/// Bandai and the demo runs alike; docs/long-motions.md.)
+/// One-sided rates at both ends of every cycle (`SequenceFrames` layout, frames 0 … L_c): at the
+/// start forwards, at the end backwards (so the end's first-order rates are negated), of second
+/// order at the end frame itself: first differences would be rates half a frame inside, and
+/// matching those forces the acceleration at the boundary to zero. (A least-squares quadratic over
+/// four frames on each side instead made the jumps larger, on the Bandai and the demo runs alike;
+/// docs/long-motions.md.)
+struct CycleEndRates {
+  torch::Tensor R_start, R_end, t_start, t_end;    ///< [C,J,3,3], [C,3] the end frames themselves
+  torch::Tensor w_start, w_end, dw_start, dw_end;  ///< [C,J,3] rotation rates (rad/s) and second differences (rad/s²)
+  torch::Tensor v_start, v_end, a_start, a_end;    ///< [C,3] translation rates (m/s) and second differences (m/s²)
+};
+
 /// @param[in] R [C,E,J,3,3] world-placed @param[in] trans [C,E,3] @param[in] lengths [C] L_c ≥ 1
-BoundaryJumps boundary_jumps(const torch::Tensor& R, const torch::Tensor& trans, const torch::Tensor& lengths, double fps) {
+CycleEndRates cycle_end_rates(const torch::Tensor& R, const torch::Tensor& trans, const torch::Tensor& lengths, double fps) {
   const int64_t C = R.size(0);
   auto at = [&](const torch::Tensor& x, const torch::Tensor& index) {  // x [C,E,…] at one frame per cycle
     std::vector<int64_t> shape(static_cast<size_t>(x.dim()), 1), expanded = x.sizes().vec();
@@ -183,30 +189,86 @@ BoundaryJumps boundary_jumps(const torch::Tensor& R, const torch::Tensor& trans,
     expanded[1] = 1;
     return x.gather(1, index.view(shape).expand(expanded)).squeeze(1);
   };
-  auto end_frame = [&](int64_t k) { return (lengths - k).clamp_min(0); };        // k frames before a cycle's end
+  auto end_frame = [&](int64_t k) { return (lengths - k).clamp_min(0); };  // k frames before a cycle's end
   auto start_frame = [&](int64_t k) { return torch::full_like(lengths, k).clamp_max(lengths); };
-  auto early = [&](const torch::Tensor& x) { return x.narrow(0, 0, C - 1); };
-  auto late = [&](const torch::Tensor& x) { return x.narrow(0, 1, C - 1); };
   auto log_between = [](const torch::Tensor& to, const torch::Tensor& from) { return matrix_to_axis_angle(torch::matmul(to, from.transpose(-1, -2))); };
-  // Steps away from the boundary frame: d1 from it to the next frame, d2 from that to the one after.
-  // Rate (away from the boundary) = (3·d1 − d2)/2 · fps, second difference = (d2 − d1) · fps².
+  // d1 the step from the end frame to the next one inwards, d2 from that to the one after:
+  // rate (away from the end) = (3·d1 − d2)/2 · fps, second difference = (d2 − d1) · fps².
   auto rate = [&](const torch::Tensor& d1, const torch::Tensor& d2) { return 0.5 * (3.0 * d1 - d2) * fps; };
   auto second = [&](const torch::Tensor& d1, const torch::Tensor& d2) { return (d2 - d1) * fps * fps; };
-  auto R_A = at(R, end_frame(0)), R_A1 = at(R, end_frame(1)), R_A2 = at(R, end_frame(2));
-  auto R_B = R.select(1, 0), R_B1 = at(R, start_frame(1)), R_B2 = at(R, start_frame(2));
-  auto t_A = at(trans, end_frame(0)), t_A1 = at(trans, end_frame(1)), t_A2 = at(trans, end_frame(2));
-  auto t_B = trans.select(1, 0), t_B1 = at(trans, start_frame(1)), t_B2 = at(trans, start_frame(2));
-  // The earlier cycle steps backwards from its end (so its rate is negated), the later forwards
-  // from its start; rotations as rotation vectors of the relative rotations between frames.
-  auto rA1 = log_between(R_A1, R_A), rA2 = log_between(R_A2, R_A1), rB1 = log_between(R_B1, R_B), rB2 = log_between(R_B2, R_B1);
-  auto tA1 = t_A1 - t_A, tA2 = t_A2 - t_A1, tB1 = t_B1 - t_B, tB2 = t_B2 - t_B1;
+  CycleEndRates e;
+  e.R_end = at(R, end_frame(0));
+  e.R_start = R.select(1, 0);
+  auto R_A1 = at(R, end_frame(1)), R_A2 = at(R, end_frame(2)), R_B1 = at(R, start_frame(1)), R_B2 = at(R, start_frame(2));
+  e.t_end = at(trans, end_frame(0));
+  e.t_start = trans.select(1, 0);
+  auto t_A1 = at(trans, end_frame(1)), t_A2 = at(trans, end_frame(2)), t_B1 = at(trans, start_frame(1)), t_B2 = at(trans, start_frame(2));
+  auto rA1 = log_between(R_A1, e.R_end), rA2 = log_between(R_A2, R_A1), rB1 = log_between(R_B1, e.R_start), rB2 = log_between(R_B2, R_B1);
+  auto tA1 = t_A1 - e.t_end, tA2 = t_A2 - t_A1, tB1 = t_B1 - e.t_start, tB2 = t_B2 - t_B1;
+  e.w_start = rate(rB1, rB2);
+  e.w_end = -rate(rA1, rA2);
+  e.dw_start = second(rB1, rB2);
+  e.dw_end = second(rA1, rA2);
+  e.v_start = rate(tB1, tB2);
+  e.v_end = -rate(tA1, tA2);
+  e.a_start = second(tB1, tB2);
+  e.a_end = second(tA1, tA2);
+  return e;
+}
+
+/// Changes of the rates from a cycle's end to its start (`own_changes`), named as in BoundaryJumps.
+struct RateChanges {
+  torch::Tensor angular_velocity, angular_acceleration;  ///< [C,J,3]
+  torch::Tensor velocity, acceleration;                  ///< [C,3]
+};
+
+/// What a full cycle's rates change by from its end to its start, seen at its end: the change a
+/// motion has at that phase itself (a pelvis that falls before heel strike rises after it). The
+/// start's vectors are turned by the cycle's heading change, about the vertical; those of the
+/// root joint (joint 0, in the world) likewise, the others are local to their parents.
+/// @return per cycle, zero for partial pieces
+RateChanges own_changes(const CycleEndRates& e, const torch::Tensor& kind) {
+  auto turn = heading_angle(e.R_end.select(1, 0)) - heading_angle(e.R_start.select(1, 0));
+  auto Ry = rotation_about_y(turn);                                                           // [C,3,3]
+  auto turned = [&](const torch::Tensor& x) { return torch::matmul(Ry, x.unsqueeze(-1)).squeeze(-1); };
+  auto turned_root = [&](const torch::Tensor& x) { return torch::cat({turned(x.select(1, 0)).unsqueeze(1), x.narrow(1, 1, x.size(1) - 1)}, 1); };
+  auto full = (kind.to(e.v_start.device()) == static_cast<int64_t>(CycleKind::kFull)).to(e.v_start.dtype());
+  auto only_full = [&](const torch::Tensor& x) { return x * (x.dim() == 3 ? full.view({-1, 1, 1}) : full.view({-1, 1})); };
+  RateChanges own;
+  own.angular_velocity = only_full(turned_root(e.w_start) - e.w_end);
+  own.angular_acceleration = only_full(turned_root(e.dw_start) - e.dw_end);
+  own.velocity = only_full(turned(e.v_start) - e.v_end);
+  own.acceleration = only_full(turned(e.a_start) - e.a_end);
+  return own;
+}
+
+/// The differences at each interior boundary c | c + 1 between the later cycle's first frames and
+/// the earlier one's last (`SequenceFrames`), from played cycles before the blend. The jumps of
+/// rate and second difference leave out the change the cycles themselves have at that phase
+/// (`own_changes`, as far as both neighbours agree on it): with cycles cut at heel strikes, the
+/// blend would otherwise smooth away the landing itself and move the pelvis by centimetres over
+/// its window (docs/long-motions.md). One cycle's own change alone is too noisy to trust.
+/// @param[in] R [C,E,J,3,3] world-placed @param[in] trans [C,E,3] @param[in] lengths [C] L_c ≥ 1 @param[in] kind [C] CycleKind
+BoundaryJumps boundary_jumps(const torch::Tensor& R, const torch::Tensor& trans, const torch::Tensor& lengths, const torch::Tensor& kind, double fps) {
+  const int64_t C = R.size(0);
+  auto early = [&](const torch::Tensor& x) { return x.narrow(0, 0, C - 1); };
+  auto late = [&](const torch::Tensor& x) { return x.narrow(0, 1, C - 1); };
+  const auto e = cycle_end_rates(R, trans, lengths, fps);
+  // What both neighbours' own changes agree on, per component (minmod: the smaller of the two
+  // where they have the same sign, else zero; zero next to a partial piece, whose own is zero).
+  const auto own = own_changes(e, kind);
+  auto agreed = [&](const torch::Tensor& x) {
+    auto a = early(x), b = late(x);
+    return torch::where(a * b > 0, torch::sign(a) * torch::minimum(a.abs(), b.abs()), torch::zeros_like(a));
+  };
+  auto log_between = [](const torch::Tensor& to, const torch::Tensor& from) { return matrix_to_axis_angle(torch::matmul(to, from.transpose(-1, -2))); };
   BoundaryJumps j;
-  j.pose = log_between(late(R_B), early(R_A));                                   // [C−1,J,3]
-  j.angular_velocity = late(rate(rB1, rB2)) + early(rate(rA1, rA2));             // rad/s
-  j.angular_acceleration = late(second(rB1, rB2)) - early(second(rA1, rA2));     // rad/s²
-  j.trans = late(t_B) - early(t_A);                                              // [C−1,3]
-  j.velocity = late(rate(tB1, tB2)) + early(rate(tA1, tA2));                     // m/s
-  j.acceleration = late(second(tB1, tB2)) - early(second(tA1, tA2));             // m/s²
+  j.pose = log_between(late(e.R_start), early(e.R_end));                                             // [C−1,J,3]
+  j.angular_velocity = late(e.w_start) - early(e.w_end) - agreed(own.angular_velocity);              // rad/s
+  j.angular_acceleration = late(e.dw_start) - early(e.dw_end) - agreed(own.angular_acceleration);    // rad/s²
+  j.trans = late(e.t_start) - early(e.t_end);                                                        // [C−1,3]
+  j.velocity = late(e.v_start) - early(e.v_end) - agreed(own.velocity);                              // m/s
+  j.acceleration = late(e.a_start) - early(e.a_end) - agreed(own.acceleration);                      // m/s²
   return j;
 }
 
@@ -578,7 +640,7 @@ SequenceFrames sequence_frames(CvaeImpl& model, BodyModelImpl& body, const Laten
   if (!s.chained) remove_drift(R, trans, lengths_d);
   SequenceFrames f;
   if (C > 1) {
-    auto jumps = boundary_jumps(R, trans, lengths_d, s.fps);
+    auto jumps = boundary_jumps(R, trans, lengths_d, s.kind, s.fps);
     blend_boundaries(R, trans, jumps, lengths_d, std::llround(options.blend_seconds * s.fps), s.fps);
     f.jumps = jumps;
   }

@@ -43,6 +43,26 @@ TEST(Cvae, DecodedTimestampsAreValidForBothArchitectures) {
   }
 }
 
+TEST(Cvae, TimestampsAreEvenlySpacedUnlessFree) {
+  // The data's anchors are sampled evenly in time (Section 3.1), so by default the decoder keeps
+  // them so and decodes the duration alone; "free" decodes one increment per anchor.
+  MotionStats st = MotionStats::from_data(torch::randn({10, 20, 24, 6}), torch::randn({10, 20, 3}),
+                                          torch::linspace(0, 1, 20).unsqueeze(0) * torch::linspace(0.6, 1.4, 10).unsqueeze(1));
+  auto spacing_spread = [&](const std::string& timestamps) {
+    torch::manual_seed(0);
+    Cvae model(small("mlp").timestamps(timestamps));
+    model->set_stats(st);
+    auto m = model->decode(10 * torch::randn({32, 16}), torch::randn({32, 10}));
+    auto steps = m.tau.diff(1, 1) / (m.tau.select(1, -1).unsqueeze(1) / 19.0);  // 1 where evenly spaced
+    EXPECT_TRUE((m.tau.diff(1, 1) > 0).all().item<bool>()) << timestamps;
+    return (steps - 1).abs().max().item<double>();
+  };
+  EXPECT_LT(spacing_spread("uniform"), 1e-5);
+  EXPECT_GT(spacing_spread("free"), 0.01);
+  EXPECT_EQ(CvaeOptions().timestamps(), "uniform");
+  EXPECT_THROW(small("mlp").timestamps("warped").validate(), std::invalid_argument);
+}
+
 TEST(Cvae, SharedLayerTapGivesEachTermsGradientNormFromOneBackward) {
   for (const std::string arch : {"residual", "mlp", "conv"}) {
     torch::manual_seed(1);

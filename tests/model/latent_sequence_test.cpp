@@ -197,9 +197,26 @@ TEST(LatentSequence, BlendingMakesTheBoundariesContinuous) {
   const auto truth = sequence_continuity(body, walk, s.boundaries);
   EXPECT_GE(blended.boundaries, 4);
   EXPECT_LT(blended.velocity_jump_boundary, hard.velocity_jump_boundary) << hard.brief_report() << "\n" << blended.brief_report();
-  EXPECT_LT(blended.root_velocity_ratio(), hard.root_velocity_ratio());
+  EXPECT_LT(blended.root_velocity_ratio(), hard.root_velocity_ratio()) << hard.brief_report() << "\n" << blended.brief_report() << "\n" << truth.brief_report();
   // Within 1.5× of the recording's own jumps at the same frames (heel strikes jump in real gait too).
   EXPECT_LT(blended.velocity_jump_boundary, 1.5 * truth.velocity_jump_boundary + 0.2) << blended.brief_report() << "\n" << truth.brief_report();
+}
+
+TEST(LatentSequence, BlendKeepsTheLandingsOfTheCycles) {
+  // Cycles are cut at heel strikes, where the pelvis stops falling and rises: a blend that matched
+  // the rates on both sides of each boundary would smooth the landing away and move the pelvis
+  // over its window. Matching only what is not the cycles' own change keeps the recorded path.
+  auto& body = *test::procedural_body();
+  auto& model = *fixture().model;
+  for (const std::string action : {"run", "walk"}) {
+    const RawMotion motion = recording(action, 6, 9);
+    const auto s = encode_sequence(model, body, motion, encoding());
+    SequenceDecodingOptions none;
+    none.blend_seconds = 0.0;
+    const double hard = frame_vertex_error_mm(body, motion, decode_sequence(model, body, s, none));
+    const double blended = frame_vertex_error_mm(body, motion, decode_sequence(model, body, s));
+    EXPECT_LT(blended, 1.1 * hard + 0.5) << action << ": " << hard << " mm without the blend";
+  }
 }
 
 TEST(LatentSequence, PlanChainsCyclesWithTransitions) {

@@ -9,8 +9,10 @@
 /// the non-linear correction, the β conditioning and the timing. docs/model.md compares the three.
 ///
 /// Decoded timestamps are valid by construction: the duration is d_lo + (d_hi − d_lo)·sigmoid(·)
-/// with [d_lo, d_hi] the training data's range, and τ = duration · [0, cumsum(softmax(·))], so
-/// τ₁ = 0, τ increases strictly and τₙ is the duration.
+/// with [d_lo, d_hi] the training data's range. With `timestamps` "uniform" (the default) the
+/// anchors are spread evenly over it, τᵢ = duration·(i − 1)/(n − 1), as Section 3.1 samples them
+/// from the data; with "free" τ = duration · [0, cumsum(softmax(·))], a timestamp vector of its
+/// own. Either way τ₁ = 0, τ increases strictly and τₙ is the duration.
 #include <torch/nn/module.h>
 #include <torch/nn/modules/container/sequential.h>
 #include <torch/nn/modules/linear.h>
@@ -36,6 +38,9 @@ struct CvaeOptions {
   TORCH_ARG(int64_t, num_joints) = 24;     ///< J
   TORCH_ARG(int64_t, hidden) = 512;        ///< width of the hidden layers / channels
   TORCH_ARG(std::string, architecture) = "residual";  ///< "residual", "mlp" or "conv"
+  /// "uniform": anchors evenly spaced over the decoded duration, as the data's are; "free": a
+  /// decoded increment per anchor (docs/model.md: its errors at a cycle's ends jolt the root)
+  TORCH_ARG(std::string, timestamps) = "uniform";
  public:
   /// Throws std::invalid_argument on bad values.
   void validate() const;

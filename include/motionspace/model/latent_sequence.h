@@ -135,10 +135,12 @@ struct SequenceDecodingOptions {
 };
 
 /// The differences at each interior boundary c | c + 1 that the blend removes, of the later cycle's
-/// first frames against the earlier one's last, measured before the blend (all [C−1,…]).
+/// first frames against the earlier one's last, measured before the blend (all [C−1,…]). Rates and
+/// second differences count beyond the change that both neighbouring full cycles have from their
+/// own end to their own start: the landing at a heel strike is the motion's, not a seam.
 struct BoundaryJumps {
   torch::Tensor pose;              ///< [C−1,J,3] rotation vectors of R_{c+1}(first)·R_c(last)ᵀ per joint
-  torch::Tensor angular_velocity;      ///< [C−1,J,3] rad/s, difference of the joint rates across the boundary
+  torch::Tensor angular_velocity;      ///< [C−1,J,3] rad/s, difference of the joint rates across the boundary (beyond the cycles' own)
   torch::Tensor angular_acceleration;  ///< [C−1,J,3] rad/s², of their second differences
   torch::Tensor trans;                 ///< [C−1,3] m, root translation
   torch::Tensor velocity;              ///< [C−1,3] m/s, root velocity
