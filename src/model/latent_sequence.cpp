@@ -222,23 +222,28 @@ struct RateChanges {
   torch::Tensor velocity, acceleration;                  ///< [C,3]
 };
 
-/// What a full cycle's rates change by from its end to its start, seen at its end: the change a
-/// motion has at that phase itself (a pelvis that falls before heel strike rises after it). The
-/// start's vectors are turned by the cycle's heading change, about the vertical; those of the
-/// root joint (joint 0, in the world) likewise, the others are local to their parents.
+/// What a full cycle's rates change by from its end to its start: the change a motion has at that
+/// phase itself (a pelvis that falls before heel strike rises after it), seen at the cycle's end
+/// (`at_end`: its start's vectors turned by its heading change about the vertical; for the
+/// boundary after it) or at its start (its end's turned back; for the boundary before it). The
+/// root joint's rates (joint 0, in the world) turn likewise; the others are local to their parents.
 /// @return per cycle, zero for partial pieces
-RateChanges own_changes(const CycleEndRates& e, const torch::Tensor& kind) {
+RateChanges own_changes(const CycleEndRates& e, const torch::Tensor& kind, bool at_end) {
   auto turn = heading_angle(e.R_end.select(1, 0)) - heading_angle(e.R_start.select(1, 0));
-  auto Ry = rotation_about_y(turn);                                                           // [C,3,3]
+  auto Ry = rotation_about_y(at_end ? turn : -turn);                                          // [C,3,3]
   auto turned = [&](const torch::Tensor& x) { return torch::matmul(Ry, x.unsqueeze(-1)).squeeze(-1); };
   auto turned_root = [&](const torch::Tensor& x) { return torch::cat({turned(x.select(1, 0)).unsqueeze(1), x.narrow(1, 1, x.size(1) - 1)}, 1); };
   auto full = (kind.to(e.v_start.device()) == static_cast<int64_t>(CycleKind::kFull)).to(e.v_start.dtype());
   auto only_full = [&](const torch::Tensor& x) { return x * (x.dim() == 3 ? full.view({-1, 1, 1}) : full.view({-1, 1})); };
+  auto change = [&](const torch::Tensor& start, const torch::Tensor& end, bool per_joint) {
+    auto turn_one = [&](const torch::Tensor& x) { return per_joint ? turned_root(x) : turned(x); };
+    return only_full(at_end ? turn_one(start) - end : start - turn_one(end));
+  };
   RateChanges own;
-  own.angular_velocity = only_full(turned_root(e.w_start) - e.w_end);
-  own.angular_acceleration = only_full(turned_root(e.dw_start) - e.dw_end);
-  own.velocity = only_full(turned(e.v_start) - e.v_end);
-  own.acceleration = only_full(turned(e.a_start) - e.a_end);
+  own.angular_velocity = change(e.w_start, e.w_end, true);
+  own.angular_acceleration = change(e.dw_start, e.dw_end, true);
+  own.velocity = change(e.v_start, e.v_end, false);
+  own.acceleration = change(e.a_start, e.a_end, false);
   return own;
 }
 
@@ -256,19 +261,21 @@ BoundaryJumps boundary_jumps(const torch::Tensor& R, const torch::Tensor& trans,
   const auto e = cycle_end_rates(R, trans, lengths, fps);
   // What both neighbours' own changes agree on, per component (minmod: the smaller of the two
   // where they have the same sign, else zero; zero next to a partial piece, whose own is zero).
-  const auto own = own_changes(e, kind);
-  auto agreed = [&](const torch::Tensor& x) {
-    auto a = early(x), b = late(x);
+  // Each neighbour's own change at the boundary's heading: the earlier cycle's seen at its end,
+  // the later one's at its start.
+  const auto own_before = own_changes(e, kind, true), own_after = own_changes(e, kind, false);
+  auto minmod = [](const torch::Tensor& a, const torch::Tensor& b) {
     return torch::where(a * b > 0, torch::sign(a) * torch::minimum(a.abs(), b.abs()), torch::zeros_like(a));
   };
+  auto agreed = [&](torch::Tensor RateChanges::*field) { return minmod(early(own_before.*field), late(own_after.*field)); };
   auto log_between = [](const torch::Tensor& to, const torch::Tensor& from) { return matrix_to_axis_angle(torch::matmul(to, from.transpose(-1, -2))); };
   BoundaryJumps j;
   j.pose = log_between(late(e.R_start), early(e.R_end));                                             // [C−1,J,3]
-  j.angular_velocity = late(e.w_start) - early(e.w_end) - agreed(own.angular_velocity);              // rad/s
-  j.angular_acceleration = late(e.dw_start) - early(e.dw_end) - agreed(own.angular_acceleration);    // rad/s²
+  j.angular_velocity = late(e.w_start) - early(e.w_end) - agreed(&RateChanges::angular_velocity);              // rad/s
+  j.angular_acceleration = late(e.dw_start) - early(e.dw_end) - agreed(&RateChanges::angular_acceleration);    // rad/s²
   j.trans = late(e.t_start) - early(e.t_end);                                                        // [C−1,3]
-  j.velocity = late(e.v_start) - early(e.v_end) - agreed(own.velocity);                              // m/s
-  j.acceleration = late(e.a_start) - early(e.a_end) - agreed(own.acceleration);                      // m/s²
+  j.velocity = late(e.v_start) - early(e.v_end) - agreed(&RateChanges::velocity);                              // m/s
+  j.acceleration = late(e.a_start) - early(e.a_end) - agreed(&RateChanges::acceleration);                      // m/s²
   return j;
 }
 
@@ -276,7 +283,8 @@ BoundaryJumps boundary_jumps(const torch::Tensor& R, const torch::Tensor& trans,
 /// velocity Δv and acceleration Δa (`boundary_jumps`) are shared, half each, over the w frames on
 /// either side by `hermite_weights`: the earlier side moves by +½(Δ·h + Δv·w·g + Δa·w²·k)(u), the
 /// later by −½Δ·h(u') + ½Δv·w·g(u') − ½Δa·w²·k(u'), so both meet at the boundary with the same
-/// pose, velocity and acceleration. Rotations take the same combination of rotation vectors
+/// pose, and with rates that differ by what the cycles change themselves there (`boundary_jumps`
+/// leaves it out of Δv and Δa). Rotations take the same combination of rotation vectors
 /// (relative rotations between frames), pre-multiplied.
 /// @param[in,out] R [C,E,J,3,3] world-placed @param[in,out] trans [C,E,3] @param[in] lengths [C] L_c ≥ 1
 void blend_boundaries(torch::Tensor& R, torch::Tensor& trans, const BoundaryJumps& jumps, const torch::Tensor& lengths, int64_t blend_frames,

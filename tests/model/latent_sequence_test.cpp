@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 
@@ -217,6 +218,34 @@ TEST(LatentSequence, BlendKeepsTheLandingsOfTheCycles) {
     const double blended = frame_vertex_error_mm(body, motion, decode_sequence(model, body, s));
     EXPECT_LT(blended, 1.1 * hard + 0.5) << action << ": " << hard << " mm without the blend";
   }
+}
+
+TEST(LatentSequence, RepeatedTurningCyclesLeaveNothingToBlend) {
+  // One turning cycle chained to itself: every boundary changes its rates exactly as the cycle
+  // does from its own end to its own start, seen at the boundary's heading from either side, so
+  // the blend has nothing to remove although the cycle turns.
+  auto& body = *test::procedural_body();
+  auto& model = *fixture().model;
+  const auto& data = fixture().cycles;
+  const int64_t i = std::find(data.labels.begin(), data.labels.end(), "walk_turn_left") - data.labels.begin();
+  ASSERT_LT(i, data.size());
+  auto [mu, sigma] = encode_dataset(model, data, torch::kCPU);
+  torch::NoGradGuard no_grad;
+  const int64_t C = 4, L = std::llround(model.decode(mu.narrow(0, i, 1), data.betas.narrow(0, i, 1)).tau[0][-1].item<double>() * 30.0);
+  LatentSequence s;
+  s.z = mu.narrow(0, i, 1).repeat({C, 1});
+  s.betas = data.betas[i].clone();
+  s.boundaries = torch::arange(C + 1, torch::kLong) * L;
+  s.offsets = torch::zeros({C, 3}, torch::kDouble);
+  s.kind = torch::zeros({C}, torch::kLong);
+  s.labels = std::vector<std::string>(C, "walk_turn_left");
+  s.fps = 30.0;
+  s.chained = true;
+  const auto f = sequence_frames(model, body, s, SequenceDecodingOptions());
+  ASSERT_TRUE(f.jumps.velocity.defined());
+  EXPECT_LT(f.jumps.velocity.abs().max().item<double>(), 1e-3);
+  EXPECT_LT(f.jumps.angular_velocity.select(1, 0).abs().max().item<double>(), 1e-3);
+  EXPECT_LT(f.jumps.acceleration.abs().max().item<double>(), 1e-2);
 }
 
 TEST(LatentSequence, PlanChainsCyclesWithTransitions) {

@@ -23,8 +23,9 @@
 /// each interior boundary the two cycles' poses at the shared frame differ by an offset Δ (per
 /// joint a rotation, and the root translation), their velocities by Δv and their accelerations by
 /// Δa; each side takes half of each, spread over the `blend_seconds` before (after) the boundary by
-/// quintic Hermite weights, so both meet there with the same pose, velocity and acceleration and
-/// nothing outside the window changes.
+/// quintic Hermite weights, so both meet there with the same pose, and with the same velocity and
+/// acceleration but for the change that both neighbouring cycles have themselves at that phase
+/// (`BoundaryJumps`); nothing outside the window changes.
 #include <torch/types.h>
 
 #include <map>
