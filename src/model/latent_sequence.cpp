@@ -180,6 +180,9 @@ struct CycleEndRates {
   torch::Tensor v_start, v_end, a_start, a_end;    ///< [C,3] translation rates (m/s) and second differences (m/s²)
 };
 
+/// The rotation vector of `to`·`from`ᵀ (pre-multiplied: to = exp(ω)·from). @param[in] to, from [...,3,3] @return [...,3]
+torch::Tensor log_between(const torch::Tensor& to, const torch::Tensor& from) { return matrix_to_axis_angle(torch::matmul(to, from.transpose(-1, -2))); }
+
 /// @param[in] R [C,E,J,3,3] world-placed @param[in] trans [C,E,3] @param[in] lengths [C] L_c ≥ 1
 CycleEndRates cycle_end_rates(const torch::Tensor& R, const torch::Tensor& trans, const torch::Tensor& lengths, double fps) {
   const int64_t C = R.size(0);
@@ -191,7 +194,6 @@ CycleEndRates cycle_end_rates(const torch::Tensor& R, const torch::Tensor& trans
   };
   auto end_frame = [&](int64_t k) { return (lengths - k).clamp_min(0); };  // k frames before a cycle's end
   auto start_frame = [&](int64_t k) { return torch::full_like(lengths, k).clamp_max(lengths); };
-  auto log_between = [](const torch::Tensor& to, const torch::Tensor& from) { return matrix_to_axis_angle(torch::matmul(to, from.transpose(-1, -2))); };
   // d1 the step from the end frame to the next one inwards, d2 from that to the one after:
   // rate (away from the end) = (3·d1 − d2)/2 · fps, second difference = (d2 − d1) · fps².
   auto rate = [&](const torch::Tensor& d1, const torch::Tensor& d2) { return 0.5 * (3.0 * d1 - d2) * fps; };
@@ -259,16 +261,14 @@ BoundaryJumps boundary_jumps(const torch::Tensor& R, const torch::Tensor& trans,
   auto early = [&](const torch::Tensor& x) { return x.narrow(0, 0, C - 1); };
   auto late = [&](const torch::Tensor& x) { return x.narrow(0, 1, C - 1); };
   const auto e = cycle_end_rates(R, trans, lengths, fps);
-  // What both neighbours' own changes agree on, per component (minmod: the smaller of the two
-  // where they have the same sign, else zero; zero next to a partial piece, whose own is zero).
-  // Each neighbour's own change at the boundary's heading: the earlier cycle's seen at its end,
-  // the later one's at its start.
+  // Each neighbour's own change at the boundary's heading (the earlier cycle's seen at its end, the
+  // later one's at its start), and what both agree on per component (minmod: the smaller of the
+  // two where they have the same sign, else zero; zero next to a partial piece, whose own is zero).
   const auto own_before = own_changes(e, kind, true), own_after = own_changes(e, kind, false);
   auto minmod = [](const torch::Tensor& a, const torch::Tensor& b) {
     return torch::where(a * b > 0, torch::sign(a) * torch::minimum(a.abs(), b.abs()), torch::zeros_like(a));
   };
   auto agreed = [&](torch::Tensor RateChanges::*field) { return minmod(early(own_before.*field), late(own_after.*field)); };
-  auto log_between = [](const torch::Tensor& to, const torch::Tensor& from) { return matrix_to_axis_angle(torch::matmul(to, from.transpose(-1, -2))); };
   BoundaryJumps j;
   j.pose = log_between(late(e.R_start), early(e.R_end));                                             // [C−1,J,3]
   j.angular_velocity = late(e.w_start) - early(e.w_end) - agreed(&RateChanges::angular_velocity);              // rad/s
