@@ -16,6 +16,7 @@
 #include "motionspace/analysis/structure.h"
 #include "motionspace/body/body_spec.h"
 #include "motionspace/complete/completion_benchmark.h"
+#include "motionspace/model/latent_prior.h"
 #include "motionspace/io/atomic_file.h"
 #include "motionspace/io/npz.h"
 #include "motionspace/io/parse_error.h"
@@ -47,16 +48,15 @@ std::vector<int64_t> parse_counts(const std::string& text, const std::string& op
   return out;
 }
 
+/// The protocol a run of the benchmark is resumed under: its own settings, and every completion
+/// option by the option table's names (a rerun that changes any of them starts afresh).
 nlohmann::json options_json(const BenchArgs& a, const std::string& data) {
   const auto& o = a.options;
   return {{"models", a.models}, {"checkpoint", a.which}, {"data", fs::absolute(data).string()}, {"split", a.eval.split},
           {"methods", a.methods}, {"points", o.points}, {"frames", o.frames}, {"grid", o.grid}, {"markers", o.markers},
           {"noise_m", o.noise_std}, {"timestamps", o.timestamps}, {"motions", o.motions}, {"seed", o.seed},
-          {"pca_components", a.pca_components}, {"candidates", a.candidates}, {"iterations", o.completion.iterations}, {"restarts", o.completion.restarts},
-          {"lr", o.completion.lr}, {"lr_final", o.completion.lr_final_fraction},
-          {"optimizer", o.completion.optimizer == CompletionOptimizer::kLbfgs ? "lbfgs" : "adam"}, {"tolerance", o.completion.tolerance}, {"observed_start", o.completion.observed_start},
-          {"coarse_points", o.completion.coarse_points}, {"coarse_frames", o.completion.coarse_frames}, {"coarse_fraction", o.completion.coarse_fraction}, {"coverage_weighted", o.completion.coverage_weighted}, {"rigid", o.completion.rigid}, {"static_iterations", o.static_fit.iterations},
-          {"prior_z", o.completion.prior_z}, {"prior_beta", o.completion.prior_beta}};
+          {"pca_components", a.pca_components}, {"candidates", a.candidates}, {"static_iterations", o.static_fit.iterations},
+          {"completion", CompletionOptions::table().to_json(o.completion)}};
 }
 
 /// --methods as a set of ours, pca, static.

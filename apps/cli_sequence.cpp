@@ -2,6 +2,7 @@
 // eval sequence-completion.
 #include <nlohmann/json.hpp>
 
+#include <cmath>
 #include <filesystem>
 #include <limits>
 #include <iostream>
@@ -33,6 +34,7 @@ struct SequenceArgs {
   SequenceGenerationOptions generation;
   ContinuityOptions continuity;
   bool glb = true, viewer = true, bvh = false;
+  int64_t space_templates = kSpaceTemplates;
   // eval sequence-completion
   double seconds = 10.0, noise = 0.002;
   bool whole_windows = false;
@@ -78,7 +80,17 @@ nlohmann::json continuity_json(const SequenceContinuity& c) {
           {"root_velocity_ratio", c.root_velocity_ratio()},
           {"skating_boundary", c.skating_boundary},
           {"skating_within", c.skating_within},
-          {"skating_ratio", c.skating_ratio()}};
+          {"skating_ratio", c.skating_ratio()},
+          {"skating_own", c.skating_own},
+          {"skating_own_ratio", c.skating_own_ratio()}};
+}
+
+/// The continuity of `motion` (= decode_sequence of `s` with `a.decoding`), its skating also
+/// against the cycles' own where they meet (the same sequence decoded without a blend).
+SequenceContinuity decoded_continuity(const SequenceArgs& a, CvaeImpl& model, BodyModelImpl& body, const LatentSequence& s, const RawMotion& motion) {
+  SequenceDecodingOptions unblended = a.decoding;
+  unblended.blend_seconds = 0.0;
+  return sequence_continuity(body, motion, s.boundaries, continuity_options(a), decode_sequence(model, body, s, unblended));
 }
 
 nlohmann::json sequence_json(const LatentSequence& s) {
@@ -124,18 +136,31 @@ void write_path_figures(const std::string& dir, const RawMotion& motion, const L
   write_line_plot((fs::path(dir) / "speed").string(), {{"root speed", speed}}, "horizontal root speed", "time (s)", "m/s", 0.0, 1.0 / motion.fps);
 }
 
+/// `a.encoding` for the run `tm`: its anchor count, and its own cycles as templates (`space_cycle_templates`).
+SequenceEncodingOptions encoding_for(const SequenceArgs& a, TrainedModel& tm) {
+  SequenceEncodingOptions encoding = a.encoding;
+  encoding.cycles.anchoring.num_anchors = static_cast<int>(tm.config.model.num_anchors());
+  if (a.space_templates > 0) encoding.space_templates = space_cycle_templates(*tm.model, tm.prior, a.space_templates, encoding.cycles.analysis_fps);
+  return encoding;
+}
+
+/// The templates of a cut, in words.
+std::string cut_description(const std::string& cut) {
+  if (cut == "both") return "both feet's";
+  if (cut == "space") return "the space's own";
+  return cut + "-foot-first";
+}
+
 void run_encode_sequence(const SequenceArgs& a) {
   const auto device = apply_common_options(a.common);
   auto tm = load_trained_model(a.model, a.which, device);
   BodyModel body = load_body(tm.config.body, device);
   const RawDataset raw = RawDataset::load(a.data);
   const RawMotion recording = pick_recording(raw, a.data, a.motion);
-  SequenceEncodingOptions options = a.encoding;
-  options.cycles.anchoring.num_anchors = static_cast<int>(tm.config.model.num_anchors());
-  const auto s = encode_sequence(*tm.model, *body, recording, options);
+  const auto s = encode_sequence(*tm.model, *body, recording, encoding_for(a, tm));
   s.save(a.out);
   std::cout << "wrote " << a.out << ": " << s.num_cycles() << " cycles (" << (s.kind != 0).sum().item<int64_t>() << " partial) over "
-            << s.num_frames() << " frames at " << s.fps << " fps, cut with " << (s.cut == "both" ? "both feet's" : s.cut + "-foot-first") << " templates\n";
+            << s.num_frames() << " frames at " << s.fps << " fps, cut with " << cut_description(s.cut) << " templates\n";
 }
 
 void run_decode_sequence(const SequenceArgs& a) {
@@ -147,7 +172,7 @@ void run_decode_sequence(const SequenceArgs& a) {
     throw ParseError(a.seq, "z", "expected dim(z) = " + std::to_string(tm.config.model.latent_dim()) + " (the model's), got " + std::to_string(s.z.size(1)));
   const auto motion = decode_sequence(*tm.model, *body, s, a.decoding);
   nlohmann::json j = {{"sequence", sequence_json(s)}, {"blend_seconds", a.decoding.blend_seconds}, {"plant_feet", a.decoding.plant_feet}};
-  j["continuity"] = continuity_json(sequence_continuity(*body, motion, s.boundaries, continuity_options(a)));
+  j["continuity"] = continuity_json(decoded_continuity(a, *tm.model, *body, s, motion));
   if (!a.data.empty()) {
     const RawDataset raw = RawDataset::load(a.data);
     const RawMotion recording = pick_recording(raw, a.data, a.motion);
@@ -200,7 +225,7 @@ void run_generate(const SequenceArgs& a) {
   const auto contents = plan_contents(a, tm, *body, device);
   const auto s = plan_sequence(*tm.model, plan, contents, plan_betas(a, tm, body->num_betas()), a.generation);
   const auto motion = decode_sequence(*tm.model, *body, s, a.decoding);
-  const auto continuity = sequence_continuity(*body, motion, s.boundaries, continuity_options(a));
+  const auto continuity = decoded_continuity(a, *tm.model, *body, s, motion);
   nlohmann::json j = {{"plan", plan.to_string()}, {"sequence", sequence_json(s)}, {"plant_feet", a.decoding.plant_feet}, {"continuity", continuity_json(continuity)}};
   fs::create_directories(a.out);
   s.save((fs::path(a.out) / "sequence.npz").string());
@@ -243,12 +268,11 @@ void run_eval_sequence(const SequenceArgs& a) {
   auto context = open_evaluation(a);
   auto& tm = context.tm;
   auto& body = context.body;
-  SequenceEncodingOptions encoding = a.encoding;
-  encoding.cycles.anchoring.num_anchors = static_cast<int>(tm.config.model.num_anchors());
+  const SequenceEncodingOptions encoding = encoding_for(a, tm);
   nlohmann::json rows = nlohmann::json::array();
   double whole = 0, per_cycle = 0, frames = 0, cycles = 0;
   std::map<std::string, std::vector<double>> ratios;  // per recording: ours, and the recording itself at the same boundaries
-  double skating_boundary = 0, skating_within = 0;
+  double skating_boundary = 0, skating_within = 0, skating_own = 0, skating_recording = 0, measured_own = 0;
   for (const auto& recording : context.raw.motions) {
     if (context.skips(recording, a.split)) continue;
     LatentSequence s;
@@ -260,7 +284,7 @@ void run_eval_sequence(const SequenceArgs& a) {
     }
     const auto motion = decode_sequence(*tm.model, *body, s, a.decoding);
     const auto e = sequence_error(*tm.model, *body, recording, s, motion, encoding.cycles.anchoring);
-    const auto c = sequence_continuity(*body, motion, s.boundaries, continuity_options(a));
+    const auto c = decoded_continuity(a, *tm.model, *body, s, motion);
     const auto reference = sequence_continuity(*body, recording, s.boundaries, continuity_options(a));  // the recording itself at the same boundaries
     rows.push_back({{"source", recording.source}, {"error", {{"whole_mm", e.whole_mm}, {"per_cycle_mm", e.per_cycle_mm}, {"ratio", e.ratio()}}},
                     {"sequence", sequence_json(s)}, {"continuity", continuity_json(c)}, {"recording_continuity", continuity_json(reference)}});
@@ -275,6 +299,11 @@ void run_eval_sequence(const SequenceArgs& a) {
       ratios[name].push_back(value);
     skating_boundary += c.skating_boundary;
     skating_within += c.skating_within;
+    skating_recording += reference.skating_boundary;
+    if (!std::isnan(c.skating_own)) {
+      skating_own += c.skating_own;
+      ++measured_own;
+    }
   }
   if (rows.empty()) throw ParseError(a.data, "", "no recording to evaluate (split '" + a.split + "')");
   const double n = static_cast<double>(rows.size());
@@ -282,9 +311,10 @@ void run_eval_sequence(const SequenceArgs& a) {
                       {"whole_mm", whole / frames},
                       {"per_cycle_mm", per_cycle / std::max(1.0, cycles)},
                       {"ratio", (whole / frames) / std::max(1e-9, per_cycle / std::max(1.0, cycles))},
-
                       {"skating_boundary", skating_boundary / n},
                       {"skating_within", skating_within / n},
+                      {"skating_own", measured_own > 0 ? skating_own / measured_own : std::numeric_limits<double>::quiet_NaN()},
+                      {"skating_recording_boundary", skating_recording / n},
                       {"blend_seconds", a.decoding.blend_seconds},
                       {"plant_feet", a.decoding.plant_feet},
                       {"per_recording", rows}};
@@ -295,10 +325,12 @@ void run_eval_sequence(const SequenceArgs& a) {
   auto median_of = [&](const std::string& name) { return j["continuity_" + name + "_ratio"]["median"].get<double>(); };
   std::cout << fmt::format("{} recordings, {} frames: whole-recording {:.1f} mm per vertex, per cycle {:.1f} mm ({:.2f}×); boundary jumps against the "
                            "within-cycle p99 (median over recordings; the recording itself in brackets): velocity {:.2f}× ({:.2f}×), acceleration "
-                           "{:.2f}× ({:.2f}×), root velocity {:.2f}× ({:.2f}×); skating {:.3f} at boundaries vs {:.3f} mid-cycle\n",
+                           "{:.2f}× ({:.2f}×), root velocity {:.2f}× ({:.2f}×); skating {:.3f} at boundaries vs {:.3f} mid-cycle, {:.3f} the cycles' own there, "
+                           "{:.3f} the recordings' there\n",
                            rows.size(), frames, j["whole_mm"].get<double>(), j["per_cycle_mm"].get<double>(), j["ratio"].get<double>(), median_of("velocity"),
                            median_of("recording_velocity"), median_of("acceleration"), median_of("recording_acceleration"), median_of("root_velocity"),
-                           median_of("recording_root_velocity"), skating_boundary / n, skating_within / n);
+                           median_of("recording_root_velocity"), skating_boundary / n, skating_within / n, j["skating_own"].is_number() ? j["skating_own"].get<double>() : NAN,
+                           skating_recording / n);
   write_metrics(j, a.out, t0);
 }
 
@@ -446,13 +478,20 @@ void run_eval_sequence_completion(const SequenceArgs& a) {
 void add_encoding_options(CLI::App* c, SequenceArgs& a) {
   c->add_option("--threshold", a.encoding.cycles.threshold, "DTW distance below which a subsequence is a cycle")->capture_default_str();
   c->add_option("--partial-iterations", a.encoding.partial_iterations, "Adam steps fitting each partial cycle's z")->check(CLI::NonNegativeNumber)->capture_default_str();
-  c->add_option("--cut", a.encoding.cut, "templates that cut the recording: best (of left-foot-first, right-foot-first and both, by how well the space reconstructs the cycles), both, left or right")
-      ->check(CLI::IsMember({"best", "both", "left", "right"}))
+  c->add_option("--cut", a.encoding.cut,
+                "templates that cut the recording: best (of left-foot-first, right-foot-first, both and the space's own, by how well the space reconstructs the cycles), both, left, right or space")
+      ->check(CLI::IsMember({"best", "both", "left", "right", "space"}))
+      ->capture_default_str();
+  c->add_option("--space-templates", a.space_templates, "cycles of the space's own (latent prototypes of its prior, decoded) that may cut the recording; 0: the built-in walks only")
+      ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
 }
+
 void add_decoding_options(CLI::App* c, SequenceArgs& a) {
   c->add_option("--blend", a.decoding.blend_seconds, "seconds either side of a boundary over which the poses are blended")->check(CLI::NonNegativeNumber)->capture_default_str();
   c->add_flag("--plant-feet", a.decoding.plant_feet, "plant the feet of the whole motion: root and legs re-fitted so stance feet do not slide (docs/plausibility.md)");
+  c->add_flag("!--no-plant-boundaries", a.decoding.plant_boundaries,
+              "keep a generated sequence's feet as the blend leaves them: by default they are planted within the blend window of each boundary (faded out over 0.2 s)");
 }
 
 }  // namespace

@@ -6,6 +6,7 @@
 
 #include "motionspace/body/body_spec.h"
 #include "motionspace/data/synthetic_locomotion.h"
+#include "motionspace/model/latent_prior.h"
 #include "motionspace/model/latent_sequence.h"
 
 namespace motionspace {
@@ -63,18 +64,34 @@ const RawMotion& recording(int minutes) {
   return cache.emplace(minutes, m).first->second;
 }
 
-/// Encoding with the cut chosen by fit (arg 1: 1, `cut` = "best", the default) against one cut
-/// with both feet's templates (0, "both"), same recording.
+/// The space's own templates, as encode-sequence makes them (`kSpaceTemplates` prototypes of the
+/// prior fitted on the model's training posteriors).
+const std::vector<CycleTemplate>& space_templates() {
+  static const std::vector<CycleTemplate> t = [] {
+    SyntheticOptions o;
+    o.count = 120;
+    o.actions = {"walk", "run"};
+    const auto data = anchor_dataset(synthesize_locomotion(*body(), o), *body());
+    torch::NoGradGuard no_grad;
+    const auto [mu, log_var] = model()->encode(data.theta, data.gamma, data.tau);
+    return space_cycle_templates(*model(), LatentPrior::fit(mu, (0.5 * log_var).exp(), {}, data.betas), kSpaceTemplates);
+  }();
+  return t;
+}
+
+/// Encoding with one cut of both feet's templates (arg 1: 0, "both"), with the cut chosen by fit
+/// among the built-in templates (1, "best" without the space's own) and among them and the space's
+/// own (2, "best" as encode-sequence runs it), same recording.
 void BM_EncodeSequence(benchmark::State& state) {
   const auto& r = recording(static_cast<int>(state.range(0)));
   SequenceEncodingOptions o;
   o.cut = state.range(1) ? "best" : "both";
-  auto& cvae = *model();  // built before the clock starts
+  if (state.range(1) == 2) o.space_templates = space_templates();  // made before the clock starts
+  auto& cvae = *model();
   for (auto _ : state) benchmark::DoNotOptimize(encode_sequence(cvae, *body(), r, o).z);
   state.counters["frames"] = static_cast<double>(r.num_frames());
 }
-BENCHMARK(BM_EncodeSequence)->ArgNames({"minutes", "best_cut"})->Args({1, 0})->Args({1, 1})->Args({10, 0})->Args({10, 1})->Iterations(1)
-    ->Unit(benchmark::kSecond)->UseRealTime();
+BENCHMARK(BM_EncodeSequence)->ArgNames({"minutes", "cut"})->ArgsProduct({{1, 10}, {0, 1, 2}})->Iterations(1)->Unit(benchmark::kSecond)->UseRealTime();
 
 /// Decoding with the blend (arg 1: blend ms) against without it (0), same sequence.
 void BM_DecodeSequence(benchmark::State& state) {

@@ -8,9 +8,9 @@
 
 namespace motionspace {
 
-/// Keeps freed memory in the process instead of returning it to the kernel. On these VMs every
-/// fresh page faults slowly (~12 µs per 4 KiB page measured here), so LibTorch on glibc's default
-/// malloc re-faults every large temporary. `motionspace::process` links jemalloc (Debian)
+/// Keeps freed memory in the process instead of returning it to the kernel. On virtual machines
+/// a fresh page can fault slowly (docs/api.md gives the figure measured here), so LibTorch on
+/// glibc's default malloc re-faults every large temporary. `motionspace::process` links jemalloc (Debian)
 /// configured never to purge and to reuse any kept extent (`malloc_conf` in process.cpp, read by
 /// jemalloc before main; linking this library is what applies it); without jemalloc this falls
 /// back to glibc `mallopt` (M_MMAP_THRESHOLD at its 32 MiB maximum, no trimming). Idempotent.

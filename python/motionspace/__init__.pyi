@@ -75,14 +75,14 @@ class MotionSpace:
                      fps: float = 30.0) -> Dict[str, Any]:
         """{"playback": {measure: [S]}, "anchors": {measure: [S]}, "floor_y": float} (docs/plausibility.md)."""
     def encode_sequence(self, recording: Union[PathOrDataset, Dict[str, Any]], motion: int = 0, threshold: float = 0.8,
-                        partial_iterations: int = 150, cut: str = "best") -> Dict[str, Any]:
+                        partial_iterations: int = 150, cut: str = "best", space_templates: int = 12) -> Dict[str, Any]:
         """A whole recording as consecutive latent cycles: the SEQ dict z [C,Z], betas, boundaries [C+1], offsets [C,3], kind [C], labels, fps (docs/long-motions.md)."""
     def decode_sequence(self, sequence: Union[str, Dict[str, Any]], blend: float = 0.3, plant_feet: bool = False,
-                        out: Optional[str] = None) -> Dict[str, Any]:
-        """One continuous motion of a SEQ dict or path: poses [T,24,3], trans [T,3], betas, fps (plant_feet: as --plant-feet)."""
+                        out: Optional[str] = None, plant_boundaries: bool = True) -> Dict[str, Any]:
+        """One continuous motion of a SEQ dict or path: poses [T,24,3], trans [T,3], betas, fps (plant_feet: as --plant-feet; plant_boundaries=False: as --no-plant-boundaries)."""
     def generate(self, plan: str, data: Optional[PathOrDataset] = None, transition_cycles: int = 1, fps: float = 30.0, seed: int = 0,
                  betas: Optional[torch.Tensor] = None, blend: float = 0.3, plant_feet: bool = False,
-                 out: Optional[str] = None) -> Dict[str, Any]:
+                 out: Optional[str] = None, plant_boundaries: bool = True) -> Dict[str, Any]:
         """{"sequence": SEQ dict, "motion": poses/trans/betas/fps} of a plan "walk:3,walk-turn-left:1,run:4"."""
     def complete_sequence(self, scans: Optional[Union[str, PathLike, Sequence[Union[torch.Tensor, str, PathLike]]]] = None,
                           markers: Optional[Union[torch.Tensor, str, PathLike]] = None,
@@ -92,8 +92,9 @@ class MotionSpace:
                           out: Optional[str] = None) -> Dict[str, Any]:
         """A recording of many cycles (markers and/or scans at evenly spaced times) completed as one latent sequence:
         {"sequence", "motion", "frame_fit", "residual_mm", "data_loss", "continuity", "seconds", "report"} (docs/long-motions.md)."""
-    def sequence_continuity(self, motion: Dict[str, Any], boundaries: torch.Tensor, window: float = 0.3) -> Dict[str, float]:
-        """Boundary against within-cycle jumps of joint velocity, acceleration and root velocity; skating around boundaries."""
+    def sequence_continuity(self, motion: Dict[str, Any], boundaries: torch.Tensor, window: float = 0.3,
+                            unblended: Optional[Dict[str, Any]] = None) -> Dict[str, float]:
+        """Boundary against within-cycle jumps of joint velocity, acceleration and root velocity; skating around boundaries (and the cycles' own there, given the blend=0 decode)."""
     def sequence_error(self, recording: Union[PathOrDataset, Dict[str, Any]], sequence: Union[str, Dict[str, Any]],
                        decoded: Dict[str, Any], motion: int = 0) -> Dict[str, float]:
         """{"whole_mm", "per_cycle_mm", "ratio", "frames"}: a decoded sequence against its recording."""

@@ -64,17 +64,21 @@ py::dict continuity_dict(const SequenceContinuity& c) {
   d["root_velocity_ratio"] = c.root_velocity_ratio();
   d["skating_boundary"] = c.skating_boundary;
   d["skating_within"] = c.skating_within;
+  d["skating_own"] = c.skating_own;
+  d["skating_own_ratio"] = c.skating_own_ratio();
   d["skating_ratio"] = c.skating_ratio();
   return d;
 }
 
 py::dict encode_sequence_of(MotionSpace& s, const py::object& recording, int64_t motion, double threshold, int partial_iterations,
-                            const std::string& cut) {
+                            const std::string& cut, int64_t space_templates) {
+  if (space_templates < 0) throw py::value_error("encode_sequence: space_templates: expected >= 0, got " + std::to_string(space_templates));
   SequenceEncodingOptions o;
   o.cut = cut;
   o.cycles.threshold = threshold;
   o.cycles.anchoring.num_anchors = static_cast<int>(s.num_anchors());
   o.partial_iterations = partial_iterations;
+  if (space_templates > 0) o.space_templates = space_cycle_templates(*s.trained.model, s.trained.prior, space_templates, o.cycles.analysis_fps);
   const RawMotion r = recording_from(recording, motion);
   LatentSequence sequence;
   {
@@ -84,10 +88,11 @@ py::dict encode_sequence_of(MotionSpace& s, const py::object& recording, int64_t
   return sequence_dict(sequence);
 }
 
-py::dict decode_sequence_of(MotionSpace& s, const py::object& seq, double blend, bool plant, const py::object& out) {
+py::dict decode_sequence_of(MotionSpace& s, const py::object& seq, double blend, bool plant, const py::object& out, bool plant_boundaries) {
   SequenceDecodingOptions o;
   o.blend_seconds = blend;
   o.plant_feet = plant;
+  o.plant_boundaries = plant_boundaries;
   const LatentSequence sequence = sequence_from(seq);
   if (sequence.z.size(1) != s.latent_dim())
     throw py::value_error("decode_sequence: z: expected dim " + std::to_string(s.latent_dim()) + ", got " + std::to_string(sequence.z.size(1)));
@@ -97,7 +102,7 @@ py::dict decode_sequence_of(MotionSpace& s, const py::object& seq, double blend,
 }
 
 py::dict generate_of(MotionSpace& s, const std::string& plan_text, const py::object& data, int64_t transition_cycles, double fps, uint64_t seed,
-                     const py::object& betas, double blend, bool plant, const py::object& out) {
+                     const py::object& betas, double blend, bool plant, const py::object& out, bool plant_boundaries) {
   const auto plan = SequencePlan::parse(plan_text);
   AnchoredDataset labelled = data.is_none() ? split_by_source(load_anchored_or_raw(read_training_data_record(s.run_dir), *s.body, static_cast<int>(s.num_anchors())),
                                                               s.trained.config, *s.body).first
@@ -111,6 +116,7 @@ py::dict generate_of(MotionSpace& s, const std::string& plan_text, const py::obj
   SequenceDecodingOptions o;
   o.blend_seconds = blend;
   o.plant_feet = plant;
+  o.plant_boundaries = plant_boundaries;
   const RawMotion m = decode_sequence(*s.trained.model, *s.body, sequence, o);
   if (!out.is_none()) {
     const std::string dir = py::str(out).cast<std::string>();
@@ -164,28 +170,32 @@ py::dict complete_sequence_of(MotionSpace& s, const py::object& scans, const py:
 
 void bind_sequence(py::class_<MotionSpace>& space) {
   space.def("encode_sequence", &encode_sequence_of, py::arg("recording"), py::arg("motion") = 0, py::arg("threshold") = SequenceEncodingOptions{}.cycles.threshold,
-            py::arg("partial_iterations") = SequenceEncodingOptions{}.partial_iterations, py::arg("cut") = SequenceEncodingOptions{}.cut, R"doc(
+            py::arg("partial_iterations") = SequenceEncodingOptions{}.partial_iterations, py::arg("cut") = SequenceEncodingOptions{}.cut, py::arg("space_templates") = kSpaceTemplates, R"doc(
 Encodes a whole recording (a raw dataset dict or path and the index `motion` of it, or a dict with
 poses [T,24,3], trans [T,3], fps, betas) as consecutive latent cycles, as `motionspace
 encode-sequence`: the DTW cycle search cuts every frame into cycles (partial ones at both ends
 kept), each encoded to μ. `cut`: the templates that cut it, "best" (of the left-foot-first, the
-right-foot-first and both, by how well the space reconstructs the full cycles), "both", "left" or
-"right". Returns the SEQ dict: z [C,Z], betas, boundaries [C+1] (frames),
+right-foot-first, both and the space's own, by how well the space reconstructs the full cycles),
+"both", "left", "right" or "space". `space_templates`: how many of the space's own cycles (latent
+prototypes of its prior, decoded) may cut it; 0 for the built-in walks only. Returns the SEQ dict: z [C,Z], betas, boundaries [C+1] (frames),
 offsets [C,3] (heading, x, z), kind [C] (0 full, 1 leading, 2 trailing partial), labels, fps.)doc")
       .def("decode_sequence", &decode_sequence_of, py::arg("sequence"), py::arg("blend") = SequenceDecodingOptions{}.blend_seconds,
-           py::arg("plant_feet") = SequenceDecodingOptions{}.plant_feet, py::arg("out") = py::none(), R"doc(
+           py::arg("plant_feet") = SequenceDecodingOptions{}.plant_feet, py::arg("out") = py::none(),
+           py::arg("plant_boundaries") = SequenceDecodingOptions{}.plant_boundaries, R"doc(
 Decodes a SEQ dict or path into one continuous motion at its frame rate, as `motionspace
 decode-sequence`: poses [T,24,3], trans [T,3], betas, fps. The poses are blended over `blend`
-seconds either side of each boundary; plant_feet=True as `--plant-feet` (the root and the legs
-re-fitted so that stance feet do not slide). With `out`, writes OUT/sequence.npz (AMASS-style) and .glb.)doc")
+seconds either side of each boundary; a generated sequence's feet are planted within that window
+(plant_boundaries=False as `--no-plant-boundaries` keeps them as the blend leaves them); plant_feet=True as `--plant-feet`
+(the root and the legs of the whole motion re-fitted so that stance feet do not slide). With
+`out`, writes OUT/sequence.npz (AMASS-style) and .glb.)doc")
       .def("generate", &generate_of, py::arg("plan"), py::arg("data") = py::none(), py::arg("transition_cycles") = SequenceGenerationOptions{}.transition_cycles,
            py::arg("fps") = SequenceGenerationOptions{}.fps, py::arg("seed") = SequenceGenerationOptions{}.seed, py::arg("betas") = py::none(),
            py::arg("blend") = SequenceDecodingOptions{}.blend_seconds, py::arg("plant_feet") = SequenceDecodingOptions{}.plant_feet,
-           py::arg("out") = py::none(), R"doc(
+           py::arg("out") = py::none(), py::arg("plant_boundaries") = SequenceDecodingOptions{}.plant_boundaries, R"doc(
 One continuous motion from a plan "walk:3,walk-turn-left:1,run:4", as `motionspace generate`:
 contents are the per-cycle labels of `data` (default: the run's training split), counts are
-cycles, `transition_cycles` cycles between two contents interpolate z; plant_feet as in
-decode_sequence. Returns {"sequence": SEQ
+cycles, `transition_cycles` cycles between two contents interpolate z; plant_feet and
+plant_boundaries as in decode_sequence. Returns {"sequence": SEQ
 dict, "motion": poses/trans/betas/fps}; with `out`, writes OUT/motion.npz, .glb and sequence.npz.)doc")
       .def("complete_sequence", &complete_sequence_of, py::arg("scans") = py::none(), py::arg("markers") = py::none(), py::arg("marker_vertices") = py::none(),
            py::arg("times") = py::none(), py::arg("train_data") = py::none(), py::arg("candidates") = 32,
@@ -200,15 +210,18 @@ Returns {"sequence": SEQ dict, "motion": poses/trans/betas/fps, "frame_fit": the
 writes OUT/motion.npz, .glb and sequence.npz.)doc")
       .def(
           "sequence_continuity",
-          [](MotionSpace& s, const py::dict& motion, const torch::Tensor& boundaries, double window) {
+          [](MotionSpace& s, const py::dict& motion, const torch::Tensor& boundaries, double window, const py::object& unblended) {
             ContinuityOptions o;
             o.window_seconds = window;
-            return continuity_dict(sequence_continuity(*s.body, frames_from(motion), boundaries, o));
+            const RawMotion own = unblended.is_none() ? RawMotion{} : frames_from(unblended.cast<py::dict>());
+            return continuity_dict(sequence_continuity(*s.body, frames_from(motion), boundaries, o, own));
           },
-          py::arg("motion"), py::arg("boundaries"), py::arg("window") = ContinuityOptions{}.window_seconds, R"doc(
+          py::arg("motion"), py::arg("boundaries"), py::arg("window") = ContinuityOptions{}.window_seconds, py::arg("unblended") = py::none(), R"doc(
 Continuity of a motion (poses/trans/betas/fps dict) across cycle boundaries [C+1] (frames): the
 largest joint-velocity, -acceleration and root-velocity jump near a boundary against the 99th
-percentile within cycles, and GMD's skating ratio around boundaries and mid-cycle.)doc")
+percentile within cycles, and GMD's skating ratio around boundaries and mid-cycle. Given
+`unblended` (the same sequence decoded with blend=0), also "skating_own": the cycles' own skating
+where they meet, each half of a boundary window inside one cycle (NaN otherwise).)doc")
       .def(
           "sequence_error",
           [](MotionSpace& s, const py::object& recording, const py::object& seq, const py::dict& decoded, int64_t motion) {

@@ -6,6 +6,7 @@ action whose frame range spans the motion's duration at the scene's rate, and ev
 import json
 import shutil
 import subprocess
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -85,3 +86,28 @@ def test_blender_imports_the_bvh_with_skeleton_and_timing(written, tmp_path):
     ours = joints_of(npz["poses"][picks], npz["trans"][picks], npz["betas"])
     for i in range(len(picks)):
         assert np.abs(blender_joints(report, i) - ours[i]).max() < 0.01, f"frame {picks[i]}"
+
+
+def test_render_script_draws_the_body_with_blenders_renderer(written, tmp_path):
+    # scripts/render-blender.sh, as the README shows it: one frame of the glb rendered headless.
+    if shutil.which("blender") is None:
+        pytest.skip("blender not found (Debian's blender: scripts/install-deps.sh installs it for the tests)")
+    out, _ = written
+    png = tmp_path / "frame.png"
+    script = Path(__file__).resolve().parents[2] / "scripts" / "render-blender.sh"
+    done = subprocess.run(["bash", str(script), str(out / "sample_000.glb"), str(png), "--time", "0.3", "--size", "160x120", "--samples", "4"],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    assert f"wrote {png}" in done.stdout
+    data = png.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    width, height = int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+    assert (width, height) == (160, 120)
+    # Not a blank frame: the decompressed scanlines hold many distinct values (body, floor, sky).
+    chunks, at = [], 8
+    while at < len(data):
+        length, kind = int.from_bytes(data[at:at + 4], "big"), data[at + 4:at + 8]
+        if kind == b"IDAT":
+            chunks.append(data[at + 8:at + 8 + length])
+        at += 12 + length
+    assert len(set(zlib.decompress(b"".join(chunks)))) > 30

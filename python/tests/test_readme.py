@@ -1,7 +1,7 @@
-"""The README's Python quick start runs as written: its code block, unchanged, in a folder laid out
-as `./scripts/demo.sh` leaves it (`motionspace-demo/run`, `motionspace-demo/synthetic_test_anchored.npz`,
-here from a tiny run on 100-anchor synthetic motions, so that it takes seconds instead of the demo's
-minutes). `scripts/demo.sh` builds the module the block imports."""
+"""The README's Python quick start runs as written: its code block, unchanged, in the folder that
+`motionspace demo` leaves (the demo's own command, with its counts and epochs cut down so that it
+takes seconds instead of minutes). `scripts/demo.sh` builds the module the block imports."""
+import json
 import os
 import re
 import subprocess
@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 import motionspace as ms
-from conftest import TINY_CONFIG, run_cli
+from conftest import run_cli
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -22,11 +22,13 @@ def readme_code(heading, language):
 
 
 def test_python_quick_start_runs_as_written(tmp_path):
+    # The main job itself, small: what it writes is what the README's block reads.
     demo = tmp_path / "motionspace-demo"
-    demo.mkdir()
-    run_cli("synth", "--count", 24, "--seed", 2, "--out", demo / "raw.npz", "--anchored-out", demo / "synthetic_test_anchored.npz",
-            "--anchors", 100)
-    ms.train(TINY_CONFIG, str(demo / "synthetic_test_anchored.npz"), str(demo / "run"))
+    run_cli("demo", "--count", 48, "--test-count", 12, "--epochs1", 1, "--epochs2", 1, "--out", demo)
+    metrics = json.loads((demo / "metrics.json").read_text())
+    for key in ("recon_mm", "generation", "plausibility", "training", "walk_to_run_durations_s"):
+        assert key in metrics, key
+    assert (demo / "run" / "best.pt").is_file() and (demo / "synthetic_test_anchored.npz").is_file()
     code = readme_code("## Python: `import motionspace`", "python")
     # As the block's first line says: PYTHONPATH names the folder that holds the package.
     env = {**os.environ, "PYTHONPATH": str(Path(ms.__file__).resolve().parents[1])}

@@ -37,6 +37,12 @@ def test_encode_decode_sequence_matches_the_cli(tmp_path, run_dir, long_walk):
     np.testing.assert_array_equal(np.load(tmp_path / "right.npz")["boundaries"], right["boundaries"].numpy())
     with pytest.raises(ValueError, match="cut"):
         space.encode_sequence(str(long_walk), cut="middle")
+    # Without the space's own templates the built-in walks cut it, as --space-templates 0.
+    walks = space.encode_sequence(str(long_walk), space_templates=0)
+    assert str(walks["cut"]) in ("left", "right", "both")
+    run_cli("encode-sequence", "--model", run_dir, "--data", long_walk, "--space-templates", 0, "--out", tmp_path / "walks.npz")
+    np.testing.assert_array_equal(np.load(tmp_path / "walks.npz")["boundaries"], walks["boundaries"].numpy())
+    assert str(seq["cut"]) in ("left", "right", "both", "space")
     error = space.sequence_error(str(long_walk), seq, motion)
     assert 0 < error["whole_mm"] < 1.2 * error["per_cycle_mm"] + 5.0
     continuity = space.sequence_continuity(motion, seq["boundaries"])
@@ -44,14 +50,16 @@ def test_encode_decode_sequence_matches_the_cli(tmp_path, run_dir, long_walk):
     assert continuity["boundaries"] == len(seq["boundaries"]) - 2
     assert continuity["velocity_jump_boundary"] < hard["velocity_jump_boundary"]
     # Planted frame by frame, as --plant-feet: only the legs' joints and the root translation move,
-    # and the recorded path is kept (within a few centimetres).
-    planted = space.decode_sequence(seq, plant_feet=True)
+    # and the recorded path is kept (within a few centimetres; on the walks' cut, whose cycles this
+    # seconds-trained run decodes least badly).
+    motion = space.decode_sequence(walks)
+    planted = space.decode_sequence(walks, plant_feet=True)
     legs = [1, 2, 4, 5, 7, 8]
     others = [j for j in range(24) if j not in legs]
     torch.testing.assert_close(planted["poses"][:, others], motion["poses"][:, others])
     assert not torch.equal(planted["poses"][:, legs], motion["poses"][:, legs])
     assert float((planted["trans"] - motion["trans"]).abs().max()) < 0.1
-    run_cli("decode-sequence", "--model", run_dir, "--seq", tmp_path / "seq.npz", "--plant-feet", "--out", tmp_path / "cli_planted")
+    run_cli("decode-sequence", "--model", run_dir, "--seq", tmp_path / "walks.npz", "--plant-feet", "--out", tmp_path / "cli_planted")
     np.testing.assert_allclose(np.load(tmp_path / "cli_planted/sequence.npz")["trans"], planted["trans"].numpy(), atol=1e-4)
 
 
@@ -66,6 +74,9 @@ def test_generate_from_a_plan(tmp_path, run_dir):
     # The same sequence decodes to the same motion.
     again = space.decode_sequence(str(tmp_path / "gen/sequence.npz"))
     torch.testing.assert_close(again["trans"], motion["trans"])
+    # Its feet are planted where the blend works unless asked not to (as --no-plant-boundaries).
+    blended = space.decode_sequence(str(tmp_path / "gen/sequence.npz"), plant_boundaries=False)
+    assert blended["poses"].shape == motion["poses"].shape and not torch.equal(blended["poses"], motion["poses"])
 
 
 def test_bad_plans_raise_with_the_field(run_dir):

@@ -62,6 +62,10 @@ def test_viewer_site_plays_in_chromium(tmp_path, run_dir, anchored_path):
         assert [label["text"] for label in report["labels"]] == ["sample_000", "sample_001", "walk_to_run"], report
         for label in report["labels"]:
             assert label["body_bottom"] is not None and label["body_bottom"] - 10 < label["top"] < label["body_bottom"] + 80, label
+        # No ghost unless asked for; pressing play keeps what the toggle set.
+        ghosts = report["ghosts"]
+        assert ghosts["initial"] == 0 and ghosts["after_play"] == 0, report
+        assert ghosts["toggled_then_play"] == len(report["panels"]) and ghosts["checkbox_after_play"] is True, report
         assert done.returncode == 0, done.stdout + done.stderr
         assert (tmp_path / "viewer.png").stat().st_size > 10_000
     finally:

@@ -53,15 +53,24 @@ std::pair<double, double> boundary_and_within(const torch::Tensor& j, const torc
   return {inside.numel() ? inside.max().item<double>() : 0.0, outside.numel() ? torch::quantile(outside, 0.99).item<double>() : 0.0};
 }
 
-/// Windows of `half` frames either side of `centres` [W] as anchored motions (τ = frame times).
-DecodedMotion windows(const torch::Tensor& theta, const torch::Tensor& gamma, const std::vector<int64_t>& centres, int64_t half, double fps) {
+/// Windows of `length` frames from `starts` [W] as anchored motions (τ = frame times).
+DecodedMotion windows(const torch::Tensor& theta, const torch::Tensor& gamma, const std::vector<int64_t>& starts, int64_t length, double fps) {
   std::vector<torch::Tensor> th, ga;
-  for (const int64_t c : centres) {
-    th.push_back(theta.narrow(0, c - half, 2 * half + 1));
-    ga.push_back(gamma.narrow(0, c - half, 2 * half + 1));
+  for (const int64_t start : starts) {
+    th.push_back(theta.narrow(0, start, length));
+    ga.push_back(gamma.narrow(0, start, length));
   }
-  auto tau = torch::arange(2 * half + 1, torch::kFloat) / static_cast<float>(fps);
-  return {torch::stack(th), torch::stack(ga), tau.unsqueeze(0).expand({static_cast<int64_t>(centres.size()), -1}).contiguous()};
+  auto tau = torch::arange(length, torch::kFloat) / static_cast<float>(fps);
+  return {torch::stack(th), torch::stack(ga), tau.unsqueeze(0).expand({static_cast<int64_t>(starts.size()), -1}).contiguous()};
+}
+
+/// GMD's skating ratio of `motion` over windows of `length` frames from `starts`, averaged.
+double window_skating(BodyModelImpl& body, const RawMotion& motion, const std::vector<int64_t>& starts, int64_t length, const ContinuityOptions& options) {
+  if (starts.empty()) return 0.0;
+  auto [theta, gamma] = frame_parameters(motion);
+  auto betas = motion.betas.to(torch::kFloat).reshape({1, -1}).expand({static_cast<int64_t>(starts.size()), -1}).contiguous();
+  auto w = windows(theta, gamma, starts, length, motion.fps);
+  return plausibility(body, w, betas, options.plausibility).anchors.skating_ratio.mean().item<double>();
 }
 
 }  // namespace
@@ -123,6 +132,12 @@ void ContinuityOptions::validate() const {
   plausibility.validate();
 }
 
+double SequenceContinuity::skating_own_ratio() const {
+  if (std::isnan(skating_own)) return skating_own;
+  if (skating_own > 0) return skating_boundary / skating_own;
+  return skating_boundary > 0 ? std::numeric_limits<double>::infinity() : 1.0;
+}
+
 double SequenceContinuity::skating_ratio() const {
   if (skating_within > 0) return skating_boundary / skating_within;
   return skating_boundary > 0 ? std::numeric_limits<double>::infinity() : 1.0;
@@ -133,10 +148,12 @@ std::string SequenceContinuity::brief_report() const {
                      "root velocity jump {:.3f} vs {:.3f} m/s ({:.2f}×), skating {:.3f} at boundaries vs {:.3f} mid-cycle ({:.2f}×)",
                      boundaries, velocity_jump_boundary, velocity_jump_within, velocity_ratio(), acceleration_jump_boundary, acceleration_jump_within,
                      acceleration_ratio(), root_velocity_jump_boundary, root_velocity_jump_within, root_velocity_ratio(), skating_boundary,
-                     skating_within, skating_ratio());
+                     skating_within, skating_ratio()) +
+         (std::isnan(skating_own) ? std::string() : fmt::format(", the cycles' own there {:.3f} ({:.2f}×)", skating_own, skating_own_ratio()));
 }
 
-SequenceContinuity sequence_continuity(BodyModelImpl& body, const RawMotion& motion, const torch::Tensor& boundaries, const ContinuityOptions& options) {
+SequenceContinuity sequence_continuity(BodyModelImpl& body, const RawMotion& motion, const torch::Tensor& boundaries, const ContinuityOptions& options,
+                                       const RawMotion& unblended) {
   options.validate();
   const int64_t T = motion.num_frames();
   auto b = boundaries.to(torch::kCPU, torch::kLong);
@@ -174,15 +191,24 @@ SequenceContinuity sequence_continuity(BodyModelImpl& body, const RawMotion& mot
     const int64_t m = (b[c].item<int64_t>() + b[c + 1].item<int64_t>()) / 2;
     if (m - half >= 0 && m + half < T) middles.push_back(m);
   }
-  auto [theta, gamma] = frame_parameters(motion);
-  auto betas = motion.betas.to(torch::kFloat).reshape({1, -1});
-  auto skating = [&](const std::vector<int64_t>& centres) {
-    if (centres.empty()) return 0.0;
-    auto w = windows(theta, gamma, centres, half, fps);
-    return plausibility(body, w, betas.expand({static_cast<int64_t>(centres.size()), -1}).contiguous(), options.plausibility).anchors.skating_ratio.mean().item<double>();
+  auto from = [half](std::vector<int64_t> centres) {
+    for (auto& c : centres) c -= half;
+    return centres;
   };
-  s.skating_boundary = skating(at_boundary);
-  s.skating_within = skating(middles);
+  s.skating_boundary = window_skating(body, motion, from(at_boundary), 2 * half + 1, options);
+  s.skating_within = window_skating(body, motion, from(middles), 2 * half + 1, options);
+  // 4. The cycles' own skating at the boundaries' phase: the same window split at the boundary,
+  //    each half inside one cycle of the unblended decode.
+  if (unblended.poses.defined()) {
+    TORCH_CHECK(unblended.num_frames() == T, "sequence_continuity: expected the unblended motion of ", T, " frames, got ", unblended.num_frames());
+    std::vector<int64_t> halves;
+    for (const int64_t f : at_boundary)
+      if (f - half - 1 >= 0) {
+        halves.push_back(f - half - 1);  // frames f − half − 1 … f − 1: the earlier cycle's end
+        halves.push_back(f);             // frames f … f + half: the later cycle's start
+      }
+    if (!halves.empty()) s.skating_own = window_skating(body, unblended, halves, half + 1, options);
+  }
   return s;
 }
 

@@ -20,6 +20,7 @@
 #include "motionspace/complete/scan_simulation.h"
 #include "motionspace/complete/static_fit.h"
 #include "motionspace/geometry/rotation.h"
+#include "motionspace/model/latent_prior.h"
 #include "motionspace/motion/motion.h"
 #include "motionspace/train/gradnorm.h"
 
@@ -136,11 +137,6 @@ MotionDecoder MotionDecoder::from_cvae(CvaeImpl& model, int64_t num_betas) {
   d.decode = [&model](const torch::Tensor& z, const torch::Tensor& betas) { return model.decode(z, betas); };
   d.encode = [&model](const DecodedMotion& chi, const torch::Tensor&) { return model.encode(chi.theta, chi.gamma, chi.tau).first; };
   return d;
-}
-
-torch::Tensor latent_prototypes(const torch::Tensor& codes, int64_t count) {
-  TORCH_CHECK(codes.dim() == 2 && codes.size(0) > 0 && count >= 1, "latent_prototypes: expected codes [S,Z] and count >= 1, got ", codes.sizes());
-  return codes.index_select(0, farthest_point_sampling(codes, std::min(count, codes.size(0))).to(codes.device()));
 }
 
 MotionDecoder MotionDecoder::from_pca(const PcaBaseline& pca, int64_t beta_dim) {

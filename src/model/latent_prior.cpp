@@ -8,6 +8,7 @@
 #include <limits>
 #include <stdexcept>
 
+#include "motionspace/geometry/farthest_point_sampling.h"
 #include "motionspace/io/npz.h"
 #include "motionspace/io/parse_error.h"
 
@@ -299,6 +300,11 @@ std::string LatentPrior::description() const {
     return fmt::format("aggregate posterior of {} training motions (each draw one motion's N(mu, sigma^2), with its body)", posterior_mu_.size(0));
   return fmt::format("Gaussian mixture, {} component{}{}, full covariances, fitted on {} training posteriors", components(),
                      components() == 1 ? "" : "s", chosen_by_bic_ ? " (BIC)" : "", fitted_on_);
+}
+
+torch::Tensor latent_prototypes(const torch::Tensor& codes, int64_t count) {
+  TORCH_CHECK(codes.dim() == 2 && codes.size(0) > 0 && count >= 1, "latent_prototypes: expected codes [S,Z] and count >= 1, got ", codes.sizes());
+  return codes.index_select(0, farthest_point_sampling(codes, std::min(count, codes.size(0))).to(codes.device()));
 }
 
 torch::Tensor fit_beta_width(const torch::Tensor& betas, int64_t nb) {

@@ -461,8 +461,9 @@ std::pair<torch::Tensor, torch::Tensor> cut_fit_cost(CvaeImpl& model, const Anch
 
 void SequenceEncodingOptions::validate() const {
   cycles.validate();
-  if (cut != "best" && cut != "both" && cut != "left" && cut != "right")
-    throw std::invalid_argument("encode-sequence: cut must be best, both, left or right, got '" + cut + "'");
+  if (cut != "best" && cut != "both" && cut != "left" && cut != "right" && cut != "space")
+    throw std::invalid_argument("encode-sequence: cut must be best, both, left, right or space, got '" + cut + "'");
+  if (cut == "space" && space_templates.empty()) throw std::invalid_argument("encode-sequence: the cut 'space' needs the space's templates");
   if (partial_iterations < 0) throw std::invalid_argument("encode-sequence: partial_iterations must be >= 0");
   if (!(partial_lr > 0) || !(path_weight >= 0)) throw std::invalid_argument("encode-sequence: partial_lr must be positive and path_weight >= 0");
 }
@@ -471,6 +472,7 @@ void SequenceDecodingOptions::validate() const {
   if (!(blend_seconds >= 0) || !std::isfinite(blend_seconds)) throw std::invalid_argument("decode-sequence: blend_seconds must be >= 0");
   if (batch < 1) throw std::invalid_argument("decode-sequence: batch must be >= 1");
   if (!(follow_seconds >= 0) || !std::isfinite(follow_seconds)) throw std::invalid_argument("decode-sequence: follow_seconds must be >= 0");
+  if (!(plant_fade_seconds >= 0) || !std::isfinite(plant_fade_seconds)) throw std::invalid_argument("decode-sequence: plant_fade_seconds must be >= 0");
 }
 
 void SequenceGenerationOptions::validate() const {
@@ -480,9 +482,10 @@ void SequenceGenerationOptions::validate() const {
 
 namespace {
 
-/// The templates of one cut (`SequenceEncodingOptions::cut`) among `templates`: those whose name ends in
-/// "/left" or "/right", or all of them for "both".
-std::vector<CycleTemplate> cut_templates(std::vector<CycleTemplate> templates, const std::string& cut) {
+/// The templates of one cut (`SequenceEncodingOptions::cut`): among the built-in `templates` those
+/// whose name ends in "/left" or "/right", or all of them for "both"; the space's for "space".
+std::vector<CycleTemplate> cut_templates(std::vector<CycleTemplate> templates, const std::string& cut, const SequenceEncodingOptions& options) {
+  if (cut == "space") return options.space_templates;
   if (cut == "both") return templates;
   const std::string suffix = "/" + cut;
   templates.erase(std::remove_if(templates.begin(), templates.end(),
@@ -509,7 +512,7 @@ std::vector<SequencePiece> recording_pieces(const RawMotion& recording, BodyMode
 
 /// One way of cutting a recording, with the μ of its full pieces and how well they reconstruct.
 struct RecordingCut {
-  std::string templates;  ///< "left", "right" or "both"
+  std::string templates;  ///< "left", "right", "both" or "space"
   std::vector<SequencePiece> pieces;
   torch::Tensor mu;  ///< [F,Z] of the full pieces, in order
   double cost = std::numeric_limits<double>::infinity();  ///< `cut_fit_cost` of the full pieces, weighted by their frames
@@ -539,11 +542,13 @@ RecordingCut encoded_cut(CvaeImpl& model, const RawMotion& recording, std::vecto
 /// @throws ParseError (field "frames") when the recording holds no cycle
 RecordingCut choose_cut(CvaeImpl& model, BodyModelImpl& body, const RawMotion& recording, const torch::Tensor& betas, const torch::Tensor& J0,
                         const SequenceEncodingOptions& options) {
-  const std::vector<std::string> candidates = options.cut == "best" ? std::vector<std::string>{"both", "left", "right"} : std::vector<std::string>{options.cut};
+  std::vector<std::string> candidates = {options.cut};
+  if (options.cut == "best") candidates = {"both", "left", "right"};
+  if (options.cut == "best" && !options.space_templates.empty()) candidates.push_back("space");
   const auto templates = default_cycle_templates(body, options.cycles.analysis_fps);
   RecordingCut best;
   for (const auto& name : candidates) {
-    auto pieces = recording_pieces(recording, body, cut_templates(templates, name), options.cycles);
+    auto pieces = recording_pieces(recording, body, cut_templates(templates, name, options), options.cycles);
     if (pieces.empty()) continue;
     auto cut = encoded_cut(model, recording, std::move(pieces), betas, J0, options, body.device());
     cut.templates = name;
@@ -598,6 +603,32 @@ torch::Tensor piece_latents(CvaeImpl& model, const RawMotion& recording, const R
 }
 
 }  // namespace
+
+std::vector<CycleTemplate> space_cycle_templates(CvaeImpl& model, const LatentPrior& prior, int64_t count, double fps) {
+  TORCH_CHECK(count >= 1 && fps > 0, "space_cycle_templates: expected count >= 1 and fps > 0, got ", count, " and ", fps);
+  if (prior.is_standard_normal() || (!prior.has_posteriors() && prior.components() == 0)) return {};
+  torch::NoGradGuard no_grad;
+  model.eval();
+  const auto device = model.parameters().front().device();
+  const auto& codes = prior.has_posteriors() ? prior.posterior_mu() : prior.means();
+  const auto z = latent_prototypes(codes.to(torch::kFloat), count).to(device);  // [K,Z]
+  const auto betas = (prior.has_betas() ? prior.mean_betas() : torch::zeros({model.options().beta_dim()})).to(device, torch::kFloat);
+  const auto decoded = model.decode(z, betas.unsqueeze(0).expand({z.size(0), -1}));
+  std::vector<CycleTemplate> templates;
+  for (int64_t k = 0; k < z.size(0); ++k) {
+    AnchoredMotion cycle;
+    cycle.theta = decoded.theta[k].to(torch::kCPU);
+    cycle.gamma = decoded.gamma[k].to(torch::kCPU);
+    cycle.tau = decoded.tau[k].to(torch::kCPU);
+    cycle.betas = betas.to(torch::kCPU);
+    cycle.source = "the space's prototype " + std::to_string(k + 1);
+    CycleTemplate t;
+    t.name = "space/" + std::to_string(k + 1);
+    t.motion = playback(cycle, fps);
+    templates.push_back(std::move(t));
+  }
+  return templates;
+}
 
 LatentSequence encode_sequence(CvaeImpl& model, BodyModelImpl& body, const RawMotion& recording, const SequenceEncodingOptions& options) {
   options.validate();
@@ -660,6 +691,48 @@ SequenceFrames sequence_frames(CvaeImpl& model, BodyModelImpl& body, const Laten
   return f;
 }
 
+namespace {
+
+/// Per frame, how much of the planted motion the boundaries take: 1 within `reach` frames of an
+/// interior boundary, falling to 0 over the next `fade` frames, 0 elsewhere. The fall is quintic
+/// (6x⁵ − 15x⁴ + 10x³: no jump in the second derivative at its ends, which a smoothstep would
+/// put into every joint's acceleration where planted and decoded feet differ). @return [T]
+torch::Tensor boundary_weights(const torch::Tensor& boundaries, int64_t T, int64_t reach, int64_t fade) {
+  auto t = torch::arange(T, torch::kDouble);
+  auto w = torch::zeros({T}, torch::kDouble);
+  for (int64_t c = 1; c + 1 < boundaries.size(0); ++c) {
+    auto beyond = ((t - boundaries[c].item<double>()).abs() - static_cast<double>(reach)) / static_cast<double>(std::max<int64_t>(fade, 1));
+    auto x = (1.0 - beyond).clamp(0.0, 1.0);
+    w = torch::maximum(w, x * x * x * (10.0 - 15.0 * x + 6.0 * x * x));
+  }
+  return w;
+}
+
+/// `motion` with its feet planted where the blend works (SequenceDecodingOptions::plant_boundaries):
+/// the whole motion planted with its feet leading the path, taken in near the boundaries only by
+/// the weight w of `boundary_weights`: each joint rotated towards the planted one, and the root
+/// moved by the planted *steps* there (the decoded ones elsewhere). Crossfading the root's
+/// position instead would slide the feet wherever the two paths have drifted apart.
+RawMotion plant_boundaries(BodyModelImpl& body, const RawMotion& motion, const torch::Tensor& boundaries, const SequenceDecodingOptions& options) {
+  const RawMotion planted = plant_feet(body, motion, FootPlantingOptions{});
+  const int64_t T = motion.num_frames();
+  const auto w = boundary_weights(boundaries.to(torch::kCPU), T, std::llround(options.blend_seconds * motion.fps),
+                                  std::llround(options.plant_fade_seconds * motion.fps)).to(torch::kFloat);
+  RawMotion out = motion;
+  auto R = axis_angle_to_matrix(motion.poses.reshape({T, -1, 3}).to(torch::kFloat));
+  auto P = axis_angle_to_matrix(planted.poses.reshape({T, -1, 3}).to(torch::kFloat));
+  auto blended = matrix_to_axis_angle(matrix_slerp(R, P, w.view({T, 1})));                                            // [T,J,3]
+  auto poses = torch::where((w > 0).view({T, 1, 1}), blended, motion.poses.reshape({T, -1, 3}).to(torch::kFloat));  // away from every boundary as they were
+  out.poses = poses.reshape(motion.poses.sizes()).contiguous();
+  auto trans = motion.trans.to(torch::kFloat), planted_trans = planted.trans.to(torch::kFloat);
+  auto step = trans.narrow(0, 1, T - 1) - trans.narrow(0, 0, T - 1), planted_step = planted_trans.narrow(0, 1, T - 1) - planted_trans.narrow(0, 0, T - 1);
+  auto w_step = (0.5 * (w.narrow(0, 1, T - 1) + w.narrow(0, 0, T - 1))).view({T - 1, 1});
+  out.trans = torch::cat({trans.narrow(0, 0, 1), trans.narrow(0, 0, 1) + torch::cumsum(step + w_step * (planted_step - step), 0)}).contiguous();
+  return out;
+}
+
+}  // namespace
+
 RawMotion decode_sequence(CvaeImpl& model, BodyModelImpl& body, const LatentSequence& s, const SequenceDecodingOptions& options) {
   options.validate();
   s.validate(s.source);
@@ -673,7 +746,8 @@ RawMotion decode_sequence(CvaeImpl& model, BodyModelImpl& body, const LatentSequ
   out.betas = s.betas.to(torch::kCPU);
   out.source = s.source;
   out.label = "sequence";
-  if (!options.plant_feet) return out;
+  if (!options.plant_feet)
+    return options.plant_boundaries && s.chained && s.num_cycles() > 1 && options.blend_seconds > 0 ? plant_boundaries(body, out, s.boundaries, options) : out;
   FootPlantingOptions planting;
   planting.follow_seconds = s.chained ? 0.0 : options.follow_seconds;
   return plant_feet(body, out, planting);

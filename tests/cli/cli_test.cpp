@@ -267,9 +267,25 @@ TEST(Cli, TrainThenUseTheSpace) {
     ss << in.rdbuf();
     const std::string html = ss.str();
     for (const char* id : {"id=\"recon\"", "id=\"structure\"", "id=\"interpolate\"", "id=\"morphology\"", "interpolate/metrics.json",
-                           "id=\"generation\"", "id=\"plausibility\"", "ours, z ~ N(0, I)"})
+                           "id=\"generation\"", "id=\"plausibility\"", "ours, z ~ N(0, I)", "5-NN accuracy in μ"})
       EXPECT_NE(html.find(id), std::string::npos) << id;
     EXPECT_EQ(html.find("failed"), std::string::npos) << html;
+    // The discriminant figure prints its labels as written (gnuplot's enhanced text would set
+    // the part after an underscore as a subscript), and the caption names each class.
+    std::ifstream structure_in(dir + "/report/structure/metrics.json"), svg(dir + "/report/structure/structure_label_lda.svg");
+    std::stringstream structure_text, sv;
+    structure_text << structure_in.rdbuf();
+    sv << svg.rdbuf();
+    int underscored = 0;
+    const auto latent = nlohmann::json::parse(structure_text.str())["labellings"]["label"]["latent"];
+    const char* shown = latent.contains("knn5_heldout_accuracy_by_class") ? "knn5_heldout_accuracy_by_class" : "knn5_accuracy_by_class";
+    for (const auto& [name, accuracy] : latent[shown].items()) {
+      EXPECT_NE(html.find(name + " "), std::string::npos) << name;
+      if (name.find('_') == std::string::npos) continue;
+      ++underscored;
+      EXPECT_NE(sv.str().find(name), std::string::npos) << name << " is not in the figure as written";
+    }
+    EXPECT_GT(underscored, 0) << "no label with an underscore to check";
     std::ifstream mi(dir + "/report/interpolate/metrics.json");
     std::stringstream si;
     si << mi.rdbuf();

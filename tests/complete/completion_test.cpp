@@ -7,6 +7,7 @@
 #include "motionspace/complete/scan_simulation.h"
 #include "motionspace/data/synthetic_locomotion.h"
 #include "motionspace/geometry/rotation.h"
+#include "motionspace/model/latent_prior.h"
 #include "motionspace/motion/motion.h"
 #include "test_util.h"
 

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <limits>
 
 #include "motionspace/analysis/sequence_quality.h"
 #include "motionspace/body/body_model.h"
@@ -122,6 +123,59 @@ TEST(LatentSequence, CutsWithTheTemplatesWhoseCyclesTheSpaceKnows) {
       std::invalid_argument);
 }
 
+TEST(LatentSequence, TheSpacesOwnCyclesCutWhatTheWalkTemplatesCannot) {
+  // A space of walks and jumping jacks, and its prior: the built-in templates are walks, whose hips
+  // and knees match a jumping jack at neither its phase nor its length.
+  auto& body = *test::procedural_body();
+  SyntheticOptions o;
+  o.count = 80;
+  o.seed = 9;
+  o.actions = {"walk", "jumping_jacks"};
+  AnchoringOptions anchoring;
+  anchoring.num_anchors = 40;
+  const auto cycles = anchor_dataset(synthesize_locomotion(body, o), body, anchoring);
+  auto model = test::linear_motion_space(cycles, 24, 8);
+  torch::NoGradGuard no_grad;
+  const auto [mu, log_var] = model->encode(cycles.theta, cycles.gamma, cycles.tau);
+  const auto prior = LatentPrior::fit(mu, (0.5 * log_var).exp(), {}, cycles.betas);
+  const auto templates = space_cycle_templates(*model, prior, 6);
+  ASSERT_EQ(templates.size(), 6u);
+  EXPECT_EQ(templates[0].name, "space/1");
+  EXPECT_GT(templates[0].motion.num_frames(), 10);
+  EXPECT_TRUE(space_cycle_templates(*model, LatentPrior::standard_normal(24), 6).empty());
+
+  const RawMotion jacks = recording("jumping_jacks", 6, 4, 30.0, 0.0);
+  auto per_cycle_mm = [&](const std::string& cut) {
+    auto options = encoding();
+    options.cut = cut;
+    options.space_templates = templates;
+    try {
+      const auto s = encode_sequence(*model, body, jacks, options);
+      return sequence_error(*model, body, jacks, s, decode_sequence(*model, body, s), anchoring).per_cycle_mm;
+    } catch (const ParseError&) {
+      return std::numeric_limits<double>::infinity();  // no cycle found at all
+    }
+  };
+  const double walks = per_cycle_mm("both"), own = per_cycle_mm("space"), best = per_cycle_mm("best");
+  // Cut by the space's own cycles: six full cycles, each starting within 3 frames of a jumping
+  // jack's start (every (T − 1)/6 frames), and far better rebuilt than the cut of the walks.
+  auto options = encoding();
+  options.cut = "space";
+  options.space_templates = templates;
+  const auto s = encode_sequence(*model, body, jacks, options);
+  ASSERT_EQ(s.num_cycles(), 6) << s.boundaries;
+  EXPECT_EQ((s.kind != 0).sum().item<int64_t>(), 0) << s.kind;
+  const auto truth = torch::arange(7, torch::kLong) * ((jacks.num_frames() - 1) / 6);
+  EXPECT_LE((s.boundaries - truth).abs().max().item<int64_t>(), 3) << s.boundaries;
+  EXPECT_EQ(s.cut, "space");
+  EXPECT_GT(walks, 2.0 * own) << "walks " << walks << " mm, the space's own " << own << " mm";
+  EXPECT_NEAR(best, own, 1e-6) << "best " << best << " mm, the space's own " << own << " mm";
+  // Without its templates the cut "space" is refused.
+  SequenceEncodingOptions bad = encoding();
+  bad.cut = "space";
+  EXPECT_THROW(bad.validate(), std::invalid_argument);
+}
+
 /// "start:end:kind,…" of pieces, kind F (full), L (leading), S (start of a cycle).
 std::string pieces_text(const std::vector<SequencePiece>& pieces) {
   std::string text;
@@ -201,6 +255,34 @@ TEST(LatentSequence, BlendingMakesTheBoundariesContinuous) {
   EXPECT_LT(blended.root_velocity_ratio(), hard.root_velocity_ratio()) << hard.brief_report() << "\n" << blended.brief_report() << "\n" << truth.brief_report();
   // Within 1.5× of the recording's own jumps at the same frames (heel strikes jump in real gait too).
   EXPECT_LT(blended.velocity_jump_boundary, 1.5 * truth.velocity_jump_boundary + 0.2) << blended.brief_report() << "\n" << truth.brief_report();
+}
+
+TEST(LatentSequence, TheCyclesOwnSkatingLeavesTheSeamOut) {
+  // A recording with a 15 cm sideways jump of the whole body at each interior boundary, a seam
+  // that slides the stance foot (GMD's test averages the speed over 5 frames, so a smaller jump
+  // of one frame does not count): the boundary windows count it, the cycles' own rate (each half
+  // of a window inside one cycle) does not, and is that of the recording without the jumps.
+  auto& body = *test::procedural_body();
+  auto& model = *fixture().model;
+  const RawMotion walk = recording("walk", 6, 7);
+  const auto s = encode_sequence(model, body, walk, encoding());
+  // Boundaries a quarter cycle after the heel strikes: one foot is flat on the floor there.
+  auto boundaries = s.boundaries.clone();
+  const int64_t quarter = (s.boundaries[2] - s.boundaries[1]).item<int64_t>() / 4;
+  boundaries.narrow(0, 1, boundaries.size(0) - 2).add_(quarter);
+  RawMotion jumped = walk;
+  jumped.trans = walk.trans.clone();
+  for (int64_t c = 1; c + 1 < boundaries.size(0); ++c) {
+    const int64_t f = boundaries[c].item<int64_t>();
+    jumped.trans.narrow(0, f, walk.num_frames() - f).select(1, 0).add_(0.15);
+  }
+  const auto seamless = sequence_continuity(body, walk, boundaries, {}, walk);
+  const auto seamed = sequence_continuity(body, jumped, boundaries, {}, jumped);
+  EXPECT_TRUE(std::isnan(sequence_continuity(body, walk, boundaries).skating_own));
+  ASSERT_FALSE(std::isnan(seamed.skating_own));
+  EXPECT_NEAR(seamed.skating_own, seamless.skating_own, 1e-9);
+  EXPECT_GT(seamed.skating_boundary, seamless.skating_boundary) << seamed.brief_report() << "\n" << seamless.brief_report();
+  EXPECT_GT(seamed.skating_own_ratio(), 1.0) << seamed.brief_report();
 }
 
 TEST(LatentSequence, BlendKeepsTheLandingsOfTheCycles) {
@@ -293,6 +375,49 @@ TEST(LatentSequence, PlanChainsCyclesWithTransitions) {
   const auto switched = sequence_continuity(body, decode_sequence(model, body, switching), switching.boundaries);
   EXPECT_LT(switched.velocity_ratio(), 1.5) << switched.brief_report();
   EXPECT_LT(switched.acceleration_ratio(), 1.5) << switched.brief_report();
+}
+
+TEST(LatentSequence, GeneratedSequencesKeepTheirFeetWhereTheBlendWorks) {
+  // Abrupt changes of content: the blend spreads a large pose difference over ±0.3 s. By default
+  // a generated sequence's feet are planted there; away from the boundaries nothing changes.
+  auto& body = *test::procedural_body();
+  auto& model = *fixture().model;
+  const auto& data = fixture().cycles;
+  auto [mu, sigma] = encode_dataset(model, data, torch::kCPU);
+  SequenceGenerationOptions abrupt;
+  abrupt.transition_cycles = 0;
+  const auto s = plan_sequence(model, SequencePlan::parse("walk:2,run:2,walk:2,run:2"), group_latents(mu, data.labels), data.betas[0], abrupt);
+  SequenceDecodingOptions free_feet;
+  free_feet.plant_boundaries = false;
+  const auto planted = decode_sequence(model, body, s), as_blended = decode_sequence(model, body, s, free_feet);
+  const int64_t T = planted.num_frames();
+  ASSERT_EQ(as_blended.num_frames(), T);
+  // Frames beyond the window and its fade from every boundary: the same poses and root steps.
+  const int64_t reach = std::llround((SequenceDecodingOptions{}.blend_seconds + SequenceDecodingOptions{}.plant_fade_seconds) * s.fps) + 1;
+  auto far = torch::ones({T}, torch::kBool);
+  for (int64_t c = 1; c + 1 < s.boundaries.size(0); ++c) far &= (torch::arange(T) - s.boundaries[c]).abs() > reach;
+  ASSERT_GT(far.sum().item<int64_t>(), 10);
+  EXPECT_TRUE(torch::equal(planted.poses.index({far}), as_blended.poses.index({far})));
+  auto steps = [](const RawMotion& m) { return m.trans.narrow(0, 1, m.num_frames() - 1) - m.trans.narrow(0, 0, m.num_frames() - 1); };
+  auto far_steps = far.narrow(0, 1, T - 1) & far.narrow(0, 0, T - 1);
+  EXPECT_LT((steps(planted) - steps(as_blended)).index({far_steps}).abs().max().item<double>(), 1e-6);
+  EXPECT_GT((planted.poses - as_blended.poses).abs().max().item<double>(), 1e-3) << "nothing was planted";
+  // The stance feet slide less, and the boundaries stay as continuous (issue 32: ≤ 1.5×).
+  auto slip = [&](const RawMotion& m) {
+    const auto a = frames_as_anchors(m);
+    DecodedMotion d{a.theta.unsqueeze(0), a.gamma.unsqueeze(0), a.tau.unsqueeze(0)};
+    PlausibilityOptions o;
+    o.fps = m.fps;
+    return plausibility(body, d, a.betas.to(torch::kFloat).reshape({1, -1}), o).anchors.slip_cm_s[0].item<double>();
+  };
+  EXPECT_LT(slip(planted), slip(as_blended)) << "planted " << slip(planted) << " cm/s, as blended " << slip(as_blended) << " cm/s";
+  const auto continuity = sequence_continuity(body, planted, s.boundaries);
+  EXPECT_LT(continuity.velocity_ratio(), 1.5) << continuity.brief_report();
+  EXPECT_LT(continuity.acceleration_ratio(), 1.5) << continuity.brief_report();
+  // A recording's sequence is decoded as the blend leaves it.
+  const RawMotion walk = recording("walk", 4, 3);
+  const auto recorded = encode_sequence(model, body, walk, encoding());
+  EXPECT_TRUE(torch::equal(decode_sequence(model, body, recorded).poses, decode_sequence(model, body, recorded, free_feet).poses));
 }
 
 TEST(LatentSequence, BadPlansAndFilesNameTheField) {

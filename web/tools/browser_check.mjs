@@ -82,7 +82,16 @@ try {
     return { panels: v.panelNames(), cameras: document.querySelectorAll("canvas").length };
   });
   if (screenshot) await page.screenshot({ path: screenshot });
-  const result = { errors, drawn_pixels: drawn, changed_pixels: changed, panels: cameras.panels, canvases: cameras.cameras, bodies, labels };
+  // The ghost is off by default and stays as the user set it when playback starts and stops.
+  const ghosts = { initial: await page.evaluate(() => window.motionspaceViewer.ghostsShown()) };
+  await page.click("#play");
+  await page.click("#play");
+  ghosts.after_play = await page.evaluate(() => window.motionspaceViewer.ghostsShown());
+  await page.click("#ghost");
+  await page.click("#play");
+  ghosts.toggled_then_play = await page.evaluate(() => window.motionspaceViewer.ghostsShown());
+  ghosts.checkbox_after_play = await page.evaluate(() => document.getElementById("ghost").checked);
+  const result = { errors, drawn_pixels: drawn, changed_pixels: changed, panels: cameras.panels, canvases: cameras.cameras, bodies, labels, ghosts };
   console.log(JSON.stringify(result));
   const ok = errors.length === 0 && drawn > 500 && changed > 100 && cameras.cameras === 1 && cameras.panels.length >= 1;
   await browser.close();

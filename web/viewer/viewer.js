@@ -275,10 +275,7 @@ ui.ghost.checked = params.get("ghost") === "1";
 ui.follow.checked = state.follow;
 ui.follow.onchange = () => { state.follow = ui.follow.checked; state.followed = meanTravel(); };
 ui.play.textContent = state.playing ? "pause" : "play";
-ui.play.onclick = () => { state.playing = !state.playing; ui.ghost.checked = params.get("ghost") === "1";
-ui.follow.checked = state.follow;
-ui.follow.onchange = () => { state.follow = ui.follow.checked; state.followed = meanTravel(); };
-ui.play.textContent = state.playing ? "pause" : "play"; };
+ui.play.onclick = () => { state.playing = !state.playing; ui.play.textContent = state.playing ? "pause" : "play"; };
 ui.speed.onchange = () => { state.speed = Number(ui.speed.value); };
 ui.time.oninput = () => { state.playing = false; ui.play.textContent = "play"; setTime(Number(ui.time.value)); };
 ui.loop.onchange = () => { state.loop = ui.loop.checked; };
@@ -308,6 +305,8 @@ window.motionspaceViewer = {
   camera,
   frames: () => frames,
   panelNames: () => visiblePanels().map((p) => p.name),
+  /// How many of the shown panels draw their anchor ghost (off unless ?ghost=1 or the toggle).
+  ghostsShown: () => visiblePanels().filter((p) => p.ghost.visible).length,
   /// Hides or shows the ground grid (a test measures the drawn bodies alone).
   showGrid: (on) => { if (state.grid) state.grid.visible = on; },
 };

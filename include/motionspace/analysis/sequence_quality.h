@@ -5,6 +5,7 @@
 /// continuity across the cycle boundaries against the motion within cycles.
 #include <torch/types.h>
 
+#include <limits>
 #include <string>
 
 #include "motionspace/analysis/motion_quality.h"
@@ -46,23 +47,33 @@ struct ContinuityOptions {
 /// at the motion's rate; "boundary" is the largest jump in any boundary region, "within" the 99th
 /// percentile over the frames outside them. Skating: GMD's skating ratio of windows of
 /// 2·skate_seconds centred on the boundaries, against windows of the same length centred on the
-/// cycles' middles (same protocol, so a short window's floor bias cancels).
+/// cycles' middles (same protocol, so a short window's floor bias cancels); and, given the same
+/// sequence decoded without a blend, against the cycles' own skating at the boundaries' phase.
+/// Cycles are cut at heel strikes, where a landing foot may still move, so a boundary's phase
+/// skates differently from a cycle's middle in the data themselves: only the own rate tells what
+/// the seam adds.
 struct SequenceContinuity {
   double velocity_jump_boundary = 0, velocity_jump_within = 0;
   double acceleration_jump_boundary = 0, acceleration_jump_within = 0;
   double root_velocity_jump_boundary = 0, root_velocity_jump_within = 0;  ///< the pelvis alone
   double skating_boundary = 0, skating_within = 0;
+  /// The cycles' own skating where they meet: the boundary windows of the unblended decode split
+  /// at each boundary, each half inside one cycle (no step across the seam); NaN when not measured.
+  double skating_own = std::numeric_limits<double>::quiet_NaN();
   int64_t boundaries = 0;  ///< interior boundaries measured
   double velocity_ratio() const { return velocity_jump_within > 0 ? velocity_jump_boundary / velocity_jump_within : 0.0; }
   double acceleration_ratio() const { return acceleration_jump_within > 0 ? acceleration_jump_boundary / acceleration_jump_within : 0.0; }
   double root_velocity_ratio() const { return root_velocity_jump_within > 0 ? root_velocity_jump_boundary / root_velocity_jump_within : 0.0; }
   /// Boundary skating over within-cycle skating; 1 when both are 0.
   double skating_ratio() const;
+  /// Boundary skating over the cycles' own there; 1 when both are 0, NaN when not measured.
+  double skating_own_ratio() const;
   std::string brief_report() const;
 };
 
 /// @param[in] motion a continuous motion (e.g. `decode_sequence`) @param[in] boundaries [C+1] frames of its cycles
+/// @param[in] unblended optional: the same sequence decoded with `blend_seconds` = 0, for `skating_own`
 SequenceContinuity sequence_continuity(BodyModelImpl& body, const RawMotion& motion, const torch::Tensor& boundaries,
-                                       const ContinuityOptions& options = {});
+                                       const ContinuityOptions& options = {}, const RawMotion& unblended = {});
 
 }  // namespace motionspace

@@ -234,10 +234,6 @@ CompletionResult complete_motion(CvaeImpl& model, BodyModelImpl& body, const Com
 CompletionResult complete_motion(const MotionDecoder& decoder, BodyModelImpl& body, const CompletionInput& input,
                                  const CompletionOptions& options = {});
 
-/// `count` latent codes spread over a set (farthest-point sampling from the one nearest the
-/// mean): candidate starts that cover the space's motions. @param[in] codes [S,Z] @return [min(count,S),Z]
-torch::Tensor latent_prototypes(const torch::Tensor& codes, int64_t count);
-
 /// Folds a rigid transform (yaw about +Y through the origin, then translation) into a motion: the
 /// root rotations turn and Γ moves so that F(χ', β) = R·F(χ, β) + t. theta [B,N,J,6], gamma [B,N,3], betas [B,k].
 DecodedMotion apply_rigid(BodyModelImpl& body, const DecodedMotion& m, const torch::Tensor& betas, const torch::Tensor& yaw,

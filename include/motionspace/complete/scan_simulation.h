@@ -6,6 +6,8 @@
 
 #include <cstdint>
 
+#include "motionspace/geometry/farthest_point_sampling.h"
+
 namespace motionspace {
 
 /// `count` points uniformly distributed over the surface area of a triangle mesh (faces drawn
@@ -14,10 +16,6 @@ namespace motionspace {
 /// @return [count,3] on the vertices' device (count = 0 gives an empty [0,3])
 torch::Tensor sample_surface(const torch::Tensor& vertices, const torch::Tensor& faces, int64_t count, double noise_std = 0.0,
                              uint64_t seed = 0);
-
-/// `count` indices of points spread over a set by farthest-point sampling (Euclidean, any
-/// dimension), starting from the point nearest the centroid. @param[in] points [P,D] @return [count] int64
-torch::Tensor farthest_point_sampling(const torch::Tensor& points, int64_t count);
 
 /// `count` vertex indices spread over a mesh by farthest-point sampling, starting from the vertex
 /// nearest the centroid: a fixed, deterministic marker placement. @param[in] vertices [V,3] @return [count] int64

@@ -118,6 +118,11 @@ class LatentPrior {
   bool chosen_by_bic_ = false;
 };
 
+/// `count` latent codes spread over a set (farthest-point sampling from the one nearest the
+/// mean): codes that cover the space's motions, as completion starts or cycle templates.
+/// @param[in] codes [S,Z] @return [min(count,S),Z]
+torch::Tensor latent_prototypes(const torch::Tensor& codes, int64_t count);
+
 /// β of another width: the first NB columns, or zeros appended (shape coefficients are ordered by
 /// importance, so a body of fewer terms is the same body truncated). @param[in] betas [S,k] @return [S,NB]
 torch::Tensor fit_beta_width(const torch::Tensor& betas, int64_t nb);

@@ -36,6 +36,7 @@
 #include "motionspace/data/cycle_extraction.h"
 #include "motionspace/io/npz.h"
 #include "motionspace/model/cvae.h"
+#include "motionspace/model/latent_prior.h"
 
 namespace motionspace {
 
@@ -59,7 +60,7 @@ struct LatentSequence {
   double fps = 30.0;         ///< frame rate of the boundaries (the recording's)
   bool chained = false;      ///< place cycle c > 0 where cycle c − 1 ends (`offsets` rows c > 0 unused)
   std::string source;        ///< the recording it was encoded from, or "plan: …"
-  std::string cut;           ///< the templates that cut the recording ("left", "right" or "both"; empty for a plan)
+  std::string cut;           ///< the templates that cut the recording ("left", "right", "both" or "space"; empty for a plan)
 
   int64_t num_cycles() const { return z.defined() ? z.size(0) : 0; }
   int64_t num_frames() const;
@@ -97,12 +98,26 @@ struct SequenceEncodingOptions {
   /// Which templates cut the recording: "best" cuts it three times, with the left-foot-first
   /// templates, the right-foot-first ones and both, and keeps the cut whose full cycles the space
   /// reconstructs best (`cut_fit_cost`): a space trained on cycles that all start with one foot,
-  /// as the demo's, has no latent for a cycle that starts with the other. "both", "left" or
-  /// "right" take that set alone ("both" was the only cut before).
+  /// as the demo's, has no latent for a cycle that starts with the other. "both", "left",
+  /// "right" or "space" take that set alone ("both" was the only cut before).
   std::string cut = "best";
+  /// The space's own cycles (`space_cycle_templates`), the cut "space": "best" tries it as a fourth
+  /// when given. The built-in templates are walks; a content the space knows that walks do not
+  /// match at its phase (jumping jacks) is cut by these.
+  std::vector<CycleTemplate> space_templates;
   /// Throws std::invalid_argument on bad values.
   void validate() const;
 };
+
+/// Templates of the DTW cycle search from the space itself: `count` latent prototypes
+/// (`latent_prototypes`) of the prior's training posteriors μ (its mixture's means when it keeps
+/// none), decoded with the training bodies' mean β (0 when unknown) and played back at `fps`, named
+/// "space/1", …. Each starts at the phase the space's training cycles start at, so a cut with them
+/// gives cycles the space encodes; none for N(0, I), which knows no cycle.
+/// @param[in] model eval mode @param[in] count ≥ 1 @param[in] fps the cycle search's `analysis_fps`
+std::vector<CycleTemplate> space_cycle_templates(CvaeImpl& model, const LatentPrior& prior, int64_t count, double fps = 30.0);
+/// The count of `space_cycle_templates` that encode-sequence (CLI and Python) cuts with unless told.
+constexpr int64_t kSpaceTemplates = 12;
 
 /// How well the space reconstructs anchored cycles through its own code, the cost `encode_sequence`
 /// chooses its cut by: per cycle, the mean over anchors and joints of ‖R̂ − R‖²_F plus
@@ -126,6 +141,14 @@ LatentSequence encode_sequence(CvaeImpl& model, BodyModelImpl& body, const RawMo
 struct SequenceDecodingOptions {
   double blend_seconds = 0.3;   ///< half-width of the blend at each boundary (at most half of each cycle is used)
   bool plant_feet = false;      ///< plant the feet of the whole motion after the blend (`plant_feet`, motion/foot_planting.h)
+  /// A generated sequence (chained placement) without `plant_feet`: its feet planted where the
+  /// blend works, within `blend_seconds` of each boundary, fading out over `plant_fade_seconds`
+  /// beyond. Between two contents the blend spreads a large difference in pose over the window,
+  /// and a stance foot slides with it. Elsewhere, and in a recording's sequence (whose blend
+  /// leaves its feet as its cycles have them, and whose path is the recording's), the decode is
+  /// kept as it is.
+  bool plant_boundaries = true;
+  double plant_fade_seconds = 0.2;
   /// Planted, a sequence with recorded placements (encode-sequence's) keeps its path beyond this
   /// time scale and the legs take the rest (`FootPlantingOptions::follow_seconds`); a chained one
   /// (a plan's) lets the feet lead its path.
