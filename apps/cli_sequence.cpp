@@ -85,12 +85,9 @@ nlohmann::json continuity_json(const SequenceContinuity& c) {
           {"skating_own_ratio", c.skating_own_ratio()}};
 }
 
-/// The continuity of `motion` (= decode_sequence of `s` with `a.decoding`), its skating also
-/// against the cycles' own where they meet (the same sequence decoded without a blend).
+/// The continuity of `motion` (= decode_sequence of `s` with `a.decoding`), against the cycles' own too.
 SequenceContinuity decoded_continuity(const SequenceArgs& a, CvaeImpl& model, BodyModelImpl& body, const LatentSequence& s, const RawMotion& motion) {
-  SequenceDecodingOptions unblended = a.decoding;
-  unblended.blend_seconds = 0.0;
-  return sequence_continuity(body, motion, s.boundaries, continuity_options(a), decode_sequence(model, body, s, unblended));
+  return decoded_sequence_continuity(model, body, s, motion, a.decoding, continuity_options(a));
 }
 
 nlohmann::json sequence_json(const LatentSequence& s) {
@@ -140,7 +137,12 @@ void write_path_figures(const std::string& dir, const RawMotion& motion, const L
 SequenceEncodingOptions encoding_for(const SequenceArgs& a, TrainedModel& tm) {
   SequenceEncodingOptions encoding = a.encoding;
   encoding.cycles.anchoring.num_anchors = static_cast<int>(tm.config.model.num_anchors());
-  if (a.space_templates > 0) encoding.space_templates = space_cycle_templates(*tm.model, tm.prior, a.space_templates, encoding.cycles.analysis_fps);
+  const bool wanted = a.encoding.cut == "best" || a.encoding.cut == "space";
+  if (wanted && a.space_templates > 0) encoding.space_templates = space_cycle_templates(*tm.model, tm.prior, a.space_templates, encoding.cycles.analysis_fps);
+  if (a.encoding.cut == "space" && encoding.space_templates.empty())
+    throw ParseError(a.model, "--cut", "the cut 'space' needs the space's own cycles, got none: " +
+                                           (a.space_templates == 0 ? std::string("--space-templates 0")
+                                                                   : "the " + a.which + " checkpoint has no fitted prior (`motionspace prior --model RUN` fits one for best.pt)"));
   return encoding;
 }
 
@@ -171,7 +173,8 @@ void run_decode_sequence(const SequenceArgs& a) {
   if (s.z.size(1) != tm.config.model.latent_dim())
     throw ParseError(a.seq, "z", "expected dim(z) = " + std::to_string(tm.config.model.latent_dim()) + " (the model's), got " + std::to_string(s.z.size(1)));
   const auto motion = decode_sequence(*tm.model, *body, s, a.decoding);
-  nlohmann::json j = {{"sequence", sequence_json(s)}, {"blend_seconds", a.decoding.blend_seconds}, {"plant_feet", a.decoding.plant_feet}};
+  nlohmann::json j = {{"sequence", sequence_json(s)}, {"blend_seconds", a.decoding.blend_seconds}, {"plant_feet", a.decoding.plant_feet},
+                      {"plant_boundaries", a.decoding.plant_boundaries}};
   j["continuity"] = continuity_json(decoded_continuity(a, *tm.model, *body, s, motion));
   if (!a.data.empty()) {
     const RawDataset raw = RawDataset::load(a.data);
@@ -226,7 +229,8 @@ void run_generate(const SequenceArgs& a) {
   const auto s = plan_sequence(*tm.model, plan, contents, plan_betas(a, tm, body->num_betas()), a.generation);
   const auto motion = decode_sequence(*tm.model, *body, s, a.decoding);
   const auto continuity = decoded_continuity(a, *tm.model, *body, s, motion);
-  nlohmann::json j = {{"plan", plan.to_string()}, {"sequence", sequence_json(s)}, {"plant_feet", a.decoding.plant_feet}, {"continuity", continuity_json(continuity)}};
+  nlohmann::json j = {{"plan", plan.to_string()}, {"sequence", sequence_json(s)}, {"plant_feet", a.decoding.plant_feet},
+                      {"plant_boundaries", a.decoding.plant_boundaries}, {"continuity", continuity_json(continuity)}};
   fs::create_directories(a.out);
   s.save((fs::path(a.out) / "sequence.npz").string());
   const auto wrote = write_recording(a.out, "motion", motion, *body, a.glb || a.viewer, a.bvh);
@@ -272,7 +276,8 @@ void run_eval_sequence(const SequenceArgs& a) {
   nlohmann::json rows = nlohmann::json::array();
   double whole = 0, per_cycle = 0, frames = 0, cycles = 0;
   std::map<std::string, std::vector<double>> ratios;  // per recording: ours, and the recording itself at the same boundaries
-  double skating_boundary = 0, skating_within = 0, skating_own = 0, skating_recording = 0, measured_own = 0;
+  double skating_boundary = 0, skating_within = 0, skating_recording = 0;
+  double own_boundary = 0, own = 0, measured_own = 0;  // over the recordings whose own rate is measured
   for (const auto& recording : context.raw.motions) {
     if (context.skips(recording, a.split)) continue;
     LatentSequence s;
@@ -301,7 +306,8 @@ void run_eval_sequence(const SequenceArgs& a) {
     skating_within += c.skating_within;
     skating_recording += reference.skating_boundary;
     if (!std::isnan(c.skating_own)) {
-      skating_own += c.skating_own;
+      own_boundary += c.skating_boundary;
+      own += c.skating_own;
       ++measured_own;
     }
   }
@@ -313,8 +319,12 @@ void run_eval_sequence(const SequenceArgs& a) {
                       {"ratio", (whole / frames) / std::max(1e-9, per_cycle / std::max(1.0, cycles))},
                       {"skating_boundary", skating_boundary / n},
                       {"skating_within", skating_within / n},
-                      {"skating_own", measured_own > 0 ? skating_own / measured_own : std::numeric_limits<double>::quiet_NaN()},
+                      {"skating_own", measured_own > 0 ? own / measured_own : std::numeric_limits<double>::quiet_NaN()},
+                      {"skating_own_ratio", own > 0 ? own_boundary / own : std::numeric_limits<double>::quiet_NaN()},
+                      {"skating_own_recordings", measured_own},
                       {"skating_recording_boundary", skating_recording / n},
+                      {"space_templates", a.space_templates},
+                      {"plant_boundaries", a.decoding.plant_boundaries},
                       {"blend_seconds", a.decoding.blend_seconds},
                       {"plant_feet", a.decoding.plant_feet},
                       {"per_recording", rows}};
@@ -325,12 +335,12 @@ void run_eval_sequence(const SequenceArgs& a) {
   auto median_of = [&](const std::string& name) { return j["continuity_" + name + "_ratio"]["median"].get<double>(); };
   std::cout << fmt::format("{} recordings, {} frames: whole-recording {:.1f} mm per vertex, per cycle {:.1f} mm ({:.2f}×); boundary jumps against the "
                            "within-cycle p99 (median over recordings; the recording itself in brackets): velocity {:.2f}× ({:.2f}×), acceleration "
-                           "{:.2f}× ({:.2f}×), root velocity {:.2f}× ({:.2f}×); skating {:.3f} at boundaries vs {:.3f} mid-cycle, {:.3f} the cycles' own there, "
-                           "{:.3f} the recordings' there\n",
+                           "{:.2f}× ({:.2f}×), root velocity {:.2f}× ({:.2f}×); skating {:.3f} at boundaries vs {:.3f} mid-cycle; {:.3f} at boundaries against the "
+                           "cycles' own {:.3f} there ({:.2f}×, {} recordings); the recordings' {:.3f} there\n",
                            rows.size(), frames, j["whole_mm"].get<double>(), j["per_cycle_mm"].get<double>(), j["ratio"].get<double>(), median_of("velocity"),
                            median_of("recording_velocity"), median_of("acceleration"), median_of("recording_acceleration"), median_of("root_velocity"),
-                           median_of("recording_root_velocity"), skating_boundary / n, skating_within / n, j["skating_own"].is_number() ? j["skating_own"].get<double>() : NAN,
-                           skating_recording / n);
+                           median_of("recording_root_velocity"), skating_boundary / n, skating_within / n, own_boundary / std::max(1.0, measured_own),
+                           own / std::max(1.0, measured_own), own > 0 ? own_boundary / own : NAN, measured_own, skating_recording / n);
   write_metrics(j, a.out, t0);
 }
 
@@ -491,7 +501,8 @@ void add_decoding_options(CLI::App* c, SequenceArgs& a) {
   c->add_option("--blend", a.decoding.blend_seconds, "seconds either side of a boundary over which the poses are blended")->check(CLI::NonNegativeNumber)->capture_default_str();
   c->add_flag("--plant-feet", a.decoding.plant_feet, "plant the feet of the whole motion: root and legs re-fitted so stance feet do not slide (docs/plausibility.md)");
   c->add_flag("!--no-plant-boundaries", a.decoding.plant_boundaries,
-              "keep a generated sequence's feet as the blend leaves them: by default they are planted within the blend window of each boundary (faded out over 0.2 s)");
+              fmt::format("keep a generated sequence's feet as the blend leaves them: by default they are planted within the blend window of each boundary "
+                          "(faded out over {} s)", SequenceDecodingOptions{}.plant_fade_seconds));
 }
 
 }  // namespace

@@ -10,9 +10,9 @@ import motionspace as ms
 CLI = os.environ.get("MOTIONSPACE_CLI", str(Path(__file__).resolve().parents[2] / "build/release/motionspace"))
 
 
-def run_cli(*args):
-    """Runs the motionspace CLI; returns its stdout, fails the test with its stderr."""
-    done = subprocess.run([CLI, *map(str, args)], capture_output=True, text=True)
+def run_cli(*args, cwd=None):
+    """Runs the motionspace CLI (in `cwd`); returns its stdout, fails the test with its stderr."""
+    done = subprocess.run([CLI, *map(str, args)], capture_output=True, text=True, cwd=cwd)
     assert done.returncode == 0, f"motionspace {' '.join(map(str, args))}: {done.stderr}"
     return done.stdout
 

@@ -8,6 +8,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 import motionspace as ms
 from conftest import run_cli
 
@@ -21,20 +23,42 @@ def readme_code(heading, language):
     return re.search(rf"```{language}\n(.*?)```", section, re.S).group(1)
 
 
-def test_python_quick_start_runs_as_written(tmp_path):
-    # The main job itself, small: what it writes is what the README's block reads.
-    demo = tmp_path / "motionspace-demo"
+@pytest.fixture(scope="module")
+def demo_parent(tmp_path_factory):
+    """A folder holding `motionspace-demo/` as the main job writes it (the demo's own command, small)."""
+    parent = tmp_path_factory.mktemp("readme")
+    demo = parent / "motionspace-demo"
     run_cli("demo", "--count", 48, "--test-count", 12, "--epochs1", 1, "--epochs2", 1, "--out", demo)
     metrics = json.loads((demo / "metrics.json").read_text())
     for key in ("recon_mm", "generation", "plausibility", "training", "walk_to_run_durations_s"):
         assert key in metrics, key
     assert (demo / "run" / "best.pt").is_file() and (demo / "synthetic_test_anchored.npz").is_file()
-    code = readme_code("## Python: `import motionspace`", "python")
-    # As the block's first line says: PYTHONPATH names the folder that holds the package.
+    return parent
+
+
+def run_python_block(code, cwd):
+    # As the quick start's first line says: PYTHONPATH names the folder that holds the package.
     env = {**os.environ, "PYTHONPATH": str(Path(ms.__file__).resolve().parents[1])}
-    done = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=600, env=env)
+    done = subprocess.run([sys.executable, "-c", code], cwd=cwd, capture_output=True, text=True, timeout=600, env=env)
     assert done.returncode == 0, done.stderr[-3000:]
-    assert (tmp_path / "samples" / "motion_003.glb").is_file()
+
+
+def test_python_quick_start_runs_as_written(demo_parent):
+    run_python_block(readme_code("## Python: `import motionspace`", "python"), demo_parent)
+    assert (demo_parent / "samples" / "motion_003.glb").is_file()
+
+
+def test_data_files_block_reads_the_demos_files(demo_parent):
+    run_python_block(readme_code("## Data files", "python") + "\nassert poses.ndim == 3 and poses.shape[1:] == (24, 3)\n", demo_parent)
+
+
+def test_the_long_motion_command_runs_as_written(demo_parent):
+    # "From the demo's run, one command gives a 10-second motion": the README's line, its words as they are.
+    line = re.search(r"`build/release/motionspace (generate [^`]*)`", (ROOT / "README.md").read_text()).group(1)
+    run_cli(*line.split(), cwd=demo_parent)
+    assert (demo_parent / "long-motion" / "motion.glb").is_file() and (demo_parent / "long-motion" / "root_path.png").is_file()
+    if (ROOT / "web" / "node_modules" / "three").is_dir():  # the viewer's three.js, installed by scripts/install-deps.sh
+        assert (demo_parent / "long-motion" / "viewer" / "index.html").is_file()
 
 
 def test_demo_script_builds_what_the_quick_start_imports():

@@ -143,7 +143,8 @@ torch::Tensor frame_velocities(const torch::Tensor& x, const torch::Tensor& time
   return (pad(moved, false) + pad(moved, true)) / (pad(used, false) + pad(used, true)).clamp_min(1e-9);
 }
 
-/// GMD's skating ratio (`calculate_skating_ratio`) on the foot joints 10/11.
+}  // namespace
+
 torch::Tensor gmd_skating_ratio(const torch::Tensor& joints, const torch::Tensor& times, const torch::Tensor& valid, const PlausibilityOptions& o) {
   const int64_t B = joints.size(0), T = joints.size(1);
   // HumanML3D puts the floor at the motion's lowest joint; GMD's heights are above it.
@@ -161,6 +162,8 @@ torch::Tensor gmd_skating_ratio(const torch::Tensor& joints, const torch::Tensor
   auto skating = (contact & (speed > o.gmd_speed) & (average > o.gmd_speed)).any(2) & step_ok.squeeze(-1);  // either foot
   return skating.to(torch::kDouble).sum(1) / step_ok.squeeze(-1).to(torch::kDouble).sum(1).clamp_min(1.0);
 }
+
+namespace {
 
 /// NeMF's height-weighted foot skating: v·(2 − 2^{h/H}) on ankles and feet in contact (h < H), cm per frame.
 torch::Tensor nemf_foot_skate(const torch::Tensor& joints, const torch::Tensor& velocity, const torch::Tensor& valid, const PlausibilityOptions& o) {

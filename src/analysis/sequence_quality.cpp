@@ -16,6 +16,7 @@ namespace {
 
 constexpr int64_t kFramesPerRow = 64;     // frames per "motion" of `vertex_error` (its batches skin rows × frames at once)
 constexpr int64_t kFramesPerChunk = 4096; // frames posed at once for the joints
+constexpr double kSeamSeconds = 1e6;       // the time step given to a seam that must not count as motion
 
 /// Frames of a raw motion as anchors: theta [T,J,6], gamma [T,3] (float).
 std::pair<torch::Tensor, torch::Tensor> frame_parameters(const RawMotion& m) {
@@ -53,24 +54,21 @@ std::pair<double, double> boundary_and_within(const torch::Tensor& j, const torc
   return {inside.numel() ? inside.max().item<double>() : 0.0, outside.numel() ? torch::quantile(outside, 0.99).item<double>() : 0.0};
 }
 
-/// Windows of `length` frames from `starts` [W] as anchored motions (τ = frame times).
-DecodedMotion windows(const torch::Tensor& theta, const torch::Tensor& gamma, const std::vector<int64_t>& starts, int64_t length, double fps) {
-  std::vector<torch::Tensor> th, ga;
-  for (const int64_t start : starts) {
-    th.push_back(theta.narrow(0, start, length));
-    ga.push_back(gamma.narrow(0, start, length));
-  }
-  auto tau = torch::arange(length, torch::kFloat) / static_cast<float>(fps);
-  return {torch::stack(th), torch::stack(ga), tau.unsqueeze(0).expand({static_cast<int64_t>(starts.size()), -1}).contiguous()};
-}
-
-/// GMD's skating ratio of `motion` over windows of `length` frames from `starts`, averaged.
-double window_skating(BodyModelImpl& body, const RawMotion& motion, const std::vector<int64_t>& starts, int64_t length, const ContinuityOptions& options) {
-  if (starts.empty()) return 0.0;
-  auto [theta, gamma] = frame_parameters(motion);
-  auto betas = motion.betas.to(torch::kFloat).reshape({1, -1}).expand({static_cast<int64_t>(starts.size()), -1}).contiguous();
-  auto w = windows(theta, gamma, starts, length, motion.fps);
-  return plausibility(body, w, betas, options.plausibility).anchors.skating_ratio.mean().item<double>();
+/// GMD's skating ratio over windows of 2·`half` + 1 frames centred on `centres`, averaged.
+/// @param[in] joints [T,J,3] the motion's joints frame by frame @param[in] seam_step true: the
+/// step from each window's frame half − 1 to frame half (the boundary's) does not count as
+/// motion (its time step is made long, so its speed is about 0): what the two cycles do on
+/// either side of a boundary, without the seam between them.
+double window_skating(const torch::Tensor& joints, const std::vector<int64_t>& centres, int64_t half, double fps, bool seam_step,
+                      const ContinuityOptions& options) {
+  if (centres.empty()) return 0.0;
+  const int64_t W = static_cast<int64_t>(centres.size()), L = 2 * half + 1;
+  std::vector<torch::Tensor> windows;
+  for (const int64_t c : centres) windows.push_back(joints.narrow(0, c - half, L));
+  auto times = (torch::arange(L, torch::kDouble) / fps).unsqueeze(0).expand({W, L}).clone();
+  if (seam_step) times.narrow(1, half, L - half).add_(kSeamSeconds);
+  auto valid = torch::ones({W, L}, torch::kBool);
+  return gmd_skating_ratio(torch::stack(windows), times, valid, options.plausibility).mean().item<double>();
 }
 
 }  // namespace
@@ -191,25 +189,24 @@ SequenceContinuity sequence_continuity(BodyModelImpl& body, const RawMotion& mot
     const int64_t m = (b[c].item<int64_t>() + b[c + 1].item<int64_t>()) / 2;
     if (m - half >= 0 && m + half < T) middles.push_back(m);
   }
-  auto from = [half](std::vector<int64_t> centres) {
-    for (auto& c : centres) c -= half;
-    return centres;
-  };
-  s.skating_boundary = window_skating(body, motion, from(at_boundary), 2 * half + 1, options);
-  s.skating_within = window_skating(body, motion, from(middles), 2 * half + 1, options);
-  // 4. The cycles' own skating at the boundaries' phase: the same window split at the boundary,
-  //    each half inside one cycle of the unblended decode.
-  if (unblended.poses.defined()) {
+  s.skating_boundary = window_skating(X, at_boundary, half, fps, false, options);
+  s.skating_within = window_skating(X, middles, half, fps, false, options);
+  // 4. The cycles' own skating at the boundaries' phase: the same windows of the unblended
+  //    decode, its seam step left out.
+  if (unblended.poses.defined() && !at_boundary.empty()) {
     TORCH_CHECK(unblended.num_frames() == T, "sequence_continuity: expected the unblended motion of ", T, " frames, got ", unblended.num_frames());
-    std::vector<int64_t> halves;
-    for (const int64_t f : at_boundary)
-      if (f - half - 1 >= 0) {
-        halves.push_back(f - half - 1);  // frames f − half − 1 … f − 1: the earlier cycle's end
-        halves.push_back(f);             // frames f … f + half: the later cycle's start
-      }
-    if (!halves.empty()) s.skating_own = window_skating(body, unblended, halves, half + 1, options);
+    s.skating_own = window_skating(frame_joints(body, unblended), at_boundary, half, fps, true, options);
   }
   return s;
+}
+
+SequenceContinuity decoded_sequence_continuity(CvaeImpl& model, BodyModelImpl& body, const LatentSequence& sequence, const RawMotion& decoded,
+                                               const SequenceDecodingOptions& decoding, const ContinuityOptions& options) {
+  SequenceDecodingOptions cycles_alone = decoding;
+  cycles_alone.blend_seconds = 0.0;
+  cycles_alone.plant_feet = false;
+  cycles_alone.plant_boundaries = false;
+  return sequence_continuity(body, decoded, sequence.boundaries, options, decode_sequence(model, body, sequence, cycles_alone));
 }
 
 }  // namespace motionspace

@@ -538,7 +538,7 @@ RecordingCut encoded_cut(CvaeImpl& model, const RawMotion& recording, std::vecto
   return cut;
 }
 
-/// The cut of `options.cut`: one template set, or the best of the three (`SequenceEncodingOptions::cut`).
+/// The cut of `options.cut`: one template set, or the best of them (`SequenceEncodingOptions::cut`).
 /// @throws ParseError (field "frames") when the recording holds no cycle
 RecordingCut choose_cut(CvaeImpl& model, BodyModelImpl& body, const RawMotion& recording, const torch::Tensor& betas, const torch::Tensor& J0,
                         const SequenceEncodingOptions& options) {
@@ -724,10 +724,12 @@ RawMotion plant_boundaries(BodyModelImpl& body, const RawMotion& motion, const t
   auto blended = matrix_to_axis_angle(matrix_slerp(R, P, w.view({T, 1})));                                            // [T,J,3]
   auto poses = torch::where((w > 0).view({T, 1, 1}), blended, motion.poses.reshape({T, -1, 3}).to(torch::kFloat));  // away from every boundary as they were
   out.poses = poses.reshape(motion.poses.sizes()).contiguous();
-  auto trans = motion.trans.to(torch::kFloat), planted_trans = planted.trans.to(torch::kFloat);
+  // Summed in double: a float sum over minutes of frames would drift by more than a step's rounding.
+  auto trans = motion.trans.to(torch::kDouble), planted_trans = planted.trans.to(torch::kDouble);
   auto step = trans.narrow(0, 1, T - 1) - trans.narrow(0, 0, T - 1), planted_step = planted_trans.narrow(0, 1, T - 1) - planted_trans.narrow(0, 0, T - 1);
-  auto w_step = (0.5 * (w.narrow(0, 1, T - 1) + w.narrow(0, 0, T - 1))).view({T - 1, 1});
-  out.trans = torch::cat({trans.narrow(0, 0, 1), trans.narrow(0, 0, 1) + torch::cumsum(step + w_step * (planted_step - step), 0)}).contiguous();
+  auto w_step = (0.5 * (w.narrow(0, 1, T - 1) + w.narrow(0, 0, T - 1))).to(torch::kDouble).view({T - 1, 1});
+  auto path = torch::cat({trans.narrow(0, 0, 1), trans.narrow(0, 0, 1) + torch::cumsum(step + w_step * (planted_step - step), 0)});
+  out.trans = path.to(motion.trans.scalar_type()).contiguous();
   return out;
 }
 

@@ -237,6 +237,24 @@ TEST(Trainer, ConfigJsonRoundTripAndValidation) {
   EXPECT_THROW(TrainConfig::from_json({{"model", {{"architecture", "rnn"}}}}), std::invalid_argument);
 }
 
+TEST(Trainer, TheShippedConfigsAreValid) {
+  // The README trains with configs/bandai.json and docs/real-data.md with configs/bandai-full.json:
+  // every key known, every value in range, and what they set survives a round trip.
+  int read = 0;
+  for (const auto& entry : std::filesystem::directory_iterator(std::filesystem::path(MOTIONSPACE_SOURCE_DIR) / "configs")) {
+    if (entry.path().extension() != ".json") continue;
+    std::ifstream in(entry.path());
+    const auto j = nlohmann::json::parse(in);
+    TrainConfig c;
+    ASSERT_NO_THROW(c = TrainConfig::from_json(j)) << entry.path();
+    EXPECT_NO_THROW(c.validate()) << entry.path();
+    const auto written = c.to_json().flatten(), given = j.flatten();
+    for (const auto& [key, value] : given.items()) EXPECT_EQ(written.at(key), value) << entry.path() << ": " << key;
+    ++read;
+  }
+  EXPECT_GE(read, 2);
+}
+
 /// The quality bars of the motion-space issue on a small synthetic configuration.
 TEST(Trainer, QualityBars) {
   auto train_data = small_data(600, 21, 25);

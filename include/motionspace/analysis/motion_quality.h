@@ -80,6 +80,13 @@ struct PlausibilityOptions {
   void validate() const;
 };
 
+/// GMD's skating ratio (`calculate_skating_ratio`) of joints at any times, on the foot joints
+/// 10/11: the share of valid frame steps in which a foot within `gmd_contact_height` of the
+/// motion's lowest joint (in both frames) moves horizontally faster than `gmd_speed`, as does the
+/// centred `gmd_window`-step moving average of its speed. @param[in] joints [B,T,J,3]
+/// @param[in] times [B,T] seconds @param[in] valid [B,T] bool @return [B] float64
+torch::Tensor gmd_skating_ratio(const torch::Tensor& joints, const torch::Tensor& times, const torch::Tensor& valid, const PlausibilityOptions& options);
+
 /// Per-motion plausibility, all [B] float64 on the CPU.
 struct Plausibility {
   torch::Tensor skating_ratio;            ///< GMD: share of frame steps where a contact foot skates

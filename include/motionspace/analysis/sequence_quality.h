@@ -57,8 +57,8 @@ struct SequenceContinuity {
   double acceleration_jump_boundary = 0, acceleration_jump_within = 0;
   double root_velocity_jump_boundary = 0, root_velocity_jump_within = 0;  ///< the pelvis alone
   double skating_boundary = 0, skating_within = 0;
-  /// The cycles' own skating where they meet: the boundary windows of the unblended decode split
-  /// at each boundary, each half inside one cycle (no step across the seam); NaN when not measured.
+  /// The cycles' own skating where they meet: the same boundary windows of the unblended decode,
+  /// the step across each seam left out; NaN when not measured.
   double skating_own = std::numeric_limits<double>::quiet_NaN();
   int64_t boundaries = 0;  ///< interior boundaries measured
   double velocity_ratio() const { return velocity_jump_within > 0 ? velocity_jump_boundary / velocity_jump_within : 0.0; }
@@ -75,5 +75,12 @@ struct SequenceContinuity {
 /// @param[in] unblended optional: the same sequence decoded with `blend_seconds` = 0, for `skating_own`
 SequenceContinuity sequence_continuity(BodyModelImpl& body, const RawMotion& motion, const torch::Tensor& boundaries,
                                        const ContinuityOptions& options = {}, const RawMotion& unblended = {});
+
+/// The continuity of a decoded sequence, its skating also against the cycles' own: `decoded` is
+/// decode_sequence(model, body, sequence, decoding); the reference decodes `sequence` again
+/// without a blend or planting (the cycles as the space decodes them).
+/// @param[in] model eval mode
+SequenceContinuity decoded_sequence_continuity(CvaeImpl& model, BodyModelImpl& body, const LatentSequence& sequence, const RawMotion& decoded,
+                                               const SequenceDecodingOptions& decoding, const ContinuityOptions& options = {});
 
 }  // namespace motionspace

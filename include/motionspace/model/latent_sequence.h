@@ -96,8 +96,8 @@ struct SequenceEncodingOptions {
   double partial_lr = 0.05;       ///< their step size
   double path_weight = 10.0;      ///< weight of the pelvis path (m²) against the rotations (chordal²) in that fit and in the choice of cut
   /// Which templates cut the recording: "best" cuts it three times, with the left-foot-first
-  /// templates, the right-foot-first ones and both, and keeps the cut whose full cycles the space
-  /// reconstructs best (`cut_fit_cost`): a space trained on cycles that all start with one foot,
+  /// templates, the right-foot-first ones and both (and a fourth time with `space_templates`
+  /// when given), and keeps the cut whose full cycles the space reconstructs best (`cut_fit_cost`): a space trained on cycles that all start with one foot,
   /// as the demo's, has no latent for a cycle that starts with the other. "both", "left",
   /// "right" or "space" take that set alone ("both" was the only cut before).
   std::string cut = "best";
@@ -114,7 +114,8 @@ struct SequenceEncodingOptions {
 /// none), decoded with the training bodies' mean β (0 when unknown) and played back at `fps`, named
 /// "space/1", …. Each starts at the phase the space's training cycles start at, so a cut with them
 /// gives cycles the space encodes; none for N(0, I), which knows no cycle.
-/// @param[in] model eval mode @param[in] count ≥ 1 @param[in] fps the cycle search's `analysis_fps`
+/// @param[in] model eval mode @param[in] prior the run's (`TrainedModel::prior`) @param[in] count ≥ 1
+/// @param[in] fps the cycle search's `analysis_fps`
 std::vector<CycleTemplate> space_cycle_templates(CvaeImpl& model, const LatentPrior& prior, int64_t count, double fps = 30.0);
 /// The count of `space_cycle_templates` that encode-sequence (CLI and Python) cuts with unless told.
 constexpr int64_t kSpaceTemplates = 12;
@@ -148,7 +149,7 @@ struct SequenceDecodingOptions {
   /// leaves its feet as its cycles have them, and whose path is the recording's), the decode is
   /// kept as it is.
   bool plant_boundaries = true;
-  double plant_fade_seconds = 0.2;
+  double plant_fade_seconds = 0.2;  ///< s: beyond the blend window the planting falls to nothing over this
   /// Planted, a sequence with recorded placements (encode-sequence's) keeps its path beyond this
   /// time scale and the legs take the rest (`FootPlantingOptions::follow_seconds`); a chained one
   /// (a plan's) lets the feet lead its path.
