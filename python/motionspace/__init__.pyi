@@ -94,7 +94,7 @@ class MotionSpace:
         {"sequence", "motion", "frame_fit", "residual_mm", "data_loss", "continuity", "seconds", "report"} (docs/long-motions.md)."""
     def sequence_continuity(self, motion: Dict[str, Any], boundaries: torch.Tensor, window: float = 0.3,
                             unblended: Optional[Dict[str, Any]] = None) -> Dict[str, float]:
-        """Boundary against within-cycle jumps of joint velocity, acceleration and root velocity; skating around boundaries (and the cycles' own there, given the blend=0 decode)."""
+        """Boundary against within-cycle jumps of joint velocity, acceleration and root velocity; skating around boundaries (and the cycles' own there, given the decode with blend=0.0, plant_feet=False, plant_boundaries=False)."""
     def sequence_error(self, recording: Union[PathOrDataset, Dict[str, Any]], sequence: Union[str, Dict[str, Any]],
                        decoded: Dict[str, Any], motion: int = 0) -> Dict[str, float]:
         """{"whole_mm", "per_cycle_mm", "ratio", "frames"}: a decoded sequence against its recording."""

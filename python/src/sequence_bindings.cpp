@@ -78,7 +78,11 @@ py::dict encode_sequence_of(MotionSpace& s, const py::object& recording, int64_t
   o.cycles.threshold = threshold;
   o.cycles.anchoring.num_anchors = static_cast<int>(s.num_anchors());
   o.partial_iterations = partial_iterations;
-  if (space_templates > 0) o.space_templates = space_cycle_templates(*s.trained.model, s.trained.prior, space_templates, o.cycles.analysis_fps);
+  if ((cut == "best" || cut == "space") && space_templates > 0)
+    o.space_templates = space_cycle_templates(*s.trained.model, s.trained.prior, space_templates, o.cycles.analysis_fps);
+  if (cut == "space" && o.space_templates.empty())
+    throw py::value_error("encode_sequence: cut: 'space' needs the space's own cycles, got none (" +
+                          std::string(space_templates == 0 ? "space_templates=0" : "the run's checkpoint has no fitted prior: `motionspace prior --model RUN`") + ")");
   const RawMotion r = recording_from(recording, motion);
   LatentSequence sequence;
   {
@@ -220,8 +224,9 @@ writes OUT/motion.npz, .glb and sequence.npz.)doc")
 Continuity of a motion (poses/trans/betas/fps dict) across cycle boundaries [C+1] (frames): the
 largest joint-velocity, -acceleration and root-velocity jump near a boundary against the 99th
 percentile within cycles, and GMD's skating ratio around boundaries and mid-cycle. Given
-`unblended` (the same sequence decoded with blend=0), also "skating_own": the cycles' own skating
-where they meet, each half of a boundary window inside one cycle (NaN otherwise).)doc")
+`unblended` (the same sequence decoded with blend=0.0, plant_feet=False, plant_boundaries=False),
+also "skating_own": the cycles' own skating where they meet, the same windows with the step across
+each seam standing still (NaN otherwise).)doc")
       .def(
           "sequence_error",
           [](MotionSpace& s, const py::object& recording, const py::object& seq, const py::dict& decoded, int64_t motion) {

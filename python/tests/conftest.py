@@ -7,7 +7,9 @@ import pytest
 
 import motionspace as ms
 
-CLI = os.environ.get("MOTIONSPACE_CLI", str(Path(__file__).resolve().parents[2] / "build/release/motionspace"))
+CLI = str(os.environ.get("MOTIONSPACE_CLI", Path(__file__).resolve().parents[2] / "build/release/motionspace"))
+if os.sep in CLI:  # a path, not a name on PATH: absolute, so that run_cli(cwd=…) still finds it
+    CLI = str(Path(CLI).resolve())
 
 
 def run_cli(*args, cwd=None):

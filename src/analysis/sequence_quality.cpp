@@ -192,7 +192,7 @@ SequenceContinuity sequence_continuity(BodyModelImpl& body, const RawMotion& mot
   s.skating_boundary = window_skating(X, at_boundary, half, fps, false, options);
   s.skating_within = window_skating(X, middles, half, fps, false, options);
   // 4. The cycles' own skating at the boundaries' phase: the same windows of the unblended
-  //    decode, its seam step left out.
+  //    decode, its seam step standing still.
   if (unblended.poses.defined() && !at_boundary.empty()) {
     TORCH_CHECK(unblended.num_frames() == T, "sequence_continuity: expected the unblended motion of ", T, " frames, got ", unblended.num_frames());
     s.skating_own = window_skating(frame_joints(body, unblended), at_boundary, half, fps, true, options);

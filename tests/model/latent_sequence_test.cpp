@@ -260,8 +260,8 @@ TEST(LatentSequence, BlendingMakesTheBoundariesContinuous) {
 TEST(LatentSequence, TheCyclesOwnSkatingLeavesTheSeamOut) {
   // A recording with a 15 cm sideways jump of the whole body at each interior boundary, a seam
   // that slides the stance foot (GMD's test averages the speed over 5 frames, so a smaller jump
-  // of one frame does not count): the boundary windows count it, the cycles' own rate (each half
-  // of a window inside one cycle) does not, and is that of the recording without the jumps.
+  // of one frame does not count): the boundary windows count it, the cycles' own rate (the seam
+  // step standing still) does not, and is that of the recording without the jumps.
   auto& body = *test::procedural_body();
   auto& model = *fixture().model;
   const RawMotion walk = recording("walk", 6, 7);

@@ -249,7 +249,10 @@ TEST(Trainer, TheShippedConfigsAreValid) {
     ASSERT_NO_THROW(c = TrainConfig::from_json(j)) << entry.path();
     EXPECT_NO_THROW(c.validate()) << entry.path();
     const auto written = c.to_json().flatten(), given = j.flatten();
-    for (const auto& [key, value] : given.items()) EXPECT_EQ(written.at(key), value) << entry.path() << ": " << key;
+    for (const auto& [key, value] : given.items()) {
+      ASSERT_TRUE(written.contains(key)) << entry.path() << ": " << key << " is not a configuration key";
+      EXPECT_EQ(written.at(key), value) << entry.path() << ": " << key;
+    }
     ++read;
   }
   EXPECT_GE(read, 2);

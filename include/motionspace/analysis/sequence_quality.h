@@ -57,8 +57,9 @@ struct SequenceContinuity {
   double acceleration_jump_boundary = 0, acceleration_jump_within = 0;
   double root_velocity_jump_boundary = 0, root_velocity_jump_within = 0;  ///< the pelvis alone
   double skating_boundary = 0, skating_within = 0;
-  /// The cycles' own skating where they meet: the same boundary windows of the unblended decode,
-  /// the step across each seam left out; NaN when not measured.
+  /// The cycles' own skating where they meet: the same boundary windows of the sequence decoded
+  /// without a blend or planting, the step across each seam made to stand still (it counts, as a
+  /// step that cannot skate); NaN when not measured.
   double skating_own = std::numeric_limits<double>::quiet_NaN();
   int64_t boundaries = 0;  ///< interior boundaries measured
   double velocity_ratio() const { return velocity_jump_within > 0 ? velocity_jump_boundary / velocity_jump_within : 0.0; }
@@ -72,7 +73,7 @@ struct SequenceContinuity {
 };
 
 /// @param[in] motion a continuous motion (e.g. `decode_sequence`) @param[in] boundaries [C+1] frames of its cycles
-/// @param[in] unblended optional: the same sequence decoded with `blend_seconds` = 0, for `skating_own`
+/// @param[in] unblended optional: the same sequence decoded with `blend_seconds` = 0 and no planting, for `skating_own`
 SequenceContinuity sequence_continuity(BodyModelImpl& body, const RawMotion& motion, const torch::Tensor& boundaries,
                                        const ContinuityOptions& options = {}, const RawMotion& unblended = {});
 
