@@ -137,8 +137,7 @@ void write_path_figures(const std::string& dir, const RawMotion& motion, const L
 SequenceEncodingOptions encoding_for(const SequenceArgs& a, TrainedModel& tm) {
   SequenceEncodingOptions encoding = a.encoding;
   encoding.cycles.anchoring.num_anchors = static_cast<int>(tm.config.model.num_anchors());
-  const bool wanted = a.encoding.cut == "best" || a.encoding.cut == "space";
-  if (wanted && a.space_templates > 0) encoding.space_templates = space_cycle_templates(*tm.model, tm.prior, a.space_templates, encoding.cycles.analysis_fps);
+  if (encoding.uses_space_templates() && a.space_templates > 0) encoding.space_templates = space_cycle_templates(*tm.model, tm.prior, a.space_templates, encoding.cycles.analysis_fps);
   if (a.encoding.cut == "space" && encoding.space_templates.empty())
     throw ParseError(a.model, "--cut", "the cut 'space' needs the space's own cycles, got none: " +
                                            (a.space_templates == 0 ? std::string("--space-templates 0")

@@ -78,7 +78,7 @@ py::dict encode_sequence_of(MotionSpace& s, const py::object& recording, int64_t
   o.cycles.threshold = threshold;
   o.cycles.anchoring.num_anchors = static_cast<int>(s.num_anchors());
   o.partial_iterations = partial_iterations;
-  if ((cut == "best" || cut == "space") && space_templates > 0)
+  if (o.uses_space_templates() && space_templates > 0)
     o.space_templates = space_cycle_templates(*s.trained.model, s.trained.prior, space_templates, o.cycles.analysis_fps);
   if (cut == "space" && o.space_templates.empty())
     throw py::value_error("encode_sequence: cut: 'space' needs the space's own cycles, got none (" +

@@ -105,6 +105,9 @@ struct SequenceEncodingOptions {
   /// when given. The built-in templates are walks; a content the space knows that walks do not
   /// match at its phase (jumping jacks) is cut by these.
   std::vector<CycleTemplate> space_templates;
+  /// Whether `cut` uses `space_templates` ("best" tries them, "space" is them): the templates are
+  /// worth making only then.
+  bool uses_space_templates() const { return cut == "best" || cut == "space"; }
   /// Throws std::invalid_argument on bad values.
   void validate() const;
 };
