@@ -198,7 +198,7 @@ nlohmann::json completion_json(const CompleteArgs& a, const CompletionInput& in,
   if (in.at_times) j["observed_times_s"] = in.times;
   j["terms"] = {{"dense", !in.scans.empty()}, {"markers", in.markers.defined()}, {"time", !in.times.empty() && !in.at_times}};
   j["final_losses"] = {{"dense_m2", r.loss_dense}, {"markers_m2", r.loss_mocap}, {"time_s2", r.loss_time}};
-  j["weights"] = {{"dense", r.weights[0].item<double>()}, {"markers", r.weights[1].item<double>()}, {"time", r.weights[2].item<double>()}};
+  j["weights"] = {{"dense", r.weight(CompletionTerm::kDense)}, {"markers", r.weight(CompletionTerm::kMarkers)}, {"time", r.weight(CompletionTerm::kTime)}};
   nlohmann::json residuals = nlohmann::json::array();
   for (size_t f = 0; f < r.residual_mm.size(); ++f)
     residuals.push_back({{"frame", f}, {in.at_times ? "time_s" : "anchor", in.at_times ? nlohmann::json(in.times[f]) : nlohmann::json(in.frames[f])},
@@ -264,10 +264,7 @@ void add_complete_commands(CLI::App& app) {
   c->add_option("--candidates", a->candidates, "prototypes of the training motions tried as starts (0: z = 0 and random draws)")->capture_default_str();
   add_completion_flags(c, a->options);
   c->add_flag("--sequence", a->sequence, "a recording of many cycles (markers or points at --times): fitted by a sequence of latent cycles, optimised jointly with continuity at the boundaries");
-  c->add_option("--sequence-iterations", a->sequence_options.iterations, "--sequence: Adam steps of the joint fit")->check(CLI::NonNegativeNumber)->capture_default_str();
-  c->add_option("--sequence-lr", a->sequence_options.lr, "--sequence: step size of the joint fit")->check(CLI::PositiveNumber)->capture_default_str();
-  c->add_option("--continuity-weight", a->sequence_options.continuity_weight, "--sequence: weight of the boundary continuity term")->check(CLI::NonNegativeNumber)->capture_default_str();
-  c->add_option("--blend", a->sequence_options.decoding.blend_seconds, "--sequence: seconds either side of a boundary over which poses are blended")->check(CLI::NonNegativeNumber)->capture_default_str();
+  add_table_flags(c, SequenceCompletionOptions::table(), a->sequence_options, {}, "sequence-");  // --sequence-iterations, --sequence-blend, …
   add_output_options(c, a->output);
   add_common_options(*c, a->common);
   c->callback([a] { run_complete(*a); });

@@ -56,7 +56,7 @@ void add_sample_analyses(nlohmann::json& j, const DemoArgs& a, const std::string
   e.common = a.common;
   e.model = run_dir;
   e.data = test_path;
-  e.seed = a.seed;
+  e.generation.seed = a.seed;
   e.out = (fs::path(a.out) / "generation").string();
   j["generation"] = run_generation(e)["generation"];
   e.out = (fs::path(a.out) / "plausibility").string();

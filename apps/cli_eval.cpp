@@ -15,6 +15,7 @@
 #include <fmt/format.h>
 
 #include "cli_eval.h"
+#include "cli_options.h"
 #include "motionspace/analysis/plot.h"
 #include "motionspace/analysis/reconstruction.h"
 #include "motionspace/analysis/structure.h"
@@ -139,7 +140,7 @@ nlohmann::json run_structure(const EvalArgs& a) {
   auto train_part = split_by_source(load_anchored_or_raw(training_data_path(a), *body, anchors), tm.config, *body).first;
   // 2. The protocol (PCA with as many components as the model has latent and shape dimensions), 3. figures and metrics.
   const int64_t k = tm.config.model.latent_dim() + tm.config.model.beta_dim();
-  const auto study = study_structure(*tm.model, data, train_part, k, dev);
+  const auto study = study_structure(*tm.model, data, train_part, k, dev, a.structure);
   std::cout << study.brief_report();
   std::filesystem::create_directories(a.out);
   nlohmann::json j = study.to_json(), figures = nlohmann::json::array();
@@ -174,18 +175,9 @@ void add_interpolation_options(CLI::App& sub, EvalArgs& a) {
   sub.add_option("--steps", a.steps, "values of k from 0 to 1")->capture_default_str();
 }
 
-void add_sampling_options(CLI::App& sub, EvalArgs& a) {
-  sub.add_option("--samples", a.samples, "motions sampled (0: max(200, the data's motions))")->check(CLI::NonNegativeNumber)->capture_default_str();
-  sub.add_option("--seed", a.seed, "seed of the samples")->capture_default_str();
-}
-
 void add_morphology_options(CLI::App& sub, EvalArgs& a) {
-  sub.add_option("--motion", a.motion, "motion of z*: INDEX, LABEL or LABEL:ATTRIBUTE (default: the most typical run)");
+  add_table_flags(&sub, MorphologyStudyOptions::table(), a.morphology);
   sub.add_option("--components", a.components, "shape components, 1-based, comma-separated")->capture_default_str();
-  sub.add_option("--sigmas", a.sigmas, "beta = mean +- this many standard deviations")->capture_default_str();
-  sub.add_option("--beta-scale", a.beta_scale, "data: mean and standard deviation of the data's betas; unit: mean 0, deviation 1 (SMPL's convention)")
-      ->check(CLI::IsMember({"data", "unit"}))
-      ->capture_default_str();
 }
 
 }  // namespace
@@ -201,6 +193,7 @@ void add_eval_commands(CLI::App& app) {
   auto sa = std::make_shared<EvalArgs>();
   auto* structure = eval->add_subcommand("structure", "label clustering in the latent space vs the PCA baseline and raw chi (Section 4.3, Fig. 1)");
   add_eval_options(*structure, *sa, "labelled dataset FILE.npz (anchored or raw)");
+  add_table_flags(structure, StructureStudyOptions::table(), sa->structure);
   structure->callback([sa] { run_structure(*sa); });
 
   auto ia = std::make_shared<EvalArgs>();
@@ -218,13 +211,13 @@ void add_eval_commands(CLI::App& app) {
   auto ga = std::make_shared<EvalArgs>();
   auto* generation = eval->add_subcommand("generation", "samples against held-out motions: FID, precision/recall, diversity, duration/displacement/pelvis distributions");
   add_eval_options(*generation, *ga, "held-out dataset FILE.npz (anchored or raw)");
-  add_sampling_options(*generation, *ga);
+  add_table_flags(generation, GenerationStudyOptions::table(), ga->generation);
   generation->callback([ga] { run_generation(*ga); });
 
   auto la = std::make_shared<EvalArgs>();
   auto* plaus = eval->add_subcommand("plausibility", "foot skating (GMD, NeMF), penetration, floating, jerk of data, reconstructions, samples, interpolations");
   add_eval_options(*plaus, *la, "held-out dataset FILE.npz (anchored or raw)");
-  add_sampling_options(*plaus, *la);
+  add_table_flags(plaus, GenerationStudyOptions::table(), la->generation);
   plaus->callback([la] { run_plausibility(*la); });
 
   auto pa = std::make_shared<EvalArgs>();
@@ -232,7 +225,8 @@ void add_eval_commands(CLI::App& app) {
   add_eval_options(*report, *pa, "held-out labelled dataset FILE.npz (anchored or raw)");
   add_interpolation_options(*report, *pa);
   add_morphology_options(*report, *pa);
-  add_sampling_options(*report, *pa);
+  add_table_flags(report, GenerationStudyOptions::table(), pa->generation);
+  add_table_flags(report, StructureStudyOptions::table(), pa->structure, {}, "structure-");
   report->callback([pa] { run_report(*pa); });
 }
 

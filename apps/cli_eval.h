@@ -7,7 +7,10 @@
 #include <vector>
 
 #include "cli.h"
+#include "motionspace/analysis/generation_study.h"
 #include "motionspace/analysis/metrics_json.h"
+#include "motionspace/analysis/morphology_study.h"
+#include "motionspace/analysis/structure_study.h"
 
 namespace motionspace::cli {
 
@@ -18,14 +21,11 @@ struct EvalArgs {
   // interpolate
   std::string from, to;  // motion selectors (see `select_motion`); both empty = the standard pairs the data has
   int steps = 11;        // values of k in [0, 1]
-  // morphology
-  std::string motion;               // selector of z*'s motion (default: a run, else the first motion)
-  std::string components = "1,2";   // 1-based shape components
-  double sigmas = 3.0;
-  std::string beta_scale = "data";  // data: mean and spread of the data's betas; unit: beta = 0 +- sigmas
-  // generation, plausibility
-  int64_t samples = 0;  // motions sampled (0: max(200, the data's count))
-  uint64_t seed = 0;
+  // structure, morphology, generation and plausibility: their options' tables give the flags
+  StructureStudyOptions structure;
+  MorphologyStudyOptions morphology;
+  std::string components = "1,2";  // morphology's shape components, 1-based
+  GenerationStudyOptions generation;
 };
 
 /// The training data of a run: --train, else the run's record (`read_training_data_record`).

@@ -33,9 +33,7 @@ GenerationInputs load_inputs(const EvalArgs& a) {
   if (in.data.size() < 8) throw ParseError(a.data, "", "need at least 8 motions to compare distributions, got " + std::to_string(in.data.size()));
   const int anchors = static_cast<int>(in.tm.config.model.num_anchors());
   in.train_part = split_by_source(load_anchored_or_raw(training_data_path(a), *in.body, anchors), in.tm.config, *in.body).first;
-  if (a.samples < 0) throw ParseError("", "--samples", "expected >= 0, got " + std::to_string(a.samples));
-  in.options.samples = a.samples;
-  in.options.seed = a.seed;
+  in.options = a.generation;
   return in;
 }
 

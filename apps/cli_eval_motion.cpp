@@ -265,11 +265,8 @@ nlohmann::json run_morphology(const EvalArgs& a) {
   auto tm = load_trained_model(a.model, "best", dev);
   BodyModel body = load_body(a.body.empty() ? tm.config.body : a.body, dev);
   auto data = load_eval_data(a, *body, tm);
-  MorphologyStudyOptions options;
-  options.motion = a.motion;
+  MorphologyStudyOptions options = a.morphology;
   options.components = parse_components(a.components, std::min<int64_t>(tm.config.model.beta_dim(), body->num_betas()));
-  options.sigmas = a.sigmas;
-  options.beta_scale = a.beta_scale;
   const auto study = study_morphology(*tm.model, *body, data, tm.config.model.beta_dim(), options);
   std::cout << study.brief_report();
   // 3. Figures (Fig. 5) and metrics.

@@ -21,16 +21,25 @@ inline std::string flag_of(const OptionSpec& spec, const nlohmann::json& current
   return current.get<bool>() ? "--no-" + flag.substr(2) : flag;
 }
 
-/// Adds a flag for every field of `table` except those in `skip`; each value given, checked by
+/// "--name" as "--PREFIXname" ("--no-name" as "--no-PREFIXname"), for a set whose flags share a
+/// command with another set's.
+inline std::string with_prefix(const std::string& flag, const std::string& prefix) {
+  if (prefix.empty()) return flag;
+  const bool negated = flag.rfind("--no-", 0) == 0;
+  return negated ? "--no-" + prefix + flag.substr(5) : "--" + prefix + flag.substr(2);
+}
+
+/// Adds a flag for every field of `table` except those in `skip`, each flag's name after `prefix`; each value given, checked by
 /// the table (an error names the flag), goes to `sink(field, value)`. `shown` gives the defaults
 /// the help shows and the direction of boolean flags.
 template <class Options, class Sink>
-void add_table_flags_to(CLI::App* command, const OptionTable<Options>& table, const Options& shown, Sink sink, const std::set<std::string>& skip) {
+void add_table_flags_to(CLI::App* command, const OptionTable<Options>& table, const Options& shown, Sink sink, const std::set<std::string>& skip,
+                        const std::string& prefix = "") {
   const Options defaults{};
   for (const auto& field : table.fields()) {
     if (skip.count(field.spec.name)) continue;
     const nlohmann::json current = field.get(shown);
-    const std::string flag = flag_of(field.spec, current, field.get(defaults));
+    const std::string flag = with_prefix(flag_of(field.spec, current, field.get(defaults)), prefix);
     if (field.spec.kind == OptionKind::kBool) {
       const bool value = !current.get<bool>();
       command->add_flag_callback(flag, [sink, &field, value] { sink(field, nlohmann::json(value)); },
@@ -60,10 +69,12 @@ void add_table_flags_to(CLI::App* command, const OptionTable<Options>& table, co
   }
 }
 
-/// Flags that write into `options` (which must outlive the app), its values at the time shown as defaults.
+/// Flags that write into `options` (which must outlive the app), its values at the time shown as
+/// defaults; `prefix` as in `add_table_flags_to`.
 template <class Options>
-void add_table_flags(CLI::App* command, const OptionTable<Options>& table, Options& options, const std::set<std::string>& skip = {}) {
-  add_table_flags_to(command, table, options, [&options](const auto& field, const nlohmann::json& v) { field.set(options, v); }, skip);
+void add_table_flags(CLI::App* command, const OptionTable<Options>& table, Options& options, const std::set<std::string>& skip = {},
+                     const std::string& prefix = "") {
+  add_table_flags_to(command, table, options, [&options](const auto& field, const nlohmann::json& v) { field.set(options, v); }, skip, prefix);
 }
 
 /// Flags that collect the values given into `overrides` (JSON keys as the table's, nested at the

@@ -13,6 +13,7 @@
 
 #include "cli.h"
 #include "cli_eval.h"
+#include "cli_options.h"
 #include "motionspace/analysis/plot.h"
 #include "motionspace/analysis/sequence_quality.h"
 #include "motionspace/body/body_spec.h"
@@ -61,11 +62,12 @@ RawMotion pick_recording(const RawDataset& raw, const std::string& path, const s
 
 /// Continuity measured with the boundary region = the blend window (never narrower than 0.1 s),
 /// so that no blended frame counts as within a cycle.
-ContinuityOptions continuity_options(const SequenceArgs& a) {
+ContinuityOptions continuity_options(const SequenceArgs& a, const SequenceDecodingOptions& decoding) {
   ContinuityOptions o = a.continuity;
-  o.window_seconds = std::max(0.1, a.decoding.blend_seconds);
+  o.window_seconds = std::max(0.1, decoding.blend_seconds);
   return o;
 }
+ContinuityOptions continuity_options(const SequenceArgs& a) { return continuity_options(a, a.decoding); }
 
 nlohmann::json continuity_json(const SequenceContinuity& c) {
   return {{"boundaries", c.boundaries},
@@ -408,8 +410,9 @@ nlohmann::json sequence_completion_row(const SequenceArgs& a, BodyModelImpl& bod
                                        const SequenceCompletionResult& r, const torch::Tensor& alone, double alone_seconds) {
   auto ours = per_frame_vertex_mm(frame_meshes(body, r.motion), truth), per_frame = per_frame_vertex_mm(frame_meshes(body, r.frame_fit), truth);
   auto each = per_frame_vertex_mm(alone, truth);
-  const auto continuity = sequence_continuity(body, r.motion, r.sequence.boundaries, continuity_options(a));
-  const auto reference = sequence_continuity(body, recording, r.sequence.boundaries, continuity_options(a));
+  // The window of the blend the completion decoded with (eval sequence-completion --blend).
+  const auto continuity = sequence_continuity(body, r.motion, r.sequence.boundaries, continuity_options(a, a.completion.decoding));
+  const auto reference = sequence_continuity(body, recording, r.sequence.boundaries, continuity_options(a, a.completion.decoding));
   auto covered = torch::isfinite(each);
   return {{"source", recording.source},
           {"frames", recording.num_frames()},
@@ -486,24 +489,13 @@ void run_eval_sequence_completion(const SequenceArgs& a) {
 }
 
 void add_encoding_options(CLI::App* c, SequenceArgs& a) {
-  c->add_option("--threshold", a.encoding.cycles.threshold, "DTW distance below which a subsequence is a cycle")->capture_default_str();
-  c->add_option("--partial-iterations", a.encoding.partial_iterations, "Adam steps fitting each partial cycle's z")->check(CLI::NonNegativeNumber)->capture_default_str();
-  c->add_option("--cut", a.encoding.cut,
-                "templates that cut the recording: best (of left-foot-first, right-foot-first, both and the space's own, by how well the space reconstructs the cycles), both, left, right or space")
-      ->check(CLI::IsMember({"best", "both", "left", "right", "space"}))
-      ->capture_default_str();
+  add_table_flags(c, SequenceEncodingOptions::table(), a.encoding);
   c->add_option("--space-templates", a.space_templates, "cycles of the space's own (latent prototypes of its prior, decoded) that may cut the recording; 0: the built-in walks only")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
 }
 
-void add_decoding_options(CLI::App* c, SequenceArgs& a) {
-  c->add_option("--blend", a.decoding.blend_seconds, "seconds either side of a boundary over which the poses are blended")->check(CLI::NonNegativeNumber)->capture_default_str();
-  c->add_flag("--plant-feet", a.decoding.plant_feet, "plant the feet of the whole motion: root and legs re-fitted so stance feet do not slide (docs/plausibility.md)");
-  c->add_flag("!--no-plant-boundaries", a.decoding.plant_boundaries,
-              fmt::format("keep a generated sequence's feet as the blend leaves them: by default they are planted within the blend window of each boundary "
-                          "(faded out over {} s)", SequenceDecodingOptions{}.plant_fade_seconds));
-}
+void add_decoding_options(CLI::App* c, SequenceArgs& a) { add_table_flags(c, SequenceDecodingOptions::table(), a.decoding); }
 
 }  // namespace
 
@@ -537,9 +529,7 @@ void add_sequence_commands(CLI::App& app) {
   add_model(gen);
   gen->add_option("--plan", a->plan, "content:count,… (contents are the labelled dataset's per-cycle labels)")->required();
   gen->add_option("--data", a->data, "labelled dataset whose latents each content draws from (default: the run's training split)");
-  gen->add_option("--transition-cycles", a->generation.transition_cycles, "cycles between two contents, z interpolated")->check(CLI::NonNegativeNumber)->capture_default_str();
-  gen->add_option("--fps", a->generation.fps, "frame rate of the motion")->check(CLI::PositiveNumber)->capture_default_str();
-  gen->add_option("--seed", a->generation.seed, "which latent of each content")->capture_default_str();
+  add_table_flags(gen, SequenceGenerationOptions::table(), a->generation);
   gen->add_option("--betas", a->betas, "shape coefficients (default: the mean of the run's training bodies)");
   gen->add_option("--out", a->out, "output folder")->required();
   gen->add_flag("!--no-viewer", a->viewer, "no viewer site");
@@ -564,14 +554,9 @@ void add_sequence_commands(CLI::App& app) {
   sc->add_option("--recordings", a->recordings, "at most this many recordings")->check(CLI::PositiveNumber)->capture_default_str();
   sc->add_option("--seconds", a->seconds, "the first seconds of each recording")->check(CLI::PositiveNumber)->capture_default_str();
   sc->add_flag("--whole-windows", a->whole_windows, "only recordings at least --seconds long");
-  sc->add_option("--threshold", a->completion.encoding.cycles.threshold, "DTW distance below which a stretch of the per-frame fit is a cycle")->capture_default_str();
   sc->add_option("--markers", a->markers, "markers on fixed vertices")->check(CLI::Range(3, 1000))->capture_default_str();
   sc->add_option("--noise", a->noise, "Gaussian noise of the markers (m)")->check(CLI::NonNegativeNumber)->capture_default_str();
-  sc->add_option("--iterations", a->completion.iterations, "Adam steps of the joint fit")->check(CLI::NonNegativeNumber)->capture_default_str();
-  sc->add_option("--lr", a->completion.lr, "step size of the joint fit")->check(CLI::PositiveNumber)->capture_default_str();
-  sc->add_option("--continuity-weight", a->completion.continuity_weight, "weight of the boundary continuity term")->check(CLI::NonNegativeNumber)->capture_default_str();
-  sc->add_option("--frame-iterations", a->completion.frame_fit.iterations, "Adam steps of the per-frame fit")->check(CLI::PositiveNumber)->capture_default_str();
-  sc->add_option("--cycle-iterations", a->completion.cycle_completion.iterations, "evaluations of each cycle's completion that starts the joint fit")->check(CLI::PositiveNumber)->capture_default_str();
+  add_table_flags(sc, SequenceCompletionOptions::table(), a->completion);
   sc->add_option("--candidates", a->candidates, "training prototypes as starts of each cycle alone")->check(CLI::NonNegativeNumber)->capture_default_str();
   sc->add_option("--out", a->out, "output folder (metrics.json)")->required();
   sc->callback([a] { run_eval_sequence_completion(*a); });

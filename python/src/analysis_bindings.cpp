@@ -13,6 +13,7 @@
 #include "motionspace/analysis/morphology_study.h"
 #include "motionspace/analysis/reconstruction.h"
 #include "motionspace/analysis/structure_study.h"
+#include "option_kwargs.h"
 #include "space.h"
 
 namespace motionspace::python {
@@ -49,14 +50,11 @@ py::object reconstruction(MotionSpace& s, const py::object& data, const py::obje
   return to_python(j);
 }
 
-py::object structure(MotionSpace& s, const py::object& data, const py::object& train, const std::string& split, int neighbours, int folds,
-                     uint64_t seed) {
+py::object structure(MotionSpace& s, const py::object& data, const py::object& train, const std::string& split, const py::kwargs& options) {
+  StructureStudyOptions o;
+  read_kwargs(StructureStudyOptions::table(), options, o, "structure");
   const auto studied = evaluation_data(s, data, split);
   const auto train_part = training_split(s, train);
-  StructureStudyOptions o;
-  o.neighbours = neighbours;
-  o.folds = folds;
-  o.seed = seed;
   const int64_t k = s.trained.config.model.latent_dim() + s.trained.config.model.beta_dim();
   const auto study = [&] {
     py::gil_scoped_release unlocked;
@@ -69,12 +67,11 @@ py::object structure(MotionSpace& s, const py::object& data, const py::object& t
 
 /// `eval generation` (which = "generation") or `eval plausibility` ("plausibility").
 py::object generation(MotionSpace& s, const std::string& which, const py::object& data, const py::object& train, const std::string& split,
-                      int64_t samples, uint64_t seed) {
+                      const py::kwargs& options) {
+  GenerationStudyOptions o;
+  read_kwargs(GenerationStudyOptions::table(), options, o, which);
   const auto studied = evaluation_data(s, data, split);
   const auto train_part = training_split(s, train);
-  GenerationStudyOptions o;
-  o.samples = samples;
-  o.seed = seed;
   if (which != "generation" && which != "plausibility") throw py::value_error("which: expected 'generation' or 'plausibility', got '" + which + "'");
   const auto j = [&] {
     py::gil_scoped_release unlocked;
@@ -110,14 +107,12 @@ py::object interpolation(MotionSpace& s, const py::object& data, const py::objec
   return to_python(j);
 }
 
-py::object morphology(MotionSpace& s, const py::object& data, const std::string& split, const std::string& motion,
-                      const std::vector<int64_t>& components, double sigmas, const std::string& beta_scale) {
+py::object morphology(MotionSpace& s, const py::object& data, const std::string& split, const std::vector<int64_t>& components,
+                      const py::kwargs& options) {
+  MorphologyStudyOptions o;
+  read_kwargs(MorphologyStudyOptions::table(), options, o, "morphology");
   const auto studied = evaluation_data(s, data, split);
   const int64_t available = std::min<int64_t>(s.trained.config.model.beta_dim(), s.body->num_betas());
-  MorphologyStudyOptions o;
-  o.motion = motion;
-  o.sigmas = sigmas;
-  o.beta_scale = beta_scale;
   o.components.clear();
   for (const int64_t c : components) {
     if (c < 1 || c > available)
@@ -138,15 +133,14 @@ py::object morphology(MotionSpace& s, const py::object& data, const std::string&
 }  // namespace
 
 void bind_analysis(py::module_& m) {
-  m.def("analysis_morphology", &morphology, py::arg("space"), py::arg("data"), py::arg("split") = "all", py::arg("motion") = "",
-        py::arg("components") = std::vector<int64_t>{1, 2}, py::arg("sigmas") = 3.0, py::arg("beta_scale") = "data");
+  // Every keyword past these is a field of the analysis' option table (motionspace.options(...)).
+  m.def("analysis_morphology", &morphology, py::arg("space"), py::arg("data"), py::arg("split") = "all", py::arg("components") = std::vector<int64_t>{1, 2});
   m.def("analysis_interpolation", &interpolation, py::arg("space"), py::arg("data"), py::arg("train") = py::none(), py::arg("split") = "all",
         py::arg("source") = "", py::arg("target") = "", py::arg("steps") = 11);
   m.def("analysis_generation", &generation, py::arg("space"), py::arg("which"), py::arg("data"), py::arg("train") = py::none(),
-        py::arg("split") = "all", py::arg("samples") = 0, py::arg("seed") = 0);
+        py::arg("split") = "all");
   m.def("analysis_reconstruction", &reconstruction, py::arg("space"), py::arg("data"), py::arg("train") = py::none(), py::arg("split") = "all");
-  m.def("analysis_structure", &structure, py::arg("space"), py::arg("data"), py::arg("train") = py::none(), py::arg("split") = "all",
-        py::arg("neighbours") = 5, py::arg("folds") = 5, py::arg("seed") = 0);
+  m.def("analysis_structure", &structure, py::arg("space"), py::arg("data"), py::arg("train") = py::none(), py::arg("split") = "all");
 }
 
 }  // namespace motionspace::python

@@ -10,8 +10,13 @@
 namespace motionspace::python {
 namespace py = pybind11;
 
-/// A Python scalar as JSON (bool before int: a bool is an int in Python).
+/// A Python scalar as JSON (bool before int: a bool is an int in Python); a NumPy or 0-d tensor
+/// scalar through its `item()`.
 inline nlohmann::json scalar_to_json(const py::handle& value, const std::string& keyword) {
+  if (py::hasattr(value, "dtype") && py::hasattr(value, "item") && !py::isinstance<py::str>(value)) {
+    const py::object item = value.attr("item")();
+    if (!py::hasattr(item, "dtype")) return scalar_to_json(item, keyword);
+  }
   if (py::isinstance<py::bool_>(value)) return value.cast<bool>();
   if (py::isinstance<py::int_>(value)) {
     const auto v = value.cast<py::int_>();
@@ -35,6 +40,18 @@ void read_kwargs(const OptionTable<Options>& table, const py::kwargs& kwargs, Op
     if (!field) throw py::type_error(where + "() got an unexpected keyword argument '" + keyword + "'");
     table.set(options, *field, scalar_to_json(item.second, keyword), where);
   }
+}
+
+/// The keywords of `kwargs` that name a field of `table`, taken out of it: for a function whose
+/// keywords are the fields of two sets, the first set's (the rest then read as the second's).
+template <class Options>
+py::kwargs take_kwargs(const OptionTable<Options>& table, py::kwargs& kwargs) {
+  py::kwargs taken;
+  for (const auto& f : table.fields()) {
+    const std::string keyword = f.spec.python_keyword();
+    if (kwargs.contains(keyword)) taken[py::str(keyword)] = kwargs.attr("pop")(keyword);
+  }
+  return taken;
 }
 
 /// The table as a list of dicts: name, keyword, flag, type, default, min, max, choices, help.

@@ -5,6 +5,7 @@
 #include "motionspace/complete/sequence_completion.h"
 #include "motionspace/model/latent_sequence.h"
 #include "motionspace/motion/motion_export.h"
+#include "option_kwargs.h"
 #include "space.h"
 
 namespace motionspace::python {
@@ -70,17 +71,14 @@ py::dict continuity_dict(const SequenceContinuity& c) {
   return d;
 }
 
-py::dict encode_sequence_of(MotionSpace& s, const py::object& recording, int64_t motion, double threshold, int partial_iterations,
-                            const std::string& cut, int64_t space_templates) {
+py::dict encode_sequence_of(MotionSpace& s, const py::object& recording, int64_t motion, int64_t space_templates, const py::kwargs& options) {
   if (space_templates < 0) throw py::value_error("encode_sequence: space_templates: expected >= 0, got " + std::to_string(space_templates));
-  SequenceEncodingOptions o;
-  o.cut = cut;
-  o.cycles.threshold = threshold;
+  SequenceEncodingOptions o;  // the CLI's options: the same table (SequenceEncodingOptions::table)
+  read_kwargs(SequenceEncodingOptions::table(), options, o, "encode_sequence");
   o.cycles.anchoring.num_anchors = static_cast<int>(s.num_anchors());
-  o.partial_iterations = partial_iterations;
   if (o.uses_space_templates() && space_templates > 0)
     o.space_templates = space_cycle_templates(*s.trained.model, s.trained.prior, space_templates, o.cycles.analysis_fps);
-  if (cut == "space" && o.space_templates.empty())
+  if (o.cut == "space" && o.space_templates.empty())
     throw py::value_error("encode_sequence: cut: 'space' needs the space's own cycles, got none (" +
                           std::string(space_templates == 0 ? "space_templates=0" : "the run's checkpoint has no fitted prior: `motionspace prior --model RUN`") + ")");
   const RawMotion r = recording_from(recording, motion);
@@ -92,11 +90,9 @@ py::dict encode_sequence_of(MotionSpace& s, const py::object& recording, int64_t
   return sequence_dict(sequence);
 }
 
-py::dict decode_sequence_of(MotionSpace& s, const py::object& seq, double blend, bool plant, const py::object& out, bool plant_boundaries) {
-  SequenceDecodingOptions o;
-  o.blend_seconds = blend;
-  o.plant_feet = plant;
-  o.plant_boundaries = plant_boundaries;
+py::dict decode_sequence_of(MotionSpace& s, const py::object& seq, const py::object& out, const py::kwargs& options) {
+  SequenceDecodingOptions o;  // the CLI's options: the same table (SequenceDecodingOptions::table)
+  read_kwargs(SequenceDecodingOptions::table(), options, o, "decode_sequence");
   const LatentSequence sequence = sequence_from(seq);
   if (sequence.z.size(1) != s.latent_dim())
     throw py::value_error("decode_sequence: z: expected dim " + std::to_string(s.latent_dim()) + ", got " + std::to_string(sequence.z.size(1)));
@@ -105,22 +101,18 @@ py::dict decode_sequence_of(MotionSpace& s, const py::object& seq, double blend,
   return frames_dict(m);
 }
 
-py::dict generate_of(MotionSpace& s, const std::string& plan_text, const py::object& data, int64_t transition_cycles, double fps, uint64_t seed,
-                     const py::object& betas, double blend, bool plant, const py::object& out, bool plant_boundaries) {
+py::dict generate_of(MotionSpace& s, const std::string& plan_text, const py::object& data, const py::object& betas, const py::object& out,
+                     py::kwargs options) {
+  SequenceGenerationOptions g;  // the CLI's options: generate's and decode-sequence's tables
+  read_kwargs(SequenceGenerationOptions::table(), take_kwargs(SequenceGenerationOptions::table(), options), g, "generate");
+  SequenceDecodingOptions o;
+  read_kwargs(SequenceDecodingOptions::table(), options, o, "generate");
   const auto plan = SequencePlan::parse(plan_text);
   AnchoredDataset labelled = data.is_none() ? split_by_source(load_anchored_or_raw(read_training_data_record(s.run_dir), *s.body, static_cast<int>(s.num_anchors())),
                                                               s.trained.config, *s.body).first
                                             : to_anchored(s, data);
   auto [mu, sigma] = encode_dataset(*s.trained.model, labelled, s.device);
-  SequenceGenerationOptions g;
-  g.transition_cycles = transition_cycles;
-  g.fps = fps;
-  g.seed = seed;
   const auto sequence = plan_sequence(*s.trained.model, plan, group_latents(mu, labelled.labels), betas_for(s, betas, 1)[0], g);
-  SequenceDecodingOptions o;
-  o.blend_seconds = blend;
-  o.plant_feet = plant;
-  o.plant_boundaries = plant_boundaries;
   const RawMotion m = decode_sequence(*s.trained.model, *s.body, sequence, o);
   if (!out.is_none()) {
     const std::string dir = py::str(out).cast<std::string>();
@@ -134,15 +126,13 @@ py::dict generate_of(MotionSpace& s, const std::string& plan_text, const py::obj
 }
 
 py::dict complete_sequence_of(MotionSpace& s, const py::object& scans, const py::object& markers, const py::object& marker_vertices,
-                              const py::object& times, const py::object& train_data, int64_t candidates, int iterations, double continuity_weight,
-                              double blend, const py::object& out) {
+                              const py::object& times, const py::object& train_data, int64_t candidates, const py::object& out,
+                              const py::kwargs& options) {
+  SequenceCompletionOptions o;  // the CLI's options: the same table (SequenceCompletionOptions::table)
+  read_kwargs(SequenceCompletionOptions::table(), options, o, "complete_sequence");
   CompletionInput in = observed_input(observations(s, scans, markers, marker_vertices, times, py::none()), s.num_anchors());
   add_candidate_starts(s, train_data, candidates, in);
-  SequenceCompletionOptions o;
   o.encoding.cycles.anchoring.num_anchors = static_cast<int>(s.num_anchors());
-  o.iterations = iterations;
-  o.continuity_weight = continuity_weight;
-  o.decoding.blend_seconds = blend;
   o.callback = [](const SequenceCompletionProgress&) {
     py::gil_scoped_acquire gil;
     if (PyErr_CheckSignals() != 0) throw py::error_already_set();  // Ctrl-C
@@ -173,8 +163,8 @@ py::dict complete_sequence_of(MotionSpace& s, const py::object& scans, const py:
 }  // namespace
 
 void bind_sequence(py::class_<MotionSpace>& space) {
-  space.def("encode_sequence", &encode_sequence_of, py::arg("recording"), py::arg("motion") = 0, py::arg("threshold") = SequenceEncodingOptions{}.cycles.threshold,
-            py::arg("partial_iterations") = SequenceEncodingOptions{}.partial_iterations, py::arg("cut") = SequenceEncodingOptions{}.cut, py::arg("space_templates") = kSpaceTemplates, R"doc(
+  // Every keyword past the named ones is a field of the functions' option tables (motionspace.options(...)).
+  space.def("encode_sequence", &encode_sequence_of, py::arg("recording"), py::arg("motion") = 0, py::arg("space_templates") = kSpaceTemplates, R"doc(
 Encodes a whole recording (a raw dataset dict or path and the index `motion` of it, or a dict with
 poses [T,24,3], trans [T,3], fps, betas) as consecutive latent cycles, as `motionspace
 encode-sequence`: the DTW cycle search cuts every frame into cycles (partial ones at both ends
@@ -182,36 +172,34 @@ kept), each encoded to μ. `cut`: the templates that cut it, "best" (of the left
 right-foot-first, both and the space's own, by how well the space reconstructs the full cycles),
 "both", "left", "right" or "space". `space_templates`: how many of the space's own cycles (latent
 prototypes of its prior, decoded) may cut it; 0 for the built-in walks only. Returns the SEQ dict: z [C,Z], betas, boundaries [C+1] (frames),
-offsets [C,3] (heading, x, z), kind [C] (0 full, 1 leading, 2 trailing partial), labels, fps.)doc")
-      .def("decode_sequence", &decode_sequence_of, py::arg("sequence"), py::arg("blend") = SequenceDecodingOptions{}.blend_seconds,
-           py::arg("plant_feet") = SequenceDecodingOptions{}.plant_feet, py::arg("out") = py::none(),
-           py::arg("plant_boundaries") = SequenceDecodingOptions{}.plant_boundaries, R"doc(
+offsets [C,3] (heading, x, z), kind [C] (0 full, 1 leading, 2 trailing partial), labels, fps. The other
+keywords (threshold, partial_iterations, cut, ...) are motionspace.options("sequence_encoding").)doc")
+      .def("decode_sequence", &decode_sequence_of, py::arg("sequence"), py::kw_only(), py::arg("out") = py::none(), R"doc(
 Decodes a SEQ dict or path into one continuous motion at its frame rate, as `motionspace
 decode-sequence`: poses [T,24,3], trans [T,3], betas, fps. The poses are blended over `blend`
 seconds either side of each boundary; a generated sequence's feet are planted within that window
 (plant_boundaries=False as `--no-plant-boundaries` keeps them as the blend leaves them); plant_feet=True as `--plant-feet`
 (the root and the legs of the whole motion re-fitted so that stance feet do not slide). With
-`out`, writes OUT/sequence.npz (AMASS-style) and .glb.)doc")
-      .def("generate", &generate_of, py::arg("plan"), py::arg("data") = py::none(), py::arg("transition_cycles") = SequenceGenerationOptions{}.transition_cycles,
-           py::arg("fps") = SequenceGenerationOptions{}.fps, py::arg("seed") = SequenceGenerationOptions{}.seed, py::arg("betas") = py::none(),
-           py::arg("blend") = SequenceDecodingOptions{}.blend_seconds, py::arg("plant_feet") = SequenceDecodingOptions{}.plant_feet,
-           py::arg("out") = py::none(), py::arg("plant_boundaries") = SequenceDecodingOptions{}.plant_boundaries, R"doc(
+`out`, writes OUT/sequence.npz (AMASS-style) and .glb. The keywords are
+motionspace.options("sequence_decoding").)doc")
+      .def("generate", &generate_of, py::arg("plan"), py::arg("data") = py::none(), py::arg("betas") = py::none(), py::kw_only(), py::arg("out") = py::none(), R"doc(
 One continuous motion from a plan "walk:3,walk-turn-left:1,run:4", as `motionspace generate`:
 contents are the per-cycle labels of `data` (default: the run's training split), counts are
 cycles, `transition_cycles` cycles between two contents interpolate z; plant_feet and
 plant_boundaries as in decode_sequence. Returns {"sequence": SEQ
-dict, "motion": poses/trans/betas/fps}; with `out`, writes OUT/motion.npz, .glb and sequence.npz.)doc")
+dict, "motion": poses/trans/betas/fps}; with `out`, writes OUT/motion.npz, .glb and sequence.npz. The
+keywords are motionspace.options("sequence_generation") and ("sequence_decoding").)doc")
       .def("complete_sequence", &complete_sequence_of, py::arg("scans") = py::none(), py::arg("markers") = py::none(), py::arg("marker_vertices") = py::none(),
-           py::arg("times") = py::none(), py::arg("train_data") = py::none(), py::arg("candidates") = 32,
-           py::arg("iterations") = SequenceCompletionOptions{}.iterations, py::arg("continuity_weight") = SequenceCompletionOptions{}.continuity_weight,
-           py::arg("blend") = SequenceDecodingOptions{}.blend_seconds, py::arg("out") = py::none(), R"doc(
+           py::arg("times") = py::none(), py::arg("train_data") = py::none(), py::arg("candidates") = 32, py::kw_only(), py::arg("out") = py::none(), R"doc(
 Completes a recording of many cycles (markers [T,K,3] with marker_vertices [K] and/or scans, at
 evenly spaced `times` [T], or the files `complete` reads), as `motionspace complete --sequence`:
 a per-frame fit cuts it into cycles, each cycle is completed alone, then every z, β and the
 placements are fitted jointly through the decoded sequence with continuity at the boundaries.
 Returns {"sequence": SEQ dict, "motion": poses/trans/betas/fps, "frame_fit": the per-frame poses,
 "residual_mm" [T], "data_loss", "continuity" (start, end), "seconds", "report"}; with `out`,
-writes OUT/motion.npz, .glb and sequence.npz.)doc")
+writes OUT/motion.npz, .glb and sequence.npz. Every other keyword is a field of
+motionspace.options("sequence_completion") (iterations, lr, continuity_weight, blend, ...),
+checked and defaulted as the flags of `eval sequence-completion`.)doc")
       .def(
           "sequence_continuity",
           [](MotionSpace& s, const py::dict& motion, const torch::Tensor& boundaries, double window, const py::object& unblended) {

@@ -8,10 +8,14 @@
 #include "option_kwargs.h"
 #include "space.h"
 #include "motionspace/analysis/generation.h"
+#include "motionspace/analysis/generation_study.h"
+#include "motionspace/analysis/morphology_study.h"
+#include "motionspace/analysis/structure_study.h"
 #include "motionspace/analysis/motion_quality.h"
 #include "motionspace/analysis/structure.h"
 #include "motionspace/body/body_spec.h"
 #include "motionspace/complete/completion.h"
+#include "motionspace/complete/sequence_completion.h"
 #include "motionspace/data/motion_dataset.h"
 #include "motionspace/io/parse_error.h"
 #include "motionspace/io/point_cloud.h"
@@ -345,8 +349,10 @@ py::dict summary_dict(const TrainSummary& summary) {
 }
 
 py::dict train_space(const py::object& config, const py::object& data, const std::string& out, const py::object& callback, bool resume,
-                     const py::object& device) {
+                     const py::object& device, const py::kwargs& options) {
   TrainConfig c = config.is_none() ? TrainConfig{} : TrainConfig::from_json(to_json(config));
+  read_kwargs(TrainConfig::table(), options, c, "train");  // over the config, as `train --config` with flags
+  c.validate();
   TrainRunOptions run;
   run.run_dir = out;
   run.resume = resume;
@@ -469,26 +475,37 @@ keyword is a field of motionspace.options("completion") (optimizer, iterations, 
 restarts, ...), checked and defaulted as the CLI's flags.)doc");
 }
 
+/// `visit(table)` on the option table named `set` ("completion", "sequence_completion", "train").
+template <class Visit>
+auto on_option_table(const std::string& set, const std::string& caller, Visit visit) {
+  if (set == "completion") return visit(CompletionOptions::table());
+  if (set == "sequence_completion") return visit(SequenceCompletionOptions::table());
+  if (set == "train") return visit(TrainConfig::table());
+  if (set == "sequence_encoding") return visit(SequenceEncodingOptions::table());
+  if (set == "sequence_decoding") return visit(SequenceDecodingOptions::table());
+  if (set == "sequence_generation") return visit(SequenceGenerationOptions::table());
+  if (set == "structure") return visit(StructureStudyOptions::table());
+  if (set == "generation") return visit(GenerationStudyOptions::table());
+  if (set == "morphology") return visit(MorphologyStudyOptions::table());
+  throw py::value_error(caller + ": expected completion, sequence_completion, sequence_encoding, sequence_decoding, sequence_generation, train, "
+                        "structure, generation or morphology, got '" + set + "'");
+}
+
 /// options() and option_stub(): the option tables as Python sees them.
 void bind_option_tables(py::module_& m) {
   m.def(
-      "options",
-      [](const std::string& set) {
-        if (set == "completion") return table_as_list(CompletionOptions::table());
-        if (set == "train") return table_as_list(TrainConfig::table());
-        throw py::value_error("options: expected 'completion' or 'train', got '" + set + "'");
-      },
+      "options", [](const std::string& set) { return on_option_table(set, "options", [](const auto& table) { return table_as_list(table); }); },
       py::arg("set"), R"doc(
 The fields of an option set ("completion": space.complete's keywords and `complete`'s flags;
-"train": the training configuration's keys and `train`'s flags), each a dict with name, keyword,
-flag, type, default, min, max, range, choices and help.)doc");
+"sequence_completion": space.complete_sequence's keywords, `eval sequence-completion`'s flags and
+`complete --sequence-*`; "sequence_encoding", "sequence_decoding", "sequence_generation": those of
+encode_sequence, decode_sequence and generate and of the commands of those names; "train": the training configuration's keys, train()'s keywords and
+`train`'s flags; "structure", "generation" (also plausibility's) and "morphology": the keywords of
+motionspace.analysis and the flags of `eval`), each a dict with name, keyword, flag, type, default, min, max, range, choices
+and help.)doc");
   m.def(
       "option_stub",
-      [](const std::string& set) {
-        if (set == "completion") return CompletionOptions::table().python_parameters();
-        if (set == "train") return TrainConfig::table().python_parameters();
-        throw py::value_error("option_stub: expected 'completion' or 'train', got '" + set + "'");
-      },
+      [](const std::string& set) { return on_option_table(set, "option_stub", [](const auto& table) { return table.python_parameters(); }); },
       py::arg("set"), "The fields as the parameters of a stub's signature (what python/motionspace/__init__.pyi holds).");
 }
 
@@ -518,8 +535,9 @@ of duration_s, displacement_m, pelvis_range_m for "samples" and "data".)doc");
   m.def("train", &train_space, py::arg("config"), py::arg("data"), py::arg("out"), py::arg("callback") = py::none(), py::arg("resume") = false,
         py::arg("device") = "cpu", R"doc(
 Trains a motion space (Section 3.3) on `data` (an anchored or raw dataset path, or an anchored
-dict) with `config` (a dict of `train --config` keys, or None for the defaults), writing the run
-folder `out`. callback(dict) after every step (phase, epoch, epochs, step, steps_per_epoch, loss
+dict) with `config` (a dict of `train --config` keys, or None for the defaults) and over it every
+other keyword, a field of motionspace.options("train") (epochs_phase1, kl_weight,
+model_latent_dim, ...), writing the run folder `out`. callback(dict) after every step (phase, epoch, epochs, step, steps_per_epoch, loss
 (NaN between reads), seconds_remaining, end_of_epoch; val_mm, best_mm, epoch_seconds at the end
 of an epoch); returning False stops. Ctrl-C saves out/last.pt and raises KeyboardInterrupt;
 resume=True continues exactly. Returns the summary as a dict.)doc");

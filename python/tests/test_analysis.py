@@ -82,3 +82,8 @@ def test_analysis_results_measure_the_space(run_dir, anchored_path):
     assert generation["generation"]["sample_count"] == 16 and generation["generation"]["fid"] > 0
     with pytest.raises(ValueError, match="split"):
         ms.analysis.structure(space, data, split="training")
+    # The keywords are checked by the analyses' option tables, as the flags of `eval` are.
+    with pytest.raises(ValueError, match=r"structure: folds: expected an integer in \[2, "):
+        ms.analysis.structure(space, data, folds=1)
+    with pytest.raises(ValueError, match="morphology: beta_scale: expected data \\| unit"):
+        ms.analysis.morphology(space, data, beta_scale="smpl")

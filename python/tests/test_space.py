@@ -1,5 +1,6 @@
 """MotionSpace from Python: the trained run's encode/decode/sample/interpolate/complete, the CLI's
 output reproduced, training with a callback, Ctrl-C that stops cleanly."""
+import json
 import os
 import subprocess
 import sys
@@ -156,26 +157,71 @@ def test_errors_arrive_as_python_exceptions(tmp_path, run_dir):
         space.complete()
 
 
-def test_completion_keywords_are_the_option_table(run_dir):
-    """space.complete's keywords, defaults and checks come from CompletionOptions' table, and the
-    stub declares the same keywords with the same defaults."""
+def stub_keywords(function_name, class_name=None, module="__init__.pyi"):
+    """The keyword-only parameters of a function in the stub (or in a module of the package), with their defaults."""
     import ast
     import pathlib
 
+    stub = pathlib.Path(__file__).resolve().parents[1] / "motionspace" / module
+    scope = ast.parse(stub.read_text())
+    if class_name:
+        scope = next(n for n in scope.body if isinstance(n, ast.ClassDef) and n.name == class_name)
+    function = next(n for n in scope.body if isinstance(n, ast.FunctionDef) and n.name == function_name)
+    # `out` (where to write) is keyword-only too, and in no option table.
+    return {a.arg: ast.literal_eval(d) for a, d in zip(function.args.kwonlyargs, function.args.kw_defaults) if a.arg != "out"}
+
+
+@pytest.mark.parametrize("table, function_name, class_name, module", [
+    ("completion", "complete", "MotionSpace", "__init__.pyi"),
+    ("sequence_completion", "complete_sequence", "MotionSpace", "__init__.pyi"),
+    ("train", "train", None, "__init__.pyi"),
+    ("sequence_encoding", "encode_sequence", "MotionSpace", "__init__.pyi"),
+    ("sequence_decoding", "decode_sequence", "MotionSpace", "__init__.pyi"),
+    (("sequence_generation", "sequence_decoding"), "generate", "MotionSpace", "__init__.pyi"),
+    ("structure", "structure", None, "analysis.py"),
+    ("generation", "generation", None, "analysis.py"),
+    ("generation", "plausibility", None, "analysis.py"),
+    ("morphology", "morphology", None, "analysis.py"),
+])
+def test_stub_keywords_are_the_option_table(table, function_name, class_name, module):
+    """Each option table's keywords reach the stub's (or motionspace.analysis') keyword-only
+    parameters with the same defaults (a signature that falls behind names the line to paste:
+    option_stub(table))."""
+    tables = (table,) if isinstance(table, str) else table
+    fields = [f for t in tables for f in ms.options(t)]
+    assert fields, table
+    assert stub_keywords(function_name, class_name, module) == {f["keyword"]: f["default"] for f in fields}, [ms.option_stub(t) for t in tables]
+
+
+def test_completion_keywords_are_the_option_table(run_dir):
+    """space.complete's and complete_sequence's keywords, defaults and checks come from their
+    option tables, and train()'s from the training configuration's."""
     fields = ms.options("completion")
     assert [f["keyword"] for f in fields][:3] == ["optimizer", "iterations", "lr"]
-    stub = pathlib.Path(__file__).resolve().parents[1] / "motionspace" / "__init__.pyi"
-    tree = ast.parse(stub.read_text())
-    space_class = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "MotionSpace")
-    complete = next(n for n in space_class.body if isinstance(n, ast.FunctionDef) and n.name == "complete")
-    stub_defaults = {a.arg: ast.literal_eval(d) for a, d in zip(complete.args.kwonlyargs, complete.args.kw_defaults)}
-    assert stub_defaults == {f["keyword"]: f["default"] for f in fields}
     space = ms.MotionSpace.load(str(run_dir))
     with pytest.raises(TypeError, match="unexpected keyword argument 'iteration'"):
         space.complete(scans=[torch.zeros(10, 3)], frames=[0], iteration=5)
     with pytest.raises(ValueError, match=r"complete: optimizer: expected adam \| lbfgs"):
         space.complete(scans=[torch.zeros(10, 3)], frames=[0], optimizer="sgd")
+    with pytest.raises(TypeError, match="unexpected keyword argument 'optimizer'"):
+        space.complete_sequence(markers=torch.zeros(30, 4, 3), marker_vertices=torch.arange(4), times=[i / 30 for i in range(30)],
+                                optimizer="lbfgs")
+    with pytest.raises(ValueError, match="complete_sequence: blend: expected"):
+        space.complete_sequence(markers=torch.zeros(30, 4, 3), marker_vertices=torch.arange(4), times=[i / 30 for i in range(30)], blend=-1.0)
     assert {f["name"]: f["default"] for f in ms.options("train")}["kl_weight"] == 0.01
+    assert {f["keyword"] for f in ms.options("train")} >= {"model_latent_dim", "gradnorm_alpha", "epochs_phase1"}
+
+
+def test_train_keywords_go_over_the_config(tmp_path, anchored_path):
+    """train()'s keywords are TrainConfig's fields, read over `config` and checked by its table."""
+    with pytest.raises(ValueError, match="train: batch_size: expected an integer"):
+        ms.train(TINY_CONFIG, str(anchored_path), str(tmp_path / "bad"), batch_size=0)
+    with pytest.raises(TypeError, match="unexpected keyword argument 'epochs'"):
+        ms.train(TINY_CONFIG, str(anchored_path), str(tmp_path / "bad"), epochs=1)
+    summary = ms.train(TINY_CONFIG, str(anchored_path), str(tmp_path / "run"), epochs_phase1=1, epochs_phase2=0)
+    config = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert config["epochs_phase1"] == 1 and config["epochs_phase2"] == 0
+    assert "phase 1: 1 epochs" in summary["report"] and "phase 2: 0 epochs" in summary["report"]
 
 
 def test_callback_stops_and_resume_continues(tmp_path, anchored_path):

@@ -9,10 +9,17 @@
 
 namespace motionspace {
 
-void GenerationOptions::validate() const {
-  if (feature_dims < 1) throw std::invalid_argument("generation: feature_dims must be >= 1, got " + std::to_string(feature_dims));
-  if (neighbours < 1) throw std::invalid_argument("generation: neighbours must be >= 1, got " + std::to_string(neighbours));
+const OptionTable<GenerationOptions>& GenerationOptions::table() {
+  static const OptionTable<GenerationOptions> t = [] {
+    OptionTable<GenerationOptions> t;
+    t.add("feature_dims", &GenerationOptions::feature_dims, "principal directions of the training motions the features keep").at_least(1);
+    t.add("neighbours", &GenerationOptions::neighbours, "k of the precision/recall manifolds").at_least(1);
+    return t;
+  }();
+  return t;
 }
+
+void GenerationOptions::validate() const { table().check_all(*this, "generation"); }
 
 namespace {
 

@@ -129,11 +129,20 @@ nlohmann::json plausibility_json(const Plausibility& p) {
 
 }  // namespace
 
-void GenerationStudyOptions::validate() const {
-  if (samples < 0) throw std::invalid_argument("generation: samples must be >= 0, got " + std::to_string(samples));
-  if (interpolation_pairs < 1) throw std::invalid_argument("generation: interpolation_pairs must be >= 1");
-  scoring.validate();
+const OptionTable<GenerationStudyOptions>& GenerationStudyOptions::table() {
+  static const OptionTable<GenerationStudyOptions> t = [] {
+    OptionTable<GenerationStudyOptions> t;
+    using O = GenerationStudyOptions;
+    t.add("samples", &O::samples, "motions sampled (0: max(200, the data's motions))").at_least(0);
+    t.add("seed", &O::seed, "seed of the samples");
+    t.add("interpolation_pairs", &O::interpolation_pairs, "random pairs of the data whose midpoints the plausibility study measures").at_least(1);
+    t.nest("scoring", &O::scoring, GenerationOptions::table());
+    return t;
+  }();
+  return t;
 }
+
+void GenerationStudyOptions::validate() const { table().check_all(*this, "generation"); }
 
 GenerationStudy study_generation(TrainedModel& trained, BodyModelImpl& body, const AnchoredDataset& data, const AnchoredDataset& train_part,
                                  const GenerationStudyOptions& options) {

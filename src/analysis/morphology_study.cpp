@@ -59,10 +59,22 @@ nlohmann::json component_json(const MorphologyStudy& study, const MorphologyComp
 
 }  // namespace
 
+const OptionTable<MorphologyStudyOptions>& MorphologyStudyOptions::table() {
+  static const OptionTable<MorphologyStudyOptions> t = [] {
+    OptionTable<MorphologyStudyOptions> t;
+    using O = MorphologyStudyOptions;
+    t.add("motion", &O::motion, "motion of z*: INDEX, LABEL or LABEL:ATTRIBUTE (empty: the most typical run, else the first)");
+    t.add("sigmas", &O::sigmas, "beta = mean +- this many standard deviations").above(0);
+    t.add("beta_scale", &O::beta_scale, "data: mean and standard deviation of the data's betas; unit: mean 0, deviation 1 (SMPL's convention)")
+        .one_of({"data", "unit"});
+    return t;
+  }();
+  return t;
+}
+
 void MorphologyStudyOptions::validate() const {
-  if (beta_scale != "data" && beta_scale != "unit") throw std::invalid_argument("morphology: beta_scale must be 'data' or 'unit', got '" + beta_scale + "'");
+  table().check_all(*this, "morphology");
   if (components.empty()) throw std::invalid_argument("morphology: at least one shape component");
-  if (!(sigmas > 0)) throw std::invalid_argument("morphology: sigmas must be positive");
 }
 
 MorphologyStudy study_morphology(CvaeImpl& model, BodyModelImpl& body, const AnchoredDataset& data, int64_t beta_dim,

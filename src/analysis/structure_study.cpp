@@ -94,10 +94,19 @@ std::string format_confusion(const LabellingStructure& l, int k) {
 
 }  // namespace
 
-void StructureStudyOptions::validate() const {
-  if (neighbours < 1) throw std::invalid_argument("structure: neighbours must be >= 1");
-  if (folds < 2) throw std::invalid_argument("structure: folds must be >= 2");
+const OptionTable<StructureStudyOptions>& StructureStudyOptions::table() {
+  static const OptionTable<StructureStudyOptions> t = [] {
+    OptionTable<StructureStudyOptions> t;
+    using O = StructureStudyOptions;
+    t.add("neighbours", &O::neighbours, "k of the k-NN accuracies").at_least(1);
+    t.add("folds", &O::folds, "cross-validation folds (whole sources per fold)").at_least(2);
+    t.add("seed", &O::seed, "seed of the folds");
+    return t;
+  }();
+  return t;
 }
+
+void StructureStudyOptions::validate() const { table().check_all(*this, "structure"); }
 
 StructureStudy study_structure(CvaeImpl& model, const AnchoredDataset& data, const AnchoredDataset& train_part, int64_t pca_components,
                                torch::Device device, const StructureStudyOptions& options) {

@@ -240,15 +240,40 @@ void start_from_cycles(CvaeImpl& model, BodyModelImpl& body, const CompletionInp
 
 }  // namespace
 
+const OptionTable<SequenceCompletionOptions>& SequenceCompletionOptions::table() {
+  static const OptionTable<SequenceCompletionOptions> t = [] {
+    OptionTable<SequenceCompletionOptions> t;
+    using O = SequenceCompletionOptions;
+    t.add("iterations", &O::iterations, "Adam steps of the joint fit (0: the cycles' own completions, as they are)").at_least(0);
+    t.add("lr", &O::lr, "step size of the joint fit (z; beta and the placements the same in their units)").above(0);
+    t.add("continuity_weight", &O::continuity_weight, "weight of the boundary continuity term (the data term's is 1)").at_least(0);
+    t.add("prior_z", &O::prior_z, "weight of |z|^2 / dim z per cycle").at_least(0);
+    t.add("prior_beta", &O::prior_beta, "weight of |beta|^2 / dim beta").at_least(0);
+    t.add("fit_betas", &O::fit_betas, "fit the body shape jointly (off: the per-frame fit's)").cli("no-fit-betas");
+    t.add("fit_placement", &O::fit_placement, "fit each cycle's heading and position jointly (off: the cut's)").cli("no-fit-placement");
+    t.add_accessor<int>("frame_iterations", [](const O& o) { return o.frame_fit.iterations; }, [](O& o, int v) { o.frame_fit.iterations = v; },
+                        "Adam steps of the per-frame fit")
+        .at_least(1);
+    t.add_accessor<double>("threshold", [](const O& o) { return o.encoding.cycles.threshold; }, [](O& o, double v) { o.encoding.cycles.threshold = v; },
+                           "DTW distance below which a stretch of the per-frame fit is a cycle")
+        .above(0);
+    t.add_accessor<int>("cycle_iterations", [](const O& o) { return o.cycle_completion.iterations; },
+                        [](O& o, int v) { o.cycle_completion.iterations = v; }, "evaluations of each cycle's completion that starts the joint fit")
+        .at_least(1);
+    t.add_accessor<double>("blend", [](const O& o) { return o.decoding.blend_seconds; }, [](O& o, double v) { o.decoding.blend_seconds = v; },
+                           "seconds either side of a boundary over which poses are blended")
+        .at_least(0);
+    return t;
+  }();
+  return t;
+}
+
 void SequenceCompletionOptions::validate() const {
+  table().check_all(*this, "sequence completion");
   frame_fit.validate();
   cycle_completion.validate();
   encoding.validate();
   decoding.validate();
-  if (iterations < 0) throw std::invalid_argument(fmt::format("sequence completion: iterations must be >= 0, got {}", iterations));
-  if (!(lr > 0) || !std::isfinite(lr)) throw std::invalid_argument(fmt::format("sequence completion: lr must be positive, got {}", lr));
-  for (const auto& [name, value] : {std::pair{"continuity_weight", continuity_weight}, {"prior_z", prior_z}, {"prior_beta", prior_beta}})
-    if (!(value >= 0) || !std::isfinite(value)) throw std::invalid_argument(fmt::format("sequence completion: {} must be finite and >= 0, got {}", name, value));
 }
 
 std::string SequenceCompletionResult::brief_report() const {

@@ -459,26 +459,62 @@ std::pair<torch::Tensor, torch::Tensor> cut_fit_cost(CvaeImpl& model, const Anch
   return {(rotation_cost + path_weight * path_cost).to(torch::kCPU), mu};
 }
 
+const OptionTable<SequenceEncodingOptions>& SequenceEncodingOptions::table() {
+  static const OptionTable<SequenceEncodingOptions> t = [] {
+    OptionTable<SequenceEncodingOptions> t;
+    using O = SequenceEncodingOptions;
+    t.add_accessor<double>("threshold", [](const O& o) { return o.cycles.threshold; }, [](O& o, double v) { o.cycles.threshold = v; },
+                           "DTW distance below which a subsequence is a cycle")
+        .above(0);
+    t.add("partial_iterations", &O::partial_iterations, "Adam steps fitting each partial cycle's z").at_least(0);
+    t.add("partial_lr", &O::partial_lr, "their step size").above(0);
+    t.add("path_weight", &O::path_weight, "weight of the pelvis path against the rotations in that fit and in the choice of cut").at_least(0);
+    t.add("cut", &O::cut,
+          "templates that cut the recording: best (of left-foot-first, right-foot-first, both and the space's own, by how well the space "
+          "reconstructs the cycles), both, left, right or space")
+        .one_of({"best", "both", "left", "right", "space"});
+    return t;
+  }();
+  return t;
+}
+
 void SequenceEncodingOptions::validate() const {
+  table().check_all(*this, "encode-sequence");
   cycles.validate();
-  if (cut != "best" && cut != "both" && cut != "left" && cut != "right" && cut != "space")
-    throw std::invalid_argument("encode-sequence: cut must be best, both, left, right or space, got '" + cut + "'");
   if (cut == "space" && space_templates.empty()) throw std::invalid_argument("encode-sequence: the cut 'space' needs the space's templates");
-  if (partial_iterations < 0) throw std::invalid_argument("encode-sequence: partial_iterations must be >= 0");
-  if (!(partial_lr > 0) || !(path_weight >= 0)) throw std::invalid_argument("encode-sequence: partial_lr must be positive and path_weight >= 0");
 }
 
-void SequenceDecodingOptions::validate() const {
-  if (!(blend_seconds >= 0) || !std::isfinite(blend_seconds)) throw std::invalid_argument("decode-sequence: blend_seconds must be >= 0");
-  if (batch < 1) throw std::invalid_argument("decode-sequence: batch must be >= 1");
-  if (!(follow_seconds >= 0) || !std::isfinite(follow_seconds)) throw std::invalid_argument("decode-sequence: follow_seconds must be >= 0");
-  if (!(plant_fade_seconds >= 0) || !std::isfinite(plant_fade_seconds)) throw std::invalid_argument("decode-sequence: plant_fade_seconds must be >= 0");
+const OptionTable<SequenceDecodingOptions>& SequenceDecodingOptions::table() {
+  static const OptionTable<SequenceDecodingOptions> t = [] {
+    OptionTable<SequenceDecodingOptions> t;
+    using O = SequenceDecodingOptions;
+    t.add("blend_seconds", &O::blend_seconds, "seconds either side of a boundary over which the poses are blended").at_least(0).cli("blend").python("blend");
+    t.add("plant_feet", &O::plant_feet, "plant the feet of the whole motion: root and legs re-fitted so stance feet do not slide (docs/plausibility.md)");
+    t.add("plant_boundaries", &O::plant_boundaries, "plant the feet within the blend window of each boundary, faded out beyond it")
+        .cli("no-plant-boundaries");
+    t.add("plant_fade_seconds", &O::plant_fade_seconds, "seconds over which the boundaries' planting fades out").at_least(0);
+    t.add("follow_seconds", &O::follow_seconds, "planted, a recording's sequence keeps its path beyond this time scale").at_least(0);
+    t.add("batch", &O::batch, "cycles decoded at once").at_least(1);
+    return t;
+  }();
+  return t;
 }
 
-void SequenceGenerationOptions::validate() const {
-  if (transition_cycles < 0) throw std::invalid_argument("generate: transition_cycles must be >= 0");
-  if (!(fps > 0) || !std::isfinite(fps)) throw std::invalid_argument("generate: fps must be positive");
+void SequenceDecodingOptions::validate() const { table().check_all(*this, "decode-sequence"); }
+
+const OptionTable<SequenceGenerationOptions>& SequenceGenerationOptions::table() {
+  static const OptionTable<SequenceGenerationOptions> t = [] {
+    OptionTable<SequenceGenerationOptions> t;
+    using O = SequenceGenerationOptions;
+    t.add("transition_cycles", &O::transition_cycles, "cycles between two contents, z interpolated").at_least(0);
+    t.add("fps", &O::fps, "frame rate of the motion").above(0);
+    t.add("seed", &O::seed, "which latent of each content");
+    return t;
+  }();
+  return t;
 }
+
+void SequenceGenerationOptions::validate() const { table().check_all(*this, "generate"); }
 
 namespace {
 
@@ -708,13 +744,31 @@ torch::Tensor boundary_weights(const torch::Tensor& boundaries, int64_t T, int64
   return w;
 }
 
+/// The root path of `motion` taken towards `planted`'s by w [T]. A generated sequence (`chained`)
+/// is moved by the planted *steps* (the decoded ones where w = 0): crossfading positions would
+/// slide the feet wherever the two paths have drifted apart. A recording's path is pinned: its
+/// planted path follows the recorded one (`follow_seconds`), so the positions are crossfaded and
+/// every frame away from the boundaries stays where the recording put it.
+torch::Tensor planted_path(const RawMotion& motion, const RawMotion& planted, const torch::Tensor& w, bool chained) {
+  const int64_t T = motion.num_frames();
+  // Summed in double: a float sum over minutes of frames would drift by more than a step's rounding.
+  auto trans = motion.trans.to(torch::kDouble), planted_trans = planted.trans.to(torch::kDouble);
+  if (!chained) return (trans + w.to(torch::kDouble).view({T, 1}) * (planted_trans - trans)).to(motion.trans.scalar_type()).contiguous();
+  auto step = trans.narrow(0, 1, T - 1) - trans.narrow(0, 0, T - 1), planted_step = planted_trans.narrow(0, 1, T - 1) - planted_trans.narrow(0, 0, T - 1);
+  auto w_step = (0.5 * (w.narrow(0, 1, T - 1) + w.narrow(0, 0, T - 1))).to(torch::kDouble).view({T - 1, 1});
+  auto path = torch::cat({trans.narrow(0, 0, 1), trans.narrow(0, 0, 1) + torch::cumsum(step + w_step * (planted_step - step), 0)});
+  return path.to(motion.trans.scalar_type()).contiguous();
+}
+
 /// `motion` with its feet planted where the blend works (SequenceDecodingOptions::plant_boundaries):
-/// the whole motion planted with its feet leading the path, taken in near the boundaries only by
-/// the weight w of `boundary_weights`: each joint rotated towards the planted one, and the root
-/// moved by the planted *steps* there (the decoded ones elsewhere). Crossfading the root's
-/// position instead would slide the feet wherever the two paths have drifted apart.
-RawMotion plant_boundaries(BodyModelImpl& body, const RawMotion& motion, const torch::Tensor& boundaries, const SequenceDecodingOptions& options) {
-  const RawMotion planted = plant_feet(body, motion, FootPlantingOptions{});
+/// the whole motion planted (a generated sequence's feet leading its path, a recording's path kept
+/// beyond `follow_seconds`), taken in near the boundaries only by the weight w of
+/// `boundary_weights`: each joint rotated towards the planted one, the root by `planted_path`.
+RawMotion plant_boundaries(BodyModelImpl& body, const RawMotion& motion, const torch::Tensor& boundaries, bool chained,
+                           const SequenceDecodingOptions& options) {
+  FootPlantingOptions planting;
+  planting.follow_seconds = chained ? 0.0 : options.follow_seconds;
+  const RawMotion planted = plant_feet(body, motion, planting);
   const int64_t T = motion.num_frames();
   const auto w = boundary_weights(boundaries.to(torch::kCPU), T, std::llround(options.blend_seconds * motion.fps),
                                   std::llround(options.plant_fade_seconds * motion.fps)).to(torch::kFloat);
@@ -724,12 +778,7 @@ RawMotion plant_boundaries(BodyModelImpl& body, const RawMotion& motion, const t
   auto blended = matrix_to_axis_angle(matrix_slerp(R, P, w.view({T, 1})));                                            // [T,J,3]
   auto poses = torch::where((w > 0).view({T, 1, 1}), blended, motion.poses.reshape({T, -1, 3}).to(torch::kFloat));  // away from every boundary as they were
   out.poses = poses.reshape(motion.poses.sizes()).contiguous();
-  // Summed in double: a float sum over minutes of frames would drift by more than a step's rounding.
-  auto trans = motion.trans.to(torch::kDouble), planted_trans = planted.trans.to(torch::kDouble);
-  auto step = trans.narrow(0, 1, T - 1) - trans.narrow(0, 0, T - 1), planted_step = planted_trans.narrow(0, 1, T - 1) - planted_trans.narrow(0, 0, T - 1);
-  auto w_step = (0.5 * (w.narrow(0, 1, T - 1) + w.narrow(0, 0, T - 1))).to(torch::kDouble).view({T - 1, 1});
-  auto path = torch::cat({trans.narrow(0, 0, 1), trans.narrow(0, 0, 1) + torch::cumsum(step + w_step * (planted_step - step), 0)});
-  out.trans = path.to(motion.trans.scalar_type()).contiguous();
+  out.trans = planted_path(motion, planted, w, chained);
   return out;
 }
 
@@ -749,7 +798,7 @@ RawMotion decode_sequence(CvaeImpl& model, BodyModelImpl& body, const LatentSequ
   out.source = s.source;
   out.label = "sequence";
   if (!options.plant_feet)
-    return options.plant_boundaries && s.chained && s.num_cycles() > 1 && options.blend_seconds > 0 ? plant_boundaries(body, out, s.boundaries, options) : out;
+    return options.plant_boundaries && s.chained && s.num_cycles() > 1 && options.blend_seconds > 0 ? plant_boundaries(body, out, s.boundaries, s.chained, options) : out;
   FootPlantingOptions planting;
   planting.follow_seconds = s.chained ? 0.0 : options.follow_seconds;
   return plant_feet(body, out, planting);

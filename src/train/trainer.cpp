@@ -1,3 +1,5 @@
+// A training run (Section 3.3): the two phases' epochs over the training motions, validation,
+// checkpoints and the summary.
 #include "motionspace/train/trainer.h"
 
 #include <ATen/core/Generator.h>
@@ -13,6 +15,7 @@
 #include <set>
 #include <sstream>
 
+#include "checkpoint.h"
 #include "motionspace/io/atomic_file.h"
 #include "motionspace/io/parse_error.h"
 #include "motionspace/motion/motion.h"
@@ -28,164 +31,7 @@ using Clock = std::chrono::steady_clock;
 
 double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
-torch::Tensor string_to_tensor(const std::string& s) {
-  return torch::from_blob(const_cast<char*>(s.data()), {static_cast<int64_t>(s.size())}, torch::kByte).clone();
-}
-std::string tensor_to_string(const torch::Tensor& t) {
-  auto c = t.contiguous();
-  return std::string(reinterpret_cast<const char*>(c.data_ptr<uint8_t>()), static_cast<size_t>(c.numel()));
-}
-
-/// Everything that defines where a run is: written to last.pt.
-struct RunState {
-  int phase = 1;           // 1 or 2; 3 = done
-  int epoch = 0;           // completed epochs in the current phase
-  int64_t step = 0;        // completed steps in the current epoch (resume mid-epoch)
-  torch::Tensor permutation;  // of the current epoch
-  double best_phase1 = 1e30, best_phase2 = 1e30;
-  json log = json::array();
-  double step_time[3] = {0, 0, 0}, gradnorm_time[3] = {0, 0, 0}, communication_time[3] = {0, 0, 0};
-  int64_t steps[3] = {0, 0, 0};
-};
-
-void save_checkpoint(const std::string& path, CvaeImpl& model, torch::optim::Adam& optimizer, const GradNorm& gradnorm,
-                     const RunState& st, const TrainConfig& config, at::Generator& shuffle_gen) {
-  torch::serialize::OutputArchive a;
-  torch::serialize::OutputArchive m;
-  model.save(m);
-  a.write("model", m);
-  torch::serialize::OutputArchive o;
-  optimizer.save(o);
-  a.write("optimizer", o);
-  gradnorm.save(a);
-  json meta = {{"format", "motionspace.checkpoint.v1"}, {"phase", st.phase}, {"epoch", st.epoch}, {"step", st.step},
-               {"best_phase1", st.best_phase1}, {"best_phase2", st.best_phase2}, {"log", st.log}, {"config", config.to_json()},
-               {"step_time", st.step_time}, {"gradnorm_time", st.gradnorm_time},
-               {"communication_time", st.communication_time}, {"steps", st.steps}};
-  a.write("meta", string_to_tensor(meta.dump()));
-  a.write("rng_global", at::detail::getDefaultCPUGenerator().get_state());
-  a.write("rng_shuffle", shuffle_gen.get_state());
-  a.write("permutation", st.permutation.defined() ? st.permutation.to(torch::kCPU) : torch::empty({0}, torch::kLong));
-  // Serialised in memory and written by us: LibTorch's file writer aborts the process (an error
-  // thrown from its destructor) when a write fails half-way, e.g. at a file-size limit.
-  std::string bytes;
-  a.save_to([&bytes](const void* data, size_t size) {
-    bytes.append(static_cast<const char*>(data), size);
-    return size;
-  });
-  write_file_atomically(path, bytes);
-}
-
-json read_meta(torch::serialize::InputArchive& a, const std::string& path) {
-  torch::Tensor t;
-  a.read("meta", t);
-  json meta;
-  try {
-    meta = json::parse(tensor_to_string(t));
-  } catch (const std::exception& e) {
-    throw ParseError(path, "meta", std::string("corrupt checkpoint metadata: ") + e.what());
-  }
-  if (meta.value("format", "") != "motionspace.checkpoint.v1") throw ParseError(path, "meta", "not a motionspace checkpoint");
-  return meta;
-}
-
-void load_archive(torch::serialize::InputArchive& a, const std::string& path) {
-  if (!fs::exists(path)) throw ParseError(path, "", "checkpoint not found");
-  try {
-    a.load_from(path);
-  } catch (const c10::Error& e) {
-    throw ParseError(path, "", "corrupt checkpoint (cannot be read as a LibTorch archive)");
-  }
-}
-
-/// Reads checkpoint `path` into `a`. In a data-parallel job rank 0 reads the file and sends its
-/// bytes to the other ranks, which may run on machines without the run folder.
-/// @return false when the file does not exist (on rank 0)
-bool load_shared_archive(torch::serialize::InputArchive& a, const std::string& path, Communicator* comm) {
-  if (!comm) {
-    if (!fs::exists(path)) return false;
-    load_archive(a, path);
-    return true;
-  }
-  std::string message;  // 'm' missing, 'e' + error, 'o' + the file's bytes
-  if (comm->rank() == 0) {
-    try {
-      message = fs::exists(path) ? "o" + read_file(path) : "m";
-    } catch (const std::exception& e) {
-      message = std::string("e") + e.what();
-    }
-  }
-  message = comm->broadcast_bytes(message);
-  if (message[0] == 'm') return false;
-  if (message[0] == 'e') throw ParseError(path, "", "rank 0 cannot read the checkpoint: " + message.substr(1));
-  try {
-    a.load_from(message.data() + 1, message.size() - 1);
-  } catch (const c10::Error& e) {
-    throw ParseError(path, "", "corrupt checkpoint (cannot be read as a LibTorch archive)");
-  }
-  return true;
-}
-
-void load_model_from(torch::serialize::InputArchive& a, CvaeImpl& model, const std::string& path) {
-  try {
-    torch::serialize::InputArchive m;
-    a.read("model", m);
-    model.load(m);
-  } catch (const c10::Error& e) {
-    std::string what = e.what_without_backtrace();
-    throw ParseError(path, "model", "checkpoint does not match the configured model: " + what.substr(0, what.find('\n')));
-  }
-}
-
 }  // namespace
-
-// ---------------------------------------------------------------------------------------------
-const OptionTable<TrainConfig>& TrainConfig::table() {
-  static const OptionTable<TrainConfig> t = [] {
-    OptionTable<TrainConfig> t;
-    using C = TrainConfig;
-    t.nest("model", &C::model, CvaeOptions::table());
-    t.add("epochs_phase1", &C::epochs_phase1, "epochs on the parameter loss").at_least(0);
-    t.add("epochs_phase2", &C::epochs_phase2, "epochs on the vertex loss").at_least(0);
-    t.add("batch_size", &C::batch_size, "motions per step").at_least(1);
-    t.add("lr", &C::lr, "Adam learning rate at the start of phase 1").above(0);
-    t.add("lr_phase2", &C::lr_phase2, "Adam learning rate at the start of phase 2").above(0);
-    t.add("lr_final_fraction", &C::lr_final_fraction, "cosine decay to lr times this at the end of each phase").range(0, 1, "(]");
-    t.add("kl_weight", &C::kl_weight, "weight of the KL term (Section 3.3)").at_least(0);
-    t.add("kl_squared", &C::kl_squared, "the paper's squared KL instead of the standard KL");
-    t.nest("gradnorm", &C::gradnorm, GradNormOptions::table());
-    t.add("val_fraction", &C::val_fraction, "share of source files held out for validation").range(0, 1, "()");
-    t.add("seed", &C::seed, "initialisation, split, shuffling and epsilon");
-    t.add("spatial_vertices", &C::spatial_vertices, "vertices in the phase-2 vertex loss (0: all)").at_least(0);
-    t.add("grad_clip", &C::grad_clip, "global gradient-norm clip (0: off)").at_least(0);
-    t.add("morphology_init", &C::morphology_init, "start from the linear conditional autoencoder (false: plain PCA)").cli("no-morphology-init");
-    t.add("init_components", &C::init_components, "principal directions of the linear start, at most dim z (0: dim z)").at_least(0);
-    t.add("augment_mirror", &C::augment_mirror, "also train on every training motion's left-right mirror image");
-    t.add("contact_weight", &C::contact_weight, "phase 2: weight of the foot-contact term (0: off, the paper's loss)").at_least(0);
-    t.add("skate_weight", &C::skate_weight, "phase 2: weight of the foot-skate term on mixed decodes (0: off, the paper's loss)").at_least(0);
-    t.add("stance_weight", &C::stance_weight, "phase 2: weight of the stance term on reconstructions, feet down where the data's are (0: off, the paper's loss)").at_least(0);
-    t.add("body", &C::body, "body SPEC the run is trained with");
-    return t;
-  }();
-  return t;
-}
-
-void TrainConfig::validate() const {
-  table().check_all(*this, "train config");
-  auto fail = [](const std::string& m) { throw std::invalid_argument("train config: " + m); };
-  if (epochs_phase1 + epochs_phase2 == 0) fail("epochs_phase1 and epochs_phase2 are both 0");
-  if ((contact_weight > 0 || skate_weight > 0 || stance_weight > 0) && model.num_joints() < 12)
-    fail("contact_weight, skate_weight and stance_weight need the SMPL joint layout (ankles 7, 8 and feet 10, 11)");
-}
-
-json TrainConfig::to_json() const { return table().to_json(*this); }
-
-TrainConfig TrainConfig::from_json(const json& j) {
-  TrainConfig c;
-  table().read_json(j, c, "train config");
-  c.validate();
-  return c;
-}
 
 std::string TrainSummary::brief_report() const {
   std::ostringstream s;
@@ -203,49 +49,22 @@ std::string TrainSummary::brief_report() const {
   return s.str();
 }
 
-std::vector<int64_t> validation_split(const std::vector<std::string>& sources, double fraction, uint64_t seed) {
-  std::vector<std::string> unique(sources.begin(), sources.end());
-  std::sort(unique.begin(), unique.end());
-  unique.erase(std::unique(unique.begin(), unique.end()), unique.end());
-  auto gen = at::detail::createCPUGenerator(seed ^ 0x5eed5ULL);
-  auto perm = torch::randperm(static_cast<int64_t>(unique.size()), gen, torch::kLong);
-  const int64_t n_val = std::max<int64_t>(1, static_cast<int64_t>(std::llround(fraction * static_cast<double>(unique.size()))));
-  std::set<std::string> val;
-  for (int64_t i = 0; i < n_val && i < static_cast<int64_t>(unique.size()) - 1; ++i) val.insert(unique[static_cast<size_t>(perm[i].item<int64_t>())]);
-  std::vector<int64_t> idx;
-  for (size_t i = 0; i < sources.size(); ++i)
-    if (val.count(sources[i])) idx.push_back(static_cast<int64_t>(i));
-  return idx;
-}
-
-std::pair<AnchoredDataset, AnchoredDataset> split_by_source(const AnchoredDataset& data, const TrainConfig& config, BodyModelImpl& body) {
-  const auto val = validation_split(data.sources, config.val_fraction, config.seed);
-  std::vector<bool> is_val(static_cast<size_t>(data.size()), false);
-  for (int64_t i : val) is_val[static_cast<size_t>(i)] = true;
-  std::vector<int64_t> tr;
-  for (int64_t i = 0; i < data.size(); ++i)
-    if (!is_val[static_cast<size_t>(i)]) tr.push_back(i);
-  if (tr.empty()) throw std::invalid_argument("train: no training motions left after the validation split");
-  AnchoredDataset train_part = data.subset(tr);
-  if (config.augment_mirror) train_part = concatenate(train_part, mirror_dataset(train_part, body));
-  return {train_part, data.subset(val)};
-}
-
 std::pair<Cvae, MotionStats> initial_model(const AnchoredDataset& train_part, const TrainConfig& config) {
   Cvae model(config.model);
   // The linear start of the residual model is conditional on the βs the decoder sees.
-  const int64_t kb = config.morphology_init ? std::min<int64_t>(config.model.beta_dim(), train_part.betas.size(1)) : 0;
+  const int64_t conditioned_betas = config.morphology_init ? std::min<int64_t>(config.model.beta_dim(), train_part.betas.size(1)) : 0;
   const int64_t components = config.model.architecture() != "residual" ? 0
                              : config.init_components > 0       ? std::min(config.init_components, config.model.latent_dim())
                                                                 : config.model.latent_dim();
   MotionStats stats = MotionStats::from_data(train_part.theta.cpu(), train_part.gamma.cpu(), train_part.tau.cpu(), components,
-                                             train_part.betas.cpu().narrow(1, 0, kb));
+                                             train_part.betas.cpu().narrow(1, 0, conditioned_betas));
   model->set_stats(stats);
   return {model, stats};
 }
 
-// ---------------------------------------------------------------------------------------------
 namespace {
+
+using namespace checkpoint;
 
 /// The training and validation motions of a run, on its device for the whole run.
 struct RunData {
@@ -609,89 +428,6 @@ TrainSummary train(const AnchoredDataset& data, BodyModelImpl& body, const Train
   if (run.resume) training.resume();
   const bool completed = training.run_phases();
   return training.finish(completed, start);
-}
-
-void write_training_data_record(const std::string& run_dir, const std::string& data_path, int64_t anchors) {
-  write_file_atomically((fs::path(run_dir) / "data.json").string(),
-                        json{{"data", fs::absolute(data_path).string()}, {"anchors", anchors}}.dump(2) + "\n");
-}
-
-std::string read_training_data_record(const std::string& run_dir) {
-  const std::string record = (fs::path(run_dir) / "data.json").string();
-  if (!fs::exists(record)) throw ParseError(record, "", "the run does not record its training data (trained before this version?)");
-  const auto j = json::parse(read_file(record), nullptr, false);
-  if (j.is_discarded() || !j.contains("data") || !j["data"].is_string()) throw ParseError(record, "data", "missing key");
-  return j["data"].get<std::string>();
-}
-
-namespace {
-/// "a.b: x vs y" for every leaf where `a` and `b` differ.
-void collect_differences(const json& a, const json& b, const std::string& prefix, std::vector<std::string>& out) {
-  if (a.is_object() && b.is_object()) {
-    std::set<std::string> keys;
-    for (const auto& [k, v] : a.items()) keys.insert(k);
-    for (const auto& [k, v] : b.items()) keys.insert(k);
-    for (const auto& k : keys)
-      collect_differences(a.contains(k) ? a[k] : json(), b.contains(k) ? b[k] : json(), prefix.empty() ? k : prefix + "." + k, out);
-  } else if (a != b) {
-    out.push_back(fmt::format("{} {} vs {}", prefix, a.dump(), b.dump()));
-  }
-}
-}  // namespace
-
-std::string config_differences(const TrainConfig& run, const TrainConfig& given) {
-  std::vector<std::string> parts;
-  collect_differences(run.to_json(), given.to_json(), "", parts);
-  std::string text;
-  for (const auto& p : parts) text += (text.empty() ? "" : ", ") + p;
-  return text.empty() ? "" : text + " (the run's vs now)";
-}
-
-TrainConfig read_run_config(const std::string& run_dir) {
-  const std::string path = (fs::path(run_dir) / "last.pt").string();
-  torch::serialize::InputArchive a;
-  load_archive(a, path);
-  const json meta = read_meta(a, path);
-  try {
-    return TrainConfig::from_json(meta["config"]);
-  } catch (const std::invalid_argument& e) {
-    throw ParseError(path, "config", e.what());
-  }
-}
-
-TrainedModel load_trained_model(const std::string& run_dir, const std::string& which, torch::Device device) {
-  const std::string path = (fs::path(run_dir) / (which + ".pt")).string();
-  torch::serialize::InputArchive a;
-  load_archive(a, path);
-  const json meta = read_meta(a, path);
-  TrainedModel t;
-  try {
-    t.config = TrainConfig::from_json(meta["config"]);
-  } catch (const std::invalid_argument& e) {
-    throw ParseError(path, "config", e.what());
-  }
-  t.model = Cvae(t.config.model);
-  load_model_from(a, *t.model, path);
-  t.model->to(device);
-  t.model->eval();
-  const fs::path prior = fs::path(run_dir) / "prior.npz";
-  if (which == "best" && fs::exists(prior)) {
-    t.prior = LatentPrior::load(prior.string());
-    if (t.prior.latent_dim() != t.config.model.latent_dim())
-      throw ParseError(prior.string(), "means", fmt::format("expected dim(z) = {} (the model's), got {}", t.config.model.latent_dim(), t.prior.latent_dim()));
-  } else {
-    t.prior = LatentPrior::standard_normal(t.config.model.latent_dim());
-  }
-  return t;
-}
-
-LatentPrior fit_run_prior(const std::string& run_dir, const AnchoredDataset& train_part, torch::Device device, const LatentPriorOptions& options) {
-  fs::remove(fs::path(run_dir) / "prior.npz");  // a stale or corrupt one is replaced, never read
-  TrainedModel t = load_trained_model(run_dir, "best", device);
-  const auto [mu, sigma] = encode_dataset(*t.model, train_part, device);
-  LatentPrior prior = LatentPrior::fit(mu, sigma, options, train_part.betas);
-  prior.save((fs::path(run_dir) / "prior.npz").string());
-  return prior;
 }
 
 }  // namespace motionspace

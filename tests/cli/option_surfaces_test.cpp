@@ -11,6 +11,11 @@
 #include <string>
 
 #include "motionspace/complete/completion.h"
+#include "motionspace/analysis/generation_study.h"
+#include "motionspace/analysis/morphology_study.h"
+#include "motionspace/analysis/structure_study.h"
+#include "motionspace/complete/sequence_completion.h"
+#include "motionspace/model/latent_sequence.h"
 #include "motionspace/train/trainer.h"
 
 using namespace motionspace;
@@ -27,30 +32,41 @@ std::string command_output(const std::string& command) {
 
 std::string escaped(const std::string& text) { return std::regex_replace(text, std::regex(R"([.^$|()\[\]{}*+?\\])"), R"(\$&)"); }
 
-/// Each field has its flag in `help`, and a valued flag shows the table's default.
+/// A field's flag after `prefix` ("--no-fit-betas" → "--no-sequence-fit-betas").
+std::string prefixed_flag(const OptionSpec& spec, const std::string& prefix) {
+  const std::string flag = spec.cli_flag();
+  if (prefix.empty()) return flag;
+  return flag.rfind("--no-", 0) == 0 ? "--no-" + prefix + flag.substr(5) : "--" + prefix + flag.substr(2);
+}
+
+/// Each field has its flag in `help` (named after `prefix`), and a valued flag shows the table's default.
 template <class Options>
-void expect_flags_with_defaults(const OptionTable<Options>& table, const std::string& help, const std::set<std::string>& skip) {
+void expect_flags_with_defaults(const OptionTable<Options>& table, const std::string& help, const std::set<std::string>& skip,
+                                const std::string& prefix = "") {
   const Options defaults{};
   for (const auto& f : table.fields()) {
     if (skip.count(f.spec.name)) continue;
     const nlohmann::json value = f.get(defaults);
+    const std::string flag = prefixed_flag(f.spec, prefix);
     if (f.spec.kind == OptionKind::kBool) {
-      EXPECT_NE(help.find(f.spec.cli_flag()), std::string::npos) << f.spec.name << ": no " << f.spec.cli_flag() << " in\n" << help;
+      EXPECT_TRUE(std::regex_search(help, std::regex(R"((^|\s))" + escaped(flag) + R"((?=[\s{,]|$))"))) << f.spec.name << ": no " << flag << " in\n" << help;
       continue;
     }
     const std::string shown = value.is_string() ? value.get<std::string>() : value.dump();
-    EXPECT_TRUE(std::regex_search(help, std::regex(escaped(f.spec.cli_flag()) + R"( [A-Z]+=)" + escaped(shown) + R"(\s)")))
-        << f.spec.name << ": no '" << f.spec.cli_flag() << " TYPE=" << shown << "' in\n"
+    EXPECT_TRUE(std::regex_search(help, std::regex(R"((^|\s))" + escaped(flag) + R"( [A-Z]+=)" + escaped(shown) + R"(\s)")))
+        << f.spec.name << ": no '" << flag << " TYPE=" << shown << "' in\n"
         << help;
   }
 }
 
-std::string read_text(const std::string& path) {
-  std::ifstream in(path);
+/// The stub with every parameter list on one line.
+std::string flat_stub() {
+  std::ifstream in(std::string(MOTIONSPACE_SOURCE_DIR) + "/python/motionspace/__init__.pyi");
   std::stringstream s;
   s << in.rdbuf();
-  return s.str();
+  return std::regex_replace(s.str(), std::regex(R"(,\s*\n\s*)"), ", ");
 }
+
 
 }  // namespace
 
@@ -76,11 +92,57 @@ TEST(OptionSurfaces, CompletionFlagsAndPythonStubCarryEveryFieldWithItsDefault) 
       EXPECT_NE(bench.find(f.spec.cli_flag() + " "), std::string::npos) << f.spec.name;
     }
   // The stub's signature of MotionSpace.complete holds the keywords with the same defaults, in order.
-  const std::string stub = read_text(std::string(MOTIONSPACE_SOURCE_DIR) + "/python/motionspace/__init__.pyi");
-  std::string flat = std::regex_replace(stub, std::regex(R"(,\s*\n\s*)"), ", ");
-  EXPECT_NE(flat.find(CompletionOptions::table().python_parameters()), std::string::npos)
+  EXPECT_NE(flat_stub().find(CompletionOptions::table().python_parameters()), std::string::npos)
       << "python/motionspace/__init__.pyi: MotionSpace.complete should hold\n  " << CompletionOptions::table().python_parameters()
       << "\n(motionspace._motionspace.option_stub('completion') prints it)";
+}
+
+TEST(OptionSurfaces, SequenceCompletionFlagsAndPythonStubCarryEveryFieldWithItsDefault) {
+  const auto& table = SequenceCompletionOptions::table();
+  expect_flags_with_defaults(table, command_output(std::string(MOTIONSPACE_CLI_PATH) + " eval sequence-completion --help"), {});
+  expect_flags_with_defaults(table, command_output(std::string(MOTIONSPACE_CLI_PATH) + " complete --help"), {}, "sequence-");
+  EXPECT_NE(flat_stub().find(table.python_parameters()), std::string::npos)
+      << "python/motionspace/__init__.pyi: MotionSpace.complete_sequence should hold\n  " << table.python_parameters()
+      << "\n(motionspace._motionspace.option_stub('sequence_completion') prints it)";
+  // The defaults are the set's own: the cut's threshold 1.2, each cycle's 100 evaluations.
+  const SequenceCompletionOptions defaults;
+  EXPECT_EQ(table.find("threshold")->get(defaults), 1.2);
+  EXPECT_EQ(table.find("cycle_iterations")->get(defaults), 100);
+  SequenceCompletionOptions o;
+  EXPECT_THROW(table.read_json({{"blend", -0.1}}, o, "t"), std::invalid_argument);
+  table.read_json({{"blend", 0.2}, {"frame_iterations", 7}}, o, "t");
+  EXPECT_EQ(o.decoding.blend_seconds, 0.2);
+  EXPECT_EQ(o.frame_fit.iterations, 7);
+}
+
+/// `motionspace ARGS --help`.
+std::string help_of(const std::string& args) { return command_output(std::string(MOTIONSPACE_CLI_PATH) + " " + args + " --help"); }
+
+TEST(OptionSurfaces, AnalysisAndSequenceFlagsCarryEveryFieldWithItsDefault) {
+  expect_flags_with_defaults(StructureStudyOptions::table(), help_of("eval structure"), {});
+  expect_flags_with_defaults(StructureStudyOptions::table(), help_of("report"), {}, "structure-");
+  for (const char* command : {"eval generation", "eval plausibility", "report"}) {
+    SCOPED_TRACE(command);
+    expect_flags_with_defaults(GenerationStudyOptions::table(), help_of(command), {});
+  }
+  // An empty default shows no value: the selector of z*'s motion is checked for its flag alone.
+  expect_flags_with_defaults(MorphologyStudyOptions::table(), help_of("eval morphology"), {"motion"});
+  EXPECT_NE(help_of("eval morphology").find("--motion"), std::string::npos);
+  for (const char* command : {"encode-sequence", "eval sequence"}) {
+    SCOPED_TRACE(command);
+    expect_flags_with_defaults(SequenceEncodingOptions::table(), help_of(command), {});
+  }
+  for (const char* command : {"decode-sequence", "generate", "eval sequence"}) {
+    SCOPED_TRACE(command);
+    expect_flags_with_defaults(SequenceDecodingOptions::table(), help_of(command), {});
+  }
+  expect_flags_with_defaults(SequenceGenerationOptions::table(), help_of("generate"), {});
+}
+
+TEST(OptionSurfaces, TrainConfigReachesThePythonStub) {
+  EXPECT_NE(flat_stub().find(TrainConfig::table().python_parameters()), std::string::npos)
+      << "python/motionspace/__init__.pyi: train should hold\n  " << TrainConfig::table().python_parameters()
+      << "\n(motionspace._motionspace.option_stub('train') prints it)";
 }
 
 TEST(OptionSurfaces, ValuesAreCheckedAgainstTheTable) {

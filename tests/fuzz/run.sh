@@ -19,12 +19,14 @@ flags=(-std=c++17 -O1 -g -fsanitize=address,undefined -fno-sanitize-recover=unde
        -I"$root/include" -I"$build/generated" -I/usr/include/torch/csrc/api/include -Wno-deprecated-declarations)
 
 # 1. The instrumented parsers; the rest of the library links from the release build, uninstrumented.
-sources=(io/bvh io/npz io/mesh_io io/point_cloud io/parse_error io/atomic_file train/trainer)
+sources=(io/bvh io/npz io/mesh_io io/point_cloud io/parse_error io/atomic_file train/train_config train/checkpoint train/run_folder)
+train_objects=("$out/obj/train_train_config.o" "$out/obj/train_checkpoint.o" "$out/obj/train_run_folder.o")
 pids=()
 for s in "${sources[@]}" harness; do
   src=$root/src/$s.cpp obj=$out/obj/${s//\//_}.o
   [ "$s" = harness ] && src=$here/file_fuzz.cpp
-  if [ ! -f "$obj" ] || [ "$src" -nt "$obj" ]; then
+  # Rebuilt when its source or any header is newer: an object of an older layout links, and fails at run time.
+  if [ ! -f "$obj" ] || [ "$src" -nt "$obj" ] || [ -n "$(find "$root/include" "$root/src" -name '*.h' -newer "$obj" -print -quit)" ]; then
     "$clangxx" "${flags[@]}" -fsanitize=fuzzer-no-link -c "$src" -o "$obj" &
     pids+=($!)
   fi
@@ -33,7 +35,7 @@ for s in "${sources[@]}" harness; do
 done
 for p in "${pids[@]}"; do wait "$p"; done
 link_libs=("$build/libmotionspace.a" -ltorch -ltorch_cpu -lc10 -lzip -lz -lfmt -lOSMesa -ldnnl -l:libgomp.so.1 -lpthread -ldl)
-"$clangxx" "${flags[@]}" -fsanitize=fuzzer "$out/obj/harness.o" "$out"/obj/io_*.o "$out/obj/train_trainer.o" "${link_libs[@]}" -o "$out/file_fuzz"
+"$clangxx" "${flags[@]}" -fsanitize=fuzzer "$out/obj/harness.o" "$out"/obj/io_*.o "${train_objects[@]}" "${link_libs[@]}" -o "$out/file_fuzz"
 "$clangxx" -std=c++17 -O1 -g -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined -I"$root/include" \
   "$here/bvh_fuzz.cpp" "$root/src/io/bvh.cpp" "$root/src/io/parse_error.cpp" "$root/src/io/atomic_file.cpp" -lfmt -o "$out/bvh_fuzz"
 

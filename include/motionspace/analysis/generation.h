@@ -26,6 +26,7 @@
 #include <string>
 
 #include "motionspace/model/cvae.h"
+#include "motionspace/option_table.h"
 
 namespace motionspace {
 
@@ -33,6 +34,8 @@ namespace motionspace {
 struct GenerationOptions {
   int64_t feature_dims = 32;  ///< principal directions of the training motions the features keep (at most S − 1)
   int64_t neighbours = 3;     ///< k of the precision/recall manifolds (Kynkäänniemi et al. use 3)
+  /// Its fields, for the command line, Python and JSON (option_table.h).
+  static const OptionTable<GenerationOptions>& table();
   /// Throws std::invalid_argument on bad values.
   void validate() const;
 };

@@ -27,6 +27,8 @@ struct GenerationStudyOptions {
   uint64_t seed = 0;                 ///< of the samples (PCA: seed + 1, interpolation pairs: seed + 2)
   int64_t interpolation_pairs = 64;  ///< random pairs of the data whose midpoints (k = ½) are rows of the plausibility study
   GenerationOptions scoring;         ///< the generation score's feature space and neighbours
+  /// Its fields, for the command line, Python and JSON (option_table.h).
+  static const OptionTable<GenerationStudyOptions>& table();
   /// Throws std::invalid_argument on bad values.
   void validate() const;
 };

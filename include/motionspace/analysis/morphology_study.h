@@ -13,6 +13,7 @@
 
 #include "motionspace/analysis/morphology.h"
 #include "motionspace/data/motion_dataset.h"
+#include "motionspace/option_table.h"
 
 namespace motionspace {
 
@@ -22,6 +23,8 @@ struct MorphologyStudyOptions {
   std::vector<int64_t> components = {0, 1};  ///< shape components (0-based)
   double sigmas = 3.0;                       ///< β = β̄ ± sigmas·σ_c·e_c
   std::string beta_scale = "data";           ///< "data": β̄ and σ_c of the data's bodies; "unit": β̄ = 0, σ = 1
+  /// Its fields but `components`, a list, which the command line and Python take 1-based.
+  static const OptionTable<MorphologyStudyOptions>& table();
   /// Throws std::invalid_argument on bad values.
   void validate() const;
 };

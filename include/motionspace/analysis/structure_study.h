@@ -14,6 +14,7 @@
 
 #include "motionspace/data/motion_dataset.h"
 #include "motionspace/model/cvae.h"
+#include "motionspace/option_table.h"
 
 namespace motionspace {
 
@@ -22,6 +23,8 @@ struct StructureStudyOptions {
   int neighbours = 5;  ///< k of the k-NN accuracies
   int folds = 5;       ///< cross-validation folds (whole sources per fold)
   uint64_t seed = 0;   ///< of the folds
+  /// Its fields, for the command line, Python and JSON (option_table.h).
+  static const OptionTable<StructureStudyOptions>& table();
   /// Throws std::invalid_argument on bad values.
   void validate() const;
 };

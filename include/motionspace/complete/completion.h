@@ -39,6 +39,14 @@ enum class CompletionOptimizer {
   kLbfgs,  ///< L-BFGS with a strong-Wolfe line search; the terms weighted by 1 / L(0) and fixed (a line search needs one objective)
 };
 
+/// The data terms of Eq. 6, the index of each in `CompletionResult::weights`.
+enum class CompletionTerm : int64_t {
+  kDense = 0,    ///< Chamfer distance to the scans
+  kMarkers = 1,  ///< squared marker distances
+  kTime = 2,     ///< squared timestamp errors
+};
+constexpr int kCompletionTerms = 3;
+
 /// What `complete_motion` tells its callback after each start's descent.
 struct CompletionProgress {
   int start = 0;                ///< the start just finished (0-based)
@@ -129,7 +137,7 @@ struct CompletionInput {
 
 /// The motion space a completion searches: χ = decode(z, β) for z [1,Z] and β [1,k] on the body's
 /// device, differentiable in both. `from_cvae` wraps D(z, β) of a trained model; the PCA baseline
-/// gives another (`analysis/reconstruction.h`), so both are optimised by the same code.
+/// gives another (`model/pca_baseline.h`), so both are optimised by the same code.
 struct MotionDecoder {
   int64_t latent_dim = 0;  ///< dim z
   int64_t beta_dim = 0;    ///< k, the shape components β fed to the body model
@@ -191,7 +199,7 @@ struct CompletionResult {
   torch::Tensor translation;  ///< [3]
   DecodedMotion motion;       ///< [1,N,…] in the input's frame (the rigid transform folded into the root)
   torch::Tensor vertices;     ///< [N,V,3] completed anchor meshes in the input's frame
-  torch::Tensor weights;      ///< [3] final ω_dense, ω_mocap, ω_time (0 for a missing term)
+  torch::Tensor weights;      ///< [3] final ω_dense, ω_mocap, ω_time by `CompletionTerm` (0 for a missing term)
   double loss_dense = 0, loss_mocap = 0, loss_time = 0, loss_total = 0;
   std::vector<double> residual_mm;  ///< per observed frame: mean scan→mesh distance and marker error (mm)
   torch::Tensor observed_vertices;  ///< [F,V,3] the completed meshes at the observed frames (anchors, or times with `at_times`)
@@ -199,6 +207,8 @@ struct CompletionResult {
   bool stopped = false;       ///< a stop request ended it before every start was descended
   double seconds = 0, search_seconds = 0;  ///< total, and the part spent in nearest-neighbour search
   double step_seconds = 0;                 ///< mean time of one optimisation step
+  /// The final weight of `term` (0 when absent).
+  double weight(CompletionTerm term) const { return weights[static_cast<int64_t>(term)].item<double>(); }
   std::string brief_report() const;
 };
 

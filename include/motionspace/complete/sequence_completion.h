@@ -33,6 +33,7 @@
 #include "motionspace/complete/static_fit.h"
 #include "motionspace/model/cvae.h"
 #include "motionspace/model/latent_sequence.h"
+#include "motionspace/option_table.h"
 
 namespace motionspace {
 
@@ -78,6 +79,10 @@ struct SequenceCompletionOptions {
   SequenceCompletionCallback callback; ///< none: silent; kStop ends the joint fit with the current values
   const std::atomic<bool>* stop = nullptr;  ///< polled as the callback's kStop (null: never)
   static constexpr double kLimbLength = 0.5;  ///< m, ℓ above
+  /// The fields users set (`complete --sequence-*`, `eval sequence-completion`, Python's
+  /// `complete_sequence` keywords): the joint fit's, and one of each step's (`frame_iterations`,
+  /// `threshold`, `cycle_iterations`, `blend`).
+  static const OptionTable<SequenceCompletionOptions>& table();
   /// Throws std::invalid_argument on bad values.
   void validate() const;
 };

@@ -37,6 +37,7 @@
 #include "motionspace/io/npz.h"
 #include "motionspace/model/cvae.h"
 #include "motionspace/model/latent_prior.h"
+#include "motionspace/option_table.h"
 
 namespace motionspace {
 
@@ -99,7 +100,7 @@ struct SequenceEncodingOptions {
   /// templates, the right-foot-first ones and both (and a fourth time with `space_templates`
   /// when given), and keeps the cut whose full cycles the space reconstructs best (`cut_fit_cost`): a space trained on cycles that all start with one foot,
   /// as the demo's, has no latent for a cycle that starts with the other. "both", "left",
-  /// "right" or "space" take that set alone ("both" was the only cut before).
+  /// "right" or "space" take that set alone.
   std::string cut = "best";
   /// The space's own cycles (`space_cycle_templates`), the cut "space": "best" tries it as a fourth
   /// when given. The built-in templates are walks; a content the space knows that walks do not
@@ -108,6 +109,8 @@ struct SequenceEncodingOptions {
   /// Whether `cut` uses `space_templates` ("best" tries them, "space" is them): the templates are
   /// worth making only then.
   bool uses_space_templates() const { return cut == "best" || cut == "space"; }
+  /// Its fields, for the command line, Python and JSON (option_table.h).
+  static const OptionTable<SequenceEncodingOptions>& table();
   /// Throws std::invalid_argument on bad values.
   void validate() const;
 };
@@ -158,6 +161,8 @@ struct SequenceDecodingOptions {
   /// (a plan's) lets the feet lead its path.
   double follow_seconds = 0.2;
   int64_t batch = 256;          ///< cycles decoded at once
+  /// Its fields, for the command line, Python and JSON (option_table.h).
+  static const OptionTable<SequenceDecodingOptions>& table();
   /// Throws std::invalid_argument on bad values.
   void validate() const;
 };
@@ -213,6 +218,8 @@ struct SequenceGenerationOptions {
   int64_t transition_cycles = 1;  ///< cycles inserted between two contents, z interpolated linearly (Section 4.3)
   double fps = 30.0;              ///< frame rate of the boundaries
   uint64_t seed = 0;              ///< which latent of each content
+  /// Its fields, for the command line, Python and JSON (option_table.h).
+  static const OptionTable<SequenceGenerationOptions>& table();
   /// Throws std::invalid_argument on bad values.
   void validate() const;
 };
