@@ -492,6 +492,8 @@ const OptionTable<SequenceDecodingOptions>& SequenceDecodingOptions::table() {
     t.add("plant_feet", &O::plant_feet, "plant the feet of the whole motion: root and legs re-fitted so stance feet do not slide (docs/plausibility.md)");
     t.add("plant_boundaries", &O::plant_boundaries, "plant the feet within the blend window of each boundary, faded out beyond it")
         .cli("no-plant-boundaries");
+    t.add("plant_recordings", &O::plant_recordings,
+          "also plant a recording's sequence where it blends, its path kept (less skating there; more whole-recording error, docs/long-motions.md)");
     t.add("plant_fade_seconds", &O::plant_fade_seconds, "seconds over which the boundaries' planting fades out").at_least(0);
     t.add("follow_seconds", &O::follow_seconds, "planted, a recording's sequence keeps its path beyond this time scale").at_least(0);
     t.add("batch", &O::batch, "cycles decoded at once").at_least(1);
@@ -798,7 +800,9 @@ RawMotion decode_sequence(CvaeImpl& model, BodyModelImpl& body, const LatentSequ
   out.source = s.source;
   out.label = "sequence";
   if (!options.plant_feet)
-    return options.plant_boundaries && s.chained && s.num_cycles() > 1 && options.blend_seconds > 0 ? plant_boundaries(body, out, s.boundaries, s.chained, options) : out;
+    return options.plant_boundaries && (s.chained || options.plant_recordings) && s.num_cycles() > 1 && options.blend_seconds > 0
+               ? plant_boundaries(body, out, s.boundaries, s.chained, options)
+               : out;
   FootPlantingOptions planting;
   planting.follow_seconds = s.chained ? 0.0 : options.follow_seconds;
   return plant_feet(body, out, planting);

@@ -152,9 +152,15 @@ struct SequenceDecodingOptions {
   /// blend works, within `blend_seconds` of each boundary, fading out over `plant_fade_seconds`
   /// beyond. Between two contents the blend spreads a large difference in pose over the window,
   /// and a stance foot slides with it. Elsewhere, and in a recording's sequence (whose blend
-  /// leaves its feet as its cycles have them, and whose path is the recording's), the decode is
-  /// kept as it is.
+  /// leaves its feet as its cycles have them, and whose path is the recording's) unless
+  /// `plant_recordings`, the decode is kept as it is.
   bool plant_boundaries = true;
+  /// With `plant_boundaries`, a recording's sequence planted there too: its planted path follows
+  /// the recording's (`follow_seconds`) and is crossfaded in, so every frame away from the
+  /// boundaries keeps the recorded position. Off by default: it takes the feet off the recorded
+  /// ones, and on real recordings costs more whole-recording error than the skating it removes
+  /// (docs/long-motions.md).
+  bool plant_recordings = false;
   double plant_fade_seconds = 0.2;  ///< s: beyond the blend window the planting falls to nothing over this
   /// Planted, a sequence with recorded placements (encode-sequence's) keeps its path beyond this
   /// time scale and the legs take the rest (`FootPlantingOptions::follow_seconds`); a chained one
