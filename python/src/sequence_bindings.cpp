@@ -178,7 +178,8 @@ keywords (threshold, partial_iterations, cut, ...) are motionspace.options("sequ
 Decodes a SEQ dict or path into one continuous motion at its frame rate, as `motionspace
 decode-sequence`: poses [T,24,3], trans [T,3], betas, fps. The poses are blended over `blend`
 seconds either side of each boundary; a generated sequence's feet are planted within that window
-(plant_boundaries=False as `--no-plant-boundaries` keeps them as the blend leaves them); plant_feet=True as `--plant-feet`
+(plant_boundaries=False as `--no-plant-boundaries` keeps them as the blend leaves them; plant_recordings=True
+as `--plant-recordings` plants a recording's too, its path kept); plant_feet=True as `--plant-feet`
 (the root and the legs of the whole motion re-fitted so that stance feet do not slide). With
 `out`, writes OUT/sequence.npz (AMASS-style) and .glb. The keywords are
 motionspace.options("sequence_decoding").)doc")

@@ -418,14 +418,15 @@ TEST(LatentSequence, GeneratedSequencesKeepTheirFeetWhereTheBlendWorks) {
   const RawMotion walk = recording("walk", 4, 3);
   const auto recorded = encode_sequence(model, body, walk, encoding());
   EXPECT_TRUE(torch::equal(decode_sequence(model, body, recorded).poses, decode_sequence(model, body, recorded, free_feet).poses));
-  // Asked to, it is planted there too, its path pinned: frames away from the boundaries keep their
-  // recorded positions exactly.
+  // Asked to, it is planted there too, its path pinned: frames away from the boundaries keep the
+  // positions they are decoded at (the recording's placement) exactly.
   SequenceDecodingOptions recording_planted;
   recording_planted.plant_recordings = true;
   const auto as_recorded = decode_sequence(model, body, recorded), planted_recording = decode_sequence(model, body, recorded, recording_planted);
   const int64_t R = as_recorded.num_frames();
   auto far_from_seams = torch::ones({R}, torch::kBool);
-  for (int64_t c = 1; c + 1 < recorded.boundaries.size(0); ++c) far_from_seams &= (torch::arange(R) - recorded.boundaries[c]).abs() > reach;
+  const int64_t recorded_reach = std::llround((SequenceDecodingOptions{}.blend_seconds + SequenceDecodingOptions{}.plant_fade_seconds) * recorded.fps) + 1;
+  for (int64_t c = 1; c + 1 < recorded.boundaries.size(0); ++c) far_from_seams &= (torch::arange(R) - recorded.boundaries[c]).abs() > recorded_reach;
   ASSERT_GT(far_from_seams.sum().item<int64_t>(), 10);
   EXPECT_TRUE(torch::equal(planted_recording.trans.index({far_from_seams}), as_recorded.trans.index({far_from_seams})));
   EXPECT_TRUE(torch::equal(planted_recording.poses.index({far_from_seams}), as_recorded.poses.index({far_from_seams})));

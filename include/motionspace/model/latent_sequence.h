@@ -156,9 +156,9 @@ struct SequenceDecodingOptions {
   /// `plant_recordings`, the decode is kept as it is.
   bool plant_boundaries = true;
   /// With `plant_boundaries`, a recording's sequence planted there too: its planted path follows
-  /// the recording's (`follow_seconds`) and is crossfaded in, so every frame away from the
-  /// boundaries keeps the recorded position. Off by default: it takes the feet off the recorded
-  /// ones, and on real recordings costs more whole-recording error than the skating it removes
+  /// the decoded one (`follow_seconds`, which keeps the recording's placement) and is crossfaded
+  /// in, so every frame away from the boundaries keeps the position it is decoded at. Off by
+  /// default: on real recordings it costs more whole-recording error than the skating it removes
   /// (docs/long-motions.md).
   bool plant_recordings = false;
   double plant_fade_seconds = 0.2;  ///< s: beyond the blend window the planting falls to nothing over this
