@@ -359,8 +359,9 @@ torch::Tensor boundary_weights(const torch::Tensor& boundaries, int64_t T, int64
 /// The root path of `motion` taken towards `planted`'s by w [T]. A generated sequence (`chained`)
 /// is moved by the planted *steps* (the decoded ones where w = 0): crossfading positions would
 /// slide the feet wherever the two paths have drifted apart. A recording's path is pinned: its
-/// planted path follows the recorded one (`follow_seconds`), so the positions are crossfaded and
-/// every frame away from the boundaries stays where the recording put it.
+/// planted path follows the decoded one (`follow_seconds`), so the positions are crossfaded and
+/// every frame away from the boundaries keeps the position it is decoded at (the recording's
+/// placement).
 torch::Tensor planted_path(const RawMotion& motion, const RawMotion& planted, const torch::Tensor& w, bool chained) {
   const int64_t T = motion.num_frames();
   // Summed in double: a float sum over minutes of frames would drift by more than a step's rounding.

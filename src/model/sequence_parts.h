@@ -1,7 +1,7 @@
 #pragma once
 /// @file sequence_parts.h
 /// Private to the latent sequences (src/model/): what encoding (sequence_encoding.cpp) and
-/// decoding (sequence_decoding.cpp) share.
+/// decoding (sequence_decoding.cpp) share, defined in latent_sequence.cpp.
 #include <torch/types.h>
 
 #include "motionspace/body/body_model.h"

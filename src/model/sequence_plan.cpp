@@ -17,7 +17,6 @@
 #include "motionspace/io/parse_error.h"
 #include "motionspace/motion/foot_planting.h"
 
-#include "sequence_parts.h"
 
 namespace motionspace {
 
