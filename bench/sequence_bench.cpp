@@ -93,17 +93,20 @@ void BM_EncodeSequence(benchmark::State& state) {
 }
 BENCHMARK(BM_EncodeSequence)->ArgNames({"minutes", "cut"})->ArgsProduct({{1, 10}, {0, 1, 2}})->Iterations(1)->Unit(benchmark::kSecond)->UseRealTime();
 
-/// Decoding with the blend (arg 1: blend ms) against without it (0), same sequence.
+/// Decoding with the blend (arg 1: blend ms) against without it (0), same sequence; with the blend,
+/// its stance feet held by the legs (arg 2: 1, the default) or not (0).
 void BM_DecodeSequence(benchmark::State& state) {
   const auto& r = recording(static_cast<int>(state.range(0)));
   static std::map<int, LatentSequence> sequences;
   if (!sequences.count(static_cast<int>(state.range(0)))) sequences[static_cast<int>(state.range(0))] = encode_sequence(*model(), *body(), r);
   SequenceDecodingOptions o;
   o.blend_seconds = static_cast<double>(state.range(1)) / 1000.0;
+  o.plant_boundaries = state.range(2) != 0;
   for (auto _ : state) benchmark::DoNotOptimize(decode_sequence(*model(), *body(), sequences[static_cast<int>(state.range(0))], o).poses);
   state.counters["frames"] = static_cast<double>(r.num_frames());
 }
-BENCHMARK(BM_DecodeSequence)->ArgNames({"minutes", "blend_ms"})->Args({1, 0})->Args({1, 150})->Args({10, 0})->Args({10, 150})->Iterations(2)
+BENCHMARK(BM_DecodeSequence)->ArgNames({"minutes", "blend_ms", "held"})->Args({1, 0, 0})->Args({1, 150, 0})->Args({1, 150, 1})->Args({10, 0, 0})
+    ->Args({10, 150, 0})->Args({10, 150, 1})->Iterations(2)
     ->Unit(benchmark::kSecond)->UseRealTime();
 
 }  // namespace

@@ -177,9 +177,10 @@ keywords (threshold, partial_iterations, cut, ...) are motionspace.options("sequ
       .def("decode_sequence", &decode_sequence_of, py::arg("sequence"), py::kw_only(), py::arg("out") = py::none(), R"doc(
 Decodes a SEQ dict or path into one continuous motion at its frame rate, as `motionspace
 decode-sequence`: poses [T,24,3], trans [T,3], betas, fps. The poses are blended over `blend`
-seconds either side of each boundary; a generated sequence's feet are planted within that window
-(plant_boundaries=False as `--no-plant-boundaries` keeps them as the blend leaves them; plant_recordings=True
-as `--plant-recordings` plants a recording's too, its path kept); plant_feet=True as `--plant-feet`
+seconds either side of each boundary; within that window a generated sequence's feet are planted
+and a recording's stance feet held by its legs, its path kept (plant_boundaries=False as
+`--no-plant-boundaries` keeps them as the blend leaves them; hold_seconds as `--hold-seconds`;
+plant_recordings=True as `--plant-recordings` plants a recording's as a plan's); plant_feet=True as `--plant-feet`
 (the root and the legs of the whole motion re-fitted so that stance feet do not slide). With
 `out`, writes OUT/sequence.npz (AMASS-style) and .glb. The keywords are
 motionspace.options("sequence_decoding").)doc")

@@ -282,10 +282,12 @@ const OptionTable<SequenceDecodingOptions>& SequenceDecodingOptions::table() {
     using O = SequenceDecodingOptions;
     t.add("blend_seconds", &O::blend_seconds, "seconds either side of a boundary over which the poses are blended").at_least(0).cli("blend").python("blend");
     t.add("plant_feet", &O::plant_feet, "plant the feet of the whole motion: root and legs re-fitted so stance feet do not slide (docs/plausibility.md)");
-    t.add("plant_boundaries", &O::plant_boundaries, "plant the feet within the blend window of each boundary, faded out beyond it")
+    t.add("plant_boundaries", &O::plant_boundaries,
+          "plant the feet where the cycles are blended (a plan's within each blend window, faded out beyond; a recording's stance feet held there by its legs)")
         .cli("no-plant-boundaries");
     t.add("plant_recordings", &O::plant_recordings,
-          "also plant a recording's sequence where it blends, its path kept (less skating there; more whole-recording error, docs/long-motions.md)");
+          "plant a recording's sequence where it blends as a plan's is, its path kept (instead of holding its stance feet by the legs; docs/long-motions.md)");
+    t.add("hold_seconds", &O::hold_seconds, "seconds over which a recording's held feet may change their correction's rate").at_least(0);
     t.add("plant_fade_seconds", &O::plant_fade_seconds, "seconds over which the boundaries' planting fades out").at_least(0);
     t.add("follow_seconds", &O::follow_seconds, "planted, a recording's sequence keeps its path beyond this time scale").at_least(0);
     t.add("batch", &O::batch, "cycles decoded at once").at_least(1);
@@ -296,7 +298,25 @@ const OptionTable<SequenceDecodingOptions>& SequenceDecodingOptions::table() {
 
 void SequenceDecodingOptions::validate() const { table().check_all(*this, "decode-sequence"); }
 
-SequenceFrames sequence_frames(CvaeImpl& model, BodyModelImpl& body, const LatentSequence& s, const SequenceDecodingOptions& options) {
+namespace {
+
+/// The cycles of a sequence decoded, played over their frames and placed in the world, before the
+/// blend (steps 1–3 of `decode_sequence`).
+struct PlacedCycles {
+  torch::Tensor R;        ///< [C,E,J,3,3] local rotations, the root's in the world
+  torch::Tensor trans;    ///< [C,E,3]
+  torch::Tensor lengths;  ///< [C] L_c on the body's device
+
+  /// Frames b_c … b_{c+1} − 1 of each cycle, and the last one: {[T,J,3,3], [T,3]}.
+  std::pair<torch::Tensor, torch::Tensor> frames() const {
+    const int64_t C = R.size(0);
+    auto i = torch::arange(R.size(1), lengths.options()).unsqueeze(0);
+    auto keep = (i < lengths.unsqueeze(1)) | ((i == lengths.unsqueeze(1)) & (torch::arange(C, lengths.options()) == C - 1).unsqueeze(1));
+    return {R.index({keep}), trans.index({keep})};
+  }
+};
+
+PlacedCycles placed_cycles(CvaeImpl& model, BodyModelImpl& body, const LatentSequence& s, const SequenceDecodingOptions& options) {
   const auto device = body.device();
   const int64_t C = s.num_cycles();
   // 1. Every cycle decoded, then played over its frames.
@@ -315,7 +335,7 @@ SequenceFrames sequence_frames(CvaeImpl& model, BodyModelImpl& body, const Laten
   const auto J0 = root_offset(body, s.betas).to(device);
   auto times = cycle_frame_times(tau.select(1, -1).to(torch::kCPU), lengths, s.kind, s.fps, 0).clamp_min(0.0).to(device, torch::kFloat);
   auto [R, trans] = interpolate_anchor_batch(rotation_6d_to_matrix(theta), gamma, tau, times);     // [C,E,J,3,3], [C,E,3]
-  // 2. Placed in the world, 3. blended across the boundaries.
+  // 2. Placed in the world, 3. a recording's drift pinned.
   torch::Tensor psi = s.offsets.select(1, 0), origin = s.offsets.narrow(1, 1, 2);  // recorded: differentiable in the offsets
   if (s.chained) {
     torch::NoGradGuard from_decoded_ends;
@@ -325,17 +345,20 @@ SequenceFrames sequence_frames(CvaeImpl& model, BodyModelImpl& body, const Laten
   place_cycles(R, trans, psi.to(device, torch::kFloat), origin.to(device, torch::kFloat), J0, 0);
   auto lengths_d = lengths.to(device);
   if (!s.chained) remove_drift(R, trans, lengths_d);
+  return {R, trans, lengths_d};
+}
+
+}  // namespace
+
+SequenceFrames sequence_frames(CvaeImpl& model, BodyModelImpl& body, const LatentSequence& s, const SequenceDecodingOptions& options) {
+  auto cycles = placed_cycles(model, body, s, options);
   SequenceFrames f;
-  if (C > 1) {
-    auto jumps = boundary_jumps(R, trans, lengths_d, s.kind, s.fps);
-    blend_boundaries(R, trans, jumps, lengths_d, std::llround(options.blend_seconds * s.fps), s.fps);
-    f.jumps = jumps;
+  if (s.num_cycles() > 1) {
+    f.jumps = boundary_jumps(cycles.R, cycles.trans, cycles.lengths, s.kind, s.fps);
+    blend_boundaries(cycles.R, cycles.trans, f.jumps, cycles.lengths, std::llround(options.blend_seconds * s.fps), s.fps);
   }
   // 4. Frames b_c … b_{c+1} − 1 of each cycle, and the last frame.
-  auto i = torch::arange(R.size(1), lengths_d.options()).unsqueeze(0);
-  auto keep = (i < lengths_d.unsqueeze(1)) | ((i == lengths_d.unsqueeze(1)) & (torch::arange(C, lengths_d.options()) == C - 1).unsqueeze(1));
-  f.rotations = R.index({keep});
-  f.trans = trans.index({keep});
+  std::tie(f.rotations, f.trans) = cycles.frames();
   return f;
 }
 
@@ -395,6 +418,25 @@ RawMotion plant_boundaries(BodyModelImpl& body, const RawMotion& motion, const t
   return out;
 }
 
+/// A sequence's frames [T,J,3,3], [T,3] as a motion on the CPU.
+RawMotion as_motion(const LatentSequence& s, const torch::Tensor& rotations, const torch::Tensor& trans) {
+  RawMotion m;
+  m.fps = s.fps;
+  m.poses = matrix_to_axis_angle(rotations).to(torch::kCPU).contiguous();  // [T,J,3]
+  m.trans = trans.to(torch::kCPU).contiguous();
+  m.betas = s.betas.to(torch::kCPU);
+  m.source = s.source;
+  m.label = "sequence";
+  return m;
+}
+
+/// The steps of a motion of T frames whose two frames both lie within `reach` frames of an interior
+/// boundary (the blend's window): [T−1] bool.
+torch::Tensor blend_window_steps(const torch::Tensor& boundaries, int64_t T, int64_t reach) {
+  const auto near = boundary_weights(boundaries.to(torch::kCPU), T, reach, 0) > 0;  // [T]
+  return near.narrow(0, 1, T - 1) & near.narrow(0, 0, T - 1);
+}
+
 }  // namespace
 
 RawMotion decode_sequence(CvaeImpl& model, BodyModelImpl& body, const LatentSequence& s, const SequenceDecodingOptions& options) {
@@ -403,20 +445,18 @@ RawMotion decode_sequence(CvaeImpl& model, BodyModelImpl& body, const LatentSequ
   torch::NoGradGuard no_grad;
   model.eval();
   const auto f = sequence_frames(model, body, s, options);
-  RawMotion out;
-  out.fps = s.fps;
-  out.poses = matrix_to_axis_angle(f.rotations).to(torch::kCPU).contiguous();  // [T,J,3]
-  out.trans = f.trans.to(torch::kCPU).contiguous();
-  out.betas = s.betas.to(torch::kCPU);
-  out.source = s.source;
-  out.label = "sequence";
-  if (!options.plant_feet)
-    return options.plant_boundaries && (s.chained || options.plant_recordings) && s.num_cycles() > 1 && options.blend_seconds > 0
-               ? plant_boundaries(body, out, s.boundaries, s.chained, options)
-               : out;
-  FootPlantingOptions planting;
-  planting.follow_seconds = s.chained ? 0.0 : options.follow_seconds;
-  return plant_feet(body, out, planting);
+  const RawMotion out = as_motion(s, f.rotations, f.trans);
+  if (options.plant_feet) {
+    FootPlantingOptions planting;
+    planting.follow_seconds = s.chained ? 0.0 : options.follow_seconds;
+    return plant_feet(body, out, planting);
+  }
+  const int64_t blend_frames = std::llround(options.blend_seconds * s.fps);
+  if (s.num_cycles() < 2 || blend_frames <= 0 || !options.plant_boundaries) return out;
+  if (s.chained || options.plant_recordings) return plant_boundaries(body, out, s.boundaries, s.chained, options);
+  FootPlantingOptions holding;
+  holding.foot_seconds = options.hold_seconds;
+  return hold_stance_feet(body, out, blend_window_steps(s.boundaries, out.num_frames(), blend_frames), holding);
 }
 
 }  // namespace motionspace

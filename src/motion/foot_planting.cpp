@@ -1,6 +1,7 @@
 #include "motionspace/motion/foot_planting.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -174,22 +175,32 @@ torch::Tensor root_correction(const FootTrack& feet, const torch::Tensor& floor,
   return xyz(smooth_correction(rows, tau, o.root_seconds), eta);
 }
 
+/// Steps of a foot's stance: both anchors within `contact_height` of the floor and slower than
+/// `stance_speed`, so that a swing passing low is not stopped. @return [B,N−1] bool
+torch::Tensor stance_steps(const FootTrack& foot, const torch::Tensor& floor, const torch::Tensor& tau, const FootPlantingOptions& o) {
+  return touching_steps(foot.lowest, floor, o) & (foot.slide.norm(2, -1) < o.stance_speed * time_steps(tau));
+}
+
 /// One foot's horizontal correction [B,N,3] (stage 2; y = 0: heights are the root's, and a foot
-/// pulled to the floor by its leg pops at every landing): over its stance steps — both anchors
-/// within `contact_height` of the floor and slower than `stance_speed`, so that a swing passing
-/// low is not stopped — its contact vertex held in place; elsewhere the correction released to
-/// zero (`foot_release_seconds`). @param[in] foot the foot's track in the world
-torch::Tensor foot_correction(const FootTrack& foot, const torch::Tensor& floor, const torch::Tensor& tau, const FootPlantingOptions& o) {
-  const int64_t B = foot.lowest.size(0), N = foot.lowest.size(1);
-  auto stance = touching_steps(foot.lowest, floor, o) & (foot.slide.norm(2, -1) < o.stance_speed * time_steps(tau));
-  auto planted = stance.to(foot.lowest.dtype());
-  auto on = (shifted(planted, 0, 1) + shifted(planted, 1, 0)).clamp_max(1.0);            // [B,N] anchors of stance steps
+/// pulled to the floor by its leg pops at every landing): over the `held` steps [B,N−1] its
+/// contact vertex moved by `step` [B,N−1,2] more than it does, elsewhere the correction released
+/// to zero (`foot_release_seconds`).
+torch::Tensor foot_correction(const torch::Tensor& held, const torch::Tensor& step, const torch::Tensor& tau, const FootPlantingOptions& o) {
+  const int64_t B = held.size(0), N = held.size(1) + 1;
+  auto planted = held.to(step.dtype());
+  auto on = (shifted(planted, 0, 1) + shifted(planted, 1, 0)).clamp_max(1.0);            // [B,N] anchors of held steps
   CorrectionRows rows;
   rows.step_weight = planted;
-  rows.step = -planted.unsqueeze(-1) * foot.slide;
+  rows.step = planted.unsqueeze(-1) * step;
   rows.value_weight = on * o.free_weight + (1.0 - on) / (o.foot_release_seconds * o.foot_release_seconds);
   rows.value = torch::zeros({B, N, 2}, planted.options());
-  return xyz(smooth_correction(rows, tau, o.foot_seconds), torch::zeros_like(foot.lowest));
+  return xyz(smooth_correction(rows, tau, o.foot_seconds), torch::zeros({B, N}, planted.options()));
+}
+
+/// The correction that holds a foot's contact vertex in place over its own stance steps.
+/// @param[in] foot the foot's track in the world
+torch::Tensor stance_correction(const FootTrack& foot, const torch::Tensor& floor, const torch::Tensor& tau, const FootPlantingOptions& o) {
+  return foot_correction(stance_steps(foot, floor, tau, o), -foot.slide, tau, o);
 }
 
 /// SMPL joints of one leg; the hip's parent is the pelvis (joint 0).
@@ -266,6 +277,25 @@ torch::Tensor motion_floor(const torch::Tensor& lowest, const FootPlantingOption
   return std::isnan(o.floor_y) ? own : torch::full_like(own, o.floor_y);
 }
 
+/// Rotations with the legs bent, and which frames they changed.
+struct BentLegs {
+  torch::Tensor R;      ///< [B,N,J,3,3]
+  torch::Tensor moved;  ///< [B,N] bool: a foot's correction of a micrometre or more
+};
+
+/// R [B,N,J,3,3] with each leg bent (`reach`) so that its ankle moves by its foot's correction
+/// [B,N,3] (left, right); frames whose corrections are both under a micrometre keep R exactly.
+BentLegs bend_legs(BodyModelImpl& body, const torch::Tensor& betas, const torch::Tensor& R, const std::array<torch::Tensor, 2>& corrections) {
+  auto A = body.joint_transforms(betas, R);                                                // [B,N,J,4,4]
+  auto G = A.narrow(-2, 0, 3).narrow(-1, 0, 3);
+  auto J = body.rest_joints(betas).unsqueeze(1);                                           // [B,1,J,3]
+  auto P = torch::matmul(G, J.unsqueeze(-1)).squeeze(-1) + A.narrow(-2, 0, 3).select(-1, 3);  // [B,N,J,3] root-relative
+  auto bent = R.clone();
+  for (const auto& leg : kLegs) reach(bent, G, P, corrections[leg.side == FootSide::kLeft ? 0 : 1].to(R.dtype()), leg);
+  auto moved = (corrections[0].norm(2, -1) >= 1e-6) | (corrections[1].norm(2, -1) >= 1e-6);
+  return {torch::where(moved.view({R.size(0), R.size(1), 1, 1, 1}), bent, R), moved};
+}
+
 }  // namespace
 
 void FootPlantingOptions::validate() const {
@@ -308,28 +338,69 @@ DecodedMotion plant_feet(BodyModelImpl& body, const DecodedMotion& m, const torc
   g = g + root_correction(both, floor, t, o);
   DecodedMotion out{theta, g.to(gamma.device(), gamma.scalar_type()), tau};
   if (!o.legs || !has_smpl_legs(body.parents())) return out;
-  // 2. Each leg: its foot's residual sliding and height taken up by the hip, knee and ankle.
-  auto A = body.joint_transforms(b, R);                                                    // [B,N,J,4,4]
-  auto G = A.narrow(-2, 0, 3).narrow(-1, 0, 3);
-  auto J = body.rest_joints(b).unsqueeze(1);                                               // [B,1,J,3]
-  auto P = torch::matmul(G, J.unsqueeze(-1)).squeeze(-1) + A.narrow(-2, 0, 3).select(-1, 3);  // [B,N,J,3] root-relative
-  auto R_planted = R.clone();
-  for (const auto& leg : kLegs) reach(R_planted, G, P, foot_correction(in_world(leg.side == FootSide::kLeft ? left : right, g), floor, t, o), leg);
+  // 2. Each leg: its foot's residual sliding taken up by the hip, knee and ankle.
+  const auto R_planted = bend_legs(body, b, R, {stance_correction(in_world(left, g), floor, t, o), stance_correction(in_world(right, g), floor, t, o)}).R;
   out.theta = theta.clone();
   for (const auto& leg : kLegs)
     for (const int64_t j : {leg.hip, leg.knee, leg.ankle}) out.theta.select(2, j).copy_(matrix_to_rotation_6d(R_planted.select(2, j)));
   return out;
 }
 
+namespace {
+
+/// `m` with the legs' rotations of `R` [T,J,3,3] (hips, knees, ankles) and the translation `trans` [T,3].
+RawMotion with_legs(const RawMotion& m, const torch::Tensor& R, const torch::Tensor& trans) {
+  RawMotion out = m;
+  out.trans = trans.to(torch::kCPU, m.trans.scalar_type());
+  out.poses = m.poses.clone();
+  const auto legs = torch::tensor({1, 2, 4, 5, 7, 8}, torch::kLong);
+  out.poses.index_copy_(1, legs, matrix_to_axis_angle(R.index_select(1, legs.to(R.device()))).to(torch::kCPU, m.poses.scalar_type()));
+  return out;
+}
+
+}  // namespace
+
 RawMotion plant_feet(BodyModelImpl& body, const RawMotion& m, const FootPlantingOptions& o) {
   m.validate("plant_feet");
   const auto frames = frames_as_anchors(m);
   const auto planted = plant_feet(body, {frames.theta.unsqueeze(0), frames.gamma.unsqueeze(0), frames.tau.unsqueeze(0)}, frames.betas.reshape({1, -1}), o);
-  RawMotion out = m;
-  out.trans = planted.gamma[0].to(m.trans.scalar_type());
-  out.poses = m.poses.clone();
+  return with_legs(m, rotation_6d_to_matrix(planted.theta[0]), planted.gamma[0]);
+}
+
+RawMotion hold_stance_feet(BodyModelImpl& body, const RawMotion& m, const torch::Tensor& window, const FootPlantingOptions& o) {
+  m.validate("hold_stance_feet");
+  const int64_t T = m.num_frames();
+  TORCH_CHECK(window.dim() == 1 && window.size(0) == T - 1, "hold_stance_feet: expected window [", T - 1, "] (one per step), got ", window.sizes());
+  o.validate();
+  torch::NoGradGuard no_grad;
+  if (T < 2 || !has_smpl_legs(body.parents())) return m;
+  const auto dev = body.device();
+  const auto frames = frames_as_anchors(m);
+  auto R = rotation_6d_to_matrix(frames.theta.to(dev, torch::kFloat)).unsqueeze(0);  // [1,T,J,3,3]
+  auto b = frames.betas.to(dev, torch::kFloat).reshape({1, -1});
+  auto t = frames.tau.to(dev, torch::kFloat).unsqueeze(0);
+  auto g = frames.gamma.to(dev, torch::kFloat).unsqueeze(0);
+  const auto [left, right] = foot_tracks(body, b, R);
+  const auto floor = motion_floor(in_world(lower_of(left, right), g).lowest, o);
+  const auto inside = window.to(dev, torch::kBool).view({1, T - 1, 1});
+  // Over its stance steps a foot is held within the window; beyond it the correction it has is
+  // kept while the foot still stands, and released once it lifts.
+  auto correction = [&](const FootTrack& foot_rel) {
+    const auto foot = in_world(foot_rel, g);
+    return foot_correction(stance_steps(foot, floor, t, o), torch::where(inside, -foot.slide, torch::zeros_like(foot.slide)), t, o);
+  };
+  const std::array<torch::Tensor, 2> corrections = {correction(left), correction(right)};
+  // Only the frames a correction reaches are bent; the others keep their poses exactly.
+  const auto moved = ((corrections[0].norm(2, -1) >= 1e-6) | (corrections[1].norm(2, -1) >= 1e-6))[0].nonzero().squeeze(1);  // [M]
   const auto legs = torch::tensor({1, 2, 4, 5, 7, 8}, torch::kLong);
-  out.poses.index_copy_(1, legs, matrix_to_axis_angle(rotation_6d_to_matrix(planted.theta[0].index_select(1, legs.to(planted.theta.device())))).to(torch::kCPU, m.poses.scalar_type()));
+  RawMotion out = m;
+  out.poses = m.poses.clone();
+  for (int64_t from = 0; from < moved.size(0); from += kAnchorsPerChunk) {  // bent in chunks: a long recording's legs need not be held all at once
+    const auto frames_bent = moved.narrow(0, from, std::min(kAnchorsPerChunk, moved.size(0) - from));
+    const auto bent = bend_legs(body, b, R.index_select(1, frames_bent), {corrections[0].index_select(1, frames_bent), corrections[1].index_select(1, frames_bent)});
+    const auto bent_legs = matrix_to_axis_angle(bent.R[0].index_select(1, legs.to(dev))).to(torch::kCPU, m.poses.scalar_type());  // [n,6,3]
+    out.poses.index_put_({frames_bent.to(torch::kCPU).unsqueeze(1), legs.unsqueeze(0)}, bent_legs);
+  }
   return out;
 }
 

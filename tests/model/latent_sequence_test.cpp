@@ -414,15 +414,26 @@ TEST(LatentSequence, GeneratedSequencesKeepTheirFeetWhereTheBlendWorks) {
   const auto continuity = sequence_continuity(body, planted, s.boundaries);
   EXPECT_LT(continuity.velocity_ratio(), 1.5) << continuity.brief_report();
   EXPECT_LT(continuity.acceleration_ratio(), 1.5) << continuity.brief_report();
-  // A recording's sequence is decoded as the blend leaves it.
+  // A recording's sequence keeps its path and its upper body as blended; its legs hold its stance
+  // feet where the blend works, and they slide less than as blended.
   const RawMotion walk = recording("walk", 4, 3);
   const auto recorded = encode_sequence(model, body, walk, encoding());
-  EXPECT_TRUE(torch::equal(decode_sequence(model, body, recorded).poses, decode_sequence(model, body, recorded, free_feet).poses));
-  // Asked to, it is planted there too, its path pinned: frames away from the boundaries keep the
-  // positions they are decoded at (the recording's placement) exactly.
+  const auto held = decode_sequence(model, body, recorded), as_recorded = decode_sequence(model, body, recorded, free_feet);
+  EXPECT_TRUE(torch::equal(held.trans, as_recorded.trans));
+  for (int64_t j = 0; j < held.poses.size(1); ++j) {
+    const bool leg = j == 1 || j == 2 || j == 4 || j == 5 || j == 7 || j == 8;
+    if (!leg) {
+      EXPECT_TRUE(torch::equal(held.poses.select(1, j), as_recorded.poses.select(1, j))) << "joint " << j;
+    }
+  }
+  EXPECT_LT(slip(held), slip(as_recorded)) << "held " << slip(held) << " cm/s, as blended " << slip(as_recorded) << " cm/s";
+  const auto held_continuity = sequence_continuity(body, held, recorded.boundaries);
+  EXPECT_LT(held_continuity.acceleration_ratio(), 1.5) << held_continuity.brief_report();
+  // Asked to, it is planted as a plan is instead, its path pinned: frames away from the boundaries
+  // keep the positions they are decoded at (the recording's placement) exactly.
   SequenceDecodingOptions recording_planted;
   recording_planted.plant_recordings = true;
-  const auto as_recorded = decode_sequence(model, body, recorded), planted_recording = decode_sequence(model, body, recorded, recording_planted);
+  const auto planted_recording = decode_sequence(model, body, recorded, recording_planted);
   const int64_t R = as_recorded.num_frames();
   auto far_from_seams = torch::ones({R}, torch::kBool);
   const int64_t recorded_reach = std::llround((SequenceDecodingOptions{}.blend_seconds + SequenceDecodingOptions{}.plant_fade_seconds) * recorded.fps) + 1;

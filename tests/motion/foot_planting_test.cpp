@@ -158,13 +158,25 @@ TEST(FootPlanting, FollowingTheDecodedPathLeavesTheSlidingToTheLegs) {
   EXPECT_LT(legs_slip, 0.5 * root_slip) << legs_slip << " vs " << root_slip;
 }
 
-TEST(FootPlanting, ARecordingIsPlantedFrameByFrame) {
-  auto& body = *test::procedural_body();
+/// A planted synthetic walk of `seed` and 3 cycles (its stance feet do not slide).
+RawMotion planted_walk(BodyModelImpl& body, uint64_t seed) {
   SyntheticOptions so;
   so.count = 1;
-  so.seed = 7;
+  so.seed = seed;
+  so.cycles = 3;
   so.actions = {"walk"};
-  RawMotion walk = synthesize_locomotion(body, so).motions.at(0);
+  return synthesize_locomotion(body, so).motions.at(0);
+}
+
+/// Contact slip of a motion's frames (cm/s).
+double frame_slip(BodyModelImpl& body, const RawMotion& m) {
+  const auto f = frames_as_anchors(m);
+  return plausibility(body, {f.theta.unsqueeze(0), f.gamma.unsqueeze(0), f.tau.unsqueeze(0)}, f.betas.reshape({1, -1})).anchors.slip_cm_s[0].item<double>();
+}
+
+TEST(FootPlanting, ARecordingIsPlantedFrameByFrame) {
+  auto& body = *test::procedural_body();
+  RawMotion walk = planted_walk(body, 7);
   walk.trans = torch::cat({walk.trans.narrow(1, 0, 1) * 1.5, walk.trans.narrow(1, 1, 1), walk.trans.narrow(1, 2, 1) * 1.5}, 1);  // sliding
   const RawMotion planted = plant_feet(body, walk);
   ASSERT_EQ(planted.poses.sizes(), walk.poses.sizes());
@@ -172,11 +184,49 @@ TEST(FootPlanting, ARecordingIsPlantedFrameByFrame) {
     const bool leg = j == 1 || j == 2 || j == 4 || j == 5 || j == 7 || j == 8;
     EXPECT_EQ(torch::equal(planted.poses.select(1, j), walk.poses.select(1, j)), !leg) << "joint " << j;
   }
-  const auto slip = [&](const RawMotion& m) {
-    const auto f = frames_as_anchors(m);
-    return plausibility(body, {f.theta.unsqueeze(0), f.gamma.unsqueeze(0), f.tau.unsqueeze(0)}, f.betas.reshape({1, -1})).anchors.slip_cm_s[0].item<double>();
-  };
-  EXPECT_LT(slip(planted), 0.25 * slip(walk)) << slip(planted) << " vs " << slip(walk);
+  EXPECT_LT(frame_slip(body, planted), 0.25 * frame_slip(body, walk)) << frame_slip(body, planted) << " vs " << frame_slip(body, walk);
+}
+
+TEST(FootPlanting, StanceFeetHeldWithinAWindowByTheLegsAlone) {
+  auto& body = *test::procedural_body();
+  const RawMotion walk = planted_walk(body, 7);
+  const int64_t T = walk.num_frames();
+  // The walk's root shifted sideways and forwards by a smooth bump of 5 cm over 0.6 s about its
+  // middle, as a blend shifts a cycle's end: the feet standing there slide with it.
+  auto t = torch::arange(T, torch::kDouble) / walk.fps - 0.5 * (T - 1) / walk.fps;
+  auto bump = (0.05 * torch::where(t.abs() < 0.3, 0.5 * (1 + torch::cos(t * (M_PI / 0.3))), torch::zeros_like(t))).to(walk.trans.scalar_type());
+  RawMotion shifted = walk;
+  shifted.trans = walk.trans + torch::stack({bump, torch::zeros_like(bump), bump}, 1);
+  auto window = (t.narrow(0, 0, T - 1).abs() < 0.3) & (t.narrow(0, 1, T - 1).abs() < 0.3);
+  const RawMotion held = hold_stance_feet(body, shifted, window);
+  EXPECT_TRUE(torch::equal(held.trans, shifted.trans));  // the path as it was
+  for (int64_t j = 0; j < walk.poses.size(1); ++j) {
+    const bool leg = j == 1 || j == 2 || j == 4 || j == 5 || j == 7 || j == 8;
+    if (!leg) {
+      EXPECT_TRUE(torch::equal(held.poses.select(1, j), shifted.poses.select(1, j))) << "joint " << j;
+    }
+  }
+  // Frames well away from the window (and the release after it) keep their poses exactly.
+  const auto far = (t.abs() > 1.0).nonzero().squeeze(1);
+  ASSERT_GT(far.size(0), 10);
+  EXPECT_TRUE(torch::equal(held.poses.index_select(0, far), shifted.poses.index_select(0, far)));
+  EXPECT_GT((held.poses - shifted.poses).abs().max().item<double>(), 1e-3);
+  const double walk_slip = frame_slip(body, walk), shifted_slip = frame_slip(body, shifted), held_slip = frame_slip(body, held);
+  EXPECT_GT(shifted_slip, walk_slip + 0.5) << shifted_slip << " vs " << walk_slip;
+  EXPECT_LT(held_slip - walk_slip, 0.2 * (shifted_slip - walk_slip)) << held_slip << " vs " << walk_slip << " and " << shifted_slip;
+}
+
+TEST(FootPlanting, NothingIsHeldOutsideTheWindow) {
+  auto& body = *test::procedural_body();
+  RawMotion walk = planted_walk(body, 3);
+  walk.trans = torch::cat({walk.trans.narrow(1, 0, 1) * 1.1, walk.trans.narrow(1, 1, 1), walk.trans.narrow(1, 2, 1) * 1.1}, 1);  // sliding everywhere
+  const int64_t T = walk.num_frames();
+  const RawMotion untouched = hold_stance_feet(body, walk, torch::zeros({T - 1}, torch::kBool));
+  EXPECT_TRUE(torch::equal(untouched.poses, walk.poses));
+  EXPECT_TRUE(torch::equal(untouched.trans, walk.trans));
+  const RawMotion everywhere = hold_stance_feet(body, walk, torch::ones({T - 1}, torch::kBool));
+  EXPECT_LT(frame_slip(body, everywhere), 0.5 * frame_slip(body, walk)) << frame_slip(body, everywhere) << " vs " << frame_slip(body, walk);
+  EXPECT_THROW(hold_stance_feet(body, walk, torch::zeros({T}, torch::kBool)), c10::Error);
 }
 
 TEST(FootPlanting, RejectsBadOptions) {

@@ -78,4 +78,15 @@ DecodedMotion plant_feet(BodyModelImpl& body, const DecodedMotion& m, const torc
 /// are the anchors, at t/fps); the legs' rotations and the translation change, nothing else.
 RawMotion plant_feet(BodyModelImpl& body, const RawMotion& m, const FootPlantingOptions& options = {});
 
+/// Stage 2 of `plant_feet` alone, within a window of steps: over each step of `window` on which
+/// a foot stands (both anchors within `contact_height` of the floor, slower than `stance_speed`)
+/// its contact vertex is held in place; a correction the foot has when the window ends is kept
+/// while it still stands and released once it lifts (`foot_release_seconds`); the legs take it
+/// (two-bone IK), smoothed over `foot_seconds`. The root, its path and every other joint are
+/// kept, and so is every frame whose correction is under a micrometre. For a change made to part
+/// of a motion, such as a latent sequence's blend across its cycle boundaries (latent_sequence.h),
+/// whose feet slide only there. @param[in] m T ≥ 2 frames @param[in] window [T−1] bool, one per step
+/// @return `m` with its hips, knees and ankles re-bent
+RawMotion hold_stance_feet(BodyModelImpl& body, const RawMotion& m, const torch::Tensor& window, const FootPlantingOptions& options = {});
+
 }  // namespace motionspace
