@@ -263,6 +263,9 @@ const OptionTable<SequenceCompletionOptions>& SequenceCompletionOptions::table()
     t.add_accessor<double>("blend", [](const O& o) { return o.decoding.blend_seconds; }, [](O& o, double v) { o.decoding.blend_seconds = v; },
                            "seconds either side of a boundary over which poses are blended")
         .at_least(0);
+    t.add_accessor<bool>("plant_boundaries", [](const O& o) { return o.decoding.plant_boundaries; }, [](O& o, bool v) { o.decoding.plant_boundaries = v; },
+                         "the output's stance feet held where the cycles are blended, by the legs")
+        .cli("no-plant-boundaries");
     return t;
   }();
   return t;

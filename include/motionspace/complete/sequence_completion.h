@@ -67,7 +67,7 @@ struct SequenceCompletionOptions {
     o.iterations = 100;
     return o;
   }();
-  SequenceDecodingOptions decoding;    ///< the decoded sequence that step 3 fits (its blend)
+  SequenceDecodingOptions decoding;    ///< the decoded sequence that step 3 fits (its blend); the output is decoded with it, its stance feet held where it blends
   int iterations = 500;                ///< Adam steps of the joint fit (0: step 2's start as it is)
   double lr = 0.01;                    ///< step size of z (β and the placements: the same, in their units)
   double continuity_weight = 1e-3;     ///< ω_cont (ω_data = 1; docs/long-motions.md)
