@@ -175,7 +175,7 @@ void run_decode_sequence(const SequenceArgs& a) {
     throw ParseError(a.seq, "z", "expected dim(z) = " + std::to_string(tm.config.model.latent_dim()) + " (the model's), got " + std::to_string(s.z.size(1)));
   const auto motion = decode_sequence(*tm.model, *body, s, a.decoding);
   nlohmann::json j = {{"sequence", sequence_json(s)}, {"blend_seconds", a.decoding.blend_seconds}, {"plant_feet", a.decoding.plant_feet},
-                      {"plant_boundaries", a.decoding.plant_boundaries}, {"plant_recordings", a.decoding.plant_recordings}};
+                      {"plant_boundaries", a.decoding.plant_boundaries}, {"plant_recordings", a.decoding.plant_recordings}, {"hold_seconds", a.decoding.hold_seconds}};
   j["continuity"] = continuity_json(decoded_continuity(a, *tm.model, *body, s, motion));
   if (!a.data.empty()) {
     const RawDataset raw = RawDataset::load(a.data);
@@ -231,7 +231,7 @@ void run_generate(const SequenceArgs& a) {
   const auto motion = decode_sequence(*tm.model, *body, s, a.decoding);
   const auto continuity = decoded_continuity(a, *tm.model, *body, s, motion);
   nlohmann::json j = {{"plan", plan.to_string()}, {"sequence", sequence_json(s)}, {"plant_feet", a.decoding.plant_feet},
-                      {"plant_boundaries", a.decoding.plant_boundaries}, {"plant_recordings", a.decoding.plant_recordings}, {"continuity", continuity_json(continuity)}};
+                      {"plant_boundaries", a.decoding.plant_boundaries}, {"plant_recordings", a.decoding.plant_recordings}, {"hold_seconds", a.decoding.hold_seconds}, {"continuity", continuity_json(continuity)}};
   fs::create_directories(a.out);
   s.save((fs::path(a.out) / "sequence.npz").string());
   const auto wrote = write_recording(a.out, "motion", motion, *body, a.glb || a.viewer, a.bvh);
@@ -326,7 +326,7 @@ void run_eval_sequence(const SequenceArgs& a) {
                       {"skating_own_recordings", static_cast<int64_t>(measured_own)},
                       {"skating_recording_boundary", skating_recording / n},
                       {"space_templates", a.space_templates},
-                      {"plant_boundaries", a.decoding.plant_boundaries}, {"plant_recordings", a.decoding.plant_recordings},
+                      {"plant_boundaries", a.decoding.plant_boundaries}, {"plant_recordings", a.decoding.plant_recordings}, {"hold_seconds", a.decoding.hold_seconds},
                       {"blend_seconds", a.decoding.blend_seconds},
                       {"plant_feet", a.decoding.plant_feet},
                       {"per_recording", rows}};

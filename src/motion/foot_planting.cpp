@@ -277,24 +277,32 @@ torch::Tensor motion_floor(const torch::Tensor& lowest, const FootPlantingOption
   return std::isnan(o.floor_y) ? own : torch::full_like(own, o.floor_y);
 }
 
-/// Rotations with the legs bent, and which frames they changed.
-struct BentLegs {
-  torch::Tensor R;      ///< [B,N,J,3,3]
-  torch::Tensor moved;  ///< [B,N] bool: a foot's correction of a micrometre or more
-};
+/// A foot's correction below this (m) moves nothing: its leg keeps its rotations exactly (`reach`
+/// with no offset is not exactly the identity).
+constexpr double kLeastCorrection = 1e-6;
+
+/// Whether a correction [B,N,3] moves its foot at each anchor: [B,N] bool.
+torch::Tensor moves(const torch::Tensor& correction) { return correction.norm(2, -1) >= kLeastCorrection; }
 
 /// R [B,N,J,3,3] with each leg bent (`reach`) so that its ankle moves by its foot's correction
-/// [B,N,3] (left, right); frames whose corrections are both under a micrometre keep R exactly.
-BentLegs bend_legs(BodyModelImpl& body, const torch::Tensor& betas, const torch::Tensor& R, const std::array<torch::Tensor, 2>& corrections) {
+/// [B,N,3] (left, right); a leg keeps its rotations exactly wherever its correction moves nothing.
+torch::Tensor bend_legs(BodyModelImpl& body, const torch::Tensor& betas, const torch::Tensor& R, const std::array<torch::Tensor, 2>& corrections) {
   auto A = body.joint_transforms(betas, R);                                                // [B,N,J,4,4]
   auto G = A.narrow(-2, 0, 3).narrow(-1, 0, 3);
   auto J = body.rest_joints(betas).unsqueeze(1);                                           // [B,1,J,3]
   auto P = torch::matmul(G, J.unsqueeze(-1)).squeeze(-1) + A.narrow(-2, 0, 3).select(-1, 3);  // [B,N,J,3] root-relative
   auto bent = R.clone();
-  for (const auto& leg : kLegs) reach(bent, G, P, corrections[leg.side == FootSide::kLeft ? 0 : 1].to(R.dtype()), leg);
-  auto moved = (corrections[0].norm(2, -1) >= 1e-6) | (corrections[1].norm(2, -1) >= 1e-6);
-  return {torch::where(moved.view({R.size(0), R.size(1), 1, 1, 1}), bent, R), moved};
+  for (const auto& leg : kLegs) {
+    const auto& correction = corrections[leg.side == FootSide::kLeft ? 0 : 1];
+    reach(bent, G, P, correction.to(R.dtype()), leg);
+    const auto kept = (~moves(correction)).view({R.size(0), R.size(1), 1, 1});
+    for (const int64_t j : {leg.hip, leg.knee, leg.ankle}) bent.select(2, j).copy_(torch::where(kept, R.select(2, j), bent.select(2, j)));
+  }
+  return bent;
 }
+
+/// The joints `bend_legs` turns (hips, knees, ankles): [6].
+torch::Tensor leg_joints() { return torch::tensor({kLegs[0].hip, kLegs[1].hip, kLegs[0].knee, kLegs[1].knee, kLegs[0].ankle, kLegs[1].ankle}, torch::kLong); }
 
 }  // namespace
 
@@ -339,7 +347,7 @@ DecodedMotion plant_feet(BodyModelImpl& body, const DecodedMotion& m, const torc
   DecodedMotion out{theta, g.to(gamma.device(), gamma.scalar_type()), tau};
   if (!o.legs || !has_smpl_legs(body.parents())) return out;
   // 2. Each leg: its foot's residual sliding taken up by the hip, knee and ankle.
-  const auto R_planted = bend_legs(body, b, R, {stance_correction(in_world(left, g), floor, t, o), stance_correction(in_world(right, g), floor, t, o)}).R;
+  const auto R_planted = bend_legs(body, b, R, {stance_correction(in_world(left, g), floor, t, o), stance_correction(in_world(right, g), floor, t, o)});
   out.theta = theta.clone();
   for (const auto& leg : kLegs)
     for (const int64_t j : {leg.hip, leg.knee, leg.ankle}) out.theta.select(2, j).copy_(matrix_to_rotation_6d(R_planted.select(2, j)));
@@ -353,7 +361,7 @@ RawMotion with_legs(const RawMotion& m, const torch::Tensor& R, const torch::Ten
   RawMotion out = m;
   out.trans = trans.to(torch::kCPU, m.trans.scalar_type());
   out.poses = m.poses.clone();
-  const auto legs = torch::tensor({1, 2, 4, 5, 7, 8}, torch::kLong);
+  const auto legs = leg_joints();
   out.poses.index_copy_(1, legs, matrix_to_axis_angle(R.index_select(1, legs.to(R.device()))).to(torch::kCPU, m.poses.scalar_type()));
   return out;
 }
@@ -367,6 +375,28 @@ RawMotion plant_feet(BodyModelImpl& body, const RawMotion& m, const FootPlanting
   return with_legs(m, rotation_6d_to_matrix(planted.theta[0]), planted.gamma[0]);
 }
 
+namespace {
+
+/// The corrections [1,T,3] (left, right) of `hold_stance_feet`: within the window a standing foot
+/// held in place; over the rest of a stance that reaches into the window the correction kept
+/// constant (its level the one the releases on either side need least), and released while the
+/// foot swings.
+/// @param[in] R [1,T,J,3,3] @param[in] g [1,T,3] @param[in] t [1,T] @param[in] window [T−1] bool
+std::array<torch::Tensor, 2> held_corrections(BodyModelImpl& body, const torch::Tensor& betas, const torch::Tensor& R, const torch::Tensor& g,
+                                              const torch::Tensor& t, const torch::Tensor& window, const FootPlantingOptions& o) {
+  const int64_t T = R.size(1);
+  const auto [left, right] = foot_tracks(body, betas, R);
+  const auto floor = motion_floor(in_world(lower_of(left, right), g).lowest, o);
+  const auto inside = window.to(R.device(), torch::kBool).view({1, T - 1, 1});
+  auto correction = [&](const FootTrack& foot_rel) {
+    const auto foot = in_world(foot_rel, g);
+    return foot_correction(stance_steps(foot, floor, t, o), torch::where(inside, -foot.slide, torch::zeros_like(foot.slide)), t, o);
+  };
+  return {correction(left), correction(right)};
+}
+
+}  // namespace
+
 RawMotion hold_stance_feet(BodyModelImpl& body, const RawMotion& m, const torch::Tensor& window, const FootPlantingOptions& o) {
   m.validate("hold_stance_feet");
   const int64_t T = m.num_frames();
@@ -378,28 +408,18 @@ RawMotion hold_stance_feet(BodyModelImpl& body, const RawMotion& m, const torch:
   const auto frames = frames_as_anchors(m);
   auto R = rotation_6d_to_matrix(frames.theta.to(dev, torch::kFloat)).unsqueeze(0);  // [1,T,J,3,3]
   auto b = frames.betas.to(dev, torch::kFloat).reshape({1, -1});
-  auto t = frames.tau.to(dev, torch::kFloat).unsqueeze(0);
-  auto g = frames.gamma.to(dev, torch::kFloat).unsqueeze(0);
-  const auto [left, right] = foot_tracks(body, b, R);
-  const auto floor = motion_floor(in_world(lower_of(left, right), g).lowest, o);
-  const auto inside = window.to(dev, torch::kBool).view({1, T - 1, 1});
-  // Over its stance steps a foot is held within the window; beyond it the correction it has is
-  // kept while the foot still stands, and released once it lifts.
-  auto correction = [&](const FootTrack& foot_rel) {
-    const auto foot = in_world(foot_rel, g);
-    return foot_correction(stance_steps(foot, floor, t, o), torch::where(inside, -foot.slide, torch::zeros_like(foot.slide)), t, o);
-  };
-  const std::array<torch::Tensor, 2> corrections = {correction(left), correction(right)};
-  // Only the frames a correction reaches are bent; the others keep their poses exactly.
-  const auto moved = ((corrections[0].norm(2, -1) >= 1e-6) | (corrections[1].norm(2, -1) >= 1e-6))[0].nonzero().squeeze(1);  // [M]
-  const auto legs = torch::tensor({1, 2, 4, 5, 7, 8}, torch::kLong);
+  const auto corrections = held_corrections(body, b, R, frames.gamma.to(dev, torch::kFloat).unsqueeze(0), frames.tau.to(dev, torch::kFloat).unsqueeze(0), window, o);
+  // Only the frames a correction reaches are bent, in chunks (a long recording's legs need not be
+  // held all at once); the others keep their poses exactly.
+  const auto moved = (moves(corrections[0]) | moves(corrections[1]))[0].nonzero().squeeze(1);  // [M]
+  const auto legs = leg_joints();
   RawMotion out = m;
   out.poses = m.poses.clone();
-  for (int64_t from = 0; from < moved.size(0); from += kAnchorsPerChunk) {  // bent in chunks: a long recording's legs need not be held all at once
-    const auto frames_bent = moved.narrow(0, from, std::min(kAnchorsPerChunk, moved.size(0) - from));
-    const auto bent = bend_legs(body, b, R.index_select(1, frames_bent), {corrections[0].index_select(1, frames_bent), corrections[1].index_select(1, frames_bent)});
-    const auto bent_legs = matrix_to_axis_angle(bent.R[0].index_select(1, legs.to(dev))).to(torch::kCPU, m.poses.scalar_type());  // [n,6,3]
-    out.poses.index_put_({frames_bent.to(torch::kCPU).unsqueeze(1), legs.unsqueeze(0)}, bent_legs);
+  for (int64_t from = 0; from < moved.size(0); from += kAnchorsPerChunk) {
+    const auto bent_frames = moved.narrow(0, from, std::min(kAnchorsPerChunk, moved.size(0) - from));
+    const auto bent = bend_legs(body, b, R.index_select(1, bent_frames), {corrections[0].index_select(1, bent_frames), corrections[1].index_select(1, bent_frames)});
+    out.poses.index_put_({bent_frames.to(torch::kCPU).unsqueeze(1), legs.unsqueeze(0)},
+                         matrix_to_axis_angle(bent[0].index_select(1, legs.to(dev))).to(torch::kCPU, m.poses.scalar_type()));  // [n,6,3]
   }
   return out;
 }

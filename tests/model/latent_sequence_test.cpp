@@ -296,8 +296,10 @@ TEST(LatentSequence, BlendKeepsTheLandingsOfTheCycles) {
     const auto s = encode_sequence(model, body, motion, encoding());
     SequenceDecodingOptions none;
     none.blend_seconds = 0.0;
+    SequenceDecodingOptions blend_alone;  // the legs' hold at the boundaries apart
+    blend_alone.plant_boundaries = false;
     const double hard = frame_vertex_error_mm(body, motion, decode_sequence(model, body, s, none));
-    const double blended = frame_vertex_error_mm(body, motion, decode_sequence(model, body, s));
+    const double blended = frame_vertex_error_mm(body, motion, decode_sequence(model, body, s, blend_alone));
     EXPECT_LT(blended, 1.1 * hard + 0.5) << action << ": " << hard << " mm without the blend";
   }
 }

@@ -151,21 +151,22 @@ struct SequenceDecodingOptions {
   /// Without `plant_feet`, the feet where the blend works. A generated sequence (chained placement)
   /// is planted there, within `blend_seconds` of each boundary, fading out over
   /// `plant_fade_seconds` beyond: between two contents the blend spreads a large difference in
-  /// pose over the window, and a stance foot slides with it. A recording's sequence has its
-  /// stance feet held within the blend's window by its legs alone (`hold_stance_feet`,
-  /// motion/foot_planting.h; smoothed over `hold_seconds`): its path, its upper body and every
-  /// frame beyond stay as blended. Elsewhere the decode is kept as it is.
+  /// pose over the window, and a stance foot slides with it. A recording's sequence has the feet
+  /// that stand within the blend's window held there by its legs alone (`hold_stance_feet`,
+  /// motion/foot_planting.h; smoothed over `hold_seconds`): its path and upper body stay as
+  /// blended, and its legs change over the stances that reach into a window and the swings that
+  /// release them. Elsewhere the decode is kept as it is.
   bool plant_boundaries = true;
-  /// With `plant_boundaries`, a recording's sequence planted as a generated one is instead: its
-  /// planted path follows the decoded one (`follow_seconds`, which keeps the recording's placement)
-  /// and is crossfaded in, so every frame away from the boundaries keeps the position it is
-  /// decoded at. Off by default: on real recordings it costs more whole-recording error than the
-  /// skating it removes (docs/long-motions.md).
+  /// With `plant_boundaries`, a recording's sequence planted as a generated one is, instead of its
+  /// feet held: its planted path follows the decoded one (`follow_seconds`, which keeps the
+  /// recording's placement) and is crossfaded in, so every frame away from the boundaries keeps
+  /// the position it is decoded at. Off by default: on real recordings it costs more
+  /// whole-recording error than the skating it removes (docs/long-motions.md).
   bool plant_recordings = false;
   /// s: a recording's held feet (`plant_boundaries`): time scale over which the legs' correction
   /// may change its rate (FootPlantingOptions::foot_seconds); shorter holds harder and jerks more.
   double hold_seconds = 0.05;
-  double plant_fade_seconds = 0.2;  ///< s: beyond the blend window the planting falls to nothing over this
+  double plant_fade_seconds = 0.2;  ///< s: beyond the blend window a generated sequence's planting falls to nothing over this
   /// Planted, a sequence with recorded placements (encode-sequence's) keeps its path beyond this
   /// time scale and the legs take the rest (`FootPlantingOptions::follow_seconds`); a chained one
   /// (a plan's) lets the feet lead its path.

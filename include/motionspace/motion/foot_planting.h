@@ -80,13 +80,16 @@ RawMotion plant_feet(BodyModelImpl& body, const RawMotion& m, const FootPlanting
 
 /// Stage 2 of `plant_feet` alone, within a window of steps: over each step of `window` on which
 /// a foot stands (both anchors within `contact_height` of the floor, slower than `stance_speed`)
-/// its contact vertex is held in place; a correction the foot has when the window ends is kept
-/// while it still stands and released once it lifts (`foot_release_seconds`); the legs take it
-/// (two-bone IK), smoothed over `foot_seconds`. The root, its path and every other joint are
-/// kept, and so is every frame whose correction is under a micrometre. For a change made to part
-/// of a motion, such as a latent sequence's blend across its cycle boundaries (latent_sequence.h),
-/// whose feet slide only there. @param[in] m T ≥ 2 frames @param[in] window [T−1] bool, one per step
-/// @return `m` with its hips, knees and ankles re-bent
+/// its contact vertex is held in place. Over the rest of a stance that reaches into the window the
+/// correction stays constant (the foot moves as decoded, shifted), at the level its releases need
+/// least, and while the foot swings it is released (`foot_release_seconds`); the legs take it
+/// (two-bone IK), smoothed over `foot_seconds`. The root, its path and every other joint are kept,
+/// and a leg keeps its rotations exactly wherever its correction stays under a micrometre. The
+/// root's options (`root_seconds`, `height_seconds`, `follow_seconds`, `free_weight` but for the
+/// stance, `legs`) do not apply. For a change made to part of a motion, such as a latent
+/// sequence's blend across its cycle boundaries (latent_sequence.h), whose feet slide only there.
+/// @param[in] m any number T of frames (fewer than two are returned as they are)
+/// @param[in] window [T−1] bool, one per step @return `m` with its hips, knees and ankles re-bent
 RawMotion hold_stance_feet(BodyModelImpl& body, const RawMotion& m, const torch::Tensor& window, const FootPlantingOptions& options = {});
 
 }  // namespace motionspace
